@@ -1,0 +1,5 @@
+"""``python -m formationlab``: the command-line interface."""
+
+from formationlab.cli import entry
+
+entry()

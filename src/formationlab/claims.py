@@ -1,0 +1,203 @@
+"""Checks of the chapter's claims (spec section 9.1) on simulation results.
+
+Each claim kind is a function ``(result, params, context) -> value``; the claim passes when ``value``
+compares with the scenario's ``threshold`` as the kind says (``<`` or ``>``). Scenarios list their claims
+in ``[[claims]]`` tables; :data:`CLAIM_KINDS` says which parameters each kind takes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from formationlab.results import Result
+
+__all__ = ["CLAIM_KINDS", "ClaimKind", "ClaimSpec", "evaluate_claims", "follower_path_length", "loss_time"]
+
+FloatArray = NDArray[np.float64]
+ReferenceRunner = Callable[[str], Result]
+
+
+@dataclass(frozen=True)
+class ClaimSpec:
+    """One claim to check: ``id``, ``text``, ``kind`` (a key of :data:`CLAIM_KINDS`), ``threshold``, params."""
+
+    id: str
+    text: str
+    kind: str
+    threshold: float
+    params: Mapping[str, Any]
+
+
+@dataclass(frozen=True)
+class ClaimKind:
+    """A claim kind: its check, its comparison, its parameters with defaults, and a description."""
+
+    check: Callable[[Result, Mapping[str, Any], ReferenceRunner | None], float]
+    compare: str
+    params: Mapping[str, Any]
+    description: str
+
+
+def _segment_windows(result: Result, turning: bool) -> list[tuple[float, float, float]]:
+    """``(start, end, omega)`` of the leader path's turn (or straight) segments within the run."""
+    seg = result.segments
+    bounds = np.concatenate([[0.0], np.cumsum(seg[:, 0])])
+    t_end = float(result.t[-1])
+    out = []
+    for s in range(seg.shape[0]):
+        is_turn = seg[s, 2] != 0.0
+        if is_turn == turning and bounds[s] < t_end:
+            out.append((float(bounds[s]), float(min(bounds[s + 1], t_end)), float(seg[s, 2])))
+    return out
+
+
+def straight_slot_error(result: Result, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
+    """Largest follower distance from its slot over the second half of every straight leader segment."""
+    err = result.slot_error()[:, 1:]
+    worst = 0.0
+    for start, end, _ in _segment_windows(result, turning=False):
+        mask = (result.t >= 0.5 * (start + end)) & (result.t <= end)
+        if mask.any():
+            worst = max(worst, float(err[mask].max()))
+    return worst
+
+
+def final_slot_error(result: Result, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
+    """Largest follower distance from its slot over the last ``params["window"]`` seconds of the run."""
+    mask = result.t >= result.t[-1] - params["window"]
+    return float(result.slot_error()[mask, 1:].max())
+
+
+def last_follower_speed_in_turns(result: Result, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
+    """Largest ratio, over the leader's turns, of the last follower's mean speed to the leader's.
+
+    Only turns with ``|omega_i| >= params["omega_min"]`` count.
+    """
+    t = result.t[:-1]
+    v = result.commands[..., 0]
+    ratios = []
+    for start, end, omega in _segment_windows(result, turning=True):
+        if abs(omega) < params["omega_min"]:
+            continue
+        mask = (t >= start) & (t < end)
+        if mask.any():
+            ratios.append(float(np.mean(np.abs(v[mask, -1])) / np.mean(np.abs(v[mask, 0]))))
+    return max(ratios) if ratios else math.nan
+
+
+def moderate_turn_curvature(result: Result, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
+    """Largest relative deviation of a follower's mean turn rate from the leader's in a moderate turn.
+
+    Taken over the second half of every turn with ``|omega| <= params["omega_max"]`` (the moderate
+    turns), so that the entry transient is excluded; NaN if the path has no such turn.
+    """
+    t = result.t[:-1]
+    w = result.commands[..., 1]
+    worst = math.nan
+    for start, end, omega in _segment_windows(result, turning=True):
+        if abs(omega) > params["omega_max"]:
+            continue
+        mask = (t >= 0.5 * (start + end)) & (t < end)
+        if mask.any():
+            dev = float(np.max(np.abs(w[mask, 1:].mean(axis=0) / w[mask, 0].mean() - 1.0)))
+            worst = dev if math.isnan(worst) else max(worst, dev)
+    return worst
+
+
+def follower_path_length(result: Result) -> float:
+    """Total distance travelled by all followers [m]."""
+    d = np.diff(result.poses[:, 1:, :2], axis=0)
+    return float(np.hypot(d[..., 0], d[..., 1]).sum())
+
+
+def loss_time(result: Result, tolerance: float) -> float:
+    """Time [s] during which some follower is farther than ``tolerance`` from its slot."""
+    lost = result.slot_error()[:, 1:].max(axis=1) > tolerance
+    return float(lost[:-1].sum() * result.dt)
+
+
+def _reference(params: Mapping[str, Any], ref: ReferenceRunner | None) -> Result:
+    if ref is None:
+        raise ValueError("this claim compares with a reference scenario; pass a reference runner")
+    return ref(str(params["reference"]))
+
+
+def path_length_ratio(result: Result, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
+    """Followers' total path length divided by that of the reference scenario."""
+    return follower_path_length(result) / follower_path_length(_reference(params, ref))
+
+
+def loss_time_ratio(result: Result, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
+    """Time with the formation lost (a follower off its slot) divided by the reference scenario's."""
+    other = loss_time(_reference(params, ref), params["slot_tolerance"])
+    own = loss_time(result, params["slot_tolerance"])
+    return own / other if other > 0 else (math.inf if own > 0 else 0.0)
+
+
+#: Claim kinds by name.
+CLAIM_KINDS: dict[str, ClaimKind] = {
+    "straight_slot_error": ClaimKind(
+        straight_slot_error, "<", {}, "max slot error [m], second half of each straight leader segment"
+    ),
+    "final_slot_error": ClaimKind(
+        final_slot_error, "<", {"window": 5.0}, "max slot error [m] over the last `window` seconds"
+    ),
+    "last_follower_speed_in_turns": ClaimKind(
+        last_follower_speed_in_turns,
+        "<",
+        {"omega_min": 0.0},
+        "max over turns with |omega_i| >= omega_min of last follower's mean speed / leader's",
+    ),
+    "moderate_turn_curvature": ClaimKind(
+        moderate_turn_curvature,
+        "<",
+        {"omega_max": 0.1},
+        "max |mean omega_j / omega_i - 1| over the second half of turns with |omega_i| <= omega_max",
+    ),
+    "path_length_ratio": ClaimKind(
+        path_length_ratio, ">", {"reference": ""}, "followers' path length / the reference scenario's"
+    ),
+    "loss_time_ratio": ClaimKind(
+        loss_time_ratio,
+        "<",
+        {"reference": "", "slot_tolerance": 0.5},
+        "time with a follower farther than slot_tolerance from its slot / the reference scenario's",
+    ),
+}
+
+
+def evaluate_claims(
+    result: Result, claims: list[ClaimSpec], reference: ReferenceRunner | None = None
+) -> list[dict[str, Any]]:
+    """Evaluate claims on a result.
+
+    Returns
+    -------
+    list of dict
+        ``{"id", "text", "passed", "value", "threshold", "compare", "kind"}`` per claim; ``value`` is None
+        when it is not finite (then the claim fails).
+    """
+    out = []
+    for c in claims:
+        kind = CLAIM_KINDS[c.kind]
+        params = {**kind.params, **c.params}
+        value = float(kind.check(result, params, reference))
+        ok = math.isfinite(value) and (value < c.threshold if kind.compare == "<" else value > c.threshold)
+        out.append(
+            {
+                "id": c.id,
+                "text": c.text,
+                "passed": bool(ok),
+                "value": value if math.isfinite(value) else None,
+                "threshold": c.threshold,
+                "compare": kind.compare,
+                "kind": c.kind,
+            }
+        )
+    return out

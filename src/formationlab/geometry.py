@@ -1,0 +1,84 @@
+"""Planar geometry shared by every module: angle wrapping, rigid offsets, separations.
+
+Conventions (spec section 0): x right, y up, angles from +x counter-clockwise; a pose is ``(..., 3)``
+``[x, y, theta]``; the left normal of heading theta is ``(-sin theta, cos theta)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["min_separation", "offset_point", "wrap_angle"]
+
+FloatArray = NDArray[np.float64]
+
+
+def wrap_angle(angle: ArrayLike) -> FloatArray:
+    """Map angles to the interval (-pi, pi] (spec section 0, ``wrap``).
+
+    Parameters
+    ----------
+    angle : array_like
+        Angles in radians, any shape.
+
+    Returns
+    -------
+    ndarray
+        Same shape, wrapped; ``pi`` stays ``pi`` and ``-pi`` becomes ``pi``.
+    """
+    a = np.asarray(angle, dtype=float)
+    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+
+
+def offset_point(pose: ArrayLike, forward: ArrayLike, lateral: ArrayLike) -> FloatArray:
+    """Point ``forward`` ahead of and ``lateral`` to the left of a pose.
+
+    With ``(H, K)`` on the leader this is the header point (2.4); with ``(L, R)`` on the follower it is
+    the virtual point (2.5).
+
+    Parameters
+    ----------
+    pose : array_like, shape (..., 3)
+        Poses ``[x, y, theta]``.
+    forward, lateral : array_like, broadcastable to ``pose[..., 0]``
+        Offsets along the heading and along the left normal.
+
+    Returns
+    -------
+    ndarray, shape (..., 2)
+    """
+    p = np.asarray(pose, dtype=float)
+    c, s = np.cos(p[..., 2]), np.sin(p[..., 2])
+    f = np.asarray(forward, dtype=float)
+    lat = np.asarray(lateral, dtype=float)
+    return np.stack([p[..., 0] + f * c - lat * s, p[..., 1] + f * s + lat * c], axis=-1)
+
+
+def min_separation(positions: ArrayLike, chunk: int = 256) -> float:
+    """Smallest centre-to-centre distance between any two robots over a whole run.
+
+    Parameters
+    ----------
+    positions : array_like, shape (T, N, 2) or (T, N, 3)
+        Positions (a pose's heading is ignored).
+    chunk : int
+        Number of time samples handled at once, to bound memory at ``chunk * N * N``.
+
+    Returns
+    -------
+    float
+        ``inf`` when there are fewer than two robots.
+    """
+    p = np.asarray(positions, dtype=float)[..., :2]
+    n = p.shape[1]
+    if n < 2:
+        return float("inf")
+    iu = np.triu_indices(n, k=1)
+    best = np.inf
+    for start in range(0, p.shape[0], chunk):
+        block = p[start : start + chunk]
+        diff = block[:, :, None, :] - block[:, None, :, :]
+        dist = np.hypot(diff[..., 0], diff[..., 1])[:, iu[0], iu[1]]
+        best = min(best, float(dist.min()))
+    return best

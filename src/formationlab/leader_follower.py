@@ -1,0 +1,297 @@
+"""The generic leader-follower controller of section 2, corrected (spec sections 2, 3 and 5).
+
+Every function is batched: ``leader`` and ``follower`` poses are ``(..., 3)``, commands ``(..., 2)``,
+``offsets`` ``(..., 4)`` = ``H, K, L, R`` and ``lam`` ``(..., 2)`` = ``lambda_x, lambda_y``, all
+broadcast together. The leader ``i`` may be any robot (in chains it is the follower's predecessor).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from formationlab.formations import Formation
+from formationlab.geometry import offset_point, wrap_angle
+from formationlab.models import Bounds, saturate
+
+__all__ = [
+    "Law",
+    "LeaderFollowerController",
+    "drive_command",
+    "error_matrices",
+    "header_velocity",
+    "steady_turn",
+    "tracking_error",
+    "zero_dynamics",
+    "zero_dynamics_printed",
+]
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+Law = Literal["corrected", "printed"]
+
+
+def _split(offsets: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    o = np.asarray(offsets, dtype=float)
+    return o[..., 0], o[..., 1], o[..., 2], o[..., 3]
+
+
+def tracking_error(leader: ArrayLike, follower: ArrayLike, offsets: ArrayLike) -> FloatArray:
+    """Errors (2.6): ``e_x, e_y`` = virtual point (2.5) minus header point (2.4); ``e_theta`` wrapped.
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+        ``[e_x, e_y, e_theta]`` with ``e_theta = wrap(theta_j - theta_i)``.
+    """
+    H, K, L, R = _split(offsets)
+    li = np.asarray(leader, dtype=float)
+    fj = np.asarray(follower, dtype=float)
+    e = offset_point(fj, L, R) - offset_point(li, H, K)
+    e_th = wrap_angle(fj[..., 2] - li[..., 2])
+    e_th = np.broadcast_to(e_th, e.shape[:-1])
+    return np.concatenate([e, e_th[..., None]], axis=-1)
+
+
+def error_matrices(leader: ArrayLike, follower: ArrayLike, offsets: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """Matrices ``A`` and ``B`` of the error dynamics (2.9), ``e_dot = A u_j + B u_i``.
+
+    Returns
+    -------
+    A, B : ndarray, shape (..., 2, 2)
+        ``det A = L`` (spec section 2).
+    """
+    H, K, L, R = _split(offsets)
+    ti = np.asarray(leader, dtype=float)[..., 2]
+    tj = np.asarray(follower, dtype=float)[..., 2]
+    cj, sj, ci, si = np.cos(tj), np.sin(tj), np.cos(ti), np.sin(ti)
+    A = np.stack(
+        [np.stack([cj, -L * sj - R * cj], axis=-1), np.stack([sj, L * cj - R * sj], axis=-1)], axis=-2
+    )
+    B = np.stack(
+        [np.stack([-ci, H * si + K * ci], axis=-1), np.stack([-si, -H * ci + K * si], axis=-1)], axis=-2
+    )
+    return A, B
+
+
+def header_velocity(leader: ArrayLike, u_i: ArrayLike, offsets: ArrayLike) -> FloatArray:
+    """Velocity of the header point, ``(v_i - K omega_i) t_i + H omega_i n_i`` (= ``-B u_i``), shape (..., 2)."""
+    H, K, _, _ = _split(offsets)
+    th = np.asarray(leader, dtype=float)[..., 2]
+    u = np.asarray(u_i, dtype=float)
+    a = u[..., 0] - K * u[..., 1]
+    b = H * u[..., 1]
+    c, s = np.cos(th), np.sin(th)
+    return np.stack([a * c - b * s, a * s + b * c], axis=-1)
+
+
+def drive_command(
+    leader: ArrayLike,
+    u_i: ArrayLike,
+    follower: ArrayLike,
+    offsets: ArrayLike,
+    lam: ArrayLike,
+    *,
+    law: Law = "corrected",
+) -> FloatArray:
+    """Drive command (2.11) ``u_j = -A^-1 (B u_i + Lambda e)``, i.e. closed-form (2.12-omega), (2.13).
+
+    With ``q = p_h_dot - Lambda e`` (the desired virtual-point velocity, spec 3.1):
+    ``v_bar = q . t_j``, ``omega_j = (q . n_j) / L`` and ``v_j = v_bar + R omega_j``, which makes the
+    closed loop exactly ``e_dot = -Lambda e`` (2.10).
+
+    Parameters
+    ----------
+    leader : array_like, shape (..., 3)
+        Pose of the robot tracked (the physical leader or, in chains, the predecessor).
+    u_i : array_like, shape (..., 2)
+        Command applied to that robot.
+    follower : array_like, shape (..., 3)
+    offsets : array_like, shape (..., 4)
+        ``H, K, L, R``; ``L`` must be non-zero.
+    lam : array_like, shape (..., 2)
+        ``lambda_x, lambda_y > 0``.
+    law : {"corrected", "printed"}
+        ``"printed"`` reproduces the chapter's (2.12)-(2.13) with ``-lambda_y e_y cos theta_j`` in
+        ``v_bar`` (erratum E2), to show that it does not give the designed exponential decay.
+
+    Returns
+    -------
+    ndarray, shape (..., 2)
+        ``[v_j, omega_j]``.
+
+    Raises
+    ------
+    ValueError
+        If any ``L`` is zero (det A = L, spec 3.3) or ``law`` is unknown.
+    """
+    H, K, L, R = _split(offsets)
+    if np.any(L == 0):
+        raise ValueError("L = 0 makes eq. (2.11) singular (det A = L); for a line use H = L != 0 (spec 4.2)")
+    fj = np.asarray(follower, dtype=float)
+    lm = np.asarray(lam, dtype=float)
+    e = tracking_error(leader, fj, offsets)
+    q = header_velocity(leader, u_i, offsets) - lm * e[..., :2]
+    cj, sj = np.cos(fj[..., 2]), np.sin(fj[..., 2])
+    omega = (-q[..., 0] * sj + q[..., 1] * cj) / L
+    if law == "corrected":
+        v_bar = q[..., 0] * cj + q[..., 1] * sj
+    elif law == "printed":
+        # E2: the printed v_bar has "- lambda_y e_y cos(theta_j)" where "sin(theta_j)" is right.
+        pdot = header_velocity(leader, u_i, offsets)
+        v_bar = pdot[..., 0] * cj + pdot[..., 1] * sj - lm[..., 0] * e[..., 0] * cj - lm[..., 1] * e[..., 1] * cj
+    else:
+        raise ValueError(f"law = {law!r}: allowed 'corrected' or 'printed'")
+    return np.stack(np.broadcast_arrays(v_bar + R * omega, omega), axis=-1)
+
+
+def zero_dynamics(
+    leader: ArrayLike, u_i: ArrayLike, follower: ArrayLike, offsets: ArrayLike, lam: ArrayLike
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Zero-dynamics quantities (2.15), corrected (E6, E7), and the stability margin of (2.18).
+
+    ``L omega_j = J cos(theta_j - phi)`` with ``P = lambda_x e_x - a cos theta_i + b sin theta_i``,
+    ``Q = -lambda_y e_y + a sin theta_i + b cos theta_i``, ``a = v_i - omega_i K``, ``b = omega_i H``,
+    ``J = sqrt(P^2 + Q^2)`` (equal to ``|p_h_dot - Lambda e|``) and ``phi = atan2(P, Q)``.
+
+    Returns
+    -------
+    J, phi, margin : ndarray, shape (...)
+        ``margin = J - |omega_i L|``; asymptotic stability of the forward branch needs ``L > 0`` and
+        ``margin > 0`` (strict, erratum E14).
+    """
+    H, K, L, R = _split(offsets)
+    e = tracking_error(leader, follower, offsets)
+    u = np.asarray(u_i, dtype=float)
+    lm = np.asarray(lam, dtype=float)
+    th = np.asarray(leader, dtype=float)[..., 2]
+    a = u[..., 0] - u[..., 1] * K
+    b = u[..., 1] * H
+    P = lm[..., 0] * e[..., 0] - a * np.cos(th) + b * np.sin(th)
+    Q = -lm[..., 1] * e[..., 1] + a * np.sin(th) + b * np.cos(th)
+    J = np.hypot(P, Q)
+    return J, np.arctan2(P, Q), J - np.abs(u[..., 1] * L)
+
+
+def zero_dynamics_printed(
+    leader: ArrayLike, u_i: ArrayLike, follower: ArrayLike, offsets: ArrayLike, lam: ArrayLike
+) -> tuple[FloatArray, FloatArray]:
+    """J and phi exactly as printed in (2.15): ``-(v_i - omega_i K) sin theta_i`` (E6) and ``arctan(P/Q)`` (E7).
+
+    Kept only to show that the printed form predicts the wrong equilibrium.
+    """
+    H, K, L, R = _split(offsets)
+    e = tracking_error(leader, follower, offsets)
+    u = np.asarray(u_i, dtype=float)
+    lm = np.asarray(lam, dtype=float)
+    th = np.asarray(leader, dtype=float)[..., 2]
+    a = u[..., 0] - u[..., 1] * K
+    b = u[..., 1] * H
+    P = lm[..., 0] * e[..., 0] - a * np.cos(th) + b * np.sin(th)
+    Q = -lm[..., 1] * e[..., 1] - a * np.sin(th) + b * np.cos(th)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        phi = np.arctan(P / Q)
+    return np.hypot(P, Q), phi
+
+
+def steady_turn(v_i: ArrayLike, omega_i: ArrayLike, offsets: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """Steady-turn equilibrium at zero error (spec 4.5, 5.2), eq. (2.16).
+
+    ``e_theta* = beta + arccos(omega_i L / J0)`` with ``J0 = sqrt((v_i - K omega_i)^2 + (H omega_i)^2)``
+    and ``beta = atan2(-(v_i - K omega_i), H omega_i)``; ``v_j* = R omega_i + (v_i - K omega_i) cos e_theta*
+    + H omega_i sin e_theta*``.
+
+    Returns
+    -------
+    e_theta_star, v_star : ndarray
+        NaN where no equilibrium exists (``|omega_i L| > J0``, condition (2.18) violated).
+    """
+    H, K, L, R = _split(offsets)
+    v = np.asarray(v_i, dtype=float)
+    w = np.asarray(omega_i, dtype=float)
+    a = v - K * w
+    b = H * w
+    J0 = np.hypot(a, b)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(J0 > 0, w * L / J0, np.nan)
+    ratio = np.where(np.abs(ratio) <= 1.0, ratio, np.nan)
+    e_star = wrap_angle(np.arctan2(-a, b) + np.arccos(ratio))
+    v_star = R * w + a * np.cos(e_star) + b * np.sin(e_star)
+    return e_star, v_star
+
+
+class LeaderFollowerController:
+    """One control step of a whole formation tree, level by level (spec 4.3).
+
+    Followers of one tree level are computed in one batched call; their parents' commands, already
+    saturated, are the ``u_i`` of (2.11). A step therefore costs one call per level, not one per robot.
+
+    Parameters
+    ----------
+    formation : Formation
+    lam : array_like, shape (2,) or (N, 2)
+        ``lambda_x, lambda_y`` per follower (the leader's row is ignored).
+    bounds : Bounds
+    law : {"corrected", "printed"}
+    """
+
+    def __init__(self, formation: Formation, lam: ArrayLike, bounds: Bounds, law: Law = "corrected") -> None:
+        n = formation.n_robots
+        lm = np.broadcast_to(np.asarray(lam, dtype=float), (n, 2)).copy()
+        if np.any(lm[1:] <= 0) or not np.all(np.isfinite(lm[1:])):
+            raise ValueError(f"lambda_x, lambda_y must be finite and > 0, got {lm[1:].tolist()}")
+        if law not in ("corrected", "printed"):
+            raise ValueError(f"law = {law!r}: allowed 'corrected' or 'printed'")
+        self.formation = formation
+        self.lam = lm
+        self.bounds = bounds
+        self.law: Law = law
+
+    def step(
+        self,
+        t: float,
+        poses: ArrayLike,
+        leader_command: ArrayLike,
+        *,
+        info: bool = True,
+    ) -> tuple[FloatArray, dict[str, FloatArray | BoolArray]]:
+        """Commands for every robot at poses ``(N, 3)``; the leader's command is given.
+
+        Parameters
+        ----------
+        t : float
+            Time (the fixed-gain law does not use it; tuned laws will).
+        poses : array_like, shape (N, 3)
+        leader_command : array_like, shape (2,)
+        info : bool
+            Also return errors, zero-dynamics margin and saturation flags.
+
+        Returns
+        -------
+        commands : ndarray, shape (N, 2)
+            Saturated commands, the ones to apply.
+        info : dict
+            ``errors`` (N, 3), ``margin`` (N,), ``saturated`` (N, 2) bool; NaN / False for the leader.
+            Empty when ``info`` is False.
+        """
+        p = np.asarray(poses, dtype=float)
+        n = self.formation.n_robots
+        parent = self.formation.parent
+        off = self.formation.offsets
+        cmd = np.empty((n, 2))
+        sat = np.zeros((n, 2), dtype=bool)
+        cmd[0], sat[0] = saturate(leader_command, self.bounds)
+        for idx in self.formation.levels:
+            par = parent[idx]
+            raw = drive_command(p[par], cmd[par], p[idx], off[idx], self.lam[idx], law=self.law)
+            cmd[idx], sat[idx] = saturate(raw, self.bounds)
+        if not info:
+            return cmd, {}
+        par = parent[1:]
+        err = np.full((n, 3), np.nan)
+        margin = np.full(n, np.nan)
+        err[1:] = tracking_error(p[par], p[1:], off[1:])
+        _, _, margin[1:] = zero_dynamics(p[par], cmd[par], p[1:], off[1:], self.lam[1:])
+        return cmd, {"errors": err, "margin": margin, "saturated": sat}

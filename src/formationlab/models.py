@@ -1,0 +1,109 @@
+"""Robot model: the unicycle (2.1)-(2.3), its exact step, and command saturation.
+
+A command is ``(..., 2)`` ``[v, omega]``. Everything works on any number of leading batch axes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from formationlab.geometry import wrap_angle
+
+__all__ = ["Bounds", "saturate", "unicycle_rates", "unicycle_step"]
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+
+def unicycle_rates(poses: ArrayLike, commands: ArrayLike) -> FloatArray:
+    """Time derivative of the pose, eq. (2.1): ``[v cos theta, v sin theta, omega]``.
+
+    Parameters
+    ----------
+    poses : array_like, shape (..., 3)
+    commands : array_like, shape (..., 2)
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+    """
+    p = np.asarray(poses, dtype=float)
+    u = np.asarray(commands, dtype=float)
+    v = u[..., 0]
+    return np.stack([v * np.cos(p[..., 2]), v * np.sin(p[..., 2]), u[..., 1]], axis=-1)
+
+
+def unicycle_step(poses: ArrayLike, commands: ArrayLike, dt: float) -> FloatArray:
+    """Integrate (2.1) exactly over ``dt`` with the command held constant (zero-order hold).
+
+    The robot moves along a circular arc; its chord has length ``v dt sinc(omega dt / 2)`` and points
+    along the mid-step heading ``theta + omega dt / 2``. This chord form has no ``1/omega`` and no
+    cancellation, so it is exact and stable for ``omega -> 0`` (straight line) as well. The rolling and
+    non-slip conditions (2.2)-(2.3) hold along the arc by construction.
+
+    Parameters
+    ----------
+    poses : array_like, shape (..., 3)
+    commands : array_like, shape (..., 2)
+    dt : float
+        Step length in seconds.
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+        New poses, headings wrapped to (-pi, pi].
+    """
+    p = np.asarray(poses, dtype=float)
+    u = np.asarray(commands, dtype=float)
+    dtheta = u[..., 1] * dt
+    # np.sinc(x) = sin(pi x) / (pi x), so sinc(dtheta / 2) = np.sinc(dtheta / (2 pi)).
+    chord = u[..., 0] * dt * np.sinc(dtheta / (2.0 * np.pi))
+    mid = p[..., 2] + 0.5 * dtheta
+    return np.stack(
+        [p[..., 0] + chord * np.cos(mid), p[..., 1] + chord * np.sin(mid), wrap_angle(p[..., 2] + dtheta)],
+        axis=-1,
+    )
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """Actuator limits: ``v_min <= v <= v_max`` and ``|omega| <= omega_max``.
+
+    Infinite values mean no limit. ``v_min`` may be negative (reverse driving allowed).
+    """
+
+    v_min: float = -np.inf
+    v_max: float = np.inf
+    omega_max: float = np.inf
+
+    def __post_init__(self) -> None:
+        if not self.v_max > 0:
+            raise ValueError(f"v_max = {self.v_max} must be > 0")
+        if not self.omega_max > 0:
+            raise ValueError(f"omega_max = {self.omega_max} must be > 0")
+        if not self.v_min < self.v_max:
+            raise ValueError(f"v_min = {self.v_min} must be < v_max = {self.v_max}")
+
+
+def saturate(commands: ArrayLike, bounds: Bounds) -> tuple[FloatArray, BoolArray]:
+    """Clip commands to the actuator limits, component by component.
+
+    Parameters
+    ----------
+    commands : array_like, shape (..., 2)
+    bounds : Bounds
+
+    Returns
+    -------
+    clipped : ndarray, shape (..., 2)
+    bit : ndarray of bool, shape (..., 2)
+        True where the limit changed the component (``[v, omega]``).
+    """
+    u = np.asarray(commands, dtype=float)
+    v = np.clip(u[..., 0], bounds.v_min, bounds.v_max)
+    w = np.clip(u[..., 1], -bounds.omega_max, bounds.omega_max)
+    out = np.stack([v, w], axis=-1)
+    return out, out != u

@@ -1,0 +1,113 @@
+"""Figures as in the chapter: trajectories with robot triangles, and tracking errors against time.
+
+The only module that imports matplotlib (the ``Agg`` backend is used when saving files). Each ``plot_*``
+function takes an optional ``ax`` and returns it, so figures can be composed.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path as FsPath
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.axes import Axes  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.patches import Polygon  # noqa: E402
+
+from formationlab.results import Result, atomic_write  # noqa: E402
+
+__all__ = ["plot_errors", "plot_trajectories", "save_plots"]
+
+_COLORS = plt.get_cmap("tab10").colors
+
+
+def _triangle(pose: np.ndarray[Any, Any], size: float) -> np.ndarray[Any, Any]:
+    """Vertices of an isosceles triangle pointing along the heading, centred on the robot."""
+    x, y, th = pose
+    local = np.array([[1.0, 0.0], [-0.6, 0.55], [-0.6, -0.55]]) * size
+    c, s = np.cos(th), np.sin(th)
+    return np.column_stack([x + local[:, 0] * c - local[:, 1] * s, y + local[:, 0] * s + local[:, 1] * c])
+
+
+def plot_trajectories(result: Result, ax: Axes | None = None, *, n_marks: int = 8) -> Axes:
+    """Robot paths with triangles at regular intervals; start poses hollow, the others filled.
+
+    Parameters
+    ----------
+    result : Result
+    ax : matplotlib Axes, optional
+    n_marks : int
+        Number of filled triangles per robot after the start.
+    """
+    if ax is None:
+        _, ax = plt.subplots(figsize=(7, 6))
+    pos = result.poses
+    span = float(np.ptp(pos[..., :2].reshape(-1, 2), axis=0).max()) or 1.0
+    size = 0.012 * span
+    marks = np.linspace(0, pos.shape[0] - 1, n_marks + 1).round().astype(int)
+    for j in range(result.n_robots):
+        color = _COLORS[j % len(_COLORS)]
+        label = "leader" if j == 0 else f"follower {j}"
+        ax.plot(pos[:, j, 0], pos[:, j, 1], color=color, lw=1.6 if j == 0 else 1.0, label=label)
+        for k in marks:
+            filled = k != 0
+            ax.add_patch(
+                Polygon(
+                    _triangle(pos[k, j], size),
+                    closed=True,
+                    facecolor=color if filled else "none",
+                    edgecolor=color,
+                    lw=1.0,
+                )
+            )
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(f"{result.scenario}: trajectories (hollow: start)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize="small")
+    return ax
+
+
+def plot_errors(result: Result, axes: np.ndarray[Any, Any] | None = None) -> np.ndarray[Any, Any]:
+    """Tracking errors ``e_x, e_y`` [m] and ``e_theta`` [rad] of every follower against time.
+
+    Returns
+    -------
+    ndarray of Axes, shape (3,)
+    """
+    if axes is None:
+        _, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
+    labels = ("$e_x$ [m]", "$e_y$ [m]", r"$e_\theta$ [rad]")
+    for c in range(3):
+        ax = axes[c]
+        for j in range(1, result.n_robots):
+            ax.plot(result.t, result.errors[:, j, c], color=_COLORS[j % len(_COLORS)], lw=1.0, label=f"follower {j}")
+        ax.set_ylabel(labels[c])
+        ax.grid(True, alpha=0.3)
+    axes[0].set_title(f"{result.scenario}: tracking errors (2.6)")
+    axes[0].legend(loc="best", fontsize="small")
+    axes[-1].set_xlabel("t [s]")
+    return axes
+
+
+def _save(fig: Figure, path: FsPath) -> None:
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120))
+    plt.close(fig)
+
+
+def save_plots(result: Result, out_dir: FsPath) -> list[FsPath]:
+    """Write ``trajectories.png`` and ``errors.png`` into ``out_dir`` (atomically); return their paths."""
+    out = FsPath(out_dir)
+    fig, ax = plt.subplots(figsize=(7, 6), layout="constrained")
+    plot_trajectories(result, ax)
+    _save(fig, out / "trajectories.png")
+    fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True, layout="constrained")
+    plot_errors(result, axes)
+    _save(fig, out / "errors.png")
+    return [out / "trajectories.png", out / "errors.png"]

@@ -1,0 +1,203 @@
+"""Simulation results: the :class:`Result` container, summary metrics, atomic save and load."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, fields
+from pathlib import Path as FsPath
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from formationlab.geometry import min_separation
+
+__all__ = ["Result", "atomic_write", "load_result", "save_result", "summarize"]
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.int64]
+
+RESULT_FILE = "result.npz"
+SUMMARY_FILE = "summary.json"
+
+
+@dataclass(frozen=True)
+class Result:
+    """Everything one simulation recorded. ``T`` samples, ``N`` robots (robot 0 is the leader).
+
+    Attributes
+    ----------
+    scenario : str
+    seed : int or None
+    dt : float
+    tolerance : float
+        Position-error tolerance used for the settling metrics [m].
+    t : ndarray, shape (T,)
+    poses : ndarray, shape (T, N, 3)
+    commands : ndarray, shape (T - 1, N, 2)
+        Commands applied over ``[t_k, t_k+1)`` (for ``integrator = "rk4"``: sampled at ``t_k``).
+    errors : ndarray, shape (T, N, 3)
+        ``e_x, e_y, e_theta`` (2.6) against each robot's parent; NaN for the leader.
+    margin : ndarray, shape (T, N)
+        Zero-dynamics margin ``J - |omega_i L|`` of (2.18); NaN for the leader.
+    saturated : ndarray of bool, shape (T - 1, N, 2)
+        Where the actuator limits changed ``v`` or ``omega``.
+    parent : ndarray of int, shape (N,)
+    offsets : ndarray, shape (N, 4)
+        ``H, K, L, R``; NaN for the leader.
+    slots : ndarray, shape (N, 2)
+        Predicted slots in the physical leader's frame (spec 4.1).
+    segments : ndarray, shape (S, 3)
+        The leader path ``(duration, v, omega)``.
+    """
+
+    scenario: str
+    seed: int | None
+    dt: float
+    tolerance: float
+    t: FloatArray
+    poses: FloatArray
+    commands: FloatArray
+    errors: FloatArray
+    margin: FloatArray
+    saturated: BoolArray
+    parent: IntArray
+    offsets: FloatArray
+    slots: FloatArray
+    segments: FloatArray
+    extra: dict[str, Any] = field(default_factory=dict, compare=False)
+
+    @property
+    def n_robots(self) -> int:
+        """Number of robots, leader included."""
+        return int(self.poses.shape[1])
+
+    @property
+    def position_error(self) -> FloatArray:
+        """Norm of ``(e_x, e_y)``, shape (T, N); NaN for the leader."""
+        return np.hypot(self.errors[..., 0], self.errors[..., 1])
+
+    def world_slots(self) -> FloatArray:
+        """Slot positions in the world frame from the leader's actual pose, shape (T, N, 2)."""
+        lead = self.poses[:, 0]
+        c, s = np.cos(lead[:, 2])[:, None], np.sin(lead[:, 2])[:, None]
+        x = lead[:, 0, None] + self.slots[:, 0] * c - self.slots[:, 1] * s
+        y = lead[:, 1, None] + self.slots[:, 0] * s + self.slots[:, 1] * c
+        return np.stack([x, y], axis=-1)
+
+    def slot_error(self) -> FloatArray:
+        """Distance of each robot from its slot in the physical leader's frame, shape (T, N)."""
+        d = self.poses[..., :2] - self.world_slots()
+        return np.hypot(d[..., 0], d[..., 1])
+
+
+_ARRAYS = ("t", "poses", "commands", "errors", "margin", "saturated", "parent", "offsets", "slots", "segments")
+
+
+def _settle_index(err: FloatArray, tol: float) -> int | None:
+    """First index after which every follower's error stays below ``tol``; None if never."""
+    bad = np.any(~(err < tol), axis=1)  # NaN counts as bad
+    if bad[-1]:
+        return None
+    idx = np.flatnonzero(bad)
+    return 0 if idx.size == 0 else int(idx[-1]) + 1
+
+
+def _finite(x: float) -> float | None:
+    return None if not math.isfinite(x) else float(x)
+
+
+def summarize(result: Result, claims: list[dict[str, Any]] | None = None) -> dict[str, Any]:
+    """Summary metrics of a run (the content of ``summary.json``).
+
+    ``settle_time`` is the first time after which every follower's position error ``|(e_x, e_y)|`` stays
+    below ``result.tolerance`` (None if never); the ``*_after_settle`` metrics are taken from then on.
+    ``zero_dynamics_violations`` counts follower-samples with ``margin <= 0``; ``saturated_fraction``
+    is the fraction of follower-steps where a limit changed a command.
+    """
+    err = result.position_error[:, 1:]
+    k = _settle_index(err, result.tolerance)
+    after = err[k:] if k is not None else np.empty((0, err.shape[1]))
+    follower_sat = result.saturated[:, 1:].any(axis=-1)
+    return {
+        "scenario": result.scenario,
+        "seed": result.seed,
+        "n_robots": result.n_robots,
+        "dt": result.dt,
+        "t_final": float(result.t[-1]),
+        "tolerance": result.tolerance,
+        "settle_time": None if k is None else float(result.t[k]),
+        "max_error_after_settle": None if k is None else float(after.max()),
+        "rms_error_after_settle": None if k is None else float(np.sqrt(np.mean(after**2))),
+        "final_max_error": _finite(float(np.nanmax(err[-1]))) if err.size else None,
+        "min_separation": _finite(min_separation(result.poses)),
+        "zero_dynamics_violations": int(np.sum(~(result.margin[:, 1:] > 0))),
+        "saturated_fraction": float(follower_sat.mean()) if follower_sat.size else 0.0,
+        "parent": result.parent.tolist(),
+        "slots": result.slots.tolist(),
+        "claims": claims or [],
+    }
+
+
+def atomic_write(path: FsPath, write: Callable[[FsPath], None]) -> None:
+    """Write a file atomically: ``write(tmp)`` into a temporary file beside ``path``, then rename.
+
+    The temporary name keeps the final suffix, so writers that choose a format by suffix still work.
+    """
+    path = FsPath(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    tmp = FsPath(tmp_name)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def save_result(result: Result, summary: Mapping[str, Any], out_dir: FsPath) -> list[FsPath]:
+    """Write ``result.npz`` and ``summary.json`` into ``out_dir`` atomically; return the paths."""
+    out = FsPath(out_dir)
+    arrays = {name: getattr(result, name) for name in _ARRAYS}
+    meta = {"scenario": result.scenario, "seed": result.seed, "dt": result.dt, "tolerance": result.tolerance}
+
+    def write_npz(tmp: FsPath) -> None:
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, meta=np.array(json.dumps(meta)), **arrays)
+
+    def write_json(tmp: FsPath) -> None:
+        tmp.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+
+    atomic_write(out / RESULT_FILE, write_npz)
+    atomic_write(out / SUMMARY_FILE, write_json)
+    return [out / RESULT_FILE, out / SUMMARY_FILE]
+
+
+def load_result(run_dir: FsPath) -> Result:
+    """Load a :class:`Result` written by :func:`save_result`.
+
+    Raises
+    ------
+    FileNotFoundError
+        If ``run_dir/result.npz`` does not exist.
+    ValueError
+        If the file lacks a field.
+    """
+    path = FsPath(run_dir) / RESULT_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such file (expected a run folder written by 'formationlab run')")
+    with np.load(path, allow_pickle=False) as data:
+        missing = [n for n in (*_ARRAYS, "meta") if n not in data.files]
+        if missing:
+            raise ValueError(f"{path}: missing field(s) {', '.join(missing)}")
+        meta = json.loads(str(data["meta"]))
+        arrays = {n: np.array(data[n]) for n in _ARRAYS}
+    known = {f.name for f in fields(Result)}
+    return Result(**{k: v for k, v in meta.items() if k in known}, **arrays)

@@ -1,0 +1,53 @@
+"""Run a scenario end to end: simulate, check its claims, summarise."""
+
+from __future__ import annotations
+
+from functools import cache
+from typing import Any
+
+import numpy as np
+
+from formationlab.claims import evaluate_claims
+from formationlab.results import Result, summarize
+from formationlab.scenarios import Scenario, load_scenario
+from formationlab.simulate import ProgressCallback, simulate
+
+__all__ = ["run_scenario"]
+
+
+def run_scenario(
+    scenario: Scenario,
+    *,
+    rng: int | np.random.Generator | None = None,
+    t_final: float | None = None,
+    callback: ProgressCallback | None = None,
+) -> tuple[Result, dict[str, Any]]:
+    """Simulate a scenario and evaluate its claims.
+
+    Claims that compare with a reference scenario (``reference = "fig5.1a"``) run that built-in scenario
+    with the same seed and duration.
+
+    Returns
+    -------
+    result : Result
+    summary : dict
+        The content of ``summary.json`` (see :func:`formationlab.results.summarize`), with the claims.
+    """
+    result = simulate(scenario, rng=rng, t_final=t_final, callback=callback)
+    seed = result.seed if result.seed is not None else scenario.seed
+
+    @cache
+    def reference(name: str) -> Result:
+        return simulate(load_scenario(name), rng=seed, t_final=t_final)
+
+    claims = evaluate_claims(result, list(scenario.claims), reference)
+    summary = summarize(result, claims)
+    summary.update(
+        {
+            "figure": scenario.figure,
+            "description": scenario.description,
+            "scheme": scenario.formation.name,
+            "source": scenario.source,
+        }
+    )
+    return result, summary

@@ -1,0 +1,297 @@
+"""Scenarios: the TOML schema, the loader with field-level validation, and the built-in scenarios.
+
+A scenario is a TOML file; the built-in ones ship in ``formationlab/scenarios/builtin`` and are loaded by
+name (``load_scenario("fig5.1a")``). ``docs/scenarios.md`` documents every field.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path as FsPath
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from formationlab.claims import CLAIM_KINDS, ClaimSpec
+from formationlab.formations import SCHEMES, Formation, build_scheme
+from formationlab.models import Bounds
+from formationlab.paths import BUILTIN_PATHS, Path, builtin_path
+from formationlab.scenarios._reader import ScenarioError, TableReader
+
+__all__ = [
+    "InitialSpec",
+    "Scenario",
+    "ScenarioError",
+    "builtin_names",
+    "builtin_text",
+    "load_scenario",
+    "parse_scenario",
+]
+
+FloatArray = NDArray[np.float64]
+InitialMode = Literal["slots", "random", "poses"]
+
+
+@dataclass(frozen=True)
+class InitialSpec:
+    """How the followers' initial poses are chosen (see :func:`formationlab.simulate.initial_poses`)."""
+
+    mode: InitialMode = "slots"
+    position_jitter: float = 0.0
+    heading_jitter: float = 0.0
+    distance: tuple[float, float] = (8.0, 20.0)
+    heading: tuple[float, float] = (-math.pi, math.pi)
+    poses: FloatArray | None = None
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario."""
+
+    name: str
+    formation: Formation
+    path: Path
+    dt: float
+    t_final: float
+    lam: tuple[float, float] = (0.5, 0.5)
+    bounds: Bounds = field(default_factory=Bounds)
+    leader_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    initial: InitialSpec = field(default_factory=InitialSpec)
+    seed: int = 0
+    integrator: Literal["zoh", "rk4"] = "zoh"
+    law: Literal["corrected", "printed"] = "corrected"
+    tolerance: float = 0.05
+    claims: tuple[ClaimSpec, ...] = ()
+    figure: str = ""
+    description: str = ""
+    source: str = "<python>"
+
+
+_BUILTIN = "builtin"
+
+
+def builtin_names() -> list[str]:
+    """Names of the built-in scenarios, sorted."""
+    folder = resources.files(__package__).joinpath(_BUILTIN)
+    return sorted(p.name[: -len(".toml")] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def builtin_text(name: str) -> str:
+    """TOML text of a built-in scenario."""
+    if name not in builtin_names():
+        raise ScenarioError(f"unknown scenario {name!r}; built-in: {', '.join(builtin_names())}")
+    return resources.files(__package__).joinpath(_BUILTIN, f"{name}.toml").read_text(encoding="utf-8")
+
+
+def load_scenario(name_or_path: str | FsPath) -> Scenario:
+    """Load a built-in scenario by name, or a scenario file by path.
+
+    Raises
+    ------
+    ScenarioError
+        Unknown name, missing or unreadable file, invalid TOML, or an invalid field; the message names the
+        file, the field path, the value and what is allowed.
+    """
+    text_name = str(name_or_path)
+    if text_name in builtin_names():
+        return parse_scenario(builtin_text(text_name), source=f"builtin:{text_name}", default_name=text_name)
+    path = FsPath(name_or_path)
+    if path.suffix.lower() != ".toml" and not path.exists():
+        raise ScenarioError(
+            f"{text_name}: not a built-in scenario and not a .toml file; built-in: {', '.join(builtin_names())}"
+        )
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"{path}: cannot read: {exc}") from None
+    return parse_scenario(text, source=str(path), default_name=path.stem)
+
+
+def parse_scenario(text: str, *, source: str = "<string>", default_name: str = "custom") -> Scenario:
+    """Parse and validate scenario TOML text (see :func:`load_scenario`)."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{source}: invalid TOML: {exc}") from None
+    top = TableReader(data, "", source)
+    name = top.string("name", default_name)
+    figure = top.string("figure", "")
+    description = top.string("description", "")
+    seed = top.integer("seed", 0, ge=0, what="a seed, integer >= 0")
+    dt = top.number("dt", 0.02, gt=0.0, what="time step [s]")
+    integrator = top.string("integrator", "zoh", choices=("zoh", "rk4"))
+    law = top.string("law", "corrected", choices=("corrected", "printed"))
+    tolerance = top.number("tolerance", 0.05, gt=0.0, what="position-error tolerance [m]")
+
+    formation = _formation(top.table("formation", required=True))
+    path, leader_pose = _leader(top.table("leader", required=True))
+    t_final = top.number("t_final", path.duration, gt=0.0, what="duration [s]")
+    if t_final < dt:
+        top.fail("t_final", t_final, f"must be >= dt = {dt:g}")
+    lam = _gains(top.table("gains"))
+    bounds = _bounds(top.table("bounds"))
+    initial = _initial(top.table("initial"), formation.n_robots)
+    claims = tuple(_claim(c) for c in top.tables("claims"))
+    top.finish()
+    return Scenario(
+        name=name,
+        formation=formation,
+        path=path,
+        dt=dt,
+        t_final=t_final,
+        lam=lam,
+        bounds=bounds,
+        leader_pose=leader_pose,
+        initial=initial,
+        seed=seed,
+        integrator="rk4" if integrator == "rk4" else "zoh",
+        law="printed" if law == "printed" else "corrected",
+        tolerance=tolerance,
+        claims=claims,
+        figure=figure,
+        description=description,
+        source=source,
+    )
+
+
+def _formation(tab: TableReader) -> Formation:
+    scheme = tab.string("scheme", choices=(*SCHEMES, "custom"))
+    side = tab.string("side", "left", choices=("left", "right"))
+    spacing = tab.number("spacing", 1.0, gt=0.0, what="spacing d [m]")
+    robots = tab.tables("robots")
+    if scheme != "custom":
+        n = tab.integer("n_followers", 4, ge=1, what="number of followers")
+        if robots:
+            tab.fail("robots", tab.data["robots"], 'only with scheme = "custom"')
+        try:
+            form = build_scheme(scheme, n, spacing, side)
+        except ValueError as exc:
+            tab.fail("n_followers", n, str(exc))
+        tab.finish()
+        return form
+    tab.raw("n_followers", None)
+    if not robots:
+        tab.fail("robots", tab.data.get("robots", []), 'scheme = "custom" needs [[formation.robots]] tables')
+    parent = [-1]
+    offsets = [[math.nan] * 4]
+    for j, r in enumerate(robots, start=1):
+        p = r.integer("parent", ge=0, what="index of an earlier robot")
+        if p >= j:
+            r.fail("parent", p, f"must be an earlier robot (0..{j - 1}); robot 0 is the leader")
+        H = r.number("H", what="offset H [m]")
+        K = r.number("K", what="offset K [m]")
+        L = r.number("L", what="offset L [m]")
+        if L == 0:
+            r.fail("L", L, "L = 0 makes eq. (2.11) singular (det A = L); for a line use H = L != 0 (spec 4.2)")
+        if L < 0:
+            r.fail("L", L, "must be > 0: with L < 0 the stable branch drives reversed (spec 5.2)")
+        R = r.number("R", what="offset R [m]")
+        r.finish()
+        parent.append(p)
+        offsets.append([x * spacing for x in (H, K, L, R)])
+    if tab.data.get("n_followers") not in (None, len(robots)):
+        tab.fail("n_followers", tab.data["n_followers"], f"must equal the number of robots tables ({len(robots)})")
+    tab.finish()
+    return Formation(parent=np.asarray(parent, dtype=np.int64), offsets=np.asarray(offsets), name="custom")
+
+
+def _leader(tab: TableReader) -> tuple[Path, tuple[float, float, float]]:
+    pose = tab.numbers("pose", 3, [0.0, 0.0, 0.0], what="x [m], y [m], theta [rad]")
+    has_path, has_seg = tab.has("path"), tab.has("segments")
+    name = tab.string("path", "", choices=(*BUILTIN_PATHS, ""))
+    segs = tab.raw("segments", None)
+    if has_path == has_seg:
+        tab.fail("path", tab.data.get("path", "(missing)"), "give exactly one of path (a built-in name) or segments")
+    if has_path:
+        path = builtin_path(name)
+    else:
+        if not isinstance(segs, list) or not segs:
+            tab.fail("segments", segs, "expected a list of [duration, v, omega] rows")
+        rows = []
+        for i, s in enumerate(segs):
+            ok = isinstance(s, list) and len(s) == 3
+            ok = ok and all(isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) for x in s)
+            if not ok:
+                tab.fail_at(f"{tab.field('segments')}[{i}]", s, "expected [duration s, v m/s, omega rad/s]")
+            if s[0] <= 0:
+                tab.fail_at(f"{tab.field('segments')}[{i}]", s, "duration must be > 0")
+            rows.append([float(x) for x in s])
+        path = Path(segments=np.asarray(rows), name="custom")
+    tab.finish()
+    return path, (pose[0], pose[1], pose[2])
+
+
+def _gains(tab: TableReader) -> tuple[float, float]:
+    lx = tab.number("lambda_x", 0.5, gt=0.0, what="error attenuation rate [1/s]")
+    ly = tab.number("lambda_y", 0.5, gt=0.0, what="error attenuation rate [1/s]")
+    tab.finish()
+    return lx, ly
+
+
+def _bounds(tab: TableReader) -> Bounds:
+    v_max = tab.number("v_max", math.inf, gt=0.0, allow_inf=True, what="speed limit [m/s], > 0")
+    omega_max = tab.number("omega_max", math.inf, gt=0.0, allow_inf=True, what="turn-rate limit [rad/s], > 0")
+    v_min = tab.number("v_min", -v_max, allow_inf=True, what="lowest speed [m/s]")
+    if not v_min < v_max:
+        tab.fail("v_min", v_min, f"must be < v_max = {v_max:g}")
+    tab.finish()
+    return Bounds(v_min=v_min, v_max=v_max, omega_max=omega_max)
+
+
+def _initial(tab: TableReader, n: int) -> InitialSpec:
+    mode = tab.string("mode", "slots", choices=("slots", "random", "poses"))
+    pj = tab.number("position_jitter", 0.0, ge=0.0, what="uniform half-width [m]")
+    hj = tab.number("heading_jitter", 0.0, ge=0.0, what="uniform half-width [rad]")
+    dist = tab.numbers("distance", 2, [8.0, 20.0], what="[d_min, d_max] from the leader [m]")
+    if not 0 <= dist[0] <= dist[1]:
+        tab.fail("distance", dist, "need 0 <= d_min <= d_max")
+    head = tab.numbers("heading", 2, [-math.pi, math.pi], what="[lo, hi] [rad]")
+    if not head[0] <= head[1]:
+        tab.fail("heading", head, "need lo <= hi")
+    poses_raw = tab.raw("poses", None)
+    poses = None
+    if mode == "poses":
+        ok = isinstance(poses_raw, list) and len(poses_raw) == n - 1
+        ok = ok and all(
+            isinstance(p, list)
+            and len(p) == 3
+            and all(isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) for x in p)
+            for p in poses_raw
+        )
+        if not ok:
+            tab.fail("poses", poses_raw, f"expected {n - 1} follower poses [x, y, theta]")
+        poses = np.asarray(poses_raw, dtype=float)
+    elif poses_raw is not None:
+        tab.fail("poses", poses_raw, 'only with mode = "poses"')
+    tab.finish()
+    return InitialSpec(
+        mode="poses" if mode == "poses" else ("random" if mode == "random" else "slots"),
+        position_jitter=pj,
+        heading_jitter=hj,
+        distance=(dist[0], dist[1]),
+        heading=(head[0], head[1]),
+        poses=poses,
+    )
+
+
+def _claim(tab: TableReader) -> ClaimSpec:
+    cid = tab.string("id")
+    text = tab.string("text", "")
+    kind_name = tab.string("kind", choices=tuple(CLAIM_KINDS))
+    threshold = tab.number("threshold", what="threshold of the check")
+    kind = CLAIM_KINDS[kind_name]
+    params: dict[str, Any] = {}
+    for key, default in kind.params.items():
+        if isinstance(default, str):
+            value: Any = tab.string(key, choices=builtin_names())
+        else:
+            value = tab.number(key, default, ge=0.0)
+        params[key] = value
+    tab.finish()
+    return ClaimSpec(id=cid, text=text, kind=kind_name, threshold=threshold, params=params)

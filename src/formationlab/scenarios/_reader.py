@@ -1,0 +1,140 @@
+"""Typed reading of a parsed TOML table that names the file, the field path and the value on error."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+__all__ = ["ScenarioError", "TableReader"]
+
+_MISSING = object()
+
+
+class ScenarioError(ValueError):
+    """A scenario file or value is invalid; the message names the file, field, value and what is allowed."""
+
+
+def show(value: Any) -> str:
+    """Render a TOML value the way a user wrote it."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return f'"{value}"'
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k} = {show(v)}" for k, v in value.items()) + "}"
+    if isinstance(value, list):
+        return "[" + ", ".join(show(v) for v in value) + "]"
+    return str(value)
+
+
+class TableReader:
+    """Reads fields of one TOML table; every error names ``source``, the dotted field path and the value."""
+
+    def __init__(self, data: Any, path: str, source: str) -> None:
+        self.source = source
+        self.path = path
+        if not isinstance(data, dict):
+            self.fail_at(path, data, "expected a table")
+        self.data: dict[str, Any] = data
+        self.used: set[str] = set()
+
+    def field(self, key: str) -> str:
+        """Dotted path of a key of this table."""
+        return f"{self.path}.{key}" if self.path else key
+
+    def fail_at(self, field: str, value: Any, allowed: str) -> None:
+        """Raise a :class:`ScenarioError` for ``field``."""
+        shown = "(missing)" if value is _MISSING else show(value)
+        raise ScenarioError(f"{self.source}: {field} = {shown}: {allowed}")
+
+    def fail(self, key: str, value: Any, allowed: str) -> None:
+        """Raise a :class:`ScenarioError` for a key of this table."""
+        self.fail_at(self.field(key), value, allowed)
+
+    def has(self, key: str) -> bool:
+        """Whether the key is present."""
+        return key in self.data
+
+    def raw(self, key: str, default: Any = _MISSING) -> Any:
+        """The value as parsed, marking the key as used; a missing key without default is an error."""
+        self.used.add(key)
+        if key in self.data:
+            return self.data[key]
+        if default is _MISSING:
+            self.fail(key, _MISSING, "this field is required")
+        return default
+
+    def number(
+        self,
+        key: str,
+        default: Any = _MISSING,
+        *,
+        gt: float | None = None,
+        ge: float | None = None,
+        allow_inf: bool = False,
+        what: str = "a number",
+    ) -> float:
+        """A float (integers accepted) with optional bounds."""
+        v = self.raw(key, default)
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            self.fail(key, v, f"expected {what}")
+        x = float(v)
+        if math.isnan(x) or (math.isinf(x) and not allow_inf):
+            self.fail(key, v, f"expected a finite number ({what})")
+        if gt is not None and not x > gt:
+            self.fail(key, v, f"must be > {gt:g} ({what})")
+        if ge is not None and not x >= ge:
+            self.fail(key, v, f"must be >= {ge:g} ({what})")
+        return x
+
+    def integer(self, key: str, default: Any = _MISSING, *, ge: int | None = None, what: str = "an integer") -> int:
+        """An integer with an optional lower bound."""
+        v = self.raw(key, default)
+        if isinstance(v, bool) or not isinstance(v, int):
+            self.fail(key, v, f"expected {what}")
+        if ge is not None and v < ge:
+            self.fail(key, v, f"must be >= {ge} ({what})")
+        return int(v)
+
+    def string(self, key: str, default: Any = _MISSING, *, choices: Sequence[str] | None = None) -> str:
+        """A string, optionally one of ``choices``."""
+        v = self.raw(key, default)
+        if not isinstance(v, str):
+            self.fail(key, v, "expected a string")
+        if choices is not None and v not in choices:
+            self.fail(key, v, "allowed: " + ", ".join(f'"{c}"' for c in choices))
+        return str(v)
+
+    def numbers(self, key: str, length: int | None = None, default: Any = _MISSING, *, what: str = "") -> list[float]:
+        """A list of finite numbers, optionally of a given length."""
+        v = self.raw(key, default)
+        desc = f"a list of {length} numbers" if length is not None else "a list of numbers"
+        if what:
+            desc += f" ({what})"
+        if not isinstance(v, list) or (length is not None and len(v) != length):
+            self.fail(key, v, f"expected {desc}")
+        for x in v:
+            if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
+                self.fail(key, v, f"expected {desc}")
+        return [float(x) for x in v]
+
+    def table(self, key: str, *, required: bool = False) -> TableReader:
+        """A sub-table (empty when absent and not required)."""
+        v = self.raw(key, _MISSING if required else {})
+        return TableReader(v, self.field(key), self.source)
+
+    def tables(self, key: str) -> list[TableReader]:
+        """An array of tables (``[[key]]``); empty when absent."""
+        v = self.raw(key, [])
+        if not isinstance(v, list) or not all(isinstance(x, dict) for x in v):
+            self.fail(key, v, "expected an array of tables ([[...]])")
+        return [TableReader(x, f"{self.field(key)}[{i}]", self.source) for i, x in enumerate(v)]
+
+    def finish(self) -> None:
+        """Reject keys that were never read."""
+        unknown = [k for k in self.data if k not in self.used]
+        if unknown:
+            k = unknown[0]
+            allowed = ", ".join(sorted(self.used)) or "(none)"
+            self.fail(k, self.data[k], f"unknown field; allowed here: {allowed}")

@@ -1,0 +1,240 @@
+"""The only time loop of formationlab: fixed step, zero-order hold (or RK4 for the continuous law)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from formationlab.formations import Formation
+from formationlab.geometry import wrap_angle
+from formationlab.leader_follower import LeaderFollowerController, Law
+from formationlab.models import Bounds, unicycle_rates, unicycle_step
+from formationlab.paths import Path
+from formationlab.results import Result
+
+if TYPE_CHECKING:
+    from formationlab.scenarios import Scenario
+
+__all__ = ["Integrator", "Progress", "initial_poses", "simulate", "simulate_formation"]
+
+FloatArray = NDArray[np.float64]
+Integrator = Literal["zoh", "rk4"]
+
+
+@dataclass(frozen=True)
+class Progress:
+    """What a progress callback receives: step ``k`` of ``n_steps`` at simulated time ``t``."""
+
+    k: int
+    n_steps: int
+    t: float
+
+
+ProgressCallback = Callable[[Progress], None]
+
+
+def simulate_formation(
+    formation: Formation,
+    path: Path,
+    initial: ArrayLike,
+    *,
+    dt: float,
+    t_final: float | None = None,
+    lam: ArrayLike = (0.5, 0.5),
+    bounds: Bounds | None = None,
+    integrator: Integrator = "zoh",
+    law: Law = "corrected",
+    tolerance: float = 0.05,
+    name: str = "custom",
+    seed: int | None = None,
+    callback: ProgressCallback | None = None,
+) -> Result:
+    """Simulate a leader-follower formation along a leader path.
+
+    Parameters
+    ----------
+    formation : Formation
+    path : Path
+        The leader's commands; the leader's command over a step is the path's average over that step.
+    initial : array_like, shape (N, 3)
+        Initial poses, leader first.
+    dt : float
+        Step [s], > 0.
+    t_final : float, optional
+        Duration [s]; default the path's duration. The run has ``round(t_final / dt)`` steps.
+    lam : array_like, shape (2,) or (N, 2)
+        Error attenuation rates ``lambda_x, lambda_y`` (2.10).
+    bounds : Bounds, optional
+        Actuator limits; default none.
+    integrator : {"zoh", "rk4"}
+        ``"zoh"``: commands held over each step and integrated exactly (a digital controller).
+        ``"rk4"``: the continuous-time closed loop (the law re-evaluated at every Runge-Kutta stage),
+        for checking the continuous-time theory (2.10); the leader's command is still held per step.
+    law : {"corrected", "printed"}
+        Drive-command law, see :func:`formationlab.leader_follower.drive_command`.
+    tolerance : float
+        Position-error tolerance for the settling metrics [m].
+    callback : callable, optional
+        Called with a :class:`Progress` about 200 times over the run.
+
+    Returns
+    -------
+    Result
+    """
+    if not dt > 0:
+        raise ValueError(f"dt = {dt} must be > 0")
+    horizon = path.duration if t_final is None else float(t_final)
+    if not horizon > 0:
+        raise ValueError(f"t_final = {horizon} must be > 0")
+    if integrator not in ("zoh", "rk4"):
+        raise ValueError(f"integrator = {integrator!r}: allowed 'zoh' or 'rk4'")
+    n = formation.n_robots
+    p0 = np.asarray(initial, dtype=float)
+    if p0.shape != (n, 3):
+        raise ValueError(f"initial poses must have shape ({n}, 3), got {p0.shape}")
+    ctrl = LeaderFollowerController(formation, lam, bounds or Bounds(), law)
+    n_steps = max(1, round(horizon / dt))
+    t = np.arange(n_steps + 1) * dt
+    lead_cmd = path.mean_command(t[:-1], t[1:])
+
+    poses = np.empty((n_steps + 1, n, 3))
+    commands = np.empty((n_steps, n, 2))
+    errors = np.empty((n_steps + 1, n, 3))
+    margin = np.empty((n_steps + 1, n))
+    saturated = np.empty((n_steps, n, 2), dtype=bool)
+    poses[0] = p0
+    every = max(1, n_steps // 200)
+
+    for k in range(n_steps + 1):
+        u0 = lead_cmd[min(k, n_steps - 1)]
+        cmd, info = ctrl.step(float(t[k]), poses[k], u0)
+        errors[k] = info["errors"]
+        margin[k] = info["margin"]
+        if k == n_steps:
+            break
+        commands[k] = cmd
+        saturated[k] = info["saturated"]
+        if integrator == "zoh":
+            poses[k + 1] = unicycle_step(poses[k], cmd, dt)
+        else:
+            poses[k + 1] = _rk4(ctrl, float(t[k]), poses[k], cmd, u0, dt)
+        if callback is not None and (k % every == 0 or k == n_steps - 1):
+            callback(Progress(k + 1, n_steps, float(t[k + 1])))
+
+    return Result(
+        scenario=name,
+        seed=seed,
+        dt=float(dt),
+        tolerance=float(tolerance),
+        t=t,
+        poses=poses,
+        commands=commands,
+        errors=errors,
+        margin=margin,
+        saturated=saturated,
+        parent=np.asarray(formation.parent, dtype=np.int64),
+        offsets=np.asarray(formation.offsets, dtype=float),
+        slots=formation.slots(),
+        segments=np.asarray(path.segments, dtype=float),
+    )
+
+
+def _rk4(
+    ctrl: LeaderFollowerController, t: float, pose: FloatArray, cmd0: FloatArray, u0: FloatArray, dt: float
+) -> FloatArray:
+    """One classical Runge-Kutta step of the closed loop; headings are integrated unwrapped."""
+
+    def rates(tt: float, p: FloatArray) -> FloatArray:
+        c, _ = ctrl.step(tt, p, u0, info=False)
+        return unicycle_rates(p, c)
+
+    k1 = unicycle_rates(pose, cmd0)
+    k2 = rates(t + dt / 2, pose + dt / 2 * k1)
+    k3 = rates(t + dt / 2, pose + dt / 2 * k2)
+    k4 = rates(t + dt, pose + dt * k3)
+    out = pose + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    out[:, 2] = wrap_angle(out[:, 2])
+    return out
+
+
+def initial_poses(scenario: Scenario, rng: np.random.Generator) -> FloatArray:
+    """Initial poses of a scenario, shape (N, 3); random parts drawn from ``rng``.
+
+    Modes (``scenario.initial.mode``): ``"poses"`` uses the given follower poses; ``"slots"`` puts each
+    follower on its slot behind the leader's start pose, displaced uniformly by up to
+    ``position_jitter`` in x and y and ``heading_jitter`` in heading; ``"random"`` draws each follower
+    at a distance ``U[d_min, d_max]`` from the leader in a uniform direction, heading ``U[lo, hi]``.
+    """
+    init = scenario.initial
+    form = scenario.formation
+    n = form.n_robots
+    lead = np.asarray(scenario.leader_pose, dtype=float)
+    out = np.empty((n, 3))
+    out[0] = lead
+    if init.mode == "poses":
+        out[1:] = init.poses
+    elif init.mode == "slots":
+        slots = form.world_slots(lead)[1:]
+        out[1:, :2] = slots + rng.uniform(-1.0, 1.0, (n - 1, 2)) * init.position_jitter
+        out[1:, 2] = lead[2] + rng.uniform(-1.0, 1.0, n - 1) * init.heading_jitter
+    else:
+        d_min, d_max = init.distance
+        r = rng.uniform(d_min, d_max, n - 1)
+        ang = rng.uniform(-np.pi, np.pi, n - 1)
+        out[1:, 0] = lead[0] + r * np.cos(ang)
+        out[1:, 1] = lead[1] + r * np.sin(ang)
+        out[1:, 2] = rng.uniform(init.heading[0], init.heading[1], n - 1)
+    out[:, 2] = wrap_angle(out[:, 2])
+    return out
+
+
+def simulate(
+    scenario: Scenario,
+    *,
+    rng: int | np.random.Generator | None = None,
+    t_final: float | None = None,
+    callback: ProgressCallback | None = None,
+) -> Result:
+    """Run a scenario.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    rng : int, Generator or None
+        Seed for the random initial poses; None uses ``scenario.seed``. ``np.random.default_rng`` is
+        called once here; the same seed gives bit-identical results.
+    t_final : float, optional
+        Override of the scenario's duration.
+    callback : callable, optional
+        Progress callback, see :func:`simulate_formation`.
+    """
+    seed: int | None
+    if rng is None:
+        seed = scenario.seed
+        gen = np.random.default_rng(seed)
+    elif isinstance(rng, np.random.Generator):
+        seed = None
+        gen = rng
+    else:
+        seed = int(rng)
+        gen = np.random.default_rng(seed)
+    start = initial_poses(scenario, gen)
+    return simulate_formation(
+        scenario.formation,
+        scenario.path,
+        start,
+        dt=scenario.dt,
+        t_final=scenario.t_final if t_final is None else t_final,
+        lam=scenario.lam,
+        bounds=scenario.bounds,
+        integrator=scenario.integrator,
+        law=scenario.law,
+        tolerance=scenario.tolerance,
+        name=scenario.name,
+        seed=seed,
+        callback=callback,
+    )
