@@ -14,7 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from formationlab.formations import Formation
 from formationlab.geometry import offset_point, wrap_angle
-from formationlab.models import Bounds, saturate
+from formationlab.models import Bounds
 
 __all__ = [
     "Law",
@@ -87,6 +87,44 @@ def header_velocity(leader: ArrayLike, u_i: ArrayLike, offsets: ArrayLike) -> Fl
     return np.stack([a * c - b * s, a * s + b * c], axis=-1)
 
 
+def _drive_kernel(
+    xi: FloatArray,
+    yi: FloatArray,
+    ci: FloatArray,
+    si: FloatArray,
+    vi: FloatArray,
+    wi: FloatArray,
+    xj: FloatArray,
+    yj: FloatArray,
+    cj: FloatArray,
+    sj: FloatArray,
+    off: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
+    lx: FloatArray,
+    ly: FloatArray,
+    printed: bool,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Core of (2.11) on unpacked arrays; returns ``v_j, omega_j, e_x, e_y, q_x, q_y``.
+
+    Shared by :func:`drive_command` and the controller's hot loop (which precomputes the cosines).
+    """
+    H, K, L, R = off
+    ex = (xj + L * cj - R * sj) - (xi + H * ci - K * si)
+    ey = (yj + L * sj + R * cj) - (yi + H * si + K * ci)
+    a = vi - K * wi
+    b = H * wi
+    hx = a * ci - b * si
+    hy = a * si + b * ci
+    qx = hx - lx * ex
+    qy = hy - ly * ey
+    omega = (qy * cj - qx * sj) / L
+    if printed:
+        # E2: the printed v_bar has "- lambda_y e_y cos(theta_j)" where "sin(theta_j)" is right.
+        v_bar = hx * cj + hy * sj - lx * ex * cj - ly * ey * cj
+    else:
+        v_bar = qx * cj + qy * sj
+    return v_bar + R * omega, omega, ex, ey, qx, qy
+
+
 def drive_command(
     leader: ArrayLike,
     u_i: ArrayLike,
@@ -127,24 +165,32 @@ def drive_command(
     ValueError
         If any ``L`` is zero (det A = L, spec 3.3) or ``law`` is unknown.
     """
-    H, K, L, R = _split(offsets)
-    if np.any(L == 0):
+    off = _split(offsets)
+    if np.any(off[2] == 0):
         raise ValueError("L = 0 makes eq. (2.11) singular (det A = L); for a line use H = L != 0 (spec 4.2)")
-    fj = np.asarray(follower, dtype=float)
-    lm = np.asarray(lam, dtype=float)
-    e = tracking_error(leader, fj, offsets)
-    q = header_velocity(leader, u_i, offsets) - lm * e[..., :2]
-    cj, sj = np.cos(fj[..., 2]), np.sin(fj[..., 2])
-    omega = (-q[..., 0] * sj + q[..., 1] * cj) / L
-    if law == "corrected":
-        v_bar = q[..., 0] * cj + q[..., 1] * sj
-    elif law == "printed":
-        # E2: the printed v_bar has "- lambda_y e_y cos(theta_j)" where "sin(theta_j)" is right.
-        pdot = header_velocity(leader, u_i, offsets)
-        v_bar = pdot[..., 0] * cj + pdot[..., 1] * sj - lm[..., 0] * e[..., 0] * cj - lm[..., 1] * e[..., 1] * cj
-    else:
+    if law not in ("corrected", "printed"):
         raise ValueError(f"law = {law!r}: allowed 'corrected' or 'printed'")
-    return np.stack(np.broadcast_arrays(v_bar + R * omega, omega), axis=-1)
+    li = np.asarray(leader, dtype=float)
+    fj = np.asarray(follower, dtype=float)
+    u = np.asarray(u_i, dtype=float)
+    lm = np.asarray(lam, dtype=float)
+    v, w, *_ = _drive_kernel(
+        li[..., 0],
+        li[..., 1],
+        np.cos(li[..., 2]),
+        np.sin(li[..., 2]),
+        u[..., 0],
+        u[..., 1],
+        fj[..., 0],
+        fj[..., 1],
+        np.cos(fj[..., 2]),
+        np.sin(fj[..., 2]),
+        off,
+        lm[..., 0],
+        lm[..., 1],
+        law == "printed",
+    )
+    return np.stack(np.broadcast_arrays(v, w), axis=-1)
 
 
 def zero_dynamics(
@@ -248,6 +294,17 @@ class LeaderFollowerController:
         self.lam = lm
         self.bounds = bounds
         self.law: Law = law
+        off = formation.offsets
+        self._levels = [
+            (
+                idx,
+                formation.parent[idx],
+                (off[idx, 0], off[idx, 1], off[idx, 2], off[idx, 3]),
+                lm[idx, 0],
+                lm[idx, 1],
+            )
+            for idx in formation.levels
+        ]
 
     def step(
         self,
@@ -278,20 +335,34 @@ class LeaderFollowerController:
         """
         p = np.asarray(poses, dtype=float)
         n = self.formation.n_robots
-        parent = self.formation.parent
-        off = self.formation.offsets
-        cmd = np.empty((n, 2))
+        x, y = p[:, 0], p[:, 1]
+        c, s = np.cos(p[:, 2]), np.sin(p[:, 2])
+        v = np.empty(n)
+        w = np.empty(n)
+        lead = np.asarray(leader_command, dtype=float)
+        b = self.bounds
+        v[0] = min(max(lead[0], b.v_min), b.v_max)
+        w[0] = min(max(lead[1], -b.omega_max), b.omega_max)
         sat = np.zeros((n, 2), dtype=bool)
-        cmd[0], sat[0] = saturate(leader_command, self.bounds)
-        for idx in self.formation.levels:
-            par = parent[idx]
-            raw = drive_command(p[par], cmd[par], p[idx], off[idx], self.lam[idx], law=self.law)
-            cmd[idx], sat[idx] = saturate(raw, self.bounds)
-        if not info:
+        sat[0] = (v[0] != lead[0], w[0] != lead[1])
+        err = np.full((n, 3), np.nan) if info else None
+        margin = np.full(n, np.nan) if info else None
+        printed = self.law == "printed"
+        for idx, par, off, lx, ly in self._levels:
+            vj, wj, ex, ey, qx, qy = _drive_kernel(
+                x[par], y[par], c[par], s[par], v[par], w[par], x[idx], y[idx], c[idx], s[idx], off, lx, ly, printed
+            )
+            v[idx] = np.minimum(np.maximum(vj, b.v_min), b.v_max)
+            w[idx] = np.minimum(np.maximum(wj, -b.omega_max), b.omega_max)
+            if err is not None and margin is not None:
+                sat[idx, 0] = v[idx] != vj
+                sat[idx, 1] = w[idx] != wj
+                err[idx, 0] = ex
+                err[idx, 1] = ey
+                # J = |q| (spec 5.1); margin of (2.18) uses the parent's applied turn rate.
+                margin[idx] = np.hypot(qx, qy) - np.abs(w[par] * off[2])
+        cmd = np.stack([v, w], axis=-1)
+        if err is None or margin is None:
             return cmd, {}
-        par = parent[1:]
-        err = np.full((n, 3), np.nan)
-        margin = np.full(n, np.nan)
-        err[1:] = tracking_error(p[par], p[1:], off[1:])
-        _, _, margin[1:] = zero_dynamics(p[par], cmd[par], p[1:], off[1:], self.lam[1:])
+        err[1:, 2] = wrap_angle(p[1:, 2] - p[self.formation.parent[1:], 2])
         return cmd, {"errors": err, "margin": margin, "saturated": sat}
