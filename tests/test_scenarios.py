@@ -61,9 +61,7 @@ CUSTOM_TREE_SLOTS = [[0.0, 0.0], [-1.0, 1.0], [-2.5, 0.5], [-1.0, -0.25]]
 
 SL_LINE_2 = builtin_text("sl-line-2")
 WEDGE = builtin_text("wedge")
-SEGMENTS_LINE = (
-    "segments = [[20.0, 1.0, 0.0], [15.707963267948966, 1.0, 0.1], [44.29203673205103, 1.0, 0.0]]"
-)
+SEGMENTS_LINE = "segments = [[20.0, 1.0, 0.0], [15.707963267948966, 1.0, 0.1], [44.29203673205103, 1.0, 0.0]]"
 FORMATION_BLOCK = '[formation]\nscheme = "sl-line-2"\nside = "left"\nn_followers = 4\nspacing = 1.0\n'
 INITIAL_SLOTS = 'mode = "slots"\nposition_jitter = 0.5\nheading_jitter = 0.3'
 
@@ -190,14 +188,21 @@ BAD_CASES: list[object] = [
         ("unknown field",),
         id="unknown-key-in-leader",
     ),
-    pytest.param(SL_LINE_2, _r("dt = 0.02", 'dt = "fast"'), "dt", '"fast"', ("expected",), id="string-for-number"),
+    pytest.param(
+        SL_LINE_2, _r("dt = 0.02", 'dt = "fast"'), "dt", '"fast"', ("expected",), id="string-for-number"
+    ),
     pytest.param(SL_LINE_2, _r("dt = 0.02", "dt = true"), "dt", "true", ("expected",), id="bool-for-number"),
     pytest.param(SL_LINE_2, _r("dt = 0.02", "dt = nan"), "dt", "nan", ("finite",), id="dt-nan"),
     pytest.param(SL_LINE_2, _r("dt = 0.02", "dt = 0.0"), "dt", "0.0", ("> 0",), id="dt-zero"),
     pytest.param(SL_LINE_2, _r("dt = 0.02", "dt = -0.02"), "dt", "-0.02", ("> 0",), id="dt-negative"),
     pytest.param(SL_LINE_2, _r("seed = 1", "seed = -1"), "seed", "-1", (">= 0",), id="seed-negative"),
     pytest.param(
-        SL_LINE_2, _r("lambda_x = 0.5", "lambda_x = 0.0"), "gains.lambda_x", "0.0", ("> 0",), id="lambda-x-zero"
+        SL_LINE_2,
+        _r("lambda_x = 0.5", "lambda_x = 0.0"),
+        "gains.lambda_x",
+        "0.0",
+        ("> 0",),
+        id="lambda-x-zero",
     ),
     pytest.param(
         SL_LINE_2,
@@ -265,7 +270,10 @@ BAD_CASES: list[object] = [
     ),
     pytest.param(
         SL_LINE_2,
-        _r("spacing = 1.0\n", "spacing = 1.0\n\n[[formation.robots]]\nparent = 0\nH = 1\nK = 0\nL = 1\nR = 0\n"),
+        _r(
+            "spacing = 1.0\n",
+            "spacing = 1.0\n\n[[formation.robots]]\nparent = 0\nH = 1\nK = 0\nL = 1\nR = 0\n",
+        ),
         "formation.robots",
         None,
         ('scheme = "custom"',),
@@ -283,10 +291,20 @@ BAD_CASES: list[object] = [
         id="omega-max-negative",
     ),
     pytest.param(
-        SL_LINE_2, _r("v_min = -1.0", "v_min = 3.0"), "bounds.v_min", "3.0", ("v_max",), id="v-min-above-v-max"
+        SL_LINE_2,
+        _r("v_min = -1.0", "v_min = 3.0"),
+        "bounds.v_min",
+        "3.0",
+        ("v_max",),
+        id="v-min-above-v-max",
     ),
     pytest.param(
-        SL_LINE_2, _r("v_min = -1.0", "v_min = 2.5"), "bounds.v_min", "2.5", ("v_max",), id="v-min-equals-v-max"
+        SL_LINE_2,
+        _r("v_min = -1.0", "v_min = 2.5"),
+        "bounds.v_min",
+        "2.5",
+        ("v_max",),
+        id="v-min-equals-v-max",
     ),
     pytest.param(
         SL_LINE_2,
@@ -297,7 +315,12 @@ BAD_CASES: list[object] = [
         id="unknown-scheme",
     ),
     pytest.param(
-        SL_LINE_2, _r('side = "left"', 'side = "up"'), "formation.side", '"up"', ('"right"',), id="unknown-side"
+        SL_LINE_2,
+        _r('side = "left"', 'side = "up"'),
+        "formation.side",
+        '"up"',
+        ('"right"',),
+        id="unknown-side",
     ),
     pytest.param(
         SL_LINE_2,
@@ -380,7 +403,12 @@ BAD_CASES: list[object] = [
         id="poses-without-poses-mode",
     ),
     pytest.param(
-        SL_LINE_2, _r('mode = "slots"', 'mode = "grid"'), "initial.mode", '"grid"', ('"random"',), id="unknown-mode"
+        SL_LINE_2,
+        _r('mode = "slots"', 'mode = "grid"'),
+        "initial.mode",
+        '"grid"',
+        ('"random"',),
+        id="unknown-mode",
     ),
     pytest.param(
         SL_LINE_2,
@@ -548,7 +576,8 @@ def test_custom_tree_slots(tmp_path: Path, spacing: float) -> None:
     np.testing.assert_array_equal(form.parent, [-1, 0, 1, 0])
     assert np.all(np.isnan(form.offsets[0]))
     np.testing.assert_allclose(
-        form.offsets[1:], spacing * np.array([[1.0, 0.0, 2.0, -1.0], [1.0, 0.5, 2.5, 1.0], [0.5, 0.0, 1.5, 0.25]])
+        form.offsets[1:],
+        spacing * np.array([[1.0, 0.0, 2.0, -1.0], [1.0, 0.5, 2.5, 1.0], [0.5, 0.0, 1.5, 0.25]]),
     )
     np.testing.assert_allclose(form.slots(), spacing * np.array(CUSTOM_TREE_SLOTS))
     # The same, accumulated generically along the tree from (H - L, K - R).
