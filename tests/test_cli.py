@@ -240,11 +240,6 @@ def test_run_into_existing_folder(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert (out_dir / "notes.txt").read_text(encoding="utf-8") == "keep me"
 
 
-@pytest.mark.xfail(
-    reason="bug: atomic_write uses tempfile.mkstemp, whose 0600 mode survives os.replace, so run files "
-    "ignore the umask (results.py:154)",
-    strict=True,
-)
 def test_run_files_respect_umask(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out_dir = tmp_path / "out"
     previous = os.umask(0o022)  # a fixed umask, so that 0600 cannot pass by chance (umask 077)
@@ -463,31 +458,14 @@ BAD_INPUT = [
     pytest.param(
         _out_below_file,
         id="out-below-a-file",
-        marks=pytest.mark.xfail(
-            reason="bug: --out FILE/sub passes the exists() check, the simulation runs, then mkdir raises "
-            "NotADirectoryError with a traceback (cli.py:174, results.py:152)",
-            raises=NotADirectoryError,
-            strict=True,
-        ),
     ),
     pytest.param(
         _empty_path_name,
         id="empty-path-name",
-        marks=pytest.mark.xfail(
-            reason='bug: leader.path = "" raises ValueError from builtin_path, not ScenarioError, so it '
-            "escapes main() (scenarios/__init__.py:207-212)",
-            raises=ValueError,
-            strict=True,
-        ),
     ),
     pytest.param(
         _newline_in_value,
         id="newline-in-string-value",
-        marks=pytest.mark.xfail(
-            reason="bug: _reader.show() writes strings unescaped, so a value with a newline splits the "
-            "error over two lines (scenarios/_reader.py:23)",
-            strict=True,
-        ),
     ),
 ]
 

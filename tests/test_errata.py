@@ -1,4 +1,4 @@
-"""One test per erratum of spec section 10 that concerns Section 2: the printed form fails, the corrected holds.
+"""One test per erratum of spec section 10 that concerns Section 2: printed form fails, corrected holds.
 
 E2 and E6/E7 are shown in simulation in ``test_simulation.py``
 (``test_errors_decay_exactly_exponentially_only_with_corrected_law``,
@@ -18,7 +18,12 @@ RNG_STATES = np.random.default_rng(20261212)
 LEADER = RNG_STATES.normal(size=(50, 3)) * [3, 3, 2]
 FOLLOWER = RNG_STATES.normal(size=(50, 3)) * [3, 3, 2]
 OFFSETS = np.column_stack(
-    [RNG_STATES.normal(size=50), RNG_STATES.normal(size=50), RNG_STATES.uniform(0.5, 3, 50), RNG_STATES.normal(size=50)]
+    [
+        RNG_STATES.normal(size=50),
+        RNG_STATES.normal(size=50),
+        RNG_STATES.uniform(0.5, 3, 50),
+        RNG_STATES.normal(size=50),
+    ]
 )
 U_I = RNG_STATES.normal(size=(50, 2))
 LAM = RNG_STATES.uniform(0.1, 2, (50, 2))
@@ -107,7 +112,7 @@ def test_E14_equality_in_2_18_is_not_stable():
 
 
 def test_E16_sign_of_R_sets_the_side():
-    """E16: with (2.5), R_j = -jR and R = +1 puts followers on the LEFT; the 5.2 right-hand line needs R = +1."""
+    """E16: with (2.5), R_j = -jR and R = +1 puts followers on the LEFT; the 5.2 right line needs R = +1."""
     case1 = build_scheme("sl-line-1", 3)  # R_j = -j: left side
     assert np.all(case1.offsets[1:, 3] < 0)
     assert np.all(case1.slots()[1:, 1] > 0)

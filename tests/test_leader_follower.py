@@ -54,8 +54,18 @@ def test_closed_forms_equal_matrix_law(s):
     ex, ey, eth = tracking_error(leader, follower, off)
     tj = follower[2]
     vi, wi = u_i
-    omega = (lam[0] * ex * np.sin(tj) - lam[1] * ey * np.cos(tj) - (vi - wi * K) * np.sin(eth) + wi * H * np.cos(eth)) / L
-    vbar = -lam[0] * ex * np.cos(tj) - lam[1] * ey * np.sin(tj) + (vi - wi * K) * np.cos(eth) + wi * H * np.sin(eth)
+    omega = (
+        lam[0] * ex * np.sin(tj)
+        - lam[1] * ey * np.cos(tj)
+        - (vi - wi * K) * np.sin(eth)
+        + wi * H * np.cos(eth)
+    ) / L
+    vbar = (
+        -lam[0] * ex * np.cos(tj)
+        - lam[1] * ey * np.sin(tj)
+        + (vi - wi * K) * np.cos(eth)
+        + wi * H * np.sin(eth)
+    )
     A, B = error_matrices(leader, follower, off)
     direct = -np.linalg.solve(A, B @ u_i + lam * np.array([ex, ey]))
     np.testing.assert_allclose(direct, [R * omega + vbar, omega], rtol=1e-9, atol=1e-9)
@@ -84,12 +94,16 @@ def test_batched_equals_single():
     rng = np.random.default_rng(4)
     leader = rng.normal(size=(6, 3))
     follower = rng.normal(size=(6, 3))
-    off = np.column_stack([rng.normal(size=6), rng.normal(size=6), rng.uniform(0.5, 2, 6), rng.normal(size=6)])
+    off = np.column_stack(
+        [rng.normal(size=6), rng.normal(size=6), rng.uniform(0.5, 2, 6), rng.normal(size=6)]
+    )
     u_i = rng.normal(size=(6, 2))
     lam = rng.uniform(0.1, 2, (6, 2))
     batch = drive_command(leader, u_i, follower, off, lam)
     for k in range(6):
-        np.testing.assert_allclose(batch[k], drive_command(leader[k], u_i[k], follower[k], off[k], lam[k]), rtol=1e-14)
+        np.testing.assert_allclose(
+            batch[k], drive_command(leader[k], u_i[k], follower[k], off[k], lam[k]), rtol=1e-14
+        )
 
 
 def test_printed_zero_dynamics_differs_from_corrected():

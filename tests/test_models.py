@@ -42,7 +42,10 @@ def test_step_matches_closed_form_arc():
     pose = np.array([0.5, -1.0, 0.3])
     v, w, dt = 1.3, 0.7, 0.9
     th1 = pose[2] + w * dt
-    expected = [pose[0] + v / w * (np.sin(th1) - np.sin(pose[2])), pose[1] - v / w * (np.cos(th1) - np.cos(pose[2]))]
+    expected = [
+        pose[0] + v / w * (np.sin(th1) - np.sin(pose[2])),
+        pose[1] - v / w * (np.cos(th1) - np.cos(pose[2])),
+    ]
     np.testing.assert_allclose(unicycle_step(pose, [v, w], dt)[:2], expected, rtol=1e-13)
 
 

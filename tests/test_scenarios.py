@@ -495,12 +495,6 @@ BAD_CASES: list[object] = [
         '""',
         ('"5.1a"',),
         id="empty-path-name",
-        marks=pytest.mark.xfail(
-            reason='bug: path = "" passes the choices check and builtin_path("") raises ValueError, '
-            "not ScenarioError (scenarios/__init__.py:207-212)",
-            raises=ValueError,
-            strict=True,
-        ),
     ),
 ]
 

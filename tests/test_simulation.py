@@ -1,3 +1,5 @@
+import itertools
+
 import numpy as np
 import pytest
 
@@ -75,7 +77,9 @@ def test_zero_dynamics_converge_to_predicted_equilibrium(case):
     leader = np.array([0.0, 0.0, 0.4])
     start = np.stack([leader, _on_manifold(leader, off, e0)])
     form = formation_from_rows(parent=[0], offsets=[off])
-    res = simulate_formation(form, Path(np.array([[120.0, v, w]])), start, dt=0.05, lam=(0.5, 0.5), integrator="rk4")
+    res = simulate_formation(
+        form, Path(np.array([[120.0, v, w]])), start, dt=0.05, lam=(0.5, 0.5), integrator="rk4"
+    )
     assert np.abs(res.errors[:, 1, :2]).max() < 1e-6  # stays on the manifold
     assert abs(wrap_angle(res.errors[-1, 1, 2] - e_star)) < 1e-4
     # Steady turn (spec 4.5): the follower's speed is v_j*, its turn rate the leader's.
@@ -86,8 +90,8 @@ def test_zero_dynamics_converge_to_predicted_equilibrium(case):
 
 @pytest.mark.parametrize("case", ZERO_DYNAMICS_CASES[:5])
 def test_printed_zero_dynamics_predicts_wrong_equilibrium(case):
-    """E6/E7: the printed J, phi (wrong sign, one-argument arctan) miss the simulated e_theta* by > 0.1 rad."""
-    v, w, H, K, L, R, e0 = case
+    """E6/E7: the printed J, phi (wrong sign, one-argument arctan) miss the true e_theta* by > 0.1 rad."""
+    v, w, H, K, L, R, _ = case
     off = np.array([H, K, L, R])
     leader = np.array([0.0, 0.0, 2.0])
     e_star, _ = steady_turn(v, w, off)
@@ -143,7 +147,7 @@ def test_progress_callback_reaches_the_end():
     assert 100 <= len(seen) <= 210
     assert seen[-1].k == seen[-1].n_steps == 1000
     assert seen[-1].t == pytest.approx(10.0)
-    assert all(a.k < b.k for a, b in zip(seen, seen[1:], strict=False))
+    assert all(a.k < b.k for a, b in itertools.pairwise(seen))
 
 
 @pytest.mark.parametrize(

@@ -25,7 +25,7 @@ ReferenceRunner = Callable[[str], Result]
 
 @dataclass(frozen=True)
 class ClaimSpec:
-    """One claim to check: ``id``, ``text``, ``kind`` (a key of :data:`CLAIM_KINDS`), ``threshold``, params."""
+    """One claim to check: ``id``, ``text``, ``kind`` (a key of :data:`CLAIM_KINDS`), threshold, params."""
 
     id: str
     text: str
@@ -74,7 +74,9 @@ def final_slot_error(result: Result, params: Mapping[str, Any], ref: ReferenceRu
     return float(result.slot_error()[mask, 1:].max())
 
 
-def last_follower_speed_in_turns(result: Result, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
+def last_follower_speed_in_turns(
+    result: Result, params: Mapping[str, Any], ref: ReferenceRunner | None
+) -> float:
     """Largest ratio, over the leader's turns, of the last follower's mean speed to the leader's.
 
     Only turns with ``|omega_i| >= params["omega_min"]`` count.

@@ -65,7 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="run a scenario, write results and plots, check its claims")
     run.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help="built-in name or FILE.toml")
-    run.add_argument("--seed", type=_nonneg_int, help="seed for the random initial poses (default: the file's)")
+    run.add_argument(
+        "--seed", type=_nonneg_int, help="seed for the random initial poses (default: the file's)"
+    )
     run.add_argument("--out", type=FsPath, help="output folder (default: runs/NAME-sSEED)")
     run.add_argument("--t-final", type=_positive_float, help="override the duration [s]")
     run.add_argument("--no-plots", action="store_true", help="write result.npz and summary.json only")
@@ -171,8 +173,9 @@ def _cmd_run(args: argparse.Namespace, out: Console, err: Console) -> int:
     scenario = load_scenario(args.scenario)
     seed = scenario.seed if args.seed is None else args.seed
     out_dir: FsPath = args.out or FsPath("runs") / f"{scenario.name}-s{seed}"
-    if out_dir.exists() and not out_dir.is_dir():
-        raise InputError(f"--out = {out_dir}: exists and is not a folder")
+    for folder in (out_dir, *out_dir.parents):
+        if folder.exists() and not folder.is_dir():
+            raise InputError(f"--out = {out_dir}: {folder} exists and is not a folder")
     if args.t_final is not None and args.t_final < scenario.dt:
         raise InputError(f"--t-final = {args.t_final:g}: must be >= the scenario's dt = {scenario.dt:g}")
     bar = _ProgressBar(err, scenario.name)

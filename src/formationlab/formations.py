@@ -116,7 +116,9 @@ class Formation:
         return np.stack([x, y], axis=-1)
 
 
-def _table(parent: list[int], rows: list[tuple[float, float, float, float]], d: float, name: str) -> Formation:
+def _table(
+    parent: list[int], rows: list[tuple[float, float, float, float]], d: float, name: str
+) -> Formation:
     off = np.full((len(parent), 4), np.nan)
     off[1:] = np.asarray(rows, dtype=float) * d
     return Formation(parent=np.asarray(parent, dtype=np.int64), offsets=off, name=name)

@@ -55,7 +55,9 @@ def tracking_error(leader: ArrayLike, follower: ArrayLike, offsets: ArrayLike) -
     return np.concatenate([e, e_th[..., None]], axis=-1)
 
 
-def error_matrices(leader: ArrayLike, follower: ArrayLike, offsets: ArrayLike) -> tuple[FloatArray, FloatArray]:
+def error_matrices(
+    leader: ArrayLike, follower: ArrayLike, offsets: ArrayLike
+) -> tuple[FloatArray, FloatArray]:
     """Matrices ``A`` and ``B`` of the error dynamics (2.9), ``e_dot = A u_j + B u_i``.
 
     Returns
@@ -77,7 +79,7 @@ def error_matrices(leader: ArrayLike, follower: ArrayLike, offsets: ArrayLike) -
 
 
 def header_velocity(leader: ArrayLike, u_i: ArrayLike, offsets: ArrayLike) -> FloatArray:
-    """Velocity of the header point, ``(v_i - K omega_i) t_i + H omega_i n_i`` (= ``-B u_i``), shape (..., 2)."""
+    """Header-point velocity ``(v_i - K omega_i) t_i + H omega_i n_i`` (= ``-B u_i``), shape (..., 2)."""
     H, K, _, _ = _split(offsets)
     th = np.asarray(leader, dtype=float)[..., 2]
     u = np.asarray(u_i, dtype=float)
@@ -117,11 +119,8 @@ def _drive_kernel(
     qx = hx - lx * ex
     qy = hy - ly * ey
     omega = (qy * cj - qx * sj) / L
-    if printed:
-        # E2: the printed v_bar has "- lambda_y e_y cos(theta_j)" where "sin(theta_j)" is right.
-        v_bar = hx * cj + hy * sj - lx * ex * cj - ly * ey * cj
-    else:
-        v_bar = qx * cj + qy * sj
+    # E2: the printed v_bar has "- lambda_y e_y cos(theta_j)" where "sin(theta_j)" is right.
+    v_bar = (hx * cj + hy * sj - lx * ex * cj - ly * ey * cj) if printed else (qx * cj + qy * sj)
     return v_bar + R * omega, omega, ex, ey, qx, qy
 
 
@@ -208,7 +207,7 @@ def zero_dynamics(
         ``margin = J - |omega_i L|``; asymptotic stability of the forward branch needs ``L > 0`` and
         ``margin > 0`` (strict, erratum E14).
     """
-    H, K, L, R = _split(offsets)
+    H, K, L, _ = _split(offsets)
     e = tracking_error(leader, follower, offsets)
     u = np.asarray(u_i, dtype=float)
     lm = np.asarray(lam, dtype=float)
@@ -224,11 +223,11 @@ def zero_dynamics(
 def zero_dynamics_printed(
     leader: ArrayLike, u_i: ArrayLike, follower: ArrayLike, offsets: ArrayLike, lam: ArrayLike
 ) -> tuple[FloatArray, FloatArray]:
-    """J and phi exactly as printed in (2.15): ``-(v_i - omega_i K) sin theta_i`` (E6) and ``arctan(P/Q)`` (E7).
+    """J and phi as printed in (2.15): ``-(v_i - omega_i K) sin theta_i`` (E6) and ``arctan(P/Q)`` (E7).
 
     Kept only to show that the printed form predicts the wrong equilibrium.
     """
-    H, K, L, R = _split(offsets)
+    H, K, _, _ = _split(offsets)
     e = tracking_error(leader, follower, offsets)
     u = np.asarray(u_i, dtype=float)
     lm = np.asarray(lam, dtype=float)
@@ -350,7 +349,20 @@ class LeaderFollowerController:
         printed = self.law == "printed"
         for idx, par, off, lx, ly in self._levels:
             vj, wj, ex, ey, qx, qy = _drive_kernel(
-                x[par], y[par], c[par], s[par], v[par], w[par], x[idx], y[idx], c[idx], s[idx], off, lx, ly, printed
+                x[par],
+                y[par],
+                c[par],
+                s[par],
+                v[par],
+                w[par],
+                x[idx],
+                y[idx],
+                c[idx],
+                s[idx],
+                off,
+                lx,
+                ly,
+                printed,
             )
             v[idx] = np.minimum(np.maximum(vj, b.v_min), b.v_max)
             w[idx] = np.minimum(np.maximum(wj, -b.omega_max), b.omega_max)

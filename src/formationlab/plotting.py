@@ -13,17 +13,17 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.axes import Axes  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-from matplotlib.patches import Polygon  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+from matplotlib.patches import Polygon
 
-from formationlab.results import Result, atomic_write  # noqa: E402
+from formationlab.results import Result, atomic_write
 
 __all__ = ["plot_errors", "plot_trajectories", "save_plots"]
 
-_COLORS = plt.get_cmap("tab10").colors
+_COLORS = [f"C{i}" for i in range(10)]  # the default colour cycle
 
 
 def _triangle(pose: np.ndarray[Any, Any], size: float) -> np.ndarray[Any, Any]:
@@ -87,7 +87,13 @@ def plot_errors(result: Result, axes: np.ndarray[Any, Any] | None = None) -> np.
     for c in range(3):
         ax = axes[c]
         for j in range(1, result.n_robots):
-            ax.plot(result.t, result.errors[:, j, c], color=_COLORS[j % len(_COLORS)], lw=1.0, label=f"follower {j}")
+            ax.plot(
+                result.t,
+                result.errors[:, j, c],
+                color=_COLORS[j % len(_COLORS)],
+                lw=1.0,
+                label=f"follower {j}",
+            )
         ax.set_ylabel(labels[c])
         ax.grid(True, alpha=0.3)
     axes[0].set_title(f"{result.scenario}: tracking errors (2.6)")

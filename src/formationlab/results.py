@@ -7,7 +7,7 @@ import math
 import os
 import tempfile
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path as FsPath
 from typing import Any
 
@@ -21,6 +21,13 @@ __all__ = ["Result", "atomic_write", "load_result", "save_result", "summarize"]
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
 
 RESULT_FILE = "result.npz"
 SUMMARY_FILE = "summary.json"
@@ -96,7 +103,18 @@ class Result:
         return np.hypot(d[..., 0], d[..., 1])
 
 
-_ARRAYS = ("t", "poses", "commands", "errors", "margin", "saturated", "parent", "offsets", "slots", "segments")
+_ARRAYS = (
+    "t",
+    "poses",
+    "commands",
+    "errors",
+    "margin",
+    "saturated",
+    "parent",
+    "offsets",
+    "slots",
+    "segments",
+)
 
 
 def _settle_index(err: FloatArray, tol: float) -> int | None:
@@ -154,6 +172,7 @@ def atomic_write(path: FsPath, write: Callable[[FsPath], None]) -> None:
     fd, tmp_name = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=path.suffix, dir=path.parent)
     os.close(fd)
     tmp = FsPath(tmp_name)
+    os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; results should follow the umask like open() does
     try:
         write(tmp)
         os.replace(tmp, path)
@@ -199,5 +218,19 @@ def load_result(run_dir: FsPath) -> Result:
             raise ValueError(f"{path}: missing field(s) {', '.join(missing)}")
         meta = json.loads(str(data["meta"]))
         arrays = {n: np.array(data[n]) for n in _ARRAYS}
-    known = {f.name for f in fields(Result)}
-    return Result(**{k: v for k, v in meta.items() if k in known}, **arrays)
+    return Result(
+        scenario=str(meta["scenario"]),
+        seed=None if meta.get("seed") is None else int(meta["seed"]),
+        dt=float(meta["dt"]),
+        tolerance=float(meta["tolerance"]),
+        t=arrays["t"].astype(float),
+        poses=arrays["poses"].astype(float),
+        commands=arrays["commands"].astype(float),
+        errors=arrays["errors"].astype(float),
+        margin=arrays["margin"].astype(float),
+        saturated=arrays["saturated"].astype(bool),
+        parent=arrays["parent"].astype(np.int64),
+        offsets=arrays["offsets"].astype(float),
+        slots=arrays["slots"].astype(float),
+        segments=arrays["segments"].astype(float),
+    )

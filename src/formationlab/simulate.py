@@ -11,7 +11,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from formationlab.formations import Formation
 from formationlab.geometry import wrap_angle
-from formationlab.leader_follower import LeaderFollowerController, Law
+from formationlab.leader_follower import Law, LeaderFollowerController
 from formationlab.models import Bounds, unicycle_rates, unicycle_step
 from formationlab.paths import Path
 from formationlab.results import Result
@@ -98,7 +98,7 @@ def simulate_formation(
         raise ValueError(f"initial poses must have shape ({n}, 3), got {p0.shape}")
     ctrl = LeaderFollowerController(formation, lam, bounds or Bounds(), law)
     n_steps = max(1, round(horizon / dt))
-    t = np.arange(n_steps + 1) * dt
+    t: FloatArray = np.arange(n_steps + 1, dtype=np.float64) * float(dt)
     lead_cmd = path.mean_command(t[:-1], t[1:])
 
     poses = np.empty((n_steps + 1, n, 3))

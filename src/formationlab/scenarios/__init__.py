@@ -20,6 +20,7 @@ from formationlab.claims import CLAIM_KINDS, ClaimSpec
 from formationlab.formations import SCHEMES, Formation, build_scheme
 from formationlab.models import Bounds
 from formationlab.paths import BUILTIN_PATHS, Path, builtin_path
+from formationlab.scenarios._reader import MISSING as _Missing
 from formationlab.scenarios._reader import ScenarioError, TableReader
 
 __all__ = [
@@ -102,7 +103,8 @@ def load_scenario(name_or_path: str | FsPath) -> Scenario:
     path = FsPath(name_or_path)
     if path.suffix.lower() != ".toml" and not path.exists():
         raise ScenarioError(
-            f"{text_name}: not a built-in scenario and not a .toml file; built-in: {', '.join(builtin_names())}"
+            f"{text_name}: not a built-in scenario and not a .toml file; "
+            f"built-in: {', '.join(builtin_names())}"
         )
     try:
         text = path.read_text(encoding="utf-8")
@@ -188,7 +190,9 @@ def _formation(tab: TableReader) -> Formation:
         K = r.number("K", what="offset K [m]")
         L = r.number("L", what="offset L [m]")
         if L == 0:
-            r.fail("L", L, "L = 0 makes eq. (2.11) singular (det A = L); for a line use H = L != 0 (spec 4.2)")
+            r.fail(
+                "L", L, "L = 0 makes eq. (2.11) singular (det A = L); for a line use H = L != 0 (spec 4.2)"
+            )
         if L < 0:
             r.fail("L", L, "must be > 0: with L < 0 the stable branch drives reversed (spec 5.2)")
         R = r.number("R", what="offset R [m]")
@@ -196,7 +200,9 @@ def _formation(tab: TableReader) -> Formation:
         parent.append(p)
         offsets.append([x * spacing for x in (H, K, L, R)])
     if tab.data.get("n_followers") not in (None, len(robots)):
-        tab.fail("n_followers", tab.data["n_followers"], f"must equal the number of robots tables ({len(robots)})")
+        tab.fail(
+            "n_followers", tab.data["n_followers"], f"must equal the number of robots tables ({len(robots)})"
+        )
     tab.finish()
     return Formation(parent=np.asarray(parent, dtype=np.int64), offsets=np.asarray(offsets), name="custom")
 
@@ -204,19 +210,23 @@ def _formation(tab: TableReader) -> Formation:
 def _leader(tab: TableReader) -> tuple[Path, tuple[float, float, float]]:
     pose = tab.numbers("pose", 3, [0.0, 0.0, 0.0], what="x [m], y [m], theta [rad]")
     has_path, has_seg = tab.has("path"), tab.has("segments")
-    name = tab.string("path", "", choices=(*BUILTIN_PATHS, ""))
     segs = tab.raw("segments", None)
     if has_path == has_seg:
-        tab.fail("path", tab.data.get("path", "(missing)"), "give exactly one of path (a built-in name) or segments")
+        tab.used.add("path")
+        tab.fail(
+            "path", tab.data.get("path", _Missing), "give exactly one of path (a built-in name) or segments"
+        )
     if has_path:
-        path = builtin_path(name)
+        path = builtin_path(tab.string("path", choices=tuple(BUILTIN_PATHS)))
     else:
         if not isinstance(segs, list) or not segs:
             tab.fail("segments", segs, "expected a list of [duration, v, omega] rows")
         rows = []
         for i, s in enumerate(segs):
             ok = isinstance(s, list) and len(s) == 3
-            ok = ok and all(isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) for x in s)
+            ok = ok and all(
+                isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) for x in s
+            )
             if not ok:
                 tab.fail_at(f"{tab.field('segments')}[{i}]", s, "expected [duration s, v m/s, omega rad/s]")
             if s[0] <= 0:

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Sequence
 from typing import Any
 
 __all__ = ["ScenarioError", "TableReader"]
 
-_MISSING = object()
+#: Marker for an absent field: shown as "(missing)" in messages.
+MISSING: Any = object()
+_MISSING = MISSING
 
 
 class ScenarioError(ValueError):
@@ -20,7 +23,7 @@ def show(value: Any) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, str):
-        return f'"{value}"'
+        return json.dumps(value)  # quoted, with newlines and quotes escaped: the message stays one line
     if isinstance(value, dict):
         return "{" + ", ".join(f"{k} = {show(v)}" for k, v in value.items()) + "}"
     if isinstance(value, list):
@@ -88,7 +91,9 @@ class TableReader:
             self.fail(key, v, f"must be >= {ge:g} ({what})")
         return x
 
-    def integer(self, key: str, default: Any = _MISSING, *, ge: int | None = None, what: str = "an integer") -> int:
+    def integer(
+        self, key: str, default: Any = _MISSING, *, ge: int | None = None, what: str = "an integer"
+    ) -> int:
         """An integer with an optional lower bound."""
         v = self.raw(key, default)
         if isinstance(v, bool) or not isinstance(v, int):
@@ -106,7 +111,9 @@ class TableReader:
             self.fail(key, v, "allowed: " + ", ".join(f'"{c}"' for c in choices))
         return str(v)
 
-    def numbers(self, key: str, length: int | None = None, default: Any = _MISSING, *, what: str = "") -> list[float]:
+    def numbers(
+        self, key: str, length: int | None = None, default: Any = _MISSING, *, what: str = ""
+    ) -> list[float]:
         """A list of finite numbers, optionally of a given length."""
         v = self.raw(key, default)
         desc = f"a list of {length} numbers" if length is not None else "a list of numbers"
