@@ -316,6 +316,10 @@ def test_show_shared_run(run_dir: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert code == 0
     assert "slots" in out
     assert "sl-line-2" in out
+    # the formation table: one row per robot with its parent and slot (H - L, K - R); sl-line-2 puts
+    # follower 3 abreast of the leader at (0, 3)
+    row = next(line for line in out.splitlines() if line.replace("│", " ").split()[:2] == ["3", "0"])
+    assert row.replace("│", " ").split()[-2:] == ["0", "3"]
 
 
 def test_plot_rewrites_pngs(run_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -99,10 +99,17 @@ def test_bounds_reject_impossible_values(kwargs, match):
         Bounds(**kwargs)
 
 
+def test_min_separation_large_swarm_matches_dense():
+    rng = np.random.default_rng(1)
+    pos = rng.uniform(-50, 50, size=(5, 300, 2))
+    assert min_separation(pos, max_pairs=10**9) == pytest.approx(min_separation(pos, max_pairs=100))
+
+
 def test_min_separation():
     pos = np.zeros((3, 3, 2))
     pos[:, 1, 0] = [5.0, 2.0, 4.0]
     pos[:, 2, 1] = 10.0
     assert min_separation(pos) == pytest.approx(2.0)
-    assert min_separation(pos, chunk=1) == pytest.approx(2.0)
+    assert min_separation(pos, max_pairs=9) == pytest.approx(2.0)  # one sample at a time
+    assert min_separation(pos, max_pairs=4) == pytest.approx(2.0)  # k-d tree path
     assert min_separation(pos[:, :1]) == np.inf

@@ -315,6 +315,14 @@ BAD_CASES: list[object] = [
         id="unknown-scheme",
     ),
     pytest.param(
+        WEDGE,
+        _r('scheme = "wedge"', 'scheme = "wedge"\nside = "right"'),
+        "formation.side",
+        '"right"',
+        ("only line schemes",),
+        id="side-on-a-scheme-without-sides",
+    ),
+    pytest.param(
         SL_LINE_2,
         _r('side = "left"', 'side = "up"'),
         "formation.side",

@@ -58,13 +58,17 @@ def _segment_windows(result: Result, turning: bool) -> list[tuple[float, float, 
 
 
 def straight_slot_error(result: Result, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
-    """Largest follower distance from its slot over the second half of every straight leader segment."""
+    """Largest follower distance from its slot over the second half of every straight leader segment.
+
+    NaN (the claim fails) when the run contains no straight segment.
+    """
     err = result.slot_error()[:, 1:]
-    worst = 0.0
+    worst = math.nan
     for start, end, _ in _segment_windows(result, turning=False):
         mask = (result.t >= 0.5 * (start + end)) & (result.t <= end)
         if mask.any():
-            worst = max(worst, float(err[mask].max()))
+            value = float(err[mask].max())
+            worst = value if math.isnan(worst) else max(worst, value)
     return worst
 
 

@@ -125,6 +125,21 @@ def _summary_table(summary: dict[str, Any]) -> Table:
     return table
 
 
+def _formation_table(summary: dict[str, Any]) -> Table | None:
+    """Tree, offsets and slots (spec 4.1) of each robot, when the summary has them."""
+    parents, slots = summary.get("parent"), summary.get("slots")
+    if not isinstance(parents, list) or not isinstance(slots, list):
+        return None
+    offsets = summary.get("offsets") or [None] * len(parents)
+    table = Table(title="formation: slots (H - L, K - R) in the leader's frame")
+    for col in ("robot", "parent", "H", "K", "L", "R", "slot lon [m]", "slot lat [m]"):
+        table.add_column(col, justify="right")
+    for j, (par, off, slot) in enumerate(zip(parents, offsets, slots, strict=False)):
+        cells = ["-"] * 4 if off is None else [f"{x:g}" for x in off]
+        table.add_row(str(j), "-" if par < 0 else str(par), *cells, f"{slot[0]:g}", f"{slot[1]:g}")
+    return table
+
+
 class _ProgressBar:
     """Callback that shows a progress bar once a run has taken more than about a second."""
 
@@ -189,6 +204,9 @@ def _cmd_run(args: argparse.Namespace, out: Console, err: Console) -> int:
 
         written += save_plots(result, out_dir)
     out.print(_summary_table(summary))
+    formation = _formation_table(summary)
+    if formation is not None:
+        out.print(formation)
     if summary["claims"]:
         out.print(_claims_table(summary["claims"]))
     out.print(f"wrote {', '.join(str(p) for p in written)}")
@@ -212,6 +230,9 @@ def _read_summary(run_dir: FsPath) -> dict[str, Any]:
 def _cmd_show(args: argparse.Namespace, out: Console) -> int:
     summary = _read_summary(args.run_dir)
     out.print(_summary_table(summary))
+    formation = _formation_table(summary)
+    if formation is not None:
+        out.print(formation)
     if summary.get("claims"):
         out.print(_claims_table(summary["claims"]))
     return 0

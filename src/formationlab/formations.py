@@ -19,6 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "SCHEMES",
+    "SIDED_SCHEMES",
     "Formation",
     "build_scheme",
 ]
@@ -168,7 +169,7 @@ def ml_column(n: int, d: float = 1.0, side: str = "left") -> Formation:
     return _table(list(range(-1, n)), [(0, 0, 1, 0)] * n, d, "ml-column")
 
 
-def line_52(n: int, d: float = 1.0, side: str = "right") -> Formation:
+def line_52(n: int, d: float = 1.0, side: str = "left") -> Formation:
     """Section 5.2 line: chain with ``L = 1, H = 1, R = +1`` (right, outer) or ``R = -1`` (left, inner)."""
     r = -_side(side)
     return _table(list(range(-1, n)), [(1, 0, 1, r)] * n, d, f"line-{side}")
@@ -208,6 +209,10 @@ def diamond_tree(n: int = 4, d: float = 1.0, side: str = "left") -> Formation:
 
 
 SchemeBuilder = Callable[[int, float, str], Formation]
+
+#: Schemes whose followers can be put on either side of the leader (the ``side`` argument); the others
+#: ignore it.
+SIDED_SCHEMES: tuple[str, ...] = ("sl-line-1", "sl-line-2", "ml-line", "line-52")
 
 #: Built-in schemes by name: builder ``(n_followers, spacing, side) -> Formation``.
 SCHEMES: dict[str, SchemeBuilder] = {

@@ -55,15 +55,16 @@ def offset_point(pose: ArrayLike, forward: ArrayLike, lateral: ArrayLike) -> Flo
     return np.stack([p[..., 0] + f * c - lat * s, p[..., 1] + f * s + lat * c], axis=-1)
 
 
-def min_separation(positions: ArrayLike, chunk: int = 256) -> float:
+def min_separation(positions: ArrayLike, max_pairs: int = 4_000_000) -> float:
     """Smallest centre-to-centre distance between any two robots over a whole run.
 
     Parameters
     ----------
     positions : array_like, shape (T, N, 2) or (T, N, 3)
         Positions (a pose's heading is ignored).
-    chunk : int
-        Number of time samples handled at once, to bound memory at ``chunk * N * N``.
+    max_pairs : int
+        Memory bound: the dense pairwise computation handles at most this many pairs at once. For large
+        ``N`` (more than ``sqrt(max_pairs)`` robots) a k-d tree gives each sample's nearest pair instead.
 
     Returns
     -------
@@ -74,7 +75,12 @@ def min_separation(positions: ArrayLike, chunk: int = 256) -> float:
     n = p.shape[1]
     if n < 2:
         return float("inf")
+    if n * n > max_pairs:
+        from scipy.spatial import cKDTree
+
+        return float(min(cKDTree(frame).query(frame, k=2)[0][:, 1].min() for frame in p))
     iu = np.triu_indices(n, k=1)
+    chunk = max(1, max_pairs // (n * n))
     best = np.inf
     for start in range(0, p.shape[0], chunk):
         block = p[start : start + chunk]

@@ -77,6 +77,8 @@ def plot_trajectories(result: Result, ax: Axes | None = None, *, n_marks: int = 
 def plot_errors(result: Result, axes: np.ndarray[Any, Any] | None = None) -> np.ndarray[Any, Any]:
     """Tracking errors ``e_x, e_y`` [m] and ``e_theta`` [rad] of every follower against time.
 
+    The leader's turn segments are shaded.
+
     Returns
     -------
     ndarray of Axes, shape (3,)
@@ -84,8 +86,13 @@ def plot_errors(result: Result, axes: np.ndarray[Any, Any] | None = None) -> np.
     if axes is None:
         _, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
     labels = ("$e_x$ [m]", "$e_y$ [m]", r"$e_\theta$ [rad]")
+    bounds = np.concatenate([[0.0], np.cumsum(result.segments[:, 0])])
+    turns = [(bounds[s], bounds[s + 1]) for s in range(len(result.segments)) if result.segments[s, 2] != 0]
     for c in range(3):
         ax = axes[c]
+        for start, end in turns:  # the leader's turns, shaded
+            if start < result.t[-1]:
+                ax.axvspan(start, min(end, result.t[-1]), color="0.9", zorder=0)
         for j in range(1, result.n_robots):
             ax.plot(
                 result.t,

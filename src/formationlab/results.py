@@ -157,6 +157,7 @@ def summarize(result: Result, claims: list[dict[str, Any]] | None = None) -> dic
         "zero_dynamics_violations": int(np.sum(~(result.margin[:, 1:] > 0))),
         "saturated_fraction": float(follower_sat.mean()) if follower_sat.size else 0.0,
         "parent": result.parent.tolist(),
+        "offsets": [None if np.isnan(row).all() else row.tolist() for row in result.offsets],
         "slots": result.slots.tolist(),
         "claims": claims or [],
     }

@@ -25,7 +25,8 @@ def run_scenario(
     """Simulate a scenario and evaluate its claims.
 
     Claims that compare with a reference scenario (``reference = "fig5.1a"``) run that built-in scenario
-    with the same seed and duration.
+    with the same seed, and with the same ``t_final`` override when one is given (otherwise with its own
+    duration; the built-in pairs share their leader path and hence their duration).
 
     Returns
     -------

@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formationlab.claims import CLAIM_KINDS, ClaimSpec
-from formationlab.formations import SCHEMES, Formation, build_scheme
+from formationlab.formations import SCHEMES, SIDED_SCHEMES, Formation, build_scheme
 from formationlab.models import Bounds
 from formationlab.paths import BUILTIN_PATHS, Path, builtin_path
 from formationlab.scenarios._reader import MISSING as _Missing
@@ -165,6 +165,8 @@ def parse_scenario(text: str, *, source: str = "<string>", default_name: str = "
 def _formation(tab: TableReader) -> Formation:
     scheme = tab.string("scheme", choices=(*SCHEMES, "custom"))
     side = tab.string("side", "left", choices=("left", "right"))
+    if tab.has("side") and scheme not in SIDED_SCHEMES:
+        tab.fail("side", side, f"only line schemes have a side: {', '.join(SIDED_SCHEMES)}")
     spacing = tab.number("spacing", 1.0, gt=0.0, what="spacing d [m]")
     robots = tab.tables("robots")
     if scheme != "custom":
@@ -275,7 +277,8 @@ def _initial(tab: TableReader, n: int) -> InitialSpec:
             for p in poses_raw
         )
         if not ok:
-            tab.fail("poses", poses_raw, f"expected {n - 1} follower poses [x, y, theta]")
+            shown = _Missing if poses_raw is None else poses_raw
+            tab.fail("poses", shown, f"expected {n - 1} follower poses [x, y, theta]")
         poses = np.asarray(poses_raw, dtype=float)
     elif poses_raw is not None:
         tab.fail("poses", poses_raw, 'only with mode = "poses"')
