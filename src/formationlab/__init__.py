@@ -6,7 +6,7 @@ formation schemes, and the chapter's simulations. ``import formationlab`` does n
 """
 
 from formationlab.claims import ClaimSpec, evaluate_claims
-from formationlab.formations import SCHEMES, Formation, build_scheme, formation_from_rows
+from formationlab.formations import SCHEMES, SIDED_SCHEMES, Formation, build_scheme, formation_from_rows
 from formationlab.geometry import min_separation, offset_point, wrap_angle
 from formationlab.leader_follower import (
     LeaderFollowerController,
@@ -29,6 +29,7 @@ __version__ = "0.1.0"
 __all__ = [
     "BUILTIN_PATHS",
     "SCHEMES",
+    "SIDED_SCHEMES",
     "Bounds",
     "ClaimSpec",
     "Formation",
