@@ -192,6 +192,27 @@ def drive_command(
     return np.stack(np.broadcast_arrays(v, w), axis=-1)
 
 
+def _zero_dynamics_pq(
+    leader: ArrayLike,
+    u_i: ArrayLike,
+    follower: ArrayLike,
+    offsets: ArrayLike,
+    lam: ArrayLike,
+    q_sign: float,
+) -> tuple[FloatArray, FloatArray]:
+    """``P`` and ``Q`` of (2.15); ``q_sign``: sign of ``a sin theta_i`` in ``Q`` (+1 right, -1 printed)."""
+    H, K, _, _ = _split(offsets)
+    e = tracking_error(leader, follower, offsets)
+    u = np.asarray(u_i, dtype=float)
+    lm = np.asarray(lam, dtype=float)
+    th = np.asarray(leader, dtype=float)[..., 2]
+    a = u[..., 0] - u[..., 1] * K
+    b = u[..., 1] * H
+    P = lm[..., 0] * e[..., 0] - a * np.cos(th) + b * np.sin(th)
+    Q = -lm[..., 1] * e[..., 1] + q_sign * a * np.sin(th) + b * np.cos(th)
+    return P, Q
+
+
 def zero_dynamics(
     leader: ArrayLike, u_i: ArrayLike, follower: ArrayLike, offsets: ArrayLike, lam: ArrayLike
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -207,17 +228,10 @@ def zero_dynamics(
         ``margin = J - |omega_i L|``; asymptotic stability of the forward branch needs ``L > 0`` and
         ``margin > 0`` (strict, erratum E14).
     """
-    H, K, L, _ = _split(offsets)
-    e = tracking_error(leader, follower, offsets)
-    u = np.asarray(u_i, dtype=float)
-    lm = np.asarray(lam, dtype=float)
-    th = np.asarray(leader, dtype=float)[..., 2]
-    a = u[..., 0] - u[..., 1] * K
-    b = u[..., 1] * H
-    P = lm[..., 0] * e[..., 0] - a * np.cos(th) + b * np.sin(th)
-    Q = -lm[..., 1] * e[..., 1] + a * np.sin(th) + b * np.cos(th)
+    P, Q = _zero_dynamics_pq(leader, u_i, follower, offsets, lam, +1.0)
     J = np.hypot(P, Q)
-    return J, np.arctan2(P, Q), J - np.abs(u[..., 1] * L)
+    L = _split(offsets)[2]
+    return J, np.arctan2(P, Q), J - np.abs(np.asarray(u_i, dtype=float)[..., 1] * L)
 
 
 def zero_dynamics_printed(
@@ -227,15 +241,7 @@ def zero_dynamics_printed(
 
     Kept only to show that the printed form predicts the wrong equilibrium.
     """
-    H, K, _, _ = _split(offsets)
-    e = tracking_error(leader, follower, offsets)
-    u = np.asarray(u_i, dtype=float)
-    lm = np.asarray(lam, dtype=float)
-    th = np.asarray(leader, dtype=float)[..., 2]
-    a = u[..., 0] - u[..., 1] * K
-    b = u[..., 1] * H
-    P = lm[..., 0] * e[..., 0] - a * np.cos(th) + b * np.sin(th)
-    Q = -lm[..., 1] * e[..., 1] - a * np.sin(th) + b * np.cos(th)
+    P, Q = _zero_dynamics_pq(leader, u_i, follower, offsets, lam, -1.0)
     with np.errstate(divide="ignore", invalid="ignore"):
         phi = np.arctan(P / Q)
     return np.hypot(P, Q), phi
