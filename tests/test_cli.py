@@ -531,3 +531,25 @@ def test_subprocess_bad_file(tmp_path: Path) -> None:
     assert "Traceback" not in proc.stderr
     assert proc.stdout == ""
     assert not out_dir.exists()
+
+
+def test_progress_bar_appears_only_after_a_second() -> None:
+    import io
+
+    from rich.console import Console
+
+    from formationlab.cli import _ProgressBar
+    from formationlab.simulate import Progress
+
+    buf = io.StringIO()
+    bar = _ProgressBar(Console(file=buf, force_terminal=True, width=80), "fig5.1a")
+    bar(Progress(k=10, n_steps=100, t=0.2))
+    assert bar.bar is None  # a quick run shows nothing
+    bar.start -= 2.0  # pretend the run has taken two seconds
+    bar(Progress(k=50, n_steps=100, t=1.0))
+    assert bar.bar is not None
+    assert bar.bar.tasks[0].completed == 50
+    bar(Progress(k=100, n_steps=100, t=2.0))
+    assert bar.bar.tasks[0].completed == 100
+    bar.close()
+    assert "fig5.1a" in buf.getvalue()
