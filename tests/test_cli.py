@@ -418,7 +418,37 @@ def _newline_in_value(tmp: Path) -> tuple[list[str], list[str]]:
     return ["run", str(path), "--out", "OUT"], [str(path), "formation.scheme"]
 
 
+def _plot_truncated_npz(tmp: Path) -> tuple[list[str], list[str]]:
+    (tmp / "run").mkdir()
+    (tmp / "run" / "result.npz").write_bytes(b"PK\x03\x04 truncated")
+    return ["plot", str(tmp / "run")], [str(tmp / "run" / "result.npz")]
+
+
+def _show_wrong_content(tmp: Path) -> tuple[list[str], list[str]]:
+    (tmp / "run").mkdir()
+    (tmp / "run" / "summary.json").write_text('{"parent": [0, -1], "slots": [1, 2]}', encoding="utf-8")
+    return ["show", str(tmp / "run")], [str(tmp / "run" / "summary.json"), "not a summary"]
+
+
+def _out_unwritable(tmp: Path) -> tuple[list[str], list[str]]:
+    # /proc does not let anyone, root included, create folders
+    return ["run", "sl-line-2", "--out", "/proc/formationlab-test/out", "--t-final", "1"], ["/proc"]
+
+
 BAD_INPUT = [
+    pytest.param(_plot_truncated_npz, id="plot-truncated-npz"),
+    pytest.param(_show_wrong_content, id="show-wrong-summary-content"),
+    pytest.param(
+        _out_unwritable,
+        id="out-unwritable",
+        marks=pytest.mark.skipif(not Path("/proc/self").exists(), reason="needs Linux /proc"),
+    ),
+    pytest.param(
+        _args(
+            "run", "sl-line-2", "--t-final", "1e300", "--out", "OUT", fragments=("--t-final", "robot-samples")
+        ),
+        id="t-final-huge",
+    ),
     pytest.param(_unknown_name, id="unknown-scenario-name"),
     pytest.param(_missing_file, id="missing-toml-file"),
     pytest.param(_malformed_toml, id="malformed-toml"),
@@ -553,3 +583,35 @@ def test_progress_bar_appears_only_after_a_second() -> None:
     assert bar.bar.tasks[0].completed == 100
     bar.close()
     assert "fig5.1a" in buf.getvalue()
+
+
+def test_no_plots_run_removes_stale_plots_and_leaves_no_staging(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out_dir = tmp_path / "out"
+    assert _main(capsys, "run", "sl-line-2", "--out", out_dir, "--t-final", "2")[0] == 0
+    assert {p.name for p in out_dir.iterdir()} == DATA_FILES | PNG_FILES
+    assert _main(capsys, "run", "sl-line-2", "--out", out_dir, "--t-final", "3", "--no-plots")[0] == 0
+    assert {p.name for p in out_dir.iterdir()} == DATA_FILES  # the old plots showed another run
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]  # no staging folder left behind
+
+
+def test_every_command_as_a_subprocess(tmp_path: Path) -> None:
+    listed = _subprocess(tmp_path, "list")
+    assert listed.returncode == 0
+    assert "fig5.2b" in listed.stdout
+    exported = _subprocess(tmp_path, "export", "ml-line")
+    assert exported.returncode == 0
+    assert exported.stdout == builtin_text("ml-line")
+    (tmp_path / "mine.toml").write_text(
+        exported.stdout.replace("t_final = 80.0", "t_final = 2.0"), encoding="utf-8"
+    )
+    ran = _subprocess(tmp_path, "run", "mine.toml", "--out", "r")
+    assert ran.returncode == 0, ran.stderr
+    shown = _subprocess(tmp_path, "show", "r")
+    assert shown.returncode == 0
+    assert "ml-line" in shown.stdout
+    (tmp_path / "r" / "errors.png").unlink()
+    plotted = _subprocess(tmp_path, "plot", "r")
+    assert plotted.returncode == 0
+    assert (tmp_path / "r" / "errors.png").read_bytes()[:8] == PNG_MAGIC

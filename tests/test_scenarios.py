@@ -162,6 +162,49 @@ def _r(old: str, new: str) -> Callable[[str], str]:
 
 BAD_CASES: list[object] = [
     pytest.param(
+        SL_LINE_2,
+        _r('name = "sl-line-2"', 'name = "../../escape"'),
+        "name",
+        '"../../escape"',
+        ("run folder",),
+        id="name-with-path",
+    ),
+    pytest.param(
+        SL_LINE_2,
+        _r("dt = 0.02", "dt = 1" + "0" * 400),
+        "dt",
+        None,
+        ("finite",),
+        id="integer-overflowing-float",
+    ),
+    pytest.param(
+        SL_LINE_2, _r("dt = 0.02", "dt = 1e-9"), "dt", "1e-09", ("robot-samples",), id="run-too-large"
+    ),
+    pytest.param(
+        SL_LINE_2,
+        _r("lambda_x = 0.5", "lambda_x = 150.0"),
+        "dt",
+        "0.02",
+        ("diverges",),
+        id="lambda-dt-unstable",
+    ),
+    pytest.param(
+        SL_LINE_2,
+        _r("n_followers = 4", "n_followers = 100000000"),
+        "formation.n_followers",
+        "100000000",
+        ("<= 100000",),
+        id="too-many-followers",
+    ),
+    pytest.param(
+        SL_LINE_2,
+        _r("pose = [0.0, 0.0, 0.0]", "pose = [1e308, 0.0, 0.0]"),
+        "leader.pose",
+        None,
+        ("within",),
+        id="pose-out-of-range",
+    ),
+    pytest.param(
         SL_LINE_2, _r("dt = 0.02", "dt = = 0.02"), None, None, ("invalid TOML", "line 5"), id="toml-syntax"
     ),
     pytest.param(
@@ -651,3 +694,25 @@ def test_error_message_names_value_and_allowed() -> None:
 
 def test_scenario_error_is_value_error() -> None:
     assert issubclass(ScenarioError, ValueError)
+
+
+def test_byte_order_mark_is_accepted(tmp_path: Path) -> None:
+    path = tmp_path / "bom.toml"
+    path.write_text("\ufeff" + SL_LINE_2, encoding="utf-8")
+    assert load_scenario(path).name == "sl-line-2"
+
+
+def test_deeply_nested_toml_is_an_error_not_a_crash(tmp_path: Path) -> None:
+    path = tmp_path / "deep.toml"
+    path.write_text(SL_LINE_2 + "\nx = " + "[" * 3000 + "]" * 3000 + "\n", encoding="utf-8")
+    with pytest.raises(ScenarioError, match=r"invalid TOML|unknown field"):
+        load_scenario(path)
+
+
+def test_custom_n_followers_must_be_an_integer(tmp_path: Path) -> None:
+    path = tmp_path / "tree.toml"
+    path.write_text(
+        CUSTOM_TREE.replace('scheme = "custom"', 'scheme = "custom"\nn_followers = true'), encoding="utf-8"
+    )
+    with pytest.raises(ScenarioError, match=r"formation\.n_followers = true"):
+        load_scenario(path)

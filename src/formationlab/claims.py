@@ -92,13 +92,18 @@ def last_follower_speed_in_turns(
         if abs(omega) < params["omega_min"]:
             continue
         mask = (t >= start) & (t < end)
-        if mask.any():
-            ratios.append(float(np.mean(np.abs(v[mask, -1])) / np.mean(np.abs(v[mask, 0]))))
+        lead = float(np.mean(np.abs(v[mask, 0]))) if mask.any() else 0.0
+        if lead > 0:  # a turn on the spot has no speed to compare with
+            ratios.append(float(np.mean(np.abs(v[mask, -1]))) / lead)
     return max(ratios) if ratios else math.nan
 
 
 def moderate_turn_curvature(result: Result, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
     """Largest relative deviation of a follower's mean turn rate from the leader's in a moderate turn.
+
+    Turn rates, not path curvatures, are compared: in a steady turn every follower turns at ``omega_i``
+    (the zero-dynamics equilibrium, eq. (2.16)), while column followers drive a smaller radius and hence a
+    larger curvature ``omega / v``. The check is that each follower reaches that equilibrium.
 
     Taken over the second half of every turn with ``|omega| <= params["omega_max"]`` (the moderate
     turns), so that the entry transient is excluded; NaN if the path has no such turn.
@@ -110,7 +115,7 @@ def moderate_turn_curvature(result: Result, params: Mapping[str, Any], ref: Refe
         if abs(omega) > params["omega_max"]:
             continue
         mask = (t >= 0.5 * (start + end)) & (t < end)
-        if mask.any():
+        if mask.any() and w[mask, 0].mean() != 0:
             dev = float(np.max(np.abs(w[mask, 1:].mean(axis=0) / w[mask, 0].mean() - 1.0)))
             worst = dev if math.isnan(worst) else max(worst, dev)
     return worst

@@ -8,7 +8,10 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
+import shutil
 import sys
+import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path as FsPath
@@ -19,9 +22,10 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from formationlab import __version__
-from formationlab.results import SUMMARY_FILE, load_result, save_result
+from formationlab.results import PLOT_FILES, SUMMARY_FILE, Result, load_result, save_result
 from formationlab.scenarios import ScenarioError, builtin_names, builtin_text, load_scenario
 from formationlab.simulate import Progress as SimProgress
+from formationlab.simulate import check_run_size
 
 DEFAULT_SCENARIO = "fig5.1a"
 
@@ -121,7 +125,8 @@ def _summary_table(summary: dict[str, Any]) -> Table:
     table.add_column("value")
     for key in _SUMMARY_KEYS:
         v = summary.get(key)
-        table.add_row(key, f"{v:.4g}" if isinstance(v, float) else ("never" if v is None else str(v)))
+        missing = "never" if key == "settle_time" else "n/a"
+        table.add_row(key, f"{v:.4g}" if isinstance(v, float) else (missing if v is None else str(v)))
     return table
 
 
@@ -193,16 +198,17 @@ def _cmd_run(args: argparse.Namespace, out: Console, err: Console) -> int:
             raise InputError(f"--out = {out_dir}: {folder} exists and is not a folder")
     if args.t_final is not None and args.t_final < scenario.dt:
         raise InputError(f"--t-final = {args.t_final:g}: must be >= the scenario's dt = {scenario.dt:g}")
+    if args.t_final is not None:
+        try:
+            check_run_size(scenario.formation.n_robots, args.t_final, scenario.dt)
+        except ValueError as exc:
+            raise InputError(f"--t-final = {args.t_final:g}: {exc}") from None
     bar = _ProgressBar(err, scenario.name)
     try:
         result, summary = run_scenario(scenario, rng=seed, t_final=args.t_final, callback=bar)
     finally:
         bar.close()
-    written = save_result(result, summary, out_dir)
-    if not args.no_plots:
-        from formationlab.plotting import save_plots
-
-        written += save_plots(result, out_dir)
+    written = _write_run(result, summary, out_dir, plots=not args.no_plots)
     out.print(_summary_table(summary))
     formation = _formation_table(summary)
     if formation is not None:
@@ -212,6 +218,31 @@ def _cmd_run(args: argparse.Namespace, out: Console, err: Console) -> int:
     out.print(f"wrote {', '.join(str(p) for p in written)}")
     failed = [c["id"] for c in summary["claims"] if not c["passed"]]
     return 1 if args.check and failed else 0
+
+
+def _write_run(result: Result, summary: dict[str, Any], out_dir: FsPath, *, plots: bool) -> list[FsPath]:
+    """Write every output file into a staging folder first, then move them into ``out_dir``.
+
+    A failure while writing (a full disk, a plot that cannot be drawn) leaves ``out_dir`` as it was. A run
+    without plots removes the plots of an earlier run in the same folder, which would no longer match.
+    """
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    stage = FsPath(tempfile.mkdtemp(prefix=f".{out_dir.name}-", dir=out_dir.parent))
+    try:
+        names = [p.name for p in save_result(result, summary, stage)]
+        if plots:
+            from formationlab.plotting import save_plots
+
+            names += [p.name for p in save_plots(result, stage)]
+        out_dir.mkdir(exist_ok=True)
+        for name in names:
+            os.replace(stage / name, out_dir / name)
+        if not plots:
+            for name in PLOT_FILES:
+                (out_dir / name).unlink(missing_ok=True)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return [out_dir / name for name in names]
 
 
 def _read_summary(run_dir: FsPath) -> dict[str, Any]:
@@ -229,12 +260,18 @@ def _read_summary(run_dir: FsPath) -> dict[str, Any]:
 
 def _cmd_show(args: argparse.Namespace, out: Console) -> int:
     summary = _read_summary(args.run_dir)
-    out.print(_summary_table(summary))
-    formation = _formation_table(summary)
-    if formation is not None:
-        out.print(formation)
-    if summary.get("claims"):
-        out.print(_claims_table(summary["claims"]))
+    try:
+        tables = [_summary_table(summary), _formation_table(summary)]
+        if summary.get("claims"):
+            tables.append(_claims_table(summary["claims"]))
+    except (TypeError, KeyError, ValueError, IndexError) as exc:
+        path = args.run_dir / SUMMARY_FILE
+        raise InputError(
+            f"{path}: not a summary written by 'formationlab run' ({type(exc).__name__}: {exc})"
+        ) from None
+    for table in tables:
+        if table is not None:
+            out.print(table)
     return 0
 
 
@@ -267,6 +304,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_show(args, out)
         return _cmd_plot(args, out)
     except (InputError, ScenarioError) as exc:
+        print(f"formationlab: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a folder that cannot be created, a file that cannot be read or written
         print(f"formationlab: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

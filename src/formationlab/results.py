@@ -6,6 +6,7 @@ import json
 import math
 import os
 import tempfile
+import zipfile
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path as FsPath
@@ -30,6 +31,7 @@ def _umask() -> int:
 
 
 RESULT_FILE = "result.npz"
+PLOT_FILES = ("trajectories.png", "errors.png")
 SUMMARY_FILE = "summary.json"
 
 
@@ -135,11 +137,12 @@ def summarize(result: Result, claims: list[dict[str, Any]] | None = None) -> dic
 
     ``settle_time`` is the first time after which every follower's position error ``|(e_x, e_y)|`` stays
     below ``result.tolerance`` (None if never); the ``*_after_settle`` metrics are taken from then on.
-    ``zero_dynamics_violations`` counts follower-samples with ``margin <= 0``; ``saturated_fraction``
-    is the fraction of follower-steps where a limit changed a command.
+    ``zero_dynamics_violations`` counts follower-steps (samples ``t_0 .. t_{T-2}``, each the start of a
+    step) with ``margin <= 0``; ``saturated_fraction`` is the fraction of follower-steps where a limit
+    changed a command.
     """
     err = result.position_error[:, 1:]
-    k = _settle_index(err, result.tolerance)
+    k = _settle_index(err, result.tolerance) if err.shape[1] else None
     after = err[k:] if k is not None else np.empty((0, err.shape[1]))
     follower_sat = result.saturated[:, 1:].any(axis=-1)
     return {
@@ -154,7 +157,8 @@ def summarize(result: Result, claims: list[dict[str, Any]] | None = None) -> dic
         "rms_error_after_settle": None if k is None else float(np.sqrt(np.mean(after**2))),
         "final_max_error": _finite(float(np.nanmax(err[-1]))) if err.size else None,
         "min_separation": _finite(min_separation(result.poses)),
-        "zero_dynamics_violations": int(np.sum(~(result.margin[:, 1:] > 0))),
+        # follower-steps: the margin at t_k belongs to the command applied over [t_k, t_k+1)
+        "zero_dynamics_violations": int(np.sum(~(result.margin[:-1, 1:] > 0))),
         "saturated_fraction": float(follower_sat.mean()) if follower_sat.size else 0.0,
         "parent": result.parent.tolist(),
         "offsets": [None if np.isnan(row).all() else row.tolist() for row in result.offsets],
@@ -213,12 +217,31 @@ def load_result(run_dir: FsPath) -> Result:
     path = FsPath(run_dir) / RESULT_FILE
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such file (expected a run folder written by 'formationlab run')")
-    with np.load(path, allow_pickle=False) as data:
-        missing = [n for n in (*_ARRAYS, "meta") if n not in data.files]
-        if missing:
-            raise ValueError(f"{path}: missing field(s) {', '.join(missing)}")
-        meta = json.loads(str(data["meta"]))
-        arrays = {n: np.array(data[n]) for n in _ARRAYS}
+    try:
+        with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as data:
+            missing = [n for n in (*_ARRAYS, "meta") if n not in data.files]
+            if missing:
+                raise ValueError(f"{path}: missing field(s) {', '.join(missing)}")
+            meta = json.loads(str(data["meta"]))
+            arrays = {n: np.array(data[n]) for n in _ARRAYS}
+        if not isinstance(meta, dict) or not {"scenario", "dt", "tolerance"} <= meta.keys():
+            raise ValueError(f"{path}: 'meta' lacks scenario, dt or tolerance")
+        t, poses = arrays["t"], arrays["poses"]
+        if (
+            t.ndim != 1
+            or poses.shape[:1] != t.shape
+            or poses.ndim != 3
+            or arrays["commands"].shape[0] != t.size - 1
+        ):
+            raise ValueError(f"{path}: inconsistent array shapes")
+    except (OSError, zipfile.BadZipFile, json.JSONDecodeError, KeyError, TypeError) as exc:
+        raise ValueError(
+            f"{path}: not a result written by 'formationlab run' ({type(exc).__name__}: {exc})"
+        ) from None
+    except ValueError as exc:
+        if str(exc).startswith(str(path)):
+            raise
+        raise ValueError(f"{path}: not a result written by 'formationlab run' ({exc})") from None
     return Result(
         scenario=str(meta["scenario"]),
         seed=None if meta.get("seed") is None else int(meta["seed"]),

@@ -19,10 +19,36 @@ from formationlab.results import Result
 if TYPE_CHECKING:
     from formationlab.scenarios import Scenario
 
-__all__ = ["Integrator", "Progress", "initial_poses", "simulate", "simulate_formation"]
+__all__ = [
+    "MAX_ROBOT_SAMPLES",
+    "Integrator",
+    "Progress",
+    "check_run_size",
+    "initial_poses",
+    "simulate",
+    "simulate_formation",
+]
 
 FloatArray = NDArray[np.float64]
 Integrator = Literal["zoh", "rk4"]
+
+
+#: Largest run accepted, in robot-samples (steps x robots): about 4 GiB of recorded arrays.
+MAX_ROBOT_SAMPLES = 50_000_000
+
+
+def check_run_size(n_robots: int, t_final: float, dt: float) -> int:
+    """Number of steps of a run, or ValueError when the recorded arrays would not fit in memory.
+
+    The limit is :data:`MAX_ROBOT_SAMPLES` robot-samples (each one 11 floats recorded).
+    """
+    steps = t_final / dt
+    if not steps * n_robots <= MAX_ROBOT_SAMPLES:
+        raise ValueError(
+            f"t_final / dt = {steps:.3g} steps for {n_robots} robots is more than the "
+            f"{MAX_ROBOT_SAMPLES:.0e} robot-samples a run may record; use a larger dt or a shorter t_final"
+        )
+    return max(1, round(steps))
 
 
 @dataclass(frozen=True)
@@ -97,7 +123,7 @@ def simulate_formation(
     if p0.shape != (n, 3):
         raise ValueError(f"initial poses must have shape ({n}, 3), got {p0.shape}")
     ctrl = LeaderFollowerController(formation, lam, bounds or Bounds(), law)
-    n_steps = max(1, round(horizon / dt))
+    n_steps = check_run_size(n, horizon, dt)
     t: FloatArray = np.arange(n_steps + 1, dtype=np.float64) * float(dt)
     lead_cmd = path.mean_command(t[:-1], t[1:])
 

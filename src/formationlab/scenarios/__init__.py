@@ -7,6 +7,7 @@ name (``load_scenario("fig5.1a")``). ``docs/scenarios.md`` documents every field
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
@@ -22,6 +23,7 @@ from formationlab.models import Bounds
 from formationlab.paths import BUILTIN_PATHS, Path, builtin_path
 from formationlab.scenarios._reader import MISSING as _Missing
 from formationlab.scenarios._reader import ScenarioError, TableReader
+from formationlab.simulate import check_run_size
 
 __all__ = [
     "InitialSpec",
@@ -73,6 +75,11 @@ class Scenario:
 
 
 _BUILTIN = "builtin"
+_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,63}")
+#: Largest number of followers a scenario may have.
+MAX_FOLLOWERS = 100_000
+#: Largest coordinate [m] (and heading [rad]) accepted in a scenario file.
+MAX_COORDINATE = 1e6
 
 
 def builtin_names() -> list[str]:
@@ -118,11 +125,19 @@ def load_scenario(name_or_path: str | FsPath) -> Scenario:
 def parse_scenario(text: str, *, source: str = "<string>", default_name: str = "custom") -> Scenario:
     """Parse and validate scenario TOML text (see :func:`load_scenario`)."""
     try:
-        data = tomllib.loads(text)
+        data = tomllib.loads(text.removeprefix("\ufeff"))  # a byte-order mark is not TOML, but harmless
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{source}: invalid TOML: {exc}") from None
+    except RecursionError:
+        raise ScenarioError(f"{source}: invalid TOML: nested too deeply") from None
     top = TableReader(data, "", source)
     name = top.string("name", default_name)
+    if not _NAME.fullmatch(name):
+        top.fail(
+            "name",
+            name,
+            "1-64 letters, digits, '.', '_' or '-', not starting with '.' (it names the run folder)",
+        )
     figure = top.string("figure", "")
     description = top.string("description", "")
     seed = top.integer("seed", 0, ge=0, what="a seed, integer >= 0")
@@ -136,7 +151,18 @@ def parse_scenario(text: str, *, source: str = "<string>", default_name: str = "
     t_final = top.number("t_final", path.duration, gt=0.0, what="duration [s]")
     if t_final < dt:
         top.fail("t_final", t_final, f"must be >= dt = {dt:g}")
+    try:
+        check_run_size(formation.n_robots, t_final, dt)
+    except ValueError as exc:
+        top.fail("dt", dt, str(exc))
     lam = _gains(top.table("gains"))
+    if integrator == "zoh" and max(lam) * dt >= 2.0:
+        top.fail(
+            "dt",
+            dt,
+            f"lambda * dt = {max(lam) * dt:g} >= 2: the sampled loop e(k+1) ~ (1 - lambda dt) e(k) diverges; "
+            "use a smaller dt or smaller gains",
+        )
     bounds = _bounds(top.table("bounds"))
     initial = _initial(top.table("initial"), formation.n_robots)
     claims = tuple(_claim(c) for c in top.tables("claims"))
@@ -170,7 +196,7 @@ def _formation(tab: TableReader) -> Formation:
     spacing = tab.number("spacing", 1.0, gt=0.0, what="spacing d [m]")
     robots = tab.tables("robots")
     if scheme != "custom":
-        n = tab.integer("n_followers", 4, ge=1, what="number of followers")
+        n = tab.integer("n_followers", 4, ge=1, le=MAX_FOLLOWERS, what="number of followers")
         if robots:
             tab.fail("robots", tab.data["robots"], 'only with scheme = "custom"')
         try:
@@ -179,7 +205,7 @@ def _formation(tab: TableReader) -> Formation:
             tab.fail("n_followers", n, str(exc))
         tab.finish()
         return form
-    tab.raw("n_followers", None)
+    n_given = tab.integer("n_followers", len(robots) or 1, ge=1, what="number of followers")
     if not robots:
         tab.fail("robots", tab.data.get("robots", []), 'scheme = "custom" needs [[formation.robots]] tables')
     parent = [-1]
@@ -201,16 +227,16 @@ def _formation(tab: TableReader) -> Formation:
         r.finish()
         parent.append(p)
         offsets.append([x * spacing for x in (H, K, L, R)])
-    if tab.data.get("n_followers") not in (None, len(robots)):
-        tab.fail(
-            "n_followers", tab.data["n_followers"], f"must equal the number of robots tables ({len(robots)})"
-        )
+    if n_given != len(robots):
+        tab.fail("n_followers", n_given, f"must equal the number of robots tables ({len(robots)})")
     tab.finish()
     return Formation(parent=np.asarray(parent, dtype=np.int64), offsets=np.asarray(offsets), name="custom")
 
 
 def _leader(tab: TableReader) -> tuple[Path, tuple[float, float, float]]:
     pose = tab.numbers("pose", 3, [0.0, 0.0, 0.0], what="x [m], y [m], theta [rad]")
+    if max(abs(x) for x in pose) > MAX_COORDINATE:
+        tab.fail("pose", pose, f"coordinates and heading must be within +-{MAX_COORDINATE:g}")
     has_path, has_seg = tab.has("path"), tab.has("segments")
     segs = tab.raw("segments", None)
     if has_path == has_seg:
@@ -280,6 +306,8 @@ def _initial(tab: TableReader, n: int) -> InitialSpec:
             shown = _Missing if poses_raw is None else poses_raw
             tab.fail("poses", shown, f"expected {n - 1} follower poses [x, y, theta]")
         poses = np.asarray(poses_raw, dtype=float)
+        if np.abs(poses).max() > MAX_COORDINATE:
+            tab.fail("poses", poses_raw, f"coordinates and headings must be within +-{MAX_COORDINATE:g}")
     elif poses_raw is not None:
         tab.fail("poses", poses_raw, 'only with mode = "poses"')
     tab.finish()

@@ -82,7 +82,10 @@ class TableReader:
         v = self.raw(key, default)
         if isinstance(v, bool) or not isinstance(v, int | float):
             self.fail(key, v, f"expected {what}")
-        x = float(v)
+        try:
+            x = float(v)
+        except OverflowError:
+            self.fail(key, v, f"expected a finite number ({what})")
         if math.isnan(x) or (math.isinf(x) and not allow_inf):
             self.fail(key, v, f"expected a finite number ({what})")
         if gt is not None and not x > gt:
@@ -92,14 +95,22 @@ class TableReader:
         return x
 
     def integer(
-        self, key: str, default: Any = _MISSING, *, ge: int | None = None, what: str = "an integer"
+        self,
+        key: str,
+        default: Any = _MISSING,
+        *,
+        ge: int | None = None,
+        le: int | None = None,
+        what: str = "an integer",
     ) -> int:
-        """An integer with an optional lower bound."""
+        """An integer with optional bounds."""
         v = self.raw(key, default)
         if isinstance(v, bool) or not isinstance(v, int):
             self.fail(key, v, f"expected {what}")
         if ge is not None and v < ge:
             self.fail(key, v, f"must be >= {ge} ({what})")
+        if le is not None and v > le:
+            self.fail(key, v, f"must be <= {le} ({what})")
         return int(v)
 
     def string(self, key: str, default: Any = _MISSING, *, choices: Sequence[str] | None = None) -> str:
