@@ -32,6 +32,7 @@ class ClaimSpec:
     kind: str
     threshold: float
     params: Mapping[str, Any]
+    compare: str | None = None
 
 
 @dataclass(frozen=True)
@@ -151,6 +152,98 @@ def loss_time_ratio(result: Result, params: Mapping[str, Any], ref: ReferenceRun
     return own / other if other > 0 else (math.inf if own > 0 else 0.0)
 
 
+def _window(t: FloatArray, params: Mapping[str, Any]) -> NDArray[np.bool_]:
+    return (t >= float(params["t_start"])) & (t <= float(params["t_end"]))
+
+
+def _followers(result: Result, params: Mapping[str, Any]) -> slice | list[int]:
+    """``follower = 0`` means every follower, ``k`` follower k, ``-1`` the last one."""
+    k = int(params["follower"])
+    if k == 0:
+        return slice(1, None)
+    return [result.n_robots - 1 if k < 0 else k]
+
+
+def max_position_error(result: Result, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
+    """Largest position error ``|(e_x, e_y)|`` [m] in the window ``[t_start, t_end]``."""
+    mask = _window(result.t, params)
+    err = result.position_error[:, _followers(result, params)][mask]
+    return float(err.max()) if err.size else math.nan
+
+
+def max_heading_error(result: Result, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
+    """Largest ``|e_theta|`` [rad] in the window ``[t_start, t_end]``."""
+    mask = _window(result.t, params)
+    err = np.abs(result.errors[:, _followers(result, params), 2][mask])
+    return float(err.max()) if err.size else math.nan
+
+
+def speed_saturation_fraction(
+    result: Result, params: Mapping[str, Any], ref: ReferenceRunner | None
+) -> float:
+    """Fraction of steps in the window where a speed limit clipped the follower's command."""
+    mask = _window(result.t[:-1], params)
+    sat = result.saturated[mask][:, _followers(result, params), 0]
+    return float(sat.mean()) if sat.size else math.nan
+
+
+def min_speed_ratio(result: Result, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
+    """Lowest speed of the follower(s) in the window divided by the leader's mean speed there."""
+    mask = _window(result.t[:-1], params)
+    v = result.commands[mask]
+    if not v.size:
+        return math.nan
+    lead = float(np.mean(np.abs(v[:, 0, 0])))
+    return float(v[:, _followers(result, params), 0].min()) / lead if lead > 0 else math.nan
+
+
+def _turn_mask(
+    result: Result, t: FloatArray, second_half_straights: bool = False
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    turn = np.zeros(t.shape, dtype=bool)
+    straight = np.zeros(t.shape, dtype=bool)
+    for start, end, _ in _segment_windows(result, turning=True):
+        turn |= (t >= start) & (t < end)
+    for start, end, _ in _segment_windows(result, turning=False):
+        straight |= (t >= (0.5 * (start + end) if second_half_straights else start)) & (t < end)
+    return turn, straight
+
+
+def turn_heading_peak_ratio(result: Result, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
+    """Peak ``|e_theta|`` during the leader's turns over the peak in the second halves of its straights.
+
+    Both after ``t_start`` (past the initial gathering). A ratio well above 1 says the heading-error peaks
+    coincide with the turns.
+    """
+    turn, straight = _turn_mask(result, result.t, second_half_straights=True)
+    after = result.t >= params["t_start"]
+    eth = np.abs(result.errors[:, 1:, 2])
+    a, b = eth[turn & after], eth[straight & after]
+    if not a.size or not b.size:
+        return math.nan
+    return float(a.max()) / float(b.max()) if b.max() > 0 else math.inf
+
+
+def violations_in_turns(result: Result, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
+    """Fraction of the (2.18) violations (follower-steps) that fall in the leader's turns; NaN if none."""
+    turn, _ = _turn_mask(result, result.t[:-1])
+    viol = ~(result.margin[:-1, 1:] > 0)
+    total = int(viol.sum())
+    return float(viol[turn].sum()) / total if total else math.nan
+
+
+def _iae_after(result: Result, t_start: float) -> float:
+    mask = result.t[:-1] >= t_start
+    return float(np.abs(result.errors[:-1][mask, 1:]).sum() * result.dt)
+
+
+def iae_ratio(result: Result, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
+    """IAE (sum over followers of |e_x| + |e_y| + |e_theta|) after ``t_start``, over the reference's."""
+    own = _iae_after(result, params["t_start"])
+    other = _iae_after(_reference(params, ref), params["t_start"])
+    return own / other if other > 0 else (math.inf if own > 0 else 1.0)
+
+
 #: Claim kinds by name.
 CLAIM_KINDS: dict[str, ClaimKind] = {
     "straight_slot_error": ClaimKind(
@@ -170,6 +263,45 @@ CLAIM_KINDS: dict[str, ClaimKind] = {
         "<",
         {"omega_max": 0.1},
         "max |mean omega_j / omega_i - 1| over the second half of turns with |omega_i| <= omega_max",
+    ),
+    "max_position_error": ClaimKind(
+        max_position_error,
+        "<",
+        {"t_start": 0.0, "t_end": 1e9, "follower": 0.0},
+        "max |(e_x, e_y)| [m] over [t_start, t_end] (follower 0: all, -1: the last, k: follower k)",
+    ),
+    "max_heading_error": ClaimKind(
+        max_heading_error,
+        "<",
+        {"t_start": 0.0, "t_end": 1e9, "follower": 0.0},
+        "max |e_theta| [rad] over [t_start, t_end]",
+    ),
+    "speed_saturation_fraction": ClaimKind(
+        speed_saturation_fraction,
+        ">",
+        {"t_start": 0.0, "t_end": 1e9, "follower": -1.0},
+        "fraction of steps in [t_start, t_end] where a speed limit clipped the follower's command",
+    ),
+    "min_speed_ratio": ClaimKind(
+        min_speed_ratio,
+        "<",
+        {"t_start": 0.0, "t_end": 1e9, "follower": -1.0},
+        "lowest follower speed in [t_start, t_end] / the leader's mean speed there",
+    ),
+    "turn_heading_peak_ratio": ClaimKind(
+        turn_heading_peak_ratio,
+        ">",
+        {"t_start": 30.0},
+        "peak |e_theta| in the leader's turns / peak in the second halves of its straights, after t_start",
+    ),
+    "violations_in_turns": ClaimKind(
+        violations_in_turns, ">", {}, "fraction of the (2.18) violations that fall in the leader's turns"
+    ),
+    "iae_ratio": ClaimKind(
+        iae_ratio,
+        "<",
+        {"reference": "", "t_start": 30.0},
+        "IAE (|e_x| + |e_y| + |e_theta| summed over followers) after t_start / the reference scenario's",
     ),
     "path_length_ratio": ClaimKind(
         path_length_ratio, ">", {"reference": ""}, "followers' path length / the reference scenario's"
@@ -199,7 +331,8 @@ def evaluate_claims(
         kind = CLAIM_KINDS[c.kind]
         params = {**kind.params, **c.params}
         value = float(kind.check(result, params, reference))
-        ok = math.isfinite(value) and (value < c.threshold if kind.compare == "<" else value > c.threshold)
+        compare = c.compare or kind.compare
+        ok = not math.isnan(value) and (value < c.threshold if compare == "<" else value > c.threshold)
         out.append(
             {
                 "id": c.id,
@@ -207,7 +340,7 @@ def evaluate_claims(
                 "passed": bool(ok),
                 "value": value if math.isfinite(value) else None,
                 "threshold": c.threshold,
-                "compare": kind.compare,
+                "compare": compare,
                 "kind": c.kind,
             }
         )

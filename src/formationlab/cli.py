@@ -13,6 +13,7 @@ import shutil
 import sys
 import tempfile
 import time
+import tomllib
 from collections.abc import Sequence
 from pathlib import Path as FsPath
 from typing import Any, NoReturn
@@ -22,10 +23,12 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from formationlab import __version__
+from formationlab.pso import CLERC_KENNEDY
 from formationlab.results import PLOT_FILES, SUMMARY_FILE, Result, load_result, save_result
 from formationlab.scenarios import ScenarioError, builtin_names, builtin_text, load_scenario
 from formationlab.simulate import Progress as SimProgress
 from formationlab.simulate import check_run_size
+from formationlab.tuning import TUNING_MODES
 
 DEFAULT_SCENARIO = "fig5.1a"
 
@@ -59,6 +62,39 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _finite_float(flag: str) -> Any:
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{flag} = {text!r}: expected a number") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{flag} = {text}: expected a finite number")
+        return value
+
+    return parse
+
+
+def _toml_value(text: str) -> Any:
+    """A command-line value read as TOML (numbers, booleans, arrays), else as a plain string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
+    """``["tuning=literal", "dt=0.02"]`` to field overrides; ``tuning=MODE`` means ``tuning.mode=MODE``."""
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or not key or any(not part for part in key.split(".")):
+            raise InputError(f"--set {item!r}: expected FIELD=VALUE, e.g. tuning.mode=literal")
+        out["tuning.mode" if key == "tuning" else key] = _toml_value(value.strip())
+    return out
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for the docs and tests)."""
     parser = _Parser(prog="formationlab", description="Formation control of groups of mobile robots.")
@@ -76,6 +112,42 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--t-final", type=_positive_float, help="override the duration [s]")
     run.add_argument("--no-plots", action="store_true", help="write result.npz and summary.json only")
     run.add_argument("--check", action="store_true", help="exit with code 1 if a claim fails")
+    run.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="override a scenario field, e.g. --set tuning=literal --set tuning.box=[0.2,2] --set dt=0.02",
+    )
+
+    stab = sub.add_parser("pso-stability", help="order-1 and order-2 stability of PSO settings (3.7)-(3.10)")
+    stab.add_argument("--w", type=_finite_float("--w"), default=CLERC_KENNEDY[0], help="inertia weight")
+    stab.add_argument(
+        "--c1", type=_finite_float("--c1"), default=CLERC_KENNEDY[1], help="c1_max (group best)"
+    )
+    stab.add_argument(
+        "--c2", type=_finite_float("--c2"), default=CLERC_KENNEDY[2], help="c2_max (personal best)"
+    )
+    stab.add_argument("--plot", type=FsPath, help="draw both regions with the point marked into this PNG")
+
+    cmp_ = sub.add_parser("compare", help="run a scenario under several tunings or settings and seeds")
+    cmp_.add_argument("scenario", help="built-in name or FILE.toml")
+    cmp_.add_argument(
+        "--tuning",
+        help="comma-separated tuning modes, e.g. fixed,literal,one-step,offline (default: the file's)",
+    )
+    cmp_.add_argument(
+        "--vary",
+        metavar="FIELD=V1,V2",
+        help="compare values of another field instead, e.g. --vary tuning.box=[0.1,2],[0.2,2]",
+    )
+    cmp_.add_argument("--seeds", default="0-4", help="seeds, e.g. 0-9 or 1,4,7 (default 0-4)")
+    cmp_.add_argument(
+        "--set", action="append", default=[], metavar="FIELD=VALUE", help="override for every run"
+    )
+    cmp_.add_argument(
+        "--out", type=FsPath, help="folder for compare.json and compare.csv (default runs/compare-NAME)"
+    )
 
     export = sub.add_parser("export", help="print a built-in scenario's TOML, to start one's own")
     export.add_argument("name")
@@ -190,7 +262,7 @@ def _cmd_list(out: Console) -> int:
 def _cmd_run(args: argparse.Namespace, out: Console, err: Console) -> int:
     from formationlab.runner import run_scenario
 
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(args.scenario, overrides=parse_overrides(args.set))
     seed = scenario.seed if args.seed is None else args.seed
     out_dir: FsPath = args.out or FsPath("runs") / f"{scenario.name}-s{seed}"
     for folder in (out_dir, *out_dir.parents):
@@ -287,6 +359,157 @@ def _cmd_plot(args: argparse.Namespace, out: Console) -> int:
     return 0
 
 
+def _cmd_pso_stability(args: argparse.Namespace, out: Console) -> int:
+    from formationlab.pso import stability
+
+    v = stability(args.w, args.c1, args.c2)
+    table = Table(title=f"PSO stability: w = {v.w:g}, c1_max = {v.c1_max:g}, c2_max = {v.c2_max:g}")
+    table.add_column("order")
+    table.add_column("condition")
+    table.add_column("spectral radius")
+    table.add_column("verdict")
+    eig = ", ".join(f"{e.real:.4g}{e.imag:+.4g}j" for e in v.eigenvalues)
+    table.add_row(
+        "1 (mean)",
+        f"-1 < w < 1 and 0 < c = {v.c_mean:g} < 2(1 + w) = {2 * (1 + v.w):g}; eigenvalues {eig}",
+        f"{v.order1_radius:.4g}",
+        "stable" if v.order1_stable else "[red]UNSTABLE[/red]",
+    )
+    bound = "n/a" if math.isnan(v.order2_bound) else f"{v.order2_bound:.4g}"
+    table.add_row(
+        "2 (mean square)",
+        f"rho(second-moment matrix) < 1; for c1_max = c2_max: c < 12(1 - w^2)/(7 - 5w) = {bound}",
+        f"{v.order2_radius:.4g}",
+        "stable" if v.order2_stable else "[red]UNSTABLE[/red]",
+    )
+    out.print(table)
+    if args.plot is not None:
+        from formationlab.plotting import save_pso_stability
+
+        _check_output_file(args.plot, "--plot")
+        out.print(f"wrote {save_pso_stability(args.w, args.c1, args.c2, args.plot)}")
+    return 0
+
+
+def _check_output_file(path: FsPath, flag: str) -> None:
+    if path.suffix.lower() != ".png":
+        raise InputError(f"{flag} = {path}: expected a .png file name")
+    for folder in path.parents:
+        if folder.exists() and not folder.is_dir():
+            raise InputError(f"{flag} = {path}: {folder} exists and is not a folder")
+    if path.is_dir():
+        raise InputError(f"{flag} = {path}: is a folder")
+
+
+def _cmd_compare(args: argparse.Namespace, out: Console, err: Console) -> int:
+    from formationlab.compare import aggregate, compare, parse_seeds
+
+    try:
+        seeds = parse_seeds(args.seeds)
+    except ValueError as exc:
+        raise InputError(f"--seeds = {exc}") from None
+    overrides = parse_overrides(args.set)
+    if args.tuning and args.vary:
+        raise InputError("--tuning and --vary: give one of them")
+    variants: list[dict[str, Any]]
+    if args.tuning:
+        modes = [m.strip() for m in args.tuning.split(",")]
+        bad = [m for m in modes if m not in TUNING_MODES]
+        if bad or not modes:
+            raise InputError(f"--tuning = {args.tuning!r}: allowed modes {', '.join(TUNING_MODES)}")
+        variants = [{"tuning.mode": m} for m in modes]
+    elif args.vary:
+        key, sep, values = args.vary.partition("=")
+        if not sep or not key.strip():
+            raise InputError(f"--vary = {args.vary!r}: expected FIELD=V1,V2,...")
+        parsed = _toml_value(f"[{values}]")
+        if not isinstance(parsed, list) or not parsed:
+            raise InputError(f"--vary = {args.vary!r}: values must be a comma-separated TOML list")
+        variants = [{key.strip(): v} for v in parsed]
+    else:
+        variants = [{}]
+    for variant in variants:  # validate every variant before the first run
+        load_scenario(args.scenario, overrides={**overrides, **variant})
+    name = load_scenario(args.scenario, overrides=overrides).name
+    out_dir: FsPath = args.out or FsPath("runs") / f"compare-{name}"
+    for folder in (out_dir, *out_dir.parents):
+        if folder.exists() and not folder.is_dir():
+            raise InputError(f"--out = {out_dir}: {folder} exists and is not a folder")
+    progress = Progress(
+        TextColumn(f"compare {name}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total} runs"),
+        TimeRemainingColumn(),
+        console=err,
+        transient=True,
+    )
+    with progress:
+        task = progress.add_task("runs", total=len(variants) * len(seeds))
+        rows = compare(
+            args.scenario,
+            variants,
+            seeds,
+            overrides=overrides,
+            callback=lambda done, total: progress.update(task, completed=done),
+        )
+    summary = aggregate(rows)
+    table = Table(title=f"{name}: {len(seeds)} seeds ({args.seeds}) per variant; medians over runs")
+    cols = (
+        "variant",
+        "settled",
+        "settle time [s]",
+        "IAE",
+        "max err after settle [m]",
+        "(2.18) violations",
+        "fallbacks",
+        "claims passed",
+    )
+    for col in cols:
+        table.add_column(col)
+
+    def fmt(x: float | None, spec: str = ".3g") -> str:
+        return "n/a" if x is None else format(x, spec)
+
+    for a in summary:
+        table.add_row(
+            a["variant"],
+            f"{a['settled']}/{a['runs']}",
+            fmt(a["settle_time_median"], ".1f"),
+            fmt(a["iae_median"], ".1f"),
+            fmt(a["max_error_after_settle_median"]),
+            str(a["zero_dynamics_violations"]),
+            str(a["tuning_fallbacks"]),
+            f"{a['claims_passed']}/{a['claims_total']}",
+        )
+    out.print(table)
+    written = _write_compare(out_dir, rows, summary)
+    out.print(f"wrote {', '.join(str(p) for p in written)}")
+    return 0
+
+
+def _write_compare(
+    out_dir: FsPath, rows: list[dict[str, Any]], summary: list[dict[str, Any]]
+) -> list[FsPath]:
+    import csv
+    import io
+
+    from formationlab.results import atomic_write
+
+    def write_json(tmp: FsPath) -> None:
+        tmp.write_text(json.dumps({"runs": rows, "summary": summary}, indent=2) + "\n", encoding="utf-8")
+
+    def write_csv(tmp: FsPath) -> None:
+        buf = io.StringIO()
+        writer = csv.DictWriter(buf, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+        tmp.write_text(buf.getvalue(), encoding="utf-8")
+
+    atomic_write(out_dir / "compare.json", write_json)
+    atomic_write(out_dir / "compare.csv", write_csv)
+    return [out_dir / "compare.json", out_dir / "compare.csv"]
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``formationlab`` command; returns the exit code."""
     out = Console()
@@ -302,6 +525,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 0
         if args.command == "show":
             return _cmd_show(args, out)
+        if args.command == "pso-stability":
+            return _cmd_pso_stability(args, out)
+        if args.command == "compare":
+            return _cmd_compare(args, out, err)
         return _cmd_plot(args, out)
     except (InputError, ScenarioError) as exc:
         print(f"formationlab: error: {exc}", file=sys.stderr)

@@ -7,7 +7,8 @@ broadcast together. The leader ``i`` may be any robot (in chains it is the follo
 
 from __future__ import annotations
 
-from typing import Literal
+from dataclasses import dataclass
+from typing import Literal, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -273,6 +274,45 @@ def steady_turn(v_i: ArrayLike, omega_i: ArrayLike, offsets: ArrayLike) -> tuple
     return e_star, v_star
 
 
+@dataclass(frozen=True)
+class LevelState:
+    """What a lambda tuner sees for the B followers of one tree level: unpacked arrays of shape (B,).
+
+    ``(xi, yi, ci, si, vi, wi)`` are the parents' positions, heading cosines and sines and applied
+    commands; ``(xj, yj, cj, sj)`` the followers'; ``off`` their ``(H, K, L, R)``; ``e_theta`` (2.6).
+    """
+
+    xi: FloatArray
+    yi: FloatArray
+    ci: FloatArray
+    si: FloatArray
+    vi: FloatArray
+    wi: FloatArray
+    xj: FloatArray
+    yj: FloatArray
+    cj: FloatArray
+    sj: FloatArray
+    off: tuple[FloatArray, FloatArray, FloatArray, FloatArray]
+    e_theta: FloatArray
+
+
+@dataclass(frozen=True)
+class TuneChoice:
+    """A tuner's choice for B followers: ``lam`` (B, 2), its ``fitness`` (B,), ``fallback`` (B,) bool."""
+
+    lam: FloatArray
+    fitness: FloatArray
+    fallback: BoolArray
+
+
+class Tuner(Protocol):
+    """Chooses (lambda_x, lambda_y) for the followers of one level at one step."""
+
+    def choose(self, state: LevelState, rng: np.random.Generator) -> TuneChoice:
+        """Rates for the B followers of ``state``."""
+        ...
+
+
 class LeaderFollowerController:
     """One control step of a whole formation tree, level by level (spec 4.3).
 
@@ -286,9 +326,19 @@ class LeaderFollowerController:
         ``lambda_x, lambda_y`` per follower (the leader's row is ignored).
     bounds : Bounds
     law : {"corrected", "printed"}
+    tuner : object with ``choose(LevelState, rng) -> TuneChoice``, optional
+        Chooses ``lambda`` per follower at every step (``formationlab.tuning.OnlineTuner``, section 3.5);
+        without it the fixed ``lam`` is used.
     """
 
-    def __init__(self, formation: Formation, lam: ArrayLike, bounds: Bounds, law: Law = "corrected") -> None:
+    def __init__(
+        self,
+        formation: Formation,
+        lam: ArrayLike,
+        bounds: Bounds,
+        law: Law = "corrected",
+        tuner: Tuner | None = None,
+    ) -> None:
         n = formation.n_robots
         lm = np.broadcast_to(np.asarray(lam, dtype=float), (n, 2)).copy()
         if np.any(lm[1:] <= 0) or not np.all(np.isfinite(lm[1:])):
@@ -299,6 +349,7 @@ class LeaderFollowerController:
         self.lam = lm
         self.bounds = bounds
         self.law: Law = law
+        self.tuner = tuner
         off = formation.offsets
         self._levels = [
             (
@@ -318,6 +369,8 @@ class LeaderFollowerController:
         leader_command: ArrayLike,
         *,
         info: bool = True,
+        rng: np.random.Generator | None = None,
+        lam: ArrayLike | None = None,
     ) -> tuple[FloatArray, dict[str, FloatArray | BoolArray]]:
         """Commands for every robot at poses ``(N, 3)``; the leader's command is given.
 
@@ -329,14 +382,19 @@ class LeaderFollowerController:
         leader_command : array_like, shape (2,)
         info : bool
             Also return errors, zero-dynamics margin and saturation flags.
+        rng : Generator, optional
+            For the tuner's swarms (required with a tuner).
+        lam : array_like, shape (N, 2), optional
+            Use these rates instead of the fixed ones or the tuner's (e.g. within a Runge-Kutta step).
 
         Returns
         -------
         commands : ndarray, shape (N, 2)
             Saturated commands, the ones to apply.
         info : dict
-            ``errors`` (N, 3), ``margin`` (N,), ``saturated`` (N, 2) bool; NaN / False for the leader.
-            Empty when ``info`` is False.
+            ``errors`` (N, 3), ``margin`` (N,), ``saturated`` (N, 2) bool, ``lam`` (N, 2) the rates used,
+            ``tune_fallback`` (N,) bool (no feasible lambda was found) and ``tune_fitness`` (N,);
+            NaN / False for the leader. With ``info`` False only ``lam``.
         """
         p = np.asarray(poses, dtype=float)
         n = self.formation.n_robots
@@ -353,7 +411,36 @@ class LeaderFollowerController:
         err = np.full((n, 3), np.nan) if info else None
         margin = np.full(n, np.nan) if info else None
         printed = self.law == "printed"
+        used = np.full((n, 2), np.nan)
+        fallback = np.zeros(n, dtype=bool)
+        fitness = np.full(n, np.nan)
+        given = None if lam is None else np.asarray(lam, dtype=float)
         for idx, par, off, lx, ly in self._levels:
+            if given is not None:
+                lx, ly = given[idx, 0], given[idx, 1]
+            elif self.tuner is not None:
+                if rng is None:
+                    raise ValueError("a tuned controller needs rng")
+                state = LevelState(
+                    x[par],
+                    y[par],
+                    c[par],
+                    s[par],
+                    v[par],
+                    w[par],
+                    x[idx],
+                    y[idx],
+                    c[idx],
+                    s[idx],
+                    off,
+                    wrap_angle(p[idx, 2] - p[par, 2]),
+                )
+                choice = self.tuner.choose(state, rng)
+                lx, ly = choice.lam[:, 0], choice.lam[:, 1]
+                fallback[idx] = choice.fallback
+                fitness[idx] = choice.fitness
+            used[idx, 0] = lx
+            used[idx, 1] = ly
             vj, wj, ex, ey, qx, qy = _drive_kernel(
                 x[par],
                 y[par],
@@ -381,6 +468,13 @@ class LeaderFollowerController:
                 margin[idx] = np.hypot(qx, qy) - np.abs(w[par] * off[2])
         cmd = np.stack([v, w], axis=-1)
         if err is None or margin is None:
-            return cmd, {}
+            return cmd, {"lam": used}
         err[1:, 2] = wrap_angle(p[1:, 2] - p[self.formation.parent[1:], 2])
-        return cmd, {"errors": err, "margin": margin, "saturated": sat}
+        return cmd, {
+            "errors": err,
+            "margin": margin,
+            "saturated": sat,
+            "lam": used,
+            "tune_fallback": fallback,
+            "tune_fitness": fitness,
+        }

@@ -21,7 +21,14 @@ from matplotlib.patches import Polygon
 
 from formationlab.results import Result, atomic_write
 
-__all__ = ["plot_errors", "plot_trajectories", "save_plots"]
+__all__ = [
+    "plot_errors",
+    "plot_lambda",
+    "plot_pso_stability",
+    "plot_trajectories",
+    "save_plots",
+    "save_pso_stability",
+]
 
 _COLORS = [f"C{i}" for i in range(10)]  # the default colour cycle
 
@@ -109,13 +116,87 @@ def plot_errors(result: Result, axes: np.ndarray[Any, Any] | None = None) -> np.
     return axes
 
 
+def plot_lambda(result: Result, axes: np.ndarray[Any, Any] | None = None) -> np.ndarray[Any, Any]:
+    """The attenuation rates ``lambda_x``, ``lambda_y`` each follower used, against time.
+
+    Returns
+    -------
+    ndarray of Axes, shape (2,)
+    """
+    if axes is None:
+        _, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    t = result.t[:-1]
+    for c, label in enumerate((r"$\lambda_x$ [1/s]", r"$\lambda_y$ [1/s]")):
+        ax = axes[c]
+        for j in range(1, result.n_robots):
+            ax.plot(t, result.lam[:, j, c], color=_COLORS[j % len(_COLORS)], lw=0.8, label=f"follower {j}")
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+    mode = result.extra.get("tuning", "fixed")
+    axes[0].set_title(f"{result.scenario}: attenuation rates ({mode} tuning)")
+    axes[0].legend(loc="best", fontsize="small")
+    axes[-1].set_xlabel("t [s]")
+    return axes
+
+
+def plot_pso_stability(w: float, c1_max: float, c2_max: float, ax: Axes | None = None) -> Axes:
+    """Order-1 and order-2 stability regions of PSO in the (w, c) plane, with the point marked (spec 6.3).
+
+    ``c`` is the mean acceleration bound ``(c1_max + c2_max) / 2``; the order-2 boundary is Poli's
+    ``12 (1 - w^2) / (7 - 5 w)`` for ``c1_max = c2_max = c``.
+    """
+    from formationlab.pso import stability
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6, 5))
+    ws = np.linspace(-1.0, 1.0, 401)
+    ax.fill_between(
+        ws, 0.0, 2.0 * (1.0 + ws), color="C0", alpha=0.2, label="order 1 (mean): 0 < c < 2(1 + w)"
+    )
+    ax.fill_between(
+        ws,
+        0.0,
+        12.0 * (1.0 - ws**2) / (7.0 - 5.0 * ws),
+        color="C2",
+        alpha=0.35,
+        label="order 2 (mean square): c < 12(1 - w²)/(7 - 5w)",
+    )
+    verdict = stability(w, c1_max, c2_max)
+    c = verdict.c_mean
+    marker = "o" if verdict.stable else "x"
+    one = "stable" if verdict.order1_stable else "unstable"
+    two = "stable" if verdict.order2_stable else "unstable"
+    ax.plot([w], [c], marker, color="C3", ms=9, label=f"w = {w:g}, c = {c:g}: mean {one}, mean square {two}")
+    ax.axhline(2.0, color="0.5", lw=0.8, ls="--")
+    ax.text(-0.95, 2.05, "chapter's c_max = 2", fontsize="small", color="0.4")
+    ax.set_xlim(-1.1, 1.1)
+    ax.set_ylim(0.0, max(4.2, c + 0.3))
+    ax.set_xlabel("inertia weight w")
+    ax.set_ylabel("c = (c1_max + c2_max) / 2")
+    ax.set_title("PSO stability regions (3.7)-(3.10)")
+    ax.legend(loc="upper left", fontsize="small")
+    ax.grid(True, alpha=0.3)
+    return ax
+
+
+def save_pso_stability(w: float, c1_max: float, c2_max: float, path: FsPath) -> FsPath:
+    """Draw :func:`plot_pso_stability` into ``path`` (atomically)."""
+    fig, ax = plt.subplots(figsize=(6.5, 5), layout="constrained")
+    plot_pso_stability(w, c1_max, c2_max, ax)
+    _save(fig, FsPath(path))
+    return FsPath(path)
+
+
 def _save(fig: Figure, path: FsPath) -> None:
     atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120))
     plt.close(fig)
 
 
 def save_plots(result: Result, out_dir: FsPath) -> list[FsPath]:
-    """Write ``trajectories.png`` and ``errors.png`` into ``out_dir`` (atomically); return their paths."""
+    """Write ``trajectories.png``, ``errors.png`` and, for a tuned run, ``lambda.png`` (atomically).
+
+    Returns the paths written.
+    """
     out = FsPath(out_dir)
     fig, ax = plt.subplots(figsize=(7, 6), layout="constrained")
     plot_trajectories(result, ax)
@@ -123,4 +204,10 @@ def save_plots(result: Result, out_dir: FsPath) -> list[FsPath]:
     fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True, layout="constrained")
     plot_errors(result, axes)
     _save(fig, out / "errors.png")
-    return [out / "trajectories.png", out / "errors.png"]
+    written = [out / "trajectories.png", out / "errors.png"]
+    if result.extra.get("tuning", "fixed") != "fixed":
+        fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True, layout="constrained")
+        plot_lambda(result, axes)
+        _save(fig, out / "lambda.png")
+        written.append(out / "lambda.png")
+    return written

@@ -31,7 +31,7 @@ def _umask() -> int:
 
 
 RESULT_FILE = "result.npz"
-PLOT_FILES = ("trajectories.png", "errors.png")
+PLOT_FILES = ("trajectories.png", "errors.png", "lambda.png")
 SUMMARY_FILE = "summary.json"
 
 
@@ -63,6 +63,13 @@ class Result:
         Predicted slots in the physical leader's frame (spec 4.1).
     segments : ndarray, shape (S, 3)
         The leader path ``(duration, v, omega)``.
+    lam : ndarray, shape (T - 1, N, 2)
+        ``lambda_x, lambda_y`` used by each follower over each step (saved as ``lambda``); NaN for the
+        leader.
+    tune_fallback : ndarray of bool, shape (T - 1, N)
+        Steps where the tuner found no feasible lambda and fell back (spec 7.2 step 8).
+    extra : dict
+        Run information that is not an array (``tuning`` mode, offline tuning result).
     """
 
     scenario: str
@@ -79,6 +86,8 @@ class Result:
     offsets: FloatArray
     slots: FloatArray
     segments: FloatArray
+    lam: FloatArray
+    tune_fallback: BoolArray
     extra: dict[str, Any] = field(default_factory=dict, compare=False)
 
     @property
@@ -116,7 +125,15 @@ _ARRAYS = (
     "offsets",
     "slots",
     "segments",
+    "lam",
+    "tune_fallback",
 )
+#: Names in result.npz where they differ from the attribute.
+_FILE_NAMES = {"lam": "lambda"}
+
+
+def _file_name(attr: str) -> str:
+    return _FILE_NAMES.get(attr, attr)
 
 
 def _settle_index(err: FloatArray, tol: float) -> int | None:
@@ -126,6 +143,14 @@ def _settle_index(err: FloatArray, tol: float) -> int | None:
         return None
     idx = np.flatnonzero(bad)
     return 0 if idx.size == 0 else int(idx[-1]) + 1
+
+
+def _nanmean_rows(lam: FloatArray) -> FloatArray:
+    """Mean lambda of each robot over the run, shape (N, 2); NaN rows for the leader."""
+    out = np.full(lam.shape[1:], np.nan)
+    has = ~np.isnan(lam).all(axis=(0, 2))
+    out[has] = lam[:, has].mean(axis=0)
+    return out
 
 
 def _finite(x: float) -> float | None:
@@ -160,6 +185,10 @@ def summarize(result: Result, claims: list[dict[str, Any]] | None = None) -> dic
         # follower-steps: the margin at t_k belongs to the command applied over [t_k, t_k+1)
         "zero_dynamics_violations": int(np.sum(~(result.margin[:-1, 1:] > 0))),
         "saturated_fraction": float(follower_sat.mean()) if follower_sat.size else 0.0,
+        "iae": float(np.abs(result.errors[:-1, 1:]).sum() * result.dt),
+        "tuning": result.extra.get("tuning", "fixed"),
+        "tuning_fallbacks": int(result.tune_fallback[:, 1:].sum()),
+        "lambda_mean": [None if np.isnan(row).all() else row.tolist() for row in _nanmean_rows(result.lam)],
         "parent": result.parent.tolist(),
         "offsets": [None if np.isnan(row).all() else row.tolist() for row in result.offsets],
         "slots": result.slots.tolist(),
@@ -189,8 +218,14 @@ def atomic_write(path: FsPath, write: Callable[[FsPath], None]) -> None:
 def save_result(result: Result, summary: Mapping[str, Any], out_dir: FsPath) -> list[FsPath]:
     """Write ``result.npz`` and ``summary.json`` into ``out_dir`` atomically; return the paths."""
     out = FsPath(out_dir)
-    arrays = {name: getattr(result, name) for name in _ARRAYS}
-    meta = {"scenario": result.scenario, "seed": result.seed, "dt": result.dt, "tolerance": result.tolerance}
+    arrays = {_file_name(name): getattr(result, name) for name in _ARRAYS}
+    meta = {
+        "scenario": result.scenario,
+        "seed": result.seed,
+        "dt": result.dt,
+        "tolerance": result.tolerance,
+        "extra": result.extra,
+    }
 
     def write_npz(tmp: FsPath) -> None:
         with open(tmp, "wb") as fh:
@@ -219,11 +254,11 @@ def load_result(run_dir: FsPath) -> Result:
         raise FileNotFoundError(f"{path}: no such file (expected a run folder written by 'formationlab run')")
     try:
         with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as data:
-            missing = [n for n in (*_ARRAYS, "meta") if n not in data.files]
+            missing = [_file_name(n) for n in (*_ARRAYS, "meta") if _file_name(n) not in data.files]
             if missing:
                 raise ValueError(f"{path}: missing field(s) {', '.join(missing)}")
             meta = json.loads(str(data["meta"]))
-            arrays = {n: np.array(data[n]) for n in _ARRAYS}
+            arrays = {n: np.array(data[_file_name(n)]) for n in _ARRAYS}
         if not isinstance(meta, dict) or not {"scenario", "dt", "tolerance"} <= meta.keys():
             raise ValueError(f"{path}: 'meta' lacks scenario, dt or tolerance")
         t, poses = arrays["t"], arrays["poses"]
@@ -257,4 +292,7 @@ def load_result(run_dir: FsPath) -> Result:
         offsets=arrays["offsets"].astype(float),
         slots=arrays["slots"].astype(float),
         segments=arrays["segments"].astype(float),
+        lam=arrays["lam"].astype(float),
+        tune_fallback=arrays["tune_fallback"].astype(bool),
+        extra=dict(meta.get("extra") or {}),
     )

@@ -15,6 +15,7 @@ from formationlab.leader_follower import Law, LeaderFollowerController
 from formationlab.models import Bounds, unicycle_rates, unicycle_step
 from formationlab.paths import Path
 from formationlab.results import Result
+from formationlab.tuning import OnlineTuner, TuningSpec, tune_offline
 
 if TYPE_CHECKING:
     from formationlab.scenarios import Scenario
@@ -78,6 +79,8 @@ def simulate_formation(
     name: str = "custom",
     seed: int | None = None,
     callback: ProgressCallback | None = None,
+    tuning: TuningSpec | None = None,
+    rng: np.random.Generator | None = None,
 ) -> Result:
     """Simulate a leader-follower formation along a leader path.
 
@@ -106,6 +109,11 @@ def simulate_formation(
         Position-error tolerance for the settling metrics [m].
     callback : callable, optional
         Called with a :class:`Progress` about 200 times over the run.
+    tuning : TuningSpec, optional
+        How lambda is chosen (section 3.5); default fixed ``lam``.
+    rng : Generator, optional
+        Random stream of the tuner's swarms; required for the ``literal``, ``one-step`` and ``offline``
+        modes.
 
     Returns
     -------
@@ -122,7 +130,28 @@ def simulate_formation(
     p0 = np.asarray(initial, dtype=float)
     if p0.shape != (n, 3):
         raise ValueError(f"initial poses must have shape ({n}, 3), got {p0.shape}")
-    ctrl = LeaderFollowerController(formation, lam, bounds or Bounds(), law)
+    lim = bounds or Bounds()
+    spec = tuning or TuningSpec()
+    tuner: OnlineTuner | None = None
+    extra: dict[str, object] = {"tuning": spec.mode}
+    if spec.mode != "fixed" and rng is None:
+        raise ValueError(f"tuning mode {spec.mode!r} needs rng")
+    if spec.mode == "offline" and rng is not None:
+        lam, extra["offline"] = tune_offline(
+            formation,
+            path,
+            p0,
+            dt=dt,
+            t_final=horizon,
+            bounds=lim,
+            spec=spec,
+            rng=rng,
+            integrator=integrator,
+            law=law,
+        )
+    elif spec.mode in ("literal", "one-step"):
+        tuner = OnlineTuner(spec.mode, spec.box, spec.options, lim, dt, printed=law == "printed")
+    ctrl = LeaderFollowerController(formation, lam, lim, law, tuner)
     n_steps = check_run_size(n, horizon, dt)
     t: FloatArray = np.arange(n_steps + 1, dtype=np.float64) * float(dt)
     lead_cmd = path.mean_command(t[:-1], t[1:])
@@ -132,22 +161,26 @@ def simulate_formation(
     errors = np.empty((n_steps + 1, n, 3))
     margin = np.empty((n_steps + 1, n))
     saturated = np.empty((n_steps, n, 2), dtype=bool)
+    lam_used = np.empty((n_steps, n, 2))
+    fallback = np.empty((n_steps, n), dtype=bool)
     poses[0] = p0
     every = max(1, n_steps // 200)
 
     for k in range(n_steps + 1):
         u0 = lead_cmd[min(k, n_steps - 1)]
-        cmd, info = ctrl.step(float(t[k]), poses[k], u0)
+        cmd, info = ctrl.step(float(t[k]), poses[k], u0, rng=rng)
         errors[k] = info["errors"]
         margin[k] = info["margin"]
         if k == n_steps:
             break
         commands[k] = cmd
         saturated[k] = info["saturated"]
+        lam_used[k] = info["lam"]
+        fallback[k] = info["tune_fallback"]
         if integrator == "zoh":
             poses[k + 1] = unicycle_step(poses[k], cmd, dt)
         else:
-            poses[k + 1] = _rk4(ctrl, float(t[k]), poses[k], cmd, u0, dt)
+            poses[k + 1] = _rk4(ctrl, float(t[k]), poses[k], cmd, u0, dt, lam_used[k])
         if callback is not None and (k % every == 0 or k == n_steps - 1):
             callback(Progress(k + 1, n_steps, float(t[k + 1])))
 
@@ -166,16 +199,28 @@ def simulate_formation(
         offsets=np.asarray(formation.offsets, dtype=float),
         slots=formation.slots(),
         segments=np.asarray(path.segments, dtype=float),
+        lam=lam_used,
+        tune_fallback=fallback,
+        extra=extra,
     )
 
 
 def _rk4(
-    ctrl: LeaderFollowerController, t: float, pose: FloatArray, cmd0: FloatArray, u0: FloatArray, dt: float
+    ctrl: LeaderFollowerController,
+    t: float,
+    pose: FloatArray,
+    cmd0: FloatArray,
+    u0: FloatArray,
+    dt: float,
+    lam: FloatArray,
 ) -> FloatArray:
-    """One classical Runge-Kutta step of the closed loop; headings are integrated unwrapped."""
+    """One classical Runge-Kutta step of the closed loop; headings are integrated unwrapped.
+
+    The rates chosen at the start of the step (by a tuner, if any) are held over its stages.
+    """
 
     def rates(tt: float, p: FloatArray) -> FloatArray:
-        c, _ = ctrl.step(tt, p, u0, info=False)
+        c, _ = ctrl.step(tt, p, u0, info=False, lam=lam)
         return unicycle_rates(p, c)
 
     k1 = unicycle_rates(pose, cmd0)
@@ -263,4 +308,6 @@ def simulate(
         name=scenario.name,
         seed=seed,
         callback=callback,
+        tuning=scenario.tuning,
+        rng=gen,
     )

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import re
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path as FsPath
@@ -21,9 +22,11 @@ from formationlab.claims import CLAIM_KINDS, ClaimSpec
 from formationlab.formations import SCHEMES, SIDED_SCHEMES, Formation, build_scheme
 from formationlab.models import Bounds
 from formationlab.paths import BUILTIN_PATHS, Path, builtin_path
+from formationlab.pso import CLERC_KENNEDY, PSOOptions
 from formationlab.scenarios._reader import MISSING as _Missing
 from formationlab.scenarios._reader import ScenarioError, TableReader
 from formationlab.simulate import check_run_size
+from formationlab.tuning import TUNING_MODES, TuningSpec
 
 __all__ = [
     "InitialSpec",
@@ -69,6 +72,7 @@ class Scenario:
     law: Literal["corrected", "printed"] = "corrected"
     tolerance: float = 0.05
     claims: tuple[ClaimSpec, ...] = ()
+    tuning: TuningSpec = field(default_factory=TuningSpec)
     figure: str = ""
     description: str = ""
     source: str = "<python>"
@@ -95,8 +99,8 @@ def builtin_text(name: str) -> str:
     return resources.files(__package__).joinpath(_BUILTIN, f"{name}.toml").read_text(encoding="utf-8")
 
 
-def load_scenario(name_or_path: str | FsPath) -> Scenario:
-    """Load a built-in scenario by name, or a scenario file by path.
+def load_scenario(name_or_path: str | FsPath, overrides: Mapping[str, Any] | None = None) -> Scenario:
+    """Load a built-in scenario by name, or a scenario file by path, with optional field overrides.
 
     Raises
     ------
@@ -106,7 +110,12 @@ def load_scenario(name_or_path: str | FsPath) -> Scenario:
     """
     text_name = str(name_or_path)
     if text_name in builtin_names():
-        return parse_scenario(builtin_text(text_name), source=f"builtin:{text_name}", default_name=text_name)
+        return parse_scenario(
+            builtin_text(text_name),
+            source=f"builtin:{text_name}",
+            default_name=text_name,
+            overrides=overrides,
+        )
     path = FsPath(name_or_path)
     if path.suffix.lower() != ".toml" and not path.exists():
         raise ScenarioError(
@@ -119,17 +128,29 @@ def load_scenario(name_or_path: str | FsPath) -> Scenario:
         raise ScenarioError(f"{path}: no such file") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"{path}: cannot read: {exc}") from None
-    return parse_scenario(text, source=str(path), default_name=path.stem)
+    return parse_scenario(text, source=str(path), default_name=path.stem, overrides=overrides)
 
 
-def parse_scenario(text: str, *, source: str = "<string>", default_name: str = "custom") -> Scenario:
-    """Parse and validate scenario TOML text (see :func:`load_scenario`)."""
+def parse_scenario(
+    text: str,
+    *,
+    source: str = "<string>",
+    default_name: str = "custom",
+    overrides: Mapping[str, Any] | None = None,
+) -> Scenario:
+    """Parse and validate scenario TOML text (see :func:`load_scenario`).
+
+    ``overrides`` maps dotted field paths to values (``{"tuning.mode": "literal"}``); they replace the
+    file's values before validation, so they are checked like the file's own.
+    """
     try:
         data = tomllib.loads(text.removeprefix("\ufeff"))  # a byte-order mark is not TOML, but harmless
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{source}: invalid TOML: {exc}") from None
     except RecursionError:
         raise ScenarioError(f"{source}: invalid TOML: nested too deeply") from None
+    for dotted, value in (overrides or {}).items():
+        _set_dotted(data, dotted, value, source)
     top = TableReader(data, "", source)
     name = top.string("name", default_name)
     if not _NAME.fullmatch(name):
@@ -166,6 +187,7 @@ def parse_scenario(text: str, *, source: str = "<string>", default_name: str = "
     bounds = _bounds(top.table("bounds"))
     initial = _initial(top.table("initial"), formation.n_robots)
     claims = tuple(_claim(c) for c in top.tables("claims"))
+    tuning = _tuning(top.table("tuning"))
     top.finish()
     return Scenario(
         name=name,
@@ -182,10 +204,39 @@ def parse_scenario(text: str, *, source: str = "<string>", default_name: str = "
         law="printed" if law == "printed" else "corrected",
         tolerance=tolerance,
         claims=claims,
+        tuning=tuning,
         figure=figure,
         description=description,
         source=source,
     )
+
+
+def _set_dotted(data: dict[str, Any], dotted: str, value: Any, source: str) -> None:
+    """Set ``a.b.c = value`` in parsed TOML, creating tables on the way."""
+    keys = dotted.split(".")
+    node = data
+    for k in keys[:-1]:
+        nxt = node.setdefault(k, {})
+        if not isinstance(nxt, dict):
+            raise ScenarioError(f"{source}: {dotted}: {k} is not a table, cannot set a field below it")
+        node = nxt
+    node[keys[-1]] = value
+
+
+def _tuning(tab: TableReader) -> TuningSpec:
+    mode = tab.string("mode", "fixed", choices=TUNING_MODES)
+    box = tab.numbers("box", 2, [0.1, 2.0], what="[lambda_min, lambda_max]")
+    if not 0 < box[0] <= box[1]:
+        tab.fail("box", box, "need 0 < lambda_min <= lambda_max")
+    n_p = tab.integer("particles", 10, ge=1, le=10_000, what="particles per swarm")
+    n_it = tab.integer("iterations", 10, ge=1, le=10_000, what="PSO iterations per step")
+    w = tab.number("w", CLERC_KENNEDY[0], what="inertia weight")
+    c1 = tab.number("c1_max", CLERC_KENNEDY[1], ge=0.0, what="acceleration toward the group best")
+    c2 = tab.number("c2_max", CLERC_KENNEDY[2], ge=0.0, what="acceleration toward the personal best")
+    reinit = tab.integer("max_reinit", 10, ge=0, le=1000, what="re-draws of infeasible initial particles")
+    tab.finish()
+    options = PSOOptions(n_particles=n_p, max_iter=n_it, w=w, c1_max=c1, c2_max=c2, max_reinit=reinit)
+    return TuningSpec(mode="fixed" if mode == "fixed" else mode, box=(box[0], box[1]), options=options)  # type: ignore[arg-type]
 
 
 def _formation(tab: TableReader) -> Formation:
@@ -327,12 +378,17 @@ def _claim(tab: TableReader) -> ClaimSpec:
     kind_name = tab.string("kind", choices=tuple(CLAIM_KINDS))
     threshold = tab.number("threshold", what="threshold of the check")
     kind = CLAIM_KINDS[kind_name]
+    compare = tab.string("compare", kind.compare, choices=("<", ">"))
     params: dict[str, Any] = {}
     for key, default in kind.params.items():
         if isinstance(default, str):
             value: Any = tab.string(key, choices=builtin_names())
+        elif key == "follower":
+            value = float(
+                tab.integer(key, int(default), ge=-1, what="follower index, 0 = all, -1 = the last")
+            )
         else:
             value = tab.number(key, default, ge=0.0)
         params[key] = value
     tab.finish()
-    return ClaimSpec(id=cid, text=text, kind=kind_name, threshold=threshold, params=params)
+    return ClaimSpec(id=cid, text=text, kind=kind_name, threshold=threshold, params=params, compare=compare)

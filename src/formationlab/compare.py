@@ -1,0 +1,110 @@
+"""Run one scenario under several settings and seeds side by side: the comparison the chapter lacks."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path as FsPath
+from typing import Any
+
+import numpy as np
+
+from formationlab.runner import run_scenario
+from formationlab.scenarios import load_scenario
+
+__all__ = ["METRICS", "aggregate", "compare", "parse_seeds"]
+
+#: Per-run metrics collected from ``summary.json``.
+METRICS = ("settle_time", "iae", "max_error_after_settle", "zero_dynamics_violations", "tuning_fallbacks")
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"0-9"``, ``"1,4,7"`` or ``"0-3,10"`` to a list of seeds >= 0.
+
+    Raises
+    ------
+    ValueError
+        For anything else, or an empty range.
+    """
+    seeds: list[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        lo, sep, hi = part.partition("-")
+        if not lo.isdigit() or (sep and not hi.isdigit()):
+            raise ValueError(f"{text!r}: expected seeds like 0-9 or 1,4,7 (integers >= 0)")
+        a, b = int(lo), int(hi) if sep else int(lo)
+        if b < a:
+            raise ValueError(f"{text!r}: empty range {part}")
+        seeds.extend(range(a, b + 1))
+    return seeds
+
+
+def compare(
+    scenario: str | FsPath,
+    variants: Sequence[Mapping[str, Any]],
+    seeds: Sequence[int],
+    *,
+    overrides: Mapping[str, Any] | None = None,
+    callback: Callable[[int, int], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Run ``scenario`` for every variant (a dict of field overrides) and seed.
+
+    Returns
+    -------
+    list of dict
+        One row per run: ``variant`` (a label), ``seed``, the :data:`METRICS`, ``claims_passed`` and
+        ``claims_total``.
+    """
+    rows: list[dict[str, Any]] = []
+    total = len(variants) * len(seeds)
+    done = 0
+    for variant in variants:
+        label = ", ".join(f"{k}={v}" for k, v in variant.items()) or "as given"
+        sc = load_scenario(scenario, overrides={**(overrides or {}), **variant})
+        for seed in seeds:
+            _, summary = run_scenario(sc, rng=seed)
+            claims = summary["claims"]
+            rows.append(
+                {
+                    "variant": label,
+                    "seed": seed,
+                    **{m: summary.get(m) for m in METRICS},
+                    "claims_passed": sum(bool(c["passed"]) for c in claims),
+                    "claims_total": len(claims),
+                }
+            )
+            done += 1
+            if callback is not None:
+                callback(done, total)
+    return rows
+
+
+def aggregate(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """One line per variant.
+
+    Medians of the metrics (the settle time over the runs that settle), totals of zero-dynamics
+    violations, fallbacks and claims, and how many runs settled.
+    """
+    out = []
+    for label in dict.fromkeys(r["variant"] for r in rows):
+        sub = [r for r in rows if r["variant"] == label]
+
+        def med(key: str, sub: Sequence[Mapping[str, Any]] = sub) -> float | None:
+            vals = [float(r[key]) for r in sub if r[key] is not None and math.isfinite(float(r[key]))]
+            return float(np.median(vals)) if vals else None
+
+        out.append(
+            {
+                "variant": label,
+                "runs": len(sub),
+                "settled": sum(r["settle_time"] is not None for r in sub),
+                "settle_time_median": med("settle_time"),
+                "iae_median": med("iae"),
+                "max_error_after_settle_median": med("max_error_after_settle"),
+                "zero_dynamics_violations": sum(int(r["zero_dynamics_violations"]) for r in sub),
+                "tuning_fallbacks": sum(int(r["tuning_fallbacks"]) for r in sub),
+                "claims_passed": sum(int(r["claims_passed"]) for r in sub),
+                "claims_total": sum(int(r["claims_total"]) for r in sub),
+            }
+        )
+    return out

@@ -1,0 +1,402 @@
+"""Batched particle swarm optimisation (spec 6.1) and its convergence analysis (spec 6.2, 6.3).
+
+The engine knows no robots. It minimises ``B`` independent problems at once: positions ``(B, P, D)``,
+a vectorised cost ``(B, P, D) -> (B, P)``, box bounds per swarm, and an optional feasibility test
+``(B, P, D) -> (B, P)`` bool. Update (3.1)-(3.2), with the chapter's labels (``c1`` pulls toward the
+group best, ``c2`` toward the personal best) and coefficients drawn per particle and per dimension at
+every iteration:
+
+    v <- w v + U[0, c1_max] (g_best - x) + U[0, c2_max] (p_best - x),   x <- clip(x + v, box).
+
+Only feasible particles may become personal or group best; infeasible ones are re-drawn uniformly
+(spec 7.2, 7.3 items 3, 5). Defaults are the Clerc-Kennedy constriction point ``w = 0.7298``,
+``c1_max = c2_max = 1.49618``, stable in mean and in mean square (spec 6.3); the chapter's
+``c_max = 2`` is mean-square stable only for ``1/3 < w < 1/2`` (erratum E9).
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "CHAPTER_C_MAX",
+    "CLERC_KENNEDY",
+    "PSOOptions",
+    "PSOResult",
+    "PSOStability",
+    "minimize",
+    "stability",
+]
+
+log = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+Cost = Callable[[FloatArray], FloatArray]
+Feasible = Callable[[FloatArray], BoolArray]
+RngLike = int | np.random.Generator | Sequence[np.random.Generator] | None
+
+#: Clerc & Kennedy (2002) constriction: phi = 4.1 gives chi = 0.72984 and c = chi * 2.05 = 1.49618.
+CLERC_KENNEDY = (0.7298, 1.49618, 1.49618)
+#: The chapter's acceleration bound (section 3.3).
+CHAPTER_C_MAX = 2.0
+
+
+@dataclass(frozen=True)
+class PSOOptions:
+    """Swarm settings.
+
+    Attributes
+    ----------
+    n_particles : int
+        Particles per swarm ``P``.
+    max_iter : int
+        Iterations (cost evaluations per particle).
+    w : float
+        Inertia weight (the "omega" of (3.7)-(3.10), erratum E8).
+    c1_max, c2_max : float
+        Bounds of the uniform acceleration coefficients toward the group and personal best (3.1).
+    v_clamp : float
+        Velocity limit per dimension as a fraction of the box width.
+    max_reinit : int
+        How many times infeasible initial particles are re-drawn before the run starts (the chapter's
+        "until all satisfy" needs a cap, spec 7.3 item 5).
+    """
+
+    n_particles: int = 20
+    max_iter: int = 50
+    w: float = CLERC_KENNEDY[0]
+    c1_max: float = CLERC_KENNEDY[1]
+    c2_max: float = CLERC_KENNEDY[2]
+    v_clamp: float = 0.5
+    max_reinit: int = 10
+
+    def __post_init__(self) -> None:
+        if self.n_particles < 1:
+            raise ValueError(f"n_particles = {self.n_particles} must be >= 1")
+        if self.max_iter < 1:
+            raise ValueError(f"max_iter = {self.max_iter} must be >= 1")
+        if not (self.c1_max >= 0 and self.c2_max >= 0):
+            raise ValueError(f"c1_max = {self.c1_max}, c2_max = {self.c2_max} must be >= 0")
+        if not self.v_clamp > 0:
+            raise ValueError(f"v_clamp = {self.v_clamp} must be > 0")
+        if self.max_reinit < 0:
+            raise ValueError(f"max_reinit = {self.max_reinit} must be >= 0")
+
+
+@dataclass(frozen=True)
+class PSOResult:
+    """Outcome of :func:`minimize`.
+
+    For a single problem (1-D bounds) ``x`` is ``(D,)`` and ``fun``, ``success``, ``fallback`` are
+    scalars; for ``B`` problems they are ``(B, D)`` and ``(B,)`` arrays.
+
+    Attributes
+    ----------
+    x : ndarray
+        Best feasible point found (the fallback point where none was feasible).
+    fun : float or ndarray
+        Its cost.
+    nit : int
+        Iterations run.
+    nfev : int
+        Cost evaluations per swarm (``nit * n_particles``).
+    success : bool or ndarray
+        A feasible point was found.
+    fallback : bool or ndarray
+        No feasible point: ``x`` is the point of lowest cost among all evaluated, feasible or not.
+    message : str
+    stable : bool
+        The settings are stable in mean and mean square (:func:`stability`).
+    """
+
+    x: FloatArray
+    fun: FloatArray | float
+    nit: int
+    nfev: int
+    success: BoolArray | bool
+    fallback: BoolArray | bool
+    message: str
+    stable: bool
+
+
+class _Streams:
+    """Uniform draws from one generator for all swarms, or one generator per swarm."""
+
+    def __init__(self, rng: RngLike, n_swarms: int) -> None:
+        if isinstance(rng, Sequence) and not isinstance(rng, str | bytes):
+            gens = list(rng)
+            if len(gens) != n_swarms or not all(isinstance(g, np.random.Generator) for g in gens):
+                raise ValueError(f"rng: a sequence must hold one Generator per swarm ({n_swarms})")
+            self.per_swarm: list[np.random.Generator] | None = gens
+            self.shared = gens[0]
+        else:
+            self.per_swarm = None
+            self.shared = np.random.default_rng(rng)
+
+    def random(self, shape: tuple[int, ...]) -> FloatArray:
+        """Uniform [0, 1) draws of shape ``(B, *shape)``."""
+        if self.per_swarm is None:
+            return self.shared.random((self.n_swarms, *shape))
+        return np.stack([g.random(shape) for g in self.per_swarm])
+
+    @property
+    def n_swarms(self) -> int:
+        return self._n
+
+    @n_swarms.setter
+    def n_swarms(self, n: int) -> None:
+        self._n = n
+
+
+def _as_batch(lower: ArrayLike, upper: ArrayLike) -> tuple[FloatArray, FloatArray, bool]:
+    lo = np.asarray(lower, dtype=float)
+    hi = np.asarray(upper, dtype=float)
+    if lo.shape != hi.shape or lo.ndim not in (1, 2) or lo.shape[-1] < 1:
+        raise ValueError(f"lower and upper must both be (D,) or (B, D); got {lo.shape} and {hi.shape}")
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        raise ValueError("bounds must be finite")
+    if np.any(hi < lo):
+        raise ValueError("every upper bound must be >= its lower bound")
+    single = lo.ndim == 1
+    return (lo[None], hi[None], True) if single else (lo, hi, False)
+
+
+def minimize(
+    cost: Cost,
+    lower: ArrayLike,
+    upper: ArrayLike,
+    *,
+    options: PSOOptions | None = None,
+    rng: RngLike = None,
+    feasible: Feasible | None = None,
+    init: ArrayLike | None = None,
+    callback: Callable[[int, FloatArray, FloatArray], bool | None] | None = None,
+) -> PSOResult:
+    """Minimise ``cost`` over a box with a particle swarm, for one or ``B`` problems at once.
+
+    Parameters
+    ----------
+    cost : callable
+        ``(P, D) -> (P,)`` for a single problem (1-D bounds), ``(B, P, D) -> (B, P)`` for a batch.
+    lower, upper : array_like, shape (D,) or (B, D)
+        Box bounds; particles never leave them.
+    options : PSOOptions, optional
+    rng : int, Generator, sequence of Generators, or None
+        One generator for all swarms, or one per swarm (then a batch gives the same answer as separate
+        calls with the same generators).
+    feasible : callable, optional
+        Same shapes as ``cost``, returns bool. Infeasible particles never become best and are re-drawn.
+    init : array_like, shape (k, D) or (B, k, D), optional
+        Seed particles (warm start), clipped to the box; the other ``P - k`` are drawn uniformly.
+    callback : callable, optional
+        ``callback(iteration, g_best (B, D), g_fit (B,))`` after every iteration; returning True stops.
+
+    Returns
+    -------
+    PSOResult
+    """
+    opt = options or PSOOptions()
+    lo, hi, single = _as_batch(lower, upper)
+    n_swarms, dim = lo.shape
+    n_p = opt.n_particles
+    streams = _Streams(rng, n_swarms)
+    streams.n_swarms = n_swarms
+    verdict = _cached_stability(opt.w, opt.c1_max, opt.c2_max)
+    if not verdict.stable:
+        log.warning(
+            "PSO settings w=%g, c1_max=%g, c2_max=%g are not stable: %s",
+            opt.w,
+            opt.c1_max,
+            opt.c2_max,
+            verdict.summary(),
+        )
+
+    def call(
+        fn: Callable[[FloatArray], NDArray[np.generic]], x: FloatArray, what: str
+    ) -> NDArray[np.generic]:
+        out = np.asarray(fn(x[0]) if single else fn(x))
+        out = out[None] if single else out
+        if out.shape != (n_swarms, n_p):
+            want = f"({n_p},)" if single else f"({n_swarms}, {n_p})"
+            raise ValueError(
+                f"{what} returned shape {out.shape[1:] if single else out.shape}, expected {want}"
+            )
+        return out
+
+    width = hi - lo
+    x = lo[:, None] + streams.random((n_p, dim)) * width[:, None]
+    if init is not None:
+        seeds = np.asarray(init, dtype=float)
+        seeds = np.broadcast_to(seeds[None] if seeds.ndim == 2 else seeds, (n_swarms, *seeds.shape[-2:]))
+        k = min(seeds.shape[1], n_p)
+        if seeds.shape[2] != dim:
+            raise ValueError(f"init must have {dim} columns, got {seeds.shape[2]}")
+        x[:, :k] = np.clip(seeds[:, :k], lo[:, None], hi[:, None])
+    if feasible is not None:
+        for _ in range(opt.max_reinit):
+            bad = ~call(feasible, x, "feasible").astype(bool)
+            if not bad.any():
+                break
+            fresh = lo[:, None] + streams.random((n_p, dim)) * width[:, None]
+            x = np.where(bad[..., None], fresh, x)
+
+    vel = np.zeros_like(x)
+    vmax = opt.v_clamp * width[:, None]
+    lo3, hi3 = lo[:, None], hi[:, None]
+    pbest = x.copy()
+    pfit = np.full((n_swarms, n_p), np.inf)
+    gbest = x[:, 0].copy()
+    gfit = np.full(n_swarms, np.inf)
+    fb_x = x[:, 0].copy()
+    fb_f = np.full(n_swarms, np.inf)
+    rows = np.arange(n_swarms)
+    nit = 0
+    message = "maximum number of iterations reached"
+    for it in range(opt.max_iter):
+        nit = it + 1
+        f = np.asarray(call(cost, x, "cost"), dtype=float)
+        ok = ~np.isnan(f)
+        if feasible is not None:
+            ok &= call(feasible, x, "feasible").astype(bool)
+        if not np.isfinite(gfit).all():  # track the fallback (lowest cost, feasible or not) while needed
+            raw = np.where(np.isnan(f), np.inf, f)
+            k_raw = np.argmin(raw, axis=1)
+            better_raw = raw[rows, k_raw] < fb_f
+            fb_x[better_raw] = x[rows, k_raw][better_raw]
+            fb_f[better_raw] = raw[rows, k_raw][better_raw]
+        fit = np.where(ok, f, np.inf)
+        imp = fit < pfit
+        pbest = np.where(imp[..., None], x, pbest)
+        pfit = np.minimum(pfit, fit)
+        k_best = np.argmin(pfit, axis=1)
+        cand = pfit[rows, k_best]
+        better = cand < gfit
+        if better.any():
+            gbest[better] = pbest[rows, k_best][better]
+            gfit[better] = cand[better]
+        if callback is not None and callback(it, gbest.copy(), gfit.copy()):
+            message = "stopped by callback"
+            break
+        if it == opt.max_iter - 1:
+            break
+        r = streams.random((2, n_p, dim))
+        vel = opt.w * vel + opt.c1_max * r[:, 0] * (gbest[:, None] - x) + opt.c2_max * r[:, 1] * (pbest - x)
+        vel = np.minimum(np.maximum(vel, -vmax), vmax)
+        moved = np.minimum(np.maximum(x + vel, lo3), hi3)
+        have_g = np.isfinite(gfit)
+        if not have_g.all():  # a swarm with no feasible particle yet waits for its re-drawn ones
+            moved = np.where(have_g[:, None, None], moved, x)
+            vel = np.where(have_g[:, None, None], vel, 0.0)
+        x = moved
+        if not ok.all():  # infeasible particles are replaced by fresh uniform draws (spec 7.2 step 6)
+            fresh = lo3 + streams.random((n_p, dim)) * width[:, None]
+            x = np.where(ok[..., None], x, fresh)
+            vel = np.where(ok[..., None], vel, 0.0)
+    success = np.isfinite(gfit)
+    x_out = np.where(success[:, None], gbest, fb_x)
+    f_out = np.where(success, gfit, fb_f)
+    if not success.all():
+        message += f"; no feasible point in {int((~success).sum())} of {n_swarms} swarm(s): fallback used"
+    if single:
+        return PSOResult(
+            x_out[0],
+            float(f_out[0]),
+            nit,
+            nit * n_p,
+            bool(success[0]),
+            bool(not success[0]),
+            message,
+            verdict.stable,
+        )
+    return PSOResult(x_out, f_out, nit, nit * n_p, success, ~success, message, verdict.stable)
+
+
+@dataclass(frozen=True)
+class PSOStability:
+    """Convergence verdicts of (3.7)-(3.10), corrected (spec 6.2, 6.3).
+
+    Attributes
+    ----------
+    w, c1_max, c2_max : float
+    c_mean : float
+        ``E[c1 + c2] = (c1_max + c2_max) / 2``.
+    eigenvalues : ndarray of complex, shape (2,)
+        Of the mean system (3.7): ``[[1 - c, -w], [c, w]]`` with ``c = c_mean``.
+    order1_radius : float
+        Their largest modulus.
+    order1_stable : bool
+        ``-1 < w < 1`` and ``0 < c_mean < 2 (1 + w)`` (Jury conditions).
+    order2_radius : float
+        Spectral radius of the second-moment matrix.
+    order2_stable : bool
+        Mean-square stability (``order2_radius < 1``).
+    order2_bound : float
+        Poli's bound on ``c1_max = c2_max = c``: ``c < 12 (1 - w^2) / (7 - 5 w)`` (NaN outside -1 < w < 1).
+    """
+
+    w: float
+    c1_max: float
+    c2_max: float
+    c_mean: float
+    eigenvalues: NDArray[np.complex128]
+    order1_radius: float
+    order1_stable: bool
+    order2_radius: float
+    order2_stable: bool
+    order2_bound: float
+
+    @property
+    def stable(self) -> bool:
+        """Stable in both senses."""
+        return self.order1_stable and self.order2_stable
+
+    def summary(self) -> str:
+        """One line with both verdicts."""
+        one = "stable" if self.order1_stable else "UNSTABLE"
+        two = "stable" if self.order2_stable else "UNSTABLE"
+        return (
+            f"order 1 (mean) {one}, spectral radius {self.order1_radius:.4g}; "
+            f"order 2 (mean square) {two}, spectral radius {self.order2_radius:.4g}"
+        )
+
+
+@functools.lru_cache(maxsize=64)
+def _cached_stability(w: float, c1_max: float, c2_max: float) -> PSOStability:
+    return stability(w, c1_max, c2_max)
+
+
+def second_moment_matrix(w: float, c1_max: float, c2_max: float) -> FloatArray:
+    """Matrix of the recursion of ``(E x_k^2, E x_k x_{k-1}, E x_{k-1}^2)`` under stagnation (spec 6.3)."""
+    e_phi = (c1_max + c2_max) / 2.0
+    var_phi = (c1_max**2 + c2_max**2) / 12.0
+    e_a = 1.0 + w - e_phi
+    e_a2 = var_phi + e_a**2
+    return np.array([[e_a2, -2.0 * w * e_a, w**2], [e_a, -w, 0.0], [1.0, 0.0, 0.0]])
+
+
+def stability(w: float, c1_max: float, c2_max: float) -> PSOStability:
+    """Order-1 and order-2 stability of the PSO update for ``(w, c1_max, c2_max)`` (spec 6.3)."""
+    c = (c1_max + c2_max) / 2.0
+    eig = np.linalg.eigvals(np.array([[1.0 - c, -w], [c, w]]))
+    rho1 = float(np.abs(eig).max())
+    rho2 = float(np.abs(np.linalg.eigvals(second_moment_matrix(w, c1_max, c2_max))).max())
+    bound = 12.0 * (1.0 - w**2) / (7.0 - 5.0 * w) if -1.0 < w < 1.0 else float("nan")
+    return PSOStability(
+        w=float(w),
+        c1_max=float(c1_max),
+        c2_max=float(c2_max),
+        c_mean=float(c),
+        eigenvalues=eig.astype(np.complex128),
+        order1_radius=rho1,
+        order1_stable=bool(-1.0 < w < 1.0 and 0.0 < c < 2.0 * (1.0 + w)),
+        order2_radius=rho2,
+        order2_stable=bool(rho2 < 1.0),
+        order2_bound=float(bound),
+    )

@@ -1,0 +1,259 @@
+"""PSO tuning of the error attenuation rates (lambda_x, lambda_y), section 3.5 (spec 7).
+
+Four modes (spec 7.3 item 1, the readings A, B, C):
+
+* ``fixed``: no tuning, the scenario's gains.
+* ``literal`` (reading A, the chapter's steps 1-7): at every control step and for every follower, PSO
+  minimises ``J(z) - |omega_i L|`` (eq. (3.11) with the corrected (2.15)) over the box, subject to (2.18)
+  strictly and the command bounds (3.12). Minimising it pushes toward the stability boundary and, when the
+  follower is behind, toward ``lambda_min``: the settling time is about ``ln(e0 / tol) / lambda_min``.
+* ``one-step`` (reading C, the default tuner): same constraints, fitness the one-step-ahead tracking error
+  ``|e_x| exp(-lambda_x dt) + |e_y| exp(-lambda_y dt) + |e_theta + (omega_j(z) - omega_i) dt|`` of (3.12).
+* ``offline`` (reading B): one constant pair for all followers, chosen before the run by PSO over the whole
+  leader path, fitness the integrated ``|e_x| + |e_y| + |e_theta|`` of all followers, feasible when (2.18)
+  holds at every step. The particles are simulated side by side as copies of the formation sharing one leader.
+
+The online tuners handle all followers of one tree level in one batched PSO call (followers are the batch
+axis), so a control step costs one PSO call per level.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from formationlab.leader_follower import LevelState, TuneChoice, _drive_kernel
+from formationlab.models import Bounds
+from formationlab.pso import PSOOptions, RngLike, minimize
+
+if TYPE_CHECKING:
+    from formationlab.formations import Formation
+    from formationlab.paths import Path
+
+__all__ = ["TUNING_MODES", "LevelState", "OnlineTuner", "TuneChoice", "TuningSpec", "tune_offline"]
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+TuningMode = Literal["fixed", "literal", "one-step", "offline"]
+TUNING_MODES: tuple[str, ...] = ("fixed", "literal", "one-step", "offline")
+
+
+@dataclass(frozen=True)
+class TuningSpec:
+    """How lambda is chosen.
+
+    Attributes
+    ----------
+    mode : {"fixed", "literal", "one-step", "offline"}
+    box : (float, float)
+        Search interval ``[lambda_min, lambda_max]`` for both rates (spec 7.1 proposes [0.1, 2]).
+    options : PSOOptions
+        Swarm size, iterations and coefficients (spec 7.3 item 4: P = 10, k_max = 10).
+    """
+
+    mode: TuningMode = "fixed"
+    box: tuple[float, float] = (0.1, 2.0)
+    options: PSOOptions = field(default_factory=lambda: PSOOptions(n_particles=10, max_iter=10))
+
+    def __post_init__(self) -> None:
+        if self.mode not in TUNING_MODES:
+            raise ValueError(f"tuning mode {self.mode!r}: allowed {', '.join(TUNING_MODES)}")
+        lo, hi = self.box
+        if not 0 < lo <= hi:
+            raise ValueError(f"tuning box {self.box}: need 0 < lambda_min <= lambda_max")
+
+
+class OnlineTuner:
+    """The per-step tuners, readings A (``literal``) and C (``one-step``).
+
+    Parameters
+    ----------
+    mode : {"literal", "one-step"}
+    box : (float, float)
+    options : PSOOptions
+    bounds : Bounds
+        Command bounds of (3.12): a candidate whose unsaturated command leaves them is infeasible.
+    dt : float
+        Control step, for the one-step-ahead error.
+    printed : bool
+        Use the printed law (E2) for the candidate commands.
+    """
+
+    def __init__(
+        self,
+        mode: str,
+        box: tuple[float, float],
+        options: PSOOptions,
+        bounds: Bounds,
+        dt: float,
+        printed: bool = False,
+    ) -> None:
+        if mode not in ("literal", "one-step"):
+            raise ValueError(f"online tuner mode {mode!r}: allowed 'literal' or 'one-step'")
+        self.mode = mode
+        self.box = box
+        self.options = options
+        self.bounds = bounds
+        self.dt = dt
+        self.printed = printed
+
+    def evaluate(self, s: LevelState, z: FloatArray) -> tuple[FloatArray, BoolArray]:
+        """Fitness and feasibility of candidates ``z`` (B, P, 2) for the B followers of ``s``."""
+        return self._evaluate(self._base(s), z)
+
+    def _base(self, s: LevelState) -> dict[str, FloatArray]:
+        """The parts of (2.11) that do not depend on lambda, shaped (B, 1) to broadcast over particles.
+
+        ``q = p_h_dot - Lambda e`` is affine in lambda, so a candidate costs a dozen array operations.
+        """
+        zero = np.zeros_like(s.xi)
+        _, _, ex, ey, hx, hy = _drive_kernel(
+            s.xi, s.yi, s.ci, s.si, s.vi, s.wi, s.xj, s.yj, s.cj, s.sj, s.off, zero, zero, False
+        )
+        _, _, L, R = s.off
+        base = {
+            "ex": ex,
+            "ey": ey,
+            "hx": hx,
+            "hy": hy,
+            "cj": s.cj,
+            "sj": s.sj,
+            "L": L,
+            "R": R,
+            "wi": s.wi,
+            "turn": np.abs(s.wi * L),
+            "e_theta": s.e_theta,
+        }
+        return {k: np.asarray(v, dtype=float)[:, None] for k, v in base.items()}
+
+    def _evaluate(self, g: dict[str, FloatArray], z: FloatArray) -> tuple[FloatArray, BoolArray]:
+        lx, ly = z[..., 0], z[..., 1]
+        qx = g["hx"] - lx * g["ex"]
+        qy = g["hy"] - ly * g["ey"]
+        cj, sj = g["cj"], g["sj"]
+        wj = (qy * cj - qx * sj) / g["L"]
+        if self.printed:  # E2, see drive_command
+            v_bar = g["hx"] * cj + g["hy"] * sj - lx * g["ex"] * cj - ly * g["ey"] * cj
+        else:
+            v_bar = qx * cj + qy * sj
+        vj = v_bar + g["R"] * wj
+        margin = np.hypot(qx, qy) - g["turn"]  # J - |omega_i L|, spec 5.1
+        b = self.bounds
+        ok = (margin > 0) & (g["L"] > 0) & (vj >= b.v_min) & (vj <= b.v_max) & (np.abs(wj) <= b.omega_max)
+        if self.mode == "literal":
+            return margin, ok
+        fit = (
+            np.abs(g["ex"]) * np.exp(-lx * self.dt)
+            + np.abs(g["ey"]) * np.exp(-ly * self.dt)
+            + np.abs(g["e_theta"] + (wj - g["wi"]) * self.dt)
+        )
+        return fit, ok
+
+    def choose(self, s: LevelState, rng: RngLike) -> TuneChoice:
+        """One batched PSO call for the followers of a level (followers are the batch axis)."""
+        n = s.xi.shape[0]
+        lo = np.full((n, 2), self.box[0])
+        hi = np.full((n, 2), self.box[1])
+        cache: dict[bytes, tuple[FloatArray, BoolArray]] = {}
+        base = self._base(s)
+
+        def ev(z: FloatArray) -> tuple[FloatArray, BoolArray]:
+            key = z.tobytes()  # minimize asks for cost and feasibility of the same particles
+            if key not in cache:
+                cache.clear()
+                cache[key] = self._evaluate(base, z)
+            return cache[key]
+
+        res = minimize(lambda z: ev(z)[0], lo, hi, options=self.options, rng=rng, feasible=lambda z: ev(z)[1])
+        return TuneChoice(
+            lam=np.asarray(res.x, dtype=float),
+            fitness=np.asarray(res.fun, dtype=float),
+            fallback=np.asarray(res.fallback, dtype=bool),
+        )
+
+
+def _replicate(formation: Formation, copies: int) -> Formation:
+    """One leader and ``copies`` copies of the followers, each copy with its own tree below the leader."""
+    from formationlab.formations import Formation
+
+    n_f = formation.n_robots - 1
+    parent = [-1]
+    offsets = [formation.offsets[0]]
+    for c in range(copies):
+        base = 1 + c * n_f
+        for j in range(1, formation.n_robots):
+            p = int(formation.parent[j])
+            parent.append(0 if p == 0 else base + p - 1)
+            offsets.append(formation.offsets[j])
+    return Formation(
+        parent=np.asarray(parent, dtype=np.int64), offsets=np.asarray(offsets), name="replicated"
+    )
+
+
+def tune_offline(
+    formation: Formation,
+    path: Path,
+    initial: ArrayLike,
+    *,
+    dt: float,
+    t_final: float | None,
+    bounds: Bounds,
+    spec: TuningSpec,
+    rng: RngLike,
+    integrator: Any = "zoh",
+    law: Any = "corrected",
+) -> tuple[FloatArray, dict[str, Any]]:
+    """Reading B: one constant (lambda_x, lambda_y) for the whole run, chosen by PSO over the run.
+
+    Each PSO iteration simulates all particles at once, as copies of the formation that share one leader
+    (the followers do not interact). Fitness: ``sum_j integral (|e_x| + |e_y| + |e_theta|) dt``; feasible
+    when no follower-step violates (2.18).
+
+    Returns
+    -------
+    lam : ndarray, shape (2,)
+    info : dict
+        ``fitness``, ``feasible``, ``evaluations``.
+    """
+    from formationlab.simulate import simulate_formation
+
+    p0 = np.asarray(initial, dtype=float)
+    n_f = formation.n_robots - 1
+    n_p = spec.options.n_particles
+    big = _replicate(formation, n_p)
+    start = np.vstack([p0[:1], np.tile(p0[1:], (n_p, 1))])
+    memo: dict[bytes, tuple[FloatArray, BoolArray]] = {}
+
+    def run(z: FloatArray) -> tuple[FloatArray, BoolArray]:
+        key = z.tobytes()
+        if key not in memo:
+            lam = np.vstack([[np.nan, np.nan], np.repeat(z, n_f, axis=0)])
+            res = simulate_formation(
+                big,
+                path,
+                start,
+                dt=dt,
+                t_final=t_final,
+                lam=np.nan_to_num(lam, nan=1.0),
+                bounds=bounds,
+                integrator=integrator,
+                law=law,
+            )
+            err = np.abs(res.errors[:, 1:]).sum(axis=-1)  # (T, P * n_f)
+            iae = (err[:-1].sum(axis=0) * dt).reshape(n_p, n_f).sum(axis=1)
+            viol = (~(res.margin[:-1, 1:] > 0)).sum(axis=0).reshape(n_p, n_f).sum(axis=1)
+            memo.clear()
+            memo[key] = (iae, viol == 0)
+        return memo[key]
+
+    lo = np.full(2, spec.box[0])
+    hi = np.full(2, spec.box[1])
+    res = minimize(lambda z: run(z)[0], lo, hi, options=spec.options, rng=rng, feasible=lambda z: run(z)[1])
+    return np.asarray(res.x, dtype=float), {
+        "fitness": float(res.fun),
+        "feasible": bool(res.success),
+        "evaluations": res.nfev,
+    }
