@@ -239,13 +239,15 @@ def minimize(
         if seeds.shape[2] != dim:
             raise ValueError(f"init must have {dim} columns, got {seeds.shape[2]}")
         x[:, :k] = np.clip(seeds[:, :k], lo[:, None], hi[:, None])
-    if feasible is not None:
-        for _ in range(opt.max_reinit):
+    if feasible is not None and opt.max_reinit > 0:
+        # Candidates for every re-draw come in one block, so that each swarm's stream is consumed the same
+        # way whatever the other swarms do (a batch then equals separate calls).
+        spare = lo[:, None, None] + streams.random((opt.max_reinit, n_p, dim)) * width[:, None, None]
+        for r in range(opt.max_reinit):
             bad = ~call(feasible, x, "feasible").astype(bool)
             if not bad.any():
                 break
-            fresh = lo[:, None] + streams.random((n_p, dim)) * width[:, None]
-            x = np.where(bad[..., None], fresh, x)
+            x = np.where(bad[..., None], spare[:, r], x)
 
     vel = np.zeros_like(x)
     vmax = opt.v_clamp * width[:, None]
@@ -286,7 +288,7 @@ def minimize(
             break
         if it == opt.max_iter - 1:
             break
-        r = streams.random((2, n_p, dim))
+        r = streams.random((3, n_p, dim))  # r1, r2 of (3.1) and fresh draws for infeasible particles
         vel = opt.w * vel + opt.c1_max * r[:, 0] * (gbest[:, None] - x) + opt.c2_max * r[:, 1] * (pbest - x)
         vel = np.minimum(np.maximum(vel, -vmax), vmax)
         moved = np.minimum(np.maximum(x + vel, lo3), hi3)
@@ -296,7 +298,7 @@ def minimize(
             vel = np.where(have_g[:, None, None], vel, 0.0)
         x = moved
         if not ok.all():  # infeasible particles are replaced by fresh uniform draws (spec 7.2 step 6)
-            fresh = lo3 + streams.random((n_p, dim)) * width[:, None]
+            fresh = lo3 + r[:, 2] * width[:, None]
             x = np.where(ok[..., None], x, fresh)
             vel = np.where(ok[..., None], vel, 0.0)
     success = np.isfinite(gfit)
