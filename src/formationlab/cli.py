@@ -188,6 +188,9 @@ _SUMMARY_KEYS = (
     "min_separation",
     "zero_dynamics_violations",
     "saturated_fraction",
+    "iae",
+    "tuning",
+    "tuning_fallbacks",
 )
 
 
