@@ -34,6 +34,7 @@ def _toy(errors_follower, dt=1.0, tol=0.1):
         segments=np.array([[10.0, 1.0, 0.0]]),
         lam=np.stack([np.full((T - 1, 2), np.nan), np.full((T - 1, 2), 0.5)], axis=1),
         tune_fallback=np.zeros((T - 1, 2), dtype=bool),
+        tune_fitness=np.full((T - 1, 2), np.nan),
     )
 
 

@@ -243,11 +243,11 @@ def minimize(
         # Candidates for every re-draw come in one block, so that each swarm's stream is consumed the same
         # way whatever the other swarms do (a batch then equals separate calls).
         spare = lo[:, None, None] + streams.random((opt.max_reinit, n_p, dim)) * width[:, None, None]
-        for r in range(opt.max_reinit):
+        for attempt in range(opt.max_reinit):
             bad = ~call(feasible, x, "feasible").astype(bool)
             if not bad.any():
                 break
-            x = np.where(bad[..., None], spare[:, r], x)
+            x = np.where(bad[..., None], spare[:, attempt], x)
 
     vel = np.zeros_like(x)
     vmax = opt.v_clamp * width[:, None]

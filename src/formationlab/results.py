@@ -68,6 +68,8 @@ class Result:
         leader.
     tune_fallback : ndarray of bool, shape (T - 1, N)
         Steps where the tuner found no feasible lambda and fell back (spec 7.2 step 8).
+    tune_fitness : ndarray, shape (T - 1, N)
+        The online tuner's fitness of its choice (NaN without an online tuner and for the leader).
     extra : dict
         Run information that is not an array (``tuning`` mode, offline tuning result).
     """
@@ -88,6 +90,7 @@ class Result:
     segments: FloatArray
     lam: FloatArray
     tune_fallback: BoolArray
+    tune_fitness: FloatArray
     extra: dict[str, Any] = field(default_factory=dict, compare=False)
 
     @property
@@ -127,6 +130,7 @@ _ARRAYS = (
     "segments",
     "lam",
     "tune_fallback",
+    "tune_fitness",
 )
 #: Names in result.npz where they differ from the attribute.
 _FILE_NAMES = {"lam": "lambda"}
@@ -294,5 +298,6 @@ def load_result(run_dir: FsPath) -> Result:
         segments=arrays["segments"].astype(float),
         lam=arrays["lam"].astype(float),
         tune_fallback=arrays["tune_fallback"].astype(bool),
+        tune_fitness=arrays["tune_fitness"].astype(float),
         extra=dict(meta.get("extra") or {}),
     )

@@ -163,6 +163,7 @@ def simulate_formation(
     saturated = np.empty((n_steps, n, 2), dtype=bool)
     lam_used = np.empty((n_steps, n, 2))
     fallback = np.empty((n_steps, n), dtype=bool)
+    fitness = np.empty((n_steps, n))
     poses[0] = p0
     every = max(1, n_steps // 200)
 
@@ -177,6 +178,7 @@ def simulate_formation(
         saturated[k] = info["saturated"]
         lam_used[k] = info["lam"]
         fallback[k] = info["tune_fallback"]
+        fitness[k] = info["tune_fitness"]
         if integrator == "zoh":
             poses[k + 1] = unicycle_step(poses[k], cmd, dt)
         else:
@@ -201,6 +203,7 @@ def simulate_formation(
         segments=np.asarray(path.segments, dtype=float),
         lam=lam_used,
         tune_fallback=fallback,
+        tune_fitness=fitness,
         extra=extra,
     )
 
