@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["min_separation", "offset_point", "wrap_angle"]
+__all__ = ["min_separation", "offset_point", "rectangles_overlap", "wrap_angle"]
 
 FloatArray = NDArray[np.float64]
 
@@ -88,3 +88,35 @@ def min_separation(positions: ArrayLike, max_pairs: int = 4_000_000) -> float:
         dist = np.hypot(diff[..., 0], diff[..., 1])[:, iu[0], iu[1]]
         best = min(best, float(dist.min()))
     return best
+
+
+def rectangles_overlap(a: ArrayLike, b: ArrayLike, length: float, width: float) -> NDArray[np.bool_]:
+    """Whether oriented rectangles centred on poses ``a`` and ``b`` overlap (separating-axis test).
+
+    Parameters
+    ----------
+    a, b : array_like, shape (..., 3)
+        Poses; each rectangle is ``length`` along its heading and ``width`` across, centred on the pose.
+    length, width : float
+        Vehicle footprint [m] (3 m x 2 m in the chapter's section 5.3).
+
+    Returns
+    -------
+    ndarray of bool, shape (...)
+        True where the interiors intersect (touching edges do not count).
+    """
+    pa = np.asarray(a, dtype=float)
+    pb = np.asarray(b, dtype=float)
+    h1, h2 = 0.5 * length, 0.5 * width
+    axes = []
+    for p in (pa, pb):
+        c, s = np.cos(p[..., 2]), np.sin(p[..., 2])
+        axes += [np.stack([c, s], axis=-1), np.stack([-s, c], axis=-1)]
+    ua, va, ub, vb = axes
+    d = pb[..., :2] - pa[..., :2]
+    overlap = np.ones(np.broadcast_shapes(pa.shape[:-1], pb.shape[:-1]), dtype=bool)
+    for n in axes:
+        ra = h1 * np.abs((ua * n).sum(-1)) + h2 * np.abs((va * n).sum(-1))
+        rb = h1 * np.abs((ub * n).sum(-1)) + h2 * np.abs((vb * n).sum(-1))
+        overlap &= np.abs((d * n).sum(-1)) < ra + rb
+    return overlap

@@ -1,0 +1,118 @@
+"""Collision avoidance and dead-lock release of section 4.3 (eqs. (4.11)-(4.16); spec 8.6, 8.7).
+
+Robot ``i`` is blocked by robot ``j`` when ``|p_j - p_i| < s_safe L_v + k_f f_i`` (4.11), (4.14), with
+``f_i`` its distance to its slot (4.13), and ``j`` lies inside the cone ``|bearing| < pi/3`` ahead of it
+(4.12). The bearing is taken relative to robot ``i``'s heading (the corrected reading, erratum E12) or, as
+printed, absolute. A blocked robot is frozen (4.15). A dead-lock is a mutual pair (4.16); as extensions
+beyond the chapter, cycles of any length in the wait-for graph and starvation (frozen too long) are
+released as well.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
+
+from formationlab.geometry import wrap_angle
+
+__all__ = ["BEARINGS", "SafetyParams", "blocking_pairs", "deadlocked"]
+
+Bearing = Literal["relative", "absolute"]
+BEARINGS: tuple[str, ...] = ("relative", "absolute")
+
+
+@dataclass(frozen=True)
+class SafetyParams:
+    """Constants of (4.14) and of the release.
+
+    Attributes
+    ----------
+    vehicle_length : float
+        ``L_v`` [m] (3 m in section 5.3).
+    s_safe : float
+        Safety radius in vehicle lengths, 2.5 in (4.14).
+    k_f : float
+        Growth of the radius with the distance to the slot, 0.05 in (4.14).
+    cone : float
+        Half-angle of the blocking cone [rad], pi/3 in (4.14).
+    bearing : {"relative", "absolute"}
+        Bearing of (4.12) relative to the robot's heading (default, E12) or absolute (as printed).
+    """
+
+    vehicle_length: float = 3.0
+    s_safe: float = 2.5
+    k_f: float = 0.05
+    cone: float = np.pi / 3
+    bearing: Bearing = "relative"
+
+    def __post_init__(self) -> None:
+        if self.bearing not in BEARINGS:
+            raise ValueError(f"bearing {self.bearing!r}: allowed {', '.join(BEARINGS)}")
+        if not (self.vehicle_length > 0 and self.s_safe >= 0 and self.k_f >= 0 and 0 < self.cone <= np.pi):
+            raise ValueError("vehicle_length > 0, s_safe >= 0, k_f >= 0 and 0 < cone <= pi are required")
+
+
+def blocking_pairs(poses: ArrayLike, slot_distance: ArrayLike, params: SafetyParams) -> NDArray[np.bool_]:
+    """Blocking matrix of (4.11)-(4.14): ``B[i, j]`` is True when robot ``j`` blocks robot ``i``.
+
+    Parameters
+    ----------
+    poses : array_like, shape (m, 3)
+    slot_distance : array_like, shape (m,)
+        ``f_i`` of (4.13), each robot's distance to its slot.
+    params : SafetyParams
+
+    Returns
+    -------
+    ndarray of bool, shape (m, m)
+        Zero diagonal. For large ``m`` only pairs within the largest radius are examined (k-d tree).
+    """
+    p = np.asarray(poses, dtype=float)
+    f = np.asarray(slot_distance, dtype=float)
+    m = p.shape[0]
+    radius = params.s_safe * params.vehicle_length + params.k_f * f  # (m,)
+    out = np.zeros((m, m), dtype=bool)
+    if m < 2:
+        return out
+    if m > 64:
+        from scipy.spatial import cKDTree
+
+        pairs = cKDTree(p[:, :2]).query_pairs(float(radius.max()), output_type="ndarray")
+        i = np.concatenate([pairs[:, 0], pairs[:, 1]])
+        j = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    else:
+        i, j = np.nonzero(~np.eye(m, dtype=bool))
+    d = p[j, :2] - p[i, :2]
+    dist = np.hypot(d[:, 0], d[:, 1])
+    bearing = np.arctan2(d[:, 1], d[:, 0])
+    if params.bearing == "relative":
+        bearing = wrap_angle(bearing - p[i, 2])
+    hit = (dist < radius[i]) & (np.abs(bearing) < params.cone)
+    out[i[hit], j[hit]] = True
+    return out
+
+
+def deadlocked(block: ArrayLike, cycles: bool = True) -> list[list[int]]:
+    """Groups of robots that wait for each other.
+
+    Mutual pairs ``(i, j)``, ``(j, i)`` are the chapter's dead-locks (4.16). With ``cycles`` (an extension),
+    every strongly connected group of the wait-for graph with two or more robots counts, so longer cycles
+    such as 3 -> 5 -> 4 -> 3 are found too.
+
+    Returns
+    -------
+    list of list of int
+        Each group sorted, groups sorted by their first robot.
+    """
+    B = np.asarray(block, dtype=bool)
+    if not cycles:
+        mutual = B & B.T
+        return [[int(i), int(j)] for i, j in zip(*np.nonzero(np.triu(mutual, 1)), strict=True)]
+    n_comp, labels = connected_components(csr_matrix(B), directed=True, connection="strong")
+    groups = [sorted(np.flatnonzero(labels == c).tolist()) for c in range(n_comp)]
+    return sorted((g for g in groups if len(g) > 1), key=lambda g: g[0])
