@@ -68,8 +68,8 @@ def _finite_float(flag: str) -> Any:
             value = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{flag} = {text!r}: expected a number") from None
-        if not math.isfinite(value):
-            raise argparse.ArgumentTypeError(f"{flag} = {text}: expected a finite number")
+        if not (math.isfinite(value) and abs(value) <= 1e6):
+            raise argparse.ArgumentTypeError(f"{flag} = {text}: expected a finite number within +-1e6")
         return value
 
     return parse
@@ -365,6 +365,8 @@ def _cmd_plot(args: argparse.Namespace, out: Console) -> int:
 def _cmd_pso_stability(args: argparse.Namespace, out: Console) -> int:
     from formationlab.pso import stability
 
+    if args.plot is not None:
+        _check_output_file(args.plot, "--plot")
     v = stability(args.w, args.c1, args.c2)
     table = Table(title=f"PSO stability: w = {v.w:g}, c1_max = {v.c1_max:g}, c2_max = {v.c2_max:g}")
     table.add_column("order")
@@ -389,7 +391,6 @@ def _cmd_pso_stability(args: argparse.Namespace, out: Console) -> int:
     if args.plot is not None:
         from formationlab.plotting import save_pso_stability
 
-        _check_output_file(args.plot, "--plot")
         out.print(f"wrote {save_pso_stability(args.w, args.c1, args.c2, args.plot)}")
     return 0
 
@@ -412,16 +413,16 @@ def _cmd_compare(args: argparse.Namespace, out: Console, err: Console) -> int:
     except ValueError as exc:
         raise InputError(f"--seeds = {exc}") from None
     overrides = parse_overrides(args.set)
-    if args.tuning and args.vary:
+    if args.tuning is not None and args.vary is not None:
         raise InputError("--tuning and --vary: give one of them")
     variants: list[dict[str, Any]]
-    if args.tuning:
+    if args.tuning is not None:
         modes = [m.strip() for m in args.tuning.split(",")]
         bad = [m for m in modes if m not in TUNING_MODES]
         if bad or not modes:
             raise InputError(f"--tuning = {args.tuning!r}: allowed modes {', '.join(TUNING_MODES)}")
         variants = [{"tuning.mode": m} for m in modes]
-    elif args.vary:
+    elif args.vary is not None:
         key, sep, values = args.vary.partition("=")
         if not sep or not key.strip():
             raise InputError(f"--vary = {args.vary!r}: expected FIELD=V1,V2,...")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path as FsPath
 from typing import Any
@@ -14,6 +15,8 @@ from formationlab.scenarios import load_scenario
 
 __all__ = ["METRICS", "aggregate", "compare", "parse_seeds"]
 
+#: Most seeds one comparison may run.
+MAX_SEEDS = 10_000
 #: Per-run metrics collected from ``summary.json``.
 METRICS = ("settle_time", "iae", "max_error_after_settle", "zero_dynamics_violations", "tuning_fallbacks")
 
@@ -30,11 +33,13 @@ def parse_seeds(text: str) -> list[int]:
     for part in text.split(","):
         part = part.strip()
         lo, sep, hi = part.partition("-")
-        if not lo.isdigit() or (sep and not hi.isdigit()):
+        if not re.fullmatch(r"[0-9]+", lo) or (sep and not re.fullmatch(r"[0-9]+", hi)):
             raise ValueError(f"{text!r}: expected seeds like 0-9 or 1,4,7 (integers >= 0)")
         a, b = int(lo), int(hi) if sep else int(lo)
         if b < a:
             raise ValueError(f"{text!r}: empty range {part}")
+        if len(seeds) + (b - a + 1) > MAX_SEEDS:
+            raise ValueError(f"{text!r}: more than {MAX_SEEDS} seeds")
         seeds.extend(range(a, b + 1))
     return seeds
 

@@ -1,0 +1,293 @@
+"""Direct swarm-based cooperative control of section 4 (spec 8.1-8.8).
+
+Every robot searches its next command ``(v, gamma)`` with its own particle swarm; all robots' swarms are
+one batched PSO call per control step, positions ``(m, P, 2)``. A particle's fitness is the predicted pose
+one step ahead through the robot model, scored against a pseudo target behind the robot's moving slot
+(4.4)-(4.6) (minimised, erratum E11). The collision check freezes blocked robots (4.15) and dead-locks are
+released by reversing (4.16).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from formationlab.geometry import wrap_angle
+from formationlab.models import unicycle_step
+from formationlab.pso import CLERC_KENNEDY, PSOOptions, minimize
+from formationlab.safety import SafetyParams, blocking_pairs, deadlocked
+
+__all__ = ["STEERING", "MovingFormation", "SwarmController", "SwarmParams", "pattern_slots"]
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+Steering = Literal["turn-rate", "bicycle"]
+STEERING: tuple[str, ...] = ("turn-rate", "bicycle")
+PATTERNS: tuple[str, ...] = ("line", "wedge", "column", "diamond")
+
+
+def pattern_slots(pattern: str, m: int, spacing: float = 10.0) -> FloatArray:
+    """Slot offsets ``(m, 2)`` of a pattern at the formation's start (spec 9.3), slot 1 on top.
+
+    * ``line``: abreast, ``y_f = spacing (m - 1) / 2 - spacing (f - 1)``, ``x_f = 0`` (30 ... -30 m for 7).
+    * ``wedge``: apex at the middle slot, arms ``(-spacing |f - c|, spacing (c - f))``.
+    * ``column``: ``(-spacing (f - 1), 0)``.
+    * ``diamond``: four per ring around the centre, rings ``spacing`` apart (the first slot at the front).
+    """
+    f = np.arange(m, dtype=float)
+    c = (m - 1) / 2.0
+    if pattern == "line":
+        return np.column_stack([np.zeros(m), spacing * (c - f)])
+    if pattern == "wedge":
+        return np.column_stack([-spacing * np.abs(f - c), spacing * (c - f)])
+    if pattern == "column":
+        return np.column_stack([-spacing * f, np.zeros(m)])
+    if pattern == "diamond":
+        ring = np.ceil(f / 4.0)
+        ang = (f - 1) % 4 * (np.pi / 2)
+        out = np.column_stack([ring * spacing * np.cos(ang), ring * spacing * np.sin(ang)])
+        out[0] = 0.0
+        return out
+    raise ValueError(f"pattern {pattern!r}: allowed {', '.join(PATTERNS)}")
+
+
+@dataclass(frozen=True)
+class MovingFormation:
+    """Virtual robots (4.1) moving along +x, each slot at its own speed (spec 9.3).
+
+    Attributes
+    ----------
+    slots : ndarray, shape (m, 2)
+        Slot positions at ``t = 0``.
+    speeds : ndarray, shape (m,)
+        Speed of each slot along +x [m/s].
+    change_time : float
+        Time of a pattern change (``inf``: none).
+    new_slots : ndarray, shape (m, 2), optional
+        Slot offsets after the change, relative to the formation's centre at that time.
+    """
+
+    slots: FloatArray
+    speeds: FloatArray
+    change_time: float = np.inf
+    new_slots: FloatArray | None = None
+
+    def at(self, t: float) -> FloatArray:
+        """Slot positions at time ``t``, shape (m, 2)."""
+        pos = self.slots + np.column_stack([self.speeds * t, np.zeros(len(self.speeds))])
+        if t >= self.change_time and self.new_slots is not None:
+            centre = (self.slots + np.column_stack([self.speeds * self.change_time, 0 * self.speeds])).mean(
+                axis=0
+            )
+            mean_speed = float(self.speeds.mean())
+            return np.asarray(centre + self.new_slots + [mean_speed * (t - self.change_time), 0.0])
+        return np.asarray(pos)
+
+
+@dataclass(frozen=True)
+class SwarmParams:
+    """Settings of the section-4 controller (spec 8.8); the chapter's constants are named fields.
+
+    Attributes
+    ----------
+    dt : float
+        Control step [s].
+    v_max : float
+        Speed bound (4.9) [m/s]; normal motion has ``0 <= v <= v_max``.
+    gamma_max : float
+        Steering bound (4.10): a turn rate [rad/s] for ``turn-rate``, a steering angle [rad] for ``bicycle``.
+    steering : {"turn-rate", "bicycle"}
+        ``turn-rate`` (default, M2): ``theta_dot = gamma``. ``bicycle`` (M1, beyond the chapter's claims):
+        ``theta_dot = v tan(gamma) / L_v``; it needs ``angle_weight >= L_v / tan(gamma_max)``, cycle and
+        starvation release (spec 8.5).
+    k_back, k_lat : float
+        Pseudo-target offsets behind and beside the slot, 0.85 and 0.05 in (4.4).
+    angle_weight : float
+        Weight of ``|theta|`` in the fitness (4.6); 1 in the chapter [m/rad].
+    v_rev : float
+        Reverse speed of the dead-lock release manoeuvre [m/s].
+    particles, iterations : int
+        ``P`` and ``G`` of spec 8.8.
+    rotate_when_frozen : bool
+        ``turn-rate`` only: a frozen robot may turn in place with its PSO command (spec 8.6).
+    cycles : bool
+        Extension: release cycles of any length in the wait-for graph, not only mutual pairs.
+    starvation_steps : int
+        Extension: release a robot frozen for more than this many steps (0: off).
+    min_release_steps : int
+        Extension: a release lasts at least this many steps.
+    safety : SafetyParams
+    """
+
+    dt: float = 0.25
+    v_max: float = 2.0
+    gamma_max: float = 0.4
+    steering: Steering = "turn-rate"
+    k_back: float = 0.85
+    k_lat: float = 0.05
+    angle_weight: float = 1.0
+    v_rev: float = 0.5
+    particles: int = 20
+    iterations: int = 10
+    w: float = CLERC_KENNEDY[0]
+    c1_max: float = CLERC_KENNEDY[1]
+    c2_max: float = CLERC_KENNEDY[2]
+    rotate_when_frozen: bool = True
+    cycles: bool = False
+    starvation_steps: int = 0
+    min_release_steps: int = 0
+    safety: SafetyParams = field(default_factory=SafetyParams)
+
+    def __post_init__(self) -> None:
+        if self.steering not in STEERING:
+            raise ValueError(f"steering {self.steering!r}: allowed {', '.join(STEERING)}")
+        if not (self.dt > 0 and self.v_max > 0 and self.gamma_max > 0 and self.v_rev >= 0):
+            raise ValueError("dt, v_max and gamma_max must be > 0 and v_rev >= 0")
+        if self.steering == "bicycle" and not self.gamma_max < np.pi / 2:
+            raise ValueError(f"gamma_max = {self.gamma_max}: a steering angle must be < pi/2")
+
+    def turn_rate(self, v: FloatArray, gamma: FloatArray) -> FloatArray:
+        """``omega`` of the steering model for commands ``(v, gamma)``."""
+        if self.steering == "turn-rate":
+            return np.asarray(gamma, dtype=float)
+        return np.asarray(v * np.tan(gamma) / self.safety.vehicle_length, dtype=float)
+
+
+@dataclass
+class SwarmMemory:
+    """What the controller carries from one step to the next."""
+
+    u_prev: FloatArray
+    release: dict[int, int] = field(default_factory=dict)
+    release_age: dict[int, int] = field(default_factory=dict)
+    frozen_steps: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+
+
+class SwarmController:
+    """One control step for ``m`` robots at once: batched PSO, collision freeze, dead-lock release."""
+
+    def __init__(self, params: SwarmParams, formation: MovingFormation, slot_of: ArrayLike) -> None:
+        self.p = params
+        self.formation = formation
+        self.slot_of = np.asarray(slot_of, dtype=np.int64)
+        self.options = PSOOptions(
+            n_particles=params.particles,
+            max_iter=params.iterations + 1,  # the initial evaluation plus G iterations
+            w=params.w,
+            c1_max=params.c1_max,
+            c2_max=params.c2_max,
+            max_reinit=0,
+        )
+
+    def initial_memory(self, m: int) -> SwarmMemory:
+        """Empty memory for ``m`` robots."""
+        return SwarmMemory(u_prev=np.zeros((m, 2)), frozen_steps=np.zeros(m, dtype=np.int64))
+
+    def fitness(self, poses: FloatArray, u: FloatArray, target: FloatArray, d_now: FloatArray) -> FloatArray:
+        """Cost (4.6) of candidate commands ``u`` (m, P, 2): distance to the slot plus weighted angle.
+
+        ``target`` (m, 2) is each robot's slot at ``t_{k+1}``, ``d_now`` (m,) its current distance (4.2).
+        """
+        prm = self.p
+        pose = np.broadcast_to(poses[:, None, :], (*u.shape[:2], 3))
+        cmd = np.stack([u[..., 0], prm.turn_rate(u[..., 0], u[..., 1])], axis=-1)
+        pred = unicycle_step(pose, cmd, prm.dt)
+        dx = target[:, None, 0] - pred[..., 0]
+        dy = target[:, None, 1] - pred[..., 1]
+        d = np.hypot(dx, dy)
+        dxv = dx - prm.k_back * d_now[:, None]  # pseudo target behind the slot (4.4)
+        dyv = dy - prm.k_lat * d_now[:, None] * np.sign(dy)
+        theta = wrap_angle(pred[..., 2] - np.arctan2(dyv, dxv + prm.safety.vehicle_length))  # (4.5)
+        return np.asarray(d + prm.angle_weight * np.abs(theta))
+
+    def step(
+        self, t: float, poses: ArrayLike, memory: SwarmMemory, rng: np.random.Generator
+    ) -> tuple[FloatArray, SwarmMemory, dict[str, Any]]:
+        """Commands ``(m, 2)`` as ``(v, omega)`` to apply over ``[t, t + dt)``, new memory, and info.
+
+        ``info``: ``u_star`` (m, 2) the PSO's ``(v, gamma)``, ``slots`` (m, 2) the assigned virtual robots
+        at ``t``, ``distance`` (m,), ``block`` (m, m), ``frozen`` (m,), ``released`` (m,), ``deadlocks``
+        (groups found at this step), ``new_releases`` (robot, blocker) pairs.
+        """
+        prm = self.p
+        p = np.asarray(poses, dtype=float)
+        m = p.shape[0]
+        here = self.formation.at(t)[self.slot_of]
+        nxt = self.formation.at(t + prm.dt)[self.slot_of]
+        d_now = np.hypot(here[:, 0] - p[:, 0], here[:, 1] - p[:, 1])  # d^fi = f^ii (4.2), (4.13)
+        lo = np.tile([0.0, -prm.gamma_max], (m, 1))
+        hi = np.tile([prm.v_max, prm.gamma_max], (m, 1))
+        res = minimize(
+            lambda u: self.fitness(p, u, nxt, d_now),
+            lo,
+            hi,
+            options=self.options,
+            rng=rng,
+            init=np.clip(memory.u_prev, lo, hi)[:, None, :],  # warm start from the previous command
+        )
+        u_star = np.asarray(res.x, dtype=float)
+
+        block = blocking_pairs(p, d_now, prm.safety)
+        frozen = block.any(axis=1)
+        release = dict(memory.release)
+        age = dict(memory.release_age)
+        for r in list(release):  # a release ends when its entry has left the list
+            age[r] = age.get(r, 0) + 1
+            if not block[r, release[r]] and age[r] >= prm.min_release_steps:
+                del release[r]
+                del age[r]
+        new: list[tuple[int, int]] = []
+        groups: list[list[int]] = []
+        if block.sum() > 1:
+            groups = deadlocked(block, cycles=prm.cycles)
+            for g in groups:
+                if any(r in release for r in g):
+                    continue
+                r = g[0]  # the first-listed robot is controlled reactively (4.16)
+                j = int(next(k for k in g if block[r, k]))
+                release[r] = j
+                age[r] = 0
+                new.append((r, j))
+        frozen_steps = np.where(frozen, memory.frozen_steps + 1, 0)
+        if prm.starvation_steps > 0:
+            for starved in np.flatnonzero((frozen_steps > prm.starvation_steps) & frozen):
+                r = int(starved)
+                if r not in release:
+                    j = int(np.flatnonzero(block[r])[0])
+                    release[r] = j
+                    age[r] = 0
+                    new.append((r, j))
+                    frozen_steps[r] = 0
+
+        v = u_star[:, 0].copy()
+        gamma = u_star[:, 1].copy()
+        released = np.zeros(m, dtype=bool)
+        for r, j in release.items():
+            released[r] = True
+            b = wrap_angle(np.arctan2(p[j, 1] - p[r, 1], p[j, 0] - p[r, 0]) - p[r, 2])
+            v[r] = -prm.v_rev
+            # turn the nose away from the blocker while reversing
+            gamma[r] = (
+                -prm.gamma_max * np.sign(b) if prm.steering == "turn-rate" else prm.gamma_max * np.sign(b)
+            )
+        hold = frozen & ~released
+        v[hold] = 0.0
+        omega = prm.turn_rate(v, gamma)
+        if prm.steering == "turn-rate" and not prm.rotate_when_frozen:
+            omega[hold] = 0.0
+        cmd = np.stack([v, omega], axis=-1)
+        mem = SwarmMemory(u_prev=u_star, release=release, release_age=age, frozen_steps=frozen_steps)
+        info = {
+            "u_star": u_star,
+            "slots": here,
+            "distance": d_now,
+            "block": block,
+            "frozen": hold,
+            "released": released,
+            "deadlocks": groups,
+            "new_releases": new,
+        }
+        return cmd, mem, info

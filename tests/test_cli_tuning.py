@@ -1,0 +1,642 @@
+"""PSO tuning from the command line: ``pso-stability``, ``run --set``, the ``[tuning]`` table, ``compare``."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from formationlab.cli import main, parse_overrides
+from formationlab.compare import METRICS, aggregate, parse_seeds
+from formationlab.pso import CLERC_KENNEDY, stability
+from formationlab.scenarios import ScenarioError, builtin_text, load_scenario
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+ERROR_PREFIX = "formationlab: error:"
+RUN_FILES = {"result.npz", "summary.json", "trajectories.png", "errors.png"}
+TUNED_RUN_FILES = RUN_FILES | {"lambda.png"}
+RUN_KEYS = {"variant", "seed", *METRICS, "claims_passed", "claims_total"}
+SUMMARY_ROW_KEYS = {
+    "variant",
+    "runs",
+    "settled",
+    "settle_time_median",
+    "iae_median",
+    "max_error_after_settle_median",
+    "zero_dynamics_violations",
+    "tuning_fallbacks",
+    "claims_passed",
+    "claims_total",
+}
+
+# fig5.6 (wedge, one tree level, dt = 0.05) is the cheapest tuned figure; T_FINAL seconds keep a run short.
+TUNED = "fig5.6"
+T_FINAL = 5
+FIG56_DT = 0.05
+
+# A tuned scenario file in which every [tuning] field is written out, each line once, so that an edit of
+# one line introduces exactly one fault.
+TUNED_FILE = """\
+name = "tuned"
+seed = 2
+dt = 0.05
+t_final = 3.0
+tolerance = 0.05
+
+[formation]
+scheme = "wedge"
+n_followers = 4
+spacing = 1.0
+
+[leader]
+pose = [0.0, 0.0, 0.0]
+segments = [[3.0, 1.0, 0.0]]
+
+[gains]
+lambda_x = 0.5
+lambda_y = 0.5
+
+[bounds]
+v_min = -1.0
+v_max = 2.5
+omega_max = 1.5
+
+[initial]
+mode = "random"
+distance = [8.0, 20.0]
+
+[tuning]
+mode = "one-step"
+box = [0.1, 2.0]
+particles = 8
+iterations = 6
+w = 0.7298
+c1_max = 1.49618
+c2_max = 1.49618
+max_reinit = 10
+
+[[claims]]
+id = "still-gathering"
+text = "Three seconds is too short to gather: some follower is still more than 1 m off."
+kind = "max_position_error"
+t_start = 2.0
+compare = ">"
+threshold = 1.0
+"""
+
+# The line of TUNED_FILE that holds each field (``mode = `` occurs twice, hence the explicit table).
+TUNED_LINES = {
+    "dt": "dt = 0.05",
+    "t_final": "t_final = 3.0",
+    "tuning.mode": 'mode = "one-step"',
+    "tuning.box": "box = [0.1, 2.0]",
+    "tuning.particles": "particles = 8",
+    "tuning.iterations": "iterations = 6",
+    "tuning.w": "w = 0.7298",
+    "tuning.c1_max": "c1_max = 1.49618",
+    "tuning.c2_max": "c2_max = 1.49618",
+    "tuning.max_reinit": "max_reinit = 10",
+}
+
+
+@pytest.fixture(autouse=True)
+def _wide_console(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Rich tables one row per line, so that a row can be read back cell by cell."""
+    monkeypatch.setenv("COLUMNS", "240")
+
+
+def _main(capsys: pytest.CaptureFixture[str], *argv: str | Path) -> tuple[int, str, str]:
+    code = main([str(a) for a in argv])
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def _main_quiet(*argv: str | Path) -> tuple[int, str]:
+    """``main`` outside a test function (module fixtures have no capsys): returns the code and stdout."""
+    buf = io.StringIO()
+    with pytest.MonkeyPatch.context() as mp, contextlib.redirect_stdout(buf):
+        mp.setenv("COLUMNS", "240")
+        code = main([str(a) for a in argv])
+    return code, buf.getvalue()
+
+
+def _snapshot(root: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def _load(run_dir: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    with np.load(run_dir / "result.npz", allow_pickle=False) as data:
+        arrays = {k: np.array(data[k]) for k in data.files}
+    summary = json.loads((run_dir / "summary.json").read_text(encoding="utf-8"))
+    return arrays, summary
+
+
+def _edit(base: str, old: str, new: str) -> str:
+    assert base.count(old) == 1, f"{old!r} must occur exactly once in the base text"
+    return base.replace(old, new)
+
+
+def _tuned_file(tmp_path: Path, edits: dict[str, str] | None = None, name: str = "tuned.toml") -> Path:
+    """TUNED_FILE with ``{field: new line}`` edits, written to ``tmp_path / name``."""
+    text = TUNED_FILE
+    for key, line in (edits or {}).items():
+        text = _edit(text, TUNED_LINES[key], line)
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def _assert_one_error_line(code: int, out: str, err: str, fragments: list[str]) -> str:
+    assert code == 2, (out, err)
+    lines = err.splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith(f"{ERROR_PREFIX} "), err
+    assert "Traceback" not in err
+    assert "Traceback" not in out
+    for fragment in fragments:
+        assert fragment in lines[0], lines[0]
+    return lines[0]
+
+
+# --- pso-stability ---------------------------------------------------------------------------------
+
+
+def _stability_rows(out: str) -> dict[str, list[str]]:
+    """``{"1": cells, "2": cells}`` of the printed table (order, condition, spectral radius, verdict)."""
+    rows = {}
+    for line in out.splitlines():
+        cells = [c.strip() for c in line.split("│")[1:-1]]
+        if len(cells) == 4 and cells[0][:1] in ("1", "2"):
+            rows[cells[0][:1]] = cells
+    assert set(rows) == {"1", "2"}, out
+    return rows
+
+
+def test_pso_stability_defaults_are_the_constriction_point(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, err = _main(capsys, "pso-stability")
+    assert code == 0
+    assert err == ""
+    rows = _stability_rows(out)
+    assert rows["1"][3] == "stable"
+    assert rows["2"][3] == "stable"
+    assert out.count("stable") == 2
+    assert "UNSTABLE" not in out
+    assert f"w = {CLERC_KENNEDY[0]:g}" in out
+    assert f"c1_max = {CLERC_KENNEDY[1]:g}" in out
+    assert float(rows["1"][2]) < 1.0
+    assert float(rows["2"][2]) < 1.0
+
+
+def test_pso_stability_chapter_c2_is_mean_square_unstable(capsys: pytest.CaptureFixture[str]) -> None:
+    # spec 6.3: at w = 0.7298 the chapter's c_max = 2 is stable in the mean but not in the mean square.
+    code, out, _ = _main(capsys, "pso-stability", "--w", "0.7298", "--c1", "2", "--c2", "2")
+    assert code == 0
+    rows = _stability_rows(out)
+    assert rows["1"][3] == "stable"
+    assert rows["2"][3] == "UNSTABLE"
+    assert rows["2"][2] == "1.147"
+    assert "1.674" in rows["2"][1]  # Poli's bound 12(1 - w^2)/(7 - 5w) printed in the condition
+
+
+def test_pso_stability_negative_inertia_is_unstable(capsys: pytest.CaptureFixture[str]) -> None:
+    # erratum E9: w < 0 with c = 2 leaves 0 < c < 2(1 + w) = 1.6; the mean recursion has |lambda| = 1.348.
+    code, out, _ = _main(capsys, "pso-stability", "--w", "-0.2", "--c1", "2", "--c2", "2")
+    assert code == 0
+    rows = _stability_rows(out)
+    assert rows["1"][3] == "UNSTABLE"
+    assert rows["1"][2] == "1.348"
+    assert rows["2"][3] == "UNSTABLE"
+
+
+@pytest.mark.parametrize(
+    ("w", "c1", "c2"),
+    [(0.7298, 1.49618, 1.49618), (0.7298, 2.0, 2.0), (-0.2, 2.0, 2.0), (0.5, 0.3, 2.5), (0.9, 1.0, 1.0)],
+)
+def test_pso_stability_prints_the_library_values(
+    capsys: pytest.CaptureFixture[str], w: float, c1: float, c2: float
+) -> None:
+    code, out, _ = _main(capsys, "pso-stability", "--w", str(w), "--c1", str(c1), "--c2", str(c2))
+    assert code == 0
+    rows = _stability_rows(out)
+    v = stability(w, c1, c2)
+    assert rows["1"][2] == f"{v.order1_radius:.4g}"
+    assert rows["2"][2] == f"{v.order2_radius:.4g}"
+    assert rows["1"][3] == ("stable" if v.order1_stable else "UNSTABLE")
+    assert rows["2"][3] == ("stable" if v.order2_stable else "UNSTABLE")
+    # Independently: the mean recursion x(k+1) = (1 + w - c) x(k) - w x(k-1), c = (c1 + c2) / 2.
+    c = (c1 + c2) / 2
+    assert float(rows["1"][2]) == pytest.approx(np.abs(np.roots([1.0, -(1 + w - c), w])).max(), rel=1e-3)
+
+
+def test_pso_stability_plot(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    target = tmp_path / "new" / "regions.png"  # a missing folder is created
+    code, out, err = _main(capsys, "pso-stability", "--w", "-0.2", "--c1", "2", "--c2", "2", "--plot", target)
+    assert code == 0
+    assert err == ""
+    assert "UNSTABLE" in out
+    assert "wrote" in out
+    assert str(target) in out
+    data = target.read_bytes()
+    assert data.startswith(PNG_MAGIC)
+    assert len(data) > 5000
+    assert [p.name for p in target.parent.iterdir()] == ["regions.png"]  # no temporary file left
+
+
+Setup = Callable[[Path], tuple[list[str], list[str]]]
+
+
+def _args(*argv: str, fragments: tuple[str, ...] = ()) -> Setup:
+    return lambda tmp: (list(argv), list(fragments))
+
+
+def _plot_not_png(tmp: Path) -> tuple[list[str], list[str]]:
+    path = tmp / "out.txt"
+    return ["pso-stability", "--plot", str(path)], ["--plot", str(path), ".png"]
+
+
+def _plot_below_file(tmp: Path) -> tuple[list[str], list[str]]:
+    taken = tmp / "taken"
+    taken.write_text("a regular file", encoding="utf-8")
+    path = taken / "regions.png"
+    return ["pso-stability", "--plot", str(path)], ["--plot", str(taken), "not a folder"]
+
+
+def _plot_is_folder(tmp: Path) -> tuple[list[str], list[str]]:
+    path = tmp / "folder.png"
+    path.mkdir()
+    return ["pso-stability", "--plot", str(path)], ["--plot", str(path), "folder"]
+
+
+STABILITY_BAD = [
+    pytest.param(_args("pso-stability", "--w", "abc", fragments=("--w", "abc")), id="w-abc"),
+    pytest.param(_args("pso-stability", "--w", "nan", fragments=("--w", "finite")), id="w-nan"),
+    pytest.param(_args("pso-stability", "--w", "inf", fragments=("--w", "finite")), id="w-inf"),
+    pytest.param(_args("pso-stability", "--c1", "two", fragments=("--c1", "two")), id="c1-word"),
+    pytest.param(_args("pso-stability", "--c2", "-inf", fragments=("--c2",)), id="c2-minus-inf"),
+    pytest.param(_args("pso-stability", "--plot", fragments=("--plot",)), id="plot-without-file"),
+    pytest.param(_plot_not_png, id="plot-not-png"),
+    pytest.param(_plot_below_file, id="plot-below-a-file"),
+    pytest.param(_plot_is_folder, id="plot-is-a-folder"),
+]
+
+
+@pytest.mark.parametrize("setup", STABILITY_BAD)
+def test_pso_stability_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str], setup: Setup) -> None:
+    argv, fragments = setup(tmp_path)
+    before = _snapshot(tmp_path)
+    code, out, err = _main(capsys, *argv)
+    _assert_one_error_line(code, out, err, fragments)
+    assert _snapshot(tmp_path) == before  # no plot, no temporary file
+
+
+@pytest.mark.parametrize("argv", [["--w", "1e200"], ["--c1", "1e200"], ["--c2", "1e308"]])
+def test_pso_stability_huge_values_are_handled(capsys: pytest.CaptureFixture[str], argv: list[str]) -> None:
+    code, out, err = _main(capsys, "pso-stability", *argv)
+    assert "Traceback" not in err
+    if code == 0:  # either reported as unstable in both senses ...
+        rows = _stability_rows(out)
+        assert rows["1"][3] == rows["2"][3] == "UNSTABLE"
+    else:  # ... or refused as bad input
+        _assert_one_error_line(code, out, err, ["--"])
+
+
+def test_pso_stability_bad_input_as_a_subprocess(tmp_path: Path) -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "formationlab", "pso-stability", "--w", "abc"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert proc.returncode == 2
+    assert proc.stdout == ""
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith(ERROR_PREFIX)
+    assert "--w" in lines[0]
+
+
+# --- run --set -------------------------------------------------------------------------------------
+
+
+def _run_tuned(out_dir: Path, *sets: str, plots: bool = True) -> None:
+    argv: list[str | Path] = ["run", TUNED, "--out", out_dir, "--set", f"t_final={T_FINAL}"]
+    for s in sets:
+        argv += ["--set", s]
+    if not plots:
+        argv.append("--no-plots")
+    code, _ = _main_quiet(*argv)
+    assert code == 0
+
+
+@pytest.fixture(scope="module")
+def literal_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("literal") / "run"
+    _run_tuned(out, "tuning=literal")
+    return out
+
+
+@pytest.fixture(scope="module")
+def fixed_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("fixed") / "run"
+    _run_tuned(out, "tuning=fixed")
+    return out
+
+
+def _lambda(run_dir: Path) -> np.ndarray:
+    arrays, _ = _load(run_dir)
+    lam = arrays["lambda"]
+    n_steps = round(T_FINAL / FIG56_DT)
+    assert arrays["t"].shape == (n_steps + 1,)
+    assert lam.shape == (n_steps, 5, 2)  # (T - 1, N, 2)
+    assert np.all(np.isnan(lam[:, 0])), "the leader has no lambda"
+    assert np.all(np.isfinite(lam[:, 1:]))
+    return lam
+
+
+def test_run_set_literal_writes_lambda(literal_dir: Path) -> None:
+    assert {p.name for p in literal_dir.iterdir()} == TUNED_RUN_FILES
+    assert (literal_dir / "lambda.png").read_bytes().startswith(PNG_MAGIC)
+    _, summary = _load(literal_dir)
+    assert summary["tuning"] == "literal"
+    assert summary["t_final"] == pytest.approx(T_FINAL)
+    lam = _lambda(literal_dir)
+    assert lam[:, 1:].min() >= 0.1
+    assert lam[:, 1:].max() <= 2.0
+    assert np.unique(lam[:, 1:]).size > 10  # tuned per step, not a constant
+    fallbacks = summary["tuning_fallbacks"]
+    assert isinstance(fallbacks, int)
+    assert 0 <= fallbacks <= lam[:, 1:, 0].size
+    # lambda_mean is what result.npz holds, averaged over time
+    assert summary["lambda_mean"][0] is None
+    np.testing.assert_allclose(summary["lambda_mean"][1:], lam[:, 1:].mean(axis=0))
+
+
+def test_run_set_box(tmp_path: Path) -> None:
+    out = tmp_path / "box"
+    _run_tuned(out, "tuning.box=[0.3,0.4]", plots=False)
+    _, summary = _load(out)
+    assert summary["tuning"] == "one-step"  # the file's mode, only the box overridden
+    lam = _lambda(out)
+    assert lam[:, 1:].min() >= 0.3
+    assert lam[:, 1:].max() <= 0.4
+    for row in summary["lambda_mean"][1:]:
+        assert all(0.3 <= x <= 0.4 for x in row)
+
+
+def test_run_set_fixed_uses_the_gains(fixed_dir: Path) -> None:
+    assert {p.name for p in fixed_dir.iterdir()} == RUN_FILES  # no lambda.png for an untuned run
+    _, summary = _load(fixed_dir)
+    assert summary["tuning"] == "fixed"
+    assert summary["tuning_fallbacks"] == 0
+    lam = _lambda(fixed_dir)
+    gains = load_scenario(TUNED).lam
+    np.testing.assert_array_equal(lam[:, 1:, 0], gains[0])
+    np.testing.assert_array_equal(lam[:, 1:, 1], gains[1])
+
+
+def test_run_set_fixed_with_other_gains(tmp_path: Path) -> None:
+    out = tmp_path / "gains"
+    _run_tuned(out, "tuning=fixed", "gains.lambda_x=0.8", "gains.lambda_y=1.25", plots=False)
+    lam = _lambda(out)
+    np.testing.assert_array_equal(lam[:, 1:, 0], 0.8)
+    np.testing.assert_array_equal(lam[:, 1:, 1], 1.25)
+
+
+def test_run_set_tuning_differs_from_fixed(literal_dir: Path, fixed_dir: Path) -> None:
+    a_lit, _ = _load(literal_dir)
+    a_fix, _ = _load(fixed_dir)
+    np.testing.assert_array_equal(a_lit["poses"][0], a_fix["poses"][0])  # same seed, same start
+    assert not np.allclose(a_lit["poses"][-1], a_fix["poses"][-1])  # the tuning changed the run
+
+
+def test_run_set_tuning_on_a_scenario_without_tuning_table(tmp_path: Path) -> None:
+    assert "[tuning]" not in builtin_text("sl-line-2")
+    out = tmp_path / "sl"
+    argv: list[str | Path] = [
+        "run",
+        "sl-line-2",
+        "--out",
+        out,
+        "--t-final",
+        "2",
+        "--set",
+        "tuning=one-step",
+        "--set",
+        "dt=0.05",
+    ]
+    code, _ = _main_quiet(*argv)
+    assert code == 0
+    assert {p.name for p in out.iterdir()} == TUNED_RUN_FILES
+    arrays, summary = _load(out)
+    assert summary["tuning"] == "one-step"
+    assert summary["dt"] == 0.05
+    lam = arrays["lambda"]
+    assert lam.shape == (40, 5, 2)
+    assert 0.1 <= np.nanmin(lam[:, 1:]) <= np.nanmax(lam[:, 1:]) <= 2.0
+
+
+def test_parse_overrides() -> None:
+    got = parse_overrides(["tuning=literal", "tuning.box=[0.2, 2]", "dt=0.02", "name=my run", "law=printed"])
+    assert got == {
+        "tuning.mode": "literal",
+        "tuning.box": [0.2, 2],
+        "dt": 0.02,
+        "name": "my run",  # not TOML: kept as a string
+        "law": "printed",
+    }
+    assert parse_overrides(["tuning=fixed", "tuning.mode=offline"]) == {"tuning.mode": "offline"}  # last wins
+    assert parse_overrides(["seed = 3"]) == {"seed": 3}
+    assert parse_overrides([]) == {}
+
+
+SET_BAD = [
+    pytest.param(["tuning=bogus"], ["tuning.mode", '"bogus"', '"one-step"', '"literal"'], id="mode-bogus"),
+    pytest.param(["tuning.mode=3"], ["tuning.mode = 3", "string"], id="mode-number"),
+    pytest.param(["tuning.box=[2,1]"], ["tuning.box", "lambda_min <= lambda_max"], id="box-reversed"),
+    pytest.param(["tuning.box=[0,1]"], ["tuning.box", "0 < lambda_min"], id="box-zero"),
+    pytest.param(["tuning.box=0.3"], ["tuning.box = 0.3", "list of 2"], id="box-scalar"),
+    pytest.param(["tuning.particles=0"], ["tuning.particles = 0", ">= 1"], id="particles-zero"),
+    pytest.param(["tuning.particles=2.5"], ["tuning.particles = 2.5"], id="particles-float"),
+    pytest.param(["tuning.iterations=0"], ["tuning.iterations = 0"], id="iterations-zero"),
+    pytest.param(["tuning.w=abc"], ["tuning.w", '"abc"'], id="w-word"),
+    pytest.param(["tuning.c1_max=-1"], ["tuning.c1_max = -1", ">= 0"], id="c1-negative"),
+    pytest.param(["tuning.nope=1"], ["tuning.nope", "unknown field", "particles"], id="unknown-tuning-key"),
+    pytest.param(["nosuch=1"], ["nosuch", "unknown field"], id="unknown-top-key"),
+    pytest.param(["nokey"], ["--set", "nokey", "FIELD=VALUE"], id="no-equals"),
+    pytest.param(["=3"], ["--set", "FIELD=VALUE"], id="empty-key"),
+    pytest.param(["tuning..box=[1,2]"], ["--set", "FIELD=VALUE"], id="empty-key-part"),
+    pytest.param(["dt=-1"], ["dt = -1", "> 0"], id="dt-negative"),
+    pytest.param(["t_final=0"], ["t_final = 0"], id="t-final-zero"),
+    pytest.param(["gains=3"], ["gains = 3", "table"], id="gains-not-a-table"),
+    pytest.param(["gains=3", "gains.lambda_x=1"], ["gains.lambda_x", "not a table"], id="below-a-scalar"),
+    pytest.param(["gains.lambda_x=-1"], ["gains.lambda_x = -1"], id="gain-negative"),
+]
+
+
+@pytest.mark.parametrize(("sets", "fragments"), SET_BAD)
+def test_run_set_bad(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], sets: list[str], fragments: list[str]
+) -> None:
+    out_dir = tmp_path / "out"
+    argv: list[str | Path] = ["run", TUNED, "--out", out_dir]
+    for s in sets:
+        argv += ["--set", s]
+    code, out, err = _main(capsys, *argv)
+    _assert_one_error_line(code, out, err, fragments)
+    assert not out_dir.exists()
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("tuning.mode", '"bogus"'),
+        ("tuning.box", "[2,1]"),
+        ("tuning.box", "[0.5]"),
+        ("tuning.particles", "0"),
+        ("tuning.iterations", "10001"),
+        ("tuning.w", '"fast"'),
+        ("tuning.c1_max", "-0.5"),
+        ("tuning.c2_max", "true"),
+        ("tuning.max_reinit", "-1"),
+        ("dt", "-1"),
+        ("t_final", "0.01"),
+    ],
+)
+def test_set_is_validated_like_the_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], field: str, value: str
+) -> None:
+    """``--set FIELD=VALUE`` and the same value written in the file give the same message."""
+    key = field.rpartition(".")[2]
+    edited = _tuned_file(tmp_path, {field: f"{key} = {value}"}, "edited.toml")
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(edited)
+    from_file = str(info.value)
+    assert from_file.startswith(f"{edited}: {field} = "), from_file
+
+    plain = _tuned_file(tmp_path, name="plain.toml")
+    load_scenario(plain)  # valid without the edit
+    code, out, err = _main(capsys, "run", plain, "--out", tmp_path / "out", "--set", f"{field}={value}")
+    line = _assert_one_error_line(code, out, err, [str(plain), f"{field} = "])
+    assert line == f"{ERROR_PREFIX} {plain}: " + from_file.removeprefix(f"{edited}: ")
+    assert not (tmp_path / "out").exists()
+
+
+def test_compare_huge_seed_range(tmp_path: Path) -> None:
+    # In a child process with an address-space limit, so that a missing cap cannot exhaust this machine.
+    code = (
+        "import resource, sys\n"
+        "soft, hard = resource.getrlimit(resource.RLIMIT_AS)\n"
+        "cap = 4 << 30 if hard == resource.RLIM_INFINITY else min(hard, 4 << 30)\n"
+        "resource.setrlimit(resource.RLIMIT_AS, (cap, hard))\n"
+        "from formationlab.cli import main\n"
+        "sys.exit(main(sys.argv[1:]))\n"
+    )
+    argv = ["compare", TUNED, "--seeds", "0-99999999999", "--set", "t_final=1", "--out", "cmp"]
+    proc = subprocess.run(
+        [sys.executable, "-c", code, *argv],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+        env={**os.environ, "OPENBLAS_NUM_THREADS": "1"},
+    )
+    assert proc.returncode == 2, proc.stderr[-500:]
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 1, proc.stderr[-500:]
+    assert "--seeds" in lines[0]
+
+
+# --- parse_seeds and aggregate ---------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("text", "seeds"),
+    [
+        ("0-3,7", [0, 1, 2, 3, 7]),
+        ("5", [5]),
+        ("2-2", [2]),
+        (" 1 , 4 ,7", [1, 4, 7]),
+        ("0-9", list(range(10))),
+        ("10-12,0", [10, 11, 12, 0]),
+    ],
+)
+def test_parse_seeds(text: str, seeds: list[int]) -> None:
+    assert parse_seeds(text) == seeds
+
+
+@pytest.mark.parametrize("text", ["", "x", "5-1", "-1", "1-", "1.5", "0-3,", "a-b", "1-2-3", "0x3"])
+def test_parse_seeds_rejects(text: str) -> None:
+    with pytest.raises(ValueError, match=re.escape(repr(text))):
+        parse_seeds(text)
+
+
+def _row(
+    variant: str, seed: int, settle: float | None, iae: float, err: float | None, **kw: int
+) -> dict[str, Any]:
+    return {
+        "variant": variant,
+        "seed": seed,
+        "settle_time": settle,
+        "iae": iae,
+        "max_error_after_settle": err,
+        "zero_dynamics_violations": kw.get("zdv", 0),
+        "tuning_fallbacks": kw.get("fb", 0),
+        "claims_passed": kw.get("passed", 0),
+        "claims_total": kw.get("total", 2),
+    }
+
+
+def test_aggregate_medians_totals_and_none() -> None:
+    rows = [
+        _row("a", 0, 10.0, 5.0, 0.01, zdv=1, fb=2, passed=2),
+        _row("b", 0, None, 100.0, None, fb=7),
+        _row("a", 1, None, 7.0, None, fb=3, passed=0),
+        _row("a", 2, 20.0, 9.0, 0.03, zdv=4, passed=1),
+        _row("b", 1, None, math.nan, None, fb=1, passed=1),
+        _row("a", 3, 31.0, 100.0, 0.02, total=3),
+    ]
+    a, b = aggregate(rows)
+    assert a == {
+        "variant": "a",
+        "runs": 4,
+        "settled": 3,
+        "settle_time_median": 20.0,  # over the runs that settled
+        "iae_median": 8.0,
+        "max_error_after_settle_median": 0.02,
+        "zero_dynamics_violations": 5,
+        "tuning_fallbacks": 5,
+        "claims_passed": 3,
+        "claims_total": 9,
+    }
+    assert b["variant"] == "b"  # first-seen order, though the rows interleave
+    assert b["runs"] == 2
+    assert b["settled"] == 0
+    assert b["settle_time_median"] is None
+    assert b["max_error_after_settle_median"] is None
+    assert b["iae_median"] == 100.0  # NaN left out
+    assert b["tuning_fallbacks"] == 8
+    assert (b["claims_passed"], b["claims_total"]) == (1, 4)
+    json.dumps([a, b])  # plain JSON, as compare.json needs
+
+
+def test_aggregate_all_none_and_empty() -> None:
+    (only,) = aggregate([_row("x", 0, None, math.nan, None)])
+    assert only["settle_time_median"] is None
+    assert only["iae_median"] is None
+    assert only["settled"] == 0
+    assert aggregate([]) == []
