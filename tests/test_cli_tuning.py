@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import csv
 import io
 import json
 import math
@@ -17,10 +18,13 @@ from typing import Any
 import numpy as np
 import pytest
 
+import formationlab
+import formationlab.pso
 from formationlab.cli import main, parse_overrides
 from formationlab.compare import METRICS, aggregate, parse_seeds
 from formationlab.pso import CLERC_KENNEDY, stability
 from formationlab.scenarios import ScenarioError, builtin_text, load_scenario
+from formationlab.tuning import TUNING_MODES, TuningSpec
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 ERROR_PREFIX = "formationlab: error:"
@@ -535,6 +539,183 @@ def test_set_is_validated_like_the_file(
     assert not (tmp_path / "out").exists()
 
 
+# --- the [tuning] table in a scenario file -----------------------------------------------------------
+
+
+def _tuned_error(path: Path) -> str:
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    message = str(info.value)
+    assert "\n" not in message
+    return message
+
+
+TABLE_BAD = [
+    pytest.param(
+        "tuning.max_reinit",
+        "max_reinit = 10\nspeed = 3",
+        "tuning.speed = 3",
+        "unknown field",
+        id="unknown-key",
+    ),
+    pytest.param("tuning.mode", 'mode = "bogus"', 'tuning.mode = "bogus"', '"offline"', id="mode-bogus"),
+    pytest.param("tuning.mode", 'mode = "Literal"', 'tuning.mode = "Literal"', '"literal"', id="mode-case"),
+    pytest.param(
+        "tuning.mode", 'mode = "one_step"', 'tuning.mode = "one_step"', '"one-step"', id="mode-underscore"
+    ),
+    pytest.param(
+        "tuning.box",
+        "box = [2.0, 0.1]",
+        "tuning.box = [2.0, 0.1]",
+        "lambda_min <= lambda_max",
+        id="box-reversed",
+    ),
+    pytest.param(
+        "tuning.box", "box = [0.0, 2.0]", "tuning.box = [0.0, 2.0]", "0 < lambda_min", id="box-zero"
+    ),
+    pytest.param(
+        "tuning.box", "box = [-0.5, 2.0]", "tuning.box = [-0.5, 2.0]", "0 < lambda_min", id="box-negative"
+    ),
+    pytest.param(
+        "tuning.box", "box = [0.1, 2.0, 3.0]", "tuning.box = [0.1, 2.0, 3.0]", "list of 2", id="box-three"
+    ),
+    pytest.param("tuning.box", "box = [0.5]", "tuning.box = [0.5]", "list of 2", id="box-one"),
+    pytest.param("tuning.particles", "particles = 0", "tuning.particles = 0", ">= 1", id="particles-zero"),
+    pytest.param(
+        "tuning.particles",
+        "particles = 1_000_000_000",
+        "tuning.particles = 1000000000",
+        "<= 10000",
+        id="particles-1e9-integer",
+    ),
+    pytest.param(
+        "tuning.particles",
+        "particles = 1e9",
+        "tuning.particles = 1000000000.0",
+        "particles",
+        id="particles-1e9",
+    ),
+    pytest.param(
+        "tuning.particles", "particles = 2.5", "tuning.particles = 2.5", "particles", id="particles-float"
+    ),
+    pytest.param(
+        "tuning.iterations", "iterations = 0", "tuning.iterations = 0", ">= 1", id="iterations-zero"
+    ),
+    pytest.param("tuning.w", 'w = "0.7"', 'tuning.w = "0.7"', "inertia weight", id="w-string"),
+    pytest.param("tuning.w", "w = 100", "tuning.w = 100", "+-10", id="w-100"),
+    pytest.param("tuning.w", "w = -100", "tuning.w = -100", "+-10", id="w-minus-100"),
+    pytest.param("tuning.w", "w = nan", "tuning.w = nan", "finite", id="w-nan"),
+    pytest.param("tuning.c1_max", "c1_max = -0.1", "tuning.c1_max = -0.1", ">= 0", id="c1-negative"),
+    pytest.param("tuning.c2_max", "c2_max = 50", "tuning.c2_max = 50", "<= 10", id="c2-50"),
+    pytest.param("tuning.c2_max", "c2_max = inf", "tuning.c2_max = inf", "finite", id="c2-inf"),
+    pytest.param(
+        "tuning.max_reinit", "max_reinit = -1", "tuning.max_reinit = -1", ">= 0", id="reinit-negative"
+    ),
+]
+
+
+@pytest.mark.parametrize(("field", "line", "shown", "fragment"), TABLE_BAD)
+def test_tuning_table_rejects(tmp_path: Path, field: str, line: str, shown: str, fragment: str) -> None:
+    path = _tuned_file(tmp_path, {field: line})
+    message = _tuned_error(path)
+    # The file, the field and the value (an integer written for a float field may come back as "100.0").
+    assert message.startswith((f"{path}: {shown}: ", f"{path}: {shown}.0: ")), message
+    assert fragment in message, message
+
+
+def test_tuning_table_base_file_is_valid(tmp_path: Path) -> None:
+    spec = load_scenario(_tuned_file(tmp_path)).tuning
+    assert spec.mode == "one-step"
+    assert spec.box == (0.1, 2.0)
+    assert (spec.options.n_particles, spec.options.max_iter, spec.options.max_reinit) == (8, 6, 10)
+    assert (spec.options.w, spec.options.c1_max, spec.options.c2_max) == (0.7298, 1.49618, 1.49618)
+
+
+@pytest.mark.parametrize("table", ["", "[tuning]\n"], ids=["absent", "empty"])
+def test_tuning_table_defaults(tmp_path: Path, table: str) -> None:
+    start, end = TUNED_FILE.index("[tuning]\n"), TUNED_FILE.index("[[claims]]")
+    text = TUNED_FILE[:start] + table + "\n" + TUNED_FILE[end:]
+    assert "particles" not in text
+    path = tmp_path / "untuned.toml"
+    path.write_text(text, encoding="utf-8")
+    sc = load_scenario(path)
+    spec = sc.tuning
+    assert spec.mode == "fixed"
+    assert spec.box == (0.1, 2.0)
+    assert spec.options.n_particles == 10
+    assert spec.options.max_iter == 10
+    assert spec.options.w == 0.7298
+    assert (spec.options.c1_max, spec.options.c2_max) == (CLERC_KENNEDY[1], CLERC_KENNEDY[2])
+    assert spec.options.max_reinit == 10
+    assert spec == TuningSpec()
+    assert sc.lam == (0.5, 0.5)  # fixed mode runs the file's gains
+
+
+@pytest.mark.parametrize("mode", TUNING_MODES)
+def test_tuning_table_all_modes_load(tmp_path: Path, mode: str) -> None:
+    sc = load_scenario(_tuned_file(tmp_path, {"tuning.mode": f'mode = "{mode}"'}))
+    assert sc.tuning.mode == mode
+    assert sc.tuning.box == (0.1, 2.0)
+    assert sc.tuning.options.n_particles == 8
+    assert sc.tuning.options.max_iter == 6
+
+
+@pytest.fixture(scope="module")
+def one_step_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Any, dict[str, Any]]:
+    path = _tuned_file(tmp_path_factory.mktemp("one-step"))
+    sc = load_scenario(path)
+    assert sc.tuning.mode == "one-step"
+    assert sc.t_final == 3.0
+    return formationlab.run_scenario(sc, rng=1)
+
+
+def test_tuning_table_one_step_run(one_step_run: tuple[Any, dict[str, Any]]) -> None:
+    result, summary = one_step_run
+    assert summary["tuning"] == "one-step"
+    fallbacks = summary["tuning_fallbacks"]
+    assert isinstance(fallbacks, int)
+    assert not isinstance(fallbacks, bool)
+    assert fallbacks >= 0
+    means = summary["lambda_mean"]
+    assert len(means) == 5
+    assert means[0] is None  # the leader has no lambda
+    for row in means[1:]:
+        assert len(row) == 2
+        assert all(0.1 <= x <= 2.0 for x in row), row
+    lam = np.asarray(result.lam)
+    assert lam.shape == (60, 5, 2)  # 3 s at dt = 0.05
+    assert 0.1 <= lam[:, 1:].min() <= lam[:, 1:].max() <= 2.0
+
+
+def test_tuning_table_claim_compare_greater(tmp_path: Path, one_step_run: tuple[Any, dict[str, Any]]) -> None:
+    _, summary = one_step_run
+    (claim,) = summary["claims"]
+    assert claim["id"] == "still-gathering"
+    assert claim["compare"] == ">"
+    assert claim["value"] > claim["threshold"] == 1.0
+    assert claim["passed"] is True
+    # The same claim judged with "<" (the kind's default) fails on the same value.
+    path = tmp_path / "less.toml"
+    path.write_text(_edit(TUNED_FILE, 'compare = ">"\n', ""), encoding="utf-8")
+    _, other = formationlab.run_scenario(load_scenario(path), rng=1)
+    (flipped,) = other["claims"]
+    assert flipped["compare"] == "<"
+    assert flipped["value"] == pytest.approx(claim["value"])
+    assert flipped["passed"] is False
+
+
+@pytest.mark.parametrize("op", ["==", ">=", "gt", ""])
+def test_tuning_table_claim_compare_rejected(tmp_path: Path, op: str) -> None:
+    path = tmp_path / "bad-compare.toml"
+    path.write_text(_edit(TUNED_FILE, 'compare = ">"', f'compare = "{op}"'), encoding="utf-8")
+    message = _tuned_error(path)
+    assert message.startswith(f'{path}: claims[0].compare = "{op}": '), message
+    assert '"<", ">"' in message
+
+
+# --- compare ---------------------------------------------------------------------------------------
+
+
 def test_compare_huge_seed_range(tmp_path: Path) -> None:
     # In a child process with an address-space limit, so that a missing cap cannot exhaust this machine.
     code = (
@@ -558,7 +739,194 @@ def test_compare_huge_seed_range(tmp_path: Path) -> None:
     assert proc.returncode == 2, proc.stderr[-500:]
     lines = proc.stderr.splitlines()
     assert len(lines) == 1, proc.stderr[-500:]
+    assert lines[0].startswith(f"{ERROR_PREFIX} ")
     assert "--seeds" in lines[0]
+    assert "more than 10000 seeds" in lines[0]
+    assert "Traceback" not in proc.stderr
+    assert list(tmp_path.iterdir()) == []  # nothing written
+
+
+CMP_SEEDS = (0, 1)
+CMP_T_FINAL = 6
+
+
+@pytest.fixture(scope="module")
+def compare_dir(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
+    out = tmp_path_factory.mktemp("compare") / "cmp"
+    argv = ["compare", TUNED, "--tuning", "fixed,one-step", "--seeds", "0-1"]
+    code, stdout = _main_quiet(*argv, "--set", f"t_final={CMP_T_FINAL}", "--out", out)
+    assert code == 0, stdout
+    return out, stdout
+
+
+def _compare_json(out: Path) -> dict[str, Any]:
+    data = json.loads((out / "compare.json").read_text(encoding="utf-8"))
+    assert isinstance(data, dict)
+    assert set(data) == {"runs", "summary"}
+    return data
+
+
+def test_compare_cli_writes_json(compare_dir: tuple[Path, str]) -> None:
+    out, stdout = compare_dir
+    assert {p.name for p in out.iterdir()} == {"compare.json", "compare.csv"}
+    assert "tuning.mode=fixed" in stdout
+    assert "tuning.mode=one-step" in stdout
+    assert "wrote" in stdout
+    data = _compare_json(out)
+    runs = data["runs"]
+    assert len(runs) == 4
+    for run in runs:
+        assert set(run) == RUN_KEYS
+        assert set(run) == {
+            "variant",
+            "seed",
+            "settle_time",
+            "iae",
+            "max_error_after_settle",
+            "zero_dynamics_violations",
+            "tuning_fallbacks",
+            "claims_passed",
+            "claims_total",
+        }
+        assert isinstance(run["tuning_fallbacks"], int)
+        assert run["tuning_fallbacks"] >= 0
+        assert run["claims_total"] == 2  # fig5.6 has two claims
+        assert 0 <= run["claims_passed"] <= run["claims_total"]
+        assert math.isfinite(run["iae"])
+    assert [(r["variant"], r["seed"]) for r in runs] == [
+        ("tuning.mode=fixed", 0),
+        ("tuning.mode=fixed", 1),
+        ("tuning.mode=one-step", 0),
+        ("tuning.mode=one-step", 1),
+    ]
+    assert all(r["tuning_fallbacks"] == 0 for r in runs[:2])  # no tuner, no fallback
+    assert data["summary"] == aggregate(runs)
+    assert [a["variant"] for a in data["summary"]] == ["tuning.mode=fixed", "tuning.mode=one-step"]
+    for a in data["summary"]:
+        assert set(a) == SUMMARY_ROW_KEYS
+        assert a["runs"] == len(CMP_SEEDS)
+
+
+def test_compare_cli_csv_matches_json(compare_dir: tuple[Path, str]) -> None:
+    out, _ = compare_dir
+    runs = _compare_json(out)["runs"]
+    with (out / "compare.csv").open(encoding="utf-8", newline="") as fh:
+        reader = csv.DictReader(fh)
+        assert reader.fieldnames == list(runs[0])
+        rows = list(reader)
+    assert len(rows) == 4
+    for row, run in zip(rows, runs, strict=True):
+        assert row == {k: "" if v is None else str(v) for k, v in run.items()}
+
+
+def test_compare_cli_rows_are_the_runs(compare_dir: tuple[Path, str]) -> None:
+    out, _ = compare_dir
+    runs = _compare_json(out)["runs"]
+    sc = load_scenario(TUNED, overrides={"tuning.mode": "fixed", "t_final": CMP_T_FINAL})
+    _, summary = formationlab.run_scenario(sc, rng=1)
+    (row,) = [r for r in runs if r["variant"] == "tuning.mode=fixed" and r["seed"] == 1]
+    for metric in METRICS:
+        assert row[metric] == summary[metric], metric
+
+
+def test_compare_cli_vary_box(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "cmp"
+    code, stdout, err = _main(
+        capsys,
+        "compare",
+        TUNED,
+        "--vary",
+        "tuning.box=[0.1,2],[0.5,0.6]",
+        "--seeds",
+        "0",
+        "--set",
+        "t_final=2",
+        "--out",
+        out,
+    )
+    assert code == 0, err
+    assert "Traceback" not in err
+    data = _compare_json(out)
+    labels = [a["variant"] for a in data["summary"]]
+    assert len(labels) == 2
+    assert len(set(labels)) == 2
+    assert all(label.startswith("tuning.box=") for label in labels), labels
+    assert "0.5" in labels[1]
+    assert "0.6" in labels[1]
+    for label in labels:
+        assert label in stdout
+    assert [r["variant"] for r in data["runs"]] == labels
+    assert data["summary"] == aggregate(data["runs"])
+
+
+def test_compare_cli_without_variants_is_as_given(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "cmp"
+    code, stdout, err = _main(capsys, "compare", TUNED, "--seeds", "0", "--set", "t_final=2", "--out", out)
+    assert code == 0, err
+    assert "as given" in stdout
+    data = _compare_json(out)
+    assert [r["variant"] for r in data["runs"]] == ["as given"]
+    assert [a["variant"] for a in data["summary"]] == ["as given"]
+    assert data["runs"][0]["seed"] == 0
+
+
+def _out_below_file(tmp: Path) -> tuple[list[str], list[str]]:
+    taken = tmp / "taken"
+    taken.write_text("a regular file", encoding="utf-8")
+    argv = ["compare", TUNED, "--seeds", "0", "--set", "t_final=1", "--out", str(taken / "cmp")]
+    return argv, ["--out", str(taken), "not a folder"]
+
+
+def _cmp(*argv: str, fragments: tuple[str, ...] = ()) -> Setup:
+    """``compare`` with a cheap run and ``--out cmp`` below the test's folder."""
+
+    def setup(tmp: Path) -> tuple[list[str], list[str]]:
+        head = ["compare", *argv] if argv and argv[0] == "nosuch" else ["compare", TUNED, *argv]
+        return [*head, "--set", "t_final=1", "--out", str(tmp / "cmp")], list(fragments)
+
+    return setup
+
+
+COMPARE_BAD = [
+    pytest.param(_cmp("--seeds", "5-1", fragments=("--seeds", "'5-1'", "empty range")), id="seeds-reversed"),
+    pytest.param(_cmp("--seeds", "x", fragments=("--seeds", "'x'")), id="seeds-word"),
+    pytest.param(
+        _cmp("--seeds", "0-10000", fragments=("--seeds", "more than 10000 seeds")), id="seeds-10001"
+    ),
+    pytest.param(_cmp("--tuning", "nope", fragments=("--tuning", "'nope'", "one-step")), id="tuning-nope"),
+    pytest.param(_cmp("--tuning", "", fragments=("--tuning", "''")), id="tuning-empty"),
+    pytest.param(_cmp("--tuning", "fixed,", fragments=("--tuning", "'fixed,'")), id="tuning-trailing-comma"),
+    pytest.param(
+        _cmp("--tuning", "fixed", "--vary", "dt=0.1", fragments=("--tuning", "--vary")), id="tuning-and-vary"
+    ),
+    pytest.param(_cmp("--vary", "nokey", fragments=("--vary", "'nokey'", "FIELD=")), id="vary-no-equals"),
+    pytest.param(_cmp("--vary", "=1,2", fragments=("--vary",)), id="vary-empty-key"),
+    pytest.param(_cmp("--vary", "dt=", fragments=("--vary", "'dt='")), id="vary-no-values"),
+    pytest.param(_cmp("--tuning", "fixed,bogus", fragments=("--tuning", "bogus")), id="second-mode-bad"),
+    pytest.param(
+        _cmp("--vary", "tuning.box=[0.1,2],[2,1]", fragments=("tuning.box = [2", "lambda_min")),
+        id="second-box-bad",
+    ),
+    pytest.param(_cmp("--vary", "dt=0.05,-1", fragments=("dt = -1",)), id="second-dt-bad"),
+    pytest.param(_cmp("--set", "tuning=bogus", fragments=("tuning.mode", '"bogus"')), id="set-bad"),
+    pytest.param(_cmp("nosuch", "--seeds", "0", fragments=("nosuch", "built-in")), id="unknown-scenario"),
+    pytest.param(_out_below_file, id="out-below-a-file"),
+]
+
+
+@pytest.mark.parametrize("setup", COMPARE_BAD)
+def test_compare_cli_bad_input(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], setup: Setup
+) -> None:
+    monkeypatch.chdir(tmp_path)  # a default runs/ folder would show up in the snapshot
+    argv, fragments = setup(tmp_path)
+    before = _snapshot(tmp_path)
+    code, out, err = _main(capsys, *argv)
+    _assert_one_error_line(code, out, err, fragments)
+    assert out == ""  # refused before the first run
+    assert _snapshot(tmp_path) == before
+    assert not (tmp_path / "cmp").exists()
+    assert not (tmp_path / "runs").exists()
 
 
 # --- parse_seeds and aggregate ---------------------------------------------------------------------
@@ -640,3 +1008,66 @@ def test_aggregate_all_none_and_empty() -> None:
     assert only["iae_median"] is None
     assert only["settled"] == 0
     assert aggregate([]) == []
+
+
+# --- huge PSO coefficients -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("tuning.w", "1e200"),
+        ("tuning.w", "-1e200"),
+        ("tuning.c1_max", "1e200"),
+        ("tuning.c2_max", "1e200"),
+        ("tuning.c1_max", "1e308"),
+    ],
+)
+def test_run_set_huge_pso_coefficient(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], field: str, value: str
+) -> None:
+    out_dir = tmp_path / "OUT"
+    argv = ["run", TUNED, "--set", f"{field}={value}", "--set", "t_final=1", "--out", out_dir]
+    code, out, err = _main(capsys, *argv)
+    _assert_one_error_line(code, out, err, [f"builtin:{TUNED}", f"{field} = {float(value)}"])
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [["--w", "1e200"], ["--w=-1e200"], ["--c1", "1e200"], ["--c2", "1e308"], ["--w", "1000001"]],
+)
+def test_pso_stability_huge_values_are_refused(capsys: pytest.CaptureFixture[str], argv: list[str]) -> None:
+    code, out, err = _main(capsys, "pso-stability", *argv)
+    flag, _, value = argv[0].partition("=")
+    value = value or argv[1]
+    line = _assert_one_error_line(code, out, err, [flag, "1e6"])
+    assert out == ""
+    assert f"{flag} = {value}" in line
+
+
+def test_pso_stability_at_the_limit_is_accepted(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, err = _main(capsys, "pso-stability", "--w", "1e6", "--c1=-1e6", "--c2", "1e6")
+    assert code == 0, err
+    rows = _stability_rows(out)
+    assert rows["1"][3] == rows["2"][3] == "UNSTABLE"
+
+
+@pytest.mark.parametrize(
+    ("w", "c1", "c2"),
+    [(1e200, 1.0, 1.0), (-1e200, 1.0, 1.0), (0.7, 1e200, 1.0), (0.7, 1.0, -1e200), (math.inf, 1.0, 1.0)],
+)
+def test_stability_refuses_huge_coefficients(w: float, c1: float, c2: float) -> None:
+    with pytest.raises(ValueError, match=re.escape("within +-1e6")):
+        stability(w, c1, c2)
+
+
+def test_stability_refuses_huge_w_exactly() -> None:
+    with pytest.raises(ValueError, match=re.escape("w = 1e+200")):
+        formationlab.pso.stability(1e200, 1, 1)
+
+
+@pytest.mark.parametrize(("c1", "c2"), [(math.nan, 1.0), (1.0, math.nan)])
+def test_stability_refuses_nan_coefficients(c1: float, c2: float) -> None:
+    with pytest.raises(ValueError, match=re.escape("within +-1e6")):
+        stability(0.7, c1, c2)

@@ -109,7 +109,11 @@ def test_builtin_names_sorted_and_known() -> None:
         assert expected in names
 
 
-@pytest.mark.parametrize("name", builtin_names())
+# The section-4 (swarm) scenarios have their own schema and tests (tests/test_swarm.py).
+LF_NAMES = [n for n in builtin_names() if 'controller = "swarm"' not in builtin_text(n)]
+
+
+@pytest.mark.parametrize("name", LF_NAMES)
 def test_builtin_loads(name: str) -> None:
     s = load_scenario(name)
     assert s.name == name
@@ -128,7 +132,7 @@ def test_builtin_loads(name: str) -> None:
     assert len({c.id for c in s.claims}) == len(s.claims)
 
 
-@pytest.mark.parametrize("name", builtin_names())
+@pytest.mark.parametrize("name", LF_NAMES)
 def test_builtin_text_round_trips(name: str) -> None:
     text = builtin_text(name)
     assert isinstance(tomllib.loads(text), dict)

@@ -39,7 +39,7 @@ class ClaimSpec:
 class ClaimKind:
     """A claim kind: its check, its comparison, its parameters with defaults, and a description."""
 
-    check: Callable[[Result, Mapping[str, Any], ReferenceRunner | None], float]
+    check: Callable[..., float]  # (result, params, reference runner) -> value
     compare: str
     params: Mapping[str, Any]
     description: str

@@ -24,10 +24,11 @@ from rich.table import Table
 
 from formationlab import __version__
 from formationlab.pso import CLERC_KENNEDY
-from formationlab.results import PLOT_FILES, SUMMARY_FILE, Result, load_result, save_result
-from formationlab.scenarios import ScenarioError, builtin_names, builtin_text, load_scenario
+from formationlab.results import PLOT_FILES, SUMMARY_FILE, load_result, save_result
+from formationlab.scenarios import ScenarioError, SwarmScenario, builtin_names, builtin_text, load_scenario
 from formationlab.simulate import Progress as SimProgress
 from formationlab.simulate import check_run_size
+from formationlab.swarm_results import SwarmResult, load_swarm_result, save_swarm_result
 from formationlab.tuning import TUNING_MODES
 
 DEFAULT_SCENARIO = "fig5.1a"
@@ -194,13 +195,34 @@ _SUMMARY_KEYS = (
 )
 
 
+_SWARM_KEYS = (
+    "scenario",
+    "seed",
+    "n_robots",
+    "dt",
+    "t_final",
+    "establishment_time",
+    "lower_bound_time",
+    "mean_error_last_30s",
+    "min_separation",
+    "overlaps",
+    "freezes",
+    "deadlocks",
+    "releases",
+    "duplicate_slots",
+    "site_departures",
+    "path_length_total",
+)
+
+
 def _summary_table(summary: dict[str, Any]) -> Table:
     table = Table(title="summary", show_header=False)
     table.add_column("field")
     table.add_column("value")
-    for key in _SUMMARY_KEYS:
+    keys = _SWARM_KEYS if summary.get("controller") == "swarm" else _SUMMARY_KEYS
+    for key in keys:
         v = summary.get(key)
-        missing = "never" if key == "settle_time" else "n/a"
+        missing = "never" if key in ("settle_time", "establishment_time") else "n/a"
         table.add_row(key, f"{v:.4g}" if isinstance(v, float) else (missing if v is None else str(v)))
     return table
 
@@ -275,12 +297,17 @@ def _cmd_run(args: argparse.Namespace, out: Console, err: Console) -> int:
         raise InputError(f"--t-final = {args.t_final:g}: must be >= the scenario's dt = {scenario.dt:g}")
     if args.t_final is not None:
         try:
-            check_run_size(scenario.formation.n_robots, args.t_final, scenario.dt)
+            robots = (
+                scenario.n_vehicles if isinstance(scenario, SwarmScenario) else scenario.formation.n_robots
+            )
+            check_run_size(robots, args.t_final, scenario.dt)
         except ValueError as exc:
             raise InputError(f"--t-final = {args.t_final:g}: {exc}") from None
     bar = _ProgressBar(err, scenario.name)
     try:
         result, summary = run_scenario(scenario, rng=seed, t_final=args.t_final, callback=bar)
+    except ValueError as exc:  # a start region too small for the vehicles, found while drawing
+        raise InputError(str(exc)) from None
     finally:
         bar.close()
     written = _write_run(result, summary, out_dir, plots=not args.no_plots)
@@ -295,7 +322,7 @@ def _cmd_run(args: argparse.Namespace, out: Console, err: Console) -> int:
     return 1 if args.check and failed else 0
 
 
-def _write_run(result: Result, summary: dict[str, Any], out_dir: FsPath, *, plots: bool) -> list[FsPath]:
+def _write_run(result: Any, summary: dict[str, Any], out_dir: FsPath, *, plots: bool) -> list[FsPath]:
     """Write every output file into a staging folder first, then move them into ``out_dir``.
 
     A failure while writing (a full disk, a plot that cannot be drawn) leaves ``out_dir`` as it was. A run
@@ -304,11 +331,13 @@ def _write_run(result: Result, summary: dict[str, Any], out_dir: FsPath, *, plot
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     stage = FsPath(tempfile.mkdtemp(prefix=f".{out_dir.name}-", dir=out_dir.parent))
     try:
-        names = [p.name for p in save_result(result, summary, stage)]
+        swarm = isinstance(result, SwarmResult)
+        saver = save_swarm_result if swarm else save_result
+        names = [p.name for p in saver(result, summary, stage)]
         if plots:
-            from formationlab.plotting import save_plots
+            from formationlab.plotting import save_plots, save_swarm_plots
 
-            names += [p.name for p in save_plots(result, stage)]
+            names += [p.name for p in (save_swarm_plots if swarm else save_plots)(result, stage)]
         out_dir.mkdir(exist_ok=True)
         for name in names:
             os.replace(stage / name, out_dir / name)
@@ -351,15 +380,28 @@ def _cmd_show(args: argparse.Namespace, out: Console) -> int:
 
 
 def _cmd_plot(args: argparse.Namespace, out: Console) -> int:
-    from formationlab.plotting import save_plots
+    from formationlab.plotting import save_plots, save_swarm_plots
 
     try:
+        if _is_swarm_run(args.run_dir):
+            written = save_swarm_plots(load_swarm_result(args.run_dir), args.run_dir)
+            out.print(f"wrote {', '.join(str(p) for p in written)}")
+            return 0
         result = load_result(args.run_dir)
-    except (FileNotFoundError, ValueError) as exc:
+    except (FileNotFoundError, ValueError, KeyError) as exc:
         raise InputError(str(exc)) from None
     written = save_plots(result, args.run_dir)
     out.print(f"wrote {', '.join(str(p) for p in written)}")
     return 0
+
+
+def _is_swarm_run(run_dir: FsPath) -> bool:
+    """Whether a run folder holds a swarm run (its summary says so)."""
+    path = run_dir / SUMMARY_FILE
+    try:
+        return bool(json.loads(path.read_text(encoding="utf-8")).get("controller") == "swarm")
+    except (OSError, ValueError, AttributeError):
+        return False
 
 
 def _cmd_pso_stability(args: argparse.Namespace, out: Console) -> int:

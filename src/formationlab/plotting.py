@@ -20,6 +20,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
 
 from formationlab.results import Result, atomic_write
+from formationlab.swarm_results import SwarmResult
 
 __all__ = [
     "plot_errors",
@@ -211,3 +212,84 @@ def save_plots(result: Result, out_dir: FsPath) -> list[FsPath]:
         _save(fig, out / "lambda.png")
         written.append(out / "lambda.png")
     return written
+
+
+def _rectangle(pose: np.ndarray[Any, Any], length: float, width: float) -> np.ndarray[Any, Any]:
+    x, y, th = pose
+    # the footprint with its front corners cut toward a nose, so the heading shows
+    local = np.array([[0.5, 0.0], [0.25, 0.5], [-0.5, 0.5], [-0.5, -0.5], [0.25, -0.5]]) * [length, width]
+    c, s = np.cos(th), np.sin(th)
+    return np.column_stack([x + local[:, 0] * c - local[:, 1] * s, y + local[:, 0] * s + local[:, 1] * c])
+
+
+def plot_swarm_trajectories(result: SwarmResult, ax: Axes | None = None, *, n_marks: int = 6) -> Axes:
+    """Vehicle paths with their rectangles at regular intervals (hollow at the start).
+
+    The virtual vehicles' tracks are dashed; freezes (x) and dead-lock releases (red circles) are marked.
+    """
+    if ax is None:
+        _, ax = plt.subplots(figsize=(7, 6))
+    length, width = result.vehicle
+    pos = result.poses
+    marks = np.linspace(0, pos.shape[0] - 1, n_marks + 1).round().astype(int)
+    for r in range(pos.shape[1]):
+        color = _COLORS[r % len(_COLORS)]
+        ax.plot(pos[:, r, 0], pos[:, r, 1], color=color, lw=1.0, label=f"vehicle {r}")
+        ax.plot(result.slots[:, r, 0], result.slots[:, r, 1], color=color, lw=0.6, ls="--", alpha=0.6)
+        for k in marks:
+            ax.add_patch(
+                Polygon(
+                    _rectangle(pos[k, r], length, width),
+                    closed=True,
+                    facecolor="none" if k == 0 else color,
+                    edgecolor=color,
+                    lw=0.8,
+                )
+            )
+        fz = np.flatnonzero(np.diff(np.concatenate([[False], result.frozen[:, r]]).astype(int)) == 1)
+        ax.plot(pos[fz, r, 0], pos[fz, r, 1], "x", color="k", ms=5)
+        rel = np.flatnonzero(np.diff(np.concatenate([[False], result.released[:, r]]).astype(int)) == 1)
+        ax.plot(pos[rel, r, 0], pos[rel, r, 1], "o", mfc="none", mec="red", ms=9)
+    site = result.site
+    ax.plot([-site, site, site, -site, -site], [-site, -site, site, site, -site], color="0.6", lw=0.8)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(f"{result.scenario}: trajectories (hollow: start; x freeze; red o release)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize="x-small")
+    return ax
+
+
+def plot_slot_distance(result: SwarmResult, ax: Axes | None = None) -> Axes:
+    """Distance of every vehicle from its virtual vehicle against time; frozen and releasing steps marked."""
+    if ax is None:
+        _, ax = plt.subplots(figsize=(7, 4))
+    d = result.slot_distance
+    for r in range(d.shape[1]):
+        color = _COLORS[r % len(_COLORS)]
+        ax.plot(result.t, d[:, r], color=color, lw=1.0, label=f"vehicle {r}")
+        k = np.flatnonzero(result.frozen[:, r])
+        ax.plot(result.t[k], d[k, r], ".", color=color, ms=2)
+        k = np.flatnonzero(result.released[:, r])
+        ax.plot(result.t[k], d[k, r], "o", mfc="none", mec="red", ms=4)
+    ax.axhline(result.radius, color="0.4", ls="--", lw=0.8, label=f"reach radius {result.radius:g} m")
+    ax.set_yscale("symlog", linthresh=1.0)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("distance to slot [m]")
+    ax.set_title(f"{result.scenario}: distance to slot (dots frozen, red o releasing)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize="x-small")
+    return ax
+
+
+def save_swarm_plots(result: SwarmResult, out_dir: FsPath) -> list[FsPath]:
+    """Write ``trajectories.png`` and ``distance.png`` of a swarm run (atomically)."""
+    out = FsPath(out_dir)
+    fig, ax = plt.subplots(figsize=(7.5, 7), layout="constrained")
+    plot_swarm_trajectories(result, ax)
+    _save(fig, out / "trajectories.png")
+    fig, ax = plt.subplots(figsize=(7.5, 4.5), layout="constrained")
+    plot_slot_distance(result, ax)
+    _save(fig, out / "distance.png")
+    return [out / "trajectories.png", out / "distance.png"]

@@ -88,7 +88,7 @@ class PSOOptions:
             raise ValueError(f"v_clamp = {self.v_clamp} must be > 0")
         if self.max_reinit < 0:
             raise ValueError(f"max_reinit = {self.max_reinit} must be >= 0")
-        if not max(abs(self.w), self.c1_max, self.c2_max) <= 1e6:
+        if not all(abs(x) <= 1e6 for x in (self.w, self.c1_max, self.c2_max)):
             raise ValueError(
                 f"w = {self.w:g}, c1_max = {self.c1_max:g}, c2_max = {self.c2_max:g} must be within 1e6"
             )
@@ -390,7 +390,7 @@ def second_moment_matrix(w: float, c1_max: float, c2_max: float) -> FloatArray:
 def stability(w: float, c1_max: float, c2_max: float) -> PSOStability:
     """Order-1 and order-2 stability of the PSO update for ``(w, c1_max, c2_max)`` (spec 6.3)."""
     c = (c1_max + c2_max) / 2.0
-    if not max(abs(w), abs(c1_max), abs(c2_max)) <= 1e6:
+    if not all(abs(x) <= 1e6 for x in (w, c1_max, c2_max)):  # NaN fails too
         raise ValueError(f"w = {w:g}, c1_max = {c1_max:g}, c2_max = {c2_max:g}: each must be within +-1e6")
     eig = np.linalg.eigvals(np.array([[1.0 - c, -w], [c, w]]))
     rho1 = float(np.abs(eig).max())

@@ -31,7 +31,7 @@ def _umask() -> int:
 
 
 RESULT_FILE = "result.npz"
-PLOT_FILES = ("trajectories.png", "errors.png", "lambda.png")
+PLOT_FILES = ("trajectories.png", "errors.png", "lambda.png", "distance.png")
 SUMMARY_FILE = "summary.json"
 
 

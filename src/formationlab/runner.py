@@ -9,20 +9,46 @@ import numpy as np
 
 from formationlab.claims import evaluate_claims
 from formationlab.results import Result, summarize
-from formationlab.scenarios import Scenario, load_scenario
-from formationlab.simulate import ProgressCallback, simulate
+from formationlab.scenarios import Scenario, SwarmScenario, load_scenario
+from formationlab.simulate import ProgressCallback, simulate, simulate_swarm_scenario
+from formationlab.swarm_claims import evaluate_swarm_claims
+from formationlab.swarm_results import SwarmResult, summarize_swarm
 
 __all__ = ["run_scenario"]
 
 
+def _run_swarm(
+    scenario: SwarmScenario,
+    *,
+    rng: int | np.random.Generator | None,
+    t_final: float | None,
+    callback: ProgressCallback | None,
+) -> tuple[Any, dict[str, Any]]:
+    result = simulate_swarm_scenario(scenario, rng=rng, t_final=t_final, callback=callback)
+    seed = result.seed if result.seed is not None else scenario.seed
+
+    @cache
+    def reference(name: str) -> SwarmResult:
+        return simulate_swarm_scenario(load_scenario(name), rng=seed, t_final=t_final)
+
+    claims = evaluate_swarm_claims(result, list(scenario.claims), reference)
+    summary = summarize_swarm(result, claims)
+    summary.update(
+        {"figure": scenario.figure, "description": scenario.description, "source": scenario.source}
+    )
+    return result, summary
+
+
 def run_scenario(
-    scenario: Scenario,
+    scenario: Scenario | SwarmScenario,
     *,
     rng: int | np.random.Generator | None = None,
     t_final: float | None = None,
     callback: ProgressCallback | None = None,
-) -> tuple[Result, dict[str, Any]]:
+) -> tuple[Any, dict[str, Any]]:
     """Simulate a scenario and evaluate its claims.
+
+    A leader-follower scenario gives a :class:`Result`, a swarm scenario a ``SwarmResult``.
 
     Claims that compare with a reference scenario (``reference = "fig5.1a"``) run that built-in scenario
     with the same seed, and with the same ``t_final`` override when one is given (otherwise with its own
@@ -34,6 +60,8 @@ def run_scenario(
     summary : dict
         The content of ``summary.json`` (see :func:`formationlab.results.summarize`), with the claims.
     """
+    if isinstance(scenario, SwarmScenario):
+        return _run_swarm(scenario, rng=rng, t_final=t_final, callback=callback)
     result = simulate(scenario, rng=rng, t_final=t_final, callback=callback)
     seed = result.seed if result.seed is not None else scenario.seed
 

@@ -4,21 +4,24 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from formationlab.assignment import assign
 from formationlab.formations import Formation
 from formationlab.geometry import wrap_angle
 from formationlab.leader_follower import Law, LeaderFollowerController
 from formationlab.models import Bounds, unicycle_rates, unicycle_step
 from formationlab.paths import Path
 from formationlab.results import Result
+from formationlab.swarm_control import MovingFormation, SwarmController, SwarmParams
+from formationlab.swarm_results import SwarmResult
 from formationlab.tuning import OnlineTuner, TuningSpec, tune_offline
 
 if TYPE_CHECKING:
-    from formationlab.scenarios import Scenario
+    from formationlab.scenarios import Scenario, SwarmScenario
 
 __all__ = [
     "MAX_ROBOT_SAMPLES",
@@ -28,6 +31,7 @@ __all__ = [
     "initial_poses",
     "simulate",
     "simulate_formation",
+    "simulate_swarm",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -313,4 +317,176 @@ def simulate(
         callback=callback,
         tuning=scenario.tuning,
         rng=gen,
+    )
+
+
+def simulate_swarm(
+    params: SwarmParams,
+    formation: MovingFormation,
+    initial: ArrayLike,
+    *,
+    t_final: float,
+    rng: int | np.random.Generator | None = None,
+    assignment: str = "hungarian",
+    vehicle_width: float = 2.0,
+    radius: float = 3.0,
+    site: float = 70.0,
+    name: str = "custom",
+    seed: int | None = None,
+    callback: ProgressCallback | None = None,
+) -> SwarmResult:
+    """Simulate the section-4 swarm controller: the time loop for :class:`SwarmController`.
+
+    Parameters
+    ----------
+    params : SwarmParams
+    formation : MovingFormation
+        The virtual vehicles (4.1).
+    initial : array_like, shape (m, 3)
+        Start poses.
+    t_final : float
+    rng : int, Generator or None
+        Random stream of the robots' swarms (``np.random.default_rng`` is called once here).
+    assignment : {"nearest", "hungarian", "bottleneck"}
+        Slot assignment (spec 8.2), computed once at the start.
+    vehicle_width, radius, site : float
+        Footprint width [m] (the length is ``params.safety.vehicle_length``), the "reached" radius [m] for
+        the establishment time, and the site half-width [m] for departures.
+
+    Returns
+    -------
+    SwarmResult
+    """
+    gen = np.random.default_rng(rng)
+    p0 = np.asarray(initial, dtype=float)
+    m = p0.shape[0]
+    if formation.slots.shape != (m, 2):
+        raise ValueError(f"{m} vehicles need {m} slots, got {formation.slots.shape[0]}")
+    n_steps = check_run_size(m, t_final, params.dt)
+    chosen = assign(p0, formation.at(0.0), assignment)
+    ctrl = SwarmController(params, formation, chosen.slot)
+    mem = ctrl.initial_memory(m)
+    t = np.arange(n_steps + 1, dtype=np.float64) * params.dt
+    poses = np.empty((n_steps + 1, m, 3))
+    commands = np.empty((n_steps, m, 2))
+    slots = np.empty((n_steps + 1, m, 2))
+    frozen = np.zeros((n_steps, m), dtype=bool)
+    released = np.zeros((n_steps, m), dtype=bool)
+    poses[0] = p0
+    events: list[dict[str, Any]] = [
+        {"t": 0.0, "type": "duplicate_slot", "robots": robots, "slot": slot}
+        for slot, robots in chosen.duplicates
+    ]
+    was_frozen = np.zeros(m, dtype=bool)
+    was_released = np.zeros(m, dtype=bool)
+    every = max(1, n_steps // 200)
+    for k in range(n_steps):
+        tk = float(t[k])
+        cmd, mem, info = ctrl.step(tk, poses[k], mem, gen)
+        slots[k] = info["slots"]
+        frozen[k] = info["frozen"]
+        released[k] = info["released"]
+        for r in np.flatnonzero(frozen[k] & ~was_frozen):
+            blockers = np.flatnonzero(info["block"][r]).tolist()
+            events.append({"t": tk, "type": "freeze", "robots": [int(r), *blockers]})
+        for r in np.flatnonzero(~frozen[k] & was_frozen & ~released[k]):
+            events.append({"t": tk, "type": "unfreeze", "robots": [int(r)]})
+        for r, j in info["new_releases"]:
+            events.append({"t": tk, "type": "deadlock", "robots": [int(r), int(j)]})
+            events.append({"t": tk, "type": "release", "robots": [int(r)], "blocker": int(j)})
+        for r in np.flatnonzero(was_released & ~released[k]):
+            events.append({"t": tk, "type": "release_end", "robots": [int(r)]})
+        was_frozen, was_released = frozen[k], released[k]
+        commands[k] = cmd
+        poses[k + 1] = unicycle_step(poses[k], cmd, params.dt)
+        if callback is not None and (k % every == 0 or k == n_steps - 1):
+            callback(Progress(k + 1, n_steps, float(t[k + 1])))
+    slots[-1] = formation.at(float(t[-1]))[chosen.slot]
+    return SwarmResult(
+        scenario=name,
+        seed=seed,
+        dt=params.dt,
+        vehicle=(params.safety.vehicle_length, vehicle_width),
+        radius=radius,
+        v_max=params.v_max,
+        site=site,
+        t=t,
+        poses=poses,
+        commands=commands,
+        slots=slots,
+        frozen=frozen,
+        released=released,
+        assignment=chosen.slot,
+        slot_speeds=np.asarray(formation.speeds, dtype=float)[chosen.slot],
+        events=events,
+        extra={"assignment_rule": assignment},
+    )
+
+
+def swarm_initial_poses(scenario: SwarmScenario, rng: np.random.Generator) -> FloatArray:
+    """Start poses of a swarm scenario, shape (m, 3): given, or drawn in its start region.
+
+    Positions are drawn uniformly in the region, at least ``min_start_separation`` from each other and
+    ``slot_clearance`` from every slot (rejection sampling, spec 9.3); headings ``U(-pi, pi)``.
+
+    Raises
+    ------
+    ValueError
+        When 10000 draws do not fit the vehicles in the region under these distances.
+    """
+    m = scenario.n_vehicles
+    if scenario.poses is not None:
+        out = np.array(scenario.poses, dtype=float)
+        out[:, 2] = wrap_angle(out[:, 2])
+        return out
+    x0, x1, y0, y1 = scenario.region
+    slots = scenario.formation.at(0.0)
+    pts: list[FloatArray] = []
+    for _ in range(10_000):
+        p = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)])
+        if scenario.slot_clearance > 0 and np.hypot(*(slots - p).T).min() < scenario.slot_clearance:
+            continue
+        if pts and np.hypot(*(np.asarray(pts) - p).T).min() < scenario.min_start_separation:
+            continue
+        pts.append(p)
+        if len(pts) == m:
+            break
+    if len(pts) < m:
+        raise ValueError(
+            f"{scenario.source}: initial: cannot place {m} vehicles "
+            f"{scenario.min_start_separation:g} m apart "
+            f"in x {x0:g}..{x1:g}, y {y0:g}..{y1:g}; enlarge the region or lower min_separation"
+        )
+    return np.column_stack([np.asarray(pts), rng.uniform(-np.pi, np.pi, m)])
+
+
+def simulate_swarm_scenario(
+    scenario: SwarmScenario,
+    *,
+    rng: int | np.random.Generator | None = None,
+    t_final: float | None = None,
+    callback: ProgressCallback | None = None,
+) -> SwarmResult:
+    """Run a swarm scenario; the seed draws the start poses and then drives the robots' swarms."""
+    seed: int | None
+    if rng is None:
+        seed, gen = scenario.seed, np.random.default_rng(scenario.seed)
+    elif isinstance(rng, np.random.Generator):
+        seed, gen = None, rng
+    else:
+        seed, gen = int(rng), np.random.default_rng(int(rng))
+    start = swarm_initial_poses(scenario, gen)
+    return simulate_swarm(
+        scenario.params,
+        scenario.formation,
+        start,
+        t_final=scenario.t_final if t_final is None else t_final,
+        rng=gen,
+        assignment=scenario.assignment,
+        vehicle_width=scenario.vehicle_width,
+        radius=scenario.radius,
+        site=scenario.site,
+        name=scenario.name,
+        seed=seed,
+        callback=callback,
     )

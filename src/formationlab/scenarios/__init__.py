@@ -18,20 +18,25 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from formationlab.assignment import ASSIGNMENTS
 from formationlab.claims import CLAIM_KINDS, ClaimSpec
 from formationlab.formations import SCHEMES, SIDED_SCHEMES, Formation, build_scheme
 from formationlab.models import Bounds
 from formationlab.paths import BUILTIN_PATHS, Path, builtin_path
 from formationlab.pso import CLERC_KENNEDY, PSOOptions
+from formationlab.safety import BEARINGS, SafetyParams
 from formationlab.scenarios._reader import MISSING as _Missing
 from formationlab.scenarios._reader import ScenarioError, TableReader
 from formationlab.simulate import check_run_size
+from formationlab.swarm_claims import SWARM_CLAIM_KINDS
+from formationlab.swarm_control import PATTERNS, STEERING, MovingFormation, SwarmParams, pattern_slots
 from formationlab.tuning import TUNING_MODES, TuningSpec
 
 __all__ = [
     "InitialSpec",
     "Scenario",
     "ScenarioError",
+    "SwarmScenario",
     "builtin_names",
     "builtin_text",
     "load_scenario",
@@ -78,6 +83,37 @@ class Scenario:
     source: str = "<python>"
 
 
+@dataclass(frozen=True)
+class SwarmScenario:
+    """A validated section-4 (swarm controller) scenario: ``controller = "swarm"`` in the file."""
+
+    name: str
+    params: SwarmParams
+    formation: MovingFormation
+    t_final: float
+    n_vehicles: int
+    vehicle_width: float = 2.0
+    radius: float = 3.0
+    site: float = 70.0
+    assignment: str = "hungarian"
+    region: tuple[float, float, float, float] = (-68.0, -45.0, -30.0, 30.0)
+    min_start_separation: float = 8.0
+    slot_clearance: float = 0.0
+    poses: FloatArray | None = None
+    seed: int = 0
+    claims: tuple[ClaimSpec, ...] = ()
+    figure: str = ""
+    description: str = ""
+    source: str = "<python>"
+
+    @property
+    def dt(self) -> float:
+        """Control step [s]."""
+        return self.params.dt
+
+
+AnyScenario = Scenario | SwarmScenario
+
 _BUILTIN = "builtin"
 _NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,63}")
 #: Largest number of followers a scenario may have.
@@ -99,7 +135,7 @@ def builtin_text(name: str) -> str:
     return resources.files(__package__).joinpath(_BUILTIN, f"{name}.toml").read_text(encoding="utf-8")
 
 
-def load_scenario(name_or_path: str | FsPath, overrides: Mapping[str, Any] | None = None) -> Scenario:
+def load_scenario(name_or_path: str | FsPath, overrides: Mapping[str, Any] | None = None) -> Any:
     """Load a built-in scenario by name, or a scenario file by path, with optional field overrides.
 
     Raises
@@ -137,8 +173,11 @@ def parse_scenario(
     source: str = "<string>",
     default_name: str = "custom",
     overrides: Mapping[str, Any] | None = None,
-) -> Scenario:
+) -> Any:
     """Parse and validate scenario TOML text (see :func:`load_scenario`).
+
+    Returns a :class:`Scenario` (leader-follower, section 2-3) or, for ``controller = "swarm"``, a
+    :class:`SwarmScenario` (section 4).
 
     ``overrides`` maps dotted field paths to values (``{"tuning.mode": "literal"}``); they replace the
     file's values before validation, so they are checked like the file's own.
@@ -159,6 +198,9 @@ def parse_scenario(
             name,
             "1-64 letters, digits, '.', '_' or '-', not starting with '.' (it names the run folder)",
         )
+    controller = top.string("controller", "leader-follower", choices=("leader-follower", "swarm"))
+    if controller == "swarm":
+        return _swarm_scenario(top, name, source)
     figure = top.string("figure", "")
     description = top.string("description", "")
     seed = top.integer("seed", 0, ge=0, what="a seed, integer >= 0")
@@ -209,6 +251,144 @@ def parse_scenario(
         description=description,
         source=source,
     )
+
+
+def _swarm_scenario(top: TableReader, name: str, source: str) -> SwarmScenario:
+    """The section-4 schema: [vehicles], [formation] (moving slots), [initial] region, [swarm], [[claims]]."""
+    figure = top.string("figure", "")
+    description = top.string("description", "")
+    seed = top.integer("seed", 0, ge=0, what="a seed, integer >= 0")
+    dt = top.number("dt", 0.25, gt=0.0, what="control step [s]")
+    t_final = top.number("t_final", 120.0, gt=0.0, what="duration [s]")
+    if t_final < dt:
+        top.fail("t_final", t_final, f"must be >= dt = {dt:g}")
+
+    veh = top.table("vehicles")
+    m = veh.integer("count", 7, ge=1, le=100_000, what="number of vehicles")
+    length = veh.number("length", 3.0, gt=0.0, what="vehicle length L_v [m]")
+    width = veh.number("width", 2.0, gt=0.0, what="vehicle width [m]")
+    veh.finish()
+    try:
+        check_run_size(m, t_final, dt)
+    except ValueError as exc:
+        top.fail("dt", dt, str(exc))
+
+    form = top.table("formation", required=True)
+    pattern = form.string("pattern", "line", choices=(*PATTERNS, "custom"))
+    spacing = form.number("spacing", 10.0, gt=0.0, what="slot spacing [m]")
+    points = form.raw("points", None)
+    if pattern == "custom":
+        slots0 = _points(form, "points", points, m)
+    else:
+        if points is not None:
+            form.fail("points", points, 'only with pattern = "custom"')
+        slots0 = pattern_slots(pattern, m, spacing)
+    v_first = form.number("speed_first", 0.40, ge=0.0, what="speed of slot 1 along +x [m/s]")
+    v_last = form.number("speed_last", 0.55, ge=0.0, what="speed of the last slot along +x [m/s]")
+    change_time = form.number("change_time", math.inf, gt=0.0, allow_inf=True, what="pattern change time [s]")
+    new_pattern = form.string("change_to", "", choices=(*PATTERNS, ""))
+    if math.isfinite(change_time) != bool(new_pattern):
+        form.fail("change_to", new_pattern, "give change_time and change_to together")
+    form.finish()
+    formation = MovingFormation(
+        slots=slots0,
+        speeds=np.linspace(v_first, v_last, m),
+        change_time=change_time,
+        new_slots=pattern_slots(new_pattern, m, spacing) if new_pattern else None,
+    )
+
+    init = top.table("initial")
+    mode = init.string("mode", "region", choices=("region", "poses"))
+    xr = init.numbers("x", 2, [-68.0, -45.0], what="[x_min, x_max] [m]")
+    yr = init.numbers("y", 2, [-30.0, 30.0], what="[y_min, y_max] [m]")
+    if not (xr[0] <= xr[1] and yr[0] <= yr[1]):
+        init.fail("x", [xr, yr], "need x_min <= x_max and y_min <= y_max")
+    sep = init.number("min_separation", 8.0, ge=0.0, what="smallest distance between start positions [m]")
+    clear = init.number("slot_clearance", 0.0, ge=0.0, what="smallest distance from any slot [m]")
+    raw = init.raw("poses", None)
+    poses = None
+    if mode == "poses":
+        poses = _points(init, "poses", raw, m, width=3)
+    elif raw is not None:
+        init.fail("poses", raw, 'only with mode = "poses"')
+    init.finish()
+
+    sw = top.table("swarm")
+    safety = SafetyParams(
+        vehicle_length=length,
+        s_safe=sw.number("s_safe", 2.5, ge=0.0, what="safety radius in vehicle lengths (4.14)"),
+        k_f=sw.number("k_f", 0.05, ge=0.0, what="growth of the radius with the slot distance (4.14)"),
+        cone=sw.number("cone", math.pi / 3, gt=0.0, what="half-angle of the blocking cone [rad] (4.14)"),
+        bearing="absolute"
+        if sw.string("bearing", "relative", choices=BEARINGS) == "absolute"
+        else "relative",
+    )
+    steering = sw.string("steering", "turn-rate", choices=STEERING)
+    try:
+        params = SwarmParams(
+            dt=dt,
+            v_max=sw.number("v_max", 2.0, gt=0.0, what="speed bound (4.9) [m/s]"),
+            gamma_max=sw.number("gamma_max", 0.4, gt=0.0, what="steering bound (4.10)"),
+            steering="bicycle" if steering == "bicycle" else "turn-rate",
+            k_back=sw.number("k_back", 0.85, what="pseudo-target offset behind the slot (4.4)"),
+            k_lat=sw.number("k_lat", 0.05, what="pseudo-target lateral offset (4.4)"),
+            angle_weight=sw.number("angle_weight", 1.0, ge=0.0, what="weight of |theta| in (4.6) [m/rad]"),
+            v_rev=sw.number("v_rev", 0.5, ge=0.0, what="reverse speed of the release [m/s]"),
+            particles=sw.integer("particles", 20, ge=1, le=10_000, what="particles per robot"),
+            iterations=sw.integer("iterations", 10, ge=1, le=10_000, what="PSO iterations per step"),
+            rotate_when_frozen=bool(sw.raw("rotate_when_frozen", True)),
+            cycles=bool(sw.raw("cycles", False)),
+            starvation_steps=sw.integer("starvation_steps", 0, ge=0, what="frozen steps before a release"),
+            min_release_steps=sw.integer("min_release_steps", 0, ge=0, what="shortest release [steps]"),
+            safety=safety,
+        )
+    except ValueError as exc:
+        sw.fail("steering", steering, str(exc))
+    assignment = sw.string("assignment", "hungarian", choices=ASSIGNMENTS)
+    radius = sw.number("radius", 3.0, gt=0.0, what="reach radius for the establishment time [m]")
+    site = sw.number("site", 70.0, gt=0.0, what="site half-width [m]")
+    for key in ("rotate_when_frozen", "cycles"):
+        if not isinstance(sw.data.get(key, True), bool):
+            sw.fail(key, sw.data[key], "expected true or false")
+    sw.finish()
+    claims = tuple(_claim(c, SWARM_CLAIM_KINDS) for c in top.tables("claims"))
+    top.finish()
+    return SwarmScenario(
+        name=name,
+        params=params,
+        formation=formation,
+        t_final=t_final,
+        n_vehicles=m,
+        vehicle_width=width,
+        radius=radius,
+        site=site,
+        assignment=assignment,
+        region=(xr[0], xr[1], yr[0], yr[1]),
+        min_start_separation=sep,
+        slot_clearance=clear,
+        poses=poses,
+        seed=seed,
+        claims=claims,
+        figure=figure,
+        description=description,
+        source=source,
+    )
+
+
+def _points(tab: TableReader, key: str, raw: Any, m: int, width: int = 2) -> FloatArray:
+    ok = isinstance(raw, list) and len(raw) == m
+    ok = ok and all(
+        isinstance(p, list)
+        and len(p) == width
+        and all(isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) for x in p)
+        for p in raw
+    )
+    if not ok:
+        tab.fail(key, _Missing if raw is None else raw, f"expected {m} rows of {width} numbers")
+    arr = np.asarray(raw, dtype=float)
+    if np.abs(arr).max() > MAX_COORDINATE:
+        tab.fail(key, raw, f"values must be within +-{MAX_COORDINATE:g}")
+    return arr
 
 
 def _set_dotted(data: dict[str, Any], dotted: str, value: Any, source: str) -> None:
@@ -377,12 +557,12 @@ def _initial(tab: TableReader, n: int) -> InitialSpec:
     )
 
 
-def _claim(tab: TableReader) -> ClaimSpec:
+def _claim(tab: TableReader, kinds: Mapping[str, Any] = CLAIM_KINDS) -> ClaimSpec:
     cid = tab.string("id")
     text = tab.string("text", "")
-    kind_name = tab.string("kind", choices=tuple(CLAIM_KINDS))
+    kind_name = tab.string("kind", choices=tuple(kinds))
     threshold = tab.number("threshold", what="threshold of the check")
-    kind = CLAIM_KINDS[kind_name]
+    kind = kinds[kind_name]
     compare = tab.string("compare", kind.compare, choices=("<", ">"))
     params: dict[str, Any] = {}
     for key, default in kind.params.items():
