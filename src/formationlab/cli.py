@@ -500,33 +500,62 @@ def _cmd_compare(args: argparse.Namespace, out: Console, err: Console) -> int:
         )
     summary = aggregate(rows)
     table = Table(title=f"{name}: {len(seeds)} seeds ({args.seeds}) per variant; medians over runs")
-    cols = (
-        "variant",
-        "settled",
-        "settle time [s]",
-        "IAE",
-        "max err after settle [m]",
-        "(2.18) violations",
-        "fallbacks",
-        "claims passed",
-    )
-    for col in cols:
-        table.add_column(col)
 
     def fmt(x: float | None, spec: str = ".3g") -> str:
         return "n/a" if x is None else format(x, spec)
 
-    for a in summary:
-        table.add_row(
-            a["variant"],
-            f"{a['settled']}/{a['runs']}",
-            fmt(a["settle_time_median"], ".1f"),
-            fmt(a["iae_median"], ".1f"),
-            fmt(a["max_error_after_settle_median"]),
-            str(a["zero_dynamics_violations"]),
-            str(a["tuning_fallbacks"]),
-            f"{a['claims_passed']}/{a['claims_total']}",
+    if summary and "reached" in summary[0]:
+        cols: tuple[str, ...] = (
+            "variant",
+            "reached",
+            "establishment [s]",
+            "lower bound [s]",
+            "mean err last 30 s [m]",
+            "overlap runs",
+            "min separation [m]",
+            "dead-locks",
+            "duplicate slots",
+            "claims passed",
         )
+        for col in cols:
+            table.add_column(col)
+        for a in summary:
+            table.add_row(
+                a["variant"],
+                f"{a['reached']}/{a['runs']}",
+                fmt(a["establishment_time_median"], ".1f"),
+                fmt(a["lower_bound_time_median"], ".1f"),
+                fmt(a["mean_error_last_30s_median"]),
+                f"{a['overlap_runs']}/{a['runs']}",
+                fmt(a["min_separation"], ".2f"),
+                str(a["deadlocks"]),
+                str(a["duplicate_slots"]),
+                f"{a['claims_passed']}/{a['claims_total']}",
+            )
+    else:
+        cols = (
+            "variant",
+            "settled",
+            "settle time [s]",
+            "IAE",
+            "max err after settle [m]",
+            "(2.18) violations",
+            "fallbacks",
+            "claims passed",
+        )
+        for col in cols:
+            table.add_column(col)
+        for a in summary:
+            table.add_row(
+                a["variant"],
+                f"{a['settled']}/{a['runs']}",
+                fmt(a["settle_time_median"], ".1f"),
+                fmt(a["iae_median"], ".1f"),
+                fmt(a["max_error_after_settle_median"]),
+                str(a["zero_dynamics_violations"]),
+                str(a["tuning_fallbacks"]),
+                f"{a['claims_passed']}/{a['claims_total']}",
+            )
     out.print(table)
     written = _write_compare(out_dir, rows, summary)
     out.print(f"wrote {', '.join(str(p) for p in written)}")

@@ -13,12 +13,22 @@ import numpy as np
 from formationlab.runner import run_scenario
 from formationlab.scenarios import load_scenario
 
-__all__ = ["METRICS", "aggregate", "compare", "parse_seeds"]
+__all__ = ["METRICS", "SWARM_METRICS", "aggregate", "compare", "parse_seeds"]
 
 #: Most seeds one comparison may run.
 MAX_SEEDS = 10_000
-#: Per-run metrics collected from ``summary.json``.
+#: Per-run metrics collected from ``summary.json`` (leader-follower scenarios).
 METRICS = ("settle_time", "iae", "max_error_after_settle", "zero_dynamics_violations", "tuning_fallbacks")
+#: The same for swarm scenarios (section 4).
+SWARM_METRICS = (
+    "establishment_time",
+    "lower_bound_time",
+    "mean_error_last_30s",
+    "overlaps",
+    "min_separation",
+    "deadlocks",
+    "duplicate_slots",
+)
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -69,11 +79,12 @@ def compare(
         for seed in seeds:
             _, summary = run_scenario(sc, rng=seed)
             claims = summary["claims"]
+            metrics = SWARM_METRICS if summary.get("controller") == "swarm" else METRICS
             rows.append(
                 {
                     "variant": label,
                     "seed": seed,
-                    **{m: summary.get(m) for m in METRICS},
+                    **{m: summary.get(m) for m in metrics},
                     "claims_passed": sum(bool(c["passed"]) for c in claims),
                     "claims_total": len(claims),
                 }
@@ -98,6 +109,24 @@ def aggregate(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
             vals = [float(r[key]) for r in sub if r[key] is not None and math.isfinite(float(r[key]))]
             return float(np.median(vals)) if vals else None
 
+        if "establishment_time" in sub[0]:
+            out.append(
+                {
+                    "variant": label,
+                    "runs": len(sub),
+                    "reached": sum(r["establishment_time"] is not None for r in sub),
+                    "establishment_time_median": med("establishment_time"),
+                    "lower_bound_time_median": med("lower_bound_time"),
+                    "mean_error_last_30s_median": med("mean_error_last_30s"),
+                    "overlap_runs": sum(int(r["overlaps"]) > 0 for r in sub),
+                    "min_separation": min(float(r["min_separation"]) for r in sub),
+                    "deadlocks": sum(int(r["deadlocks"]) for r in sub),
+                    "duplicate_slots": sum(int(r["duplicate_slots"]) for r in sub),
+                    "claims_passed": sum(int(r["claims_passed"]) for r in sub),
+                    "claims_total": sum(int(r["claims_total"]) for r in sub),
+                }
+            )
+            continue
         out.append(
             {
                 "variant": label,
