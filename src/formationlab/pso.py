@@ -263,48 +263,48 @@ def minimize(
     fb_x = x[:, 0].copy()
     fb_f = np.full(n_swarms, np.inf)
     rows = np.arange(n_swarms)
+    n_draws = 2 if feasible is None else 3  # r1, r2 of (3.1), and fresh draws for infeasible particles
+    all_found = False
     nit = 0
     message = "maximum number of iterations reached"
     for it in range(opt.max_iter):
         nit = it + 1
         f = np.asarray(call(cost, x, "cost"), dtype=float)
-        ok = ~np.isnan(f)
-        if feasible is not None:
-            ok &= call(feasible, x, "feasible").astype(bool)
-        if not np.isfinite(gfit).all():  # track the fallback (lowest cost, feasible or not) while needed
-            raw = np.where(np.isnan(f), np.inf, f)
-            k_raw = np.argmin(raw, axis=1)
-            better_raw = raw[rows, k_raw] < fb_f
+        # NaN never compares smaller, so a NaN cost never becomes a best; fmin below ignores it too
+        ok = None if feasible is None else call(feasible, x, "feasible").astype(bool)
+        if not all_found:  # track the fallback (lowest cost, feasible or not) until every swarm has a best
+            k_raw = np.argmin(np.where(np.isnan(f), np.inf, f), axis=1)
+            better_raw = f[rows, k_raw] < fb_f
             fb_x[better_raw] = x[rows, k_raw][better_raw]
-            fb_f[better_raw] = raw[rows, k_raw][better_raw]
-        fit = np.where(ok, f, np.inf)
+            fb_f[better_raw] = f[rows, k_raw][better_raw]
+        fit = f if ok is None else np.where(ok, f, np.inf)
         imp = fit < pfit
-        pbest = np.where(imp[..., None], x, pbest)
-        pfit = np.minimum(pfit, fit)
-        k_best = np.argmin(pfit, axis=1)
+        np.copyto(pbest, x, where=imp[..., None])
+        np.fmin(pfit, fit, out=pfit)
+        k_best = pfit.argmin(axis=1)
         cand = pfit[rows, k_best]
         better = cand < gfit
         if better.any():
             gbest[better] = pbest[rows, k_best][better]
             gfit[better] = cand[better]
+        all_found = all_found or bool(np.isfinite(gfit).all())
         if callback is not None and callback(it, gbest.copy(), gfit.copy()):
             message = "stopped by callback"
             break
         if it == opt.max_iter - 1:
             break
-        r = streams.random((3, n_p, dim))  # r1, r2 of (3.1) and fresh draws for infeasible particles
-        vel = opt.w * vel + opt.c1_max * r[:, 0] * (gbest[:, None] - x) + opt.c2_max * r[:, 1] * (pbest - x)
-        vel = np.minimum(np.maximum(vel, -vmax), vmax)
-        moved = np.minimum(np.maximum(x + vel, lo3), hi3)
-        have_g = np.isfinite(gfit)
-        if not have_g.all():  # a swarm with no feasible particle yet waits for its re-drawn ones
-            moved = np.where(have_g[:, None, None], moved, x)
-            vel = np.where(have_g[:, None, None], vel, 0.0)
-        x = moved
-        if not ok.all():  # infeasible particles are replaced by fresh uniform draws (spec 7.2 step 6)
-            fresh = lo3 + r[:, 2] * width[:, None]
-            x = np.where(ok[..., None], x, fresh)
-            vel = np.where(ok[..., None], vel, 0.0)
+        r = streams.random((n_draws, n_p, dim))
+        vel *= opt.w
+        vel += opt.c1_max * r[:, 0] * (gbest[:, None] - x)
+        vel += opt.c2_max * r[:, 1] * (pbest - x)
+        np.minimum(np.maximum(vel, -vmax, out=vel), vmax, out=vel)
+        if not all_found:  # a swarm with no feasible particle yet waits for its re-drawn ones
+            vel[~np.isfinite(gfit)] = 0.0
+        x = np.minimum(np.maximum(x + vel, lo3), hi3)
+        if ok is not None and not ok.all():  # infeasible particles are re-drawn (spec 7.2 step 6)
+            bad = ~ok
+            x[bad] = (lo3 + r[:, 2] * width[:, None])[bad]
+            vel[bad] = 0.0
     success = np.isfinite(gfit)
     x_out = np.where(success[:, None], gbest, fb_x)
     f_out = np.where(success, gfit, fb_f)

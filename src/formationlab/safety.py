@@ -82,9 +82,13 @@ def blocking_pairs(poses: ArrayLike, slot_distance: ArrayLike, params: SafetyPar
     if m > 64:
         from scipy.spatial import cKDTree
 
-        pairs = cKDTree(p[:, :2]).query_pairs(float(radius.max()), output_type="ndarray")
-        i = np.concatenate([pairs[:, 0], pairs[:, 1]])
-        j = np.concatenate([pairs[:, 1], pairs[:, 0]])
+        # each robot's own radius: neighbours within it, found in O(m log m) rather than O(m^2)
+        near = cKDTree(p[:, :2]).query_ball_point(p[:, :2], r=radius, return_sorted=False)
+        counts = np.fromiter((len(n) for n in near), dtype=np.int64, count=m)
+        i = np.repeat(np.arange(m), counts)
+        j = np.fromiter((k for n in near for k in n), dtype=np.int64, count=int(counts.sum()))
+        keep = i != j
+        i, j = i[keep], j[keep]
     else:
         i, j = np.nonzero(~np.eye(m, dtype=bool))
     d = p[j, :2] - p[i, :2]

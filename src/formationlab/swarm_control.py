@@ -16,7 +16,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from formationlab.geometry import wrap_angle
-from formationlab.models import unicycle_step
 from formationlab.pso import CLERC_KENNEDY, PSOOptions, minimize
 from formationlab.safety import SafetyParams, blocking_pairs, deadlocked
 
@@ -192,15 +191,21 @@ class SwarmController:
         ``target`` (m, 2) is each robot's slot at ``t_{k+1}``, ``d_now`` (m,) its current distance (4.2).
         """
         prm = self.p
-        pose = np.broadcast_to(poses[:, None, :], (*u.shape[:2], 3))
-        cmd = np.stack([u[..., 0], prm.turn_rate(u[..., 0], u[..., 1])], axis=-1)
-        pred = unicycle_step(pose, cmd, prm.dt)
-        dx = target[:, None, 0] - pred[..., 0]
-        dy = target[:, None, 1] - pred[..., 1]
+        v, gamma = u[..., 0], u[..., 1]
+        # the exact arc of (2.1) over dt, written out (the chord form of models.unicycle_step) because this
+        # is the innermost loop: m x P candidates, G + 1 times per control step
+        dth = prm.turn_rate(v, gamma) * prm.dt
+        half = 0.5 * dth
+        sinc = np.divide(np.sin(half), half, out=np.ones_like(half), where=half != 0)
+        chord = v * prm.dt * sinc
+        th0 = poses[:, 2:3]
+        mid = th0 + half
+        dx = target[:, 0:1] - (poses[:, 0:1] + chord * np.cos(mid))
+        dy = target[:, 1:2] - (poses[:, 1:2] + chord * np.sin(mid))
         d = np.hypot(dx, dy)
         dxv = dx - prm.k_back * d_now[:, None]  # pseudo target behind the slot (4.4)
         dyv = dy - prm.k_lat * d_now[:, None] * np.sign(dy)
-        theta = wrap_angle(pred[..., 2] - np.arctan2(dyv, dxv + prm.safety.vehicle_length))  # (4.5)
+        theta = wrap_angle(th0 + dth - np.arctan2(dyv, dxv + prm.safety.vehicle_length))  # (4.5)
         return np.asarray(d + prm.angle_weight * np.abs(theta))
 
     def step(
