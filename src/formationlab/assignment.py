@@ -5,6 +5,7 @@
 * ``hungarian`` (default): one robot per slot with the least total distance (``linear_sum_assignment``).
 * ``bottleneck``: one robot per slot with the least largest distance, which bounds the time to establish
   the formation; among those, the least total distance.
+* ``given``: robot r takes slot r, as a high-level planner may prescribe (used to stage a head-on pair).
 """
 
 from __future__ import annotations
@@ -18,8 +19,8 @@ from scipy.optimize import linear_sum_assignment
 
 __all__ = ["ASSIGNMENTS", "Assignment", "assign"]
 
-AssignmentRule = Literal["nearest", "hungarian", "bottleneck"]
-ASSIGNMENTS: tuple[str, ...] = ("nearest", "hungarian", "bottleneck")
+AssignmentRule = Literal["nearest", "hungarian", "bottleneck", "given"]
+ASSIGNMENTS: tuple[str, ...] = ("nearest", "hungarian", "bottleneck", "given")
 
 
 @dataclass(frozen=True)
@@ -76,6 +77,8 @@ def assign(robots: ArrayLike, slots: ArrayLike, rule: str = "hungarian") -> Assi
     m = dist.shape[0]
     if rule == "nearest":
         slot = np.argmin(dist, axis=1)  # (4.3) per robot
+    elif rule == "given":
+        slot = np.arange(m)
     elif rule == "hungarian":
         _, slot = linear_sum_assignment(dist)
     else:

@@ -84,6 +84,27 @@ def _toml_value(text: str) -> Any:
         return text
 
 
+def _split_top_level(text: str) -> list[str]:
+    """Split on commas that are not inside brackets or quotes."""
+    parts, depth, quote, cur = [], 0, "", ""
+    for ch in text:
+        if quote:
+            quote = "" if ch == quote else quote
+        elif ch in "\"'":
+            quote = ch
+        elif ch == "[":
+            depth += 1
+        elif ch == "]":
+            depth -= 1
+        elif ch == "," and depth == 0:
+            parts.append(cur)
+            cur = ""
+            continue
+        cur += ch
+    parts.append(cur)
+    return parts
+
+
 def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
     """``["tuning=literal", "dt=0.02"]`` to field overrides; ``tuning=MODE`` means ``tuning.mode=MODE``."""
     out: dict[str, Any] = {}
@@ -469,8 +490,10 @@ def _cmd_compare(args: argparse.Namespace, out: Console, err: Console) -> int:
         if not sep or not key.strip():
             raise InputError(f"--vary = {args.vary!r}: expected FIELD=V1,V2,...")
         parsed = _toml_value(f"[{values}]")
-        if not isinstance(parsed, list) or not parsed:
-            raise InputError(f"--vary = {args.vary!r}: values must be a comma-separated TOML list")
+        if not isinstance(parsed, list):  # bare words: split on commas outside brackets and quotes
+            parsed = [_toml_value(item.strip()) for item in _split_top_level(values)]
+        if not parsed or any(isinstance(v, str) and not v for v in parsed):
+            raise InputError(f"--vary = {args.vary!r}: expected FIELD=V1,V2,... with non-empty values")
         variants = [{key.strip(): v} for v in parsed]
     else:
         variants = [{}]

@@ -58,6 +58,11 @@ def unreleased_deadlocks(result: SwarmResult, params: Mapping[str, Any], ref: An
     return float(bad + int(result.frozen[-1].sum()))
 
 
+def deadlocks(result: SwarmResult, params: Mapping[str, Any], ref: Any) -> float:
+    """Number of dead-locks detected (4.16)."""
+    return float(sum(e["type"] == "deadlock" for e in result.events))
+
+
 def reference_reaches(result: SwarmResult, params: Mapping[str, Any], ref: SwarmReference | None) -> float:
     """1 if both this run and the reference scenario (same seed) reach their formation (C5.3-5).
 
@@ -82,6 +87,7 @@ SWARM_CLAIM_KINDS: dict[str, ClaimKind] = {
     ),
     "overlaps": ClaimKind(overlaps, "<", {}, "samples with overlapping vehicle rectangles"),
     "unreleased_deadlocks": ClaimKind(unreleased_deadlocks, "<", {}, "dead-locks not released by reversing"),
+    "deadlocks": ClaimKind(deadlocks, ">", {}, "number of dead-locks detected"),
     "reference_reaches": ClaimKind(
         reference_reaches, ">", {"reference": ""}, "1 if this and the reference reach"
     ),

@@ -1,0 +1,707 @@
+"""The section-4 swarm controller (spec 8, 9.3): blocking, release, assignment, overlap, runs, CLI."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from formationlab.assignment import assign
+from formationlab.cli import main
+from formationlab.geometry import rectangles_overlap, wrap_angle
+from formationlab.models import unicycle_step
+from formationlab.runner import run_scenario
+from formationlab.safety import SafetyParams, blocking_pairs, deadlocked
+from formationlab.scenarios import load_scenario
+from formationlab.simulate import simulate_swarm_scenario, swarm_initial_poses
+from formationlab.swarm_control import MovingFormation, SwarmController, SwarmParams
+from formationlab.swarm_results import SwarmResult
+
+SAFETY = SafetyParams()  # L_v = 3 m: radius 7.5 m + 0.05 f, cone pi/3, relative bearing
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+FIGURES = [f"fig5.{fig}{region}" for fig in (8, 9) for region in "abcd"]
+SEEDS = (2, 3)
+NPZ_KEYS = {"t", "poses", "commands", "slots", "frozen", "released", "assignment"}
+SUMMARY_KEYS = {
+    "establishment_time",
+    "lower_bound_time",
+    "mean_error_last_30s",
+    "min_separation",
+    "overlaps",
+    "freezes",
+    "deadlocks",
+    "releases",
+    "duplicate_slots",
+    "site_departures",
+    "path_length_total",
+    "claims",
+}
+ERROR_PREFIX = "formationlab: error:"
+
+
+def _pose(x: float, y: float, theta: float) -> list[float]:
+    return [x, y, theta]
+
+
+def _block(poses: list[list[float]], f: list[float] | None = None, **kw: Any) -> np.ndarray:
+    f = [0.0] * len(poses) if f is None else f
+    return blocking_pairs(np.array(poses), np.array(f), SafetyParams(**kw))
+
+
+@cache
+def _run(name: str, seed: int | None, overrides: tuple[tuple[str, Any], ...] = ()) -> tuple[Any, dict]:
+    """One full run through the runner (claims included), cached for the tests that share it."""
+    return run_scenario(load_scenario(name, overrides=dict(overrides)), rng=seed)
+
+
+def _check_commands(result: SwarmResult, params: SwarmParams) -> None:
+    """|omega| <= gamma_max; 0 <= v <= v_max outside releases, v = -v_rev during them."""
+    v, omega = result.commands[..., 0], result.commands[..., 1]
+    rel = result.released
+    assert np.abs(omega).max() <= params.gamma_max + 1e-12
+    assert np.all(v[~rel] >= 0.0)
+    assert np.all(v[~rel] <= params.v_max + 1e-12)
+    np.testing.assert_array_equal(v[rel], -params.v_rev)
+    assert not np.any((v < 0) & ~rel)
+    # A frozen robot does not move: v = 0 (it may turn in place, spec 8.6).
+    assert np.all(v[result.frozen] == 0.0)
+
+
+# --- blocking check (4.11)-(4.14) -------------------------------------------------------------------
+
+
+def test_robot_ahead_blocks_robot_behind_does_not():
+    B = _block([_pose(0, 0, 0), _pose(5, 0, 0)])
+    assert B[0, 1]  # 1 is 5 m ahead of 0, inside the cone
+    assert not B[1, 0]  # 0 is behind 1
+    assert not B.diagonal().any()
+
+
+def test_block_only_inside_the_radius():
+    # f = 0: radius 2.5 L_v = 7.5 m exactly.
+    assert _block([_pose(0, 0, 0), _pose(7.49, 0, 0)])[0, 1]
+    assert not _block([_pose(0, 0, 0), _pose(7.51, 0, 0)])[0, 1]
+
+
+@pytest.mark.parametrize(
+    ("angle_deg", "blocked"), [(0, True), (50, True), (-50, True), (70, False), (-70, False)]
+)
+def test_block_only_inside_the_cone(angle_deg, blocked):
+    a = math.radians(angle_deg)
+    B = _block([_pose(0, 0, 0), _pose(5 * math.cos(a), 5 * math.sin(a), 0)])
+    assert bool(B[0, 1]) is blocked
+
+
+def test_radius_grows_with_the_slot_distance():
+    poses = [_pose(0, 0, 0), _pose(8.4, 0, 0)]
+    assert not _block(poses, f=[0.0, 0.0])[0, 1]  # 8.4 > 7.5
+    assert _block(poses, f=[20.0, 0.0])[0, 1]  # 8.4 < 7.5 + 0.05 * 20 = 8.5
+    assert not _block(poses, f=[16.0, 0.0])[0, 1]  # 8.4 > 7.5 + 0.8
+
+
+def test_relative_and_absolute_bearing_differ_for_a_robot_heading_up():
+    up = [_pose(0, 0, math.pi / 2), _pose(0, 5, 0)]  # the other robot straight ahead of it
+    assert _block(up, bearing="relative")[0, 1]
+    assert not _block(up, bearing="absolute")[0, 1]  # absolute bearing pi/2: outside the cone
+    side = [_pose(0, 0, math.pi / 2), _pose(5, 0, 0)]  # the other robot on its right side
+    assert not _block(side, bearing="relative")[0, 1]
+    assert _block(side, bearing="absolute")[0, 1]  # absolute bearing 0: "ahead" as printed
+
+
+def test_three_in_a_row():
+    B = _block([_pose(0, 0, 0), _pose(4, 0, 0), _pose(8, 0, 0)])
+    expected = np.zeros((3, 3), dtype=bool)
+    expected[0, 1] = expected[1, 2] = True  # 0 -> 2 is 8 m: beyond 7.5 m
+    np.testing.assert_array_equal(B, expected)
+
+
+# --- dead-lock groups (4.16) ------------------------------------------------------------------------
+
+
+def test_deadlocked_finds_mutual_pairs_and_cycles():
+    cycle = np.zeros((4, 4), dtype=bool)
+    cycle[0, 1] = cycle[1, 2] = cycle[2, 0] = True
+    assert deadlocked(cycle, cycles=True) == [[0, 1, 2]]
+    assert deadlocked(cycle, cycles=False) == []
+    pair = np.zeros((4, 4), dtype=bool)
+    pair[1, 3] = pair[3, 1] = pair[0, 1] = True
+    assert deadlocked(pair, cycles=False) == [[1, 3]]
+    assert deadlocked(pair, cycles=True) == [[1, 3]]
+    chain = np.zeros((3, 3), dtype=bool)
+    chain[0, 1] = chain[1, 2] = True  # no cycle
+    assert deadlocked(chain, cycles=True) == []
+
+
+def _controller(
+    poses: np.ndarray, slots: list[list[float]], **kw: Any
+) -> tuple[SwarmController, SwarmParams]:
+    prm = SwarmParams(**kw)
+    m = len(slots)
+    formation = MovingFormation(slots=np.array(slots, dtype=float), speeds=np.zeros(m))
+    return SwarmController(prm, formation, np.arange(m)), prm
+
+
+def test_mutual_pair_release_one_reverses_until_its_entry_leaves_the_list():
+    # Head-on, each slot beyond the other robot.
+    poses = np.array([_pose(-3, 0, 0), _pose(3, 0.5, math.pi)])
+    ctrl, prm = _controller(poses, [[25, 0], [-25, 0]], rotate_when_frozen=False)
+    rng = np.random.default_rng(0)
+    mem = ctrl.initial_memory(2)
+    cmd, mem, info = ctrl.step(0.0, poses, mem, rng)
+    assert info["block"][0, 1]
+    assert info["block"][1, 0]
+    assert info["deadlocks"] == [[0, 1]]
+    assert info["new_releases"] == [(0, 1)]
+    assert info["released"].tolist() == [True, False]
+    assert info["frozen"].tolist() == [False, True]
+    assert cmd[0, 0] == -prm.v_rev  # the first-listed robot reverses
+    assert cmd[0, 1] == -prm.gamma_max  # the blocker is to its left: nose turns right, away
+    assert cmd[1].tolist() == [0.0, 0.0]  # the other one stays frozen
+    ended = None
+    for k in range(1, 200):
+        before = poses.copy()
+        poses = unicycle_step(poses, cmd, prm.dt)
+        if info["frozen"][1]:
+            np.testing.assert_array_equal(poses[1], before[1])
+        cmd, mem, info = ctrl.step(k * prm.dt, poses, mem, rng)
+        if not info["block"][0, 1]:
+            ended = k
+            break
+        assert info["released"][0]  # the release goes on while (0, 1) is listed
+        assert cmd[0, 0] == -prm.v_rev
+        assert mem.release == {0: 1}
+    assert ended is not None
+    assert ended > 1
+    assert not info["released"][0]
+    assert 0 not in mem.release
+    assert cmd[0, 0] >= 0.0
+
+
+def test_min_release_steps_keeps_the_release_going():
+    poses = np.array([_pose(-3, 0, 0), _pose(3, 0.5, math.pi)])
+    ctrl, prm = _controller(poses, [[25, 0], [-25, 0]], rotate_when_frozen=False, min_release_steps=40)
+    rng = np.random.default_rng(0)
+    mem = ctrl.initial_memory(2)
+    released = []
+    for k in range(40):
+        cmd, mem, info = ctrl.step(k * prm.dt, poses, mem, rng)
+        released.append(bool(info["released"][0]))
+        poses = unicycle_step(poses, cmd, prm.dt)
+    assert all(released)  # the plain release ends after about 20 steps (test above)
+    assert not info["block"][0, 1]
+
+
+def _triangle() -> np.ndarray:
+    """Three robots on a triangle of side 6 m, each facing the next one, turned 15 deg from the third."""
+    corners = 6 / math.sqrt(3) * np.array([[math.cos(a), math.sin(a)] for a in np.radians([90, 210, 330])])
+    poses = []
+    for i in range(3):
+        d = corners[(i + 1) % 3] - corners[i]
+        poses.append([*corners[i], math.atan2(d[1], d[0]) - math.radians(15)])
+    return np.array(poses)
+
+
+def test_three_cycle_is_blocked_as_a_cycle():
+    poses = _triangle()
+    slots = [[0, -40], [40, 0], [-40, 40]]
+    B = blocking_pairs(poses, np.full(3, 40.0), SAFETY)
+    expected = np.zeros((3, 3), dtype=bool)
+    expected[0, 1] = expected[1, 2] = expected[2, 0] = True
+    np.testing.assert_array_equal(B, expected)  # a pure 3-cycle, no mutual pair
+    # The chapter's rule finds no dead-lock: all three stay frozen.
+    ctrl, _ = _controller(poses, slots)
+    cmd, _, info = ctrl.step(0.0, poses, ctrl.initial_memory(3), np.random.default_rng(0))
+    assert info["new_releases"] == []
+    assert not info["released"].any()
+    assert info["frozen"].all()
+    np.testing.assert_array_equal(cmd[:, 0], 0.0)
+
+
+def test_three_cycle_is_released_with_the_cycle_extension():
+    poses = _triangle()
+    ctrl, prm = _controller(poses, [[0, -40], [40, 0], [-40, 40]], cycles=True)
+    cmd, mem, info = ctrl.step(0.0, poses, ctrl.initial_memory(3), np.random.default_rng(0))
+    assert info["deadlocks"] == [[0, 1, 2]]
+    assert info["new_releases"] == [(0, 1)]
+    assert info["released"].tolist() == [True, False, False]
+    assert cmd[0, 0] == -prm.v_rev
+    np.testing.assert_array_equal(cmd[1:, 0], 0.0)
+    assert mem.release == {0: 1}
+
+
+@pytest.mark.parametrize("k", [1, 4, 7])
+def test_starvation_release_fires_after_k_frozen_steps(k):
+    # Robot 1 sits on its (still) slot right in front of robot 0; robot 0's slot is beyond it. One-sided.
+    poses = np.array([_pose(0, 0, 0), _pose(5, 0, 0)])
+    ctrl, prm = _controller(poses, [[30, 0], [5, 0]], starvation_steps=k)
+    rng = np.random.default_rng(1)
+    mem = ctrl.initial_memory(2)
+    for step in range(k + 1):
+        cmd, mem, info = ctrl.step(step * prm.dt, poses, mem, rng)
+        assert info["block"][0, 1]
+        assert not info["block"][1, 0]
+        if step < k:
+            assert info["new_releases"] == [], step
+            assert info["frozen"][0]
+            assert not info["released"][0]
+            assert cmd[0, 0] == 0.0
+        else:
+            assert info["new_releases"] == [(0, 1)]
+            assert info["released"][0]
+            assert cmd[0, 0] == -prm.v_rev
+        assert not info["frozen"][1]
+        assert not info["released"][1]
+        poses = unicycle_step(poses, cmd, prm.dt)
+
+
+def test_one_sided_block_without_starvation_is_never_released():
+    poses = np.array([_pose(0, 0, 0), _pose(5, 0, 0)])
+    ctrl, prm = _controller(poses, [[30, 0], [5, 0]], cycles=True)
+    rng = np.random.default_rng(1)
+    mem = ctrl.initial_memory(2)
+    for step in range(20):
+        cmd, mem, info = ctrl.step(step * prm.dt, poses, mem, rng)
+        assert info["frozen"][0]
+        assert not info["released"][0]
+        poses = unicycle_step(poses, cmd, prm.dt)
+
+
+# --- assignment (4.2)-(4.3), spec 8.2 ---------------------------------------------------------------
+
+SLOTS_82 = [[0.0, 0.0], [10.0, 0.0]]
+ROBOTS_82 = [[-1.0, 1.0], [-3.0, 0.0]]
+
+
+def test_nearest_reproduces_the_counterexample_of_spec_8_2():
+    a = assign(ROBOTS_82, SLOTS_82, "nearest")
+    assert a.slot.tolist() == [0, 0]
+    assert a.duplicates == [(0, [0, 1])]
+    assert a.total == pytest.approx(math.sqrt(2) + 3)
+
+
+def test_hungarian_on_the_counterexample():
+    a = assign(ROBOTS_82, SLOTS_82, "hungarian")
+    assert a.slot.tolist() == [1, 0]  # R1 -> F2, R2 -> F1
+    assert a.duplicates == []
+    assert a.total == pytest.approx(14.045, abs=5e-4)
+    assert a.total < math.sqrt(2) + 13  # the other bijection, 14.414
+
+
+def test_unknown_rule_and_size_mismatch_raise():
+    with pytest.raises(ValueError, match="best"):
+        assign(ROBOTS_82, SLOTS_82, "best")
+    with pytest.raises(ValueError, match="one slot per robot"):
+        assign(ROBOTS_82, SLOTS_82[:1], "hungarian")
+
+
+def _brute(robots: np.ndarray, slots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distance matrix (m, m) and the costs (m!, m) of every bijection."""
+    d = np.hypot(*(robots[:, None, :] - slots[None, :, :]).transpose(2, 0, 1))
+    perms = np.array(list(itertools.permutations(range(len(robots)))))
+    return d, d[np.arange(len(robots)), perms]
+
+
+coords = st.floats(-50, 50, allow_nan=False, allow_infinity=False)
+grid = st.integers(-3, 3).map(float)  # many ties
+
+
+@st.composite
+def _problem(draw: st.DrawFn) -> tuple[np.ndarray, np.ndarray]:
+    m = draw(st.integers(1, 6))
+    c = draw(st.sampled_from([coords, grid]))
+    pts = draw(st.lists(st.tuples(c, c), min_size=2 * m, max_size=2 * m))
+    arr = np.array(pts, dtype=float)
+    return arr[:m], arr[m:]
+
+
+@settings(max_examples=150)
+@given(_problem())
+def test_hungarian_and_bottleneck_against_brute_force(problem):
+    robots, slots = problem
+    m = len(robots)
+    d, costs = _brute(robots, slots)
+    best_sum, best_max = costs.sum(1).min(), costs.max(1).min()
+    h = assign(robots, slots, "hungarian")
+    assert sorted(h.slot.tolist()) == list(range(m))
+    assert h.duplicates == []
+    assert h.total == pytest.approx(best_sum, rel=1e-9, abs=1e-9)
+    b = assign(robots, slots, "bottleneck")
+    assert sorted(b.slot.tolist()) == list(range(m))
+    assert b.duplicates == []
+    assert b.bottleneck == pytest.approx(best_max, rel=1e-9, abs=1e-9)
+    # Among the bottleneck-optimal assignments, the least total distance (the module's promise).
+    tied = costs[costs.max(1) <= best_max * (1 + 1e-12) + 1e-12]
+    assert b.total == pytest.approx(tied.sum(1).min(), rel=1e-9, abs=1e-9)
+    n = assign(robots, slots, "nearest")
+    np.testing.assert_allclose(n.distance, d.min(axis=1))
+    assert n.distance.sum() <= best_sum + 1e-9  # each robot's own nearest slot: never more
+
+
+# --- rectangle overlap against sampling -------------------------------------------------------------
+
+L_V, W_V = 3.0, 2.0
+MARGIN = 0.05  # sampling grid spacing <= MARGIN, so a point within MARGIN of any overlap is sampled
+
+
+def _depth(points: np.ndarray, pose: np.ndarray, length: float, width: float) -> np.ndarray:
+    """How far inside the rectangle each point is (negative outside)."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    d = points - pose[:2]
+    u = d @ np.array([c, s])
+    v = d @ np.array([-s, c])
+    return np.minimum(0.5 * length - np.abs(u), 0.5 * width - np.abs(v))
+
+
+def _samples(pose: np.ndarray, length: float, width: float) -> np.ndarray:
+    """A grid over the rectangle grown by MARGIN, spacing <= MARGIN."""
+    hu, hv = 0.5 * length + MARGIN, 0.5 * width + MARGIN
+    u = np.linspace(-hu, hu, math.ceil(2 * hu / MARGIN) + 1)
+    v = np.linspace(-hv, hv, math.ceil(2 * hv / MARGIN) + 1)
+    uu, vv = (g.ravel() for g in np.meshgrid(u, v))
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    return np.column_stack([pose[0] + uu * c - vv * s, pose[1] + uu * s + vv * c])
+
+
+poses_st = st.tuples(st.floats(-4, 4), st.floats(-4, 4), st.floats(-math.pi, math.pi)).map(np.array)
+
+
+@settings(max_examples=300)
+@given(poses_st, poses_st, st.sampled_from([(L_V, W_V), (1.0, 1.0), (4.0, 0.5)]))
+def test_rectangles_overlap_against_sampling(a, b, size):
+    length, width = size
+    got = bool(rectangles_overlap(a, b, length, width))
+    assert got == bool(rectangles_overlap(b, a, length, width))  # symmetric
+    pts = _samples(a, length, width)
+    da, db = _depth(pts, a, length, width), _depth(pts, b, length, width)
+    if np.any((da > 1e-3) & (db > 1e-3)):
+        assert got  # a sampled point lies strictly inside both
+    if got:
+        # An interior point of both has a MARGIN-disc inside both grown rectangles; the grid hits it.
+        assert np.any((da > -MARGIN) & (db > -MARGIN))
+    if np.hypot(*(a[:2] - b[:2])) > math.hypot(length, width):
+        assert not got  # farther apart than the sum of the half-diagonals
+
+
+def test_rectangles_overlap_hand_cases():
+    o = np.array([0.0, 0.0, 0.0])
+    assert rectangles_overlap(o, [2.99, 0.0, 0.0], L_V, W_V)
+    assert not rectangles_overlap(o, [3.0, 0.0, 0.0], L_V, W_V)  # touching edges do not count
+    assert not rectangles_overlap(o, [0.0, 2.0, 0.0], L_V, W_V)
+    assert rectangles_overlap(o, [0.0, 1.99, 0.0], L_V, W_V)
+    assert rectangles_overlap(o, [2.49, 0.0, math.pi / 2], L_V, W_V)  # crosswise, 1.5 + 1.0 = 2.5
+    # Only the second rectangle's axes separate these two (a's own axes both show overlap).
+    b = np.array([2.9, 1.9, math.pi / 4])
+    assert not rectangles_overlap(o, b, L_V, W_V)
+    pts = _samples(o, L_V, W_V)
+    assert not np.any((_depth(pts, o, L_V, W_V) > 0) & (_depth(pts, b, L_V, W_V) > 0))
+    # Broadcasting over a batch.
+    got = rectangles_overlap(np.zeros((4, 3)), [[1, 0, 0], [5, 0, 0], [0, 1.5, 1], [0, -9, 0]], L_V, W_V)
+    assert got.tolist() == [True, False, True, False]
+
+
+# --- commands within the bounds ---------------------------------------------------------------------
+
+
+def test_commands_stay_in_bounds_on_a_short_run():
+    sc = load_scenario("fig5.8a", overrides={"t_final": 30.0})
+    result = simulate_swarm_scenario(sc, rng=2)
+    assert result.released.any()  # this seed has a release within 30 s: the reverse branch is checked
+    _check_commands(result, sc.params)
+    # C5.3-2: heading change per step at most gamma_max dt outside releases.
+    dth = np.abs(wrap_angle(np.diff(result.poses[..., 2], axis=0)))
+    assert dth[~result.released].max() <= sc.params.gamma_max * sc.dt + 1e-9
+
+
+def test_headon_deadlock_is_released_by_reversing():
+    sc = load_scenario("deadlock-headon")
+    result, summary = _run("deadlock-headon", None)
+    assert summary["deadlocks"] >= 1
+    assert summary["releases"] >= 1
+    assert summary["establishment_time"] is not None
+    assert summary["overlaps"] == 0
+    assert all(c["passed"] for c in summary["claims"]), summary["claims"]
+    assert result.released.any()
+    _check_commands(result, sc.params)
+    types = [e["type"] for e in result.events]
+    assert "deadlock" in types
+    assert "release" in types
+    assert "release_end" in types
+    release = next(e for e in result.events if e["type"] == "release")
+    k = round(release["t"] / result.dt)
+    assert result.commands[k, release["robots"][0], 0] < 0  # reverses from the step it is released
+
+
+def test_headon_needs_no_extension():
+    """The chapter's own release (4.16) frees the head-on pair: the file sets no extension."""
+    sc = load_scenario("deadlock-headon")
+    assert sc.params.min_release_steps == 0
+    assert sc.params.starvation_steps == 0
+    assert not sc.params.cycles
+    assert sc.assignment == "given"
+
+
+def test_headon_claims_pass_for_other_seeds():
+    for seed in (2, 3, 5, 6):
+        summary = _run("deadlock-headon", seed)[1]
+        assert summary["deadlocks"] >= 1, seed
+        assert all(c["passed"] for c in summary["claims"]), seed
+
+
+# --- the section 5.3 scenarios (spec 9.3) -----------------------------------------------------------
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("name", FIGURES)
+def test_fig58_fig59_reach_without_overlaps(name, seed):
+    sc = load_scenario(name)
+    result, summary = _run(name, seed)
+    failed = [c for c in summary["claims"] if not c["passed"]]
+    assert not failed, failed
+    assert {c["id"] for c in summary["claims"]} >= {"C5.3-1", "C5.3-2", "C5.3-3", "C5.3-4"}
+    assert summary["establishment_time"] is not None
+    assert summary["establishment_time"] >= summary["lower_bound_time"] > 0
+    assert summary["overlaps"] == 0
+    assert summary["mean_error_last_30s"] < 0.2
+    assert summary["duplicate_slots"] == 0
+    assert summary["min_separation"] > 2.0
+    assert sorted(result.assignment.tolist()) == list(range(7))
+    _check_commands(result, sc.params)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", SEEDS)
+def test_nearest_assignment_fails_to_reach(seed):
+    result, summary = _run("fig5.8a", seed, (("swarm.assignment", "nearest"),))
+    assert summary["duplicate_slots"] >= 1
+    assert any(e["type"] == "duplicate_slot" for e in result.events)
+    assert len(set(result.assignment.tolist())) < 7
+    assert summary["establishment_time"] is None
+    reach = next(c for c in summary["claims"] if c["id"] == "C5.3-1")
+    assert not reach["passed"]
+
+
+BEARING_RUNS = [
+    ("fig5.8b", 2),
+    ("fig5.8c", 2),
+    ("fig5.8d", 2),
+    ("fig5.9b", 2),
+    ("fig5.9c", 2),
+    ("fig5.9d", 2),
+]
+
+
+@pytest.mark.slow
+def test_absolute_bearing_lets_vehicles_overlap():
+    rel = [_run(n, s)[1] for n, s in BEARING_RUNS]
+    ab = [_run(n, s, (("swarm.bearing", "absolute"),))[1] for n, s in BEARING_RUNS]
+    assert all(r["overlaps"] == 0 for r in rel)
+    # Measured: overlaps in 4 of these 6 runs (fig5.8b, 5.8d, 5.9b, 5.9c; spec 8.9: 10/24).
+    assert sum(a["overlaps"] > 0 for a in ab) >= 1
+    closest_abs = min(a["min_separation"] for a in ab)
+    closest_rel = min(r["min_separation"] for r in rel)
+    assert closest_abs < closest_rel
+    assert closest_abs < W_V  # measured 0.15 m; relative 3.33 m
+    for a in ab:
+        if a["establishment_time"] is not None:
+            assert a["establishment_time"] >= a["lower_bound_time"]
+
+
+# --- determinism and start poses --------------------------------------------------------------------
+
+
+def test_same_seed_same_run_different_seed_different_start():
+    sc = load_scenario("fig5.8d", overrides={"t_final": 10.0})
+    a = simulate_swarm_scenario(sc, rng=5)
+    b = simulate_swarm_scenario(sc, rng=5)
+    for key in ("poses", "commands", "slots", "frozen", "released", "assignment"):
+        np.testing.assert_array_equal(getattr(a, key), getattr(b, key), err_msg=key)
+    assert a.events == b.events
+    c = simulate_swarm_scenario(sc, rng=6)
+    assert not np.allclose(a.poses[0], c.poses[0])
+    d = simulate_swarm_scenario(sc)  # the file's seed
+    np.testing.assert_array_equal(d.poses, simulate_swarm_scenario(sc, rng=sc.seed).poses)
+
+
+@pytest.mark.parametrize("name", ["fig5.8a", "fig5.8b", "fig5.8c", "fig5.8d", "fig5.9d"])
+def test_initial_poses_respect_region_separation_and_clearance(name):
+    sc = load_scenario(name)
+    x0, x1, y0, y1 = sc.region
+    slots = sc.formation.at(0.0)
+    for seed in range(6):
+        p = swarm_initial_poses(sc, np.random.default_rng(seed))
+        assert p.shape == (7, 3)
+        assert np.all((p[:, 0] >= x0) & (p[:, 0] <= x1) & (p[:, 1] >= y0) & (p[:, 1] <= y1))
+        assert np.all((p[:, 2] > -math.pi) & (p[:, 2] <= math.pi))
+        gaps = np.hypot(*(p[:, None, :2] - p[None, :, :2]).transpose(2, 0, 1))
+        assert gaps[np.triu_indices(7, 1)].min() >= sc.min_start_separation == 8.0
+        to_slots = np.hypot(*(p[:, None, :2] - slots[None]).transpose(2, 0, 1))
+        assert to_slots.min() >= sc.slot_clearance
+    if name.endswith("d"):
+        assert sc.slot_clearance == 10.0
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        {"initial.x": [-50.0, -49.0], "initial.y": [0.0, 1.0]},
+        {"initial.x": [-1.0, 1.0], "initial.y": [-1.0, 1.0], "initial.slot_clearance": 10.0},
+    ],
+)
+def test_impossible_start_region_raises(overrides):
+    sc = load_scenario("fig5.8a", overrides=overrides)
+    with pytest.raises(ValueError, match=r"fig5\.8a.*initial"):
+        swarm_initial_poses(sc, np.random.default_rng(0))
+
+
+# --- CLI --------------------------------------------------------------------------------------------
+
+
+def _main(capsys: pytest.CaptureFixture[str], *argv: str | Path) -> tuple[int, str, str]:
+    code = main([str(a) for a in argv])
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+@pytest.fixture(scope="module")
+def swarm_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("swarm") / "fig5.8a"
+    assert main(["run", "fig5.8a", "--set", "t_final=20", "--out", str(out)]) == 0
+    return out
+
+
+def test_cli_run_writes_the_swarm_files(swarm_dir: Path):
+    names = {p.name for p in swarm_dir.iterdir()}
+    assert names == {"result.npz", "summary.json", "events.json", "trajectories.png", "distance.png"}
+    for png in ("trajectories.png", "distance.png"):
+        assert (swarm_dir / png).read_bytes().startswith(PNG_MAGIC)
+    with np.load(swarm_dir / "result.npz", allow_pickle=False) as data:
+        arrays = {k: np.array(data[k]) for k in data.files}
+    assert set(arrays) >= NPZ_KEYS
+    T, N = round(20 / 0.25) + 1, 7
+    assert arrays["t"].shape == (T,)
+    assert arrays["t"][-1] == pytest.approx(20.0)
+    assert arrays["poses"].shape == (T, N, 3)
+    assert arrays["commands"].shape == (T - 1, N, 2)
+    assert arrays["slots"].shape == (T, N, 2)
+    assert arrays["frozen"].shape == (T - 1, N)
+    assert arrays["frozen"].dtype == bool
+    assert arrays["released"].shape == (T - 1, N)
+    assert arrays["released"].dtype == bool
+    assert arrays["assignment"].shape == (N,)
+    assert sorted(arrays["assignment"].tolist()) == list(range(N))
+    # The slots move along +x at 0.40 ... 0.55 m/s.
+    dx = np.diff(arrays["slots"][..., 0], axis=0) / 0.25
+    assert dx.min() == pytest.approx(0.40)
+    assert dx.max() == pytest.approx(0.55)
+    np.testing.assert_allclose(np.diff(arrays["slots"][..., 1], axis=0), 0.0)
+
+
+def test_cli_run_summary_and_events(swarm_dir: Path):
+    summary = json.loads((swarm_dir / "summary.json").read_text(encoding="utf-8"))
+    assert set(summary) >= SUMMARY_KEYS
+    assert summary["t_final"] == pytest.approx(20.0)
+    assert summary["establishment_time"] is None  # 20 s is shorter than the lower bound
+    assert summary["lower_bound_time"] > 20.0
+    assert summary["overlaps"] == 0
+    assert summary["duplicate_slots"] == 0
+    assert summary["path_length_total"] > 0
+    assert {c["id"] for c in summary["claims"]} == {"C5.3-1", "C5.3-2", "C5.3-3", "C5.3-4"}
+    events = json.loads((swarm_dir / "events.json").read_text(encoding="utf-8"))
+    assert isinstance(events, list)
+    assert events  # fig5.8a freezes vehicles within 20 s
+    for e in events:
+        assert {"t", "type", "robots"} <= set(e)
+        assert 0.0 <= e["t"] <= 20.0
+        assert e["type"] in {"freeze", "unfreeze", "deadlock", "release", "release_end", "duplicate_slot"}
+        assert all(isinstance(r, int) and 0 <= r < 7 for r in e["robots"])
+    assert summary["freezes"] == sum(e["type"] == "freeze" for e in events)
+    assert summary["releases"] == sum(e["type"] == "release" for e in events)
+
+
+def test_cli_show_and_plot(swarm_dir: Path, capsys: pytest.CaptureFixture[str]):
+    code, out, err = _main(capsys, "show", swarm_dir)
+    assert code == 0
+    assert err == ""
+    assert "establishment_time" in out
+    assert "lower_bound_time" in out
+    assert "C5.3-1" in out
+    for png in ("trajectories.png", "distance.png"):
+        (swarm_dir / png).unlink()
+    code, out, err = _main(capsys, "plot", swarm_dir)
+    assert code == 0
+    assert err == ""
+    for png in ("trajectories.png", "distance.png"):
+        assert (swarm_dir / png).read_bytes().startswith(PNG_MAGIC)
+
+
+@pytest.mark.parametrize(
+    ("sets", "field"),
+    [
+        (["swarm.assignment=best"], "swarm.assignment"),
+        (["vehicles.count=0"], "vehicles.count"),
+        (["swarm.bearing=up"], "swarm.bearing"),
+        (["formation.pattern=star"], "formation.pattern"),
+        (["swarm.steering=bicycle", "swarm.gamma_max=2.0"], "gamma_max"),
+        (["initial.x=[-50,-49]", "initial.y=[0,1]"], "initial"),
+    ],
+)
+def test_cli_bad_swarm_fields_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str], sets, field):
+    argv: list[str | Path] = ["run", "fig5.8a", "--out", tmp_path / "out", "--no-plots"]
+    for s in sets:
+        argv += ["--set", s]
+    code, out, err = _main(capsys, *argv)
+    assert code == 2
+    assert out == ""
+    assert err.startswith(ERROR_PREFIX)
+    assert err.count("\n") == 1  # one line, no traceback
+    assert field in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_cli_compare_assignments(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    out_dir = tmp_path / "cmp"
+    code, _out, _err = _main(
+        capsys,
+        "compare",
+        "fig5.8a",
+        "--vary",
+        'swarm.assignment="nearest","hungarian"',
+        "--seeds",
+        "2",
+        "--set",
+        "t_final=10",
+        "--out",
+        out_dir,
+    )
+    assert code == 0
+    data = json.loads((out_dir / "compare.json").read_text(encoding="utf-8"))
+    rows = {r["variant"]: r for r in data["runs"]}
+    assert rows["swarm.assignment=nearest"]["duplicate_slots"] >= 1
+    assert rows["swarm.assignment=hungarian"]["duplicate_slots"] == 0
+    assert (out_dir / "compare.csv").is_file()
+
+
+def test_cli_compare_accepts_bare_words(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    code, _, _ = _main(
+        capsys,
+        "compare",
+        "fig5.8a",
+        "--vary",
+        "swarm.assignment=nearest,hungarian",
+        "--seeds",
+        "2",
+        "--set",
+        "t_final=1",
+        "--out",
+        tmp_path / "cmp",
+    )
+    assert code == 0
