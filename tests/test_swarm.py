@@ -705,3 +705,40 @@ def test_cli_compare_accepts_bare_words(tmp_path: Path, capsys: pytest.CaptureFi
         tmp_path / "cmp",
     )
     assert code == 0
+
+
+# --- formation change and car-like steering ----------------------------------------------------------
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [1, 2])
+def test_formation_change_reassigns_and_reestablishes(seed):
+    result, summary = run_scenario(load_scenario("formation-change"), rng=seed)
+    reassign = [e for e in result.events if e["type"] == "reassign"]
+    assert [e["t"] for e in reassign] == [70.0]
+    assert sorted(reassign[0]["robots"]) == list(range(7))  # still one vehicle per slot
+    assert all(c["passed"] for c in summary["claims"])
+    late = result.t >= 120.0
+    assert result.slot_distance[late].max() < 1.0  # the wedge is held at the end
+
+
+def test_bicycle_turn_rate_is_car_like():
+    prm = SwarmParams(steering="bicycle", gamma_max=0.5)
+    np.testing.assert_allclose(prm.turn_rate(np.array([2.0]), np.array([0.3])), 2.0 * np.tan(0.3) / 3.0)
+    with pytest.raises(ValueError, match="steering angle"):
+        SwarmParams(steering="bicycle", gamma_max=2.0)
+
+
+@pytest.mark.slow
+def test_bicycle_needs_the_extensions():
+    """Spec 8.5: with the literal fitness a car-like vehicle stalls; with the extensions it reaches."""
+    _, extended = run_scenario(load_scenario("fig5.8c-bicycle"), rng=3)
+    assert all(c["passed"] for c in extended["claims"])
+    literal = {
+        "swarm.angle_weight": 1.0,
+        "swarm.cycles": False,
+        "swarm.starvation_steps": 0,
+        "swarm.min_release_steps": 0,
+    }
+    _, plain = run_scenario(load_scenario("fig5.8c-bicycle", overrides=literal), rng=3)
+    assert plain["establishment_time"] is None

@@ -380,8 +380,18 @@ def simulate_swarm(
     was_frozen = np.zeros(m, dtype=bool)
     was_released = np.zeros(m, dtype=bool)
     every = max(1, n_steps // 200)
+    changed = False
     for k in range(n_steps):
         tk = float(t[k])
+        if not changed and tk >= formation.change_time:  # the formation changes: assign again (spec 8.2)
+            changed = True
+            chosen = assign(poses[k], formation.at(tk), assignment)
+            ctrl = SwarmController(params, formation, chosen.slot)
+            events.append({"t": tk, "type": "reassign", "robots": chosen.slot.tolist()})
+            events += [
+                {"t": tk, "type": "duplicate_slot", "robots": robots, "slot": slot}
+                for slot, robots in chosen.duplicates
+            ]
         cmd, mem, info = ctrl.step(tk, poses[k], mem, gen)
         slots[k] = info["slots"]
         frozen[k] = info["frozen"]
