@@ -159,7 +159,7 @@ def test_mutual_pair_release_one_reverses_until_its_entry_leaves_the_list():
     assert info["block"][0, 1]
     assert info["block"][1, 0]
     assert info["deadlocks"] == [[0, 1]]
-    assert info["new_releases"] == [(0, 1)]
+    assert [r[:2] for r in info["new_releases"]] == [(0, 1)]
     assert info["released"].tolist() == [True, False]
     assert info["frozen"].tolist() == [False, True]
     assert cmd[0, 0] == -prm.v_rev  # the first-listed robot reverses
@@ -230,7 +230,7 @@ def test_three_cycle_is_released_with_the_cycle_extension():
     ctrl, prm = _controller(poses, [[0, -40], [40, 0], [-40, 40]], cycles=True)
     cmd, mem, info = ctrl.step(0.0, poses, ctrl.initial_memory(3), np.random.default_rng(0))
     assert info["deadlocks"] == [[0, 1, 2]]
-    assert info["new_releases"] == [(0, 1)]
+    assert [r[:2] for r in info["new_releases"]] == [(0, 1)]
     assert info["released"].tolist() == [True, False, False]
     assert cmd[0, 0] == -prm.v_rev
     np.testing.assert_array_equal(cmd[1:, 0], 0.0)
@@ -254,7 +254,7 @@ def test_starvation_release_fires_after_k_frozen_steps(k):
             assert not info["released"][0]
             assert cmd[0, 0] == 0.0
         else:
-            assert info["new_releases"] == [(0, 1)]
+            assert [r[:2] for r in info["new_releases"]] == [(0, 1)]
             assert info["released"][0]
             assert cmd[0, 0] == -prm.v_rev
         assert not info["frozen"][1]

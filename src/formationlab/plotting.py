@@ -275,6 +275,7 @@ def plot_slot_distance(result: SwarmResult, ax: Axes | None = None) -> Axes:
         ax.plot(result.t[k], d[k, r], "o", mfc="none", mec="red", ms=4)
     ax.axhline(result.radius, color="0.4", ls="--", lw=0.8, label=f"reach radius {result.radius:g} m")
     ax.set_yscale("symlog", linthresh=1.0)
+    ax.set_ylim(bottom=0.0)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("distance to slot [m]")
     ax.set_title(f"{result.scenario}: distance to slot (dots frozen, red o releasing)")

@@ -364,6 +364,7 @@ def simulate_swarm(
         raise ValueError(f"{m} vehicles need {m} slots, got {formation.slots.shape[0]}")
     n_steps = check_run_size(m, t_final, params.dt)
     chosen = assign(p0, formation.at(0.0), assignment)
+    first = chosen
     ctrl = SwarmController(params, formation, chosen.slot)
     mem = ctrl.initial_memory(m)
     t = np.arange(n_steps + 1, dtype=np.float64) * params.dt
@@ -401,8 +402,8 @@ def simulate_swarm(
             events.append({"t": tk, "type": "freeze", "robots": [int(r), *blockers]})
         for r in np.flatnonzero(~frozen[k] & was_frozen & ~released[k]):
             events.append({"t": tk, "type": "unfreeze", "robots": [int(r)]})
-        for r, j in info["new_releases"]:
-            events.append({"t": tk, "type": "deadlock", "robots": [int(r), int(j)]})
+        for r, j, why in info["new_releases"]:
+            events.append({"t": tk, "type": why, "robots": [int(r), int(j)]})  # "deadlock" or "starvation"
             events.append({"t": tk, "type": "release", "robots": [int(r)], "blocker": int(j)})
         for r in np.flatnonzero(was_released & ~released[k]):
             events.append({"t": tk, "type": "release_end", "robots": [int(r)]})
@@ -427,9 +428,9 @@ def simulate_swarm(
         frozen=frozen,
         released=released,
         assignment=chosen.slot,
-        slot_speeds=np.asarray(formation.speeds, dtype=float)[chosen.slot],
+        slot_speeds=np.asarray(formation.speeds, dtype=float)[first.slot],
         events=events,
-        extra={"assignment_rule": assignment},
+        extra={"assignment_rule": assignment, "omega_max": params.omega_max},
     )
 
 

@@ -33,7 +33,8 @@ def heading_change_excess(result: SwarmResult, params: Mapping[str, Any], ref: A
     """Largest heading change per step outside releases, over ``gamma_max dt`` (C5.3-2: smooth paths)."""
     dth = np.abs(wrap_angle(np.diff(result.poses[..., 2], axis=0)))
     dth = np.where(result.released, 0.0, dth)
-    limit = float(params["gamma_max"]) * result.dt
+    bound = float(params["gamma_max"]) or float(result.extra.get("omega_max", 0.0))
+    limit = bound * result.dt
     return float(dth.max() / limit) if limit > 0 else math.inf
 
 
@@ -82,7 +83,7 @@ SWARM_CLAIM_KINDS: dict[str, ClaimKind] = {
     "heading_change_excess": ClaimKind(
         heading_change_excess,
         "<",
-        {"gamma_max": 0.4},
+        {"gamma_max": 0.0},
         "max heading change per step / (gamma_max dt), no releases",
     ),
     "overlaps": ClaimKind(overlaps, "<", {}, "samples with overlapping vehicle rectangles"),

@@ -9,6 +9,7 @@ released by reversing (4.16).
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -18,6 +19,8 @@ from numpy.typing import ArrayLike, NDArray
 from formationlab.geometry import wrap_angle
 from formationlab.pso import CLERC_KENNEDY, PSOOptions, minimize
 from formationlab.safety import SafetyParams, blocking_pairs, deadlocked
+
+log = logging.getLogger(__name__)
 
 __all__ = ["STEERING", "MovingFormation", "SwarmController", "SwarmParams", "pattern_slots"]
 
@@ -147,6 +150,22 @@ class SwarmParams:
             raise ValueError("dt, v_max and gamma_max must be > 0 and v_rev >= 0")
         if self.steering == "bicycle" and not self.gamma_max < np.pi / 2:
             raise ValueError(f"gamma_max = {self.gamma_max}: a steering angle must be < pi/2")
+        if self.steering == "bicycle":
+            r_min = self.safety.vehicle_length / np.tan(self.gamma_max)
+            if self.angle_weight < r_min:
+                log.warning(
+                    "bicycle steering with angle_weight %g below the minimum turning radius %.3g m: vehicles "
+                    "pointing away from their slots stall at v = 0 (spec 8.5)",
+                    self.angle_weight,
+                    r_min,
+                )
+
+    @property
+    def omega_max(self) -> float:
+        """The largest turn rate of normal motion [rad/s]."""
+        if self.steering == "turn-rate":
+            return self.gamma_max
+        return float(self.v_max * np.tan(self.gamma_max) / self.safety.vehicle_length)
 
     def turn_rate(self, v: FloatArray, gamma: FloatArray) -> FloatArray:
         """``omega`` of the steering model for commands ``(v, gamma)``."""
@@ -215,7 +234,8 @@ class SwarmController:
 
         ``info``: ``u_star`` (m, 2) the PSO's ``(v, gamma)``, ``slots`` (m, 2) the assigned virtual robots
         at ``t``, ``distance`` (m,), ``block`` (m, m), ``frozen`` (m,), ``released`` (m,), ``deadlocks``
-        (groups found at this step), ``new_releases`` (robot, blocker) pairs.
+        (groups found at this step), ``new_releases`` (robot, blocker, reason) with reason ``deadlock`` or
+        ``starvation``.
         """
         prm = self.p
         p = np.asarray(poses, dtype=float)
@@ -244,7 +264,7 @@ class SwarmController:
             if not block[r, release[r]] and age[r] >= prm.min_release_steps:
                 del release[r]
                 del age[r]
-        new: list[tuple[int, int]] = []
+        new: list[tuple[int, int, str]] = []
         groups: list[list[int]] = []
         if block.sum() > 1:
             groups = deadlocked(block, cycles=prm.cycles)
@@ -255,7 +275,7 @@ class SwarmController:
                 j = int(next(k for k in g if block[r, k]))
                 release[r] = j
                 age[r] = 0
-                new.append((r, j))
+                new.append((r, j, "deadlock"))
         frozen_steps = np.where(frozen, memory.frozen_steps + 1, 0)
         if prm.starvation_steps > 0:
             for starved in np.flatnonzero((frozen_steps > prm.starvation_steps) & frozen):
@@ -264,7 +284,7 @@ class SwarmController:
                     j = int(np.flatnonzero(block[r])[0])
                     release[r] = j
                     age[r] = 0
-                    new.append((r, j))
+                    new.append((r, j, "starvation"))
                     frozen_steps[r] = 0
 
         v = u_star[:, 0].copy()

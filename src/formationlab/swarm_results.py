@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formationlab.geometry import min_separation, rectangles_overlap
-from formationlab.results import RESULT_FILE, SUMMARY_FILE, atomic_write
+from formationlab.results import RESULT_FILE, SUMMARY_FILE, _finite, atomic_write
 
 __all__ = [
     "EVENTS_FILE",
@@ -63,7 +63,7 @@ class SwarmResult:
     frozen: BoolArray
     released: BoolArray
     assignment: NDArray[np.int64]
-    slot_speeds: FloatArray
+    slot_speeds: FloatArray  # of each vehicle's slot in the assignment at t = 0
     events: list[dict[str, Any]] = field(default_factory=list)
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -97,6 +97,8 @@ def lower_bound_time(
 
     For vehicle r the first ``t`` with ``|p_r(0) - F_r(t)| - radius <= v_max t``; the bound is the largest.
     Turning limits only make it later, so this is a true lower bound (a Dubins bound would be tighter).
+    ``inf`` when a slot moves away at least as fast as ``v_max``. It uses the assignment at ``t = 0`` and
+    ignores a later change of the formation.
     """
     worst = 0.0
     for p, s, v in zip(start[:, :2], slots0, speeds, strict=True):
@@ -109,6 +111,8 @@ def lower_bound_time(
         lo, hi = 0.0, 1.0
         while gap(hi) > 0 and hi < 1e7:
             hi *= 2
+        if gap(hi) > 0:  # the slot runs away at least as fast as the vehicle: never reached
+            return math.inf
         for _ in range(60):
             mid = 0.5 * (lo + hi)
             lo, hi = (mid, hi) if gap(mid) > 0 else (lo, mid)
@@ -134,12 +138,14 @@ def summarize_swarm(result: SwarmResult, claims: list[dict[str, Any]] | None = N
         "t_final": float(result.t[-1]),
         "establishment_time": None if k is None else float(result.t[k]),
         "radius": result.radius,
-        "lower_bound_time": lower_bound_time(
-            result.poses[0], result.slots[0], result.slot_speeds, result.v_max, result.radius
+        "lower_bound_time": _finite(
+            lower_bound_time(
+                result.poses[0], result.slots[0], result.slot_speeds, result.v_max, result.radius
+            )
         ),
         "mean_error_last_30s": float(dist[last].mean()),
         "max_error_last_30s": float(dist[last].max()),
-        "min_separation": min_separation(result.poses),
+        "min_separation": _finite(min_separation(result.poses)),
         "overlaps": overlap_steps(result.poses, length, width),
         "freezes": types.count("freeze"),
         "deadlocks": types.count("deadlock"),

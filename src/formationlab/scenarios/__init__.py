@@ -318,7 +318,9 @@ def _swarm_scenario(top: TableReader, name: str, source: str) -> SwarmScenario:
         vehicle_length=length,
         s_safe=sw.number("s_safe", 2.5, ge=0.0, what="safety radius in vehicle lengths (4.14)"),
         k_f=sw.number("k_f", 0.05, ge=0.0, what="growth of the radius with the slot distance (4.14)"),
-        cone=sw.number("cone", math.pi / 3, gt=0.0, what="half-angle of the blocking cone [rad] (4.14)"),
+        cone=min(
+            sw.number("cone", math.pi / 3, gt=0.0, what="half-angle of the blocking cone [rad] (4.14)"), 9.0
+        ),
         bearing="absolute"
         if sw.string("bearing", "relative", choices=BEARINGS) == "absolute"
         else "relative",
