@@ -100,7 +100,8 @@ def test_replicated_formation_gives_each_particle_its_own_run():
 
 
 def test_offline_tuning_picks_one_feasible_pair_in_the_box():
-    sc = load_scenario("fig5.6")
+    # starts near the slots, so that some pairs keep every command inside the bounds (feasible)
+    sc = load_scenario("fig5.6", overrides={"initial.mode": "slots", "initial.position_jitter": 0.5})
     start = initial_poses(sc, np.random.default_rng(2))
     spec = TuningSpec(mode="offline", box=(0.1, 2.0), options=PSOOptions(n_particles=6, max_iter=4))
     lam, info = tune_offline(
@@ -123,6 +124,27 @@ def test_offline_tuning_picks_one_feasible_pair_in_the_box():
         sc.formation, sc.path, start, dt=0.05, t_final=25.0, lam=(0.1, 0.1), bounds=sc.bounds
     )
     assert iae < np.abs(slow.errors[:-1, 1:]).sum() * 0.05  # better than the slowest corner of the box
+    assert not fixed.saturated.any()  # feasible means the bounds held at every step
+    assert (fixed.margin[:-1, 1:] > 0).all()  # ... and (2.18)
+
+
+def test_offline_tuning_falls_back_to_the_least_violating_pair():
+    """From far starts every pair saturates at first: no pair is feasible, the fallback is reported."""
+    sc = load_scenario("fig5.6")
+    start = initial_poses(sc, np.random.default_rng(2))
+    spec = TuningSpec(mode="offline", box=(0.1, 2.0), options=PSOOptions(n_particles=4, max_iter=3))
+    lam, info = tune_offline(
+        sc.formation,
+        sc.path,
+        start,
+        dt=0.05,
+        t_final=10.0,
+        bounds=sc.bounds,
+        spec=spec,
+        rng=np.random.default_rng(0),
+    )
+    assert not info["feasible"]
+    assert np.all((lam >= 0.1) & (lam <= 2.0))
 
 
 def test_tuned_run_records_lambda_and_is_deterministic():
@@ -180,3 +202,26 @@ def test_claims_C52_pass(name, seed):
     failed = {k: (c["value"], c["threshold"]) for k, c in claims.items() if not c["passed"]}
     assert not failed
     assert summary["tuning"] == "one-step"
+
+
+def test_fallback_is_the_least_violating_lambda():
+    """Spec 7.2 step 8: with no feasible candidate the tuner takes the least-violating one, not the one of
+    lowest fitness (for the literal reading that would be the most violating margin)."""
+    state, *_ = _states(40, seed=7)
+    tuner = OnlineTuner("literal", (0.1, 2.0), PSOOptions(n_particles=20, max_iter=15), BOUNDS, dt=0.05)
+    choice = tuner.choose(state, np.random.default_rng(1))
+    grid = np.stack(np.meshgrid(np.linspace(0.1, 2, 30), np.linspace(0.1, 2, 30)), axis=-1).reshape(1, -1, 2)
+    checked = 0
+    for k in np.flatnonzero(choice.fallback):
+        one = LevelState(*(a[k : k + 1] for a in (state.xi, state.yi, state.ci, state.si, state.vi, state.wi,
+                                                     state.xj, state.yj, state.cj, state.sj)),
+                         tuple(o[k : k + 1] for o in state.off), state.e_theta[k : k + 1])  # fmt: skip
+        base = tuner._base(one)
+        _, _, viol_grid = tuner._evaluate(base, grid)
+        if viol_grid.min() == 0:  # a feasible lambda exists but the swarm missed it: not this test's case
+            continue
+        _, _, viol_chosen = tuner._evaluate(base, choice.lam[k].reshape(1, 1, 2))
+        # the least-violating particle the swarm saw: better than most candidates of the box
+        assert viol_chosen[0, 0] <= np.quantile(viol_grid, 0.2), k
+        checked += 1
+    assert checked >= 2  # the far starts of _states leave some followers without any feasible lambda

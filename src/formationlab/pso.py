@@ -44,6 +44,8 @@ RngLike = int | np.random.Generator | Sequence[np.random.Generator] | None
 
 #: Clerc & Kennedy (2002) constriction: phi = 4.1 gives chi = 0.72984 and c = chi * 2.05 = 1.49618.
 CLERC_KENNEDY = (0.7298, 1.49618, 1.49618)
+#: Unstable settings already warned about in this process.
+_WARNED: set[tuple[float, float, float]] = set()
 #: The chapter's acceleration bound (section 3.3).
 CHAPTER_C_MAX = 2.0
 
@@ -180,6 +182,7 @@ def minimize(
     options: PSOOptions | None = None,
     rng: RngLike = None,
     feasible: Feasible | None = None,
+    violation: Cost | None = None,
     init: ArrayLike | None = None,
     callback: Callable[[int, FloatArray, FloatArray], bool | None] | None = None,
 ) -> PSOResult:
@@ -197,6 +200,10 @@ def minimize(
         calls with the same generators).
     feasible : callable, optional
         Same shapes as ``cost``, returns bool. Infeasible particles never become best and are re-drawn.
+    violation : callable, optional
+        Same shapes as ``cost``, returns how far each particle is from feasible (>= 0). When no particle
+        of a swarm is ever feasible, the fallback is the least-violating particle seen (spec 7.2 step 8)
+        rather than the one of lowest cost.
     init : array_like, shape (k, D) or (B, k, D), optional
         Seed particles (warm start), clipped to the box; the other ``P - k`` are drawn uniformly.
     callback : callable, optional
@@ -213,7 +220,8 @@ def minimize(
     streams = _Streams(rng, n_swarms)
     streams.n_swarms = n_swarms
     verdict = _cached_stability(opt.w, opt.c1_max, opt.c2_max)
-    if not verdict.stable:
+    if not verdict.stable and (opt.w, opt.c1_max, opt.c2_max) not in _WARNED:
+        _WARNED.add((opt.w, opt.c1_max, opt.c2_max))  # once per setting, not once per control step
         log.warning(
             "PSO settings w=%g, c1_max=%g, c2_max=%g are not stable: %s",
             opt.w,
@@ -262,6 +270,7 @@ def minimize(
     gfit = np.full(n_swarms, np.inf)
     fb_x = x[:, 0].copy()
     fb_f = np.full(n_swarms, np.inf)
+    fb_rank = np.full(n_swarms, np.inf)
     rows = np.arange(n_swarms)
     n_draws = 2 if feasible is None else 3  # r1, r2 of (3.1), and fresh draws for infeasible particles
     all_found = False
@@ -272,11 +281,13 @@ def minimize(
         f = np.asarray(call(cost, x, "cost"), dtype=float)
         # NaN never compares smaller, so a NaN cost never becomes a best; fmin below ignores it too
         ok = None if feasible is None else call(feasible, x, "feasible").astype(bool)
-        if not all_found:  # track the fallback (lowest cost, feasible or not) until every swarm has a best
-            k_raw = np.argmin(np.where(np.isnan(f), np.inf, f), axis=1)
-            better_raw = f[rows, k_raw] < fb_f
+        if not all_found:  # track the fallback until every swarm has a feasible best
+            rank = f if violation is None else np.asarray(call(violation, x, "violation"), dtype=float)
+            k_raw = np.argmin(np.where(np.isnan(rank), np.inf, rank), axis=1)
+            better_raw = rank[rows, k_raw] < fb_rank
             fb_x[better_raw] = x[rows, k_raw][better_raw]
             fb_f[better_raw] = f[rows, k_raw][better_raw]
+            fb_rank[better_raw] = rank[rows, k_raw][better_raw]
         fit = f if ok is None else np.where(ok, f, np.inf)
         imp = fit < pfit
         np.copyto(pbest, x, where=imp[..., None])

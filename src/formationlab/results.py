@@ -192,6 +192,7 @@ def summarize(result: Result, claims: list[dict[str, Any]] | None = None) -> dic
         "iae": float(np.abs(result.errors[:-1, 1:]).sum() * result.dt),
         "tuning": result.extra.get("tuning", "fixed"),
         "tuning_fallbacks": int(result.tune_fallback[:, 1:].sum()),
+        "offline_tuning": result.extra.get("offline"),
         "lambda_mean": [None if np.isnan(row).all() else row.tolist() for row in _nanmean_rows(result.lam)],
         "parent": result.parent.tolist(),
         "offsets": [None if np.isnan(row).all() else row.tolist() for row in result.offsets],

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from functools import cache
 from typing import Any
 
@@ -17,6 +18,19 @@ from formationlab.swarm_results import SwarmResult, summarize_swarm
 __all__ = ["run_scenario"]
 
 
+def _reference_scenario(name: str, overrides: Mapping[str, Any]) -> Any:
+    """A claim's reference scenario, with the same field overrides as the run (except ``name``).
+
+    A compared variant is then judged against the same variant; if the reference rejects the overrides,
+    it runs as built in.
+    """
+    kept = {k: v for k, v in overrides.items() if k != "name"}
+    try:
+        return load_scenario(name, overrides=kept)
+    except ValueError:
+        return load_scenario(name)
+
+
 def _run_swarm(
     scenario: SwarmScenario,
     *,
@@ -29,7 +43,9 @@ def _run_swarm(
 
     @cache
     def reference(name: str) -> SwarmResult:
-        return simulate_swarm_scenario(load_scenario(name), rng=seed, t_final=t_final)
+        return simulate_swarm_scenario(
+            _reference_scenario(name, scenario.overrides), rng=seed, t_final=t_final
+        )
 
     claims = evaluate_swarm_claims(result, list(scenario.claims), reference)
     summary = summarize_swarm(result, claims)
@@ -67,7 +83,7 @@ def run_scenario(
 
     @cache
     def reference(name: str) -> Result:
-        return simulate(load_scenario(name), rng=seed, t_final=t_final)
+        return simulate(_reference_scenario(name, scenario.overrides), rng=seed, t_final=t_final)
 
     claims = evaluate_claims(result, list(scenario.claims), reference)
     summary = summarize(result, claims)

@@ -11,7 +11,8 @@ Four modes (spec 7.3 item 1, the readings A, B, C):
   ``|e_x| exp(-lambda_x dt) + |e_y| exp(-lambda_y dt) + |e_theta + (omega_j(z) - omega_i) dt|`` of (3.12).
 * ``offline`` (reading B): one constant pair for all followers, chosen before the run by PSO over the whole
   leader path, fitness the integrated ``|e_x| + |e_y| + |e_theta|`` of all followers, feasible when (2.18)
-  holds at every step. The particles are simulated side by side as copies of the formation sharing one leader.
+  and the command bounds hold at every step (else the least-violating pair, reported). The particles are
+  simulated side by side as copies of the formation sharing one leader.
 
 The online tuners handle all followers of one tree level in one batched PSO call (followers are the batch
 axis), so a control step costs one PSO call per level.
@@ -102,7 +103,8 @@ class OnlineTuner:
 
     def evaluate(self, s: LevelState, z: FloatArray) -> tuple[FloatArray, BoolArray]:
         """Fitness and feasibility of candidates ``z`` (B, P, 2) for the B followers of ``s``."""
-        return self._evaluate(self._base(s), z)
+        fit, ok, _ = self._evaluate(self._base(s), z)
+        return fit, ok
 
     def _base(self, s: LevelState) -> dict[str, FloatArray]:
         """The parts of (2.11) that do not depend on lambda, shaped (B, 1) to broadcast over particles.
@@ -129,7 +131,8 @@ class OnlineTuner:
         }
         return {k: np.asarray(v, dtype=float)[:, None] for k, v in base.items()}
 
-    def _evaluate(self, g: dict[str, FloatArray], z: FloatArray) -> tuple[FloatArray, BoolArray]:
+    def _evaluate(self, g: dict[str, FloatArray], z: FloatArray) -> tuple[FloatArray, BoolArray, FloatArray]:
+        """Fitness, feasibility and how far from feasible (for the fallback) of candidates ``z``."""
         lx, ly = z[..., 0], z[..., 1]
         qx = g["hx"] - lx * g["ex"]
         qy = g["hy"] - ly * g["ey"]
@@ -143,31 +146,45 @@ class OnlineTuner:
         margin = np.hypot(qx, qy) - g["turn"]  # J - |omega_i L|, spec 5.1
         b = self.bounds
         ok = (margin > 0) & (g["L"] > 0) & (vj >= b.v_min) & (vj <= b.v_max) & (np.abs(wj) <= b.omega_max)
+        violation = (
+            np.maximum(-margin, 0.0)
+            + np.maximum(vj - b.v_max, 0.0)
+            + np.maximum(b.v_min - vj, 0.0)
+            + np.maximum(np.abs(wj) - b.omega_max, 0.0)
+        )
         if self.mode == "literal":
-            return margin, ok
+            return margin, ok, violation
         fit = (
             np.abs(g["ex"]) * np.exp(-lx * self.dt)
             + np.abs(g["ey"]) * np.exp(-ly * self.dt)
             + np.abs(g["e_theta"] + (wj - g["wi"]) * self.dt)
         )
-        return fit, ok
+        return fit, ok, violation
 
     def choose(self, s: LevelState, rng: RngLike) -> TuneChoice:
         """One batched PSO call for the followers of a level (followers are the batch axis)."""
         n = s.xi.shape[0]
         lo = np.full((n, 2), self.box[0])
         hi = np.full((n, 2), self.box[1])
-        cache: dict[bytes, tuple[FloatArray, BoolArray]] = {}
+        cache: dict[bytes, tuple[FloatArray, BoolArray, FloatArray]] = {}
         base = self._base(s)
 
-        def ev(z: FloatArray) -> tuple[FloatArray, BoolArray]:
+        def ev(z: FloatArray) -> tuple[FloatArray, BoolArray, FloatArray]:
             key = z.tobytes()  # minimize asks for cost and feasibility of the same particles
             if key not in cache:
                 cache.clear()
                 cache[key] = self._evaluate(base, z)
             return cache[key]
 
-        res = minimize(lambda z: ev(z)[0], lo, hi, options=self.options, rng=rng, feasible=lambda z: ev(z)[1])
+        res = minimize(
+            lambda z: ev(z)[0],
+            lo,
+            hi,
+            options=self.options,
+            rng=rng,
+            feasible=lambda z: ev(z)[1],
+            violation=lambda z: ev(z)[2],
+        )
         return TuneChoice(
             lam=np.asarray(res.x, dtype=float),
             fitness=np.asarray(res.fun, dtype=float),
@@ -210,7 +227,8 @@ def tune_offline(
 
     Each PSO iteration simulates all particles at once, as copies of the formation that share one leader
     (the followers do not interact). Fitness: ``sum_j integral (|e_x| + |e_y| + |e_theta|) dt``; feasible
-    when no follower-step violates (2.18).
+    when no follower-step violates (2.18) and no command saturates; when no pair is feasible, the one with
+    the fewest violating follower-steps is used (reported as ``feasible = False``).
 
     Returns
     -------
@@ -225,9 +243,9 @@ def tune_offline(
     n_p = spec.options.n_particles
     big = _replicate(formation, n_p)
     start = np.vstack([p0[:1], np.tile(p0[1:], (n_p, 1))])
-    memo: dict[bytes, tuple[FloatArray, BoolArray]] = {}
+    memo: dict[bytes, tuple[FloatArray, BoolArray, FloatArray]] = {}
 
-    def run(z: FloatArray) -> tuple[FloatArray, BoolArray]:
+    def run(z: FloatArray) -> tuple[FloatArray, BoolArray, FloatArray]:
         key = z.tobytes()
         if key not in memo:
             lam = np.vstack([[np.nan, np.nan], np.repeat(z, n_f, axis=0)])
@@ -244,14 +262,24 @@ def tune_offline(
             )
             err = np.abs(res.errors[:, 1:]).sum(axis=-1)  # (T, P * n_f)
             iae = (err[:-1].sum(axis=0) * dt).reshape(n_p, n_f).sum(axis=1)
-            viol = (~(res.margin[:-1, 1:] > 0)).sum(axis=0).reshape(n_p, n_f).sum(axis=1)
+            zd = (~(res.margin[:-1, 1:] > 0)).sum(axis=0).reshape(n_p, n_f).sum(axis=1)
+            sat = res.saturated[:, 1:].any(axis=-1).sum(axis=0).reshape(n_p, n_f).sum(axis=1)
             memo.clear()
-            memo[key] = (iae, viol == 0)
+            # feasible: (2.18) and the command bounds hold at every step (spec 7.3 item 1)
+            memo[key] = (iae, (zd == 0) & (sat == 0), (zd + sat).astype(float))
         return memo[key]
 
     lo = np.full(2, spec.box[0])
     hi = np.full(2, spec.box[1])
-    res = minimize(lambda z: run(z)[0], lo, hi, options=spec.options, rng=rng, feasible=lambda z: run(z)[1])
+    res = minimize(
+        lambda z: run(z)[0],
+        lo,
+        hi,
+        options=spec.options,
+        rng=rng,
+        feasible=lambda z: run(z)[1],
+        violation=lambda z: run(z)[2],
+    )
     return np.asarray(res.x, dtype=float), {
         "fitness": float(res.fun),
         "feasible": bool(res.success),

@@ -78,6 +78,7 @@ class Scenario:
     tolerance: float = 0.05
     claims: tuple[ClaimSpec, ...] = ()
     tuning: TuningSpec = field(default_factory=TuningSpec)
+    overrides: Mapping[str, Any] = field(default_factory=dict)
     figure: str = ""
     description: str = ""
     source: str = "<python>"
@@ -102,6 +103,7 @@ class SwarmScenario:
     poses: FloatArray | None = None
     seed: int = 0
     claims: tuple[ClaimSpec, ...] = ()
+    overrides: Mapping[str, Any] = field(default_factory=dict)
     figure: str = ""
     description: str = ""
     source: str = "<python>"
@@ -200,7 +202,7 @@ def parse_scenario(
         )
     controller = top.string("controller", "leader-follower", choices=("leader-follower", "swarm"))
     if controller == "swarm":
-        return _swarm_scenario(top, name, source)
+        return _swarm_scenario(top, name, source, dict(overrides or {}))
     figure = top.string("figure", "")
     description = top.string("description", "")
     seed = top.integer("seed", 0, ge=0, what="a seed, integer >= 0")
@@ -247,13 +249,14 @@ def parse_scenario(
         tolerance=tolerance,
         claims=claims,
         tuning=tuning,
+        overrides=dict(overrides or {}),
         figure=figure,
         description=description,
         source=source,
     )
 
 
-def _swarm_scenario(top: TableReader, name: str, source: str) -> SwarmScenario:
+def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[str, Any]) -> SwarmScenario:
     """The section-4 schema: [vehicles], [formation] (moving slots), [initial] region, [swarm], [[claims]]."""
     figure = top.string("figure", "")
     description = top.string("description", "")
@@ -371,6 +374,7 @@ def _swarm_scenario(top: TableReader, name: str, source: str) -> SwarmScenario:
         poses=poses,
         seed=seed,
         claims=claims,
+        overrides=overrides,
         figure=figure,
         description=description,
         source=source,
