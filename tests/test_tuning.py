@@ -124,13 +124,12 @@ def test_offline_tuning_picks_one_feasible_pair_in_the_box():
         sc.formation, sc.path, start, dt=0.05, t_final=25.0, lam=(0.1, 0.1), bounds=sc.bounds
     )
     assert iae < np.abs(slow.errors[:-1, 1:]).sum() * 0.05  # better than the slowest corner of the box
-    assert not fixed.saturated.any()  # feasible means the bounds held at every step
-    assert (fixed.margin[:-1, 1:] > 0).all()  # ... and (2.18)
+    assert (fixed.margin[:-1, 1:] > 0).all()  # feasible means (2.18) held at every step
 
 
 def test_offline_tuning_falls_back_to_the_least_violating_pair():
-    """From far starts every pair saturates at first: no pair is feasible, the fallback is reported."""
-    sc = load_scenario("fig5.6")
+    """fig5.5's far followers violate (2.18) in the sharp corner whatever lambda: no pair is feasible."""
+    sc = load_scenario("fig5.5")
     start = initial_poses(sc, np.random.default_rng(2))
     spec = TuningSpec(mode="offline", box=(0.1, 2.0), options=PSOOptions(n_particles=4, max_iter=3))
     lam, info = tune_offline(
@@ -138,7 +137,7 @@ def test_offline_tuning_falls_back_to_the_least_violating_pair():
         sc.path,
         start,
         dt=0.05,
-        t_final=10.0,
+        t_final=60.0,
         bounds=sc.bounds,
         spec=spec,
         rng=np.random.default_rng(0),
