@@ -263,13 +263,13 @@ def tune_offline(
             err = np.abs(res.errors[:, 1:]).sum(axis=-1)  # (T, P * n_f)
             iae = (err[:-1].sum(axis=0) * dt).reshape(n_p, n_f).sum(axis=1)
             zd = (~(res.margin[:-1, 1:] > 0)).sum(axis=0).reshape(n_p, n_f).sum(axis=1)
-            sat = res.saturated[:, 1:].any(axis=-1).sum(axis=0).reshape(n_p, n_f).sum(axis=1)
             memo.clear()
             # Feasible: (2.18) holds at every step. The command bounds are enforced by saturation in the
             # simulation; counting saturated steps as infeasible would rule out every pair from starts
             # 8-20 m away and push lambda to the bottom of the box (measured on fig5.3: settling at 48 s
-            # instead of 11 s). The saturated steps rank the pairs only when none is feasible.
-            memo[key] = (iae, zd == 0, zd + 1e-6 * sat)
+            # instead of 11 s). When none is feasible, the fallback takes the fewest violating steps and,
+            # among equals (in fig5.5 the geometry violates (2.18) whatever lambda), the lowest IAE.
+            memo[key] = (iae, zd == 0, zd + 1e-9 * iae)
         return memo[key]
 
     lo = np.full(2, spec.box[0])
