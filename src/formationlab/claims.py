@@ -316,7 +316,10 @@ CLAIM_KINDS: dict[str, ClaimKind] = {
 
 
 def evaluate_claims(
-    result: Result, claims: list[ClaimSpec], reference: ReferenceRunner | None = None
+    result: Any,
+    claims: list[ClaimSpec],
+    reference: Callable[[str], Any] | None = None,
+    kinds: Mapping[str, ClaimKind] | None = None,
 ) -> list[dict[str, Any]]:
     """Evaluate claims on a result.
 
@@ -328,7 +331,7 @@ def evaluate_claims(
     """
     out = []
     for c in claims:
-        kind = CLAIM_KINDS[c.kind]
+        kind = (CLAIM_KINDS if kinds is None else kinds)[c.kind]
         params = {**kind.params, **c.params}
         value = float(kind.check(result, params, reference))
         compare = c.compare or kind.compare

@@ -270,6 +270,15 @@ def initial_poses(scenario: Scenario, rng: np.random.Generator) -> FloatArray:
     return out
 
 
+def _seeded(rng: int | np.random.Generator | None, default: int) -> tuple[int | None, np.random.Generator]:
+    """The one seeding boundary: ``(seed to report, Generator)``; None means the scenario's seed."""
+    if rng is None:
+        return default, np.random.default_rng(default)
+    if isinstance(rng, np.random.Generator):
+        return None, rng
+    return int(rng), np.random.default_rng(int(rng))
+
+
 def simulate(
     scenario: Scenario,
     *,
@@ -290,16 +299,7 @@ def simulate(
     callback : callable, optional
         Progress callback, see :func:`simulate_formation`.
     """
-    seed: int | None
-    if rng is None:
-        seed = scenario.seed
-        gen = np.random.default_rng(seed)
-    elif isinstance(rng, np.random.Generator):
-        seed = None
-        gen = rng
-    else:
-        seed = int(rng)
-        gen = np.random.default_rng(seed)
+    seed, gen = _seeded(rng, scenario.seed)
     start = initial_poses(scenario, gen)
     return simulate_formation(
         scenario.formation,
@@ -479,13 +479,7 @@ def simulate_swarm_scenario(
     callback: ProgressCallback | None = None,
 ) -> SwarmResult:
     """Run a swarm scenario; the seed draws the start poses and then drives the robots' swarms."""
-    seed: int | None
-    if rng is None:
-        seed, gen = scenario.seed, np.random.default_rng(scenario.seed)
-    elif isinstance(rng, np.random.Generator):
-        seed, gen = None, rng
-    else:
-        seed, gen = int(rng), np.random.default_rng(int(rng))
+    seed, gen = _seeded(rng, scenario.seed)
     start = swarm_initial_poses(scenario, gen)
     return simulate_swarm(
         scenario.params,

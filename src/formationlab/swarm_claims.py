@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from formationlab.claims import ClaimKind, ClaimSpec
+from formationlab.claims import ClaimKind, ClaimSpec, evaluate_claims
 from formationlab.geometry import wrap_angle
 from formationlab.swarm_results import SwarmResult, overlap_steps
 
@@ -99,22 +99,4 @@ def evaluate_swarm_claims(
     result: SwarmResult, claims: list[ClaimSpec], reference: SwarmReference | None = None
 ) -> list[dict[str, Any]]:
     """Evaluate swarm claims; same output as :func:`formationlab.claims.evaluate_claims`."""
-    out = []
-    for c in claims:
-        kind = SWARM_CLAIM_KINDS[c.kind]
-        params = {**kind.params, **c.params}
-        value = float(kind.check(result, params, reference))
-        compare = c.compare or kind.compare
-        ok = not math.isnan(value) and (value < c.threshold if compare == "<" else value > c.threshold)
-        out.append(
-            {
-                "id": c.id,
-                "text": c.text,
-                "passed": bool(ok),
-                "value": value if math.isfinite(value) else None,
-                "threshold": c.threshold,
-                "compare": compare,
-                "kind": c.kind,
-            }
-        )
-    return out
+    return evaluate_claims(result, claims, reference, kinds=SWARM_CLAIM_KINDS)
