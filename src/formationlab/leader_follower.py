@@ -416,47 +416,21 @@ class LeaderFollowerController:
         fitness = np.full(n, np.nan)
         given = None if lam is None else np.asarray(lam, dtype=float)
         for idx, par, off, lx, ly in self._levels:
+            # parents' and followers' states, gathered once for the tuner and the drive command
+            gathered = (x[par], y[par], c[par], s[par], v[par], w[par], x[idx], y[idx], c[idx], s[idx])
             if given is not None:
                 lx, ly = given[idx, 0], given[idx, 1]
             elif self.tuner is not None:
                 if rng is None:
                     raise ValueError("a tuned controller needs rng")
-                state = LevelState(
-                    x[par],
-                    y[par],
-                    c[par],
-                    s[par],
-                    v[par],
-                    w[par],
-                    x[idx],
-                    y[idx],
-                    c[idx],
-                    s[idx],
-                    off,
-                    wrap_angle(p[idx, 2] - p[par, 2]),
-                )
+                state = LevelState(*gathered, off, wrap_angle(p[idx, 2] - p[par, 2]))
                 choice = self.tuner.choose(state, rng)
                 lx, ly = choice.lam[:, 0], choice.lam[:, 1]
                 fallback[idx] = choice.fallback
                 fitness[idx] = choice.fitness
             used[idx, 0] = lx
             used[idx, 1] = ly
-            vj, wj, ex, ey, qx, qy = _drive_kernel(
-                x[par],
-                y[par],
-                c[par],
-                s[par],
-                v[par],
-                w[par],
-                x[idx],
-                y[idx],
-                c[idx],
-                s[idx],
-                off,
-                lx,
-                ly,
-                printed,
-            )
+            vj, wj, ex, ey, qx, qy = _drive_kernel(*gathered, off, lx, ly, printed)
             v[idx] = np.minimum(np.maximum(vj, b.v_min), b.v_max)
             w[idx] = np.minimum(np.maximum(wj, -b.omega_max), b.omega_max)
             if err is not None and margin is not None:
