@@ -6,7 +6,7 @@ Both solve the same problem in this process: for every robot, a swarm of P = 20 
 once per robot (pyswarms is a benchmark-only dependency: ``pip install pyswarms``). Prints steps per
 second, the ratio, and the time per robot-step as the swarm grows to 1000 robots.
 
-    python benchmarks/bench_swarm.py [--budget 2.0]
+    python benchmarks/bench_swarm.py [--budget 4.0] [--rounds 5]
 """
 
 from __future__ import annotations
@@ -19,7 +19,13 @@ from collections.abc import Callable
 import numpy as np
 
 from formationlab.safety import blocking_pairs
-from formationlab.swarm_control import MovingFormation, SwarmController, SwarmParams, pattern_slots
+from formationlab.swarm_control import (
+    MovingFormation,
+    SwarmController,
+    SwarmMemory,
+    SwarmParams,
+    pattern_slots,
+)
 
 
 def _problem(m: int, seed: int = 0) -> tuple[SwarmController, np.ndarray]:
@@ -60,18 +66,36 @@ def _pyswarms_step(ctrl: SwarmController, poses: np.ndarray) -> None:
     bounds = (np.array([0.0, -prm.gamma_max]), np.array([prm.v_max, prm.gamma_max]))
     opts = {"c1": prm.c1_max, "c2": prm.c2_max, "w": prm.w}
     for r in range(poses.shape[0]):
+        # the same fitness, with the robot's per-step terms prepared once as in the batched step
+        fit = ctrl.cost_function(poses[r : r + 1], nxt[r : r + 1], d_now[r : r + 1], prm.particles)
 
-        def cost(u: np.ndarray, r: int = r) -> np.ndarray:
-            return ctrl.fitness(poses[r : r + 1], u[None], nxt[r : r + 1], d_now[r : r + 1])[0]
+        def cost(u: np.ndarray, fit: Callable[[np.ndarray], np.ndarray] = fit) -> np.ndarray:
+            return fit(u[None])[0]
 
         opt = ps.single.GlobalBestPSO(n_particles=prm.particles, dimensions=2, options=opts, bounds=bounds)
         opt.optimize(cost, iters=prm.iterations + 1, verbose=False)
     blocking_pairs(poses, d_now, prm.safety)
 
 
+def _paired(
+    fast: Callable[[], object], slow: Callable[[], object], budget: float, rounds: int
+) -> tuple[float, float, float]:
+    """Rates of ``fast`` and ``slow`` measured in alternating rounds, and the median of the round ratios.
+
+    A shared machine changes speed over seconds; timing the two side by side in each round and taking the
+    median ratio keeps such drifts out of the ratio.
+    """
+    share = budget / (2 * rounds)
+    pairs = [(_rate(fast, share), _rate(slow, share, 1)) for _ in range(rounds)]
+    fast_rates, slow_rates = zip(*pairs, strict=True)
+    ratio = float(np.median([f / s for f, s in pairs]))
+    return float(np.median(fast_rates)), float(np.median(slow_rates)), ratio
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--budget", type=float, default=2.0, help="seconds of timing per measurement")
+    parser.add_argument("--budget", type=float, default=4.0, help="seconds of timing per swarm size")
+    parser.add_argument("--rounds", type=int, default=5, help="alternating rounds of the paired timing")
     args = parser.parse_args()
     logging.getLogger("pyswarms").setLevel(logging.ERROR)
     try:
@@ -84,19 +108,24 @@ def main() -> None:
     gen = np.random.default_rng(1)
     head = f"{'robots':>7}{'batched steps/s':>17}{'us per robot-step':>19}"
     print(head + f"{'pyswarms loop steps/s':>23}{'ratio':>8}")
-    base = None
     for m in (7, 100, 1000):
         ctrl, poses = _problem(m)
         mem = ctrl.initial_memory(m)
-        fast = _rate(lambda ctrl=ctrl, poses=poses, mem=mem: ctrl.step(0.0, poses, mem, gen), args.budget)
-        per = 1e6 / (fast * m)
-        base = base or per
+
+        def fast(ctrl: SwarmController = ctrl, poses: np.ndarray = poses, mem: SwarmMemory = mem) -> object:
+            return ctrl.step(0.0, poses, mem, gen)
+
         slow_txt, ratio_txt = "-", "-"
         if pyswarms_ok and m <= 100:
-            slow = _rate(lambda ctrl=ctrl, poses=poses: _pyswarms_step(ctrl, poses), args.budget, min_calls=1)
-            slow_txt, ratio_txt = f"{slow:.2f}", f"{fast / slow:.0f}"
-        print(f"{m:>7}{fast:>17.1f}{per:>19.1f}{slow_txt:>23}{ratio_txt:>8}")
-    print("time per robot-step relative to 7 robots is the growth factor; <= 1 means linear or better")
+            rate, slow, ratio = _paired(
+                fast, lambda ctrl=ctrl, poses=poses: _pyswarms_step(ctrl, poses), args.budget, args.rounds
+            )
+            slow_txt, ratio_txt = f"{slow:.2f}", f"{ratio:.1f}"
+        else:
+            rate = _rate(fast, args.budget)
+        print(f"{m:>7}{rate:>17.1f}{1e6 / (rate * m):>19.1f}{slow_txt:>23}{ratio_txt:>8}")
+    print("rates are medians over the rounds, the ratio the median of the rounds' ratios; a time per")
+    print("robot-step that does not grow with the number of robots means linear scaling or better")
 
 
 if __name__ == "__main__":

@@ -199,6 +199,32 @@ def test_min_release_steps_keeps_the_release_going():
     assert not info["block"][0, 1]
 
 
+def _block_reference(poses: np.ndarray, f: np.ndarray, prm: SafetyParams) -> np.ndarray:
+    """(4.11)-(4.14) pair by pair with the math module, as the chapter states it."""
+    m = len(poses)
+    out = np.zeros((m, m), dtype=bool)
+    for i, j in itertools.permutations(range(m), 2):
+        dx, dy = poses[j, 0] - poses[i, 0], poses[j, 1] - poses[i, 1]
+        bearing = math.atan2(dy, dx) - (poses[i, 2] if prm.bearing == "relative" else 0.0)
+        bearing = math.atan2(math.sin(bearing), math.cos(bearing))
+        near = math.hypot(dx, dy) < prm.s_safe * prm.vehicle_length + prm.k_f * f[i]
+        out[i, j] = near and abs(bearing) < prm.cone
+    return out
+
+
+@pytest.mark.parametrize("m", [1, 2, 9, 64, 65, 300])  # both sides of the switch to the k-d tree at 64
+@pytest.mark.parametrize("bearing", ["relative", "absolute"])
+def test_blocking_pairs_match_a_pair_by_pair_reference(m: int, bearing: str) -> None:
+    rng = np.random.default_rng(m)
+    side = 4.0 * math.sqrt(m) + 5.0  # about one neighbour within the radius per robot
+    poses = np.column_stack([rng.uniform(0, side, (m, 2)), rng.uniform(-math.pi, math.pi, m)])
+    f = rng.uniform(0, 60, m)
+    prm = SafetyParams(bearing=bearing)  # type: ignore[arg-type]
+    got = blocking_pairs(poses, f, prm)
+    np.testing.assert_array_equal(got, _block_reference(poses, f, prm))
+    assert m < 9 or got.any()  # the layout is dense enough to block someone
+
+
 def _triangle() -> np.ndarray:
     """Three robots on a triangle of side 6 m, each facing the next one, turned 15 deg from the third."""
     corners = 6 / math.sqrt(3) * np.array([[math.cos(a), math.sin(a)] for a in np.radians([90, 210, 330])])

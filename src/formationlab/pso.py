@@ -152,6 +152,16 @@ class _Streams:
             return self.shared.random((self.n_swarms, *shape))
         return np.stack([g.random(shape) for g in self.per_swarm])
 
+    def random_block(self, n: int, shape: tuple[int, ...]) -> FloatArray:
+        """``n`` successive :meth:`random` draws at once, shape ``(n, B, *shape)``.
+
+        Each generator hands out its doubles in order, so the block holds exactly the numbers that ``n``
+        calls of :meth:`random` would give, and leaves every generator in the same state.
+        """
+        if self.per_swarm is None:
+            return self.shared.random((n, self.n_swarms, *shape))
+        return np.stack([g.random((n, *shape)) for g in self.per_swarm], axis=1)
+
     @property
     def n_swarms(self) -> int:
         return self._n
@@ -166,9 +176,9 @@ def _as_batch(lower: ArrayLike, upper: ArrayLike) -> tuple[FloatArray, FloatArra
     hi = np.asarray(upper, dtype=float)
     if lo.shape != hi.shape or lo.ndim not in (1, 2) or lo.shape[-1] < 1:
         raise ValueError(f"lower and upper must both be (D,) or (B, D); got {lo.shape} and {hi.shape}")
-    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+    if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
         raise ValueError("bounds must be finite")
-    if np.any(hi < lo):
+    if (hi < lo).any():
         raise ValueError("every upper bound must be >= its lower bound")
     single = lo.ndim == 1
     return (lo[None], hi[None], True) if single else (lo, hi, False)
@@ -242,15 +252,22 @@ def minimize(
             )
         return out
 
+    # Small arrays make numpy's per-call cost dominate, and broadcasting a (B, 1, D) operand costs several
+    # times a same-shape one: the per-swarm constants are therefore spread to (B, P, D) once.
     width = hi - lo
-    x = lo[:, None] + streams.random((n_p, dim)) * width[:, None]
+    width3 = width[:, None].repeat(n_p, axis=1)
+    lo3, hi3 = lo[:, None].repeat(n_p, axis=1), hi[:, None].repeat(n_p, axis=1)
+    x = lo3 + streams.random((n_p, dim)) * width3
     if init is not None:
         seeds = np.asarray(init, dtype=float)
-        seeds = np.broadcast_to(seeds[None] if seeds.ndim == 2 else seeds, (n_swarms, *seeds.shape[-2:]))
+        if seeds.ndim == 2:
+            seeds = seeds[None]
+        if seeds.shape[0] != n_swarms:
+            seeds = np.broadcast_to(seeds, (n_swarms, *seeds.shape[-2:]))
         k = min(seeds.shape[1], n_p)
         if seeds.shape[2] != dim:
             raise ValueError(f"init must have {dim} columns, got {seeds.shape[2]}")
-        x[:, :k] = np.clip(seeds[:, :k], lo[:, None], hi[:, None])
+        x[:, :k] = np.minimum(np.maximum(seeds[:, :k], lo3[:, :k]), hi3[:, :k])
     if feasible is not None and opt.max_reinit > 0:
         # Candidates for every re-draw come in one block, so that each swarm's stream is consumed the same
         # way whatever the other swarms do (a batch then equals separate calls).
@@ -261,60 +278,82 @@ def minimize(
                 break
             x = np.where(bad[..., None], spare[:, attempt], x)
 
-    vel = np.zeros_like(x)
-    vmax = opt.v_clamp * width[:, None]
-    lo3, hi3 = lo[:, None], hi[:, None]
+    vel = np.zeros(x.shape)
+    vmax = opt.v_clamp * width3
+    neg_vmax = -vmax
     pbest = x.copy()
     pfit = np.full((n_swarms, n_p), np.inf)
     gbest = x[:, 0].copy()
+    g_idx = np.zeros(n_swarms, dtype=np.intp)  # gbest is always pbest[rows, g_idx]
     gfit = np.full(n_swarms, np.inf)
     fb_x = x[:, 0].copy()
     fb_f = np.full(n_swarms, np.inf)
     fb_rank = np.full(n_swarms, np.inf)
     rows = np.arange(n_swarms)
     n_draws = 2 if feasible is None else 3  # r1, r2 of (3.1), and fresh draws for infeasible particles
+    n_moves = opt.max_iter - 1
+    block = None
+    if callback is None and n_moves > 0:
+        # Without a callback every iteration runs, so all draws can be made at once: the same numbers in
+        # the same order as one draw per iteration (the generators end in the same state), and the
+        # coefficient products of (3.1) are formed in two array operations instead of two per iteration.
+        block = streams.random_block(n_moves, (n_draws, n_p, dim))
+        c1r_all = opt.c1_max * block[:, :, 0]
+        c2r_all = opt.c2_max * block[:, :, 1]
     all_found = False
     nit = 0
     message = "maximum number of iterations reached"
     for it in range(opt.max_iter):
         nit = it + 1
-        f = np.asarray(call(cost, x, "cost"), dtype=float)
+        f = np.asarray(cost(x) if not single else call(cost, x, "cost"), dtype=float)
+        if f.shape != (n_swarms, n_p):
+            call(cost, x, "cost")  # raises with the message
         # NaN never compares smaller, so a NaN cost never becomes a best; fmin below ignores it too
         ok = None if feasible is None else call(feasible, x, "feasible").astype(bool)
-        if not all_found:  # track the fallback until every swarm has a feasible best
+        fit = f if ok is None else np.where(ok, f, np.inf)
+        np.copyto(pbest, x, where=(fit < pfit)[..., None])
+        pfit = np.fmin(pfit, fit)
+        k_best = pfit.argmin(axis=1)
+        cand = pfit[rows, k_best]
+        # A strictly better personal best replaces the group best; on a tie the old one stays (ties between
+        # different points do occur, e.g. where a tuning cost is flat). The particle holding the group best
+        # can only change its personal best by beating it, so the group best stays the personal best of
+        # particle g_idx and is read from there.
+        g_idx = np.where(cand < gfit, k_best, g_idx)
+        gbest = pbest[rows, g_idx]
+        gfit = np.minimum(gfit, cand)
+        if not all_found:
+            all_found = bool(np.isfinite(gfit).all())
+        if not all_found:
+            # Track the fallback while some swarm has no feasible best. Only those swarms use it, and they
+            # have had none at every iteration so far, so skipping the iterations after every swarm has
+            # found one changes nothing.
             rank = f if violation is None else np.asarray(call(violation, x, "violation"), dtype=float)
             k_raw = np.argmin(np.where(np.isnan(rank), np.inf, rank), axis=1)
             better_raw = rank[rows, k_raw] < fb_rank
             fb_x[better_raw] = x[rows, k_raw][better_raw]
             fb_f[better_raw] = f[rows, k_raw][better_raw]
             fb_rank[better_raw] = rank[rows, k_raw][better_raw]
-        fit = f if ok is None else np.where(ok, f, np.inf)
-        imp = fit < pfit
-        np.copyto(pbest, x, where=imp[..., None])
-        np.fmin(pfit, fit, out=pfit)
-        k_best = pfit.argmin(axis=1)
-        cand = pfit[rows, k_best]
-        better = cand < gfit
-        if better.any():
-            gbest[better] = pbest[rows, k_best][better]
-            gfit[better] = cand[better]
-        all_found = all_found or bool(np.isfinite(gfit).all())
         if callback is not None and callback(it, gbest.copy(), gfit.copy()):
             message = "stopped by callback"
             break
-        if it == opt.max_iter - 1:
+        if it == n_moves:
             break
-        r = streams.random((n_draws, n_p, dim))
-        vel *= opt.w
-        vel += opt.c1_max * r[:, 0] * (gbest[:, None] - x)
-        vel += opt.c2_max * r[:, 1] * (pbest - x)
-        np.minimum(np.maximum(vel, -vmax, out=vel), vmax, out=vel)
+        if block is not None:
+            r = block[it]
+            c1r, c2r = c1r_all[it], c2r_all[it]
+        else:
+            r = streams.random((n_draws, n_p, dim))
+            c1r, c2r = opt.c1_max * r[:, 0], opt.c2_max * r[:, 1]
+        # (3.1) with the clamp; new arrays rather than in-place updates, which numpy runs slower here
+        vel = vel * opt.w + c1r * (gbest[:, None] - x) + c2r * (pbest - x)
+        vel = np.minimum(np.maximum(vel, neg_vmax), vmax)
         if not all_found:  # a swarm with no feasible particle yet waits for its re-drawn ones
             vel[~np.isfinite(gfit)] = 0.0
         x = np.minimum(np.maximum(x + vel, lo3), hi3)
         if ok is not None and not ok.all():  # infeasible particles are re-drawn (spec 7.2 step 6)
             bad = ~ok
-            x[bad] = (lo3 + r[:, 2] * width[:, None])[bad]
+            x[bad] = (lo3 + r[:, 2] * width3)[bad]
             vel[bad] = 0.0
     success = np.isfinite(gfit)
     x_out = np.where(success[:, None], gbest, fb_x)

@@ -76,27 +76,34 @@ def blocking_pairs(poses: ArrayLike, slot_distance: ArrayLike, params: SafetyPar
     f = np.asarray(slot_distance, dtype=float)
     m = p.shape[0]
     radius = params.s_safe * params.vehicle_length + params.k_f * f  # (m,)
-    out = np.zeros((m, m), dtype=bool)
-    if m < 2:
+    if m <= 64:
+        # all pairs as (m, m) arrays, entry [i, j] for robot j seen from robot i
+        x, y = p[:, 0], p[:, 1]
+        dx = x[None, :] - x[:, None]
+        dy = y[None, :] - y[:, None]
+        dist = np.hypot(dx, dy)
+        bearing = np.arctan2(dy, dx)
+        if params.bearing == "relative":
+            bearing = wrap_angle(bearing - p[:, 2:3])
+        out: NDArray[np.bool_] = (dist < radius[:, None]) & (np.abs(bearing) < params.cone)
+        out.flat[:: m + 1] = False  # a robot does not block itself
         return out
-    if m > 64:
-        from scipy.spatial import cKDTree
+    from scipy.spatial import cKDTree
 
-        # each robot's own radius: neighbours within it, found in O(m log m) rather than O(m^2)
-        near = cKDTree(p[:, :2]).query_ball_point(p[:, :2], r=radius, return_sorted=False)
-        counts = np.fromiter((len(n) for n in near), dtype=np.int64, count=m)
-        i = np.repeat(np.arange(m), counts)
-        j = np.fromiter((k for n in near for k in n), dtype=np.int64, count=int(counts.sum()))
-        keep = i != j
-        i, j = i[keep], j[keep]
-    else:
-        i, j = np.nonzero(~np.eye(m, dtype=bool))
+    # each robot's own radius: neighbours within it, found in O(m log m) rather than O(m^2)
+    near = cKDTree(p[:, :2]).query_ball_point(p[:, :2], r=radius, return_sorted=False)
+    counts = np.fromiter((len(n) for n in near), dtype=np.int64, count=m)
+    i = np.repeat(np.arange(m), counts)
+    j = np.fromiter((k for n in near for k in n), dtype=np.int64, count=int(counts.sum()))
+    keep = i != j
+    i, j = i[keep], j[keep]
     d = p[j, :2] - p[i, :2]
     dist = np.hypot(d[:, 0], d[:, 1])
     bearing = np.arctan2(d[:, 1], d[:, 0])
     if params.bearing == "relative":
         bearing = wrap_angle(bearing - p[i, 2])
     hit = (dist < radius[i]) & (np.abs(bearing) < params.cone)
+    out = np.zeros((m, m), dtype=bool)
     out[i[hit], j[hit]] = True
     return out
 

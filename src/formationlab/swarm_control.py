@@ -10,6 +10,7 @@ released by reversing (4.16).
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -79,14 +80,15 @@ class MovingFormation:
 
     def at(self, t: float) -> FloatArray:
         """Slot positions at time ``t``, shape (m, 2)."""
-        pos = self.slots + np.column_stack([self.speeds * t, np.zeros(len(self.speeds))])
-        if t >= self.change_time and self.new_slots is not None:
-            centre = (self.slots + np.column_stack([self.speeds * self.change_time, 0 * self.speeds])).mean(
-                axis=0
-            )
-            mean_speed = float(self.speeds.mean())
-            return np.asarray(centre + self.new_slots + [mean_speed * (t - self.change_time), 0.0])
-        return np.asarray(pos)
+        if t < self.change_time or self.new_slots is None:
+            pos = np.array(self.slots, dtype=float)  # a copy
+            pos[:, 0] += self.speeds * t
+            pos[:, 1] += 0.0  # as adding the zero y-velocity would (a -0.0 becomes 0.0)
+            return pos
+        at_change = self.slots + np.column_stack([self.speeds * self.change_time, 0 * self.speeds])
+        centre = at_change.mean(axis=0)
+        mean_speed = float(self.speeds.mean())
+        return np.asarray(centre + self.new_slots + [mean_speed * (t - self.change_time), 0.0])
 
 
 @dataclass(frozen=True)
@@ -199,6 +201,17 @@ class SwarmController:
             c2_max=params.c2_max,
             max_reinit=0,
         )
+        self._box_cache: tuple[FloatArray, FloatArray] | None = None
+
+    def _box(self, m: int) -> tuple[FloatArray, FloatArray]:
+        """The search box (4.9)-(4.10) for ``m`` robots, ``(m, 2)`` lower and upper bounds."""
+        if self._box_cache is None or self._box_cache[0].shape[0] != m:
+            prm = self.p
+            lo = np.tile([0.0, -prm.gamma_max], (m, 1))
+            hi = np.tile([prm.v_max, prm.gamma_max], (m, 1))
+            lo.flags.writeable = hi.flags.writeable = False
+            self._box_cache = (lo, hi)
+        return self._box_cache
 
     def initial_memory(self, m: int) -> SwarmMemory:
         """Empty memory for ``m`` robots."""
@@ -209,23 +222,50 @@ class SwarmController:
 
         ``target`` (m, 2) is each robot's slot at ``t_{k+1}``, ``d_now`` (m,) its current distance (4.2).
         """
+        return self.cost_function(poses, target, d_now, u.shape[1])(u)
+
+    def cost_function(
+        self, poses: FloatArray, target: FloatArray, d_now: FloatArray, n_particles: int
+    ) -> Callable[[FloatArray], FloatArray]:
+        """The fitness (4.4)-(4.6) of one control step as a function of the candidates ``u`` (m, P, 2).
+
+        The per-robot terms of the step are spread to (m, P) once, so that the PSO's G + 1 evaluations
+        do no broadcasting (which numpy runs several times slower than same-shape operations on arrays
+        this small).
+        """
         prm = self.p
-        v, gamma = u[..., 0], u[..., 1]
-        # the exact arc of (2.1) over dt, written out (the chord form of models.unicycle_step) because this
-        # is the innermost loop: m x P candidates, G + 1 times per control step
-        dth = prm.turn_rate(v, gamma) * prm.dt
-        half = 0.5 * dth
-        sinc = np.divide(np.sin(half), half, out=np.ones_like(half), where=half != 0)
-        chord = v * prm.dt * sinc
-        th0 = poses[:, 2:3]
-        mid = th0 + half
-        dx = target[:, 0:1] - (poses[:, 0:1] + chord * np.cos(mid))
-        dy = target[:, 1:2] - (poses[:, 1:2] + chord * np.sin(mid))
-        d = np.hypot(dx, dy)
-        dxv = dx - prm.k_back * d_now[:, None]  # pseudo target behind the slot (4.4)
-        dyv = dy - prm.k_lat * d_now[:, None] * np.sign(dy)
-        theta = wrap_angle(th0 + dth - np.arctan2(dyv, dxv + prm.safety.vehicle_length))  # (4.5)
-        return np.asarray(d + prm.angle_weight * np.abs(theta))
+        terms = np.empty((7, len(d_now)))
+        terms[0:3] = poses[:, :3].T
+        terms[3:5] = target[:, :2].T
+        terms[5] = prm.k_back * d_now  # pseudo target behind the slot (4.4)
+        terms[6] = prm.k_lat * d_now
+        px, py, th0, tx, ty, back, lat = terms[:, :, None].repeat(n_particles, axis=2)
+        dt, length, weight = prm.dt, prm.safety.vehicle_length, prm.angle_weight
+        bicycle = prm.steering == "bicycle"
+        two_pi = 2.0 * np.pi
+
+        def cost(u: FloatArray) -> FloatArray:
+            v, gamma = u[..., 0], u[..., 1]
+            # the exact arc of (2.1) over dt, written out (the chord form of models.unicycle_step)
+            dth = (v * np.tan(gamma) / length if bicycle else gamma) * dt
+            half = 0.5 * dth
+            # sin(h) / h with the limit 1 at h = 0: adding 1e-300 leaves every |h| > 1e-284 unchanged and
+            # turns h = 0 into a tiny h, where sin(h) = h exactly
+            h = half + 1e-300
+            sinc = np.sin(h) / h
+            chord = v * dt * sinc
+            mid = th0 + half
+            dx = tx - (px + chord * np.cos(mid))
+            dy = ty - (py + chord * np.sin(mid))
+            d = np.hypot(dx, dy)
+            dxv = dx - back
+            dyv = dy - lat * np.sign(dy)
+            # |wrap(.)| of the angle (4.5), wrap as in geometry.wrap_angle
+            theta = np.abs(np.pi - np.mod(np.pi - (th0 + dth - np.arctan2(dyv, dxv + length)), two_pi))
+            out: FloatArray = d + weight * theta if weight != 1.0 else d + theta
+            return out
+
+        return cost
 
     def step(
         self, t: float, poses: ArrayLike, memory: SwarmMemory, rng: np.random.Generator
@@ -243,15 +283,14 @@ class SwarmController:
         here = self.formation.at(t)[self.slot_of]
         nxt = self.formation.at(t + prm.dt)[self.slot_of]
         d_now = np.hypot(here[:, 0] - p[:, 0], here[:, 1] - p[:, 1])  # d^fi = f^ii (4.2), (4.13)
-        lo = np.tile([0.0, -prm.gamma_max], (m, 1))
-        hi = np.tile([prm.v_max, prm.gamma_max], (m, 1))
+        lo, hi = self._box(m)
         res = minimize(
-            lambda u: self.fitness(p, u, nxt, d_now),
+            self.cost_function(p, nxt, d_now, prm.particles),
             lo,
             hi,
             options=self.options,
             rng=rng,
-            init=np.clip(memory.u_prev, lo, hi)[:, None, :],  # warm start from the previous command
+            init=memory.u_prev[:, None, :],  # warm start from the previous command (clipped to the box)
         )
         u_star = np.asarray(res.x, dtype=float)
 
@@ -287,23 +326,24 @@ class SwarmController:
                     new.append((r, j, "starvation"))
                     frozen_steps[r] = 0
 
-        v = u_star[:, 0].copy()
-        gamma = u_star[:, 1].copy()
+        cmd = u_star.copy()  # (v, gamma), gamma turned into omega below
         released = np.zeros(m, dtype=bool)
         for r, j in release.items():
             released[r] = True
             b = wrap_angle(np.arctan2(p[j, 1] - p[r, 1], p[j, 0] - p[r, 0]) - p[r, 2])
-            v[r] = -prm.v_rev
+            cmd[r, 0] = -prm.v_rev
             # turn the nose away from the blocker while reversing
-            gamma[r] = (
+            cmd[r, 1] = (
                 -prm.gamma_max * np.sign(b) if prm.steering == "turn-rate" else prm.gamma_max * np.sign(b)
             )
         hold = frozen & ~released
-        v[hold] = 0.0
-        omega = prm.turn_rate(v, gamma)
-        if prm.steering == "turn-rate" and not prm.rotate_when_frozen:
-            omega[hold] = 0.0
-        cmd = np.stack([v, omega], axis=-1)
+        if hold.any():
+            cmd[hold, 0] = 0.0
+        if prm.steering == "turn-rate":
+            if not prm.rotate_when_frozen:
+                cmd[hold, 1] = 0.0
+        else:
+            cmd[:, 1] = prm.turn_rate(cmd[:, 0], cmd[:, 1])
         mem = SwarmMemory(u_prev=u_star, release=release, release_age=age, frozen_steps=frozen_steps)
         info = {
             "u_star": u_star,
