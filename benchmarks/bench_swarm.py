@@ -1,31 +1,28 @@
-"""Control steps per second of the batched section-4 controller, against a per-robot loop over pyswarms.
+"""Control steps per second of the section-4 controller, against a per-robot loop over pyswarms.
 
-Both solve the same problem in this process: for every robot, a swarm of P = 20 particles over (v, gamma),
-10 PSO iterations on the fitness (4.4)-(4.6), then the collision check (4.11)-(4.14). The batched
-``SwarmController.step`` does all robots in one PSO call; the reference calls pyswarms' GlobalBestPSO
-once per robot (pyswarms is a benchmark-only dependency: ``pip install pyswarms``). Prints steps per
-second, the ratio, and the time per robot-step as the swarm grows to 1000 robots.
+All solve the same problem in this process: for every robot, a swarm of P = 20 particles over (v, gamma),
+10 PSO iterations on the fitness (4.4)-(4.6), then the collision check (4.11)-(4.14).
+``SwarmController.step`` does all robots in one batched numpy PSO call (the default backend) or in one
+compiled loop (``backend="numba"``, the ``fast`` extra); the reference calls pyswarms' GlobalBestPSO once
+per robot (pyswarms is a benchmark-only dependency: ``pip install -e '.[bench]'``). Prints steps per
+second, the ratios, and the time per robot-step as the swarm grows to 1000 robots.
 
-    python benchmarks/bench_swarm.py [--budget 4.0] [--rounds 5]
+    python benchmarks/bench_swarm.py [--budget 6.0] [--rounds 5]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import time
 from collections.abc import Callable
 
 import numpy as np
 
+from formationlab import _swarm_kernel
 from formationlab.safety import blocking_pairs
-from formationlab.swarm_control import (
-    MovingFormation,
-    SwarmController,
-    SwarmMemory,
-    SwarmParams,
-    pattern_slots,
-)
+from formationlab.swarm_control import MovingFormation, SwarmController, SwarmParams, pattern_slots
 
 
 def _problem(m: int, seed: int = 0) -> tuple[SwarmController, np.ndarray]:
@@ -77,24 +74,22 @@ def _pyswarms_step(ctrl: SwarmController, poses: np.ndarray) -> None:
     blocking_pairs(poses, d_now, prm.safety)
 
 
-def _paired(
-    fast: Callable[[], object], slow: Callable[[], object], budget: float, rounds: int
-) -> tuple[float, float, float]:
-    """Rates of ``fast`` and ``slow`` measured in alternating rounds, and the median of the round ratios.
+def _paired(fns: list[Callable[[], object]], budget: float, rounds: int) -> tuple[list[float], list[float]]:
+    """Rates of ``fns`` timed in alternating rounds, and the median over rounds of each rate / the last's.
 
-    A shared machine changes speed over seconds; timing the two side by side in each round and taking the
-    median ratio keeps such drifts out of the ratio.
+    A shared machine changes speed over seconds; timing all of them side by side in every round and taking
+    the median ratio keeps such drifts out of the ratios.
     """
-    share = budget / (2 * rounds)
-    pairs = [(_rate(fast, share), _rate(slow, share, 1)) for _ in range(rounds)]
-    fast_rates, slow_rates = zip(*pairs, strict=True)
-    ratio = float(np.median([f / s for f, s in pairs]))
-    return float(np.median(fast_rates)), float(np.median(slow_rates)), ratio
+    share = budget / (len(fns) * rounds)
+    table = [[_rate(fn, share, 1) for fn in fns] for _ in range(rounds)]
+    rates = [float(np.median(col)) for col in zip(*table, strict=True)]
+    ratios = [float(np.median([row[k] / row[-1] for row in table])) for k in range(len(fns))]
+    return rates, ratios
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--budget", type=float, default=4.0, help="seconds of timing per swarm size")
+    parser.add_argument("--budget", type=float, default=6.0, help="seconds of timing per swarm size")
     parser.add_argument("--rounds", type=int, default=5, help="alternating rounds of the paired timing")
     args = parser.parse_args()
     logging.getLogger("pyswarms").setLevel(logging.ERROR)
@@ -102,30 +97,48 @@ def main() -> None:
         import pyswarms  # noqa: F401
     except ImportError:
         pyswarms_ok = False
-        print("pyswarms is not installed (pip install pyswarms): only the batched controller is timed")
+        print("pyswarms is not installed (pip install pyswarms): the reference loop is not timed")
     else:
         pyswarms_ok = True
+    numba_ok = _swarm_kernel.available()
+    if not numba_ok:
+        print("numba is not installed (pip install 'formationlab[fast]'): the numba backend is not timed")
     gen = np.random.default_rng(1)
-    head = f"{'robots':>7}{'batched steps/s':>17}{'us per robot-step':>19}"
-    print(head + f"{'pyswarms loop steps/s':>23}{'ratio':>8}")
+    print(
+        f"{'robots':>6}{'numpy steps/s':>15}{'us/robot-step':>15}{'numba steps/s':>15}{'us/robot-step':>15}"
+        f"{'pyswarms steps/s':>18}{'ratio numpy':>13}{'ratio numba':>13}"
+    )
     for m in (7, 100, 1000):
         ctrl, poses = _problem(m)
         mem = ctrl.initial_memory(m)
-
-        def fast(ctrl: SwarmController = ctrl, poses: np.ndarray = poses, mem: SwarmMemory = mem) -> object:
-            return ctrl.step(0.0, poses, mem, gen)
-
-        slow_txt, ratio_txt = "-", "-"
+        ctrls = [ctrl]
+        if numba_ok:
+            compiled = dataclasses.replace(ctrl.p, backend="numba")
+            ctrls.append(SwarmController(compiled, ctrl.formation, ctrl.slot_of))
+        fns: list[Callable[[], object]] = [
+            lambda c=c, poses=poses, mem=mem: c.step(0.0, poses, mem, gen) for c in ctrls
+        ]
+        cells = ["-"] * 7
         if pyswarms_ok and m <= 100:
-            rate, slow, ratio = _paired(
-                fast, lambda ctrl=ctrl, poses=poses: _pyswarms_step(ctrl, poses), args.budget, args.rounds
+            rates, ratios = _paired(
+                [*fns, lambda ctrl=ctrl, poses=poses: _pyswarms_step(ctrl, poses)], args.budget, args.rounds
             )
-            slow_txt, ratio_txt = f"{slow:.2f}", f"{ratio:.1f}"
+            cells[4] = f"{rates[-1]:.2f}"
+            cells[5] = f"{ratios[0]:.1f}"
+            if numba_ok:
+                cells[6] = f"{ratios[1]:.1f}"
+            rates = rates[:-1]
         else:
-            rate = _rate(fast, args.budget)
-        print(f"{m:>7}{rate:>17.1f}{1e6 / (rate * m):>19.1f}{slow_txt:>23}{ratio_txt:>8}")
-    print("rates are medians over the rounds, the ratio the median of the rounds' ratios; a time per")
-    print("robot-step that does not grow with the number of robots means linear scaling or better")
+            rates, _ = _paired(fns, args.budget, args.rounds)
+        for k, rate in enumerate(rates):
+            cells[2 * k] = f"{rate:.1f}"
+            cells[2 * k + 1] = f"{1e6 / (rate * m):.1f}"
+        widths = (15, 15, 15, 15, 18, 13, 13)
+        print(f"{m:>6}" + "".join(f"{c:>{w}}" for c, w in zip(cells, widths, strict=True)))
+    print(
+        "rates are medians over the rounds, each ratio the median of the rounds' ratios to the pyswarms loop;"
+    )
+    print("a time per robot-step that does not grow with the number of robots means linear scaling or better")
 
 
 if __name__ == "__main__":

@@ -184,6 +184,21 @@ def _as_batch(lower: ArrayLike, upper: ArrayLike) -> tuple[FloatArray, FloatArra
     return (lo[None], hi[None], True) if single else (lo, hi, False)
 
 
+def check_stability(opt: PSOOptions) -> PSOStability:
+    """The stability verdict of ``opt``'s coefficients; warns the first time a setting is unstable."""
+    verdict = _cached_stability(opt.w, opt.c1_max, opt.c2_max)
+    if not verdict.stable and (opt.w, opt.c1_max, opt.c2_max) not in _WARNED:
+        _WARNED.add((opt.w, opt.c1_max, opt.c2_max))  # once per setting, not once per control step
+        log.warning(
+            "PSO settings w=%g, c1_max=%g, c2_max=%g are not stable: %s",
+            opt.w,
+            opt.c1_max,
+            opt.c2_max,
+            verdict.summary(),
+        )
+    return verdict
+
+
 def minimize(
     cost: Cost,
     lower: ArrayLike,
@@ -229,16 +244,7 @@ def minimize(
     n_p = opt.n_particles
     streams = _Streams(rng, n_swarms)
     streams.n_swarms = n_swarms
-    verdict = _cached_stability(opt.w, opt.c1_max, opt.c2_max)
-    if not verdict.stable and (opt.w, opt.c1_max, opt.c2_max) not in _WARNED:
-        _WARNED.add((opt.w, opt.c1_max, opt.c2_max))  # once per setting, not once per control step
-        log.warning(
-            "PSO settings w=%g, c1_max=%g, c2_max=%g are not stable: %s",
-            opt.w,
-            opt.c1_max,
-            opt.c2_max,
-            verdict.summary(),
-        )
+    verdict = check_stability(opt)
 
     def call(
         fn: Callable[[FloatArray], NDArray[np.generic]], x: FloatArray, what: str

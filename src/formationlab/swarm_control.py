@@ -17,19 +17,23 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from formationlab import _swarm_kernel
 from formationlab.geometry import wrap_angle
-from formationlab.pso import CLERC_KENNEDY, PSOOptions, minimize
+from formationlab.pso import CLERC_KENNEDY, PSOOptions, check_stability, minimize
 from formationlab.safety import SafetyParams, blocking_pairs, deadlocked
 
 log = logging.getLogger(__name__)
 
-__all__ = ["STEERING", "MovingFormation", "SwarmController", "SwarmParams", "pattern_slots"]
+__all__ = ["BACKENDS", "STEERING", "MovingFormation", "SwarmController", "SwarmParams", "pattern_slots"]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 Steering = Literal["turn-rate", "bicycle"]
 STEERING: tuple[str, ...] = ("turn-rate", "bicycle")
+Backend = Literal["numpy", "numba"]
+BACKENDS: tuple[str, ...] = ("numpy", "numba")
 PATTERNS: tuple[str, ...] = ("line", "wedge", "column", "diamond")
+NUMBA_MISSING = "backend 'numba' needs numba, which is not installed: pip install 'formationlab[fast]'"
 
 
 def pattern_slots(pattern: str, m: int, spacing: float = 10.0) -> FloatArray:
@@ -124,6 +128,11 @@ class SwarmParams:
     min_release_steps : int
         Extension: a release lasts at least this many steps.
     safety : SafetyParams
+    backend : {"numpy", "numba"}
+        How the PSO of a step is computed: batched numpy operations (default), or one compiled loop over
+        robots and particles (needs the optional numba, ``pip install 'formationlab[fast]'``). Both draw
+        the same random numbers and do the same arithmetic, so they give the same commands up to rare
+        last-bit differences of the math library.
     """
 
     dt: float = 0.25
@@ -144,10 +153,15 @@ class SwarmParams:
     starvation_steps: int = 0
     min_release_steps: int = 0
     safety: SafetyParams = field(default_factory=SafetyParams)
+    backend: Backend = "numpy"
 
     def __post_init__(self) -> None:
         if self.steering not in STEERING:
             raise ValueError(f"steering {self.steering!r}: allowed {', '.join(STEERING)}")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"backend {self.backend!r}: allowed {', '.join(BACKENDS)}")
+        if self.backend == "numba" and not _swarm_kernel.available():
+            raise ValueError(NUMBA_MISSING)
         if not (self.dt > 0 and self.v_max > 0 and self.gamma_max > 0 and self.v_rev >= 0):
             raise ValueError("dt, v_max and gamma_max must be > 0 and v_rev >= 0")
         if self.steering == "bicycle" and not self.gamma_max < np.pi / 2:
@@ -213,6 +227,33 @@ class SwarmController:
             self._box_cache = (lo, hi)
         return self._box_cache
 
+    def _numba_pso(
+        self,
+        poses: FloatArray,
+        target: FloatArray,
+        d_now: FloatArray,
+        lo: FloatArray,
+        hi: FloatArray,
+        u_prev: FloatArray,
+        rng: np.random.Generator,
+    ) -> FloatArray:
+        """The step's PSO by the compiled kernel: the same draws and arithmetic as ``minimize``."""
+        prm, opt = self.p, self.options
+        check_stability(opt)
+        consts = (
+            prm.dt,
+            prm.safety.vehicle_length,
+            prm.angle_weight,
+            opt.w,
+            opt.c1_max,
+            opt.c2_max,
+            opt.v_clamp,
+        )
+        terms = self._terms(poses, target, d_now)
+        return _swarm_kernel.swarm_pso(
+            terms, lo, hi, u_prev, rng, opt.n_particles, opt.max_iter, consts, prm.steering == "bicycle"
+        )
+
     def initial_memory(self, m: int) -> SwarmMemory:
         """Empty memory for ``m`` robots."""
         return SwarmMemory(u_prev=np.zeros((m, 2)), frozen_steps=np.zeros(m, dtype=np.int64))
@@ -224,6 +265,16 @@ class SwarmController:
         """
         return self.cost_function(poses, target, d_now, u.shape[1])(u)
 
+    def _terms(self, poses: FloatArray, target: FloatArray, d_now: FloatArray) -> FloatArray:
+        """Per-robot terms of a step's fitness, (7, m): pose, slot at ``t_{k+1}``, offsets of (4.4)."""
+        prm = self.p
+        terms = np.empty((7, len(d_now)))
+        terms[0:3] = poses[:, :3].T
+        terms[3:5] = target[:, :2].T
+        terms[5] = prm.k_back * d_now  # pseudo target behind the slot (4.4)
+        terms[6] = prm.k_lat * d_now
+        return terms
+
     def cost_function(
         self, poses: FloatArray, target: FloatArray, d_now: FloatArray, n_particles: int
     ) -> Callable[[FloatArray], FloatArray]:
@@ -234,11 +285,7 @@ class SwarmController:
         this small).
         """
         prm = self.p
-        terms = np.empty((7, len(d_now)))
-        terms[0:3] = poses[:, :3].T
-        terms[3:5] = target[:, :2].T
-        terms[5] = prm.k_back * d_now  # pseudo target behind the slot (4.4)
-        terms[6] = prm.k_lat * d_now
+        terms = self._terms(poses, target, d_now)
         px, py, th0, tx, ty, back, lat = terms[:, :, None].repeat(n_particles, axis=2)
         dt, length, weight = prm.dt, prm.safety.vehicle_length, prm.angle_weight
         bicycle = prm.steering == "bicycle"
@@ -284,15 +331,18 @@ class SwarmController:
         nxt = self.formation.at(t + prm.dt)[self.slot_of]
         d_now = np.hypot(here[:, 0] - p[:, 0], here[:, 1] - p[:, 1])  # d^fi = f^ii (4.2), (4.13)
         lo, hi = self._box(m)
-        res = minimize(
-            self.cost_function(p, nxt, d_now, prm.particles),
-            lo,
-            hi,
-            options=self.options,
-            rng=rng,
-            init=memory.u_prev[:, None, :],  # warm start from the previous command (clipped to the box)
-        )
-        u_star = np.asarray(res.x, dtype=float)
+        if prm.backend == "numba":
+            u_star = self._numba_pso(p, nxt, d_now, lo, hi, memory.u_prev, rng)
+        else:
+            res = minimize(
+                self.cost_function(p, nxt, d_now, prm.particles),
+                lo,
+                hi,
+                options=self.options,
+                rng=rng,
+                init=memory.u_prev[:, None, :],  # warm start from the previous command (clipped to the box)
+            )
+            u_star = np.asarray(res.x, dtype=float)
 
         block = blocking_pairs(p, d_now, prm.safety)
         frozen = block.any(axis=1)

@@ -18,6 +18,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from formationlab import _swarm_kernel
 from formationlab.assignment import ASSIGNMENTS
 from formationlab.claims import CLAIM_KINDS, ClaimSpec
 from formationlab.formations import SCHEMES, SIDED_SCHEMES, Formation, build_scheme
@@ -29,7 +30,14 @@ from formationlab.scenarios._reader import MISSING as _Missing
 from formationlab.scenarios._reader import ScenarioError, TableReader
 from formationlab.simulate import check_run_size
 from formationlab.swarm_claims import SWARM_CLAIM_KINDS
-from formationlab.swarm_control import PATTERNS, STEERING, MovingFormation, SwarmParams, pattern_slots
+from formationlab.swarm_control import (
+    BACKENDS,
+    PATTERNS,
+    STEERING,
+    MovingFormation,
+    SwarmParams,
+    pattern_slots,
+)
 from formationlab.tuning import TUNING_MODES, TuningSpec
 
 __all__ = [
@@ -329,6 +337,9 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
         else "relative",
     )
     steering = sw.string("steering", "turn-rate", choices=STEERING)
+    backend = sw.string("backend", "numpy", choices=BACKENDS)
+    if backend == "numba" and not _swarm_kernel.available():
+        sw.fail("backend", backend, "needs numba, which is not installed: pip install 'formationlab[fast]'")
     try:
         params = SwarmParams(
             dt=dt,
@@ -346,6 +357,7 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
             starvation_steps=sw.integer("starvation_steps", 0, ge=0, what="frozen steps before a release"),
             min_release_steps=sw.integer("min_release_steps", 0, ge=0, what="shortest release [steps]"),
             safety=safety,
+            backend="numba" if backend == "numba" else "numpy",
         )
     except ValueError as exc:
         sw.fail("steering", steering, str(exc))

@@ -1,0 +1,139 @@
+"""The compiled (numba) backend of the section-4 controller against the numpy one, and its error paths."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from formationlab import _swarm_kernel
+from formationlab.cli import main
+from formationlab.runner import run_scenario
+from formationlab.safety import SafetyParams
+from formationlab.scenarios import load_scenario
+from formationlab.swarm_control import MovingFormation, SwarmController, SwarmParams, pattern_slots
+
+needs_numba = pytest.mark.skipif(
+    not _swarm_kernel.available(), reason="numba (the 'fast' extra) is not installed"
+)
+
+
+def _pair(params: SwarmParams, m: int) -> tuple[SwarmController, SwarmController]:
+    form = MovingFormation(slots=pattern_slots("wedge", m, 10.0), speeds=np.linspace(0.4, 0.55, m))
+    slot_of = np.arange(m)
+    numba_params = dataclasses.replace(params, backend="numba")
+    return SwarmController(params, form, slot_of), SwarmController(numba_params, form, slot_of)
+
+
+CASES = [
+    # (robots, steering, particles, iterations, angle weight)
+    (1, "turn-rate", 20, 10, 1.0),
+    (3, "turn-rate", 1, 1, 1.0),
+    (7, "turn-rate", 20, 10, 1.0),
+    (7, "bicycle", 20, 10, 3.0 / np.tan(0.5)),
+    (40, "turn-rate", 7, 4, 2.5),
+    (40, "bicycle", 13, 3, 0.0),
+]
+
+
+@needs_numba
+@pytest.mark.parametrize(("m", "steering", "particles", "iterations", "weight"), CASES)
+def test_backends_choose_the_same_commands(m, steering, particles, iterations, weight):
+    params = SwarmParams(
+        steering=steering,
+        gamma_max=0.5 if steering == "bicycle" else 0.4,
+        particles=particles,
+        iterations=iterations,
+        angle_weight=weight,
+        safety=SafetyParams(vehicle_length=3.0),
+    )
+    slow, fast = _pair(params, m)
+    agree = total = 0
+    for seed in range(8):
+        draw = np.random.default_rng(100 + seed)
+        poses = np.column_stack([draw.uniform(-60, 60, (m, 2)), draw.uniform(-np.pi, np.pi, m)])
+        memory = slow.initial_memory(m)
+        # warm starts partly outside the box, so that the clipping is exercised
+        memory.u_prev[:] = draw.uniform([-1.0, -1.0], [3.0, 1.0], (m, 2))
+        g_slow, g_fast = np.random.default_rng(seed), np.random.default_rng(seed)
+        cmd_slow, _, info_slow = slow.step(5.0, poses, memory, g_slow)
+        cmd_fast, _, info_fast = fast.step(5.0, poses, memory, g_fast)
+        # the same numbers were drawn: both generators are in the same state afterwards
+        assert g_slow.random() == g_fast.random()
+        box_lo = np.array([0.0, -params.gamma_max])
+        box_hi = np.array([params.v_max, params.gamma_max])
+        assert np.all(info_fast["u_star"] >= box_lo)
+        assert np.all(info_fast["u_star"] <= box_hi)
+        agree += int(np.all(cmd_slow == cmd_fast, axis=1).sum())
+        assert np.array_equal(info_slow["frozen"], info_fast["frozen"])
+        total += m
+    # Bit-identical here; a last-bit difference of the math library may flip a rare choice elsewhere.
+    assert agree >= 0.98 * total
+
+
+@needs_numba
+def test_backends_agree_on_the_fallback_of_a_robot_with_no_finite_cost():
+    params = SwarmParams(particles=10, iterations=5)
+    slow, fast = _pair(params, 3)
+    poses = np.array([[-50.0, 0.0, 0.0], [np.nan, 0.0, 0.0], [-50.0, 20.0, 0.5]])
+    memory = slow.initial_memory(3)
+    memory.u_prev[:] = [[1.0, 0.1], [1.5, -0.2], [0.5, 0.3]]
+    cmd_slow, _, _ = slow.step(0.0, poses, memory, np.random.default_rng(4))
+    cmd_fast, _, _ = fast.step(0.0, poses, memory, np.random.default_rng(4))
+    np.testing.assert_array_equal(cmd_fast, cmd_slow)
+    # every cost of robot 1 is NaN: both keep its warm start
+    np.testing.assert_array_equal(cmd_fast[1], [1.5, -0.2])
+
+
+@needs_numba
+@pytest.mark.parametrize("name", ["fig5.8a", "fig5.8c-bicycle"])
+def test_a_numba_run_equals_the_numpy_run(name):
+    scenario = load_scenario(name, {"t_final": 40.0})
+    compiled = dataclasses.replace(scenario, params=dataclasses.replace(scenario.params, backend="numba"))
+    slow, slow_summary = run_scenario(scenario, rng=5)
+    fast, fast_summary = run_scenario(compiled, rng=5)
+    np.testing.assert_allclose(fast.poses, slow.poses, rtol=0, atol=1e-9)
+    assert [c["passed"] for c in fast_summary["claims"]] == [c["passed"] for c in slow_summary["claims"]]
+    assert fast_summary["freezes"] == slow_summary["freezes"]
+
+
+@needs_numba
+def test_cli_runs_the_numba_backend(tmp_path: Path):
+    out = tmp_path / "fast"
+    argv = ["run", "deadlock-headon", "--set", "swarm.backend=numba", "--no-plots", "--out", str(out)]
+    assert main(argv) == 0
+    assert main(["run", "deadlock-headon", "--no-plots", "--out", str(tmp_path / "slow")]) == 0
+    fast = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    slow = json.loads((tmp_path / "slow" / "summary.json").read_text(encoding="utf-8"))
+    for key in ("establishment_time", "deadlocks", "releases", "min_separation"):
+        assert fast[key] == pytest.approx(slow[key], abs=1e-9)
+
+
+def test_missing_numba_is_a_clear_error(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+):
+    monkeypatch.setattr(_swarm_kernel, "available", lambda: False)
+    with pytest.raises(ValueError, match=r"pip install 'formationlab\[fast\]'"):
+        SwarmParams(backend="numba")
+    SwarmParams()  # the default backend needs nothing
+    out = tmp_path / "out"
+    code = main(["run", "fig5.8a", "--set", "swarm.backend=numba", "--no-plots", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.count("\n") == 1
+    assert "swarm.backend" in err
+    assert "formationlab[fast]" in err
+    assert not out.exists()
+
+
+def test_unknown_backend_is_rejected(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    with pytest.raises(ValueError, match="allowed numpy, numba"):
+        SwarmParams(backend="gpu")  # type: ignore[arg-type]
+    code = main(["run", "fig5.8a", "--set", "swarm.backend=gpu", "--no-plots", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "swarm.backend" in err
+    assert "numba" in err
