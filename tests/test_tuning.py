@@ -224,3 +224,32 @@ def test_fallback_is_the_least_violating_lambda():
         assert viol_chosen[0, 0] <= np.quantile(viol_grid, 0.2), k
         checked += 1
     assert checked >= 2  # the far starts of _states leave some followers without any feasible lambda
+
+
+@pytest.mark.parametrize("mode", ["literal", "one-step"])
+def test_fallback_ranks_the_zero_dynamics_condition_first(mode):
+    """Any candidate with a positive (2.18) margin ranks before every candidate without one, whatever the
+    bound excesses; and when the swarm saw such a candidate, its fallback keeps the margin positive."""
+    state, parent, follower, u_i, off = _states(60, seed=11)
+    tuner = OnlineTuner(mode, (0.1, 2.0), PSOOptions(n_particles=20, max_iter=15), BOUNDS, dt=0.05)
+    base = tuner._base(state)
+    z = np.random.default_rng(5).uniform(0.1, 2.0, (60, 400, 2))
+    _, ok, violation = tuner._evaluate(base, z)
+    margin = np.stack([zero_dynamics(parent[k], u_i[k], follower[k], off[k], z[k])[2] for k in range(60)])
+    mixed = 0
+    for k in range(60):
+        keep, lose = violation[k][margin[k] > 0], violation[k][margin[k] <= 0]
+        if keep.size and lose.size:
+            assert keep.max() < lose.min(), k
+            mixed += 1
+        assert np.all(violation[k][ok[k]] == 0)
+    assert mixed >= 5  # some states have candidates on both sides of the (2.18) boundary
+    choice = tuner.choose(state, np.random.default_rng(2))
+    kept = 0
+    for k in np.flatnonzero(choice.fallback):
+        has_positive = (margin[k] > 0).any()  # a stand-in for the swarm having seen one
+        _, _, chosen_margin = zero_dynamics(parent[k], u_i[k], follower[k], off[k], choice.lam[k])
+        if has_positive and (margin[k] > 0).mean() > 0.2:
+            assert chosen_margin > 0, k
+            kept += 1
+    assert kept >= 1

@@ -15,7 +15,8 @@ Four modes (spec 7.3 item 1, the readings A, B, C):
   reported). The particles are simulated side by side as copies of the formation sharing one leader.
 
 The online tuners handle all followers of one tree level in one batched PSO call (followers are the batch
-axis), so a control step costs one PSO call per level.
+axis), so a control step costs one PSO call per level. When no candidate of a follower is feasible they
+fall back to the least-violating one seen (spec 7.2 step 8), ranking (2.18) before the command bounds.
 """
 
 from __future__ import annotations
@@ -35,6 +36,10 @@ if TYPE_CHECKING:
     from formationlab.paths import Path
 
 __all__ = ["TUNING_MODES", "LevelState", "OnlineTuner", "TuneChoice", "TuningSpec", "tune_offline"]
+
+#: Added to the fallback ranking of a candidate that violates (2.18), so that it ranks after every candidate
+#: that keeps it (bound excesses are far below this).
+_ZD_FIRST = 1e6
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -146,8 +151,11 @@ class OnlineTuner:
         margin = np.hypot(qx, qy) - g["turn"]  # J - |omega_i L|, spec 5.1
         b = self.bounds
         ok = (margin > 0) & (g["L"] > 0) & (vj >= b.v_min) & (vj <= b.v_max) & (np.abs(wj) <= b.omega_max)
+        # The fallback ranks (2.18) first: any candidate with a positive margin beats every one without,
+        # however far its command exceeds the bounds (those are saturated; a lost margin is not repaired).
+        # Within each group the bound excess, plus the margin's shortfall, ranks the candidates.
         violation = (
-            np.maximum(-margin, 0.0)
+            np.where(margin > 0, 0.0, _ZD_FIRST - margin)
             + np.maximum(vj - b.v_max, 0.0)
             + np.maximum(b.v_min - vj, 0.0)
             + np.maximum(np.abs(wj) - b.omega_max, 0.0)
