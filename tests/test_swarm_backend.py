@@ -36,6 +36,7 @@ CASES = [
     (7, "bicycle", 20, 10, 3.0 / np.tan(0.5)),
     (40, "turn-rate", 7, 4, 2.5),
     (40, "bicycle", 13, 3, 0.0),
+    (_swarm_kernel.PARALLEL_FROM + 36, "turn-rate", 10, 3, 1.0),  # the multi-threaded kernel
 ]
 
 

@@ -9,12 +9,15 @@ numpy's and the C library's ``sin``, ``cos``, ``arctan2`` or ``hypot`` changes w
 and the generator is left in the same state.
 
 numba is an optional dependency (``pip install 'formationlab[fast]'``); :func:`available` says whether it
-can be imported. The kernel is compiled on first use (a few seconds) and cached on disk.
+can be imported. The kernel is compiled on first use (a few seconds) and cached on disk. From
+``PARALLEL_FROM`` robots on, a multi-threaded variant spreads the robots over all cores; the robots do not
+interact within the PSO, so the output is the same.
 """
 
 from __future__ import annotations
 
 import math
+import types
 from collections.abc import Callable
 from typing import Any
 
@@ -25,7 +28,14 @@ __all__ = ["available", "swarm_pso"]
 
 FloatArray = NDArray[np.float64]
 
-_compiled: Callable[..., None] | None = None
+try:
+    from numba import prange
+except ImportError:  # the kernel is only compiled with numba; without it this module only says so
+    prange = range  # type: ignore[misc]
+
+_compiled: dict[bool, Callable[..., None]] = {}
+#: From this many robots on, the kernel runs its robots on all cores.
+PARALLEL_FROM = 64
 
 
 def available() -> bool:
@@ -68,11 +78,11 @@ def _pso_all_robots(
     n_p = r0.shape[1]
     n_moves = block.shape[0]
     two_pi = 2.0 * math.pi
-    x = np.empty((n_p, 2))
-    vel = np.empty((n_p, 2))
-    pbest = np.empty((n_p, 2))
-    pfit = np.empty(n_p)
-    for b in range(m):
+    for b in prange(m):  # robots are independent: any order, or several threads, gives the same output
+        x = np.empty((n_p, 2))
+        vel = np.empty((n_p, 2))
+        pbest = np.empty((n_p, 2))
+        pfit = np.empty(n_p)
         px, py, th0 = terms[0, b], terms[1, b], terms[2, b]
         tx, ty, back, lat = terms[3, b], terms[4, b], terms[5, b], terms[6, b]
         for d in range(2):
@@ -146,13 +156,17 @@ def _pso_all_robots(
             out[b, 1] = fb1
 
 
-def _kernel() -> Callable[..., None]:
-    global _compiled
-    if _compiled is None:
+def _kernel(parallel: bool) -> Callable[..., None]:
+    """The compiled kernel, serial or multi-threaded (cached on disk under its own name)."""
+    if parallel not in _compiled:
         import numba
 
-        _compiled = numba.njit(cache=True, nogil=True)(_pso_all_robots)
-    return _compiled
+        fn = _pso_all_robots
+        if parallel:  # a second function object, so that numba's disk cache keeps the two apart
+            fn = types.FunctionType(fn.__code__, fn.__globals__, "_pso_all_robots_parallel")
+            fn.__qualname__ = fn.__name__
+        _compiled[parallel] = numba.njit(cache=True, nogil=True, parallel=parallel)(fn)
+    return _compiled[parallel]
 
 
 def swarm_pso(
@@ -175,7 +189,7 @@ def swarm_pso(
     n_moves = n_iterations - 1
     block: Any = rng.random((n_moves, m, 2, n_particles, 2)) if n_moves > 0 else np.zeros((0, m, 2, 1, 2))
     out = np.empty((m, 2))
-    _kernel()(
+    _kernel(m >= PARALLEL_FROM)(
         np.ascontiguousarray(terms),
         lo,
         hi,
