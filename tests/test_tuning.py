@@ -226,14 +226,15 @@ def test_fallback_is_the_least_violating_lambda():
     assert checked >= 2  # the far starts of _states leave some followers without any feasible lambda
 
 
-@pytest.mark.parametrize("mode", ["literal", "one-step"])
-def test_fallback_ranks_the_zero_dynamics_condition_first(mode):
+@pytest.mark.parametrize(("mode", "top"), [("literal", 2.0), ("one-step", 2.0), ("one-step", 1e6)])
+def test_fallback_ranks_the_zero_dynamics_condition_first(mode, top):
     """Any candidate with a positive (2.18) margin ranks before every candidate without one, whatever the
-    bound excesses; and when the swarm saw such a candidate, its fallback keeps the margin positive."""
+    bound excesses (a huge box makes them huge); and when the swarm saw such a candidate, its fallback
+    keeps the margin positive."""
     state, parent, follower, u_i, off = _states(60, seed=11)
-    tuner = OnlineTuner(mode, (0.1, 2.0), PSOOptions(n_particles=20, max_iter=15), BOUNDS, dt=0.05)
+    tuner = OnlineTuner(mode, (0.1, top), PSOOptions(n_particles=20, max_iter=15), BOUNDS, dt=0.05)
     base = tuner._base(state)
-    z = np.random.default_rng(5).uniform(0.1, 2.0, (60, 400, 2))
+    z = np.exp(np.random.default_rng(5).uniform(np.log(0.1), np.log(top), (60, 400, 2)))  # small and huge
     _, ok, violation = tuner._evaluate(base, z)
     margin = np.stack([zero_dynamics(parent[k], u_i[k], follower[k], off[k], z[k])[2] for k in range(60)])
     mixed = 0

@@ -37,10 +37,6 @@ if TYPE_CHECKING:
 
 __all__ = ["TUNING_MODES", "LevelState", "OnlineTuner", "TuneChoice", "TuningSpec", "tune_offline"]
 
-#: Added to the fallback ranking of a candidate that violates (2.18), so that it ranks after every candidate
-#: that keeps it (bound excesses are far below this).
-_ZD_FIRST = 1e6
-
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 TuningMode = Literal["fixed", "literal", "one-step", "offline"]
@@ -153,13 +149,15 @@ class OnlineTuner:
         ok = (margin > 0) & (g["L"] > 0) & (vj >= b.v_min) & (vj <= b.v_max) & (np.abs(wj) <= b.omega_max)
         # The fallback ranks (2.18) first: any candidate with a positive margin beats every one without,
         # however far its command exceeds the bounds (those are saturated; a lost margin is not repaired).
-        # Within each group the bound excess, plus the margin's shortfall, ranks the candidates.
-        violation = (
-            np.where(margin > 0, 0.0, _ZD_FIRST - margin)
+        # Within each group the bound excess, plus the margin's shortfall, ranks the candidates. Both keys
+        # go into one number: the excess e as e / (1 + e) in [0, 1), and 1 is added without a margin.
+        excess = (
+            np.where(margin > 0, 0.0, -margin)
             + np.maximum(vj - b.v_max, 0.0)
             + np.maximum(b.v_min - vj, 0.0)
             + np.maximum(np.abs(wj) - b.omega_max, 0.0)
         )
+        violation = np.where(margin > 0, 0.0, 1.0) + excess / (1.0 + excess)
         if self.mode == "literal":
             return margin, ok, violation
         fit = (
