@@ -1,12 +1,12 @@
 """Compiled PSO step of the section-4 controller, for the optional ``numba`` backend (spec 8.8).
 
-One call runs every robot's swarm for one control step: the initial evaluation and ``G`` PSO iterations
-of (3.1) on the fitness (4.4)-(4.6), with loops over robots and particles compiled by numba. The random
-numbers are drawn by the caller with numpy in exactly the order :func:`formationlab.pso.minimize` draws
-them, and the arithmetic follows :meth:`SwarmController.cost_function` and ``minimize`` operation by
-operation. The two backends therefore pick the same commands unless a last-bit difference between
-numpy's and the C library's ``sin``, ``cos``, ``arctan2`` or ``hypot`` changes which particle is best,
-and the generator is left in the same state.
+:func:`swarm_pso` runs every robot's swarm for one control step: the initial evaluation and ``G`` PSO
+iterations of (3.1) on the fitness (4.4)-(4.6), with loops over robots and particles compiled by numba.
+The random numbers are drawn with numpy in exactly the order and chunks :func:`formationlab.pso.minimize`
+draws them, and the arithmetic follows :meth:`SwarmController.cost_function` and ``minimize`` operation
+by operation. The two backends therefore pick the same commands unless a last-bit difference between
+numpy's and the C library's ``sin``, ``cos``, ``tan``, ``arctan2`` or ``hypot`` changes which particle is
+best, and the generator is left in the same state.
 
 numba is an optional dependency (``pip install 'formationlab[fast]'``); :func:`available` says whether it
 can be imported. The kernel is compiled on first use (a few seconds) and cached on disk. From
@@ -19,10 +19,11 @@ from __future__ import annotations
 import math
 import types
 from collections.abc import Callable
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from formationlab.pso import RngLike, _Streams, moves_per_chunk
 
 __all__ = ["available", "swarm_pso"]
 
@@ -47,23 +48,34 @@ def available() -> bool:
     return True
 
 
-def _pso_all_robots(
+def _pso_iterations(
     terms: FloatArray,
     lo: FloatArray,
     hi: FloatArray,
-    init: FloatArray,
-    r0: FloatArray,
+    x: FloatArray,
+    vel: FloatArray,
+    pbest: FloatArray,
+    pfit: FloatArray,
+    g_idx: NDArray[np.int64],
+    gfit: FloatArray,
+    fb: FloatArray,
+    fb_rank: FloatArray,
     block: FloatArray,
     consts: FloatArray,
     bicycle: bool,
-    out: FloatArray,
+    final: bool,
 ) -> None:
-    """Every robot's PSO for one step; the best command of robot ``b`` is written to ``out[b]``.
+    """``len(block)`` PSO iterations of every robot's swarm, then, with ``final``, one more evaluation.
+
+    An iteration evaluates the particles, updates the bests and moves them. The swarms' state is updated
+    in place, so a step can be run in chunks of iterations.
 
     ``terms`` (7, m): x, y, theta of the robot, x, y of its slot at ``t_{k+1}``, ``k_back d`` and ``k_lat d``.
-    ``init`` (m, 2) the warm start, ``r0`` (m, P, 2) the draws of the initial swarm, ``block``
-    (G, m, 2, P, 2) the draws of (3.1). ``consts``: dt, vehicle length, angle weight, w, c1_max, c2_max,
-    velocity clamp (as a fraction of the box width).
+    State: positions ``x``, velocities ``vel``, personal bests ``pbest`` (m, P, 2) and ``pfit`` (m, P),
+    the particle ``g_idx`` holding the group best and its cost ``gfit`` (m,), the fallback point ``fb``
+    (m, 2) and its cost ``fb_rank``. ``block`` (k, m, 2, P, 2): the draws of (3.1) for the k moves.
+    ``consts``: dt, vehicle length, angle weight, w, c1_max, c2_max, velocity clamp (a fraction of the box
+    width).
     """
     dt, length, weight, w, c1, c2, v_clamp = (
         consts[0],
@@ -74,36 +86,22 @@ def _pso_all_robots(
         consts[5],
         consts[6],
     )
-    m = r0.shape[0]
-    n_p = r0.shape[1]
+    m = x.shape[0]
+    n_p = x.shape[1]
     n_moves = block.shape[0]
     two_pi = 2.0 * math.pi
     for b in prange(m):  # robots are independent: any order, or several threads, gives the same output
-        x = np.empty((n_p, 2))
-        vel = np.empty((n_p, 2))
-        pbest = np.empty((n_p, 2))
-        pfit = np.empty(n_p)
         px, py, th0 = terms[0, b], terms[1, b], terms[2, b]
         tx, ty, back, lat = terms[3, b], terms[4, b], terms[5, b], terms[6, b]
-        for d in range(2):
-            width = hi[b, d] - lo[b, d]
-            for p in range(n_p):
-                x[p, d] = lo[b, d] + r0[b, p, d] * width
-            # the warm start replaces particle 0, clipped to the box
-            x[0, d] = min(max(init[b, d], lo[b, d]), hi[b, d])
-        vel[:, :] = 0.0
-        pfit[:] = np.inf
-        pbest[:, :] = x
-        g_idx = 0
-        gfit = np.inf
-        fb0, fb1, fb_rank = x[0, 0], x[0, 1], np.inf
         for it in range(n_moves + 1):
+            if it == n_moves and not final:
+                break
             k_best = 0
             k_raw = -1
             f_raw = np.inf
             for p in range(n_p):
-                v = x[p, 0]
-                gamma = x[p, 1]
+                v = x[b, p, 0]
+                gamma = x[b, p, 1]
                 dth = (v * math.tan(gamma) / length if bicycle else gamma) * dt
                 half = 0.5 * dth
                 h = half + 1e-300
@@ -119,41 +117,34 @@ def _pso_all_robots(
                 # Python's float modulo, which numpy's mod also follows (fmod, then the divisor's sign)
                 theta = abs(math.pi - a % two_pi)
                 f = dist + weight * theta if weight != 1.0 else dist + theta
-                if f < pfit[p]:
-                    pfit[p] = f
-                    pbest[p, 0] = x[p, 0]
-                    pbest[p, 1] = x[p, 1]
-                if pfit[p] < pfit[k_best]:
+                if f < pfit[b, p]:
+                    pfit[b, p] = f
+                    pbest[b, p, 0] = x[b, p, 0]
+                    pbest[b, p, 1] = x[b, p, 1]
+                if pfit[b, p] < pfit[b, k_best]:
                     k_best = p
                 if f < f_raw:  # the least cost seen, for the fallback (NaN never qualifies)
                     f_raw = f
                     k_raw = p
-            if pfit[k_best] < gfit:  # strictly better only, as in minimize
-                g_idx = k_best
-                gfit = pfit[k_best]
-            if not math.isfinite(gfit) and k_raw >= 0 and f_raw < fb_rank:
-                fb0, fb1, fb_rank = x[k_raw, 0], x[k_raw, 1], f_raw
+            if pfit[b, k_best] < gfit[b]:  # strictly better only, as in minimize
+                g_idx[b] = k_best
+                gfit[b] = pfit[b, k_best]
+            if not math.isfinite(gfit[b]) and k_raw >= 0 and f_raw < fb_rank[b]:
+                fb[b, 0], fb[b, 1], fb_rank[b] = x[b, k_raw, 0], x[b, k_raw, 1], f_raw
             if it == n_moves:
                 break
-            g0, g1 = pbest[g_idx, 0], pbest[g_idx, 1]
             for d in range(2):
-                g = g0 if d == 0 else g1
+                g = pbest[b, g_idx[b], d]
                 vmax = v_clamp * (hi[b, d] - lo[b, d])
                 for p in range(n_p):
                     c1r = c1 * block[it, b, 0, p, d]
                     c2r = c2 * block[it, b, 1, p, d]
-                    nv = vel[p, d] * w + c1r * (g - x[p, d]) + c2r * (pbest[p, d] - x[p, d])
+                    nv = vel[b, p, d] * w + c1r * (g - x[b, p, d]) + c2r * (pbest[b, p, d] - x[b, p, d])
                     nv = min(max(nv, -vmax), vmax)
-                    if not math.isfinite(gfit):  # no usable best yet: the swarm waits
+                    if not math.isfinite(gfit[b]):  # no usable best yet: the swarm waits
                         nv = 0.0
-                    vel[p, d] = nv
-                    x[p, d] = min(max(x[p, d] + nv, lo[b, d]), hi[b, d])
-        if math.isfinite(gfit):
-            out[b, 0] = pbest[g_idx, 0]
-            out[b, 1] = pbest[g_idx, 1]
-        else:
-            out[b, 0] = fb0
-            out[b, 1] = fb1
+                    vel[b, p, d] = nv
+                    x[b, p, d] = min(max(x[b, p, d] + nv, lo[b, d]), hi[b, d])
 
 
 def _kernel(parallel: bool) -> Callable[..., None]:
@@ -161,9 +152,9 @@ def _kernel(parallel: bool) -> Callable[..., None]:
     if parallel not in _compiled:
         import numba
 
-        fn = _pso_all_robots
+        fn = _pso_iterations
         if parallel:  # a second function object, so that numba's disk cache keeps the two apart
-            fn = types.FunctionType(fn.__code__, fn.__globals__, "_pso_all_robots_parallel")
+            fn = types.FunctionType(fn.__code__, fn.__globals__, "_pso_iterations_parallel")
             fn.__qualname__ = fn.__name__
         _compiled[parallel] = numba.njit(cache=True, nogil=True, parallel=parallel)(fn)
     return _compiled[parallel]
@@ -174,30 +165,50 @@ def swarm_pso(
     lo: FloatArray,
     hi: FloatArray,
     init: FloatArray,
-    rng: np.random.Generator,
+    rng: RngLike,
     n_particles: int,
     n_iterations: int,
     consts: tuple[float, ...],
     bicycle: bool,
 ) -> FloatArray:
-    """Best command ``(m, 2)`` of every robot's swarm; draws from ``rng`` as ``minimize`` would.
+    """Best command ``(m, 2)`` of every robot's swarm, drawing from ``rng`` exactly as ``minimize`` does.
 
+    ``init`` (m, 2) or (1, 2): the warm start (particle 0 of each swarm, clipped to the box).
     ``n_iterations`` counts the cost evaluations (``G + 1``), as ``PSOOptions.max_iter`` does.
     """
     m = lo.shape[0]
-    r0 = rng.random((m, n_particles, 2))
-    n_moves = n_iterations - 1
-    block: Any = rng.random((n_moves, m, 2, n_particles, 2)) if n_moves > 0 else np.zeros((0, m, 2, 1, 2))
-    out = np.empty((m, 2))
-    _kernel(m >= PARALLEL_FROM)(
-        np.ascontiguousarray(terms),
-        lo,
-        hi,
-        np.ascontiguousarray(init),
-        r0,
-        block,
-        np.asarray(consts, dtype=float),
-        bicycle,
-        out,
+    n_p = n_particles
+    streams = _Streams(rng, m)
+    streams.n_swarms = m
+    # the initial swarm, as minimize builds it (same operations, same draws)
+    width3 = (hi - lo)[:, None].repeat(n_p, axis=1)
+    lo3, hi3 = lo[:, None].repeat(n_p, axis=1), hi[:, None].repeat(n_p, axis=1)
+    x = lo3 + streams.random((n_p, 2)) * width3
+    seeds = np.broadcast_to(np.asarray(init, dtype=float), (m, 2))
+    x[:, 0] = np.minimum(np.maximum(seeds, lo3[:, 0]), hi3[:, 0])
+    state = (
+        x,
+        np.zeros(x.shape),  # velocities
+        x.copy(),  # personal bests
+        np.full((m, n_p), np.inf),
+        np.zeros(m, dtype=np.int64),  # the particle holding the group best
+        np.full(m, np.inf),
+        x[:, 0].copy(),  # the fallback point
+        np.full(m, np.inf),
     )
-    return out
+    kernel = _kernel(m >= PARALLEL_FROM)
+    c = np.asarray(consts, dtype=float)
+    t = np.ascontiguousarray(terms, dtype=float)
+    n_moves = n_iterations - 1
+    chunk = moves_per_chunk(m * 2 * n_p * 2, n_moves)
+    done = 0
+    while True:  # the draws of (3.1) in chunks, as minimize makes them
+        k = min(chunk, n_moves - done)
+        block = streams.random_block(k, (2, n_p, 2)) if k > 0 else np.zeros((0, m, 2, n_p, 2))
+        done += k
+        kernel(t, lo, hi, *state, block, c, bicycle, done == n_moves)
+        if done == n_moves:
+            break
+    pbest, g_idx, gfit, fb = state[2], state[4], state[5], state[6]
+    best = pbest[np.arange(m), g_idx]
+    return np.where(np.isfinite(gfit)[:, None], best, fb)

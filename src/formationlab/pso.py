@@ -184,6 +184,15 @@ def _as_batch(lower: ArrayLike, upper: ArrayLike) -> tuple[FloatArray, FloatArra
     return (lo[None], hi[None], True) if single else (lo, hi, False)
 
 
+#: The most random numbers drawn ahead at once (8 MB), so that memory does not grow with the iterations.
+CHUNK_DOUBLES = 1 << 20
+
+
+def moves_per_chunk(per_move: int, n_moves: int) -> int:
+    """How many iterations' draws (``per_move`` numbers each) go into one chunk of at most CHUNK_DOUBLES."""
+    return max(1, min(n_moves, CHUNK_DOUBLES // max(per_move, 1)))
+
+
 def check_stability(opt: PSOOptions) -> PSOStability:
     """The stability verdict of ``opt``'s coefficients; warns the first time a setting is unstable."""
     verdict = _cached_stability(opt.w, opt.c1_max, opt.c2_max)
@@ -246,17 +255,19 @@ def minimize(
     streams.n_swarms = n_swarms
     verdict = check_stability(opt)
 
-    def call(
-        fn: Callable[[FloatArray], NDArray[np.generic]], x: FloatArray, what: str
-    ) -> NDArray[np.generic]:
-        out = np.asarray(fn(x[0]) if single else fn(x))
-        out = out[None] if single else out
+    def checked(out: NDArray[np.generic], what: str) -> NDArray[np.generic]:
         if out.shape != (n_swarms, n_p):
             want = f"({n_p},)" if single else f"({n_swarms}, {n_p})"
             raise ValueError(
                 f"{what} returned shape {out.shape[1:] if single else out.shape}, expected {want}"
             )
         return out
+
+    def call(
+        fn: Callable[[FloatArray], NDArray[np.generic]], x: FloatArray, what: str
+    ) -> NDArray[np.generic]:
+        out = np.asarray(fn(x[0]) if single else fn(x))
+        return checked(out[None] if single else out, what)
 
     # Small arrays make numpy's per-call cost dominate, and broadcasting a (B, 1, D) operand costs several
     # times a same-shape one: the per-swarm constants are therefore spread to (B, P, D) once.
@@ -298,14 +309,13 @@ def minimize(
     rows = np.arange(n_swarms)
     n_draws = 2 if feasible is None else 3  # r1, r2 of (3.1), and fresh draws for infeasible particles
     n_moves = opt.max_iter - 1
-    block = None
-    if callback is None and n_moves > 0:
-        # Without a callback every iteration runs, so all draws can be made at once: the same numbers in
-        # the same order as one draw per iteration (the generators end in the same state), and the
-        # coefficient products of (3.1) are formed in two array operations instead of two per iteration.
-        block = streams.random_block(n_moves, (n_draws, n_p, dim))
-        c1r_all = opt.c1_max * block[:, :, 0]
-        c2r_all = opt.c2_max * block[:, :, 1]
+    # Without a callback every iteration runs, so the draws of several iterations can be made at once, in
+    # chunks of at most CHUNK_DOUBLES numbers: the same numbers in the same order as one draw per iteration
+    # (the generators end in the same state), and the coefficient products of (3.1) are formed once per
+    # chunk instead of twice per iteration. Hence a cost must not draw from ``rng`` itself.
+    ahead = callback is None
+    chunk = moves_per_chunk(n_swarms * n_draws * n_p * dim, n_moves)
+    block_start, block = 0, np.zeros((0,))
     all_found = False
     nit = 0
     message = "maximum number of iterations reached"
@@ -313,7 +323,7 @@ def minimize(
         nit = it + 1
         f = np.asarray(cost(x) if not single else call(cost, x, "cost"), dtype=float)
         if f.shape != (n_swarms, n_p):
-            call(cost, x, "cost")  # raises with the message
+            checked(f, "cost")  # raises with the message
         # NaN never compares smaller, so a NaN cost never becomes a best; fmin below ignores it too
         ok = None if feasible is None else call(feasible, x, "feasible").astype(bool)
         fit = f if ok is None else np.where(ok, f, np.inf)
@@ -345,9 +355,14 @@ def minimize(
             break
         if it == n_moves:
             break
-        if block is not None:
-            r = block[it]
-            c1r, c2r = c1r_all[it], c2r_all[it]
+        if ahead:
+            if it - block_start >= len(block):
+                block_start = it
+                block = streams.random_block(min(chunk, n_moves - it), (n_draws, n_p, dim))
+                c1r_all = opt.c1_max * block[:, :, 0]
+                c2r_all = opt.c2_max * block[:, :, 1]
+            r = block[it - block_start]
+            c1r, c2r = c1r_all[it - block_start], c2r_all[it - block_start]
         else:
             r = streams.random((n_draws, n_p, dim))
             c1r, c2r = opt.c1_max * r[:, 0], opt.c2_max * r[:, 1]

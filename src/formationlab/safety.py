@@ -76,6 +76,8 @@ def blocking_pairs(poses: ArrayLike, slot_distance: ArrayLike, params: SafetyPar
     f = np.asarray(slot_distance, dtype=float)
     m = p.shape[0]
     radius = params.s_safe * params.vehicle_length + params.k_f * f  # (m,)
+    if m < 2:
+        return np.zeros((m, m), dtype=bool)
     if m <= 64:
         # all pairs as (m, m) arrays, entry [i, j] for robot j seen from robot i
         x, y = p[:, 0], p[:, 1]
