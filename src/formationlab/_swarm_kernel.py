@@ -184,7 +184,9 @@ def swarm_pso(
     width3 = (hi - lo)[:, None].repeat(n_p, axis=1)
     lo3, hi3 = lo[:, None].repeat(n_p, axis=1), hi[:, None].repeat(n_p, axis=1)
     x = lo3 + streams.random((n_p, 2)) * width3
-    seeds = np.broadcast_to(np.asarray(init, dtype=float), (m, 2))
+    seeds = np.asarray(init, dtype=float)
+    if seeds.shape != (m, 2):
+        seeds = np.broadcast_to(seeds, (m, 2))
     x[:, 0] = np.minimum(np.maximum(seeds, lo3[:, 0]), hi3[:, 0])
     state = (
         x,
