@@ -14,7 +14,7 @@ import sys
 import tempfile
 import time
 import tomllib
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path as FsPath
 from typing import Any, NoReturn
 
@@ -524,65 +524,49 @@ def _cmd_compare(args: argparse.Namespace, out: Console, err: Console) -> int:
     summary = aggregate(rows)
     table = Table(title=f"{name}: {len(seeds)} seeds ({args.seeds}) per variant; medians over runs")
 
-    def fmt(x: float | None, spec: str = ".3g") -> str:
-        return "n/a" if x is None else format(x, spec)
-
-    if summary and "reached" in summary[0]:
-        cols: tuple[str, ...] = (
-            "variant",
-            "reached",
-            "establishment [s]",
-            "lower bound [s]",
-            "mean err last 30 s [m]",
-            "overlap runs",
-            "min separation [m]",
-            "dead-locks",
-            "duplicate slots",
-            "claims passed",
-        )
-        for col in cols:
-            table.add_column(col)
-        for a in summary:
-            table.add_row(
-                a["variant"],
-                f"{a['reached']}/{a['runs']}",
-                fmt(a["establishment_time_median"], ".1f"),
-                fmt(a["lower_bound_time_median"], ".1f"),
-                fmt(a["mean_error_last_30s_median"]),
-                f"{a['overlap_runs']}/{a['runs']}",
-                fmt(a["min_separation"], ".2f"),
-                str(a["deadlocks"]),
-                str(a["duplicate_slots"]),
-                f"{a['claims_passed']}/{a['claims_total']}",
-            )
-    else:
-        cols = (
-            "variant",
-            "settled",
-            "settle time [s]",
-            "IAE",
-            "max err after settle [m]",
-            "(2.18) violations",
-            "fallbacks",
-            "claims passed",
-        )
-        for col in cols:
-            table.add_column(col)
-        for a in summary:
-            table.add_row(
-                a["variant"],
-                f"{a['settled']}/{a['runs']}",
-                fmt(a["settle_time_median"], ".1f"),
-                fmt(a["iae_median"], ".1f"),
-                fmt(a["max_error_after_settle_median"]),
-                str(a["zero_dynamics_violations"]),
-                str(a["tuning_fallbacks"]),
-                f"{a['claims_passed']}/{a['claims_total']}",
-            )
+    columns = _SWARM_COMPARE_COLUMNS if summary and "reached" in summary[0] else _FORMATION_COMPARE_COLUMNS
+    for header, _ in columns:
+        table.add_column(header)
+    for a in summary:
+        table.add_row(*(cell(a) for _, cell in columns))
     out.print(table)
     written = _write_compare(out_dir, rows, summary)
     out.print(f"wrote {', '.join(str(p) for p in written)}")
     return 0
+
+
+def _fmt(x: float | None, spec: str = ".3g") -> str:
+    return "n/a" if x is None else format(x, spec)
+
+
+def _of_runs(key: str) -> Callable[[dict[str, Any]], str]:
+    return lambda a: f"{a[key]}/{a['runs']}"
+
+
+#: The columns of the compare table, (header, cell of an aggregate row), for each controller.
+_CompareColumns = tuple[tuple[str, Callable[[dict[str, Any]], str]], ...]
+_SWARM_COMPARE_COLUMNS: _CompareColumns = (
+    ("variant", lambda a: str(a["variant"])),
+    ("reached", _of_runs("reached")),
+    ("establishment [s]", lambda a: _fmt(a["establishment_time_median"], ".1f")),
+    ("lower bound [s]", lambda a: _fmt(a["lower_bound_time_median"], ".1f")),
+    ("mean err last 30 s [m]", lambda a: _fmt(a["mean_error_last_30s_median"])),
+    ("overlap runs", _of_runs("overlap_runs")),
+    ("min separation [m]", lambda a: _fmt(a["min_separation"], ".2f")),
+    ("dead-locks", lambda a: str(a["deadlocks"])),
+    ("duplicate slots", lambda a: str(a["duplicate_slots"])),
+    ("claims passed", lambda a: f"{a['claims_passed']}/{a['claims_total']}"),
+)
+_FORMATION_COMPARE_COLUMNS: _CompareColumns = (
+    ("variant", lambda a: str(a["variant"])),
+    ("settled", _of_runs("settled")),
+    ("settle time [s]", lambda a: _fmt(a["settle_time_median"], ".1f")),
+    ("IAE", lambda a: _fmt(a["iae_median"], ".1f")),
+    ("max err after settle [m]", lambda a: _fmt(a["max_error_after_settle_median"])),
+    ("(2.18) violations", lambda a: str(a["zero_dynamics_violations"])),
+    ("fallbacks", lambda a: str(a["tuning_fallbacks"])),
+    ("claims passed", lambda a: f"{a['claims_passed']}/{a['claims_total']}"),
+)
 
 
 def _write_compare(

@@ -232,16 +232,29 @@ def save_result(result: Result, summary: Mapping[str, Any], out_dir: FsPath) -> 
         "extra": result.extra,
     }
 
-    def write_npz(tmp: FsPath) -> None:
+    write_npz(out / RESULT_FILE, meta, arrays)
+    write_json(out / SUMMARY_FILE, summary)
+    return [out / RESULT_FILE, out / SUMMARY_FILE]
+
+
+def write_npz(path: FsPath, meta: Mapping[str, Any], arrays: Mapping[str, Any]) -> None:
+    """Write ``arrays``, and ``meta`` as a JSON string, to a compressed ``.npz`` atomically."""
+
+    def write(tmp: FsPath) -> None:
         with open(tmp, "wb") as fh:
             np.savez_compressed(fh, meta=np.array(json.dumps(meta)), **arrays)
 
-    def write_json(tmp: FsPath) -> None:
-        tmp.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    atomic_write(path, write)
 
-    atomic_write(out / RESULT_FILE, write_npz)
-    atomic_write(out / SUMMARY_FILE, write_json)
-    return [out / RESULT_FILE, out / SUMMARY_FILE]
+
+def write_json(path: FsPath, data: Any) -> None:
+    """Write ``data`` as indented strict JSON (no NaN), atomically."""
+    text = json.dumps(data, indent=2, allow_nan=False) + "\n"  # fails before anything is written
+
+    def write(tmp: FsPath) -> None:
+        tmp.write_text(text, encoding="utf-8")
+
+    atomic_write(path, write)
 
 
 def load_result(run_dir: FsPath) -> Result:

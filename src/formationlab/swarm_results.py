@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formationlab.geometry import min_separation, rectangles_overlap
-from formationlab.results import RESULT_FILE, SUMMARY_FILE, _finite, atomic_write
+from formationlab.results import RESULT_FILE, SUMMARY_FILE, _finite, write_json, write_npz
 
 __all__ = [
     "EVENTS_FILE",
@@ -183,18 +183,9 @@ def save_swarm_result(result: SwarmResult, summary: dict[str, Any], out_dir: FsP
         "site": result.site,
     }
 
-    def write_npz(tmp: FsPath) -> None:
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, meta=np.array(json.dumps(meta)), **arrays)
-
-    def write_json(data: Any) -> Any:
-        return lambda tmp: tmp.write_text(
-            json.dumps(data, indent=2, allow_nan=False) + "\n", encoding="utf-8"
-        )
-
-    atomic_write(out / RESULT_FILE, write_npz)
-    atomic_write(out / SUMMARY_FILE, write_json(summary))
-    atomic_write(out / EVENTS_FILE, write_json(result.events))
+    write_npz(out / RESULT_FILE, meta, arrays)
+    write_json(out / SUMMARY_FILE, summary)
+    write_json(out / EVENTS_FILE, result.events)
     return [out / RESULT_FILE, out / SUMMARY_FILE, out / EVENTS_FILE]
 
 
