@@ -23,7 +23,7 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from formationlab.pso import RngLike, _Streams, moves_per_chunk
+from formationlab.pso import RngLike, _Streams, initial_swarm, moves_per_chunk
 
 __all__ = ["available", "swarm_pso"]
 
@@ -179,15 +179,7 @@ def swarm_pso(
     m = lo.shape[0]
     n_p = n_particles
     streams = _Streams(rng, m)
-    streams.n_swarms = m
-    # the initial swarm, as minimize builds it (same operations, same draws)
-    width3 = (hi - lo)[:, None].repeat(n_p, axis=1)
-    lo3, hi3 = lo[:, None].repeat(n_p, axis=1), hi[:, None].repeat(n_p, axis=1)
-    x = lo3 + streams.random((n_p, 2)) * width3
-    seeds = np.asarray(init, dtype=float)
-    if seeds.shape != (m, 2):
-        seeds = np.broadcast_to(seeds, (m, 2))
-    x[:, 0] = np.minimum(np.maximum(seeds, lo3[:, 0]), hi3[:, 0])
+    x = initial_swarm(lo, hi, n_p, streams, np.asarray(init, dtype=float).reshape(-1, 1, 2))[0]
     state = (
         x,
         np.zeros(x.shape),  # velocities

@@ -136,6 +136,7 @@ class _Streams:
     """Uniform draws from one generator for all swarms, or one generator per swarm."""
 
     def __init__(self, rng: RngLike, n_swarms: int) -> None:
+        self.n_swarms = n_swarms
         if isinstance(rng, Sequence) and not isinstance(rng, str | bytes):
             gens = list(rng)
             if len(gens) != n_swarms or not all(isinstance(g, np.random.Generator) for g in gens):
@@ -161,14 +162,6 @@ class _Streams:
         if self.per_swarm is None:
             return self.shared.random((n, self.n_swarms, *shape))
         return np.stack([g.random((n, *shape)) for g in self.per_swarm], axis=1)
-
-    @property
-    def n_swarms(self) -> int:
-        return self._n
-
-    @n_swarms.setter
-    def n_swarms(self, n: int) -> None:
-        self._n = n
 
 
 def _as_batch(lower: ArrayLike, upper: ArrayLike) -> tuple[FloatArray, FloatArray, bool]:
@@ -206,6 +199,32 @@ def check_stability(opt: PSOOptions) -> PSOStability:
             verdict.summary(),
         )
     return verdict
+
+
+def initial_swarm(
+    lo: FloatArray, hi: FloatArray, n_p: int, streams: _Streams, init: ArrayLike | None
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Uniform particles in the box, the first ones replaced by the clipped ``init``; and the box spread.
+
+    Returns ``x``, ``lo3``, ``hi3`` and ``width3``, all ``(B, P, D)``. Small arrays make numpy's per-call
+    cost dominate, and broadcasting a (B, 1, D) operand costs several times a same-shape one, so the
+    per-swarm constants are spread to (B, P, D) once.
+    """
+    n_swarms, dim = lo.shape
+    width3 = (hi - lo)[:, None].repeat(n_p, axis=1)
+    lo3, hi3 = lo[:, None].repeat(n_p, axis=1), hi[:, None].repeat(n_p, axis=1)
+    x = lo3 + streams.random((n_p, dim)) * width3
+    if init is not None:
+        seeds = np.asarray(init, dtype=float)
+        if seeds.ndim == 2:
+            seeds = seeds[None]
+        if seeds.shape[0] != n_swarms:
+            seeds = np.broadcast_to(seeds, (n_swarms, *seeds.shape[-2:]))
+        k = min(seeds.shape[1], n_p)
+        if seeds.shape[2] != dim:
+            raise ValueError(f"init must have {dim} columns, got {seeds.shape[2]}")
+        x[:, :k] = np.minimum(np.maximum(seeds[:, :k], lo3[:, :k]), hi3[:, :k])
+    return x, lo3, hi3, width3
 
 
 def minimize(
@@ -252,7 +271,6 @@ def minimize(
     n_swarms, dim = lo.shape
     n_p = opt.n_particles
     streams = _Streams(rng, n_swarms)
-    streams.n_swarms = n_swarms
     verdict = check_stability(opt)
 
     def checked(out: NDArray[np.generic], what: str) -> NDArray[np.generic]:
@@ -269,22 +287,8 @@ def minimize(
         out = np.asarray(fn(x[0]) if single else fn(x))
         return checked(out[None] if single else out, what)
 
-    # Small arrays make numpy's per-call cost dominate, and broadcasting a (B, 1, D) operand costs several
-    # times a same-shape one: the per-swarm constants are therefore spread to (B, P, D) once.
+    x, lo3, hi3, width3 = initial_swarm(lo, hi, n_p, streams, init)
     width = hi - lo
-    width3 = width[:, None].repeat(n_p, axis=1)
-    lo3, hi3 = lo[:, None].repeat(n_p, axis=1), hi[:, None].repeat(n_p, axis=1)
-    x = lo3 + streams.random((n_p, dim)) * width3
-    if init is not None:
-        seeds = np.asarray(init, dtype=float)
-        if seeds.ndim == 2:
-            seeds = seeds[None]
-        if seeds.shape[0] != n_swarms:
-            seeds = np.broadcast_to(seeds, (n_swarms, *seeds.shape[-2:]))
-        k = min(seeds.shape[1], n_p)
-        if seeds.shape[2] != dim:
-            raise ValueError(f"init must have {dim} columns, got {seeds.shape[2]}")
-        x[:, :k] = np.minimum(np.maximum(seeds[:, :k], lo3[:, :k]), hi3[:, :k])
     if feasible is not None and opt.max_reinit > 0:
         # Candidates for every re-draw come in one block, so that each swarm's stream is consumed the same
         # way whatever the other swarms do (a batch then equals separate calls).
