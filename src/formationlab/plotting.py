@@ -42,6 +42,16 @@ def _triangle(pose: np.ndarray[Any, Any], size: float) -> np.ndarray[Any, Any]:
     return np.column_stack([x + local[:, 0] * c - local[:, 1] * s, y + local[:, 0] * s + local[:, 1] * c])
 
 
+def _finish_plan_view(ax: Axes, title: str, legend_size: str) -> None:
+    """Equal axes in metres, title, grid and legend of a trajectory plot."""
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=legend_size)
+
+
 def plot_trajectories(result: Result, ax: Axes | None = None, *, n_marks: int = 8) -> Axes:
     """Robot paths with triangles at regular intervals; start poses hollow, the others filled.
 
@@ -73,12 +83,7 @@ def plot_trajectories(result: Result, ax: Axes | None = None, *, n_marks: int = 
                     lw=1.0,
                 )
             )
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_title(f"{result.scenario}: trajectories (hollow: start)")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize="small")
+    _finish_plan_view(ax, f"{result.scenario}: trajectories (hollow: start)", "small")
     return ax
 
 
@@ -252,12 +257,9 @@ def plot_swarm_trajectories(result: SwarmResult, ax: Axes | None = None, *, n_ma
         ax.plot(pos[rel, r, 0], pos[rel, r, 1], "o", mfc="none", mec="red", ms=9)
     site = result.site
     ax.plot([-site, site, site, -site, -site], [-site, -site, site, site, -site], color="0.6", lw=0.8)
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_title(f"{result.scenario}: trajectories (hollow: start; x freeze; red o release)")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize="x-small")
+    _finish_plan_view(
+        ax, f"{result.scenario}: trajectories (hollow: start; x freeze; red o release)", "x-small"
+    )
     return ax
 
 
