@@ -21,6 +21,7 @@ fall back to the least-violating one seen (spec 7.2 step 8), ranking (2.18) befo
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -29,7 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from formationlab.leader_follower import LevelState, TuneChoice, _drive_kernel
 from formationlab.models import Bounds
-from formationlab.pso import PSOOptions, RngLike, minimize
+from formationlab.pso import PSOOptions, PSOResult, RngLike, minimize
 
 if TYPE_CHECKING:
     from formationlab.formations import Formation
@@ -172,30 +173,44 @@ class OnlineTuner:
         n = s.xi.shape[0]
         lo = np.full((n, 2), self.box[0])
         hi = np.full((n, 2), self.box[1])
-        cache: dict[bytes, tuple[FloatArray, BoolArray, FloatArray]] = {}
         base = self._base(s)
-
-        def ev(z: FloatArray) -> tuple[FloatArray, BoolArray, FloatArray]:
-            key = z.tobytes()  # minimize asks for cost and feasibility of the same particles
-            if key not in cache:
-                cache.clear()
-                cache[key] = self._evaluate(base, z)
-            return cache[key]
-
-        res = minimize(
-            lambda z: ev(z)[0],
-            lo,
-            hi,
-            options=self.options,
-            rng=rng,
-            feasible=lambda z: ev(z)[1],
-            violation=lambda z: ev(z)[2],
-        )
+        res = _minimize_joint(lambda z: self._evaluate(base, z), lo, hi, self.options, rng)
         return TuneChoice(
             lam=np.asarray(res.x, dtype=float),
             fitness=np.asarray(res.fun, dtype=float),
             fallback=np.asarray(res.fallback, dtype=bool),
         )
+
+
+def _minimize_joint(
+    evaluate: Callable[[FloatArray], tuple[FloatArray, BoolArray, FloatArray]],
+    lo: FloatArray,
+    hi: FloatArray,
+    options: PSOOptions,
+    rng: RngLike,
+) -> PSOResult:
+    """``minimize`` with cost, feasibility and violation from one evaluation of each set of particles.
+
+    ``minimize`` asks for the three in turn for the same particles; the last evaluation is kept.
+    """
+    memo: dict[bytes, tuple[FloatArray, BoolArray, FloatArray]] = {}
+
+    def ev(z: FloatArray) -> tuple[FloatArray, BoolArray, FloatArray]:
+        key = z.tobytes()
+        if key not in memo:
+            memo.clear()
+            memo[key] = evaluate(z)
+        return memo[key]
+
+    return minimize(
+        lambda z: ev(z)[0],
+        lo,
+        hi,
+        options=options,
+        rng=rng,
+        feasible=lambda z: ev(z)[1],
+        violation=lambda z: ev(z)[2],
+    )
 
 
 def _replicate(formation: Formation, copies: int) -> Formation:
@@ -249,46 +264,33 @@ def tune_offline(
     n_p = spec.options.n_particles
     big = _replicate(formation, n_p)
     start = np.vstack([p0[:1], np.tile(p0[1:], (n_p, 1))])
-    memo: dict[bytes, tuple[FloatArray, BoolArray, FloatArray]] = {}
 
     def run(z: FloatArray) -> tuple[FloatArray, BoolArray, FloatArray]:
-        key = z.tobytes()
-        if key not in memo:
-            lam = np.vstack([[np.nan, np.nan], np.repeat(z, n_f, axis=0)])
-            res = simulate_formation(
-                big,
-                path,
-                start,
-                dt=dt,
-                t_final=t_final,
-                lam=np.nan_to_num(lam, nan=1.0),
-                bounds=bounds,
-                integrator=integrator,
-                law=law,
-            )
-            err = np.abs(res.errors[:, 1:]).sum(axis=-1)  # (T, P * n_f)
-            iae = (err[:-1].sum(axis=0) * dt).reshape(n_p, n_f).sum(axis=1)
-            zd = (~(res.margin[:-1, 1:] > 0)).sum(axis=0).reshape(n_p, n_f).sum(axis=1)
-            memo.clear()
-            # Feasible: (2.18) holds at every step. The command bounds are enforced by saturation in the
-            # simulation; counting saturated steps as infeasible would rule out every pair from starts
-            # 8-20 m away and push lambda to the bottom of the box (measured on fig5.3: settling at 48 s
-            # instead of 11 s). When none is feasible, the fallback takes the fewest violating steps and,
-            # among equals (in fig5.5 the geometry violates (2.18) whatever lambda), the lowest IAE.
-            memo[key] = (iae, zd == 0, zd + 1e-9 * iae)
-        return memo[key]
+        lam = np.vstack([[np.nan, np.nan], np.repeat(z, n_f, axis=0)])
+        res = simulate_formation(
+            big,
+            path,
+            start,
+            dt=dt,
+            t_final=t_final,
+            lam=np.nan_to_num(lam, nan=1.0),
+            bounds=bounds,
+            integrator=integrator,
+            law=law,
+        )
+        err = np.abs(res.errors[:, 1:]).sum(axis=-1)  # (T, P * n_f)
+        iae = (err[:-1].sum(axis=0) * dt).reshape(n_p, n_f).sum(axis=1)
+        zd = (~(res.margin[:-1, 1:] > 0)).sum(axis=0).reshape(n_p, n_f).sum(axis=1)
+        # Feasible: (2.18) holds at every step. The command bounds are enforced by saturation in the
+        # simulation; counting saturated steps as infeasible would rule out every pair from starts
+        # 8-20 m away and push lambda to the bottom of the box (measured on fig5.3: settling at 48 s
+        # instead of 11 s). When none is feasible, the fallback takes the fewest violating steps and,
+        # among equals (in fig5.5 the geometry violates (2.18) whatever lambda), the lowest IAE.
+        return iae, zd == 0, zd + 1e-9 * iae
 
     lo = np.full(2, spec.box[0])
     hi = np.full(2, spec.box[1])
-    res = minimize(
-        lambda z: run(z)[0],
-        lo,
-        hi,
-        options=spec.options,
-        rng=rng,
-        feasible=lambda z: run(z)[1],
-        violation=lambda z: run(z)[2],
-    )
+    res = _minimize_joint(run, lo, hi, spec.options, rng)
     return np.asarray(res.x, dtype=float), {
         "fitness": float(res.fun),
         "feasible": bool(res.success),
