@@ -20,9 +20,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from formationlab import _swarm_kernel
-from formationlab.safety import blocking_pairs
-from formationlab.swarm_control import MovingFormation, SwarmController, SwarmParams, pattern_slots
+from formationlab.control.swarm import kernel as _swarm_kernel
+from formationlab.control.safety.freeze import blocking_pairs
+from formationlab.control.swarm.controller import MovingFormation, SwarmController, SwarmParams, pattern_slots
 
 
 def _problem(m: int, seed: int = 0) -> tuple[SwarmController, np.ndarray]:

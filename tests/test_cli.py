@@ -569,7 +569,7 @@ def test_progress_bar_appears_only_after_a_second() -> None:
     from rich.console import Console
 
     from formationlab.cli import _ProgressBar
-    from formationlab.simulate import Progress
+    from formationlab.sim.loop import Progress
 
     buf = io.StringIO()
     bar = _ProgressBar(Console(file=buf, force_terminal=True, width=80), "fig5.1a")

@@ -19,12 +19,12 @@ import numpy as np
 import pytest
 
 import formationlab
-import formationlab.pso
+import formationlab.optim.pso
 from formationlab.cli import main, parse_overrides
-from formationlab.compare import METRICS, aggregate, parse_seeds
-from formationlab.pso import CLERC_KENNEDY, stability
+from formationlab.experiments.compare import METRICS, aggregate, parse_seeds
+from formationlab.optim.pso import CLERC_KENNEDY, stability
 from formationlab.scenarios import ScenarioError, builtin_text, load_scenario
-from formationlab.tuning import TUNING_MODES, TuningSpec
+from formationlab.control.tuning import TUNING_MODES, TuningSpec
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 ERROR_PREFIX = "formationlab: error:"
@@ -1064,7 +1064,7 @@ def test_stability_refuses_huge_coefficients(w: float, c1: float, c2: float) -> 
 
 def test_stability_refuses_huge_w_exactly() -> None:
     with pytest.raises(ValueError, match=re.escape("w = 1e+200")):
-        formationlab.pso.stability(1e200, 1, 1)
+        formationlab.optim.pso.stability(1e200, 1, 1)
 
 
 @pytest.mark.parametrize(("c1", "c2"), [(math.nan, 1.0), (1.0, math.nan)])

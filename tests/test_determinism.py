@@ -1,8 +1,8 @@
 import numpy as np
 
-from formationlab.results import _ARRAYS
+from formationlab.results.leader import _ARRAYS
 from formationlab.scenarios import load_scenario
-from formationlab.simulate import initial_poses, simulate
+from formationlab.sim.loop import initial_poses, simulate
 
 
 def test_same_seed_gives_identical_arrays():

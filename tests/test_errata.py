@@ -8,11 +8,11 @@ E2 and E6/E7 are shown in simulation in ``test_simulation.py``
 import numpy as np
 import pytest
 
-from formationlab.formations import build_scheme, formation_from_rows
-from formationlab.geometry import min_separation, offset_point, wrap_angle
-from formationlab.leader_follower import drive_command, steady_turn, tracking_error
-from formationlab.paths import Path
-from formationlab.simulate import simulate_formation
+from formationlab.core.formations import build_scheme, formation_from_rows
+from formationlab.core.geometry import min_separation, offset_point, wrap_angle
+from formationlab.control.leader_follower import drive_command, steady_turn, tracking_error
+from formationlab.core.paths import Path
+from formationlab.sim.loop import simulate_formation
 
 RNG_STATES = np.random.default_rng(20261212)
 LEADER = RNG_STATES.normal(size=(50, 3)) * [3, 3, 2]

@@ -3,9 +3,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from formationlab.formations import build_scheme
-from formationlab.geometry import offset_point, wrap_angle
-from formationlab.leader_follower import (
+from formationlab.core.formations import build_scheme
+from formationlab.core.geometry import offset_point, wrap_angle
+from formationlab.control.leader_follower import (
     LeaderFollowerController,
     drive_command,
     error_matrices,
@@ -15,7 +15,7 @@ from formationlab.leader_follower import (
     zero_dynamics,
     zero_dynamics_printed,
 )
-from formationlab.models import Bounds
+from formationlab.core.models import Bounds
 
 coord = st.floats(-20, 20)
 angle = st.floats(-np.pi, np.pi)

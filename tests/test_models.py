@@ -3,8 +3,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from formationlab.geometry import min_separation, offset_point, wrap_angle
-from formationlab.models import Bounds, saturate, unicycle_rates, unicycle_step
+from formationlab.core.geometry import min_separation, offset_point, wrap_angle
+from formationlab.core.models import Bounds, saturate, unicycle_rates, unicycle_step
 
 finite = st.floats(-50, 50, allow_nan=False)
 angle = st.floats(-np.pi, np.pi)

@@ -8,10 +8,10 @@ near the slots), and the main quantities are also checked directly.
 import numpy as np
 import pytest
 
-from formationlab.claims import follower_path_length, loss_time
-from formationlab.runner import run_scenario
+from formationlab.results.claims import follower_path_length, loss_time
+from formationlab.experiments.runner import run_scenario
 from formationlab.scenarios import load_scenario
-from formationlab.simulate import simulate
+from formationlab.sim.loop import simulate
 
 EXPECTED = {
     "fig5.1a": {"C5.1-1", "C5.1-2"},
@@ -58,7 +58,7 @@ def test_claims_can_fail():
     """A claim whose threshold cannot be met is reported as failed with its value."""
     from dataclasses import replace
 
-    from formationlab.claims import ClaimSpec
+    from formationlab.results.claims import ClaimSpec
 
     sc = load_scenario("sl-line-2")
     strict = ClaimSpec(

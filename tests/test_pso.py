@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from formationlab.pso import CLERC_KENNEDY, PSOOptions, minimize, second_moment_matrix, stability
+from formationlab.optim.pso import CLERC_KENNEDY, PSOOptions, minimize, second_moment_matrix, stability
 
 
 def sphere(x):
@@ -172,7 +172,7 @@ def test_bad_options():
 
 
 def test_unstable_settings_are_flagged_and_logged(caplog):
-    with caplog.at_level(logging.WARNING, logger="formationlab.pso"):
+    with caplog.at_level(logging.WARNING, logger="formationlab.optim.pso"):
         r = minimize(sphere, [-1, -1], [1, 1], rng=0, options=PSOOptions(w=0.7298, c1_max=2.0, c2_max=2.0))
     assert not r.stable
     assert "not stable" in caplog.text

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import formationlab
-from formationlab.results import _ARRAYS, Result, atomic_write, load_result, save_result, summarize
+from formationlab.results.leader import _ARRAYS, Result, atomic_write, load_result, save_result, summarize
 
 
 def _toy(errors_follower, dt=1.0, tol=0.1):
@@ -101,7 +101,7 @@ def test_import_does_not_pull_matplotlib():
 
 
 def test_plots_are_written(tmp_path):
-    from formationlab.plotting import plot_errors, plot_trajectories, save_plots
+    from formationlab.viz.plots import plot_errors, plot_trajectories, save_plots
 
     r = _toy(np.linspace(1.0, 0.0, 20))
     paths = save_plots(r, tmp_path)

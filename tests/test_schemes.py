@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from formationlab.formations import SCHEMES, Formation, build_scheme, formation_from_rows
+from formationlab.core.formations import SCHEMES, Formation, build_scheme, formation_from_rows
 from formationlab.scenarios import load_scenario
-from formationlab.simulate import simulate
+from formationlab.sim.loop import simulate
 
 # Spec 4.4, column "slot of follower j (lon, lat-left)", written out for four followers (spacing 1).
 J = np.arange(1, 5)

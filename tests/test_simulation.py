@@ -3,12 +3,12 @@ import itertools
 import numpy as np
 import pytest
 
-from formationlab.formations import build_scheme, formation_from_rows
-from formationlab.geometry import offset_point, wrap_angle
-from formationlab.leader_follower import steady_turn, zero_dynamics_printed
-from formationlab.models import Bounds
-from formationlab.paths import Path, builtin_path
-from formationlab.simulate import Progress, simulate_formation
+from formationlab.core.formations import build_scheme, formation_from_rows
+from formationlab.core.geometry import offset_point, wrap_angle
+from formationlab.control.leader_follower import steady_turn, zero_dynamics_printed
+from formationlab.core.models import Bounds
+from formationlab.core.paths import Path, builtin_path
+from formationlab.sim.loop import Progress, simulate_formation
 
 # A leader path that turns both ways at different rates, so the check covers time-varying omega_i.
 WIGGLE = Path(np.array([[2.0, 1.0, 0.0], [3.0, 0.8, 0.6], [2.0, 1.2, -0.9], [3.0, 1.0, 0.2]]))

@@ -14,16 +14,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from formationlab.assignment import assign
+from formationlab.core.assignment import assign
 from formationlab.cli import main
-from formationlab.geometry import rectangles_overlap, wrap_angle
-from formationlab.models import unicycle_step
-from formationlab.runner import run_scenario
-from formationlab.safety import SafetyParams, blocking_pairs, deadlocked
+from formationlab.core.geometry import rectangles_overlap, wrap_angle
+from formationlab.core.models import unicycle_step
+from formationlab.experiments.runner import run_scenario
+from formationlab.control.safety.freeze import SafetyParams, blocking_pairs, deadlocked
 from formationlab.scenarios import load_scenario
-from formationlab.simulate import simulate_swarm_scenario, swarm_initial_poses
-from formationlab.swarm_control import MovingFormation, SwarmController, SwarmParams
-from formationlab.swarm_results import SwarmResult
+from formationlab.sim.loop import simulate_swarm_scenario, swarm_initial_poses
+from formationlab.control.swarm.controller import MovingFormation, SwarmController, SwarmParams
+from formationlab.results.swarm import SwarmResult
 
 SAFETY = SafetyParams()  # L_v = 3 m: radius 7.5 m + 0.05 f, cone pi/3, relative bearing
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

@@ -1,14 +1,14 @@
 import numpy as np
 import pytest
 
-from formationlab.leader_follower import LevelState, drive_command, zero_dynamics
-from formationlab.models import Bounds
-from formationlab.paths import builtin_path
-from formationlab.pso import PSOOptions
-from formationlab.runner import run_scenario
+from formationlab.control.leader_follower import LevelState, drive_command, zero_dynamics
+from formationlab.core.models import Bounds
+from formationlab.core.paths import builtin_path
+from formationlab.optim.pso import PSOOptions
+from formationlab.experiments.runner import run_scenario
 from formationlab.scenarios import load_scenario
-from formationlab.simulate import initial_poses, simulate, simulate_formation
-from formationlab.tuning import OnlineTuner, TuningSpec, _replicate, tune_offline
+from formationlab.sim.loop import initial_poses, simulate, simulate_formation
+from formationlab.control.tuning import OnlineTuner, TuningSpec, _replicate, tune_offline
 
 BOUNDS = Bounds(v_min=-1.0, v_max=2.5, omega_max=1.5)
 OPTS = PSOOptions(n_particles=10, max_iter=10)

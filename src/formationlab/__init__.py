@@ -5,10 +5,10 @@ unicycle robots, the generic leader-follower controller with its (H, K, L, R) co
 formation schemes, and the chapter's simulations. ``import formationlab`` does not import matplotlib.
 """
 
-from formationlab.claims import ClaimSpec, evaluate_claims
-from formationlab.formations import SCHEMES, SIDED_SCHEMES, Formation, build_scheme, formation_from_rows
-from formationlab.geometry import min_separation, offset_point, wrap_angle
-from formationlab.leader_follower import (
+from formationlab.results.claims import ClaimSpec, evaluate_claims
+from formationlab.core.formations import SCHEMES, SIDED_SCHEMES, Formation, build_scheme, formation_from_rows
+from formationlab.core.geometry import min_separation, offset_point, wrap_angle
+from formationlab.control.leader_follower import (
     LeaderFollowerController,
     drive_command,
     error_matrices,
@@ -17,12 +17,12 @@ from formationlab.leader_follower import (
     tracking_error,
     zero_dynamics,
 )
-from formationlab.models import Bounds, saturate, unicycle_rates, unicycle_step
-from formationlab.paths import BUILTIN_PATHS, Path, builtin_path
-from formationlab.results import Result, load_result, save_result, summarize
-from formationlab.runner import run_scenario
+from formationlab.core.models import Bounds, saturate, unicycle_rates, unicycle_step
+from formationlab.core.paths import BUILTIN_PATHS, Path, builtin_path
+from formationlab.results.leader import Result, load_result, save_result, summarize
+from formationlab.experiments.runner import run_scenario
 from formationlab.scenarios import Scenario, ScenarioError, builtin_names, load_scenario, parse_scenario
-from formationlab.simulate import Progress, initial_poses, simulate, simulate_formation
+from formationlab.sim.loop import Progress, initial_poses, simulate, simulate_formation
 
 __version__ = "0.1.0"
 

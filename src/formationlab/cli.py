@@ -23,13 +23,13 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from formationlab import __version__
-from formationlab.pso import CLERC_KENNEDY
-from formationlab.results import PLOT_FILES, SUMMARY_FILE, load_result, save_result
+from formationlab.optim.pso import CLERC_KENNEDY
+from formationlab.results.leader import PLOT_FILES, SUMMARY_FILE, load_result, save_result
 from formationlab.scenarios import ScenarioError, SwarmScenario, builtin_names, builtin_text, load_scenario
-from formationlab.simulate import Progress as SimProgress
-from formationlab.simulate import check_run_size
-from formationlab.swarm_results import SwarmResult, load_swarm_result, save_swarm_result
-from formationlab.tuning import TUNING_MODES
+from formationlab.sim.loop import Progress as SimProgress
+from formationlab.sim.loop import check_run_size
+from formationlab.results.swarm import SwarmResult, load_swarm_result, save_swarm_result
+from formationlab.control.tuning import TUNING_MODES
 
 DEFAULT_SCENARIO = "fig5.1a"
 
@@ -306,7 +306,7 @@ def _cmd_list(out: Console) -> int:
 
 
 def _cmd_run(args: argparse.Namespace, out: Console, err: Console) -> int:
-    from formationlab.runner import run_scenario
+    from formationlab.experiments.runner import run_scenario
 
     scenario = load_scenario(args.scenario, overrides=parse_overrides(args.set))
     seed = scenario.seed if args.seed is None else args.seed
@@ -356,7 +356,7 @@ def _write_run(result: Any, summary: dict[str, Any], out_dir: FsPath, *, plots: 
         saver = save_swarm_result if swarm else save_result
         names = [p.name for p in saver(result, summary, stage)]
         if plots:
-            from formationlab.plotting import save_plots, save_swarm_plots
+            from formationlab.viz.plots import save_plots, save_swarm_plots
 
             names += [p.name for p in (save_swarm_plots if swarm else save_plots)(result, stage)]
         out_dir.mkdir(exist_ok=True)
@@ -401,7 +401,7 @@ def _cmd_show(args: argparse.Namespace, out: Console) -> int:
 
 
 def _cmd_plot(args: argparse.Namespace, out: Console) -> int:
-    from formationlab.plotting import save_plots, save_swarm_plots
+    from formationlab.viz.plots import save_plots, save_swarm_plots
 
     try:
         if _is_swarm_run(args.run_dir):
@@ -426,7 +426,7 @@ def _is_swarm_run(run_dir: FsPath) -> bool:
 
 
 def _cmd_pso_stability(args: argparse.Namespace, out: Console) -> int:
-    from formationlab.pso import stability
+    from formationlab.optim.pso import stability
 
     if args.plot is not None:
         _check_output_file(args.plot, "--plot")
@@ -452,7 +452,7 @@ def _cmd_pso_stability(args: argparse.Namespace, out: Console) -> int:
     )
     out.print(table)
     if args.plot is not None:
-        from formationlab.plotting import save_pso_stability
+        from formationlab.viz.plots import save_pso_stability
 
         out.print(f"wrote {save_pso_stability(args.w, args.c1, args.c2, args.plot)}")
     return 0
@@ -469,7 +469,7 @@ def _check_output_file(path: FsPath, flag: str) -> None:
 
 
 def _cmd_compare(args: argparse.Namespace, out: Console, err: Console) -> int:
-    from formationlab.compare import aggregate, compare, parse_seeds
+    from formationlab.experiments.compare import aggregate, compare, parse_seeds
 
     try:
         seeds = parse_seeds(args.seeds)
@@ -575,7 +575,7 @@ def _write_compare(
     import csv
     import io
 
-    from formationlab.results import atomic_write
+    from formationlab.results.leader import atomic_write
 
     def write_json(tmp: FsPath) -> None:
         tmp.write_text(json.dumps({"runs": rows, "summary": summary}, indent=2) + "\n", encoding="utf-8")

@@ -18,19 +18,19 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from formationlab import _swarm_kernel
-from formationlab.assignment import ASSIGNMENTS
-from formationlab.claims import CLAIM_KINDS, ClaimSpec
-from formationlab.formations import SCHEMES, SIDED_SCHEMES, Formation, build_scheme
-from formationlab.models import Bounds
-from formationlab.paths import BUILTIN_PATHS, Path, builtin_path
-from formationlab.pso import CLERC_KENNEDY, PSOOptions
-from formationlab.safety import BEARINGS, SafetyParams
+from formationlab.control.swarm import kernel as _swarm_kernel
+from formationlab.core.assignment import ASSIGNMENTS
+from formationlab.results.claims import CLAIM_KINDS, ClaimSpec
+from formationlab.core.formations import SCHEMES, SIDED_SCHEMES, Formation, build_scheme
+from formationlab.core.models import Bounds
+from formationlab.core.paths import BUILTIN_PATHS, Path, builtin_path
+from formationlab.optim.pso import CLERC_KENNEDY, PSOOptions
+from formationlab.control.safety.freeze import BEARINGS, SafetyParams
 from formationlab.scenarios._reader import MISSING as _Missing
 from formationlab.scenarios._reader import ScenarioError, TableReader
-from formationlab.simulate import check_run_size
-from formationlab.swarm_claims import SWARM_CLAIM_KINDS
-from formationlab.swarm_control import (
+from formationlab.sim.loop import check_run_size
+from formationlab.results.swarm_claims import SWARM_CLAIM_KINDS
+from formationlab.control.swarm.controller import (
     BACKENDS,
     PATTERNS,
     STEERING,
@@ -38,7 +38,7 @@ from formationlab.swarm_control import (
     SwarmParams,
     pattern_slots,
 )
-from formationlab.tuning import TUNING_MODES, TuningSpec
+from formationlab.control.tuning import TUNING_MODES, TuningSpec
 
 __all__ = [
     "InitialSpec",
@@ -57,7 +57,7 @@ InitialMode = Literal["slots", "random", "poses"]
 
 @dataclass(frozen=True)
 class InitialSpec:
-    """How the followers' initial poses are chosen (see :func:`formationlab.simulate.initial_poses`)."""
+    """How the followers' initial poses are chosen (see :func:`formationlab.sim.loop.initial_poses`)."""
 
     mode: InitialMode = "slots"
     position_jitter: float = 0.0

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from formationlab.results import Result
+from formationlab.results.leader import Result
 
 __all__ = ["CLAIM_KINDS", "ClaimKind", "ClaimSpec", "evaluate_claims", "follower_path_length", "loss_time"]
 

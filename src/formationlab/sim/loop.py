@@ -9,16 +9,16 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from formationlab.assignment import assign
-from formationlab.formations import Formation
-from formationlab.geometry import wrap_angle
-from formationlab.leader_follower import Law, LeaderFollowerController
-from formationlab.models import Bounds, unicycle_rates, unicycle_step
-from formationlab.paths import Path
-from formationlab.results import Result
-from formationlab.swarm_control import MovingFormation, SwarmController, SwarmParams
-from formationlab.swarm_results import SwarmResult
-from formationlab.tuning import OnlineTuner, TuningSpec, tune_offline
+from formationlab.core.assignment import assign
+from formationlab.core.formations import Formation
+from formationlab.core.geometry import wrap_angle
+from formationlab.control.leader_follower import Law, LeaderFollowerController
+from formationlab.core.models import Bounds, unicycle_rates, unicycle_step
+from formationlab.core.paths import Path
+from formationlab.results.leader import Result
+from formationlab.control.swarm.controller import MovingFormation, SwarmController, SwarmParams
+from formationlab.results.swarm import SwarmResult
+from formationlab.control.tuning import OnlineTuner, TuningSpec, tune_offline
 
 if TYPE_CHECKING:
     from formationlab.scenarios import Scenario, SwarmScenario
@@ -108,7 +108,7 @@ def simulate_formation(
         ``"rk4"``: the continuous-time closed loop (the law re-evaluated at every Runge-Kutta stage),
         for checking the continuous-time theory (2.10); the leader's command is still held per step.
     law : {"corrected", "printed"}
-        Drive-command law, see :func:`formationlab.leader_follower.drive_command`.
+        Drive-command law, see :func:`formationlab.control.leader_follower.drive_command`.
     tolerance : float
         Position-error tolerance for the settling metrics [m].
     callback : callable, optional

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from formationlab.runner import run_scenario
+from formationlab.experiments.runner import run_scenario
 from formationlab.scenarios import load_scenario
 
 __all__ = ["METRICS", "SWARM_METRICS", "aggregate", "compare", "parse_seeds"]

@@ -2,7 +2,7 @@
 
 :func:`swarm_pso` runs every robot's swarm for one control step: the initial evaluation and ``G`` PSO
 iterations of (3.1) on the fitness (4.4)-(4.6), with loops over robots and particles compiled by numba.
-The random numbers are drawn with numpy in exactly the order and chunks :func:`formationlab.pso.minimize`
+The random numbers are drawn with numpy in exactly the order and chunks :func:`formationlab.optim.pso.minimize`
 draws them, and the arithmetic follows :meth:`SwarmController.cost_function` and ``minimize`` operation
 by operation. The two backends therefore pick the same commands unless a last-bit difference between
 numpy's and the C library's ``sin``, ``cos``, ``tan``, ``arctan2`` or ``hypot`` changes which particle is
@@ -23,7 +23,7 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from formationlab.pso import RngLike, _Streams, initial_swarm, moves_per_chunk
+from formationlab.optim.pso import RngLike, _Streams, initial_swarm, moves_per_chunk
 
 __all__ = ["available", "swarm_pso"]
 

@@ -17,10 +17,10 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from formationlab import _swarm_kernel
-from formationlab.geometry import wrap_angle
-from formationlab.pso import CLERC_KENNEDY, PSOOptions, check_stability, minimize
-from formationlab.safety import SafetyParams, blocking_pairs, deadlocked
+from formationlab.control.swarm import kernel as _swarm_kernel
+from formationlab.core.geometry import wrap_angle
+from formationlab.optim.pso import CLERC_KENNEDY, PSOOptions, check_stability, minimize
+from formationlab.control.safety.freeze import SafetyParams, blocking_pairs, deadlocked
 
 log = logging.getLogger(__name__)
 

@@ -8,12 +8,12 @@ from typing import Any
 
 import numpy as np
 
-from formationlab.claims import evaluate_claims
-from formationlab.results import Result, summarize
+from formationlab.results.claims import evaluate_claims
+from formationlab.results.leader import Result, summarize
 from formationlab.scenarios import Scenario, SwarmScenario, load_scenario
-from formationlab.simulate import ProgressCallback, simulate, simulate_swarm_scenario
-from formationlab.swarm_claims import evaluate_swarm_claims
-from formationlab.swarm_results import SwarmResult, summarize_swarm
+from formationlab.sim.loop import ProgressCallback, simulate, simulate_swarm_scenario
+from formationlab.results.swarm_claims import evaluate_swarm_claims
+from formationlab.results.swarm import SwarmResult, summarize_swarm
 
 __all__ = ["run_scenario"]
 
@@ -74,7 +74,7 @@ def run_scenario(
     -------
     result : Result
     summary : dict
-        The content of ``summary.json`` (see :func:`formationlab.results.summarize`), with the claims.
+        The content of ``summary.json`` (see :func:`formationlab.results.leader.summarize`), with the claims.
     """
     if isinstance(scenario, SwarmScenario):
         return _run_swarm(scenario, rng=rng, t_final=t_final, callback=callback)

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from formationlab.geometry import min_separation
+from formationlab.core.geometry import min_separation
 
 __all__ = ["Result", "atomic_write", "load_result", "save_result", "summarize"]
 

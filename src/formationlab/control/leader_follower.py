@@ -13,9 +13,9 @@ from typing import Literal, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from formationlab.formations import Formation
-from formationlab.geometry import offset_point, wrap_angle
-from formationlab.models import Bounds
+from formationlab.core.formations import Formation
+from formationlab.core.geometry import offset_point, wrap_angle
+from formationlab.core.models import Bounds
 
 __all__ = [
     "Law",
@@ -327,7 +327,7 @@ class LeaderFollowerController:
     bounds : Bounds
     law : {"corrected", "printed"}
     tuner : object with ``choose(LevelState, rng) -> TuneChoice``, optional
-        Chooses ``lambda`` per follower at every step (``formationlab.tuning.OnlineTuner``, section 3.5);
+        Chooses ``lambda`` per follower at every step (``formationlab.control.tuning.OnlineTuner``, section 3.5);
         without it the fixed ``lam`` is used.
     """
 

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from formationlab.geometry import wrap_angle
+from formationlab.core.geometry import wrap_angle
 
 __all__ = ["Bounds", "saturate", "unicycle_rates", "unicycle_step"]
 

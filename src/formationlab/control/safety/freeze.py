@@ -18,7 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
-from formationlab.geometry import wrap_angle
+from formationlab.core.geometry import wrap_angle
 
 __all__ = ["BEARINGS", "SafetyParams", "blocking_pairs", "deadlocked"]
 

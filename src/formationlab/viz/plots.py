@@ -19,8 +19,8 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
 
-from formationlab.results import Result, atomic_write
-from formationlab.swarm_results import SwarmResult
+from formationlab.results.leader import Result, atomic_write
+from formationlab.results.swarm import SwarmResult
 
 __all__ = [
     "plot_errors",
@@ -151,7 +151,7 @@ def plot_pso_stability(w: float, c1_max: float, c2_max: float, ax: Axes | None =
     ``c`` is the mean acceleration bound ``(c1_max + c2_max) / 2``; the order-2 boundary is Poli's
     ``12 (1 - w^2) / (7 - 5 w)`` for ``c1_max = c2_max = c``.
     """
-    from formationlab.pso import stability
+    from formationlab.optim.pso import stability
 
     if ax is None:
         _, ax = plt.subplots(figsize=(6, 5))

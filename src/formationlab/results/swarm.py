@@ -11,8 +11,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from formationlab.geometry import min_separation, rectangles_overlap
-from formationlab.results import RESULT_FILE, SUMMARY_FILE, _finite, write_json, write_npz
+from formationlab.core.geometry import min_separation, rectangles_overlap
+from formationlab.results.leader import RESULT_FILE, SUMMARY_FILE, _finite, write_json, write_npz
 
 __all__ = [
     "EVENTS_FILE",

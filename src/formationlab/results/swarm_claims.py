@@ -1,4 +1,4 @@
-"""Checks of the section 5.3 claims (spec 9.3) on swarm runs; same layout as :mod:`formationlab.claims`."""
+"""Checks of the section 5.3 claims (spec 9.3) on swarm runs; same layout as :mod:`formationlab.results.claims`."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ from typing import Any
 
 import numpy as np
 
-from formationlab.claims import ClaimKind, ClaimSpec, evaluate_claims
-from formationlab.geometry import wrap_angle
-from formationlab.swarm_results import SwarmResult, overlap_steps
+from formationlab.results.claims import ClaimKind, ClaimSpec, evaluate_claims
+from formationlab.core.geometry import wrap_angle
+from formationlab.results.swarm import SwarmResult, overlap_steps
 
 __all__ = ["SWARM_CLAIM_KINDS", "evaluate_swarm_claims"]
 
@@ -98,5 +98,5 @@ SWARM_CLAIM_KINDS: dict[str, ClaimKind] = {
 def evaluate_swarm_claims(
     result: SwarmResult, claims: list[ClaimSpec], reference: SwarmReference | None = None
 ) -> list[dict[str, Any]]:
-    """Evaluate swarm claims; same output as :func:`formationlab.claims.evaluate_claims`."""
+    """Evaluate swarm claims; same output as :func:`formationlab.results.claims.evaluate_claims`."""
     return evaluate_claims(result, claims, reference, kinds=SWARM_CLAIM_KINDS)

@@ -28,13 +28,13 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from formationlab.leader_follower import LevelState, TuneChoice, _drive_kernel
-from formationlab.models import Bounds
-from formationlab.pso import PSOOptions, PSOResult, RngLike, minimize
+from formationlab.control.leader_follower import LevelState, TuneChoice, _drive_kernel
+from formationlab.core.models import Bounds
+from formationlab.optim.pso import PSOOptions, PSOResult, RngLike, minimize
 
 if TYPE_CHECKING:
-    from formationlab.formations import Formation
-    from formationlab.paths import Path
+    from formationlab.core.formations import Formation
+    from formationlab.core.paths import Path
 
 __all__ = ["TUNING_MODES", "LevelState", "OnlineTuner", "TuneChoice", "TuningSpec", "tune_offline"]
 
@@ -215,7 +215,7 @@ def _minimize_joint(
 
 def _replicate(formation: Formation, copies: int) -> Formation:
     """One leader and ``copies`` copies of the followers, each copy with its own tree below the leader."""
-    from formationlab.formations import Formation
+    from formationlab.core.formations import Formation
 
     n_f = formation.n_robots - 1
     parent = [-1]
@@ -257,7 +257,7 @@ def tune_offline(
     info : dict
         ``fitness``, ``feasible``, ``evaluations``.
     """
-    from formationlab.simulate import simulate_formation
+    from formationlab.sim.loop import simulate_formation
 
     p0 = np.asarray(initial, dtype=float)
     n_f = formation.n_robots - 1
