@@ -2,12 +2,15 @@
 
 Reproduces and extends the chapter "Swarm-Based Cooperative Control for a Group of Mobile Robots":
 unicycle robots, the generic leader-follower controller with its (H, K, L, R) configuration parameters,
-formation schemes, and the chapter's simulations. ``import formationlab`` does not import matplotlib.
+formation schemes, PSO tuning of the attenuation rates, the direct swarm-based controller, and the
+chapter's simulations. ``import formationlab`` does not import matplotlib.
+
+The layout (each package imports only from those before it): ``core`` (geometry, robot model, paths,
+formations, assignment), ``optim`` (PSO), ``control`` (the Controller protocol, the leader-follower and
+swarm controllers, the SafetyFilter seam), ``results`` (one Trajectory, its summary, claims and files),
+``scenarios``, ``sim`` (the one time loop), ``viz``, ``experiments`` (run, compare), then the CLI.
 """
 
-from formationlab.results.claims import ClaimSpec, evaluate_claims
-from formationlab.core.formations import SCHEMES, SIDED_SCHEMES, Formation, build_scheme, formation_from_rows
-from formationlab.core.geometry import min_separation, offset_point, wrap_angle
 from formationlab.control.leader_follower import (
     LeaderFollowerController,
     drive_command,
@@ -17,12 +20,32 @@ from formationlab.control.leader_follower import (
     tracking_error,
     zero_dynamics,
 )
+from formationlab.control.protocol import Controller, Event, StepRecord
+from formationlab.control.safety.freeze import FreezeFilter, SafetyParams, blocking_pairs, deadlocked
+from formationlab.control.safety.protocol import PassThrough, SafetyContext, SafetyFilter, SafetyOutcome
+from formationlab.control.swarm.controller import MovingFormation, SwarmController, SwarmParams, pattern_slots
+from formationlab.core.assignment import assign
+from formationlab.core.formations import SCHEMES, SIDED_SCHEMES, Formation, build_scheme, formation_from_rows
+from formationlab.core.geometry import min_separation, offset_point, wrap_angle
 from formationlab.core.models import Bounds, saturate, unicycle_rates, unicycle_step
 from formationlab.core.paths import BUILTIN_PATHS, Path, builtin_path
-from formationlab.results.leader import Result, load_result, save_result, summarize
 from formationlab.experiments.runner import run_scenario
-from formationlab.scenarios import Scenario, ScenarioError, builtin_names, load_scenario, parse_scenario
-from formationlab.sim.loop import Progress, initial_poses, simulate, simulate_formation
+from formationlab.optim.pso import PSOOptions, minimize, stability
+from formationlab.results.claims import ClaimSpec, evaluate_claims
+from formationlab.results.io import load_result, save_result
+from formationlab.results.summary import SUMMARY_KEYS, summarize
+from formationlab.results.trajectory import Trajectory
+from formationlab.scenarios import (
+    Scenario,
+    ScenarioError,
+    SwarmScenario,
+    builtin_names,
+    load_scenario,
+    parse_scenario,
+)
+from formationlab.sim.build import controller_for, initial_poses
+from formationlab.sim.loop import Loop, Progress
+from formationlab.sim.simulation import Simulation, simulate_formation
 
 __version__ = "0.1.0"
 
@@ -30,19 +53,40 @@ __all__ = [
     "BUILTIN_PATHS",
     "SCHEMES",
     "SIDED_SCHEMES",
+    "SUMMARY_KEYS",
     "Bounds",
     "ClaimSpec",
+    "Controller",
+    "Event",
     "Formation",
+    "FreezeFilter",
     "LeaderFollowerController",
+    "Loop",
+    "MovingFormation",
+    "PSOOptions",
+    "PassThrough",
     "Path",
     "Progress",
-    "Result",
+    "SafetyContext",
+    "SafetyFilter",
+    "SafetyOutcome",
+    "SafetyParams",
     "Scenario",
     "ScenarioError",
+    "Simulation",
+    "StepRecord",
+    "SwarmController",
+    "SwarmParams",
+    "SwarmScenario",
+    "Trajectory",
     "__version__",
+    "assign",
+    "blocking_pairs",
     "build_scheme",
     "builtin_names",
     "builtin_path",
+    "controller_for",
+    "deadlocked",
     "drive_command",
     "error_matrices",
     "evaluate_claims",
@@ -52,13 +96,15 @@ __all__ = [
     "load_result",
     "load_scenario",
     "min_separation",
+    "minimize",
     "offset_point",
     "parse_scenario",
+    "pattern_slots",
     "run_scenario",
     "saturate",
     "save_result",
-    "simulate",
     "simulate_formation",
+    "stability",
     "steady_turn",
     "summarize",
     "tracking_error",

@@ -1,4 +1,4 @@
-"""Command-line interface: a thin layer that parses, looks up, calls, writes and prints.
+"""Command-line interface: a thin layer that parses, calls the library and prints; nothing else.
 
 Exit codes: 0 success; 1 with ``run --check`` when a claim fails; 2 bad input (one line, no traceback).
 """
@@ -8,13 +8,9 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import shutil
 import sys
-import tempfile
 import time
-import tomllib
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path as FsPath
 from typing import Any, NoReturn
 
@@ -23,13 +19,14 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from formationlab import __version__
+from formationlab.core.budget import check_run_size
+from formationlab.experiments.overrides import parse_overrides, parse_variants, tuning_variants
+from formationlab.experiments.rundir import check_folder, check_output_file, write_run
 from formationlab.optim.pso import CLERC_KENNEDY
-from formationlab.results.leader import PLOT_FILES, SUMMARY_FILE, load_result, save_result
+from formationlab.results.io import SUMMARY_FILE, load_result
+from formationlab.results.summary import summary_rows
 from formationlab.scenarios import ScenarioError, SwarmScenario, builtin_names, builtin_text, load_scenario
 from formationlab.sim.loop import Progress as SimProgress
-from formationlab.sim.loop import check_run_size
-from formationlab.results.swarm import SwarmResult, load_swarm_result, save_swarm_result
-from formationlab.control.tuning import TUNING_MODES
 
 DEFAULT_SCENARIO = "fig5.1a"
 
@@ -74,47 +71,6 @@ def _finite_float(flag: str) -> Any:
         return value
 
     return parse
-
-
-def _toml_value(text: str) -> Any:
-    """A command-line value read as TOML (numbers, booleans, arrays), else as a plain string."""
-    try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        return text
-
-
-def _split_top_level(text: str) -> list[str]:
-    """Split on commas that are not inside brackets or quotes."""
-    parts, depth, quote, cur = [], 0, "", ""
-    for ch in text:
-        if quote:
-            quote = "" if ch == quote else quote
-        elif ch in "\"'":
-            quote = ch
-        elif ch == "[":
-            depth += 1
-        elif ch == "]":
-            depth -= 1
-        elif ch == "," and depth == 0:
-            parts.append(cur)
-            cur = ""
-            continue
-        cur += ch
-    parts.append(cur)
-    return parts
-
-
-def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
-    """``["tuning=literal", "dt=0.02"]`` to field overrides; ``tuning=MODE`` means ``tuning.mode=MODE``."""
-    out: dict[str, Any] = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        key = key.strip()
-        if not sep or not key or any(not part for part in key.split(".")):
-            raise InputError(f"--set {item!r}: expected FIELD=VALUE, e.g. tuning.mode=literal")
-        out["tuning.mode" if key == "tuning" else key] = _toml_value(value.strip())
-    return out
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -198,53 +154,12 @@ def _claims_table(claims: list[dict[str, Any]]) -> Table:
     return table
 
 
-_SUMMARY_KEYS = (
-    "scenario",
-    "seed",
-    "n_robots",
-    "dt",
-    "t_final",
-    "settle_time",
-    "max_error_after_settle",
-    "rms_error_after_settle",
-    "min_separation",
-    "zero_dynamics_violations",
-    "saturated_fraction",
-    "iae",
-    "tuning",
-    "tuning_fallbacks",
-)
-
-
-_SWARM_KEYS = (
-    "scenario",
-    "seed",
-    "n_robots",
-    "dt",
-    "t_final",
-    "establishment_time",
-    "lower_bound_time",
-    "mean_error_last_30s",
-    "min_separation",
-    "overlaps",
-    "freezes",
-    "deadlocks",
-    "releases",
-    "duplicate_slots",
-    "site_departures",
-    "path_length_total",
-)
-
-
 def _summary_table(summary: dict[str, Any]) -> Table:
     table = Table(title="summary", show_header=False)
     table.add_column("field")
     table.add_column("value")
-    keys = _SWARM_KEYS if summary.get("controller") == "swarm" else _SUMMARY_KEYS
-    for key in keys:
-        v = summary.get(key)
-        missing = "never" if key in ("settle_time", "establishment_time") else "n/a"
-        table.add_row(key, f"{v:.4g}" if isinstance(v, float) else (missing if v is None else str(v)))
+    for key, value in summary_rows(summary):
+        table.add_row(key, value)
     return table
 
 
@@ -261,6 +176,37 @@ def _formation_table(summary: dict[str, Any]) -> Table | None:
         cells = ["-"] * 4 if off is None else [f"{x:g}" for x in off]
         table.add_row(str(j), "-" if par < 0 else str(par), *cells, f"{slot[0]:g}", f"{slot[1]:g}")
     return table
+
+
+class _ProgressBar:
+    """Callback that shows a progress bar once a run has taken more than about a second."""
+
+    def __init__(self, console: Console, label: str) -> None:
+        self.console = console
+        self.label = label
+        self.start = time.monotonic()
+        self.bar: Progress | None = None
+        self.task: Any = None
+
+    def __call__(self, p: SimProgress) -> None:
+        if self.bar is None:
+            if time.monotonic() - self.start < 1.0 or p.k >= p.n_steps:
+                return
+            self.bar = Progress(
+                TextColumn(self.label),
+                BarColumn(),
+                TextColumn("t = {task.fields[t]:.1f} s"),
+                TimeRemainingColumn(),
+                console=self.console,
+                transient=True,
+            )
+            self.bar.start()
+            self.task = self.bar.add_task(self.label, total=p.n_steps, t=p.t)
+        self.bar.update(self.task, completed=p.k, t=p.t)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.stop()
 
 
 class _ProgressBar:
@@ -311,27 +257,21 @@ def _cmd_run(args: argparse.Namespace, out: Console, err: Console) -> int:
     scenario = load_scenario(args.scenario, overrides=parse_overrides(args.set))
     seed = scenario.seed if args.seed is None else args.seed
     out_dir: FsPath = args.out or FsPath("runs") / f"{scenario.name}-s{seed}"
-    for folder in (out_dir, *out_dir.parents):
-        if folder.exists() and not folder.is_dir():
-            raise InputError(f"--out = {out_dir}: {folder} exists and is not a folder")
-    if args.t_final is not None and args.t_final < scenario.dt:
-        raise InputError(f"--t-final = {args.t_final:g}: must be >= the scenario's dt = {scenario.dt:g}")
+    check_folder(out_dir)
     if args.t_final is not None:
+        if args.t_final < scenario.dt:
+            raise InputError(f"--t-final = {args.t_final:g}: must be >= the scenario's dt = {scenario.dt:g}")
+        robots = scenario.n_vehicles if isinstance(scenario, SwarmScenario) else scenario.formation.n_robots
         try:
-            robots = (
-                scenario.n_vehicles if isinstance(scenario, SwarmScenario) else scenario.formation.n_robots
-            )
             check_run_size(robots, args.t_final, scenario.dt)
         except ValueError as exc:
             raise InputError(f"--t-final = {args.t_final:g}: {exc}") from None
     bar = _ProgressBar(err, scenario.name)
     try:
         result, summary = run_scenario(scenario, rng=seed, t_final=args.t_final, callback=bar)
-    except ValueError as exc:  # a start region too small for the vehicles, found while drawing
-        raise InputError(str(exc)) from None
     finally:
         bar.close()
-    written = _write_run(result, summary, out_dir, plots=not args.no_plots)
+    written = write_run(result, summary, out_dir, plots=not args.no_plots)
     out.print(_summary_table(summary))
     formation = _formation_table(summary)
     if formation is not None:
@@ -341,33 +281,6 @@ def _cmd_run(args: argparse.Namespace, out: Console, err: Console) -> int:
     out.print(f"wrote {', '.join(str(p) for p in written)}")
     failed = [c["id"] for c in summary["claims"] if not c["passed"]]
     return 1 if args.check and failed else 0
-
-
-def _write_run(result: Any, summary: dict[str, Any], out_dir: FsPath, *, plots: bool) -> list[FsPath]:
-    """Write every output file into a staging folder first, then move them into ``out_dir``.
-
-    A failure while writing (a full disk, a plot that cannot be drawn) leaves ``out_dir`` as it was. A run
-    without plots removes the plots of an earlier run in the same folder, which would no longer match.
-    """
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    stage = FsPath(tempfile.mkdtemp(prefix=f".{out_dir.name}-", dir=out_dir.parent))
-    try:
-        swarm = isinstance(result, SwarmResult)
-        saver = save_swarm_result if swarm else save_result
-        names = [p.name for p in saver(result, summary, stage)]
-        if plots:
-            from formationlab.viz.plots import save_plots, save_swarm_plots
-
-            names += [p.name for p in (save_swarm_plots if swarm else save_plots)(result, stage)]
-        out_dir.mkdir(exist_ok=True)
-        for name in names:
-            os.replace(stage / name, out_dir / name)
-        if not plots:
-            for name in PLOT_FILES:
-                (out_dir / name).unlink(missing_ok=True)
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
-    return [out_dir / name for name in names]
 
 
 def _read_summary(run_dir: FsPath) -> dict[str, Any]:
@@ -401,13 +314,9 @@ def _cmd_show(args: argparse.Namespace, out: Console) -> int:
 
 
 def _cmd_plot(args: argparse.Namespace, out: Console) -> int:
-    from formationlab.viz.plots import save_plots, save_swarm_plots
+    from formationlab.viz.plots import save_plots
 
     try:
-        if _is_swarm_run(args.run_dir):
-            written = save_swarm_plots(load_swarm_result(args.run_dir), args.run_dir)
-            out.print(f"wrote {', '.join(str(p) for p in written)}")
-            return 0
         result = load_result(args.run_dir)
     except (FileNotFoundError, ValueError, KeyError) as exc:
         raise InputError(str(exc)) from None
@@ -416,20 +325,11 @@ def _cmd_plot(args: argparse.Namespace, out: Console) -> int:
     return 0
 
 
-def _is_swarm_run(run_dir: FsPath) -> bool:
-    """Whether a run folder holds a swarm run (its summary says so)."""
-    path = run_dir / SUMMARY_FILE
-    try:
-        return bool(json.loads(path.read_text(encoding="utf-8")).get("controller") == "swarm")
-    except (OSError, ValueError, AttributeError):
-        return False
-
-
 def _cmd_pso_stability(args: argparse.Namespace, out: Console) -> int:
     from formationlab.optim.pso import stability
 
     if args.plot is not None:
-        _check_output_file(args.plot, "--plot")
+        check_output_file(args.plot, "--plot")
     v = stability(args.w, args.c1, args.c2)
     table = Table(title=f"PSO stability: w = {v.w:g}, c1_max = {v.c1_max:g}, c2_max = {v.c2_max:g}")
     table.add_column("order")
@@ -458,18 +358,8 @@ def _cmd_pso_stability(args: argparse.Namespace, out: Console) -> int:
     return 0
 
 
-def _check_output_file(path: FsPath, flag: str) -> None:
-    if path.suffix.lower() != ".png":
-        raise InputError(f"{flag} = {path}: expected a .png file name")
-    for folder in path.parents:
-        if folder.exists() and not folder.is_dir():
-            raise InputError(f"{flag} = {path}: {folder} exists and is not a folder")
-    if path.is_dir():
-        raise InputError(f"{flag} = {path}: is a folder")
-
-
 def _cmd_compare(args: argparse.Namespace, out: Console, err: Console) -> int:
-    from formationlab.experiments.compare import aggregate, compare, parse_seeds
+    from formationlab.experiments.compare import aggregate, compare, compare_columns, parse_seeds, write_compare
 
     try:
         seeds = parse_seeds(args.seeds)
@@ -478,32 +368,16 @@ def _cmd_compare(args: argparse.Namespace, out: Console, err: Console) -> int:
     overrides = parse_overrides(args.set)
     if args.tuning is not None and args.vary is not None:
         raise InputError("--tuning and --vary: give one of them")
-    variants: list[dict[str, Any]]
+    variants: list[dict[str, Any]] = [{}]
     if args.tuning is not None:
-        modes = [m.strip() for m in args.tuning.split(",")]
-        bad = [m for m in modes if m not in TUNING_MODES]
-        if bad or not modes:
-            raise InputError(f"--tuning = {args.tuning!r}: allowed modes {', '.join(TUNING_MODES)}")
-        variants = [{"tuning.mode": m} for m in modes]
+        variants = tuning_variants(args.tuning)
     elif args.vary is not None:
-        key, sep, values = args.vary.partition("=")
-        if not sep or not key.strip():
-            raise InputError(f"--vary = {args.vary!r}: expected FIELD=V1,V2,...")
-        parsed = _toml_value(f"[{values}]")
-        if not isinstance(parsed, list):  # bare words: split on commas outside brackets and quotes
-            parsed = [_toml_value(item.strip()) for item in _split_top_level(values)]
-        if not parsed or any(isinstance(v, str) and not v for v in parsed):
-            raise InputError(f"--vary = {args.vary!r}: expected FIELD=V1,V2,... with non-empty values")
-        variants = [{key.strip(): v} for v in parsed]
-    else:
-        variants = [{}]
+        variants = parse_variants(args.vary)
     for variant in variants:  # validate every variant before the first run
         load_scenario(args.scenario, overrides={**overrides, **variant})
     name = load_scenario(args.scenario, overrides=overrides).name
     out_dir: FsPath = args.out or FsPath("runs") / f"compare-{name}"
-    for folder in (out_dir, *out_dir.parents):
-        if folder.exists() and not folder.is_dir():
-            raise InputError(f"--out = {out_dir}: {folder} exists and is not a folder")
+    check_folder(out_dir)
     progress = Progress(
         TextColumn(f"compare {name}"),
         BarColumn(),
@@ -523,73 +397,15 @@ def _cmd_compare(args: argparse.Namespace, out: Console, err: Console) -> int:
         )
     summary = aggregate(rows)
     table = Table(title=f"{name}: {len(seeds)} seeds ({args.seeds}) per variant; medians over runs")
-
-    columns = _SWARM_COMPARE_COLUMNS if summary and "reached" in summary[0] else _FORMATION_COMPARE_COLUMNS
-    for header, _ in columns:
+    headers, cells = compare_columns(summary)
+    for header in headers:
         table.add_column(header)
-    for a in summary:
-        table.add_row(*(cell(a) for _, cell in columns))
+    for row in cells:
+        table.add_row(*row)
     out.print(table)
-    written = _write_compare(out_dir, rows, summary)
+    written = write_compare(out_dir, rows, summary)
     out.print(f"wrote {', '.join(str(p) for p in written)}")
     return 0
-
-
-def _fmt(x: float | None, spec: str = ".3g") -> str:
-    return "n/a" if x is None else format(x, spec)
-
-
-def _of_runs(key: str) -> Callable[[dict[str, Any]], str]:
-    return lambda a: f"{a[key]}/{a['runs']}"
-
-
-#: The columns of the compare table, (header, cell of an aggregate row), for each controller.
-_CompareColumns = tuple[tuple[str, Callable[[dict[str, Any]], str]], ...]
-_SWARM_COMPARE_COLUMNS: _CompareColumns = (
-    ("variant", lambda a: str(a["variant"])),
-    ("reached", _of_runs("reached")),
-    ("establishment [s]", lambda a: _fmt(a["establishment_time_median"], ".1f")),
-    ("lower bound [s]", lambda a: _fmt(a["lower_bound_time_median"], ".1f")),
-    ("mean err last 30 s [m]", lambda a: _fmt(a["mean_error_last_30s_median"])),
-    ("overlap runs", _of_runs("overlap_runs")),
-    ("min separation [m]", lambda a: _fmt(a["min_separation"], ".2f")),
-    ("dead-locks", lambda a: str(a["deadlocks"])),
-    ("duplicate slots", lambda a: str(a["duplicate_slots"])),
-    ("claims passed", lambda a: f"{a['claims_passed']}/{a['claims_total']}"),
-)
-_FORMATION_COMPARE_COLUMNS: _CompareColumns = (
-    ("variant", lambda a: str(a["variant"])),
-    ("settled", _of_runs("settled")),
-    ("settle time [s]", lambda a: _fmt(a["settle_time_median"], ".1f")),
-    ("IAE", lambda a: _fmt(a["iae_median"], ".1f")),
-    ("max err after settle [m]", lambda a: _fmt(a["max_error_after_settle_median"])),
-    ("(2.18) violations", lambda a: str(a["zero_dynamics_violations"])),
-    ("fallbacks", lambda a: str(a["tuning_fallbacks"])),
-    ("claims passed", lambda a: f"{a['claims_passed']}/{a['claims_total']}"),
-)
-
-
-def _write_compare(
-    out_dir: FsPath, rows: list[dict[str, Any]], summary: list[dict[str, Any]]
-) -> list[FsPath]:
-    import csv
-    import io
-
-    from formationlab.results.leader import atomic_write
-
-    def write_json(tmp: FsPath) -> None:
-        tmp.write_text(json.dumps({"runs": rows, "summary": summary}, indent=2) + "\n", encoding="utf-8")
-
-    def write_csv(tmp: FsPath) -> None:
-        buf = io.StringIO()
-        writer = csv.DictWriter(buf, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-        tmp.write_text(buf.getvalue(), encoding="utf-8")
-
-    atomic_write(out_dir / "compare.json", write_json)
-    atomic_write(out_dir / "compare.csv", write_csv)
-    return [out_dir / "compare.json", out_dir / "compare.csv"]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -612,7 +428,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "compare":
             return _cmd_compare(args, out, err)
         return _cmd_plot(args, out)
-    except (InputError, ScenarioError) as exc:
+    except (InputError, ScenarioError, ValueError) as exc:
         print(f"formationlab: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:  # a folder that cannot be created, a file that cannot be read or written

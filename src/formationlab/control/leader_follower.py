@@ -13,9 +13,12 @@ from typing import Literal, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from formationlab.control.protocol import StepRecord
+from formationlab.control.safety.protocol import PassThrough, SafetyContext, SafetyFilter
 from formationlab.core.formations import Formation
 from formationlab.core.geometry import offset_point, wrap_angle
-from formationlab.core.models import Bounds
+from formationlab.core.models import Bounds, saturate
+from formationlab.core.paths import Path
 
 __all__ = [
     "Law",
@@ -331,6 +334,8 @@ class LeaderFollowerController:
         without it the fixed ``lam`` is used.
     """
 
+    kind = "leader-follower"
+
     def __init__(
         self,
         formation: Formation,
@@ -338,6 +343,12 @@ class LeaderFollowerController:
         bounds: Bounds,
         law: Law = "corrected",
         tuner: Tuner | None = None,
+        *,
+        path: Path | None = None,
+        dt: float = 0.02,
+        rng: np.random.Generator | None = None,
+        safety: SafetyFilter | None = None,
+        footprints: ArrayLike | None = None,
     ) -> None:
         n = formation.n_robots
         lm = np.broadcast_to(np.asarray(lam, dtype=float), (n, 2)).copy()
@@ -350,6 +361,15 @@ class LeaderFollowerController:
         self.bounds = bounds
         self.law: Law = law
         self.tuner = tuner
+        if not dt > 0:
+            raise ValueError(f"dt = {dt} must be > 0")
+        if tuner is not None and rng is None:
+            raise ValueError("a tuned controller needs rng")
+        self.path = path
+        self.dt = float(dt)
+        self.rng = rng
+        self.safety: SafetyFilter = PassThrough() if safety is None else safety
+        self._footprints = footprints
         off = formation.offsets
         self._levels = [
             (
@@ -362,7 +382,68 @@ class LeaderFollowerController:
             for idx in formation.levels
         ]
 
-    def step(
+    def reset(self, poses: ArrayLike) -> None:
+        """Start a run from poses ``(N, 3)`` (leader first); the safety filter forgets its state."""
+        p = np.asarray(poses, dtype=float)
+        n = self.formation.n_robots
+        if p.shape != (n, 3):
+            raise ValueError(f"initial poses must have shape ({n}, 3), got {p.shape}")
+        self.safety.reset(n)
+
+    def leader_command(self, t: float) -> FloatArray:
+        """The path's command to the leader over ``[t, t + dt)``: its average over the step.
+
+        When ``t`` is a whole number ``k`` of steps, the step ends at ``(k + 1) dt`` exactly, as the
+        simulation's clock has it.
+        """
+        if self.path is None:
+            raise ValueError("this controller has no leader path: pass path= or call drive() directly")
+        k = round(t / self.dt)
+        end = (k + 1) * self.dt if k * self.dt == t else t + self.dt
+        return np.asarray(self.path.mean_command(np.array([t]), np.array([end]))[0], dtype=float)
+
+    def step(self, t: float, poses: ArrayLike) -> tuple[FloatArray, StepRecord]:
+        """Commands ``(N, 2)`` over ``[t, t + dt)``: the leader's from the path, the followers' from the law.
+
+        The tuner (if any) chooses lambda first; the commands then pass the safety filter (``none`` by
+        default, as in the chapter) and the bounds.
+        """
+        p = np.asarray(poses, dtype=float)
+        u0 = self.leader_command(t)
+        cmd, info = self.drive(t, p, u0, rng=self.rng)
+        n = p.shape[0]
+        if isinstance(self.safety, PassThrough):
+            safe, frozen, released, events = cmd, np.zeros(n, dtype=bool), np.zeros(n, dtype=bool), ()
+        else:
+            foot = np.ones((n, 2)) if self._footprints is None else np.asarray(self._footprints, dtype=float)
+            out = self.safety.filter(t, p, cmd, SafetyContext(foot))
+            safe, sat = saturate(out.commands, self.bounds)
+            info["saturated"] = info["saturated"] | sat
+            frozen, released, events = out.frozen, out.released, out.events
+        record = StepRecord(
+            t=t,
+            nominal=cmd,
+            saturated=info["saturated"],
+            frozen=frozen,
+            released=released,
+            events=tuple(events),
+            errors=info["errors"],
+            margin=info["margin"],
+            lam=info["lam"],
+            tune_fallback=info["tune_fallback"],
+            tune_fitness=info["tune_fitness"],
+            leader_command=u0,
+        )
+        return safe, record
+
+    def closed_loop(self, t: float, poses: ArrayLike, record: StepRecord) -> FloatArray:
+        """The law at ``(t, poses)`` with a step's leader command and rates held (for Runge-Kutta stages)."""
+        if record.leader_command is None or record.lam is None:
+            raise ValueError("the record lacks the leader command or lambda")
+        cmd, _ = self.drive(t, poses, record.leader_command, info=False, lam=record.lam)
+        return cmd
+
+    def drive(
         self,
         t: float,
         poses: ArrayLike,

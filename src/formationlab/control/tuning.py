@@ -10,9 +10,7 @@ Four modes (spec 7.3 item 1, the readings A, B, C):
 * ``one-step`` (reading C, the default tuner): same constraints, fitness the one-step-ahead tracking error
   ``|e_x| exp(-lambda_x dt) + |e_y| exp(-lambda_y dt) + |e_theta + (omega_j(z) - omega_i) dt|`` of (3.12).
 * ``offline`` (reading B): one constant pair for all followers, chosen before the run by PSO over the whole
-  leader path, fitness the integrated ``|e_x| + |e_y| + |e_theta|`` of all followers, feasible when (2.18)
-  holds at every step, the command bounds being enforced by saturation (else the least-violating pair,
-  reported). The particles are simulated side by side as copies of the formation sharing one leader.
+  leader path (:func:`formationlab.sim.offline.tune_offline`, an experiment that uses the time loop).
 
 The online tuners handle all followers of one tree level in one batched PSO call (followers are the batch
 axis), so a control step costs one PSO call per level. When no candidate of a follower is feasible they
@@ -23,7 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -32,11 +30,7 @@ from formationlab.control.leader_follower import LevelState, TuneChoice, _drive_
 from formationlab.core.models import Bounds
 from formationlab.optim.pso import PSOOptions, PSOResult, RngLike, minimize
 
-if TYPE_CHECKING:
-    from formationlab.core.formations import Formation
-    from formationlab.core.paths import Path
-
-__all__ = ["TUNING_MODES", "LevelState", "OnlineTuner", "TuneChoice", "TuningSpec", "tune_offline"]
+__all__ = ["TUNING_MODES", "LevelState", "OnlineTuner", "TuneChoice", "TuningSpec", "minimize_joint"]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -174,7 +168,7 @@ class OnlineTuner:
         lo = np.full((n, 2), self.box[0])
         hi = np.full((n, 2), self.box[1])
         base = self._base(s)
-        res = _minimize_joint(lambda z: self._evaluate(base, z), lo, hi, self.options, rng)
+        res = minimize_joint(lambda z: self._evaluate(base, z), lo, hi, self.options, rng)
         return TuneChoice(
             lam=np.asarray(res.x, dtype=float),
             fitness=np.asarray(res.fun, dtype=float),
@@ -182,7 +176,7 @@ class OnlineTuner:
         )
 
 
-def _minimize_joint(
+def minimize_joint(
     evaluate: Callable[[FloatArray], tuple[FloatArray, BoolArray, FloatArray]],
     lo: FloatArray,
     hi: FloatArray,
@@ -211,88 +205,3 @@ def _minimize_joint(
         feasible=lambda z: ev(z)[1],
         violation=lambda z: ev(z)[2],
     )
-
-
-def _replicate(formation: Formation, copies: int) -> Formation:
-    """One leader and ``copies`` copies of the followers, each copy with its own tree below the leader."""
-    from formationlab.core.formations import Formation
-
-    n_f = formation.n_robots - 1
-    parent = [-1]
-    offsets = [formation.offsets[0]]
-    for c in range(copies):
-        base = 1 + c * n_f
-        for j in range(1, formation.n_robots):
-            p = int(formation.parent[j])
-            parent.append(0 if p == 0 else base + p - 1)
-            offsets.append(formation.offsets[j])
-    return Formation(
-        parent=np.asarray(parent, dtype=np.int64), offsets=np.asarray(offsets), name="replicated"
-    )
-
-
-def tune_offline(
-    formation: Formation,
-    path: Path,
-    initial: ArrayLike,
-    *,
-    dt: float,
-    t_final: float | None,
-    bounds: Bounds,
-    spec: TuningSpec,
-    rng: RngLike,
-    integrator: Any = "zoh",
-    law: Any = "corrected",
-) -> tuple[FloatArray, dict[str, Any]]:
-    """Reading B: one constant (lambda_x, lambda_y) for the whole run, chosen by PSO over the run.
-
-    Each PSO iteration simulates all particles at once, as copies of the formation that share one leader
-    (the followers do not interact). Fitness: ``sum_j integral (|e_x| + |e_y| + |e_theta|) dt``; feasible
-    when no follower-step violates (2.18) (commands are saturated to the bounds); when no pair is feasible,
-    the one with the fewest violating follower-steps is used (reported as ``feasible = False``).
-
-    Returns
-    -------
-    lam : ndarray, shape (2,)
-    info : dict
-        ``fitness``, ``feasible``, ``evaluations``.
-    """
-    from formationlab.sim.loop import simulate_formation
-
-    p0 = np.asarray(initial, dtype=float)
-    n_f = formation.n_robots - 1
-    n_p = spec.options.n_particles
-    big = _replicate(formation, n_p)
-    start = np.vstack([p0[:1], np.tile(p0[1:], (n_p, 1))])
-
-    def run(z: FloatArray) -> tuple[FloatArray, BoolArray, FloatArray]:
-        lam = np.vstack([[np.nan, np.nan], np.repeat(z, n_f, axis=0)])
-        res = simulate_formation(
-            big,
-            path,
-            start,
-            dt=dt,
-            t_final=t_final,
-            lam=np.nan_to_num(lam, nan=1.0),
-            bounds=bounds,
-            integrator=integrator,
-            law=law,
-        )
-        err = np.abs(res.errors[:, 1:]).sum(axis=-1)  # (T, P * n_f)
-        iae = (err[:-1].sum(axis=0) * dt).reshape(n_p, n_f).sum(axis=1)
-        zd = (~(res.margin[:-1, 1:] > 0)).sum(axis=0).reshape(n_p, n_f).sum(axis=1)
-        # Feasible: (2.18) holds at every step. The command bounds are enforced by saturation in the
-        # simulation; counting saturated steps as infeasible would rule out every pair from starts
-        # 8-20 m away and push lambda to the bottom of the box (measured on fig5.3: settling at 48 s
-        # instead of 11 s). When none is feasible, the fallback takes the fewest violating steps and,
-        # among equals (in fig5.5 the geometry violates (2.18) whatever lambda), the lowest IAE.
-        return iae, zd == 0, zd + 1e-9 * iae
-
-    lo = np.full(2, spec.box[0])
-    hi = np.full(2, spec.box[1])
-    res = _minimize_joint(run, lo, hi, spec.options, rng)
-    return np.asarray(res.x, dtype=float), {
-        "fitness": float(res.fun),
-        "feasible": bool(res.success),
-        "evaluations": res.nfev,
-    }

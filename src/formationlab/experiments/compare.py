@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import csv
+import io
+import json
 import math
 import re
 from collections.abc import Callable, Mapping, Sequence
@@ -11,9 +14,10 @@ from typing import Any
 import numpy as np
 
 from formationlab.experiments.runner import run_scenario
+from formationlab.results.io import atomic_write
 from formationlab.scenarios import load_scenario
 
-__all__ = ["METRICS", "SWARM_METRICS", "aggregate", "compare", "parse_seeds"]
+__all__ = ["METRICS", "SWARM_METRICS", "aggregate", "compare", "compare_columns", "parse_seeds", "write_compare"]
 
 #: Most seeds one comparison may run.
 MAX_SEEDS = 10_000
@@ -142,3 +146,68 @@ def aggregate(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
             }
         )
     return out
+
+
+def _fmt(x: float | None, spec: str = ".3g") -> str:
+    return "n/a" if x is None else format(x, spec)
+
+
+def _of_runs(key: str) -> Callable[[dict[str, Any]], str]:
+    return lambda a: f"{a[key]}/{a['runs']}"
+
+
+#: The columns of the compare table, (header, cell of an aggregate row), for each controller.
+CompareColumns = tuple[tuple[str, Callable[[dict[str, Any]], str]], ...]
+SWARM_COLUMNS: CompareColumns = (
+    ("variant", lambda a: str(a["variant"])),
+    ("reached", _of_runs("reached")),
+    ("establishment [s]", lambda a: _fmt(a["establishment_time_median"], ".1f")),
+    ("lower bound [s]", lambda a: _fmt(a["lower_bound_time_median"], ".1f")),
+    ("mean err last 30 s [m]", lambda a: _fmt(a["mean_error_last_30s_median"])),
+    ("overlap runs", _of_runs("overlap_runs")),
+    ("min separation [m]", lambda a: _fmt(a["min_separation"], ".2f")),
+    ("dead-locks", lambda a: str(a["deadlocks"])),
+    ("duplicate slots", lambda a: str(a["duplicate_slots"])),
+    ("claims passed", lambda a: f"{a['claims_passed']}/{a['claims_total']}"),
+)
+LEADER_FOLLOWER_COLUMNS: CompareColumns = (
+    ("variant", lambda a: str(a["variant"])),
+    ("settled", _of_runs("settled")),
+    ("settle time [s]", lambda a: _fmt(a["settle_time_median"], ".1f")),
+    ("IAE", lambda a: _fmt(a["iae_median"], ".1f")),
+    ("max err after settle [m]", lambda a: _fmt(a["max_error_after_settle_median"])),
+    ("(2.18) violations", lambda a: str(a["zero_dynamics_violations"])),
+    ("fallbacks", lambda a: str(a["tuning_fallbacks"])),
+    ("claims passed", lambda a: f"{a['claims_passed']}/{a['claims_total']}"),
+)
+
+
+def compare_columns(summary: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[list[str]]]:
+    """Headers and cells of the comparison table for the aggregate rows (either controller)."""
+    spec = SWARM_COLUMNS if summary and "reached" in summary[0] else LEADER_FOLLOWER_COLUMNS
+    return [h for h, _ in spec], [[cell(dict(a)) for _, cell in spec] for a in summary]
+
+
+def write_compare(
+    out_dir: FsPath, rows: list[dict[str, Any]], summary: list[dict[str, Any]]
+) -> list[FsPath]:
+    import csv
+    import io
+
+    from formationlab.results.leader import atomic_write
+
+    """Write ``compare.json`` (runs and summary) and ``compare.csv`` (runs) atomically."""
+
+    def write_json(tmp: FsPath) -> None:
+        tmp.write_text(json.dumps({"runs": rows, "summary": summary}, indent=2) + "\n", encoding="utf-8")
+
+    def write_csv(tmp: FsPath) -> None:
+        buf = io.StringIO()
+        writer = csv.DictWriter(buf, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+        tmp.write_text(buf.getvalue(), encoding="utf-8")
+
+    atomic_write(out_dir / "compare.json", write_json)
+    atomic_write(out_dir / "compare.csv", write_csv)
+    return [out_dir / "compare.json", out_dir / "compare.csv"]

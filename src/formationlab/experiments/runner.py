@@ -1,4 +1,4 @@
-"""Run a scenario end to end: simulate, check its claims, summarise."""
+"""Run a scenario end to end: the loop, then its claims, then the summary."""
 
 from __future__ import annotations
 
@@ -9,11 +9,11 @@ from typing import Any
 import numpy as np
 
 from formationlab.results.claims import evaluate_claims
-from formationlab.results.leader import Result, summarize
-from formationlab.scenarios import Scenario, SwarmScenario, load_scenario
-from formationlab.sim.loop import ProgressCallback, simulate, simulate_swarm_scenario
-from formationlab.results.swarm_claims import evaluate_swarm_claims
-from formationlab.results.swarm import SwarmResult, summarize_swarm
+from formationlab.results.summary import summarize
+from formationlab.results.trajectory import Trajectory
+from formationlab.scenarios import AnyScenario, Scenario, load_scenario
+from formationlab.sim.loop import ProgressCallback
+from formationlab.sim.simulation import Simulation
 
 __all__ = ["run_scenario"]
 
@@ -31,40 +31,14 @@ def _reference_scenario(name: str, overrides: Mapping[str, Any]) -> Any:
         return load_scenario(name)
 
 
-def _run_swarm(
-    scenario: SwarmScenario,
-    *,
-    rng: int | np.random.Generator | None,
-    t_final: float | None,
-    callback: ProgressCallback | None,
-) -> tuple[Any, dict[str, Any]]:
-    result = simulate_swarm_scenario(scenario, rng=rng, t_final=t_final, callback=callback)
-    seed = result.seed if result.seed is not None else scenario.seed
-
-    @cache
-    def reference(name: str) -> SwarmResult:
-        return simulate_swarm_scenario(
-            _reference_scenario(name, scenario.overrides), rng=seed, t_final=t_final
-        )
-
-    claims = evaluate_swarm_claims(result, list(scenario.claims), reference)
-    summary = summarize_swarm(result, claims)
-    summary.update(
-        {"figure": scenario.figure, "description": scenario.description, "source": scenario.source}
-    )
-    return result, summary
-
-
 def run_scenario(
-    scenario: Scenario | SwarmScenario,
+    scenario: AnyScenario,
     *,
     rng: int | np.random.Generator | None = None,
     t_final: float | None = None,
     callback: ProgressCallback | None = None,
-) -> tuple[Any, dict[str, Any]]:
-    """Simulate a scenario and evaluate its claims.
-
-    A leader-follower scenario gives a :class:`Result`, a swarm scenario a ``SwarmResult``.
+) -> tuple[Trajectory, dict[str, Any]]:
+    """Simulate a scenario (:class:`~formationlab.sim.simulation.Simulation`) and evaluate its claims.
 
     Claims that compare with a reference scenario (``reference = "fig5.1a"``) run that built-in scenario
     with the same seed, and with the same ``t_final`` override when one is given (otherwise with its own
@@ -72,27 +46,22 @@ def run_scenario(
 
     Returns
     -------
-    result : Result
+    result : Trajectory
     summary : dict
-        The content of ``summary.json`` (see :func:`formationlab.results.leader.summarize`), with the claims.
+        The content of ``summary.json`` (:func:`formationlab.results.summary.summarize`), with the claims,
+        the scenario's figure, description and source.
     """
-    if isinstance(scenario, SwarmScenario):
-        return _run_swarm(scenario, rng=rng, t_final=t_final, callback=callback)
-    result = simulate(scenario, rng=rng, t_final=t_final, callback=callback)
+    result = Simulation(scenario, rng, t_final=t_final, callback=callback).run()
     seed = result.seed if result.seed is not None else scenario.seed
 
     @cache
-    def reference(name: str) -> Result:
-        return simulate(_reference_scenario(name, scenario.overrides), rng=seed, t_final=t_final)
+    def reference(name: str) -> Trajectory:
+        return Simulation(_reference_scenario(name, scenario.overrides), seed, t_final=t_final).run()
 
     claims = evaluate_claims(result, list(scenario.claims), reference)
     summary = summarize(result, claims)
-    summary.update(
-        {
-            "figure": scenario.figure,
-            "description": scenario.description,
-            "scheme": scenario.formation.name,
-            "source": scenario.source,
-        }
-    )
+    summary.update({"figure": scenario.figure, "description": scenario.description})
+    if isinstance(scenario, Scenario):
+        summary["scheme"] = scenario.formation.name
+    summary["source"] = scenario.source
     return result, summary

@@ -1,4 +1,4 @@
-"""Checks of the chapter's claims (spec section 9.1) on simulation results.
+"""Checks of the chapter's claims (docs/theory.md §9) on any run: one registry, one entry point.
 
 Each claim kind is a function ``(result, params, context) -> value``; the claim passes when ``value``
 compares with the scenario's ``threshold`` as the kind says (``<`` or ``>``). Scenarios list their claims
@@ -15,12 +15,22 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from formationlab.results.leader import Result
+from formationlab.results.summary import overlap_steps
+from formationlab.results.trajectory import Trajectory
+from formationlab.core.geometry import wrap_angle
 
-__all__ = ["CLAIM_KINDS", "ClaimKind", "ClaimSpec", "evaluate_claims", "follower_path_length", "loss_time"]
+__all__ = [
+    "CLAIM_KINDS",
+    "ClaimKind",
+    "ClaimSpec",
+    "evaluate_claims",
+    "follower_path_length",
+    "kinds_for",
+    "loss_time",
+]
 
 FloatArray = NDArray[np.float64]
-ReferenceRunner = Callable[[str], Result]
+ReferenceRunner = Callable[[str], Trajectory]
 
 
 @dataclass(frozen=True)
@@ -43,11 +53,12 @@ class ClaimKind:
     compare: str
     params: Mapping[str, Any]
     description: str
+    controller: str = "leader-follower"
 
 
-def _segment_windows(result: Result, turning: bool) -> list[tuple[float, float, float]]:
+def _segment_windows(result: Trajectory, turning: bool) -> list[tuple[float, float, float]]:
     """``(start, end, omega)`` of the leader path's turn (or straight) segments within the run."""
-    seg = result.segments
+    seg = result["segments"]
     bounds = np.concatenate([[0.0], np.cumsum(seg[:, 0])])
     t_end = float(result.t[-1])
     out = []
@@ -58,7 +69,7 @@ def _segment_windows(result: Result, turning: bool) -> list[tuple[float, float, 
     return out
 
 
-def straight_slot_error(result: Result, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
+def straight_slot_error(result: Trajectory, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
     """Largest follower distance from its slot over the second half of every straight leader segment.
 
     NaN (the claim fails) when the run contains no straight segment.
@@ -73,14 +84,14 @@ def straight_slot_error(result: Result, params: Mapping[str, Any], ref: Referenc
     return worst
 
 
-def final_slot_error(result: Result, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
+def final_slot_error(result: Trajectory, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
     """Largest follower distance from its slot over the last ``params["window"]`` seconds of the run."""
     mask = result.t >= result.t[-1] - params["window"]
     return float(result.slot_error()[mask, 1:].max())
 
 
 def last_follower_speed_in_turns(
-    result: Result, params: Mapping[str, Any], ref: ReferenceRunner | None
+    result: Trajectory, params: Mapping[str, Any], ref: ReferenceRunner | None
 ) -> float:
     """Largest ratio, over the leader's turns, of the last follower's mean speed to the leader's.
 
@@ -99,7 +110,7 @@ def last_follower_speed_in_turns(
     return max(ratios) if ratios else math.nan
 
 
-def moderate_turn_curvature(result: Result, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
+def moderate_turn_curvature(result: Trajectory, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
     """Largest relative deviation of a follower's mean turn rate from the leader's in a moderate turn.
 
     Turn rates, not path curvatures, are compared: in a steady turn every follower turns at ``omega_i``
@@ -122,30 +133,30 @@ def moderate_turn_curvature(result: Result, params: Mapping[str, Any], ref: Refe
     return worst
 
 
-def follower_path_length(result: Result) -> float:
+def follower_path_length(result: Trajectory) -> float:
     """Total distance travelled by all followers [m]."""
     d = np.diff(result.poses[:, 1:, :2], axis=0)
     return float(np.hypot(d[..., 0], d[..., 1]).sum())
 
 
-def loss_time(result: Result, tolerance: float) -> float:
+def loss_time(result: Trajectory, tolerance: float) -> float:
     """Time [s] during which some follower is farther than ``tolerance`` from its slot."""
     lost = result.slot_error()[:, 1:].max(axis=1) > tolerance
     return float(lost[:-1].sum() * result.dt)
 
 
-def _reference(params: Mapping[str, Any], ref: ReferenceRunner | None) -> Result:
+def _reference(params: Mapping[str, Any], ref: ReferenceRunner | None) -> Trajectory:
     if ref is None:
         raise ValueError("this claim compares with a reference scenario; pass a reference runner")
     return ref(str(params["reference"]))
 
 
-def path_length_ratio(result: Result, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
+def path_length_ratio(result: Trajectory, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
     """Followers' total path length divided by that of the reference scenario."""
     return follower_path_length(result) / follower_path_length(_reference(params, ref))
 
 
-def loss_time_ratio(result: Result, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
+def loss_time_ratio(result: Trajectory, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
     """Time with the formation lost (a follower off its slot) divided by the reference scenario's."""
     other = loss_time(_reference(params, ref), params["slot_tolerance"])
     own = loss_time(result, params["slot_tolerance"])
@@ -156,7 +167,7 @@ def _window(t: FloatArray, params: Mapping[str, Any]) -> NDArray[np.bool_]:
     return (t >= float(params["t_start"])) & (t <= float(params["t_end"]))
 
 
-def _followers(result: Result, params: Mapping[str, Any]) -> slice | list[int]:
+def _followers(result: Trajectory, params: Mapping[str, Any]) -> slice | list[int]:
     """``follower = 0`` means every follower, ``k`` follower k, ``-1`` the last one."""
     k = int(params["follower"])
     if k == 0:
@@ -164,30 +175,30 @@ def _followers(result: Result, params: Mapping[str, Any]) -> slice | list[int]:
     return [result.n_robots - 1 if k < 0 else k]
 
 
-def max_position_error(result: Result, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
+def max_position_error(result: Trajectory, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
     """Largest position error ``|(e_x, e_y)|`` [m] in the window ``[t_start, t_end]``."""
     mask = _window(result.t, params)
     err = result.position_error[:, _followers(result, params)][mask]
     return float(err.max()) if err.size else math.nan
 
 
-def max_heading_error(result: Result, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
+def max_heading_error(result: Trajectory, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
     """Largest ``|e_theta|`` [rad] in the window ``[t_start, t_end]``."""
     mask = _window(result.t, params)
-    err = np.abs(result.errors[:, _followers(result, params), 2][mask])
+    err = np.abs(result["errors"][:, _followers(result, params), 2][mask])
     return float(err.max()) if err.size else math.nan
 
 
 def speed_saturation_fraction(
-    result: Result, params: Mapping[str, Any], ref: ReferenceRunner | None
+    result: Trajectory, params: Mapping[str, Any], ref: ReferenceRunner | None
 ) -> float:
     """Fraction of steps in the window where a speed limit clipped the follower's command."""
     mask = _window(result.t[:-1], params)
-    sat = result.saturated[mask][:, _followers(result, params), 0]
+    sat = result["saturated"][mask][:, _followers(result, params), 0]
     return float(sat.mean()) if sat.size else math.nan
 
 
-def min_speed_ratio(result: Result, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
+def min_speed_ratio(result: Trajectory, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
     """Lowest speed of the follower(s) in the window divided by the leader's mean speed there."""
     mask = _window(result.t[:-1], params)
     v = result.commands[mask]
@@ -198,7 +209,7 @@ def min_speed_ratio(result: Result, params: Mapping[str, Any], ref: ReferenceRun
 
 
 def _turn_mask(
-    result: Result, t: FloatArray, second_half_straights: bool = False
+    result: Trajectory, t: FloatArray, second_half_straights: bool = False
 ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
     turn = np.zeros(t.shape, dtype=bool)
     straight = np.zeros(t.shape, dtype=bool)
@@ -209,7 +220,7 @@ def _turn_mask(
     return turn, straight
 
 
-def turn_heading_peak_ratio(result: Result, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
+def turn_heading_peak_ratio(result: Trajectory, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
     """Peak ``|e_theta|`` during the leader's turns over the peak in the second halves of its straights.
 
     Both after ``t_start`` (past the initial gathering). A ratio well above 1 says the heading-error peaks
@@ -217,35 +228,92 @@ def turn_heading_peak_ratio(result: Result, params: Mapping[str, Any], ref: Refe
     """
     turn, straight = _turn_mask(result, result.t, second_half_straights=True)
     after = result.t >= params["t_start"]
-    eth = np.abs(result.errors[:, 1:, 2])
+    eth = np.abs(result["errors"][:, 1:, 2])
     a, b = eth[turn & after], eth[straight & after]
     if not a.size or not b.size:
         return math.nan
     return float(a.max()) / float(b.max()) if b.max() > 0 else math.inf
 
 
-def violations_in_turns(result: Result, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
+def violations_in_turns(result: Trajectory, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
     """Fraction of the (2.18) violations (follower-steps) that fall in the leader's turns; NaN if none."""
     turn, _ = _turn_mask(result, result.t[:-1])
-    viol = ~(result.margin[:-1, 1:] > 0)
+    viol = ~(result["margin"][:-1, 1:] > 0)
     total = int(viol.sum())
     return float(viol[turn].sum()) / total if total else math.nan
 
 
-def _iae_after(result: Result, t_start: float) -> float:
+def _iae_after(result: Trajectory, t_start: float) -> float:
     mask = result.t[:-1] >= t_start
-    return float(np.abs(result.errors[:-1][mask, 1:]).sum() * result.dt)
+    return float(np.abs(result["errors"][:-1][mask, 1:]).sum() * result.dt)
 
 
-def iae_ratio(result: Result, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
+def iae_ratio(result: Trajectory, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
     """IAE (sum over followers of |e_x| + |e_y| + |e_theta|) after ``t_start``, over the reference's."""
     own = _iae_after(result, params["t_start"])
     other = _iae_after(_reference(params, ref), params["t_start"])
     return own / other if other > 0 else (math.inf if own > 0 else 1.0)
 
 
-#: Claim kinds by name.
-CLAIM_KINDS: dict[str, ClaimKind] = {
+def reach_error(result: Trajectory, params: Mapping[str, Any], ref: Any) -> float:
+    """Mean distance to the slots over the last window [m] (C5.3-1: reach, then track).
+
+    Infinite if the vehicles never were all within the reach radius at once.
+    """
+    inside = np.all(result.slot_distance < float(result.meta["radius"]), axis=1)
+    if not inside.any():
+        return math.inf
+    last = result.t >= result.t[-1] - params["window"]
+    return float(result.slot_distance[last].mean())
+
+
+def heading_change_excess(result: Trajectory, params: Mapping[str, Any], ref: Any) -> float:
+    """Largest heading change per step outside releases, over ``gamma_max dt`` (C5.3-2: smooth paths)."""
+    dth = np.abs(wrap_angle(np.diff(result.poses[..., 2], axis=0)))
+    dth = np.where(result["released"], 0.0, dth)
+    bound = float(params["gamma_max"]) or float(result.meta.get("omega_max", 0.0))
+    limit = bound * result.dt
+    return float(dth.max() / limit) if limit > 0 else math.inf
+
+
+def overlaps(result: Trajectory, params: Mapping[str, Any], ref: Any) -> float:
+    """Samples with overlapping vehicle rectangles (C5.3-3: no collisions)."""
+    return float(overlap_steps(result.poses, result.footprints))
+
+
+def unreleased_deadlocks(result: Trajectory, params: Mapping[str, Any], ref: Any) -> float:
+    """Dead-locks not released by a reverse move, plus vehicles still frozen at the end (C5.3-4).
+
+    Every dead-lock must be released by a backward move and none may persist.
+    """
+    bad = 0
+    for e in result.events:
+        if e["type"] == "release":
+            r = int(e["robots"][0])
+            k = round(e["t"] / result.dt)
+            if not (result.commands[k:, r, 0] < 0).any():
+                bad += 1
+    return float(bad + int(result["frozen"][-1].sum()))
+
+
+def deadlocks(result: Trajectory, params: Mapping[str, Any], ref: Any) -> float:
+    """Number of dead-locks detected (4.16)."""
+    return float(sum(e["type"] == "deadlock" for e in result.events))
+
+
+def reference_reaches(result: Trajectory, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
+    """1 if both this run and the reference scenario (same seed) reach their formation (C5.3-5).
+
+    Success should not depend on the formation type.
+    """
+    if ref is None:
+        raise ValueError("this claim compares with a reference scenario; pass a reference runner")
+    other = ref(str(params["reference"]))
+    both = [np.all(r.slot_distance < float(r.meta["radius"]), axis=1).any() for r in (result, other)]
+    return 1.0 if all(both) else 0.0
+
+
+_LEADER_FOLLOWER_KINDS: dict[str, ClaimKind] = {
     "straight_slot_error": ClaimKind(
         straight_slot_error, "<", {}, "max slot error [m], second half of each straight leader segment"
     ),
@@ -315,11 +383,39 @@ CLAIM_KINDS: dict[str, ClaimKind] = {
 }
 
 
+_SWARM_KINDS: dict[str, ClaimKind] = {
+    "reach_error": ClaimKind(
+        reach_error, "<", {"window": 30.0}, "mean slot distance over the last window [m]", "swarm"
+    ),
+    "heading_change_excess": ClaimKind(
+        heading_change_excess,
+        "<",
+        {"gamma_max": 0.0},
+        "max heading change per step / (gamma_max dt), no releases",
+        "swarm",
+    ),
+    "overlaps": ClaimKind(overlaps, "<", {}, "samples with overlapping vehicle rectangles", "swarm"),
+    "unreleased_deadlocks": ClaimKind(unreleased_deadlocks, "<", {}, "dead-locks not released by reversing", "swarm"),
+    "deadlocks": ClaimKind(deadlocks, ">", {}, "number of dead-locks detected", "swarm"),
+    "reference_reaches": ClaimKind(
+        reference_reaches, ">", {"reference": ""}, "1 if this and the reference reach", "swarm"
+    ),
+}
+
+
+#: Claim kinds by name, of both controllers (``ClaimKind.controller`` says which).
+CLAIM_KINDS: dict[str, ClaimKind] = {**_LEADER_FOLLOWER_KINDS, **_SWARM_KINDS}
+
+
+def kinds_for(controller: str) -> dict[str, ClaimKind]:
+    """The claim kinds a scenario of this controller may use."""
+    return {k: v for k, v in CLAIM_KINDS.items() if v.controller == controller}
+
+
 def evaluate_claims(
     result: Any,
     claims: list[ClaimSpec],
     reference: Callable[[str], Any] | None = None,
-    kinds: Mapping[str, ClaimKind] | None = None,
 ) -> list[dict[str, Any]]:
     """Evaluate claims on a result.
 
@@ -331,7 +427,7 @@ def evaluate_claims(
     """
     out = []
     for c in claims:
-        kind = (CLAIM_KINDS if kinds is None else kinds)[c.kind]
+        kind = CLAIM_KINDS[c.kind]
         params = {**kind.params, **c.params}
         value = float(kind.check(result, params, reference))
         compare = c.compare or kind.compare

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from formationlab.control.swarm import kernel as _swarm_kernel
 from formationlab.core.assignment import ASSIGNMENTS
-from formationlab.results.claims import CLAIM_KINDS, ClaimSpec
+from formationlab.results.claims import ClaimSpec, kinds_for
 from formationlab.core.formations import SCHEMES, SIDED_SCHEMES, Formation, build_scheme
 from formationlab.core.models import Bounds
 from formationlab.core.paths import BUILTIN_PATHS, Path, builtin_path
@@ -28,8 +28,7 @@ from formationlab.optim.pso import CLERC_KENNEDY, PSOOptions
 from formationlab.control.safety.freeze import BEARINGS, SafetyParams
 from formationlab.scenarios._reader import MISSING as _Missing
 from formationlab.scenarios._reader import ScenarioError, TableReader
-from formationlab.sim.loop import check_run_size
-from formationlab.results.swarm_claims import SWARM_CLAIM_KINDS
+from formationlab.core.budget import check_run_size
 from formationlab.control.swarm.controller import (
     BACKENDS,
     PATTERNS,
@@ -41,6 +40,7 @@ from formationlab.control.swarm.controller import (
 from formationlab.control.tuning import TUNING_MODES, TuningSpec
 
 __all__ = [
+    "AnyScenario",
     "InitialSpec",
     "Scenario",
     "ScenarioError",
@@ -57,7 +57,7 @@ InitialMode = Literal["slots", "random", "poses"]
 
 @dataclass(frozen=True)
 class InitialSpec:
-    """How the followers' initial poses are chosen (see :func:`formationlab.sim.loop.initial_poses`)."""
+    """How the followers' initial poses are chosen (see :func:`formationlab.sim.build.initial_poses`)."""
 
     mode: InitialMode = "slots"
     position_jitter: float = 0.0
@@ -368,7 +368,7 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
         if not isinstance(sw.data.get(key, True), bool):
             sw.fail(key, sw.data[key], "expected true or false")
     sw.finish()
-    claims = tuple(_claim(c, SWARM_CLAIM_KINDS) for c in top.tables("claims"))
+    claims = tuple(_claim(c, kinds_for("swarm")) for c in top.tables("claims"))
     top.finish()
     return SwarmScenario(
         name=name,
@@ -575,7 +575,8 @@ def _initial(tab: TableReader, n: int) -> InitialSpec:
     )
 
 
-def _claim(tab: TableReader, kinds: Mapping[str, Any] = CLAIM_KINDS) -> ClaimSpec:
+def _claim(tab: TableReader, kinds: Mapping[str, Any] | None = None) -> ClaimSpec:
+    kinds = kinds_for("leader-follower") if kinds is None else kinds
     cid = tab.string("id")
     text = tab.string("text", "")
     kind_name = tab.string("kind", choices=tuple(kinds))

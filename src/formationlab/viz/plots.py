@@ -1,6 +1,7 @@
 """Figures as in the chapter: trajectories with robot triangles, and tracking errors against time.
 
-The only module that imports matplotlib (the ``Agg`` backend is used when saving files). Each ``plot_*``
+The only module that imports matplotlib. Files are drawn on figures that belong to no pyplot window, so
+saving works with any backend and this module never selects one. Each ``plot_*``
 function takes an optional ``ax`` and returns it, so figures can be composed.
 """
 
@@ -9,18 +10,14 @@ from __future__ import annotations
 from pathlib import Path as FsPath
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
 
-from formationlab.results.leader import Result, atomic_write
-from formationlab.results.swarm import SwarmResult
+from formationlab.results.io import atomic_write
+from formationlab.results.trajectory import Trajectory
 
 __all__ = [
     "plot_errors",
@@ -52,12 +49,12 @@ def _finish_plan_view(ax: Axes, title: str, legend_size: str) -> None:
     ax.legend(loc="best", fontsize=legend_size)
 
 
-def plot_trajectories(result: Result, ax: Axes | None = None, *, n_marks: int = 8) -> Axes:
+def plot_trajectories(result: Trajectory, ax: Axes | None = None, *, n_marks: int = 8) -> Axes:
     """Robot paths with triangles at regular intervals; start poses hollow, the others filled.
 
     Parameters
     ----------
-    result : Result
+    result : Trajectory
     ax : matplotlib Axes, optional
     n_marks : int
         Number of filled triangles per robot after the start.
@@ -87,7 +84,7 @@ def plot_trajectories(result: Result, ax: Axes | None = None, *, n_marks: int = 
     return ax
 
 
-def plot_errors(result: Result, axes: np.ndarray[Any, Any] | None = None) -> np.ndarray[Any, Any]:
+def plot_errors(result: Trajectory, axes: np.ndarray[Any, Any] | None = None) -> np.ndarray[Any, Any]:
     """Tracking errors ``e_x, e_y`` [m] and ``e_theta`` [rad] of every follower against time.
 
     The leader's turn segments are shaded.
@@ -99,8 +96,8 @@ def plot_errors(result: Result, axes: np.ndarray[Any, Any] | None = None) -> np.
     if axes is None:
         _, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
     labels = ("$e_x$ [m]", "$e_y$ [m]", r"$e_\theta$ [rad]")
-    bounds = np.concatenate([[0.0], np.cumsum(result.segments[:, 0])])
-    turns = [(bounds[s], bounds[s + 1]) for s in range(len(result.segments)) if result.segments[s, 2] != 0]
+    bounds = np.concatenate([[0.0], np.cumsum(result["segments"][:, 0])])
+    turns = [(bounds[s], bounds[s + 1]) for s in range(len(result["segments"])) if result["segments"][s, 2] != 0]
     for c in range(3):
         ax = axes[c]
         for start, end in turns:  # the leader's turns, shaded
@@ -109,7 +106,7 @@ def plot_errors(result: Result, axes: np.ndarray[Any, Any] | None = None) -> np.
         for j in range(1, result.n_robots):
             ax.plot(
                 result.t,
-                result.errors[:, j, c],
+                result["errors"][:, j, c],
                 color=_COLORS[j % len(_COLORS)],
                 lw=1.0,
                 label=f"follower {j}",
@@ -122,7 +119,7 @@ def plot_errors(result: Result, axes: np.ndarray[Any, Any] | None = None) -> np.
     return axes
 
 
-def plot_lambda(result: Result, axes: np.ndarray[Any, Any] | None = None) -> np.ndarray[Any, Any]:
+def plot_lambda(result: Trajectory, axes: np.ndarray[Any, Any] | None = None) -> np.ndarray[Any, Any]:
     """The attenuation rates ``lambda_x``, ``lambda_y`` each follower used, against time.
 
     Returns
@@ -135,10 +132,10 @@ def plot_lambda(result: Result, axes: np.ndarray[Any, Any] | None = None) -> np.
     for c, label in enumerate((r"$\lambda_x$ [1/s]", r"$\lambda_y$ [1/s]")):
         ax = axes[c]
         for j in range(1, result.n_robots):
-            ax.plot(t, result.lam[:, j, c], color=_COLORS[j % len(_COLORS)], lw=0.8, label=f"follower {j}")
+            ax.plot(t, result["lam"][:, j, c], color=_COLORS[j % len(_COLORS)], lw=0.8, label=f"follower {j}")
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
-    mode = result.extra.get("tuning", "fixed")
+    mode = result.meta.get("tuning", "fixed")
     axes[0].set_title(f"{result.scenario}: attenuation rates ({mode} tuning)")
     axes[0].legend(loc="best", fontsize="small")
     axes[-1].set_xlabel("t [s]")
@@ -187,7 +184,7 @@ def plot_pso_stability(w: float, c1_max: float, c2_max: float, ax: Axes | None =
 
 def save_pso_stability(w: float, c1_max: float, c2_max: float, path: FsPath) -> FsPath:
     """Draw :func:`plot_pso_stability` into ``path`` (atomically)."""
-    fig, ax = plt.subplots(figsize=(6.5, 5), layout="constrained")
+    fig, ax = _figure(figsize=(6.5, 5))
     plot_pso_stability(w, c1_max, c2_max, ax)
     _save(fig, FsPath(path))
     return FsPath(path)
@@ -195,24 +192,32 @@ def save_pso_stability(w: float, c1_max: float, c2_max: float, path: FsPath) -> 
 
 def _save(fig: Figure, path: FsPath) -> None:
     atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120))
-    plt.close(fig)
 
 
-def save_plots(result: Result, out_dir: FsPath) -> list[FsPath]:
-    """Write ``trajectories.png``, ``errors.png`` and, for a tuned run, ``lambda.png`` (atomically).
+def _figure(nrows: int = 1, figsize: tuple[float, float] = (7, 6), **kw: Any) -> tuple[Figure, Any]:
+    """A figure outside pyplot (no window, no backend choice) with ``nrows`` axes."""
+    fig = Figure(figsize=figsize, layout="constrained")
+    return fig, fig.subplots(nrows, 1, **kw)
 
-    Returns the paths written.
+
+def save_plots(result: Trajectory, out_dir: FsPath) -> list[FsPath]:
+    """Write a run's plots into ``out_dir`` (atomically) and return their paths.
+
+    Leader-follower runs: ``trajectories.png``, ``errors.png`` and, for a tuned run, ``lambda.png``;
+    swarm runs: ``trajectories.png`` and ``distance.png``.
     """
+    if result.controller == "swarm":
+        return _save_swarm_plots(result, FsPath(out_dir))
     out = FsPath(out_dir)
-    fig, ax = plt.subplots(figsize=(7, 6), layout="constrained")
+    fig, ax = _figure(figsize=(7, 6))
     plot_trajectories(result, ax)
     _save(fig, out / "trajectories.png")
-    fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True, layout="constrained")
+    fig, axes = _figure(3, figsize=(7, 7), sharex=True)
     plot_errors(result, axes)
     _save(fig, out / "errors.png")
     written = [out / "trajectories.png", out / "errors.png"]
-    if result.extra.get("tuning", "fixed") != "fixed":
-        fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True, layout="constrained")
+    if result.meta.get("tuning", "fixed") != "fixed":
+        fig, axes = _figure(2, figsize=(7, 5), sharex=True)
         plot_lambda(result, axes)
         _save(fig, out / "lambda.png")
         written.append(out / "lambda.png")
@@ -227,35 +232,35 @@ def _rectangle(pose: np.ndarray[Any, Any], length: float, width: float) -> np.nd
     return np.column_stack([x + local[:, 0] * c - local[:, 1] * s, y + local[:, 0] * s + local[:, 1] * c])
 
 
-def plot_swarm_trajectories(result: SwarmResult, ax: Axes | None = None, *, n_marks: int = 6) -> Axes:
+def plot_swarm_trajectories(result: Trajectory, ax: Axes | None = None, *, n_marks: int = 6) -> Axes:
     """Vehicle paths with their rectangles at regular intervals (hollow at the start).
 
     The virtual vehicles' tracks are dashed; freezes (x) and dead-lock releases (red circles) are marked.
     """
     if ax is None:
         _, ax = plt.subplots(figsize=(7, 6))
-    length, width = result.vehicle
+    foot = result.footprints
     pos = result.poses
     marks = np.linspace(0, pos.shape[0] - 1, n_marks + 1).round().astype(int)
     for r in range(pos.shape[1]):
         color = _COLORS[r % len(_COLORS)]
         ax.plot(pos[:, r, 0], pos[:, r, 1], color=color, lw=1.0, label=f"vehicle {r}")
-        ax.plot(result.slots[:, r, 0], result.slots[:, r, 1], color=color, lw=0.6, ls="--", alpha=0.6)
+        ax.plot(result["slots"][:, r, 0], result["slots"][:, r, 1], color=color, lw=0.6, ls="--", alpha=0.6)
         for k in marks:
             ax.add_patch(
                 Polygon(
-                    _rectangle(pos[k, r], length, width),
+                    _rectangle(pos[k, r], foot[r, 0], foot[r, 1]),
                     closed=True,
                     facecolor="none" if k == 0 else color,
                     edgecolor=color,
                     lw=0.8,
                 )
             )
-        fz = np.flatnonzero(np.diff(np.concatenate([[False], result.frozen[:, r]]).astype(int)) == 1)
+        fz = np.flatnonzero(np.diff(np.concatenate([[False], result["frozen"][:, r]]).astype(int)) == 1)
         ax.plot(pos[fz, r, 0], pos[fz, r, 1], "x", color="k", ms=5)
-        rel = np.flatnonzero(np.diff(np.concatenate([[False], result.released[:, r]]).astype(int)) == 1)
+        rel = np.flatnonzero(np.diff(np.concatenate([[False], result["released"][:, r]]).astype(int)) == 1)
         ax.plot(pos[rel, r, 0], pos[rel, r, 1], "o", mfc="none", mec="red", ms=9)
-    site = result.site
+    site = float(result.meta["site"])
     ax.plot([-site, site, site, -site, -site], [-site, -site, site, site, -site], color="0.6", lw=0.8)
     _finish_plan_view(
         ax, f"{result.scenario}: trajectories (hollow: start; x freeze; red o release)", "x-small"
@@ -263,7 +268,7 @@ def plot_swarm_trajectories(result: SwarmResult, ax: Axes | None = None, *, n_ma
     return ax
 
 
-def plot_slot_distance(result: SwarmResult, ax: Axes | None = None) -> Axes:
+def plot_slot_distance(result: Trajectory, ax: Axes | None = None) -> Axes:
     """Distance of every vehicle from its virtual vehicle against time; frozen and releasing steps marked."""
     if ax is None:
         _, ax = plt.subplots(figsize=(7, 4))
@@ -271,11 +276,12 @@ def plot_slot_distance(result: SwarmResult, ax: Axes | None = None) -> Axes:
     for r in range(d.shape[1]):
         color = _COLORS[r % len(_COLORS)]
         ax.plot(result.t, d[:, r], color=color, lw=1.0, label=f"vehicle {r}")
-        k = np.flatnonzero(result.frozen[:, r])
+        k = np.flatnonzero(result["frozen"][:, r])
         ax.plot(result.t[k], d[k, r], ".", color=color, ms=2)
-        k = np.flatnonzero(result.released[:, r])
+        k = np.flatnonzero(result["released"][:, r])
         ax.plot(result.t[k], d[k, r], "o", mfc="none", mec="red", ms=4)
-    ax.axhline(result.radius, color="0.4", ls="--", lw=0.8, label=f"reach radius {result.radius:g} m")
+    radius = float(result.meta["radius"])
+    ax.axhline(radius, color="0.4", ls="--", lw=0.8, label=f"reach radius {radius:g} m")
     ax.set_yscale("symlog", linthresh=1.0)
     ax.set_ylim(bottom=0.0)
     ax.set_xlabel("t [s]")
@@ -286,13 +292,12 @@ def plot_slot_distance(result: SwarmResult, ax: Axes | None = None) -> Axes:
     return ax
 
 
-def save_swarm_plots(result: SwarmResult, out_dir: FsPath) -> list[FsPath]:
+def _save_swarm_plots(result: Trajectory, out: FsPath) -> list[FsPath]:
     """Write ``trajectories.png`` and ``distance.png`` of a swarm run (atomically)."""
-    out = FsPath(out_dir)
-    fig, ax = plt.subplots(figsize=(7.5, 7), layout="constrained")
+    fig, ax = _figure(figsize=(7.5, 7))
     plot_swarm_trajectories(result, ax)
     _save(fig, out / "trajectories.png")
-    fig, ax = plt.subplots(figsize=(7.5, 4.5), layout="constrained")
+    fig, ax = _figure(figsize=(7.5, 4.5))
     plot_slot_distance(result, ax)
     _save(fig, out / "distance.png")
     return [out / "trajectories.png", out / "distance.png"]

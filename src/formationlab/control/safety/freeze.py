@@ -10,7 +10,8 @@ released as well.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
@@ -18,9 +19,12 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
+from formationlab._typing import FloatArray
+from formationlab.control.protocol import Event
+from formationlab.control.safety.protocol import SafetyContext, SafetyOutcome
 from formationlab.core.geometry import wrap_angle
 
-__all__ = ["BEARINGS", "SafetyParams", "blocking_pairs", "deadlocked"]
+__all__ = ["BEARINGS", "FreezeFilter", "FreezeRules", "SafetyParams", "blocking_pairs", "deadlocked"]
 
 Bearing = Literal["relative", "absolute"]
 BEARINGS: tuple[str, ...] = ("relative", "absolute")
@@ -129,3 +133,118 @@ def deadlocked(block: ArrayLike, cycles: bool = True) -> list[list[int]]:
     n_comp, labels = connected_components(csr_matrix(B), directed=True, connection="strong")
     groups = [sorted(np.flatnonzero(labels == c).tolist()) for c in range(n_comp)]
     return sorted((g for g in groups if len(g) > 1), key=lambda g: g[0])
+
+
+@dataclass(frozen=True)
+class FreezeRules:
+    """How the freeze filter releases and holds robots (the extensions are off in the chapter's reading).
+
+    Attributes
+    ----------
+    v_rev : float
+        Reverse speed of the release manoeuvre [m/s].
+    release_turn : callable
+        ``sign(bearing of the blocker) -> omega`` of a reversing robot: it turns its nose away.
+    hold_turn : callable or None
+        ``nominal omega -> omega`` of a frozen robot (turn in place); None: a frozen robot does not turn.
+    cycles : bool
+        Release cycles of any length in the wait-for graph, not only mutual pairs.
+    starvation_steps : int
+        Release a robot frozen for more than this many steps (0: off).
+    min_release_steps : int
+        A release lasts at least this many steps.
+    """
+
+    v_rev: float = 0.5
+    release_turn: Callable[[FloatArray], FloatArray] = field(default=lambda s: -0.4 * s)
+    hold_turn: Callable[[FloatArray], FloatArray] | None = None
+    cycles: bool = False
+    starvation_steps: int = 0
+    min_release_steps: int = 0
+
+
+class FreezeFilter:
+    """The chapter's collision avoidance, ``[safety] method = "freeze"``: (4.11)-(4.16).
+
+    A robot blocked by another inside its cone (:func:`blocking_pairs`) is frozen: its speed is set to 0
+    (4.15). Robots that block each other are dead-locked (4.16); the first-listed robot of each group
+    reverses at ``v_rev``, turning away from its blocker, until that blocker has left its list. The filter
+    remembers the running releases and how long each robot has been frozen, and reports every change as
+    an :class:`~formationlab.control.protocol.Event`.
+    """
+
+    def __init__(self, params: SafetyParams, rules: FreezeRules) -> None:
+        self.params = params
+        self.rules = rules
+        self.reset(0)
+
+    def reset(self, n_robots: int) -> None:
+        """A new run: no releases, nobody frozen."""
+        self.release: dict[int, int] = {}
+        self.release_age: dict[int, int] = {}
+        self.frozen_steps = np.zeros(n_robots, dtype=np.int64)
+        self.was_frozen = np.zeros(n_robots, dtype=bool)
+        self.was_released = np.zeros(n_robots, dtype=bool)
+
+    def filter(
+        self, t: float, poses: ArrayLike, nominal: ArrayLike, context: SafetyContext
+    ) -> SafetyOutcome:
+        """Freeze blocked robots and release dead-locks; see the class docstring."""
+        p = np.asarray(poses, dtype=float)
+        m = p.shape[0]
+        rules = self.rules
+        f = np.zeros(m) if context.slot_distance is None else context.slot_distance
+        block = blocking_pairs(p, f, self.params)
+        frozen = block.any(axis=1)
+        release, age = self.release, self.release_age
+        for r in list(release):  # a release ends when its entry has left the list
+            age[r] = age.get(r, 0) + 1
+            if not block[r, release[r]] and age[r] >= rules.min_release_steps:
+                del release[r]
+                del age[r]
+        new: list[tuple[int, int, str]] = []
+        if block.sum() > 1:
+            for g in deadlocked(block, cycles=rules.cycles):
+                if any(r in release for r in g):
+                    continue
+                r = g[0]  # the first-listed robot is controlled reactively (4.16)
+                j = int(next(k for k in g if block[r, k]))
+                release[r] = j
+                age[r] = 0
+                new.append((r, j, "deadlock"))
+        frozen_steps = np.where(frozen, self.frozen_steps + 1, 0)
+        if rules.starvation_steps > 0:
+            for starved in np.flatnonzero((frozen_steps > rules.starvation_steps) & frozen):
+                r = int(starved)
+                if r not in release:
+                    j = int(np.flatnonzero(block[r])[0])
+                    release[r] = j
+                    age[r] = 0
+                    new.append((r, j, "starvation"))
+                    frozen_steps[r] = 0
+        self.frozen_steps = frozen_steps
+
+        cmd = np.array(nominal, dtype=float)
+        released = np.zeros(m, dtype=bool)
+        for r, j in release.items():
+            released[r] = True
+            b = wrap_angle(np.arctan2(p[j, 1] - p[r, 1], p[j, 0] - p[r, 0]) - p[r, 2])
+            cmd[r, 0] = -rules.v_rev
+            cmd[r, 1] = rules.release_turn(np.sign(b))
+        hold = frozen & ~released
+        if hold.any():
+            cmd[hold, 0] = 0.0
+            cmd[hold, 1] = 0.0 if rules.hold_turn is None else rules.hold_turn(cmd[hold, 1])
+
+        events: list[Event] = []
+        for r in np.flatnonzero(hold & ~self.was_frozen):
+            events.append(Event(t, "freeze", (int(r), *np.flatnonzero(block[r]).tolist())))
+        for r in np.flatnonzero(~hold & self.was_frozen & ~released):
+            events.append(Event(t, "unfreeze", (int(r),)))
+        for r, j, why in new:
+            events.append(Event(t, why, (int(r), int(j))))  # "deadlock" or "starvation"
+            events.append(Event(t, "release", (int(r),), {"blocker": int(j)}))
+        for r in np.flatnonzero(self.was_released & ~released):
+            events.append(Event(t, "release_end", (int(r),)))
+        self.was_frozen, self.was_released = hold, released
+        return SafetyOutcome(commands=cmd, frozen=hold, released=released, events=tuple(events), block=block)

@@ -12,15 +12,18 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from formationlab.control.protocol import Event, StepRecord
+from formationlab.control.safety.freeze import FreezeFilter, FreezeRules, SafetyParams
+from formationlab.control.safety.protocol import SafetyContext, SafetyFilter
 from formationlab.control.swarm import kernel as _swarm_kernel
-from formationlab.core.geometry import wrap_angle
+from formationlab.control.swarm.fitness import cost_function, step_terms
+from formationlab.core.assignment import Assignment, assign
 from formationlab.optim.pso import CLERC_KENNEDY, PSOOptions, check_stability, minimize
-from formationlab.control.safety.freeze import SafetyParams, blocking_pairs, deadlocked
 
 log = logging.getLogger(__name__)
 
@@ -190,23 +193,72 @@ class SwarmParams:
         return np.asarray(v * np.tan(gamma) / self.safety.vehicle_length, dtype=float)
 
 
-@dataclass
-class SwarmMemory:
-    """What the controller carries from one step to the next."""
+def freeze_filter(params: SwarmParams) -> FreezeFilter:
+    """The chapter's freeze and release (4.11)-(4.16) with this controller's steering and extensions."""
+    prm = params
+    if prm.steering == "turn-rate":
 
-    u_prev: FloatArray
-    release: dict[int, int] = field(default_factory=dict)
-    release_age: dict[int, int] = field(default_factory=dict)
-    frozen_steps: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+        def release_turn(sign: FloatArray) -> FloatArray:
+            return np.asarray(-prm.gamma_max * sign, dtype=float)
+
+        hold: Callable[[FloatArray], FloatArray] | None = (lambda w: w) if prm.rotate_when_frozen else None
+    else:
+
+        def release_turn(sign: FloatArray) -> FloatArray:
+            # the steering angle away from the blocker, at the reverse speed
+            return prm.turn_rate(np.asarray(-prm.v_rev), prm.gamma_max * sign)
+
+        hold = None  # a car cannot turn while it stands
+    rules = FreezeRules(
+        v_rev=prm.v_rev,
+        release_turn=release_turn,
+        hold_turn=hold,
+        cycles=prm.cycles,
+        starvation_steps=prm.starvation_steps,
+        min_release_steps=prm.min_release_steps,
+    )
+    return FreezeFilter(prm.safety, rules)
 
 
 class SwarmController:
-    """One control step for ``m`` robots at once: batched PSO, collision freeze, dead-lock release."""
+    """The section-4 controller for ``m`` robots: batched PSO proposes, a safety filter disposes.
 
-    def __init__(self, params: SwarmParams, formation: MovingFormation, slot_of: ArrayLike) -> None:
+    It owns its state: the slot assignment (made at :meth:`reset`, made again when the formation
+    changes), the warm start of every robot's swarm, the safety filter's memory and its random stream.
+
+    Parameters
+    ----------
+    params : SwarmParams
+    formation : MovingFormation
+        The virtual robots (4.1).
+    assignment : {"nearest", "hungarian", "bottleneck"}
+        Slot assignment rule (docs/theory.md §8.2).
+    rng : Generator
+        The stream of the robots' swarms.
+    safety : SafetyFilter, optional
+        Default: the chapter's freeze and release, :func:`freeze_filter`.
+    footprints : array_like, shape (m, 2), optional
+        Vehicle length and width per robot; default ``params.safety.vehicle_length`` by 2 m.
+    """
+
+    kind = "swarm"
+
+    def __init__(
+        self,
+        params: SwarmParams,
+        formation: MovingFormation,
+        assignment: str,
+        rng: np.random.Generator,
+        safety: SafetyFilter | None = None,
+        footprints: ArrayLike | None = None,
+    ) -> None:
         self.p = params
+        self.dt = params.dt
         self.formation = formation
-        self.slot_of = np.asarray(slot_of, dtype=np.int64)
+        self.assignment_rule = assignment
+        self.rng = rng
+        self.safety: SafetyFilter = freeze_filter(params) if safety is None else safety
+        self._footprints = None if footprints is None else np.asarray(footprints, dtype=float)
         self.options = PSOOptions(
             n_particles=params.particles,
             max_iter=params.iterations + 1,  # the initial evaluation plus G iterations
@@ -216,6 +268,40 @@ class SwarmController:
             max_reinit=0,
         )
         self._box_cache: tuple[FloatArray, FloatArray] | None = None
+        self.slot_of = np.zeros(0, dtype=np.int64)
+        self.first_assignment: Assignment | None = None
+        self.u_prev = np.zeros((0, 2))
+        self._changed = False
+        self._pending: list[Event] = []
+
+    def _assign(self, t: float, poses: FloatArray) -> Assignment:
+        chosen = assign(poses, self.formation.at(t), self.assignment_rule)
+        self.slot_of = chosen.slot
+        self._pending += [
+            Event(t, "duplicate_slot", tuple(robots), {"slot": slot}) for slot, robots in chosen.duplicates
+        ]
+        return chosen
+
+    def reset(self, poses: ArrayLike) -> None:
+        """Assign the slots for these start poses ``(m, 3)`` and clear the warm starts and the filter."""
+        p = np.asarray(poses, dtype=float)
+        m = p.shape[0]
+        if self.formation.slots.shape != (m, 2):
+            raise ValueError(f"{m} vehicles need {m} slots, got {self.formation.slots.shape[0]}")
+        self._pending = []
+        self._changed = False
+        self.first_assignment = self._assign(0.0, p)
+        self.u_prev = np.zeros((m, 2))
+        self.safety.reset(m)
+        if self._footprints is None:
+            self._footprints = np.tile([self.p.safety.vehicle_length, 2.0], (m, 1))
+
+    @property
+    def slot_speeds(self) -> FloatArray:
+        """Speed of each robot's slot in the first assignment (m,)."""
+        if self.first_assignment is None:
+            raise RuntimeError("reset() the controller first")
+        return np.asarray(self.formation.speeds, dtype=float)[self.first_assignment.slot]
 
     def _box(self, m: int) -> tuple[FloatArray, FloatArray]:
         """The search box (4.9)-(4.10) for ``m`` robots, ``(m, 2)`` lower and upper bounds."""
@@ -227,182 +313,65 @@ class SwarmController:
             self._box_cache = (lo, hi)
         return self._box_cache
 
-    def _numba_pso(
-        self,
-        poses: FloatArray,
-        target: FloatArray,
-        d_now: FloatArray,
-        lo: FloatArray,
-        hi: FloatArray,
-        u_prev: FloatArray,
-        rng: np.random.Generator,
-    ) -> FloatArray:
-        """The step's PSO by the compiled kernel: the same draws and arithmetic as ``minimize``."""
+    def propose(self, poses: FloatArray, target: FloatArray, d_now: FloatArray) -> FloatArray:
+        """Every robot's PSO (one batched call): the best ``(v, gamma)`` (m, 2) for the slots ``target``."""
         prm, opt = self.p, self.options
-        check_stability(opt)
-        consts = (
-            prm.dt,
-            prm.safety.vehicle_length,
-            prm.angle_weight,
-            opt.w,
-            opt.c1_max,
-            opt.c2_max,
-            opt.v_clamp,
-        )
-        terms = self._terms(poses, target, d_now)
-        return _swarm_kernel.swarm_pso(
-            terms, lo, hi, u_prev, rng, opt.n_particles, opt.max_iter, consts, prm.steering == "bicycle"
-        )
-
-    def initial_memory(self, m: int) -> SwarmMemory:
-        """Empty memory for ``m`` robots."""
-        return SwarmMemory(u_prev=np.zeros((m, 2)), frozen_steps=np.zeros(m, dtype=np.int64))
-
-    def fitness(self, poses: FloatArray, u: FloatArray, target: FloatArray, d_now: FloatArray) -> FloatArray:
-        """Cost (4.6) of candidate commands ``u`` (m, P, 2): distance to the slot plus weighted angle.
-
-        ``target`` (m, 2) is each robot's slot at ``t_{k+1}``, ``d_now`` (m,) its current distance (4.2).
-        """
-        return self.cost_function(poses, target, d_now, u.shape[1])(u)
-
-    def _terms(self, poses: FloatArray, target: FloatArray, d_now: FloatArray) -> FloatArray:
-        """Per-robot terms of a step's fitness, (7, m): pose, slot at ``t_{k+1}``, offsets of (4.4)."""
-        prm = self.p
-        terms = np.empty((7, len(d_now)))
-        terms[0:3] = poses[:, :3].T
-        terms[3:5] = target[:, :2].T
-        terms[5] = prm.k_back * d_now  # pseudo target behind the slot (4.4)
-        terms[6] = prm.k_lat * d_now
-        return terms
-
-    def cost_function(
-        self, poses: FloatArray, target: FloatArray, d_now: FloatArray, n_particles: int
-    ) -> Callable[[FloatArray], FloatArray]:
-        """The fitness (4.4)-(4.6) of one control step as a function of the candidates ``u`` (m, P, 2).
-
-        The per-robot terms of the step are spread to (m, P) once, so that the PSO's G + 1 evaluations
-        do no broadcasting (which numpy runs several times slower than same-shape operations on arrays
-        this small).
-        """
-        prm = self.p
-        terms = self._terms(poses, target, d_now)
-        px, py, th0, tx, ty, back, lat = terms[:, :, None].repeat(n_particles, axis=2)
-        dt, length, weight = prm.dt, prm.safety.vehicle_length, prm.angle_weight
+        lo, hi = self._box(poses.shape[0])
+        terms = step_terms(poses, target, d_now, prm.k_back, prm.k_lat)
+        length = prm.safety.vehicle_length
         bicycle = prm.steering == "bicycle"
-        two_pi = 2.0 * np.pi
+        if prm.backend == "numba":
+            check_stability(opt)
+            consts = (prm.dt, length, prm.angle_weight, opt.w, opt.c1_max, opt.c2_max, opt.v_clamp)
+            return _swarm_kernel.swarm_pso(
+                terms, lo, hi, self.u_prev, self.rng, opt.n_particles, opt.max_iter, consts, bicycle
+            )
+        res = minimize(
+            cost_function(terms, prm.particles, prm.dt, length, prm.angle_weight, bicycle),
+            lo,
+            hi,
+            options=opt,
+            rng=self.rng,
+            init=self.u_prev[:, None, :],  # warm start from the previous command (clipped to the box)
+        )
+        return np.asarray(res.x, dtype=float)
 
-        def cost(u: FloatArray) -> FloatArray:
-            v, gamma = u[..., 0], u[..., 1]
-            # the exact arc of (2.1) over dt, written out (the chord form of models.unicycle_step)
-            dth = (v * np.tan(gamma) / length if bicycle else gamma) * dt
-            half = 0.5 * dth
-            # sin(h) / h with the limit 1 at h = 0: adding 1e-300 leaves every |h| > 1e-284 unchanged and
-            # turns h = 0 into a tiny h, where sin(h) = h exactly
-            h = half + 1e-300
-            sinc = np.sin(h) / h
-            chord = v * dt * sinc
-            mid = th0 + half
-            dx = tx - (px + chord * np.cos(mid))
-            dy = ty - (py + chord * np.sin(mid))
-            d = np.hypot(dx, dy)
-            dxv = dx - back
-            dyv = dy - lat * np.sign(dy)
-            # |wrap(.)| of the angle (4.5), wrap as in geometry.wrap_angle
-            theta = np.abs(np.pi - np.mod(np.pi - (th0 + dth - np.arctan2(dyv, dxv + length)), two_pi))
-            out: FloatArray = d + weight * theta if weight != 1.0 else d + theta
-            return out
+    def step(self, t: float, poses: ArrayLike) -> tuple[FloatArray, StepRecord]:
+        """Commands ``(m, 2)`` as ``(v, omega)`` over ``[t, t + dt)``, and the step's record.
 
-        return cost
-
-    def step(
-        self, t: float, poses: ArrayLike, memory: SwarmMemory, rng: np.random.Generator
-    ) -> tuple[FloatArray, SwarmMemory, dict[str, Any]]:
-        """Commands ``(m, 2)`` as ``(v, omega)`` to apply over ``[t, t + dt)``, new memory, and info.
-
-        ``info``: ``u_star`` (m, 2) the PSO's ``(v, gamma)``, ``slots`` (m, 2) the assigned virtual robots
-        at ``t``, ``distance`` (m,), ``block`` (m, m), ``frozen`` (m,), ``released`` (m,), ``deadlocks``
-        (groups found at this step), ``new_releases`` (robot, blocker, reason) with reason ``deadlock`` or
-        ``starvation``.
+        The record's ``slots`` are the assigned virtual robots at ``t``; its events are the assignment's
+        (``reassign``, ``duplicate_slot``) and the safety filter's.
         """
+        if self.first_assignment is None:
+            raise RuntimeError("reset() the controller with the start poses first")
         prm = self.p
         p = np.asarray(poses, dtype=float)
-        m = p.shape[0]
+        if not self._changed and t >= self.formation.change_time:  # assign again (docs/theory.md §8.2)
+            self._changed = True
+            self._pending.append(Event(t, "reassign", ()))
+            at = len(self._pending) - 1
+            chosen = self._assign(t, p)
+            self._pending[at] = Event(t, "reassign", tuple(chosen.slot.tolist()))
         here = self.formation.at(t)[self.slot_of]
         nxt = self.formation.at(t + prm.dt)[self.slot_of]
         d_now = np.hypot(here[:, 0] - p[:, 0], here[:, 1] - p[:, 1])  # d^fi = f^ii (4.2), (4.13)
-        lo, hi = self._box(m)
-        if prm.backend == "numba":
-            u_star = self._numba_pso(p, nxt, d_now, lo, hi, memory.u_prev, rng)
-        else:
-            res = minimize(
-                self.cost_function(p, nxt, d_now, prm.particles),
-                lo,
-                hi,
-                options=self.options,
-                rng=rng,
-                init=memory.u_prev[:, None, :],  # warm start from the previous command (clipped to the box)
-            )
-            u_star = np.asarray(res.x, dtype=float)
-
-        block = blocking_pairs(p, d_now, prm.safety)
-        frozen = block.any(axis=1)
-        release = dict(memory.release)
-        age = dict(memory.release_age)
-        for r in list(release):  # a release ends when its entry has left the list
-            age[r] = age.get(r, 0) + 1
-            if not block[r, release[r]] and age[r] >= prm.min_release_steps:
-                del release[r]
-                del age[r]
-        new: list[tuple[int, int, str]] = []
-        groups: list[list[int]] = []
-        if block.sum() > 1:
-            groups = deadlocked(block, cycles=prm.cycles)
-            for g in groups:
-                if any(r in release for r in g):
-                    continue
-                r = g[0]  # the first-listed robot is controlled reactively (4.16)
-                j = int(next(k for k in g if block[r, k]))
-                release[r] = j
-                age[r] = 0
-                new.append((r, j, "deadlock"))
-        frozen_steps = np.where(frozen, memory.frozen_steps + 1, 0)
-        if prm.starvation_steps > 0:
-            for starved in np.flatnonzero((frozen_steps > prm.starvation_steps) & frozen):
-                r = int(starved)
-                if r not in release:
-                    j = int(np.flatnonzero(block[r])[0])
-                    release[r] = j
-                    age[r] = 0
-                    new.append((r, j, "starvation"))
-                    frozen_steps[r] = 0
-
-        cmd = u_star.copy()  # (v, gamma), gamma turned into omega below
-        released = np.zeros(m, dtype=bool)
-        for r, j in release.items():
-            released[r] = True
-            b = wrap_angle(np.arctan2(p[j, 1] - p[r, 1], p[j, 0] - p[r, 0]) - p[r, 2])
-            cmd[r, 0] = -prm.v_rev
-            # turn the nose away from the blocker while reversing
-            cmd[r, 1] = (
-                -prm.gamma_max * np.sign(b) if prm.steering == "turn-rate" else prm.gamma_max * np.sign(b)
-            )
-        hold = frozen & ~released
-        if hold.any():
-            cmd[hold, 0] = 0.0
-        if prm.steering == "turn-rate":
-            if not prm.rotate_when_frozen:
-                cmd[hold, 1] = 0.0
-        else:
-            cmd[:, 1] = prm.turn_rate(cmd[:, 0], cmd[:, 1])
-        mem = SwarmMemory(u_prev=u_star, release=release, release_age=age, frozen_steps=frozen_steps)
-        info = {
-            "u_star": u_star,
-            "slots": here,
-            "distance": d_now,
-            "block": block,
-            "frozen": hold,
-            "released": released,
-            "deadlocks": groups,
-            "new_releases": new,
-        }
-        return cmd, mem, info
+        u_star = self.propose(p, nxt, d_now)
+        self.u_prev = u_star
+        nominal = u_star.copy()
+        if prm.steering != "turn-rate":
+            nominal[:, 1] = prm.turn_rate(u_star[:, 0], u_star[:, 1])
+        assert self._footprints is not None
+        out = self.safety.filter(t, p, nominal, SafetyContext(self._footprints, d_now))
+        events = (*self._pending, *out.events)
+        self._pending = []
+        m = p.shape[0]
+        record = StepRecord(
+            t=t,
+            nominal=nominal,
+            saturated=np.zeros((m, 2), dtype=bool),
+            frozen=out.frozen,
+            released=out.released,
+            events=events,
+            slots=here,
+        )
+        return out.commands, record

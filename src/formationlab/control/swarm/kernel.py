@@ -3,7 +3,7 @@
 :func:`swarm_pso` runs every robot's swarm for one control step: the initial evaluation and ``G`` PSO
 iterations of (3.1) on the fitness (4.4)-(4.6), with loops over robots and particles compiled by numba.
 The random numbers are drawn with numpy in exactly the order and chunks :func:`formationlab.optim.pso.minimize`
-draws them, and the arithmetic follows :meth:`SwarmController.cost_function` and ``minimize`` operation
+draws them, and the fitness is :func:`formationlab.control.swarm.fitness.scalar_cost`, the twin of ``cost_function`` and ``minimize`` operation
 by operation. The two backends therefore pick the same commands unless a last-bit difference between
 numpy's and the C library's ``sin``, ``cos``, ``tan``, ``arctan2`` or ``hypot`` changes which particle is
 best, and the generator is left in the same state.
@@ -23,6 +23,7 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from formationlab.control.swarm.fitness import scalar_cost
 from formationlab.optim.pso import RngLike, _Streams, initial_swarm, moves_per_chunk
 
 __all__ = ["available", "swarm_pso"]
@@ -35,6 +36,8 @@ except ImportError:  # the kernel is only compiled with numba; without it this m
     prange = range  # type: ignore[misc]
 
 _compiled: dict[bool, Callable[..., None]] = {}
+#: The fitness the kernel calls: replaced by its compiled form before the kernel is compiled.
+_scalar_cost: Callable[..., float] = scalar_cost
 #: From this many robots on, the kernel runs its robots on all cores.
 PARALLEL_FROM = 64
 
@@ -89,7 +92,6 @@ def _pso_iterations(
     m = x.shape[0]
     n_p = x.shape[1]
     n_moves = block.shape[0]
-    two_pi = 2.0 * math.pi
     for b in prange(m):  # robots are independent: any order, or several threads, gives the same output
         px, py, th0 = terms[0, b], terms[1, b], terms[2, b]
         tx, ty, back, lat = terms[3, b], terms[4, b], terms[5, b], terms[6, b]
@@ -100,23 +102,9 @@ def _pso_iterations(
             k_raw = -1
             f_raw = np.inf
             for p in range(n_p):
-                v = x[b, p, 0]
-                gamma = x[b, p, 1]
-                dth = (v * math.tan(gamma) / length if bicycle else gamma) * dt
-                half = 0.5 * dth
-                h = half + 1e-300
-                chord = v * dt * (math.sin(h) / h)
-                mid = th0 + half
-                dx = tx - (px + chord * math.cos(mid))
-                dy = ty - (py + chord * math.sin(mid))
-                dist = math.hypot(dx, dy)
-                dxv = dx - back
-                sign = 1.0 if dy > 0.0 else (-1.0 if dy < 0.0 else 0.0)
-                dyv = dy - lat * sign
-                a = math.pi - (th0 + dth - math.atan2(dyv, dxv + length))
-                # Python's float modulo, which numpy's mod also follows (fmod, then the divisor's sign)
-                theta = abs(math.pi - a % two_pi)
-                f = dist + weight * theta if weight != 1.0 else dist + theta
+                f = _scalar_cost(
+                    x[b, p, 0], x[b, p, 1], px, py, th0, tx, ty, back, lat, dt, length, weight, bicycle
+                )
                 if f < pfit[b, p]:
                     pfit[b, p] = f
                     pbest[b, p, 0] = x[b, p, 0]
@@ -149,8 +137,12 @@ def _pso_iterations(
 
 def _kernel(parallel: bool) -> Callable[..., None]:
     """The compiled kernel, serial or multi-threaded (cached on disk under its own name)."""
+    global _scalar_cost
     if parallel not in _compiled:
         import numba
+
+        if _scalar_cost is scalar_cost:
+            _scalar_cost = numba.njit(cache=True, inline="always")(scalar_cost)
 
         fn = _pso_iterations
         if parallel:  # a second function object, so that numba's disk cache keeps the two apart

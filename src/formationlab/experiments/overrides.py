@@ -1,0 +1,74 @@
+"""The override grammar of the command line: ``--set FIELD=VALUE``, ``--vary FIELD=V1,V2``, ``--tuning``."""
+
+from __future__ import annotations
+
+import tomllib
+from collections.abc import Sequence
+from typing import Any
+
+from formationlab.control.tuning import TUNING_MODES
+
+__all__ = ["parse_overrides", "parse_variants", "toml_value", "tuning_variants"]
+
+
+def toml_value(text: str) -> Any:
+    """A command-line value read as TOML (numbers, booleans, arrays), else as a plain string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def split_top_level(text: str) -> list[str]:
+    """Split on commas that are not inside brackets or quotes."""
+    parts, depth, quote, cur = [], 0, "", ""
+    for ch in text:
+        if quote:
+            quote = "" if ch == quote else quote
+        elif ch in "\"'":
+            quote = ch
+        elif ch == "[":
+            depth += 1
+        elif ch == "]":
+            depth -= 1
+        elif ch == "," and depth == 0:
+            parts.append(cur)
+            cur = ""
+            continue
+        cur += ch
+    parts.append(cur)
+    return parts
+
+
+def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
+    """``["tuning=literal", "dt=0.02"]`` to field overrides; ``tuning=MODE`` means ``tuning.mode=MODE``."""
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or not key or any(not part for part in key.split(".")):
+            raise ValueError(f"--set {item!r}: expected FIELD=VALUE, e.g. tuning.mode=literal")
+        out["tuning.mode" if key == "tuning" else key] = toml_value(value.strip())
+    return out
+
+
+def parse_variants(vary: str) -> list[dict[str, Any]]:
+    """``"FIELD=V1,V2"`` to one override dict per value; values are TOML, or bare words split on commas."""
+    key, sep, values = vary.partition("=")
+    if not sep or not key.strip():
+        raise ValueError(f"--vary = {vary!r}: expected FIELD=V1,V2,...")
+    parsed = toml_value(f"[{values}]")
+    if not isinstance(parsed, list):  # bare words: split on commas outside brackets and quotes
+        parsed = [toml_value(item.strip()) for item in split_top_level(values)]
+    if not parsed or any(isinstance(v, str) and not v for v in parsed):
+        raise ValueError(f"--vary = {vary!r}: expected FIELD=V1,V2,... with non-empty values")
+    return [{key.strip(): v} for v in parsed]
+
+
+def tuning_variants(modes_text: str) -> list[dict[str, Any]]:
+    """``"fixed,literal"`` to one override dict per tuning mode."""
+    modes = [m.strip() for m in modes_text.split(",")]
+    bad = [m for m in modes if m not in TUNING_MODES]
+    if bad or not modes:
+        raise ValueError(f"--tuning = {modes_text!r}: allowed modes {', '.join(TUNING_MODES)}")
+    return [{"tuning.mode": m} for m in modes]

@@ -1,0 +1,291 @@
+"""The one summary builder: the metrics of any run (the content of ``summary.json``).
+
+Every summary has the common keys of :data:`COMMON_KEYS`; a leader-follower run adds
+:data:`LEADER_FOLLOWER_KEYS`, a swarm run :data:`SWARM_KEYS` (:data:`SUMMARY_KEYS` maps the controller
+to its keys). Callers read the keys; they need not know the kind of run.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from formationlab._typing import FloatArray
+from formationlab.core.geometry import min_separation, rectangles_overlap
+from formationlab.results.trajectory import Trajectory
+
+__all__ = [
+    "COMMON_KEYS",
+    "LEADER_FOLLOWER_KEYS",
+    "SUMMARY_KEYS",
+    "SWARM_KEYS",
+    "lower_bound_time",
+    "overlap_steps",
+    "summarize",
+    "summary_rows",
+]
+
+#: Keys of every summary.
+COMMON_KEYS: tuple[str, ...] = (
+    "scenario",
+    "seed",
+    "controller",
+    "n_robots",
+    "dt",
+    "t_final",
+    "min_separation",
+    "claims",
+)
+#: What a leader-follower summary adds.
+LEADER_FOLLOWER_KEYS: tuple[str, ...] = (
+    "tolerance",
+    "settle_time",
+    "max_error_after_settle",
+    "rms_error_after_settle",
+    "final_max_error",
+    "zero_dynamics_violations",
+    "saturated_fraction",
+    "iae",
+    "tuning",
+    "tuning_fallbacks",
+    "offline_tuning",
+    "lambda_mean",
+    "parent",
+    "offsets",
+    "slots",
+)
+#: What a swarm summary adds.
+SWARM_KEYS: tuple[str, ...] = (
+    "establishment_time",
+    "radius",
+    "lower_bound_time",
+    "mean_error_last_30s",
+    "max_error_last_30s",
+    "overlaps",
+    "freezes",
+    "deadlocks",
+    "releases",
+    "duplicate_slots",
+    "site_departures",
+    "path_length_total",
+    "assignment",
+)
+SUMMARY_KEYS: dict[str, tuple[str, ...]] = {
+    "leader-follower": COMMON_KEYS + LEADER_FOLLOWER_KEYS,
+    "swarm": COMMON_KEYS + SWARM_KEYS,
+}
+#: The rows ``formationlab show`` prints, by controller (the rest is in summary.json).
+_SHOWN: dict[str, tuple[str, ...]] = {
+    "leader-follower": (
+        "scenario",
+        "seed",
+        "n_robots",
+        "dt",
+        "t_final",
+        "settle_time",
+        "max_error_after_settle",
+        "rms_error_after_settle",
+        "min_separation",
+        "zero_dynamics_violations",
+        "saturated_fraction",
+        "iae",
+        "tuning",
+        "tuning_fallbacks",
+    ),
+    "swarm": (
+        "scenario",
+        "seed",
+        "n_robots",
+        "dt",
+        "t_final",
+        "establishment_time",
+        "lower_bound_time",
+        "mean_error_last_30s",
+        "min_separation",
+        "overlaps",
+        "freezes",
+        "deadlocks",
+        "releases",
+        "duplicate_slots",
+        "site_departures",
+        "path_length_total",
+    ),
+}
+
+
+def _finite(x: float) -> float | None:
+    return None if not math.isfinite(x) else float(x)
+
+
+def _settle_index(err: FloatArray, tol: float) -> int | None:
+    """First index after which every follower's error stays below ``tol``; None if never."""
+    bad = np.any(~(err < tol), axis=1)  # NaN counts as bad
+    if bad[-1]:
+        return None
+    idx = np.flatnonzero(bad)
+    return 0 if idx.size == 0 else int(idx[-1]) + 1
+
+
+def _nanmean_rows(lam: FloatArray) -> FloatArray:
+    """Mean lambda of each robot over the run, shape (N, 2); NaN rows for the leader."""
+    out = np.full(lam.shape[1:], np.nan)
+    has = ~np.isnan(lam).all(axis=(0, 2))
+    out[has] = lam[:, has].mean(axis=0)
+    return out
+
+
+def _finite(x: float) -> float | None:
+    return None if not math.isfinite(x) else float(x)
+
+
+def _leader_follower_metrics(result: Trajectory) -> dict[str, Any]:
+    """Metrics of a leader-follower run.
+
+    ``settle_time`` is the first time after which every follower's position error ``|(e_x, e_y)|`` stays
+    below ``result.tolerance`` (None if never); the ``*_after_settle`` metrics are taken from then on.
+    ``zero_dynamics_violations`` counts follower-steps (samples ``t_0 .. t_{T-2}``, each the start of a
+    step) with ``margin <= 0``; ``saturated_fraction`` is the fraction of follower-steps where a limit
+    changed a command.
+    """
+    err = result.position_error[:, 1:]
+    tol = float(result.meta["tolerance"])
+    k = _settle_index(err, tol) if err.shape[1] else None
+    after = err[k:] if k is not None else np.empty((0, err.shape[1]))
+    follower_sat = result["saturated"][:, 1:].any(axis=-1)
+    return {
+        "tolerance": tol,
+        "settle_time": None if k is None else float(result.t[k]),
+        "max_error_after_settle": None if k is None else float(after.max()),
+        "rms_error_after_settle": None if k is None else float(np.sqrt(np.mean(after**2))),
+        "final_max_error": _finite(float(np.nanmax(err[-1]))) if err.size else None,
+        # follower-steps: the margin at t_k belongs to the command applied over [t_k, t_k+1)
+        "zero_dynamics_violations": int(np.sum(~(result["margin"][:-1, 1:] > 0))),
+        "saturated_fraction": float(follower_sat.mean()) if follower_sat.size else 0.0,
+        "iae": float(np.abs(result["errors"][:-1, 1:]).sum() * result.dt),
+        "tuning": result.meta.get("tuning", "fixed"),
+        "tuning_fallbacks": int(result["tune_fallback"][:, 1:].sum()),
+        "offline_tuning": result.meta.get("offline"),
+        "lambda_mean": [None if np.isnan(row).all() else row.tolist() for row in _nanmean_rows(result["lam"])],
+        "parent": result["parent"].tolist(),
+        "offsets": [None if np.isnan(row).all() else row.tolist() for row in result["offsets"]],
+        "slots": result["slots"].tolist(),
+    }
+
+
+def overlap_steps(poses: FloatArray, footprints: ArrayLike) -> int:
+    """Number of samples with at least one pair of overlapping vehicle rectangles.
+
+    ``footprints`` (N, 2): length and width of each vehicle (all equal here; per-vehicle sizes are
+    checked with the largest).
+    """
+    n = poses.shape[1]
+    if n < 2:
+        return 0
+    i, j = np.triu_indices(n, k=1)
+    foot = np.asarray(footprints, dtype=float)
+    length, width = float(foot[:, 0].max()), float(foot[:, 1].max())
+    if length <= 0 or width <= 0:
+        return 0
+    reach = math.hypot(length, width)
+    count = 0
+    for frame in poses:
+        d = frame[j, :2] - frame[i, :2]
+        near = np.hypot(d[:, 0], d[:, 1]) < reach
+        if near.any() and rectangles_overlap(frame[i[near]], frame[j[near]], length, width).any():
+            count += 1
+    return count
+
+
+def lower_bound_time(
+    start: FloatArray, slots0: FloatArray, speeds: FloatArray, v_max: float, radius: float
+) -> float:
+    """A lower bound on the establishment time: each vehicle driving straight at ``v_max`` to its moving slot.
+
+    For vehicle r the first ``t`` with ``|p_r(0) - F_r(t)| - radius <= v_max t``; the bound is the largest.
+    Turning limits only make it later, so this is a true lower bound (a Dubins bound would be tighter).
+    ``inf`` when a slot moves away at least as fast as ``v_max``. It uses the assignment at ``t = 0`` and
+    ignores a later change of the formation.
+    """
+    worst = 0.0
+    for p, s, v in zip(start[:, :2], slots0, speeds, strict=True):
+
+        def gap(t: float, p: FloatArray = p, s: FloatArray = s, v: float = float(v)) -> float:
+            return float(np.hypot(p[0] - s[0] - v * t, p[1] - s[1]) - radius - v_max * t)
+
+        if gap(0.0) <= 0:
+            continue
+        lo, hi = 0.0, 1.0
+        while gap(hi) > 0 and hi < 1e7:
+            hi *= 2
+        if gap(hi) > 0:  # the slot runs away at least as fast as the vehicle: never reached
+            return math.inf
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if gap(mid) > 0 else (lo, mid)
+        worst = max(worst, hi)
+    return worst
+
+
+def _swarm_metrics(result: Trajectory) -> dict[str, Any]:
+    """Metrics of a swarm run."""
+    dist = result.slot_error()
+    radius = float(result.meta["radius"])
+    inside = np.all(dist < radius, axis=1)
+    k = int(np.argmax(inside)) if inside.any() else None
+    last = result.t >= result.t[-1] - 30.0
+    steps = np.diff(result.poses[..., :2], axis=0)
+    types = [e["type"] for e in result.events]
+    outside = np.abs(result.poses[..., :2]).max(axis=-1) > float(result.meta["site"])
+    return {
+        "establishment_time": None if k is None else float(result.t[k]),
+        "radius": radius,
+        "lower_bound_time": _finite(
+            lower_bound_time(
+                result.poses[0],
+                result["slots"][0],
+                result["slot_speeds"],
+                float(result.meta["v_max"]),
+                radius,
+            )
+        ),
+        "mean_error_last_30s": float(dist[last].mean()),
+        "max_error_last_30s": float(dist[last].max()),
+        "overlaps": overlap_steps(result.poses, result.footprints),
+        "freezes": types.count("freeze"),
+        "deadlocks": types.count("deadlock"),
+        "releases": types.count("release"),
+        "duplicate_slots": types.count("duplicate_slot"),
+        "site_departures": int(outside.any(axis=1).sum()),
+        "path_length_total": float(np.hypot(steps[..., 0], steps[..., 1]).sum()),
+        "assignment": result["assignment"].tolist(),
+    }
+
+
+def summarize(result: Trajectory, claims: list[dict[str, Any]] | None = None) -> dict[str, Any]:
+    """Summary metrics of any run, with the claims' verdicts (see the module docstring for the keys)."""
+    out: dict[str, Any] = {
+        "scenario": result.scenario,
+        "seed": result.seed,
+        "controller": result.controller,
+        "n_robots": result.n_robots,
+        "dt": result.dt,
+        "t_final": float(result.t[-1]),
+        "min_separation": _finite(min_separation(result.poses)),
+    }
+    out.update(_swarm_metrics(result) if result.controller == "swarm" else _leader_follower_metrics(result))
+    out["claims"] = claims or []
+    return out
+
+
+def summary_rows(summary: dict[str, Any]) -> list[tuple[str, str]]:
+    """``(field, value)`` rows of a summary for a table: the headline metrics of its controller."""
+    keys = _SHOWN.get(str(summary.get("controller", "leader-follower")), _SHOWN["leader-follower"])
+    rows = []
+    for key in keys:
+        v = summary.get(key)
+        missing = "never" if key in ("settle_time", "establishment_time") else "n/a"
+        rows.append((key, f"{v:.4g}" if isinstance(v, float) else (missing if v is None else str(v))))
+    return rows
