@@ -5,6 +5,7 @@ A command is ``(..., 2)`` ``[v, omega]``. Everything works on any number of lead
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -12,7 +13,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from formationlab.core.geometry import wrap_angle
 
-__all__ = ["Bounds", "saturate", "unicycle_rates", "unicycle_step"]
+__all__ = ["Bounds", "arc_chord", "arc_chord_scalar", "saturate", "unicycle_rates", "unicycle_step"]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -36,11 +37,32 @@ def unicycle_rates(poses: ArrayLike, commands: ArrayLike) -> FloatArray:
     return np.stack([v * np.cos(p[..., 2]), v * np.sin(p[..., 2]), u[..., 1]], axis=-1)
 
 
+def arc_chord(v: ArrayLike, dtheta: ArrayLike, dt: float) -> FloatArray:
+    """Length of the chord of the exact arc (2.1) over ``dt``: ``v dt sin(h) / h`` with ``h = dtheta / 2``.
+
+    The one exact-arc formula of formationlab: the plant (:func:`unicycle_step`), the swarm fitness's
+    one-step prediction and (as :func:`arc_chord_scalar`) the compiled kernel use it. ``sin(h) / h``
+    tends to 1 as ``h -> 0``; a signed ``1e-300`` is added to ``h``, which leaves every ``|h| > 1e-284``
+    unchanged and turns ``h = 0`` into a tiny ``h`` for which ``sin(h) = h`` exactly.
+    """
+    h = 0.5 * np.asarray(dtheta, dtype=float)
+    h = h + np.copysign(1e-300, h)
+    out: FloatArray = np.asarray(v, dtype=float) * dt * (np.sin(h) / h)
+    return out
+
+
+def arc_chord_scalar(v: float, dtheta: float, dt: float) -> float:
+    """:func:`arc_chord` for one robot, the same operations in the same order (for compiled kernels)."""
+    h = 0.5 * dtheta
+    h = h + math.copysign(1e-300, h)
+    return v * dt * (math.sin(h) / h)
+
+
 def unicycle_step(poses: ArrayLike, commands: ArrayLike, dt: float) -> FloatArray:
     """Integrate (2.1) exactly over ``dt`` with the command held constant (zero-order hold).
 
-    The robot moves along a circular arc; its chord has length ``v dt sinc(omega dt / 2)`` and points
-    along the mid-step heading ``theta + omega dt / 2``. This chord form has no ``1/omega`` and no
+    The robot moves along a circular arc; its chord has length ``v dt sinc(omega dt / 2)``
+    (:func:`arc_chord`) and points along the mid-step heading ``theta + omega dt / 2``. This chord form has no ``1/omega`` and no
     cancellation, so it is exact and stable for ``omega -> 0`` (straight line) as well. The rolling and
     non-slip conditions (2.2)-(2.3) hold along the arc by construction.
 
@@ -59,8 +81,7 @@ def unicycle_step(poses: ArrayLike, commands: ArrayLike, dt: float) -> FloatArra
     p = np.asarray(poses, dtype=float)
     u = np.asarray(commands, dtype=float)
     dtheta = u[..., 1] * dt
-    # np.sinc(x) = sin(pi x) / (pi x), so sinc(dtheta / 2) = np.sinc(dtheta / (2 pi)).
-    chord = u[..., 0] * dt * np.sinc(dtheta / (2.0 * np.pi))
+    chord = arc_chord(u[..., 0], dtheta, dt)
     mid = p[..., 2] + 0.5 * dtheta
     return np.stack(
         [p[..., 0] + chord * np.cos(mid), p[..., 1] + chord * np.sin(mid), wrap_angle(p[..., 2] + dtheta)],

@@ -23,10 +23,6 @@ from formationlab.sim.offline import tune_offline
 
 __all__ = ["Streams", "controller_for", "initial_poses", "streams", "swarm_initial_poses"]
 
-#: Until the stream split is switched on, every stream is the same generator (the first layout).
-LEGACY_ONE_STREAM = True
-
-
 class Streams(NamedTuple):
     """The independent random streams of one run."""
 
@@ -39,14 +35,9 @@ def streams(rng: int | np.random.Generator | None, default: int) -> tuple[int | 
     """``(seed to report, Streams)``: None means the scenario's seed; a Generator reports no seed."""
     if isinstance(rng, np.random.Generator):
         seed = None
-        if LEGACY_ONE_STREAM:
-            return seed, Streams(rng, rng, rng)
         a, b, c = rng.spawn(3)
     else:
         seed = default if rng is None else int(rng)
-        if LEGACY_ONE_STREAM:
-            g = np.random.default_rng(seed)
-            return seed, Streams(g, g, g)
         a, b, c = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3))
     return seed, Streams(a, b, c)
 

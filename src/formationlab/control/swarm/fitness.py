@@ -16,6 +16,7 @@ from collections.abc import Callable
 import numpy as np
 
 from formationlab._typing import FloatArray
+from formationlab.core.models import arc_chord, arc_chord_scalar
 
 __all__ = ["cost_function", "scalar_cost", "step_terms"]
 
@@ -47,12 +48,8 @@ def cost_function(
     def cost(u: FloatArray) -> FloatArray:
         v, gamma = u[..., 0], u[..., 1]
         dth = (v * np.tan(gamma) / length if bicycle else gamma) * dt
-        half = 0.5 * dth
-        # the exact arc of (2.1) over dt, chord form (see formationlab.core.models.unicycle_step):
-        # sin(h) / h with the limit 1 at h = 0; adding 1e-300 leaves every |h| > 1e-284 unchanged
-        h = half + 1e-300
-        chord = v * dt * (np.sin(h) / h)
-        mid = th0 + half
+        chord = arc_chord(v, dth, dt)  # the exact arc of (2.1) over dt
+        mid = th0 + 0.5 * dth
         dx = tx - (px + chord * np.cos(mid))
         dy = ty - (py + chord * np.sin(mid))
         d = np.hypot(dx, dy)
@@ -83,10 +80,8 @@ def scalar_cost(
 ) -> float:
     """:func:`cost_function` for one candidate ``(v, gamma)`` of one robot, the same operations in order."""
     dth = (v * math.tan(gamma) / length if bicycle else gamma) * dt
-    half = 0.5 * dth
-    h = half + 1e-300
-    chord = v * dt * (math.sin(h) / h)
-    mid = th0 + half
+    chord = arc_chord_scalar(v, dth, dt)
+    mid = th0 + 0.5 * dth
     dx = tx - (px + chord * math.cos(mid))
     dy = ty - (py + chord * math.sin(mid))
     dist = math.hypot(dx, dy)

@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formationlab.control.swarm.fitness import scalar_cost
+from formationlab.core.models import arc_chord_scalar
 from formationlab.optim.pso import RngLike, _Streams, initial_swarm, moves_per_chunk
 
 __all__ = ["available", "swarm_pso"]
@@ -142,7 +143,13 @@ def _kernel(parallel: bool) -> Callable[..., None]:
         import numba
 
         if _scalar_cost is scalar_cost:
-            _scalar_cost = numba.njit(cache=True, inline="always")(scalar_cost)
+            # the fitness, with the arc it calls compiled too (numba resolves globals at compile time);
+            # a copy of the function with its own globals, so the Python forms stay as they are
+            arc = numba.njit(cache=True, inline="always")(arc_chord_scalar)
+            cost = types.FunctionType(
+                scalar_cost.__code__, {**scalar_cost.__globals__, "arc_chord_scalar": arc}, "_scalar_cost"
+            )
+            _scalar_cost = numba.njit(cache=True, inline="always")(cost)
 
         fn = _pso_iterations
         if parallel:  # a second function object, so that numba's disk cache keeps the two apart
