@@ -6,11 +6,10 @@ Exit codes: 0 success; 1 with ``run --check`` when a claim fails; 2 bad input (o
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path as FsPath
 from typing import Any, NoReturn
 
@@ -19,13 +18,19 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from formationlab import __version__
-from formationlab.core.budget import check_run_size
-from formationlab.experiments.overrides import parse_overrides, parse_variants, tuning_variants
-from formationlab.experiments.rundir import check_folder, check_output_file, write_run
+from formationlab.experiments.overrides import (
+    duration_value,
+    number_value,
+    parse_overrides,
+    parse_variants,
+    seed_value,
+    tuning_variants,
+)
+from formationlab.experiments.rundir import check_duration, check_folder, check_output_file, write_run
 from formationlab.optim.pso import CLERC_KENNEDY
-from formationlab.results.io import SUMMARY_FILE, load_result
-from formationlab.results.summary import summary_rows
-from formationlab.scenarios import ScenarioError, SwarmScenario, builtin_names, builtin_text, load_scenario
+from formationlab.results.io import SUMMARY_FILE, load_result, read_summary
+from formationlab.results.summary import claim_rows, formation_rows, summary_rows
+from formationlab.scenarios import ScenarioError, builtin_names, builtin_text, load_scenario
 from formationlab.sim.loop import Progress as SimProgress
 
 DEFAULT_SCENARIO = "fig5.1a"
@@ -35,42 +40,30 @@ class InputError(Exception):
     """Bad input from the user: printed as one line, exit code 2."""
 
 
+@contextmanager
+def _user_input() -> Iterator[None]:
+    """The library's ValueError about what the user gave (a flag, a file) becomes an InputError."""
+    try:
+        yield
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
         raise InputError(f"{self.prog}: {message}")
 
 
-def _nonneg_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--seed = {text!r}: expected an integer >= 0") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"--seed = {value}: expected an integer >= 0")
-    return value
+def _arg(parse: Any) -> Any:
+    """An argparse type from a library parser that raises ValueError with the whole message."""
 
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--t-final = {text!r}: expected a number > 0 (seconds)") from None
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"--t-final = {text}: expected a finite number > 0 (seconds)")
-    return value
-
-
-def _finite_float(flag: str) -> Any:
-    def parse(text: str) -> float:
+    def wrapped(text: str) -> Any:
         try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{flag} = {text!r}: expected a number") from None
-        if not (math.isfinite(value) and abs(value) <= 1e6):
-            raise argparse.ArgumentTypeError(f"{flag} = {text}: expected a finite number within +-1e6")
-        return value
+            return parse(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
 
-    return parse
+    return wrapped
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -84,10 +77,10 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="run a scenario, write results and plots, check its claims")
     run.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help="built-in name or FILE.toml")
     run.add_argument(
-        "--seed", type=_nonneg_int, help="seed for the random initial poses (default: the file's)"
+        "--seed", type=_arg(seed_value), help="seed for the random initial poses (default: the file's)"
     )
     run.add_argument("--out", type=FsPath, help="output folder (default: runs/NAME-sSEED)")
-    run.add_argument("--t-final", type=_positive_float, help="override the duration [s]")
+    run.add_argument("--t-final", type=_arg(duration_value), help="override the duration [s]")
     run.add_argument("--no-plots", action="store_true", help="write result.npz and summary.json only")
     run.add_argument("--check", action="store_true", help="exit with code 1 if a claim fails")
     run.add_argument(
@@ -99,12 +92,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
 
     stab = sub.add_parser("pso-stability", help="order-1 and order-2 stability of PSO settings (3.7)-(3.10)")
-    stab.add_argument("--w", type=_finite_float("--w"), default=CLERC_KENNEDY[0], help="inertia weight")
+    stab.add_argument("--w", type=_arg(number_value("--w")), default=CLERC_KENNEDY[0], help="inertia weight")
     stab.add_argument(
-        "--c1", type=_finite_float("--c1"), default=CLERC_KENNEDY[1], help="c1_max (group best)"
+        "--c1", type=_arg(number_value("--c1")), default=CLERC_KENNEDY[1], help="c1_max (group best)"
     )
     stab.add_argument(
-        "--c2", type=_finite_float("--c2"), default=CLERC_KENNEDY[2], help="c2_max (personal best)"
+        "--c2", type=_arg(number_value("--c2")), default=CLERC_KENNEDY[2], help="c2_max (personal best)"
     )
     stab.add_argument("--plot", type=FsPath, help="draw both regions with the point marked into this PNG")
 
@@ -138,75 +131,27 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _claims_table(claims: list[dict[str, Any]]) -> Table:
-    table = Table(title="claims")
-    for col in ("id", "claim", "value", "check", "result"):
-        table.add_column(col)
-    for c in claims:
-        value = "n/a" if c["value"] is None else f"{c['value']:.4g}"
-        table.add_row(
-            c["id"],
-            c["text"],
-            value,
-            f"{c.get('compare', '<')} {c['threshold']:g}",
-            "[green]pass[/green]" if c["passed"] else "[red]FAIL[/red]",
-        )
+def _table(title: str, columns: Sequence[str], rows: Sequence[Sequence[str]], **kw: Any) -> Table:
+    justify = kw.pop("justify", "left")
+    table = Table(title=title, **kw)
+    for col in columns:
+        table.add_column(col, justify=justify)
+    for row in rows:
+        table.add_row(*row)
     return table
 
 
-def _summary_table(summary: dict[str, Any]) -> Table:
-    table = Table(title="summary", show_header=False)
-    table.add_column("field")
-    table.add_column("value")
-    for key, value in summary_rows(summary):
-        table.add_row(key, value)
-    return table
-
-
-def _formation_table(summary: dict[str, Any]) -> Table | None:
-    """Tree, offsets and slots (spec 4.1) of each robot, when the summary has them."""
-    parents, slots = summary.get("parent"), summary.get("slots")
-    if not isinstance(parents, list) or not isinstance(slots, list):
-        return None
-    offsets = summary.get("offsets") or [None] * len(parents)
-    table = Table(title="formation: slots (H - L, K - R) in the leader's frame")
-    for col in ("robot", "parent", "H", "K", "L", "R", "slot lon [m]", "slot lat [m]"):
-        table.add_column(col, justify="right")
-    for j, (par, off, slot) in enumerate(zip(parents, offsets, slots, strict=False)):
-        cells = ["-"] * 4 if off is None else [f"{x:g}" for x in off]
-        table.add_row(str(j), "-" if par < 0 else str(par), *cells, f"{slot[0]:g}", f"{slot[1]:g}")
-    return table
-
-
-class _ProgressBar:
-    """Callback that shows a progress bar once a run has taken more than about a second."""
-
-    def __init__(self, console: Console, label: str) -> None:
-        self.console = console
-        self.label = label
-        self.start = time.monotonic()
-        self.bar: Progress | None = None
-        self.task: Any = None
-
-    def __call__(self, p: SimProgress) -> None:
-        if self.bar is None:
-            if time.monotonic() - self.start < 1.0 or p.k >= p.n_steps:
-                return
-            self.bar = Progress(
-                TextColumn(self.label),
-                BarColumn(),
-                TextColumn("t = {task.fields[t]:.1f} s"),
-                TimeRemainingColumn(),
-                console=self.console,
-                transient=True,
-            )
-            self.bar.start()
-            self.task = self.bar.add_task(self.label, total=p.n_steps, t=p.t)
-        self.bar.update(self.task, completed=p.k, t=p.t)
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.stop()
+def _tables(summary: dict[str, Any]) -> list[Table]:
+    """The summary, the formation (leader-follower runs) and the claims of a run, as tables."""
+    tables = [_table("summary", ("field", "value"), summary_rows(summary), show_header=False)]
+    rows = formation_rows(summary)
+    if rows is not None:
+        cols = ("robot", "parent", "H", "K", "L", "R", "slot lon [m]", "slot lat [m]")
+        title = "formation: slots (H - L, K - R) in the leader's frame"
+        tables.append(_table(title, cols, rows, justify="right"))
+    if summary.get("claims"):
+        tables.append(_table("claims", ("id", "claim", "value", "check", "result"), claim_rows(summary)))
+    return tables
 
 
 class _ProgressBar:
@@ -241,75 +186,46 @@ class _ProgressBar:
 
 
 def _cmd_list(out: Console) -> int:
-    table = Table(title="built-in scenarios")
-    for col in ("name", "figure", "description"):
-        table.add_column(col)
-    for name in builtin_names():
-        s = load_scenario(name)
-        table.add_row(name, s.figure, s.description)
-    out.print(table)
+    rows = [(n, (s := load_scenario(n)).figure, s.description) for n in builtin_names()]
+    out.print(_table("built-in scenarios", ("name", "figure", "description"), rows))
     return 0
 
 
 def _cmd_run(args: argparse.Namespace, out: Console, err: Console) -> int:
     from formationlab.experiments.runner import run_scenario
 
-    scenario = load_scenario(args.scenario, overrides=parse_overrides(args.set))
-    seed = scenario.seed if args.seed is None else args.seed
-    out_dir: FsPath = args.out or FsPath("runs") / f"{scenario.name}-s{seed}"
-    check_folder(out_dir)
-    if args.t_final is not None:
-        if args.t_final < scenario.dt:
-            raise InputError(f"--t-final = {args.t_final:g}: must be >= the scenario's dt = {scenario.dt:g}")
-        robots = scenario.n_vehicles if isinstance(scenario, SwarmScenario) else scenario.formation.n_robots
-        try:
-            check_run_size(robots, args.t_final, scenario.dt)
-        except ValueError as exc:
-            raise InputError(f"--t-final = {args.t_final:g}: {exc}") from None
+    with _user_input():
+        scenario = load_scenario(args.scenario, overrides=parse_overrides(args.set))
+        seed = scenario.seed if args.seed is None else args.seed
+        out_dir: FsPath = args.out or FsPath("runs") / f"{scenario.name}-s{seed}"
+        check_folder(out_dir)
+        check_duration(scenario, args.t_final)
     bar = _ProgressBar(err, scenario.name)
     try:
-        result, summary = run_scenario(scenario, rng=seed, t_final=args.t_final, callback=bar)
+        with _user_input():  # a start region too small for the vehicles, found while drawing
+            result, summary = run_scenario(scenario, rng=seed, t_final=args.t_final, callback=bar)
     finally:
         bar.close()
     written = write_run(result, summary, out_dir, plots=not args.no_plots)
-    out.print(_summary_table(summary))
-    formation = _formation_table(summary)
-    if formation is not None:
-        out.print(formation)
-    if summary["claims"]:
-        out.print(_claims_table(summary["claims"]))
+    for table in _tables(summary):
+        out.print(table)
     out.print(f"wrote {', '.join(str(p) for p in written)}")
     failed = [c["id"] for c in summary["claims"] if not c["passed"]]
     return 1 if args.check and failed else 0
 
 
-def _read_summary(run_dir: FsPath) -> dict[str, Any]:
-    path = run_dir / SUMMARY_FILE
-    if not path.is_file():
-        raise InputError(f"{path}: no such file (expected a run folder written by 'formationlab run')")
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: not valid JSON: {exc}") from None
-    if not isinstance(data, dict):
-        raise InputError(f"{path}: expected a JSON object")
-    return data
-
-
 def _cmd_show(args: argparse.Namespace, out: Console) -> int:
-    summary = _read_summary(args.run_dir)
+    with _user_input():
+        summary = read_summary(args.run_dir)
     try:
-        tables = [_summary_table(summary), _formation_table(summary)]
-        if summary.get("claims"):
-            tables.append(_claims_table(summary["claims"]))
+        tables = _tables(summary)
     except (TypeError, KeyError, ValueError, IndexError) as exc:
         path = args.run_dir / SUMMARY_FILE
         raise InputError(
             f"{path}: not a summary written by 'formationlab run' ({type(exc).__name__}: {exc})"
         ) from None
     for table in tables:
-        if table is not None:
-            out.print(table)
+        out.print(table)
     return 0
 
 
@@ -329,27 +245,12 @@ def _cmd_pso_stability(args: argparse.Namespace, out: Console) -> int:
     from formationlab.optim.pso import stability
 
     if args.plot is not None:
-        check_output_file(args.plot, "--plot")
+        with _user_input():
+            check_output_file(args.plot, "--plot")
     v = stability(args.w, args.c1, args.c2)
-    table = Table(title=f"PSO stability: w = {v.w:g}, c1_max = {v.c1_max:g}, c2_max = {v.c2_max:g}")
-    table.add_column("order")
-    table.add_column("condition")
-    table.add_column("spectral radius")
-    table.add_column("verdict")
-    eig = ", ".join(f"{e.real:.4g}{e.imag:+.4g}j" for e in v.eigenvalues)
-    table.add_row(
-        "1 (mean)",
-        f"-1 < w < 1 and 0 < c = {v.c_mean:g} < 2(1 + w) = {2 * (1 + v.w):g}; eigenvalues {eig}",
-        f"{v.order1_radius:.4g}",
-        "stable" if v.order1_stable else "[red]UNSTABLE[/red]",
-    )
-    bound = "n/a" if math.isnan(v.order2_bound) else f"{v.order2_bound:.4g}"
-    table.add_row(
-        "2 (mean square)",
-        f"rho(second-moment matrix) < 1; for c1_max = c2_max: c < 12(1 - w^2)/(7 - 5w) = {bound}",
-        f"{v.order2_radius:.4g}",
-        "stable" if v.order2_stable else "[red]UNSTABLE[/red]",
-    )
+    rows = [(*r[:3], "stable" if r[3] else "[red]UNSTABLE[/red]") for r in v.rows()]
+    title = f"PSO stability: w = {v.w:g}, c1_max = {v.c1_max:g}, c2_max = {v.c2_max:g}"
+    table = _table(title, ("order", "condition", "spectral radius", "verdict"), rows)
     out.print(table)
     if args.plot is not None:
         from formationlab.viz.plots import save_pso_stability
@@ -359,25 +260,33 @@ def _cmd_pso_stability(args: argparse.Namespace, out: Console) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace, out: Console, err: Console) -> int:
-    from formationlab.experiments.compare import aggregate, compare, compare_columns, parse_seeds, write_compare
+    from formationlab.experiments.compare import (
+        aggregate,
+        compare,
+        compare_columns,
+        parse_seeds,
+        write_compare,
+    )
 
     try:
         seeds = parse_seeds(args.seeds)
     except ValueError as exc:
         raise InputError(f"--seeds = {exc}") from None
-    overrides = parse_overrides(args.set)
     if args.tuning is not None and args.vary is not None:
         raise InputError("--tuning and --vary: give one of them")
     variants: list[dict[str, Any]] = [{}]
-    if args.tuning is not None:
-        variants = tuning_variants(args.tuning)
-    elif args.vary is not None:
-        variants = parse_variants(args.vary)
+    with _user_input():
+        overrides = parse_overrides(args.set)
+        if args.tuning is not None:
+            variants = tuning_variants(args.tuning)
+        elif args.vary is not None:
+            variants = parse_variants(args.vary)
     for variant in variants:  # validate every variant before the first run
         load_scenario(args.scenario, overrides={**overrides, **variant})
     name = load_scenario(args.scenario, overrides=overrides).name
     out_dir: FsPath = args.out or FsPath("runs") / f"compare-{name}"
-    check_folder(out_dir)
+    with _user_input():
+        check_folder(out_dir)
     progress = Progress(
         TextColumn(f"compare {name}"),
         BarColumn(),
@@ -396,13 +305,9 @@ def _cmd_compare(args: argparse.Namespace, out: Console, err: Console) -> int:
             callback=lambda done, total: progress.update(task, completed=done),
         )
     summary = aggregate(rows)
-    table = Table(title=f"{name}: {len(seeds)} seeds ({args.seeds}) per variant; medians over runs")
+    title = f"{name}: {len(seeds)} seeds ({args.seeds}) per variant; medians over runs"
     headers, cells = compare_columns(summary)
-    for header in headers:
-        table.add_column(header)
-    for row in cells:
-        table.add_row(*row)
-    out.print(table)
+    out.print(_table(title, headers, cells))
     written = write_compare(out_dir, rows, summary)
     out.print(f"wrote {', '.join(str(p) for p in written)}")
     return 0
@@ -428,7 +333,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "compare":
             return _cmd_compare(args, out, err)
         return _cmd_plot(args, out)
-    except (InputError, ScenarioError, ValueError) as exc:
+    except (InputError, ScenarioError) as exc:
         print(f"formationlab: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:  # a folder that cannot be created, a file that cannot be read or written

@@ -13,7 +13,7 @@ from typing import Literal, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from formationlab.control.protocol import StepRecord
+from formationlab.control.protocol import Event, StepRecord
 from formationlab.control.safety.protocol import PassThrough, SafetyContext, SafetyFilter
 from formationlab.core.formations import Formation
 from formationlab.core.geometry import offset_point, wrap_angle
@@ -330,8 +330,8 @@ class LeaderFollowerController:
     bounds : Bounds
     law : {"corrected", "printed"}
     tuner : object with ``choose(LevelState, rng) -> TuneChoice``, optional
-        Chooses ``lambda`` per follower at every step (``formationlab.control.tuning.OnlineTuner``, section 3.5);
-        without it the fixed ``lam`` is used.
+        Chooses ``lambda`` per follower at every step (``formationlab.control.tuning.OnlineTuner``,
+        section 3.5); without it the fixed ``lam`` is used.
     """
 
     kind = "leader-follower"
@@ -412,26 +412,27 @@ class LeaderFollowerController:
         u0 = self.leader_command(t)
         cmd, info = self.drive(t, p, u0, rng=self.rng)
         n = p.shape[0]
-        if isinstance(self.safety, PassThrough):
-            safe, frozen, released, events = cmd, np.zeros(n, dtype=bool), np.zeros(n, dtype=bool), ()
-        else:
+        saturated = np.asarray(info["saturated"], dtype=bool)
+        safe, frozen, released = cmd, np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+        events: tuple[Event, ...] = ()
+        if not isinstance(self.safety, PassThrough):
             foot = np.ones((n, 2)) if self._footprints is None else np.asarray(self._footprints, dtype=float)
             out = self.safety.filter(t, p, cmd, SafetyContext(foot))
             safe, sat = saturate(out.commands, self.bounds)
-            info["saturated"] = info["saturated"] | sat
+            saturated = saturated | sat
             frozen, released, events = out.frozen, out.released, out.events
         record = StepRecord(
             t=t,
             nominal=cmd,
-            saturated=info["saturated"],
+            saturated=saturated,
             frozen=frozen,
             released=released,
-            events=tuple(events),
-            errors=info["errors"],
-            margin=info["margin"],
-            lam=info["lam"],
-            tune_fallback=info["tune_fallback"],
-            tune_fitness=info["tune_fitness"],
+            events=events,
+            errors=np.asarray(info["errors"], dtype=float),
+            margin=np.asarray(info["margin"], dtype=float),
+            lam=np.asarray(info["lam"], dtype=float),
+            tune_fallback=np.asarray(info["tune_fallback"], dtype=bool),
+            tune_fitness=np.asarray(info["tune_fitness"], dtype=float),
             leader_command=u0,
         )
         return safe, record

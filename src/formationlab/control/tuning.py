@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from formationlab.control.leader_follower import LevelState, TuneChoice, _drive_kernel
 from formationlab.core.models import Bounds

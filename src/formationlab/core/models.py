@@ -62,8 +62,9 @@ def unicycle_step(poses: ArrayLike, commands: ArrayLike, dt: float) -> FloatArra
     """Integrate (2.1) exactly over ``dt`` with the command held constant (zero-order hold).
 
     The robot moves along a circular arc; its chord has length ``v dt sinc(omega dt / 2)``
-    (:func:`arc_chord`) and points along the mid-step heading ``theta + omega dt / 2``. This chord form has no ``1/omega`` and no
-    cancellation, so it is exact and stable for ``omega -> 0`` (straight line) as well. The rolling and
+    (:func:`arc_chord`) and points along the mid-step heading ``theta + omega dt / 2``. This chord form
+    has no ``1/omega`` and no cancellation, so it is exact and stable for ``omega -> 0`` (straight line)
+    as well. The rolling and
     non-slip conditions (2.2)-(2.3) hold along the arc by construction.
 
     Parameters

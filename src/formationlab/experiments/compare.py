@@ -17,7 +17,15 @@ from formationlab.experiments.runner import run_scenario
 from formationlab.results.io import atomic_write
 from formationlab.scenarios import load_scenario
 
-__all__ = ["METRICS", "SWARM_METRICS", "aggregate", "compare", "compare_columns", "parse_seeds", "write_compare"]
+__all__ = [
+    "METRICS",
+    "SWARM_METRICS",
+    "aggregate",
+    "compare",
+    "compare_columns",
+    "parse_seeds",
+    "write_compare",
+]
 
 #: Most seeds one comparison may run.
 MAX_SEEDS = 10_000
@@ -188,14 +196,7 @@ def compare_columns(summary: Sequence[Mapping[str, Any]]) -> tuple[list[str], li
     return [h for h, _ in spec], [[cell(dict(a)) for _, cell in spec] for a in summary]
 
 
-def write_compare(
-    out_dir: FsPath, rows: list[dict[str, Any]], summary: list[dict[str, Any]]
-) -> list[FsPath]:
-    import csv
-    import io
-
-    from formationlab.results.leader import atomic_write
-
+def write_compare(out_dir: FsPath, rows: list[dict[str, Any]], summary: list[dict[str, Any]]) -> list[FsPath]:
     """Write ``compare.json`` (runs and summary) and ``compare.csv`` (runs) atomically."""
 
     def write_json(tmp: FsPath) -> None:

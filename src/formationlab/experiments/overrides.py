@@ -2,13 +2,22 @@
 
 from __future__ import annotations
 
+import math
 import tomllib
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from formationlab.control.tuning import TUNING_MODES
 
-__all__ = ["parse_overrides", "parse_variants", "toml_value", "tuning_variants"]
+__all__ = [
+    "duration_value",
+    "number_value",
+    "parse_overrides",
+    "parse_variants",
+    "seed_value",
+    "toml_value",
+    "tuning_variants",
+]
 
 
 def toml_value(text: str) -> Any:
@@ -72,3 +81,40 @@ def tuning_variants(modes_text: str) -> list[dict[str, Any]]:
     if bad or not modes:
         raise ValueError(f"--tuning = {modes_text!r}: allowed modes {', '.join(TUNING_MODES)}")
     return [{"tuning.mode": m} for m in modes]
+
+
+def seed_value(text: str) -> int:
+    """``--seed``: an integer >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise ValueError(f"--seed = {text!r}: expected an integer >= 0") from None
+    if value < 0:
+        raise ValueError(f"--seed = {value}: expected an integer >= 0")
+    return value
+
+
+def duration_value(text: str) -> float:
+    """``--t-final``: a finite number of seconds > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise ValueError(f"--t-final = {text!r}: expected a number > 0 (seconds)") from None
+    if not (value > 0 and math.isfinite(value)):
+        raise ValueError(f"--t-final = {text}: expected a finite number > 0 (seconds)")
+    return value
+
+
+def number_value(flag: str) -> Callable[[str], float]:
+    """A parser for ``flag``: a finite number within +-1e6."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise ValueError(f"{flag} = {text!r}: expected a number") from None
+        if not (math.isfinite(value) and abs(value) <= 1e6):
+            raise ValueError(f"{flag} = {text}: expected a finite number within +-1e6")
+        return value
+
+    return parse

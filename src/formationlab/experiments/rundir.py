@@ -8,10 +8,23 @@ import tempfile
 from pathlib import Path as FsPath
 from typing import Any
 
+from formationlab.core.budget import check_run_size
 from formationlab.results.io import PLOT_FILES, save_result
 from formationlab.results.trajectory import Trajectory
+from formationlab.scenarios import AnyScenario, SwarmScenario
 
-__all__ = ["check_folder", "check_output_file", "write_run"]
+__all__ = ["check_duration", "check_folder", "check_output_file", "write_run"]
+
+
+def check_duration(scenario: AnyScenario, t_final: float) -> None:
+    """ValueError (naming ``--t-final``) unless a run of ``t_final`` seconds is possible for the scenario."""
+    if t_final < scenario.dt:
+        raise ValueError(f"--t-final = {t_final:g}: must be >= the scenario's dt = {scenario.dt:g}")
+    robots = scenario.n_vehicles if isinstance(scenario, SwarmScenario) else scenario.formation.n_robots
+    try:
+        check_run_size(robots, t_final, scenario.dt)
+    except ValueError as exc:
+        raise ValueError(f"--t-final = {t_final:g}: {exc}") from None
 
 
 def check_folder(out_dir: FsPath, flag: str = "--out") -> None:

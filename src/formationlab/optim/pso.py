@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import functools
 import logging
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -446,6 +447,26 @@ class PSOStability:
             f"order 1 (mean) {one}, spectral radius {self.order1_radius:.4g}; "
             f"order 2 (mean square) {two}, spectral radius {self.order2_radius:.4g}"
         )
+
+    def rows(self) -> list[tuple[str, str, str, bool]]:
+        """``(order, condition, spectral radius, stable)`` of both orders, as text for a table."""
+        eig = ", ".join(f"{e.real:.4g}{e.imag:+.4g}j" for e in self.eigenvalues)
+        bound = "n/a" if math.isnan(self.order2_bound) else f"{self.order2_bound:.4g}"
+        return [
+            (
+                "1 (mean)",
+                f"-1 < w < 1 and 0 < c = {self.c_mean:g} < 2(1 + w) = {2 * (1 + self.w):g}; "
+                f"eigenvalues {eig}",
+                f"{self.order1_radius:.4g}",
+                bool(self.order1_stable),
+            ),
+            (
+                "2 (mean square)",
+                f"rho(second-moment matrix) < 1; for c1_max = c2_max: c < 12(1 - w^2)/(7 - 5w) = {bound}",
+                f"{self.order2_radius:.4g}",
+                bool(self.order2_stable),
+            ),
+        ]
 
 
 @functools.lru_cache(maxsize=64)

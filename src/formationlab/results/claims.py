@@ -15,9 +15,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from formationlab.core.geometry import wrap_angle
 from formationlab.results.summary import overlap_steps
 from formationlab.results.trajectory import Trajectory
-from formationlab.core.geometry import wrap_angle
 
 __all__ = [
     "CLAIM_KINDS",
@@ -110,7 +110,9 @@ def last_follower_speed_in_turns(
     return max(ratios) if ratios else math.nan
 
 
-def moderate_turn_curvature(result: Trajectory, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
+def moderate_turn_curvature(
+    result: Trajectory, params: Mapping[str, Any], ref: ReferenceRunner | None
+) -> float:
     """Largest relative deviation of a follower's mean turn rate from the leader's in a moderate turn.
 
     Turn rates, not path curvatures, are compared: in a steady turn every follower turns at ``omega_i``
@@ -220,7 +222,9 @@ def _turn_mask(
     return turn, straight
 
 
-def turn_heading_peak_ratio(result: Trajectory, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
+def turn_heading_peak_ratio(
+    result: Trajectory, params: Mapping[str, Any], ref: ReferenceRunner | None
+) -> float:
     """Peak ``|e_theta|`` during the leader's turns over the peak in the second halves of its straights.
 
     Both after ``t_start`` (past the initial gathering). A ratio well above 1 says the heading-error peaks
@@ -395,7 +399,9 @@ _SWARM_KINDS: dict[str, ClaimKind] = {
         "swarm",
     ),
     "overlaps": ClaimKind(overlaps, "<", {}, "samples with overlapping vehicle rectangles", "swarm"),
-    "unreleased_deadlocks": ClaimKind(unreleased_deadlocks, "<", {}, "dead-locks not released by reversing", "swarm"),
+    "unreleased_deadlocks": ClaimKind(
+        unreleased_deadlocks, "<", {}, "dead-locks not released by reversing", "swarm"
+    ),
     "deadlocks": ClaimKind(deadlocks, ">", {}, "number of dead-locks detected", "swarm"),
     "reference_reaches": ClaimKind(
         reference_reaches, ">", {"reference": ""}, "1 if this and the reference reach", "swarm"

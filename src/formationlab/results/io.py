@@ -26,6 +26,7 @@ __all__ = [
     "SUMMARY_FILE",
     "atomic_write",
     "load_result",
+    "read_summary",
     "save_result",
     "write_json",
     "write_npz",
@@ -170,3 +171,17 @@ def load_result(run_dir: FsPath | str) -> Trajectory:
         events=events,
         meta=meta,
     )
+
+
+def read_summary(run_dir: FsPath | str) -> dict[str, Any]:
+    """The ``summary.json`` of a run folder; ValueError (naming the file) when it is missing or not one."""
+    path = FsPath(run_dir) / SUMMARY_FILE
+    if not path.is_file():
+        raise ValueError(f"{path}: no such file (expected a run folder written by 'formationlab run')")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: not valid JSON: {exc}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a JSON object")
+    return data

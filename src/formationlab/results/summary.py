@@ -22,6 +22,8 @@ __all__ = [
     "LEADER_FOLLOWER_KEYS",
     "SUMMARY_KEYS",
     "SWARM_KEYS",
+    "claim_rows",
+    "formation_rows",
     "lower_bound_time",
     "overlap_steps",
     "summarize",
@@ -137,10 +139,6 @@ def _nanmean_rows(lam: FloatArray) -> FloatArray:
     return out
 
 
-def _finite(x: float) -> float | None:
-    return None if not math.isfinite(x) else float(x)
-
-
 def _leader_follower_metrics(result: Trajectory) -> dict[str, Any]:
     """Metrics of a leader-follower run.
 
@@ -168,7 +166,9 @@ def _leader_follower_metrics(result: Trajectory) -> dict[str, Any]:
         "tuning": result.meta.get("tuning", "fixed"),
         "tuning_fallbacks": int(result["tune_fallback"][:, 1:].sum()),
         "offline_tuning": result.meta.get("offline"),
-        "lambda_mean": [None if np.isnan(row).all() else row.tolist() for row in _nanmean_rows(result["lam"])],
+        "lambda_mean": [
+            None if np.isnan(row).all() else row.tolist() for row in _nanmean_rows(result["lam"])
+        ],
         "parent": result["parent"].tolist(),
         "offsets": [None if np.isnan(row).all() else row.tolist() for row in result["offsets"]],
         "slots": result["slots"].tolist(),
@@ -288,4 +288,28 @@ def summary_rows(summary: dict[str, Any]) -> list[tuple[str, str]]:
         v = summary.get(key)
         missing = "never" if key in ("settle_time", "establishment_time") else "n/a"
         rows.append((key, f"{v:.4g}" if isinstance(v, float) else (missing if v is None else str(v))))
+    return rows
+
+
+def formation_rows(summary: dict[str, Any]) -> list[list[str]] | None:
+    """Rows ``robot, parent, H, K, L, R, slot lon, slot lat`` of a leader-follower summary (else None)."""
+    parents, slots = summary.get("parent"), summary.get("slots")
+    if not isinstance(parents, list) or not isinstance(slots, list):
+        return None
+    offsets = summary.get("offsets") or [None] * len(parents)
+    rows = []
+    for j, (par, off, slot) in enumerate(zip(parents, offsets, slots, strict=False)):
+        cells = ["-"] * 4 if off is None else [f"{x:g}" for x in off]
+        rows.append([str(j), "-" if par < 0 else str(par), *cells, f"{slot[0]:g}", f"{slot[1]:g}"])
+    return rows
+
+
+def claim_rows(summary: dict[str, Any]) -> list[list[str]]:
+    """Rows ``id, claim, value, check, result`` of a summary's claims (result with rich markup)."""
+    rows = []
+    for c in summary.get("claims") or []:
+        value = "n/a" if c["value"] is None else f"{c['value']:.4g}"
+        check = f"{c.get('compare', '<')} {c['threshold']:g}"
+        verdict = "[green]pass[/green]" if c["passed"] else "[red]FAIL[/red]"
+        rows.append([str(c["id"]), str(c["text"]), value, check, verdict])
     return rows

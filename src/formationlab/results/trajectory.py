@@ -50,7 +50,9 @@ class Trajectory:
         try:
             return self.channels[name]
         except KeyError:
-            raise KeyError(f"no channel {name!r} in this run; it has {', '.join(sorted(self.channels))}") from None
+            raise KeyError(
+                f"no channel {name!r} in this run; it has {', '.join(sorted(self.channels))}"
+            ) from None
 
     def __contains__(self, name: object) -> bool:
         return name in self.channels
@@ -69,7 +71,8 @@ class Trajectory:
     def position_error(self) -> FloatArray:
         """Norm of ``(e_x, e_y)``, shape (T, N); NaN for the leader (leader-follower runs)."""
         e = self["errors"]
-        return np.hypot(e[..., 0], e[..., 1])
+        out: FloatArray = np.hypot(e[..., 0], e[..., 1])
+        return out
 
     def world_slots(self) -> FloatArray:
         """Every robot's slot in the world frame, shape (T, N, 2).

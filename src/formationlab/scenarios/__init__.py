@@ -18,17 +18,8 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from formationlab.control.swarm import kernel as _swarm_kernel
-from formationlab.core.assignment import ASSIGNMENTS
-from formationlab.results.claims import ClaimSpec, kinds_for
-from formationlab.core.formations import SCHEMES, SIDED_SCHEMES, Formation, build_scheme
-from formationlab.core.models import Bounds
-from formationlab.core.paths import BUILTIN_PATHS, Path, builtin_path
-from formationlab.optim.pso import CLERC_KENNEDY, PSOOptions
 from formationlab.control.safety.freeze import BEARINGS, SafetyParams
-from formationlab.scenarios._reader import MISSING as _Missing
-from formationlab.scenarios._reader import ScenarioError, TableReader
-from formationlab.core.budget import check_run_size
+from formationlab.control.swarm import kernel as _swarm_kernel
 from formationlab.control.swarm.controller import (
     BACKENDS,
     PATTERNS,
@@ -38,10 +29,21 @@ from formationlab.control.swarm.controller import (
     pattern_slots,
 )
 from formationlab.control.tuning import TUNING_MODES, TuningSpec
+from formationlab.core.assignment import ASSIGNMENTS
+from formationlab.core.budget import check_run_size
+from formationlab.core.formations import SCHEMES, SIDED_SCHEMES, Formation, build_scheme
+from formationlab.core.models import Bounds
+from formationlab.core.paths import BUILTIN_PATHS, Path, builtin_path
+from formationlab.optim.pso import CLERC_KENNEDY, PSOOptions
+from formationlab.results.claims import ClaimSpec, kinds_for
+from formationlab.scenarios._reader import MISSING as _Missing
+from formationlab.scenarios._reader import ScenarioError, TableReader
 
 __all__ = [
+    "SAFETY_METHODS",
     "AnyScenario",
     "InitialSpec",
+    "SafetySpec",
     "Scenario",
     "ScenarioError",
     "SwarmScenario",
@@ -67,6 +69,25 @@ class InitialSpec:
     poses: FloatArray | None = None
 
 
+#: Safety filters a scenario may choose in ``[safety] method``.
+SAFETY_METHODS: tuple[str, ...] = ("none", "freeze")
+
+
+@dataclass(frozen=True)
+class SafetySpec:
+    """``[safety]``: which SafetyFilter the controller's commands pass (docs/theory.md §8.6).
+
+    ``method``: ``"none"`` (the leader-follower default, as in the chapter) or ``"freeze"`` (the
+    chapter's freeze and dead-lock release (4.11)-(4.16), the swarm default). For a leader-follower
+    scenario, ``freeze`` uses ``params`` (the blocking radius ``s_safe * vehicle_length``, the cone) and
+    reverses at ``v_rev``.
+    """
+
+    method: str
+    params: SafetyParams = field(default_factory=SafetyParams)
+    v_rev: float = 0.2
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A validated scenario."""
@@ -90,6 +111,7 @@ class Scenario:
     figure: str = ""
     description: str = ""
     source: str = "<python>"
+    safety: SafetySpec = field(default_factory=lambda: SafetySpec("none"))
 
 
 @dataclass(frozen=True)
@@ -115,6 +137,7 @@ class SwarmScenario:
     figure: str = ""
     description: str = ""
     source: str = "<python>"
+    safety: SafetySpec = field(default_factory=lambda: SafetySpec("freeze"))
 
     @property
     def dt(self) -> float:
@@ -240,6 +263,7 @@ def parse_scenario(
     initial = _initial(top.table("initial"), formation.n_robots)
     claims = tuple(_claim(c) for c in top.tables("claims"))
     tuning = _tuning(top.table("tuning"))
+    safety = _safety(top.table("safety"), "none", leader_follower=True)
     top.finish()
     return Scenario(
         name=name,
@@ -261,7 +285,22 @@ def parse_scenario(
         figure=figure,
         description=description,
         source=source,
+        safety=safety,
     )
+
+
+def _safety(tab: TableReader, default: str, *, leader_follower: bool) -> SafetySpec:
+    method = tab.string("method", default, choices=SAFETY_METHODS)
+    if not leader_follower:
+        tab.finish()
+        return SafetySpec(method)
+    length = tab.number("vehicle_length", 0.3, gt=0.0, what="vehicle length L_v [m] of the freeze radius")
+    s_safe = tab.number("s_safe", 2.5, ge=0.0, what="blocking radius in vehicle lengths (4.14)")
+    cone = tab.number("cone", math.pi / 3, gt=0.0, what="half-angle of the blocking cone [rad] (4.14)")
+    v_rev = tab.number("v_rev", 0.2, ge=0.0, what="reverse speed of a release [m/s]")
+    tab.finish()
+    params = SafetyParams(vehicle_length=length, s_safe=s_safe, k_f=0.0, cone=min(cone, math.pi))
+    return SafetySpec(method, params, v_rev)
 
 
 def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[str, Any]) -> SwarmScenario:
@@ -369,6 +408,7 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
             sw.fail(key, sw.data[key], "expected true or false")
     sw.finish()
     claims = tuple(_claim(c, kinds_for("swarm")) for c in top.tables("claims"))
+    safety_spec = _safety(top.table("safety"), "freeze", leader_follower=False)
     top.finish()
     return SwarmScenario(
         name=name,
@@ -390,6 +430,7 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
         figure=figure,
         description=description,
         source=source,
+        safety=safety_spec,
     )
 
 

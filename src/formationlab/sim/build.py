@@ -15,6 +15,8 @@ import numpy as np
 from formationlab._typing import FloatArray
 from formationlab.control.leader_follower import LeaderFollowerController
 from formationlab.control.protocol import Controller
+from formationlab.control.safety.freeze import FreezeFilter, FreezeRules
+from formationlab.control.safety.protocol import PassThrough, SafetyFilter
 from formationlab.control.swarm.controller import SwarmController
 from formationlab.control.tuning import OnlineTuner
 from formationlab.core.geometry import wrap_angle
@@ -22,6 +24,7 @@ from formationlab.scenarios import AnyScenario, Scenario, SwarmScenario
 from formationlab.sim.offline import tune_offline
 
 __all__ = ["Streams", "controller_for", "initial_poses", "streams", "swarm_initial_poses"]
+
 
 class Streams(NamedTuple):
     """The independent random streams of one run."""
@@ -61,8 +64,9 @@ def build(
     start = start_poses(scenario, s.initial)
     info: dict[str, Any] = {}
     if isinstance(scenario, SwarmScenario):
+        safety = PassThrough() if scenario.safety.method == "none" else None  # None: the chapter's freeze
         ctrl: Controller = SwarmController(
-            scenario.params, scenario.formation, scenario.assignment, s.controller
+            scenario.params, scenario.formation, scenario.assignment, s.controller, safety=safety
         )
         return seed, start, ctrl, info
     spec = scenario.tuning
@@ -95,8 +99,20 @@ def build(
         path=scenario.path,
         dt=scenario.dt,
         rng=s.tuner,
+        safety=_leader_follower_safety(scenario),
+        footprints=np.tile([scenario.safety.params.vehicle_length, 0.0], (start.shape[0], 1)),
     )
     return seed, start, ctrl, info
+
+
+def _leader_follower_safety(scenario: Scenario) -> SafetyFilter:
+    """``[safety] method`` of a leader-follower scenario: pass-through, or freeze and release."""
+    spec = scenario.safety
+    if spec.method == "none":
+        return PassThrough()
+    omega = scenario.bounds.omega_max if np.isfinite(scenario.bounds.omega_max) else 1.0
+    rules = FreezeRules(v_rev=spec.v_rev, release_turn=lambda sign: -omega * sign, hold_turn=None)
+    return FreezeFilter(spec.params, rules)
 
 
 def controller_for(

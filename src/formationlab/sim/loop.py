@@ -88,7 +88,8 @@ class Loop:
         self.recorder.poses[0] = self.start
         self.controller.reset(self.start)
         self.k = 0
-        return self.recorder.poses[0].copy()
+        start: FloatArray = self.recorder.poses[0].copy()
+        return start
 
     @property
     def done(self) -> bool:
@@ -98,7 +99,8 @@ class Loop:
     @property
     def poses(self) -> FloatArray:
         """The robots' current poses (N, 3)."""
-        return self.recorder.poses[min(self.k, self.n_steps)]
+        now: FloatArray = self.recorder.poses[min(self.k, self.n_steps)]
+        return now
 
     def step(self) -> FloatArray:
         """One control period; returns the new poses (N, 3)."""
@@ -113,7 +115,7 @@ class Loop:
         if k == self.n_steps:  # the last sample: its state only
             rec.final(record)
             self.k += 1
-            return rec.poses[k].copy()
+            return self.poses.copy()
         rec.step(k, cmd, record)
         law = None
         if self.integrator == "rk4":

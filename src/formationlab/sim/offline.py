@@ -80,9 +80,7 @@ def tune_offline(
 
     def run(z: FloatArray) -> tuple[FloatArray, BoolArray, FloatArray]:
         lam = np.vstack([[np.nan, np.nan], np.repeat(z, n_f, axis=0)])
-        ctrl = LeaderFollowerController(
-            big, np.nan_to_num(lam, nan=1.0), bounds, law, path=path, dt=dt
-        )
+        ctrl = LeaderFollowerController(big, np.nan_to_num(lam, nan=1.0), bounds, law, path=path, dt=dt)
         res = Loop(ctrl, start, n_steps, integrator=integrator).run()
         err = np.abs(res["errors"][:, 1:]).sum(axis=-1)  # (T, P * n_f)
         iae = (err[:-1].sum(axis=0) * dt).reshape(n_p, n_f).sum(axis=1)

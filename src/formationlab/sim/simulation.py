@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from formationlab.control.leader_follower import LeaderFollowerController, Law
+from formationlab.control.leader_follower import Law, LeaderFollowerController
 from formationlab.control.swarm.controller import SwarmController
 from formationlab.core.budget import check_run_size
 from formationlab.core.formations import Formation
@@ -134,7 +134,13 @@ def simulate_formation(
         check_run_size(formation.n_robots, horizon, dt),
         integrator=integrator,
         footprints=np.zeros((formation.n_robots, 2)),
-        meta={"scenario": name, "seed": None, "controller": ctrl.kind, "tolerance": tolerance, "tuning": "fixed"},
+        meta={
+            "scenario": name,
+            "seed": None,
+            "controller": ctrl.kind,
+            "tolerance": tolerance,
+            "tuning": "fixed",
+        },
         static=_formation_channels(formation, path),
         callback=callback,
     ).run()

@@ -97,7 +97,9 @@ def plot_errors(result: Trajectory, axes: np.ndarray[Any, Any] | None = None) ->
         _, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
     labels = ("$e_x$ [m]", "$e_y$ [m]", r"$e_\theta$ [rad]")
     bounds = np.concatenate([[0.0], np.cumsum(result["segments"][:, 0])])
-    turns = [(bounds[s], bounds[s + 1]) for s in range(len(result["segments"])) if result["segments"][s, 2] != 0]
+    turns = [
+        (bounds[s], bounds[s + 1]) for s in range(len(result["segments"])) if result["segments"][s, 2] != 0
+    ]
     for c in range(3):
         ax = axes[c]
         for start, end in turns:  # the leader's turns, shaded

@@ -186,9 +186,7 @@ class FreezeFilter:
         self.was_frozen = np.zeros(n_robots, dtype=bool)
         self.was_released = np.zeros(n_robots, dtype=bool)
 
-    def filter(
-        self, t: float, poses: ArrayLike, nominal: ArrayLike, context: SafetyContext
-    ) -> SafetyOutcome:
+    def filter(self, t: float, poses: ArrayLike, nominal: ArrayLike, context: SafetyContext) -> SafetyOutcome:
         """Freeze blocked robots and release dead-locks; see the class docstring."""
         p = np.asarray(poses, dtype=float)
         m = p.shape[0]
@@ -237,14 +235,14 @@ class FreezeFilter:
             cmd[hold, 1] = 0.0 if rules.hold_turn is None else rules.hold_turn(cmd[hold, 1])
 
         events: list[Event] = []
-        for r in np.flatnonzero(hold & ~self.was_frozen):
-            events.append(Event(t, "freeze", (int(r), *np.flatnonzero(block[r]).tolist())))
-        for r in np.flatnonzero(~hold & self.was_frozen & ~released):
-            events.append(Event(t, "unfreeze", (int(r),)))
+        for i in np.flatnonzero(hold & ~self.was_frozen):
+            events.append(Event(t, "freeze", (int(i), *np.flatnonzero(block[i]).tolist())))
+        for i in np.flatnonzero(~hold & self.was_frozen & ~released):
+            events.append(Event(t, "unfreeze", (int(i),)))
         for r, j, why in new:
-            events.append(Event(t, why, (int(r), int(j))))  # "deadlock" or "starvation"
-            events.append(Event(t, "release", (int(r),), {"blocker": int(j)}))
-        for r in np.flatnonzero(self.was_released & ~released):
-            events.append(Event(t, "release_end", (int(r),)))
+            events.append(Event(t, why, (r, j)))  # "deadlock" or "starvation"
+            events.append(Event(t, "release", (r,), {"blocker": j}))
+        for i in np.flatnonzero(self.was_released & ~released):
+            events.append(Event(t, "release_end", (int(i),)))
         self.was_frozen, self.was_released = hold, released
         return SafetyOutcome(commands=cmd, frozen=hold, released=released, events=tuple(events), block=block)

@@ -5,9 +5,10 @@ A controller's law proposes nominal commands; a safety filter disposes. Every fi
     (t, poses (N, 3), nominal commands (N, 2), SafetyContext) -> SafetyOutcome
 
 and keeps whatever state it needs between steps (the chapter's release list, for one). The chapter's
-collision freeze and dead-lock release (4.11)-(4.16) is :class:`~formationlab.control.safety.freeze.FreezeFilter`
-(``[safety] method = "freeze"``); ``"none"`` passes the commands through. Another strategy (velocity
-obstacles, barrier functions, a hard guard) is one more class with these two methods.
+collision freeze and dead-lock release (4.11)-(4.16) is
+:class:`~formationlab.control.safety.freeze.FreezeFilter` (``[safety] method = "freeze"``);
+:class:`PassThrough` (``"none"``) passes the commands through. Another strategy (velocity obstacles,
+barrier functions, a hard guard) is one more class with these two methods.
 """
 
 from __future__ import annotations
@@ -59,9 +60,7 @@ class SafetyFilter(Protocol):
         """Forget everything: a new run of ``n_robots`` robots starts."""
         ...
 
-    def filter(
-        self, t: float, poses: ArrayLike, nominal: ArrayLike, context: SafetyContext
-    ) -> SafetyOutcome:
+    def filter(self, t: float, poses: ArrayLike, nominal: ArrayLike, context: SafetyContext) -> SafetyOutcome:
         """Safe commands for the step ``[t, t + dt)``."""
         ...
 
@@ -72,9 +71,7 @@ class PassThrough:
     def reset(self, n_robots: int) -> None:
         """Nothing to forget."""
 
-    def filter(
-        self, t: float, poses: ArrayLike, nominal: ArrayLike, context: SafetyContext
-    ) -> SafetyOutcome:
+    def filter(self, t: float, poses: ArrayLike, nominal: ArrayLike, context: SafetyContext) -> SafetyOutcome:
         """The nominal commands, nobody held."""
         cmd = np.array(nominal, dtype=float)
         none = np.zeros(cmd.shape[0], dtype=bool)

@@ -1,12 +1,13 @@
-"""Compiled PSO step of the section-4 controller, for the optional ``numba`` backend (spec 8.8).
+"""Compiled PSO step of the section-4 controller, for the optional ``numba`` backend (docs/theory.md §8.8).
 
 :func:`swarm_pso` runs every robot's swarm for one control step: the initial evaluation and ``G`` PSO
 iterations of (3.1) on the fitness (4.4)-(4.6), with loops over robots and particles compiled by numba.
-The random numbers are drawn with numpy in exactly the order and chunks :func:`formationlab.optim.pso.minimize`
-draws them, and the fitness is :func:`formationlab.control.swarm.fitness.scalar_cost`, the twin of ``cost_function`` and ``minimize`` operation
-by operation. The two backends therefore pick the same commands unless a last-bit difference between
-numpy's and the C library's ``sin``, ``cos``, ``tan``, ``arctan2`` or ``hypot`` changes which particle is
-best, and the generator is left in the same state.
+The random numbers are drawn with numpy in exactly the order and chunks
+:func:`formationlab.optim.pso.minimize` draws them; the fitness is
+:func:`formationlab.control.swarm.fitness.scalar_cost`, the twin of ``cost_function``, and the updates
+follow ``minimize`` operation by operation. The two backends therefore pick the same commands unless a
+last-bit difference between numpy's and the C library's ``sin``, ``cos``, ``tan``, ``arctan2`` or
+``hypot`` changes which particle is best, and the generator is left in the same state.
 
 numba is an optional dependency (``pip install 'formationlab[fast]'``); :func:`available` says whether it
 can be imported. The kernel is compiled on first use (a few seconds) and cached on disk. From
