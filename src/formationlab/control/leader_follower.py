@@ -1,4 +1,4 @@
-"""The generic leader-follower controller of section 2, corrected (spec sections 2, 3 and 5).
+"""The generic leader-follower controller of section 2, corrected (docs/theory.md §2, §3 and §5).
 
 Every function is batched: ``leader`` and ``follower`` poses are ``(..., 3)``, commands ``(..., 2)``,
 ``offsets`` ``(..., 4)`` = ``H, K, L, R`` and ``lam`` ``(..., 2)`` = ``lambda_x, lambda_y``, all
@@ -67,7 +67,7 @@ def error_matrices(
     Returns
     -------
     A, B : ndarray, shape (..., 2, 2)
-        ``det A = L`` (spec section 2).
+        ``det A = L`` (docs/theory.md §2).
     """
     H, K, L, R = _split(offsets)
     ti = np.asarray(leader, dtype=float)[..., 2]
@@ -139,7 +139,7 @@ def drive_command(
 ) -> FloatArray:
     """Drive command (2.11) ``u_j = -A^-1 (B u_i + Lambda e)``, i.e. closed-form (2.12-omega), (2.13).
 
-    With ``q = p_h_dot - Lambda e`` (the desired virtual-point velocity, spec 3.1):
+    With ``q = p_h_dot - Lambda e`` (the desired virtual-point velocity, docs/theory.md §3.1):
     ``v_bar = q . t_j``, ``omega_j = (q . n_j) / L`` and ``v_j = v_bar + R omega_j``, which makes the
     closed loop exactly ``e_dot = -Lambda e`` (2.10).
 
@@ -166,11 +166,11 @@ def drive_command(
     Raises
     ------
     ValueError
-        If any ``L`` is zero (det A = L, spec 3.3) or ``law`` is unknown.
+        If any ``L`` is zero (det A = L, docs/theory.md §3.3) or ``law`` is unknown.
     """
     off = _split(offsets)
     if np.any(off[2] == 0):
-        raise ValueError("L = 0 makes eq. (2.11) singular (det A = L); for a line use H = L != 0 (spec 4.2)")
+        raise ValueError("L = 0 makes eq. (2.11) singular (det A = L); for a line use H = L != 0 (docs/theory.md §4.2)")
     if law not in ("corrected", "printed"):
         raise ValueError(f"law = {law!r}: allowed 'corrected' or 'printed'")
     li = np.asarray(leader, dtype=float)
@@ -252,7 +252,7 @@ def zero_dynamics_printed(
 
 
 def steady_turn(v_i: ArrayLike, omega_i: ArrayLike, offsets: ArrayLike) -> tuple[FloatArray, FloatArray]:
-    """Steady-turn equilibrium at zero error (spec 4.5, 5.2), eq. (2.16).
+    """Steady-turn equilibrium at zero error (docs/theory.md §4.5, §5.2), eq. (2.16).
 
     ``e_theta* = beta + arccos(omega_i L / J0)`` with ``J0 = sqrt((v_i - K omega_i)^2 + (H omega_i)^2)``
     and ``beta = atan2(-(v_i - K omega_i), H omega_i)``; ``v_j* = R omega_i + (v_i - K omega_i) cos e_theta*
@@ -317,7 +317,7 @@ class Tuner(Protocol):
 
 
 class LeaderFollowerController:
-    """One control step of a whole formation tree, level by level (spec 4.3).
+    """One control step of a whole formation tree, level by level (docs/theory.md §4.3).
 
     Followers of one tree level are computed in one batched call; their parents' commands, already
     saturated, are the ``u_i`` of (2.11). A step therefore costs one call per level, not one per robot.
@@ -520,7 +520,7 @@ class LeaderFollowerController:
                 sat[idx, 1] = w[idx] != wj
                 err[idx, 0] = ex
                 err[idx, 1] = ey
-                # J = |q| (spec 5.1); margin of (2.18) uses the parent's applied turn rate.
+                # J = |q| (docs/theory.md §5.1); margin of (2.18) uses the parent's applied turn rate.
                 margin[idx] = np.hypot(qx, qy) - np.abs(w[par] * off[2])
         cmd = np.stack([v, w], axis=-1)
         if err is None or margin is None:

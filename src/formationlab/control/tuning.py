@@ -1,6 +1,6 @@
-"""PSO tuning of the error attenuation rates (lambda_x, lambda_y), section 3.5 (spec 7).
+"""PSO tuning of the error attenuation rates (lambda_x, lambda_y), section 3.5 (docs/theory.md §7).
 
-Four modes (spec 7.3 item 1, the readings A, B, C):
+Four modes (docs/theory.md §7.3 item 1, the readings A, B, C):
 
 * ``fixed``: no tuning, the scenario's gains.
 * ``literal`` (reading A, the chapter's steps 1-7): at every control step and for every follower, PSO
@@ -14,7 +14,7 @@ Four modes (spec 7.3 item 1, the readings A, B, C):
 
 The online tuners handle all followers of one tree level in one batched PSO call (followers are the batch
 axis), so a control step costs one PSO call per level. When no candidate of a follower is feasible they
-fall back to the least-violating one seen (spec 7.2 step 8), ranking (2.18) before the command bounds.
+fall back to the least-violating one seen (docs/theory.md §7.2 step 8), ranking (2.18) before the command bounds.
 """
 
 from __future__ import annotations
@@ -46,9 +46,9 @@ class TuningSpec:
     ----------
     mode : {"fixed", "literal", "one-step", "offline"}
     box : (float, float)
-        Search interval ``[lambda_min, lambda_max]`` for both rates (spec 7.1 proposes [0.1, 2]).
+        Search interval ``[lambda_min, lambda_max]`` for both rates (docs/theory.md §7.1 proposes [0.1, 2]).
     options : PSOOptions
-        Swarm size, iterations and coefficients (spec 7.3 item 4: P = 10, k_max = 10).
+        Swarm size, iterations and coefficients (docs/theory.md §7.3 item 4: P = 10, k_max = 10).
     """
 
     mode: TuningMode = "fixed"
@@ -139,7 +139,7 @@ class OnlineTuner:
         else:
             v_bar = qx * cj + qy * sj
         vj = v_bar + g["R"] * wj
-        margin = np.hypot(qx, qy) - g["turn"]  # J - |omega_i L|, spec 5.1
+        margin = np.hypot(qx, qy) - g["turn"]  # J - |omega_i L|, docs/theory.md §5.1
         b = self.bounds
         ok = (margin > 0) & (g["L"] > 0) & (vj >= b.v_min) & (vj <= b.v_max) & (np.abs(wj) <= b.omega_max)
         # The fallback ranks (2.18) first: any candidate with a positive margin beats every one without,

@@ -1,4 +1,4 @@
-"""Assignment of robots to formation slots (section 4, eqs. (4.2)-(4.3); spec 8.2).
+"""Assignment of robots to formation slots (section 4, eqs. (4.2)-(4.3); docs/theory.md §8.2).
 
 * ``nearest``: the chapter's rule (4.3), each robot takes its nearest slot. It can give two robots the same
   slot (erratum E10); the duplicates are reported.

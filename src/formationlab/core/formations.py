@@ -3,9 +3,9 @@
 A formation is a tree over robots ``0..N-1``. Robot 0 is the physical leader (no parent); every other
 robot ``j`` tracks a parent ``p < j`` with offsets ``(H, K)`` on the parent (header point, eq. (2.4)) and
 ``(L, R)`` on itself (virtual point, eq. (2.5)). Single-leader schemes have every parent equal to 0;
-multi-leader schemes are chains ``j -> j - 1`` (spec section 4.3).
+multi-leader schemes are chains ``j -> j - 1`` (docs/theory.md §4.3).
 
-The parameter tables are those of spec section 4.4 (corrected where the chapter's are wrong: E4, E5).
+The parameter tables are those of docs/theory.md §4.4 (corrected where the chapter's are wrong: E4, E5).
 All schemes are given in units of a spacing ``d`` (default 1 m) that scales H, K, L and R together.
 """
 
@@ -61,14 +61,14 @@ class Formation:
             if not 0 <= parent[j] < j:
                 raise ValueError(
                     f"robot {j}: parent {parent[j]} must be an earlier robot (0..{j - 1}), "
-                    "so that its command is known when robot j's is computed (spec 4.3)"
+                    "so that its command is known when robot j's is computed (docs/theory.md §4.3)"
                 )
             if not np.all(np.isfinite(offsets[j])):
                 raise ValueError(f"robot {j}: offsets H, K, L, R must be finite, got {offsets[j].tolist()}")
             if offsets[j, 2] == 0.0:
                 raise ValueError(
                     f"robot {j}: L = 0 makes eq. (2.11) singular (det A = L); "
-                    "for a line use H = L != 0 (spec section 4.2)"
+                    "for a line use H = L != 0 (docs/theory.md §4.2)"
                 )
         offsets = offsets.copy()
         offsets[0] = np.nan
@@ -88,7 +88,7 @@ class Formation:
         return int(self.parent.shape[0])
 
     def relative_slots(self) -> FloatArray:
-        """Slot of each robot relative to its parent, ``(H - L, K - R)`` (spec 4.1), shape (N, 2).
+        """Slot of each robot relative to its parent, ``(H - L, K - R)`` (docs/theory.md §4.1), shape (N, 2).
 
         Longitudinal and lateral-left coordinates in the parent's frame at zero error and aligned
         headings. NaN for the leader.
@@ -181,13 +181,13 @@ def _fixed_five(name: str, n: int) -> None:
 
 
 def wedge(n: int = 4, d: float = 1.0, side: str = "left") -> Formation:
-    """Five-robot wedge, leader at the apex (spec 4.4 proposal); slots (-1, +-1), (-2, +-2)."""
+    """Five-robot wedge, leader at the apex (docs/theory.md §4.4 proposal); slots (-1, +-1), (-2, +-2)."""
     _fixed_five("wedge", n)
     return _table([-1, 0, 0, 0, 0], [(1, 0, 2, -1), (1, 0, 2, 1), (1, 0, 3, -2), (1, 0, 3, 2)], d, "wedge")
 
 
 def wedge_tree(n: int = 4, d: float = 1.0, side: str = "left") -> Formation:
-    """Five-robot wedge as a tree (spec 4.4): F3 follows F1 and F4 follows F2, all ``L = 2``."""
+    """Five-robot wedge as a tree (docs/theory.md §4.4): F3 follows F1 and F4 follows F2, all ``L = 2``."""
     _fixed_five("wedge-tree", n)
     return _table(
         [-1, 0, 0, 1, 2], [(1, 0, 2, -1), (1, 0, 2, 1), (1, 0, 2, -1), (1, 0, 2, 1)], d, "wedge-tree"
@@ -195,13 +195,13 @@ def wedge_tree(n: int = 4, d: float = 1.0, side: str = "left") -> Formation:
 
 
 def diamond(n: int = 4, d: float = 1.0, side: str = "left") -> Formation:
-    """Five-robot diamond, leader at the front vertex (spec 4.4 proposal); F3 rear, F4 centre."""
+    """Five-robot diamond, leader at the front vertex (docs/theory.md §4.4 proposal); F3 rear, F4 centre."""
     _fixed_five("diamond", n)
     return _table([-1, 0, 0, 0, 0], [(1, 0, 2, -1), (1, 0, 2, 1), (1, 0, 3, 0), (1, 0, 2, 0)], d, "diamond")
 
 
 def diamond_tree(n: int = 4, d: float = 1.0, side: str = "left") -> Formation:
-    """Five-robot diamond as a tree (spec 4.4): F3 follows F1, the others the leader, all ``L = 2``."""
+    """Five-robot diamond as a tree (docs/theory.md §4.4): F3 follows F1, the others the leader, all ``L = 2``."""
     _fixed_five("diamond-tree", n)
     return _table(
         [-1, 0, 0, 1, 0], [(1, 0, 2, -1), (1, 0, 2, 1), (1, 0, 2, 1), (1, 0, 2, 0)], d, "diamond-tree"

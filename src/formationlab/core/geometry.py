@@ -1,6 +1,6 @@
 """Planar geometry shared by every module: angle wrapping, rigid offsets, separations.
 
-Conventions (spec section 0): x right, y up, angles from +x counter-clockwise; a pose is ``(..., 3)``
+Conventions (docs/theory.md §0): x right, y up, angles from +x counter-clockwise; a pose is ``(..., 3)``
 ``[x, y, theta]``; the left normal of heading theta is ``(-sin theta, cos theta)``.
 """
 
@@ -15,7 +15,7 @@ FloatArray = NDArray[np.float64]
 
 
 def wrap_angle(angle: ArrayLike) -> FloatArray:
-    """Map angles to the interval (-pi, pi] (spec section 0, ``wrap``).
+    """Map angles to the interval (-pi, pi] (docs/theory.md §0, ``wrap``).
 
     Parameters
     ----------

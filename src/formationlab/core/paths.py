@@ -1,7 +1,7 @@
 """Leader paths: piecewise-constant commands ``(duration, v, omega)`` (sections 5.1 and 5.2).
 
 The chapter describes its leader paths only in words; the built-in paths below are the readings of
-spec sections 9.1 and 9.2 (v = 1 m/s throughout).
+docs/theory.md §9.1 and §9.2 (v = 1 m/s throughout).
 """
 
 from __future__ import annotations
@@ -78,7 +78,7 @@ class Path:
         return self.segments[idx, 1:]
 
 
-#: The built-in leader paths (spec 9.1, 9.2).
+#: The built-in leader paths (docs/theory.md §9.1, §9.2).
 BUILTIN_PATHS: dict[str, tuple[str, list[tuple[float, float, float]]]] = {
     # Section 5.1(a): from the centre to the right, a turn upward, then straight to the left.
     # Turns at pi/20 rad/s: inside the existence limit (2.18) of every follower of sl-column-2.
@@ -106,10 +106,10 @@ BUILTIN_PATHS: dict[str, tuple[str, list[tuple[float, float, float]]]] = {
             (20.0, 1.0, 0.0),
         ],
     ),
-    # Section 5.2 (spec 9.2 table): right, up, a sharp 135 deg corner at the top, down-left, a final turn
+    # Section 5.2 (docs/theory.md §9.2 table): right, up, a sharp 135 deg corner at the top, down-left, a final turn
     # toward the right-bottom.
     "5.2": (
-        "spec 9.2: right, +90 deg, up, sharp +135 deg at 0.3 rad/s, down-left, +90 deg, right-bottom",
+        "docs/theory.md §9.2: right, +90 deg, up, sharp +135 deg at 0.3 rad/s, down-left, +90 deg, right-bottom",
         [
             (15.0, 1.0, 0.0),
             (10.0, 1.0, np.pi / 20),

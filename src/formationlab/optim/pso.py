@@ -1,4 +1,4 @@
-"""Batched particle swarm optimisation (spec 6.1) and its convergence analysis (spec 6.2, 6.3).
+"""Batched particle swarm optimisation (docs/theory.md §6.1) and its convergence analysis (docs/theory.md §6.2, §6.3).
 
 The engine knows no robots. It minimises ``B`` independent problems at once: positions ``(B, P, D)``,
 a vectorised cost ``(B, P, D) -> (B, P)``, box bounds per swarm, and an optional feasibility test
@@ -9,8 +9,8 @@ every iteration:
     v <- w v + U[0, c1_max] (g_best - x) + U[0, c2_max] (p_best - x),   x <- clip(x + v, box).
 
 Only feasible particles may become personal or group best; infeasible ones are re-drawn uniformly
-(spec 7.2, 7.3 items 3, 5). Defaults are the Clerc-Kennedy constriction point ``w = 0.7298``,
-``c1_max = c2_max = 1.49618``, stable in mean and in mean square (spec 6.3); the chapter's
+(docs/theory.md §7.2, §7.3 items 3, 5). Defaults are the Clerc-Kennedy constriction point ``w = 0.7298``,
+``c1_max = c2_max = 1.49618``, stable in mean and in mean square (docs/theory.md §6.3); the chapter's
 ``c_max = 2`` is mean-square stable only for ``1/3 < w < 1/2`` (erratum E9).
 """
 
@@ -69,7 +69,7 @@ class PSOOptions:
         Velocity limit per dimension as a fraction of the box width.
     max_reinit : int
         How many times infeasible initial particles are re-drawn before the run starts (the chapter's
-        "until all satisfy" needs a cap, spec 7.3 item 5).
+        "until all satisfy" needs a cap, docs/theory.md §7.3 item 5).
     """
 
     n_particles: int = 20
@@ -256,7 +256,7 @@ def minimize(
         Same shapes as ``cost``, returns bool. Infeasible particles never become best and are re-drawn.
     violation : callable, optional
         Same shapes as ``cost``, returns how far each particle is from feasible (>= 0). When no particle
-        of a swarm is ever feasible, the fallback is the least-violating particle seen (spec 7.2 step 8)
+        of a swarm is ever feasible, the fallback is the least-violating particle seen (docs/theory.md §7.2 step 8)
         rather than the one of lowest cost.
     init : array_like, shape (k, D) or (B, k, D), optional
         Seed particles (warm start), clipped to the box; the other ``P - k`` are drawn uniformly.
@@ -377,7 +377,7 @@ def minimize(
         if not all_found:  # a swarm with no feasible particle yet waits for its re-drawn ones
             vel[~np.isfinite(gfit)] = 0.0
         x = np.minimum(np.maximum(x + vel, lo3), hi3)
-        if ok is not None and not ok.all():  # infeasible particles are re-drawn (spec 7.2 step 6)
+        if ok is not None and not ok.all():  # infeasible particles are re-drawn (docs/theory.md §7.2 step 6)
             bad = ~ok
             x[bad] = (lo3 + r[:, 2] * width3)[bad]
             vel[bad] = 0.0
@@ -402,7 +402,7 @@ def minimize(
 
 @dataclass(frozen=True)
 class PSOStability:
-    """Convergence verdicts of (3.7)-(3.10), corrected (spec 6.2, 6.3).
+    """Convergence verdicts of (3.7)-(3.10), corrected (docs/theory.md §6.2, §6.3).
 
     Attributes
     ----------
@@ -475,7 +475,7 @@ def _cached_stability(w: float, c1_max: float, c2_max: float) -> PSOStability:
 
 
 def second_moment_matrix(w: float, c1_max: float, c2_max: float) -> FloatArray:
-    """Matrix of the recursion of ``(E x_k^2, E x_k x_{k-1}, E x_{k-1}^2)`` under stagnation (spec 6.3)."""
+    """Matrix of the recursion of ``(E x_k^2, E x_k x_{k-1}, E x_{k-1}^2)`` under stagnation (docs/theory.md §6.3)."""
     e_phi = (c1_max + c2_max) / 2.0
     var_phi = (c1_max**2 + c2_max**2) / 12.0
     e_a = 1.0 + w - e_phi
@@ -484,7 +484,7 @@ def second_moment_matrix(w: float, c1_max: float, c2_max: float) -> FloatArray:
 
 
 def stability(w: float, c1_max: float, c2_max: float) -> PSOStability:
-    """Order-1 and order-2 stability of the PSO update for ``(w, c1_max, c2_max)`` (spec 6.3)."""
+    """Order-1 and order-2 stability of the PSO update for ``(w, c1_max, c2_max)`` (docs/theory.md §6.3)."""
     c = (c1_max + c2_max) / 2.0
     if not all(abs(x) <= 1e6 for x in (w, c1_max, c2_max)):  # NaN fails too
         raise ValueError(f"w = {w:g}, c1_max = {c1_max:g}, c2_max = {c2_max:g}: each must be within +-1e6")

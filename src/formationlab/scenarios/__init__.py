@@ -471,12 +471,12 @@ def _tuning(tab: TableReader) -> TuningSpec:
     n_it = tab.integer("iterations", 10, ge=1, le=10_000, what="PSO iterations per step")
     w = tab.number("w", CLERC_KENNEDY[0], what="inertia weight")
     if abs(w) > 10:
-        tab.fail("w", w, "must be within +-10 (stable PSO needs -1 < w < 1, spec 6.3)")
+        tab.fail("w", w, "must be within +-10 (stable PSO needs -1 < w < 1, docs/theory.md §6.3)")
     c1 = tab.number("c1_max", CLERC_KENNEDY[1], ge=0.0, what="acceleration toward the group best")
     c2 = tab.number("c2_max", CLERC_KENNEDY[2], ge=0.0, what="acceleration toward the personal best")
     for key, value in (("c1_max", c1), ("c2_max", c2)):
         if value > 10:
-            tab.fail(key, value, "must be <= 10 (stable PSO needs c < 2 (1 + w), spec 6.3)")
+            tab.fail(key, value, "must be <= 10 (stable PSO needs c < 2 (1 + w), docs/theory.md §6.3)")
     reinit = tab.integer("max_reinit", 10, ge=0, le=1000, what="re-draws of infeasible initial particles")
     tab.finish()
     options = PSOOptions(n_particles=n_p, max_iter=n_it, w=w, c1_max=c1, c2_max=c2, max_reinit=reinit)
@@ -514,10 +514,10 @@ def _formation(tab: TableReader) -> Formation:
         L = r.number("L", what="offset L [m]")
         if L == 0:
             r.fail(
-                "L", L, "L = 0 makes eq. (2.11) singular (det A = L); for a line use H = L != 0 (spec 4.2)"
+                "L", L, "L = 0 makes eq. (2.11) singular (det A = L); for a line use H = L != 0 (docs/theory.md §4.2)"
             )
         if L < 0:
-            r.fail("L", L, "must be > 0: with L < 0 the stable branch drives reversed (spec 5.2)")
+            r.fail("L", L, "must be > 0: with L < 0 the stable branch drives reversed (docs/theory.md §5.2)")
         R = r.number("R", what="offset R [m]")
         r.finish()
         parent.append(p)

@@ -162,7 +162,7 @@ def swarm_initial_poses(scenario: SwarmScenario, rng: np.random.Generator) -> Fl
     """Start poses of a swarm scenario, shape (m, 3): given, or drawn in its start region.
 
     Positions are drawn uniformly in the region, at least ``min_start_separation`` from each other and
-    ``slot_clearance`` from every slot (rejection sampling, spec 9.3); headings ``U(-pi, pi)``.
+    ``slot_clearance`` from every slot (rejection sampling, docs/theory.md §9.3); headings ``U(-pi, pi)``.
 
     Raises
     ------

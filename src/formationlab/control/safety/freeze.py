@@ -1,4 +1,4 @@
-"""Collision avoidance and dead-lock release of section 4.3 (eqs. (4.11)-(4.16); spec 8.6, 8.7).
+"""Collision avoidance and dead-lock release of section 4.3 (eqs. (4.11)-(4.16); docs/theory.md §8.6, §8.7).
 
 Robot ``i`` is blocked by robot ``j`` when ``|p_j - p_i| < s_safe L_v + k_f f_i`` (4.11), (4.14), with
 ``f_i`` its distance to its slot (4.13), and ``j`` lies inside the cone ``|bearing| < pi/3`` ahead of it

@@ -1,4 +1,4 @@
-"""Direct swarm-based cooperative control of section 4 (spec 8.1-8.8).
+"""Direct swarm-based cooperative control of section 4 (docs/theory.md §8.1-8.8).
 
 Every robot searches its next command ``(v, gamma)`` with its own particle swarm; all robots' swarms are
 one batched PSO call per control step, positions ``(m, P, 2)``. A particle's fitness is the predicted pose
@@ -40,7 +40,7 @@ NUMBA_MISSING = "backend 'numba' needs numba, which is not installed: pip instal
 
 
 def pattern_slots(pattern: str, m: int, spacing: float = 10.0) -> FloatArray:
-    """Slot offsets ``(m, 2)`` of a pattern at the formation's start (spec 9.3), slot 1 on top.
+    """Slot offsets ``(m, 2)`` of a pattern at the formation's start (docs/theory.md §9.3), slot 1 on top.
 
     * ``line``: abreast, ``y_f = spacing (m - 1) / 2 - spacing (f - 1)``, ``x_f = 0`` (30 ... -30 m for 7).
     * ``wedge``: apex at the middle slot, arms ``(-spacing |f - c|, spacing (c - f))``.
@@ -66,7 +66,7 @@ def pattern_slots(pattern: str, m: int, spacing: float = 10.0) -> FloatArray:
 
 @dataclass(frozen=True)
 class MovingFormation:
-    """Virtual robots (4.1) moving along +x, each slot at its own speed (spec 9.3).
+    """Virtual robots (4.1) moving along +x, each slot at its own speed (docs/theory.md §9.3).
 
     Attributes
     ----------
@@ -100,7 +100,7 @@ class MovingFormation:
 
 @dataclass(frozen=True)
 class SwarmParams:
-    """Settings of the section-4 controller (spec 8.8); the chapter's constants are named fields.
+    """Settings of the section-4 controller (docs/theory.md §8.8); the chapter's constants are named fields.
 
     Attributes
     ----------
@@ -113,7 +113,7 @@ class SwarmParams:
     steering : {"turn-rate", "bicycle"}
         ``turn-rate`` (default, M2): ``theta_dot = gamma``. ``bicycle`` (M1, beyond the chapter's claims):
         ``theta_dot = v tan(gamma) / L_v``; it needs ``angle_weight >= L_v / tan(gamma_max)``, cycle and
-        starvation release (spec 8.5).
+        starvation release (docs/theory.md §8.5).
     k_back, k_lat : float
         Pseudo-target offsets behind and beside the slot, 0.85 and 0.05 in (4.4).
     angle_weight : float
@@ -121,9 +121,9 @@ class SwarmParams:
     v_rev : float
         Reverse speed of the dead-lock release manoeuvre [m/s].
     particles, iterations : int
-        ``P`` and ``G`` of spec 8.8.
+        ``P`` and ``G`` of docs/theory.md §8.8.
     rotate_when_frozen : bool
-        ``turn-rate`` only: a frozen robot may turn in place with its PSO command (spec 8.6).
+        ``turn-rate`` only: a frozen robot may turn in place with its PSO command (docs/theory.md §8.6).
     cycles : bool
         Extension: release cycles of any length in the wait-for graph, not only mutual pairs.
     starvation_steps : int
@@ -174,7 +174,7 @@ class SwarmParams:
             if self.angle_weight < r_min:
                 log.warning(
                     "bicycle steering with angle_weight %g below the minimum turning radius %.3g m: vehicles "
-                    "pointing away from their slots stall at v = 0 (spec 8.5)",
+                    "pointing away from their slots stall at v = 0 (docs/theory.md §8.5)",
                     self.angle_weight,
                     r_min,
                 )
