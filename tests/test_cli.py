@@ -14,27 +14,15 @@ import numpy as np
 import pytest
 
 from formationlab.cli import main
+from formationlab.results.io import EVENTS_FILE, RESULT_FILE, SUMMARY_FILE
+from formationlab.results.summary import SUMMARY_KEYS
 from formationlab.scenarios import builtin_names, builtin_text, parse_scenario
 
-RUN_FILES = {"result.npz", "summary.json", "trajectories.png", "errors.png"}
-DATA_FILES = {"result.npz", "summary.json"}
 PNG_FILES = {"trajectories.png", "errors.png"}
+DATA_FILES = {RESULT_FILE, SUMMARY_FILE, EVENTS_FILE}  # events.json in every run folder, leader-follower too
+RUN_FILES = DATA_FILES | PNG_FILES
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 NPZ_KEYS = {"t", "poses", "commands", "errors", "parent", "offsets", "margin"}
-SUMMARY_KEYS = {
-    "scenario",
-    "seed",
-    "n_robots",
-    "dt",
-    "t_final",
-    "settle_time",
-    "max_error_after_settle",
-    "rms_error_after_settle",
-    "min_separation",
-    "zero_dynamics_violations",
-    "saturated_fraction",
-    "claims",
-}
 CLAIM_KEYS = {"id", "text", "passed", "value", "threshold"}
 ERROR_PREFIX = "formationlab: error:"
 
@@ -101,6 +89,7 @@ def test_run_writes_exactly_the_run_files(run_dir: Path) -> None:
     assert {p.name for p in run_dir.iterdir()} == RUN_FILES
     for name in PNG_FILES:
         assert (run_dir / name).read_bytes().startswith(PNG_MAGIC)
+    assert json.loads((run_dir / EVENTS_FILE).read_text(encoding="utf-8")) == []  # no safety filter
 
 
 def test_run_result_arrays(run_dir: Path) -> None:
@@ -136,7 +125,8 @@ def test_run_result_arrays(run_dir: Path) -> None:
 
 def test_run_summary(run_dir: Path) -> None:
     _, summary = _load(run_dir)
-    assert set(summary) >= SUMMARY_KEYS
+    assert set(summary) >= set(SUMMARY_KEYS["leader-follower"])
+    assert summary["controller"] == "leader-follower"
     assert summary["scenario"] == "sl-line-2"
     assert summary["seed"] == 1  # the file's seed
     assert summary["n_robots"] == 5

@@ -1,4 +1,10 @@
-"""PSO tuning from the command line: ``pso-stability``, ``run --set``, the ``[tuning]`` table, ``compare``."""
+"""PSO tuning from the command line: ``pso-stability``, ``run --set``, ``compare``.
+
+The library parts have their own tests: the ``[tuning]`` table in tests/scenarios/test_tuning_table.py,
+tuned runs in tests/experiments/test_run_scenario.py, ``--set`` parsing in
+tests/experiments/test_overrides.py, seeds and aggregates in tests/experiments/test_compare.py, and the
+coefficient limits of ``stability`` in tests/optim/test_stability_limits.py.
+"""
 
 from __future__ import annotations
 
@@ -8,7 +14,6 @@ import io
 import json
 import math
 import os
-import re
 import subprocess
 import sys
 from collections.abc import Callable
@@ -19,16 +24,16 @@ import numpy as np
 import pytest
 
 import formationlab
-import formationlab.optim.pso
-from formationlab.cli import main, parse_overrides
-from formationlab.experiments.compare import METRICS, aggregate, parse_seeds
+from formationlab.cli import main
+from formationlab.experiments.compare import METRICS, aggregate
 from formationlab.optim.pso import CLERC_KENNEDY, stability
+from formationlab.results.io import EVENTS_FILE, RESULT_FILE, SUMMARY_FILE
 from formationlab.scenarios import ScenarioError, builtin_text, load_scenario
-from formationlab.control.tuning import TUNING_MODES, TuningSpec
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 ERROR_PREFIX = "formationlab: error:"
-RUN_FILES = {"result.npz", "summary.json", "trajectories.png", "errors.png"}
+# events.json is in every run folder, leader-follower runs included
+RUN_FILES = {RESULT_FILE, SUMMARY_FILE, EVENTS_FILE, "trajectories.png", "errors.png"}
 TUNED_RUN_FILES = RUN_FILES | {"lambda.png"}
 RUN_KEYS = {"variant", "seed", *METRICS, "claims_passed", "claims_total"}
 SUMMARY_ROW_KEYS = {
@@ -48,70 +53,6 @@ SUMMARY_ROW_KEYS = {
 TUNED = "fig5.6"
 T_FINAL = 5
 FIG56_DT = 0.05
-
-# A tuned scenario file in which every [tuning] field is written out, each line once, so that an edit of
-# one line introduces exactly one fault.
-TUNED_FILE = """\
-name = "tuned"
-seed = 2
-dt = 0.05
-t_final = 3.0
-tolerance = 0.05
-
-[formation]
-scheme = "wedge"
-n_followers = 4
-spacing = 1.0
-
-[leader]
-pose = [0.0, 0.0, 0.0]
-segments = [[3.0, 1.0, 0.0]]
-
-[gains]
-lambda_x = 0.5
-lambda_y = 0.5
-
-[bounds]
-v_min = -1.0
-v_max = 2.5
-omega_max = 1.5
-
-[initial]
-mode = "random"
-distance = [8.0, 20.0]
-
-[tuning]
-mode = "one-step"
-box = [0.1, 2.0]
-particles = 8
-iterations = 6
-w = 0.7298
-c1_max = 1.49618
-c2_max = 1.49618
-max_reinit = 10
-
-[[claims]]
-id = "still-gathering"
-text = "Three seconds is too short to gather: some follower is still more than 1 m off."
-kind = "max_position_error"
-t_start = 2.0
-compare = ">"
-threshold = 1.0
-"""
-
-# The line of TUNED_FILE that holds each field (``mode = `` occurs twice, hence the explicit table).
-TUNED_LINES = {
-    "dt": "dt = 0.05",
-    "t_final": "t_final = 3.0",
-    "tuning.mode": 'mode = "one-step"',
-    "tuning.box": "box = [0.1, 2.0]",
-    "tuning.particles": "particles = 8",
-    "tuning.iterations": "iterations = 6",
-    "tuning.w": "w = 0.7298",
-    "tuning.c1_max": "c1_max = 1.49618",
-    "tuning.c2_max": "c2_max = 1.49618",
-    "tuning.max_reinit": "max_reinit = 10",
-}
 
 
 @pytest.fixture(autouse=True)
@@ -144,21 +85,6 @@ def _load(run_dir: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         arrays = {k: np.array(data[k]) for k in data.files}
     summary = json.loads((run_dir / "summary.json").read_text(encoding="utf-8"))
     return arrays, summary
-
-
-def _edit(base: str, old: str, new: str) -> str:
-    assert base.count(old) == 1, f"{old!r} must occur exactly once in the base text"
-    return base.replace(old, new)
-
-
-def _tuned_file(tmp_path: Path, edits: dict[str, str] | None = None, name: str = "tuned.toml") -> Path:
-    """TUNED_FILE with ``{field: new line}`` edits, written to ``tmp_path / name``."""
-    text = TUNED_FILE
-    for key, line in (edits or {}).items():
-        text = _edit(text, TUNED_LINES[key], line)
-    path = tmp_path / name
-    path.write_text(text, encoding="utf-8")
-    return path
 
 
 def _assert_one_error_line(code: int, out: str, err: str, fragments: list[str]) -> str:
@@ -452,20 +378,6 @@ def test_run_set_tuning_on_a_scenario_without_tuning_table(tmp_path: Path) -> No
     assert 0.1 <= np.nanmin(lam[:, 1:]) <= np.nanmax(lam[:, 1:]) <= 2.0
 
 
-def test_parse_overrides() -> None:
-    got = parse_overrides(["tuning=literal", "tuning.box=[0.2, 2]", "dt=0.02", "name=my run", "law=printed"])
-    assert got == {
-        "tuning.mode": "literal",
-        "tuning.box": [0.2, 2],
-        "dt": 0.02,
-        "name": "my run",  # not TOML: kept as a string
-        "law": "printed",
-    }
-    assert parse_overrides(["tuning=fixed", "tuning.mode=offline"]) == {"tuning.mode": "offline"}  # last wins
-    assert parse_overrides(["seed = 3"]) == {"seed": 3}
-    assert parse_overrides([]) == {}
-
-
 SET_BAD = [
     pytest.param(["tuning=bogus"], ["tuning.mode", '"bogus"', '"one-step"', '"literal"'], id="mode-bogus"),
     pytest.param(["tuning.mode=3"], ["tuning.mode = 3", "string"], id="mode-number"),
@@ -521,196 +433,22 @@ def test_run_set_bad(
     ],
 )
 def test_set_is_validated_like_the_file(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], field: str, value: str
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], tuned, field: str, value: str
 ) -> None:
     """``--set FIELD=VALUE`` and the same value written in the file give the same message."""
     key = field.rpartition(".")[2]
-    edited = _tuned_file(tmp_path, {field: f"{key} = {value}"}, "edited.toml")
+    edited = tuned.write(tmp_path, {field: f"{key} = {value}"}, "edited.toml")
     with pytest.raises(ScenarioError) as info:
         load_scenario(edited)
     from_file = str(info.value)
     assert from_file.startswith(f"{edited}: {field} = "), from_file
 
-    plain = _tuned_file(tmp_path, name="plain.toml")
+    plain = tuned.write(tmp_path, name="plain.toml")
     load_scenario(plain)  # valid without the edit
     code, out, err = _main(capsys, "run", plain, "--out", tmp_path / "out", "--set", f"{field}={value}")
     line = _assert_one_error_line(code, out, err, [str(plain), f"{field} = "])
     assert line == f"{ERROR_PREFIX} {plain}: " + from_file.removeprefix(f"{edited}: ")
     assert not (tmp_path / "out").exists()
-
-
-# --- the [tuning] table in a scenario file -----------------------------------------------------------
-
-
-def _tuned_error(path: Path) -> str:
-    with pytest.raises(ScenarioError) as info:
-        load_scenario(path)
-    message = str(info.value)
-    assert "\n" not in message
-    return message
-
-
-TABLE_BAD = [
-    pytest.param(
-        "tuning.max_reinit",
-        "max_reinit = 10\nspeed = 3",
-        "tuning.speed = 3",
-        "unknown field",
-        id="unknown-key",
-    ),
-    pytest.param("tuning.mode", 'mode = "bogus"', 'tuning.mode = "bogus"', '"offline"', id="mode-bogus"),
-    pytest.param("tuning.mode", 'mode = "Literal"', 'tuning.mode = "Literal"', '"literal"', id="mode-case"),
-    pytest.param(
-        "tuning.mode", 'mode = "one_step"', 'tuning.mode = "one_step"', '"one-step"', id="mode-underscore"
-    ),
-    pytest.param(
-        "tuning.box",
-        "box = [2.0, 0.1]",
-        "tuning.box = [2.0, 0.1]",
-        "lambda_min <= lambda_max",
-        id="box-reversed",
-    ),
-    pytest.param(
-        "tuning.box", "box = [0.0, 2.0]", "tuning.box = [0.0, 2.0]", "0 < lambda_min", id="box-zero"
-    ),
-    pytest.param(
-        "tuning.box", "box = [-0.5, 2.0]", "tuning.box = [-0.5, 2.0]", "0 < lambda_min", id="box-negative"
-    ),
-    pytest.param(
-        "tuning.box", "box = [0.1, 2.0, 3.0]", "tuning.box = [0.1, 2.0, 3.0]", "list of 2", id="box-three"
-    ),
-    pytest.param("tuning.box", "box = [0.5]", "tuning.box = [0.5]", "list of 2", id="box-one"),
-    pytest.param("tuning.particles", "particles = 0", "tuning.particles = 0", ">= 1", id="particles-zero"),
-    pytest.param(
-        "tuning.particles",
-        "particles = 1_000_000_000",
-        "tuning.particles = 1000000000",
-        "<= 10000",
-        id="particles-1e9-integer",
-    ),
-    pytest.param(
-        "tuning.particles",
-        "particles = 1e9",
-        "tuning.particles = 1000000000.0",
-        "particles",
-        id="particles-1e9",
-    ),
-    pytest.param(
-        "tuning.particles", "particles = 2.5", "tuning.particles = 2.5", "particles", id="particles-float"
-    ),
-    pytest.param(
-        "tuning.iterations", "iterations = 0", "tuning.iterations = 0", ">= 1", id="iterations-zero"
-    ),
-    pytest.param("tuning.w", 'w = "0.7"', 'tuning.w = "0.7"', "inertia weight", id="w-string"),
-    pytest.param("tuning.w", "w = 100", "tuning.w = 100", "+-10", id="w-100"),
-    pytest.param("tuning.w", "w = -100", "tuning.w = -100", "+-10", id="w-minus-100"),
-    pytest.param("tuning.w", "w = nan", "tuning.w = nan", "finite", id="w-nan"),
-    pytest.param("tuning.c1_max", "c1_max = -0.1", "tuning.c1_max = -0.1", ">= 0", id="c1-negative"),
-    pytest.param("tuning.c2_max", "c2_max = 50", "tuning.c2_max = 50", "<= 10", id="c2-50"),
-    pytest.param("tuning.c2_max", "c2_max = inf", "tuning.c2_max = inf", "finite", id="c2-inf"),
-    pytest.param(
-        "tuning.max_reinit", "max_reinit = -1", "tuning.max_reinit = -1", ">= 0", id="reinit-negative"
-    ),
-]
-
-
-@pytest.mark.parametrize(("field", "line", "shown", "fragment"), TABLE_BAD)
-def test_tuning_table_rejects(tmp_path: Path, field: str, line: str, shown: str, fragment: str) -> None:
-    path = _tuned_file(tmp_path, {field: line})
-    message = _tuned_error(path)
-    # The file, the field and the value (an integer written for a float field may come back as "100.0").
-    assert message.startswith((f"{path}: {shown}: ", f"{path}: {shown}.0: ")), message
-    assert fragment in message, message
-
-
-def test_tuning_table_base_file_is_valid(tmp_path: Path) -> None:
-    spec = load_scenario(_tuned_file(tmp_path)).tuning
-    assert spec.mode == "one-step"
-    assert spec.box == (0.1, 2.0)
-    assert (spec.options.n_particles, spec.options.max_iter, spec.options.max_reinit) == (8, 6, 10)
-    assert (spec.options.w, spec.options.c1_max, spec.options.c2_max) == (0.7298, 1.49618, 1.49618)
-
-
-@pytest.mark.parametrize("table", ["", "[tuning]\n"], ids=["absent", "empty"])
-def test_tuning_table_defaults(tmp_path: Path, table: str) -> None:
-    start, end = TUNED_FILE.index("[tuning]\n"), TUNED_FILE.index("[[claims]]")
-    text = TUNED_FILE[:start] + table + "\n" + TUNED_FILE[end:]
-    assert "particles" not in text
-    path = tmp_path / "untuned.toml"
-    path.write_text(text, encoding="utf-8")
-    sc = load_scenario(path)
-    spec = sc.tuning
-    assert spec.mode == "fixed"
-    assert spec.box == (0.1, 2.0)
-    assert spec.options.n_particles == 10
-    assert spec.options.max_iter == 10
-    assert spec.options.w == 0.7298
-    assert (spec.options.c1_max, spec.options.c2_max) == (CLERC_KENNEDY[1], CLERC_KENNEDY[2])
-    assert spec.options.max_reinit == 10
-    assert spec == TuningSpec()
-    assert sc.lam == (0.5, 0.5)  # fixed mode runs the file's gains
-
-
-@pytest.mark.parametrize("mode", TUNING_MODES)
-def test_tuning_table_all_modes_load(tmp_path: Path, mode: str) -> None:
-    sc = load_scenario(_tuned_file(tmp_path, {"tuning.mode": f'mode = "{mode}"'}))
-    assert sc.tuning.mode == mode
-    assert sc.tuning.box == (0.1, 2.0)
-    assert sc.tuning.options.n_particles == 8
-    assert sc.tuning.options.max_iter == 6
-
-
-@pytest.fixture(scope="module")
-def one_step_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Any, dict[str, Any]]:
-    path = _tuned_file(tmp_path_factory.mktemp("one-step"))
-    sc = load_scenario(path)
-    assert sc.tuning.mode == "one-step"
-    assert sc.t_final == 3.0
-    return formationlab.run_scenario(sc, rng=1)
-
-
-def test_tuning_table_one_step_run(one_step_run: tuple[Any, dict[str, Any]]) -> None:
-    result, summary = one_step_run
-    assert summary["tuning"] == "one-step"
-    fallbacks = summary["tuning_fallbacks"]
-    assert isinstance(fallbacks, int)
-    assert not isinstance(fallbacks, bool)
-    assert fallbacks >= 0
-    means = summary["lambda_mean"]
-    assert len(means) == 5
-    assert means[0] is None  # the leader has no lambda
-    for row in means[1:]:
-        assert len(row) == 2
-        assert all(0.1 <= x <= 2.0 for x in row), row
-    lam = np.asarray(result.lam)
-    assert lam.shape == (60, 5, 2)  # 3 s at dt = 0.05
-    assert 0.1 <= lam[:, 1:].min() <= lam[:, 1:].max() <= 2.0
-
-
-def test_tuning_table_claim_compare_greater(tmp_path: Path, one_step_run: tuple[Any, dict[str, Any]]) -> None:
-    _, summary = one_step_run
-    (claim,) = summary["claims"]
-    assert claim["id"] == "still-gathering"
-    assert claim["compare"] == ">"
-    assert claim["value"] > claim["threshold"] == 1.0
-    assert claim["passed"] is True
-    # The same claim judged with "<" (the kind's default) fails on the same value.
-    path = tmp_path / "less.toml"
-    path.write_text(_edit(TUNED_FILE, 'compare = ">"\n', ""), encoding="utf-8")
-    _, other = formationlab.run_scenario(load_scenario(path), rng=1)
-    (flipped,) = other["claims"]
-    assert flipped["compare"] == "<"
-    assert flipped["value"] == pytest.approx(claim["value"])
-    assert flipped["passed"] is False
-
-
-@pytest.mark.parametrize("op", ["==", ">=", "gt", ""])
-def test_tuning_table_claim_compare_rejected(tmp_path: Path, op: str) -> None:
-    path = tmp_path / "bad-compare.toml"
-    path.write_text(_edit(TUNED_FILE, 'compare = ">"', f'compare = "{op}"'), encoding="utf-8")
-    message = _tuned_error(path)
-    assert message.startswith(f'{path}: claims[0].compare = "{op}": '), message
-    assert '"<", ">"' in message
 
 
 # --- compare ---------------------------------------------------------------------------------------
@@ -929,87 +667,6 @@ def test_compare_cli_bad_input(
     assert not (tmp_path / "runs").exists()
 
 
-# --- parse_seeds and aggregate ---------------------------------------------------------------------
-
-
-@pytest.mark.parametrize(
-    ("text", "seeds"),
-    [
-        ("0-3,7", [0, 1, 2, 3, 7]),
-        ("5", [5]),
-        ("2-2", [2]),
-        (" 1 , 4 ,7", [1, 4, 7]),
-        ("0-9", list(range(10))),
-        ("10-12,0", [10, 11, 12, 0]),
-    ],
-)
-def test_parse_seeds(text: str, seeds: list[int]) -> None:
-    assert parse_seeds(text) == seeds
-
-
-@pytest.mark.parametrize("text", ["", "x", "5-1", "-1", "1-", "1.5", "0-3,", "a-b", "1-2-3", "0x3"])
-def test_parse_seeds_rejects(text: str) -> None:
-    with pytest.raises(ValueError, match=re.escape(repr(text))):
-        parse_seeds(text)
-
-
-def _row(
-    variant: str, seed: int, settle: float | None, iae: float, err: float | None, **kw: int
-) -> dict[str, Any]:
-    return {
-        "variant": variant,
-        "seed": seed,
-        "settle_time": settle,
-        "iae": iae,
-        "max_error_after_settle": err,
-        "zero_dynamics_violations": kw.get("zdv", 0),
-        "tuning_fallbacks": kw.get("fb", 0),
-        "claims_passed": kw.get("passed", 0),
-        "claims_total": kw.get("total", 2),
-    }
-
-
-def test_aggregate_medians_totals_and_none() -> None:
-    rows = [
-        _row("a", 0, 10.0, 5.0, 0.01, zdv=1, fb=2, passed=2),
-        _row("b", 0, None, 100.0, None, fb=7),
-        _row("a", 1, None, 7.0, None, fb=3, passed=0),
-        _row("a", 2, 20.0, 9.0, 0.03, zdv=4, passed=1),
-        _row("b", 1, None, math.nan, None, fb=1, passed=1),
-        _row("a", 3, 31.0, 100.0, 0.02, total=3),
-    ]
-    a, b = aggregate(rows)
-    assert a == {
-        "variant": "a",
-        "runs": 4,
-        "settled": 3,
-        "settle_time_median": 20.0,  # over the runs that settled
-        "iae_median": 8.0,
-        "max_error_after_settle_median": 0.02,
-        "zero_dynamics_violations": 5,
-        "tuning_fallbacks": 5,
-        "claims_passed": 3,
-        "claims_total": 9,
-    }
-    assert b["variant"] == "b"  # first-seen order, though the rows interleave
-    assert b["runs"] == 2
-    assert b["settled"] == 0
-    assert b["settle_time_median"] is None
-    assert b["max_error_after_settle_median"] is None
-    assert b["iae_median"] == 100.0  # NaN left out
-    assert b["tuning_fallbacks"] == 8
-    assert (b["claims_passed"], b["claims_total"]) == (1, 4)
-    json.dumps([a, b])  # plain JSON, as compare.json needs
-
-
-def test_aggregate_all_none_and_empty() -> None:
-    (only,) = aggregate([_row("x", 0, None, math.nan, None)])
-    assert only["settle_time_median"] is None
-    assert only["iae_median"] is None
-    assert only["settled"] == 0
-    assert aggregate([]) == []
-
-
 # --- huge PSO coefficients -------------------------------------------------------------------------
 
 
@@ -1051,23 +708,3 @@ def test_pso_stability_at_the_limit_is_accepted(capsys: pytest.CaptureFixture[st
     assert code == 0, err
     rows = _stability_rows(out)
     assert rows["1"][3] == rows["2"][3] == "UNSTABLE"
-
-
-@pytest.mark.parametrize(
-    ("w", "c1", "c2"),
-    [(1e200, 1.0, 1.0), (-1e200, 1.0, 1.0), (0.7, 1e200, 1.0), (0.7, 1.0, -1e200), (math.inf, 1.0, 1.0)],
-)
-def test_stability_refuses_huge_coefficients(w: float, c1: float, c2: float) -> None:
-    with pytest.raises(ValueError, match=re.escape("within +-1e6")):
-        stability(w, c1, c2)
-
-
-def test_stability_refuses_huge_w_exactly() -> None:
-    with pytest.raises(ValueError, match=re.escape("w = 1e+200")):
-        formationlab.optim.pso.stability(1e200, 1, 1)
-
-
-@pytest.mark.parametrize(("c1", "c2"), [(math.nan, 1.0), (1.0, math.nan)])
-def test_stability_refuses_nan_coefficients(c1: float, c2: float) -> None:
-    with pytest.raises(ValueError, match=re.escape("within +-1e6")):
-        stability(0.7, c1, c2)

@@ -199,7 +199,8 @@ def _cmd_run(args: argparse.Namespace, out: Console, err: Console) -> int:
         seed = scenario.seed if args.seed is None else args.seed
         out_dir: FsPath = args.out or FsPath("runs") / f"{scenario.name}-s{seed}"
         check_folder(out_dir)
-        check_duration(scenario, args.t_final)
+        if args.t_final is not None:
+            check_duration(scenario, args.t_final)
     bar = _ProgressBar(err, scenario.name)
     try:
         with _user_input():  # a start region too small for the vehicles, found while drawing

@@ -1,6 +1,6 @@
 """One test per erratum of spec section 10 that concerns Section 2: printed form fails, corrected holds.
 
-E2 and E6/E7 are shown in simulation in ``test_simulation.py``
+E2 and E6/E7 are shown in simulation in ``tests/sim/test_simulation.py``
 (``test_errors_decay_exactly_exponentially_only_with_corrected_law``,
 ``test_printed_zero_dynamics_predicts_wrong_equilibrium``); docs/errata.md lists them all.
 """
@@ -12,7 +12,7 @@ from formationlab.core.formations import build_scheme, formation_from_rows
 from formationlab.core.geometry import min_separation, offset_point, wrap_angle
 from formationlab.control.leader_follower import drive_command, steady_turn, tracking_error
 from formationlab.core.paths import Path
-from formationlab.sim.loop import simulate_formation
+from formationlab.sim.simulation import simulate_formation
 
 RNG_STATES = np.random.default_rng(20261212)
 LEADER = RNG_STATES.normal(size=(50, 3)) * [3, 3, 2]
@@ -106,7 +106,7 @@ def test_E14_equality_in_2_18_is_not_stable():
         p = offset_point(leader, 1.0, 0.0) - offset_point([0, 0, th], 2.0, 0.0)
         start = np.array([leader, [p[0], p[1], th]])
         res = simulate_formation(form, Path(np.array([[150.0, 1.0, w]])), start, dt=0.05, integrator="rk4")
-        slips.append(np.ptp(np.unwrap(res.errors[:, 1, 2])))
+        slips.append(np.ptp(np.unwrap(res["errors"][:, 1, 2])))
     assert max(slips) > np.pi  # one side is not attracted: no asymptotic stability with "="
     assert min(slips) < 0.25  # the other creeps back (a semi-stable saddle-node)
 
@@ -134,4 +134,4 @@ def test_E17_line_needs_H_equal_L_not_L_zero():
     rel = res.poses[-1, 1, :2] - lead[:2]
     lon = rel[0] * np.cos(lead[2]) + rel[1] * np.sin(lead[2])
     assert abs(lon) < 1e-3  # abreast even in the turn: e_theta* = 0 for H = L (spec 4.2)
-    assert abs(wrap_angle(res.errors[-1, 1, 2])) < 1e-3
+    assert abs(wrap_angle(res["errors"][-1, 1, 2])) < 1e-3

@@ -147,7 +147,7 @@ def test_controller_uses_parents_applied_command_level_by_level():
     ctrl = LeaderFollowerController(form, (0.8, 0.6), bounds)
     rng = np.random.default_rng(2)
     poses = np.column_stack([rng.normal(size=4) * 3, rng.normal(size=4) * 3, rng.uniform(-3, 3, 4)])
-    cmd, info = ctrl.step(0.0, poses, [1.0, 0.3])
+    cmd, info = ctrl.drive(0.0, poses, [1.0, 0.3])
     assert np.all(cmd[:, 0] <= 1.2)
     assert np.all(np.abs(cmd[:, 1]) <= 0.4)
     for j in range(1, 4):

@@ -7,8 +7,10 @@ from formationlab.core.paths import builtin_path
 from formationlab.optim.pso import PSOOptions
 from formationlab.experiments.runner import run_scenario
 from formationlab.scenarios import load_scenario
-from formationlab.sim.loop import initial_poses, simulate, simulate_formation
-from formationlab.control.tuning import OnlineTuner, TuningSpec, _replicate, tune_offline
+from formationlab.control.tuning import OnlineTuner, TuningSpec
+from formationlab.sim.build import initial_poses
+from formationlab.sim.offline import _replicate, tune_offline
+from formationlab.sim.simulation import Simulation, simulate_formation
 
 BOUNDS = Bounds(v_min=-1.0, v_max=2.5, omega_max=1.5)
 OPTS = PSOOptions(n_particles=10, max_iter=10)
@@ -118,13 +120,13 @@ def test_offline_tuning_picks_one_feasible_pair_in_the_box():
     assert np.all((lam >= 0.1) & (lam <= 2.0))
     assert info["feasible"]
     fixed = simulate_formation(sc.formation, sc.path, start, dt=0.05, t_final=25.0, lam=lam, bounds=sc.bounds)
-    iae = np.abs(fixed.errors[:-1, 1:]).sum() * 0.05
+    iae = np.abs(fixed["errors"][:-1, 1:]).sum() * 0.05
     assert info["fitness"] == pytest.approx(iae, rel=1e-9)
     slow = simulate_formation(
         sc.formation, sc.path, start, dt=0.05, t_final=25.0, lam=(0.1, 0.1), bounds=sc.bounds
     )
-    assert iae < np.abs(slow.errors[:-1, 1:]).sum() * 0.05  # better than the slowest corner of the box
-    assert (fixed.margin[:-1, 1:] > 0).all()  # feasible means (2.18) held at every step
+    assert iae < np.abs(slow["errors"][:-1, 1:]).sum() * 0.05  # better than the slowest corner of the box
+    assert (fixed["margin"][:-1, 1:] > 0).all()  # feasible means (2.18) held at every step
 
 
 def test_offline_tuning_falls_back_to_the_least_violating_pair():
@@ -148,22 +150,22 @@ def test_offline_tuning_falls_back_to_the_least_violating_pair():
 
 def test_tuned_run_records_lambda_and_is_deterministic():
     sc = load_scenario("fig5.6")
-    a = simulate(sc, rng=3, t_final=5.0)
-    b = simulate(sc, rng=3, t_final=5.0)
-    np.testing.assert_array_equal(a.lam, b.lam)
+    a = Simulation(sc, 3, t_final=5.0).run()
+    b = Simulation(sc, 3, t_final=5.0).run()
+    np.testing.assert_array_equal(a["lam"], b["lam"])
     np.testing.assert_array_equal(a.poses, b.poses)
-    assert a.lam.shape == (100, 5, 2)
-    assert np.isnan(a.lam[:, 0]).all()
-    assert np.all((a.lam[:, 1:] >= 0.1) & (a.lam[:, 1:] <= 2.0))
-    assert np.ptp(a.lam[:, 1:, 0]) > 0  # it is tuned, not constant
-    assert a.extra["tuning"] == "one-step"
+    assert a["lam"].shape == (100, 5, 2)
+    assert np.isnan(a["lam"][:, 0]).all()
+    assert np.all((a["lam"][:, 1:] >= 0.1) & (a["lam"][:, 1:] <= 2.0))
+    assert np.ptp(a["lam"][:, 1:, 0]) > 0  # it is tuned, not constant
+    assert a.meta["tuning"] == "one-step"
 
 
 def test_tuned_rk4_holds_lambda_over_the_step():
     sc = load_scenario("fig5.6", overrides={"integrator": "rk4", "t_final": 2.0})
-    r = simulate(sc, rng=1)
+    r = Simulation(sc, 1).run()
     assert np.all(np.isfinite(r.poses))
-    assert np.all((r.lam[:, 1:] >= 0.1) & (r.lam[:, 1:] <= 2.0))
+    assert np.all((r["lam"][:, 1:] >= 0.1) & (r["lam"][:, 1:] <= 2.0))
 
 
 @pytest.mark.slow

@@ -3,7 +3,7 @@ import pytest
 
 from formationlab.core.formations import SCHEMES, Formation, build_scheme, formation_from_rows
 from formationlab.scenarios import load_scenario
-from formationlab.sim.loop import simulate
+from formationlab.sim.simulation import Simulation
 
 # Spec 4.4, column "slot of follower j (lon, lat-left)", written out for four followers (spacing 1).
 J = np.arange(1, 5)
@@ -52,7 +52,7 @@ def test_tree_variants_have_the_same_slots(tree, flat):
 @pytest.mark.parametrize("name", list(SPEC_SLOTS))
 def test_every_scheme_converges_to_its_slots(name):
     """Spec 4.4's check: 20 s straight, 90 deg left at 0.1 rad/s, straight to 80 s, from jittered starts."""
-    res = simulate(load_scenario(name), rng=11)
+    res = Simulation(load_scenario(name), 11).run()
     measured = _in_leader_frame(res.poses[-1])
     # The single-leader columns keep a slow zero-dynamics transient (rate v_i / L_j, spec 4.4 reports
     # 2.2e-3 and 1.2e-2 m); all other schemes converge to well under a millimetre.

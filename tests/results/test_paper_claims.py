@@ -11,7 +11,7 @@ import pytest
 from formationlab.results.claims import follower_path_length, loss_time
 from formationlab.experiments.runner import run_scenario
 from formationlab.scenarios import load_scenario
-from formationlab.sim.loop import simulate
+from formationlab.sim.simulation import Simulation
 
 EXPECTED = {
     "fig5.1a": {"C5.1-1", "C5.1-2"},
@@ -37,18 +37,18 @@ def test_claims_pass(name, seed):
 @pytest.mark.slow
 def test_sharp_turns_violate_2_18_only_for_far_single_leader_followers():
     """Path (b) turns at 0.5 rad/s: beyond the existence limit of L_j >= 3 (0.354, 0.258, 0.204; spec 4.5)."""
-    res = simulate(load_scenario("fig5.1b"), rng=5)
-    violated = (res.margin[:, 1:] <= 0).any(axis=0)
+    res = Simulation(load_scenario("fig5.1b"), 5).run()
+    violated = (res["margin"][:, 1:] <= 0).any(axis=0)
     assert violated.tolist() == [False, True, True, True]
-    chain = simulate(load_scenario("fig5.2b"), rng=5)
-    assert not (chain.margin[:, 1:] <= 0).any()
+    chain = Simulation(load_scenario("fig5.2b"), 5).run()
+    assert not (chain["margin"][:, 1:] <= 0).any()
 
 
 @pytest.mark.slow
 def test_chain_travels_further_and_loses_column_for_less_time():
     """C5.1-4 directly: chain vs single leader, same starts."""
-    sl = simulate(load_scenario("fig5.1b"), rng=6)
-    ml = simulate(load_scenario("fig5.2b"), rng=6)
+    sl = Simulation(load_scenario("fig5.1b"), 6).run()
+    ml = Simulation(load_scenario("fig5.2b"), 6).run()
     np.testing.assert_array_equal(sl.poses[0], ml.poses[0])
     assert follower_path_length(ml) > follower_path_length(sl)
     assert loss_time(ml, 0.5) < 0.8 * loss_time(sl, 0.5)

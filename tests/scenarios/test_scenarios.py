@@ -109,7 +109,7 @@ def test_builtin_names_sorted_and_known() -> None:
         assert expected in names
 
 
-# The section-4 (swarm) scenarios have their own schema and tests (tests/test_swarm.py).
+# The section-4 (swarm) scenarios have their own schema and tests (tests/control/swarm/test_swarm.py).
 LF_NAMES = [n for n in builtin_names() if 'controller = "swarm"' not in builtin_text(n)]
 
 

@@ -8,7 +8,8 @@ from formationlab.core.geometry import offset_point, wrap_angle
 from formationlab.control.leader_follower import steady_turn, zero_dynamics_printed
 from formationlab.core.models import Bounds
 from formationlab.core.paths import Path, builtin_path
-from formationlab.sim.loop import Progress, simulate_formation
+from formationlab.sim.loop import Progress
+from formationlab.sim.simulation import simulate_formation
 
 # A leader path that turns both ways at different rates, so the check covers time-varying omega_i.
 WIGGLE = Path(np.array([[2.0, 1.0, 0.0], [3.0, 0.8, 0.6], [2.0, 1.2, -0.9], [3.0, 1.0, 0.2]]))
@@ -32,10 +33,10 @@ def test_errors_decay_exactly_exponentially_only_with_corrected_law(law):
     start = np.array([[0.0, 0.0, 0.2], [-2.0, 1.5, -1.0], [1.0, -2.5, 2.5]])
     lam = np.array([[np.nan, np.nan], [0.7, 1.3], [1.1, 0.4]])
     res = simulate_formation(form, WIGGLE, start, dt=5e-3, lam=lam, integrator="rk4", law=law)
-    e0 = res.errors[0, 1:, :2]
+    e0 = res["errors"][0, 1:, :2]
     designed = e0[None] * np.exp(-lam[None, 1:] * res.t[:, None, None])
-    deviation = np.abs(res.errors[:, 1:, :2] - designed).max(axis=0) / np.linalg.norm(e0, axis=-1)[:, None]
-    assert not res.saturated.any()
+    deviation = np.abs(res["errors"][:, 1:, :2] - designed).max(axis=0) / np.linalg.norm(e0, axis=-1)[:, None]
+    assert not res["saturated"].any()
     if law == "corrected":
         assert deviation.max() < 1e-6
     else:
@@ -49,10 +50,10 @@ def test_zoh_converges_to_designed_decay_as_dt_shrinks():
     gaps = []
     for dt in (0.02, 0.01):
         res = simulate_formation(form, WIGGLE, start, dt=dt, lam=(0.8, 0.8))
-        designed = res.errors[0, 1, :2] * np.exp(-0.8 * res.t[:, None])
-        gaps.append(np.abs(res.errors[:, 1, :2] - designed).max())
+        designed = res["errors"][0, 1, :2] * np.exp(-0.8 * res.t[:, None])
+        gaps.append(np.abs(res["errors"][:, 1, :2] - designed).max())
     assert gaps[1] < 0.6 * gaps[0]
-    assert gaps[1] < 1e-2 * np.linalg.norm(res.errors[0, 1, :2])  # under 1 % of |e(0)| at dt = 0.01
+    assert gaps[1] < 1e-2 * np.linalg.norm(res["errors"][0, 1, :2])  # under 1 % of |e(0)| at dt = 0.01
 
 
 # (v_i, omega_i, H, K, L, R, e_theta(0)): left and right turns, K != 0, H != L, negative R.
@@ -80,12 +81,12 @@ def test_zero_dynamics_converge_to_predicted_equilibrium(case):
     res = simulate_formation(
         form, Path(np.array([[120.0, v, w]])), start, dt=0.05, lam=(0.5, 0.5), integrator="rk4"
     )
-    assert np.abs(res.errors[:, 1, :2]).max() < 1e-6  # stays on the manifold
-    assert abs(wrap_angle(res.errors[-1, 1, 2] - e_star)) < 1e-4
+    assert np.abs(res["errors"][:, 1, :2]).max() < 1e-6  # stays on the manifold
+    assert abs(wrap_angle(res["errors"][-1, 1, 2] - e_star)) < 1e-4
     # Steady turn (spec 4.5): the follower's speed is v_j*, its turn rate the leader's.
     assert res.commands[-1, 1, 0] == pytest.approx(float(v_star), abs=1e-4)
     assert res.commands[-1, 1, 1] == pytest.approx(w, abs=1e-4)
-    assert res.margin[-1, 1] > 0
+    assert res["margin"][-1, 1] > 0
 
 
 @pytest.mark.parametrize("case", ZERO_DYNAMICS_CASES[:5])
@@ -108,9 +109,9 @@ def test_violated_existence_condition_makes_follower_circle():
     start = np.stack([leader, _on_manifold(leader, off, 0.0)])
     form = formation_from_rows(parent=[0], offsets=[off])
     res = simulate_formation(form, Path(np.array([[60.0, 1.0, 0.5]])), start, dt=0.02, lam=(0.5, 0.5))
-    unwrapped = np.unwrap(res.errors[:, 1, 2])
+    unwrapped = np.unwrap(res["errors"][:, 1, 2])
     assert np.ptp(unwrapped) > 2 * np.pi
-    assert np.all(res.margin[1:, 1] <= 0)
+    assert np.all(res["margin"][1:, 1] <= 0)
 
 
 def test_line_with_h_equal_l_turns_rigidly():
@@ -119,7 +120,7 @@ def test_line_with_h_equal_l_turns_rigidly():
     start = np.zeros((4, 3))
     start[:, :2] = form.world_slots([0.0, 0.0, 0.0])
     res = simulate_formation(form, Path(np.array([[30.0, 1.0, 0.2]])), start, dt=0.02, lam=(0.5, 0.5))
-    np.testing.assert_allclose(res.errors[-1, 1:, 2], 0.0, atol=1e-9)
+    np.testing.assert_allclose(res["errors"][-1, 1:, 2], 0.0, atol=1e-9)
     # chain: each link adds R omega_i = 0.2 m/s on the outer side
     np.testing.assert_allclose(res.commands[-1, 1:, 0], [1.2, 1.4, 1.6], atol=1e-9)
 
@@ -131,8 +132,8 @@ def test_saturation_is_applied_and_flagged():
     start[:, :2] = form.world_slots([0.0, 0.0, 0.0])
     res = simulate_formation(form, builtin_path("5.2"), start, dt=0.05, bounds=Bounds(0.0, 2.5, 1.5))
     assert res.commands[..., 0].min() >= 0.0
-    assert res.saturated[:, 4, 0].any()  # follower 4 hits v = 0
-    assert not res.saturated[:, 1, 0].any()
+    assert res["saturated"][:, 4, 0].any()  # follower 4 hits v = 0
+    assert not res["saturated"][:, 1, 0].any()
     corner = (res.t >= 45) & (res.t <= 70)
     assert res.position_error[corner, 4].max() > 0.3  # its error rises in the corner ...
     assert res.position_error[-1, 4] < 0.01  # ... and recovers
