@@ -170,7 +170,9 @@ def drive_command(
     """
     off = _split(offsets)
     if np.any(off[2] == 0):
-        raise ValueError("L = 0 makes eq. (2.11) singular (det A = L); for a line use H = L != 0 (docs/theory.md §4.2)")
+        raise ValueError(
+            "L = 0 makes eq. (2.11) singular (det A = L); for a line use H = L != 0 (docs/theory.md §4.2)"
+        )
     if law not in ("corrected", "printed"):
         raise ValueError(f"law = {law!r}: allowed 'corrected' or 'printed'")
     li = np.asarray(leader, dtype=float)

@@ -14,7 +14,8 @@ Four modes (docs/theory.md §7.3 item 1, the readings A, B, C):
 
 The online tuners handle all followers of one tree level in one batched PSO call (followers are the batch
 axis), so a control step costs one PSO call per level. When no candidate of a follower is feasible they
-fall back to the least-violating one seen (docs/theory.md §7.2 step 8), ranking (2.18) before the command bounds.
+fall back to the least-violating one seen (docs/theory.md §7.2 step 8), ranking (2.18) before the
+command bounds.
 """
 
 from __future__ import annotations

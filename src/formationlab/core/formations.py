@@ -201,7 +201,7 @@ def diamond(n: int = 4, d: float = 1.0, side: str = "left") -> Formation:
 
 
 def diamond_tree(n: int = 4, d: float = 1.0, side: str = "left") -> Formation:
-    """Five-robot diamond as a tree (docs/theory.md §4.4): F3 follows F1, the others the leader, all ``L = 2``."""
+    """Five-robot diamond as a tree (docs/theory.md §4.4): F3 follows F1, the others the leader, L = 2."""
     _fixed_five("diamond-tree", n)
     return _table(
         [-1, 0, 0, 1, 0], [(1, 0, 2, -1), (1, 0, 2, 1), (1, 0, 2, 1), (1, 0, 2, 0)], d, "diamond-tree"

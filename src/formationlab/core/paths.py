@@ -106,10 +106,11 @@ BUILTIN_PATHS: dict[str, tuple[str, list[tuple[float, float, float]]]] = {
             (20.0, 1.0, 0.0),
         ],
     ),
-    # Section 5.2 (docs/theory.md §9.2 table): right, up, a sharp 135 deg corner at the top, down-left, a final turn
-    # toward the right-bottom.
+    # Section 5.2 (docs/theory.md §9.2 table): right, up, a sharp 135 deg corner at the top, down-left, a
+    # final turn toward the right-bottom.
     "5.2": (
-        "docs/theory.md §9.2: right, +90 deg, up, sharp +135 deg at 0.3 rad/s, down-left, +90 deg, right-bottom",
+        "docs/theory.md §9.2: right, +90 deg, up, sharp +135 deg at 0.3 rad/s, down-left, +90 deg, "
+        "right-bottom",
         [
             (15.0, 1.0, 0.0),
             (10.0, 1.0, np.pi / 20),

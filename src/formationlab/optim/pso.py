@@ -1,4 +1,4 @@
-"""Batched particle swarm optimisation (docs/theory.md §6.1) and its convergence analysis (docs/theory.md §6.2, §6.3).
+"""Batched particle swarm optimisation (docs/theory.md §6.1) and its convergence analysis (§6.2, §6.3).
 
 The engine knows no robots. It minimises ``B`` independent problems at once: positions ``(B, P, D)``,
 a vectorised cost ``(B, P, D) -> (B, P)``, box bounds per swarm, and an optional feasibility test
@@ -256,8 +256,8 @@ def minimize(
         Same shapes as ``cost``, returns bool. Infeasible particles never become best and are re-drawn.
     violation : callable, optional
         Same shapes as ``cost``, returns how far each particle is from feasible (>= 0). When no particle
-        of a swarm is ever feasible, the fallback is the least-violating particle seen (docs/theory.md §7.2 step 8)
-        rather than the one of lowest cost.
+        of a swarm is ever feasible, the fallback is the least-violating particle seen
+        (docs/theory.md §7.2 step 8) rather than the one of lowest cost.
     init : array_like, shape (k, D) or (B, k, D), optional
         Seed particles (warm start), clipped to the box; the other ``P - k`` are drawn uniformly.
     callback : callable, optional
@@ -475,7 +475,7 @@ def _cached_stability(w: float, c1_max: float, c2_max: float) -> PSOStability:
 
 
 def second_moment_matrix(w: float, c1_max: float, c2_max: float) -> FloatArray:
-    """Matrix of the recursion of ``(E x_k^2, E x_k x_{k-1}, E x_{k-1}^2)`` under stagnation (docs/theory.md §6.3)."""
+    """Recursion matrix of ``(E x_k^2, E x_k x_{k-1}, E x_{k-1}^2)`` under stagnation (docs/theory.md §6.3)."""
     e_phi = (c1_max + c2_max) / 2.0
     var_phi = (c1_max**2 + c2_max**2) / 12.0
     e_a = 1.0 + w - e_phi
