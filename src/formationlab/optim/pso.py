@@ -475,7 +475,7 @@ def _cached_stability(w: float, c1_max: float, c2_max: float) -> PSOStability:
 
 
 def second_moment_matrix(w: float, c1_max: float, c2_max: float) -> FloatArray:
-    """Recursion matrix of ``(E x_k^2, E x_k x_{k-1}, E x_{k-1}^2)`` under stagnation (docs/theory.md §6.3)."""
+    """Recursion matrix of ``(E x_k^2, E x_k x_{k-1}, E x_{k-1}^2)`` in stagnation (docs/theory.md §6.3)."""
     e_phi = (c1_max + c2_max) / 2.0
     var_phi = (c1_max**2 + c2_max**2) / 12.0
     e_a = 1.0 + w - e_phi

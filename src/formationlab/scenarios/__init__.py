@@ -516,7 +516,7 @@ def _formation(tab: TableReader) -> Formation:
             r.fail(
                 "L",
                 L,
-                "L = 0 makes eq. (2.11) singular (det A = L); for a line use H = L != 0 (docs/theory.md §4.2)",
+                "L = 0 makes eq. (2.11) singular (det A = L); for a line use H = L != 0 (docs/theory.md §4.2)",  # noqa: E501
             )
         if L < 0:
             r.fail("L", L, "must be > 0: with L < 0 the stable branch drives reversed (docs/theory.md §5.2)")

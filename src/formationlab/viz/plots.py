@@ -145,7 +145,7 @@ def plot_lambda(result: Trajectory, axes: np.ndarray[Any, Any] | None = None) ->
 
 
 def plot_pso_stability(w: float, c1_max: float, c2_max: float, ax: Axes | None = None) -> Axes:
-    """Order-1 and order-2 stability regions of PSO in the (w, c) plane, the point marked (docs/theory.md §6.3).
+    """Order-1 and order-2 stability regions of PSO in the (w, c) plane, point marked (docs/theory.md §6.3).
 
     ``c`` is the mean acceleration bound ``(c1_max + c2_max) / 2``; the order-2 boundary is Poli's
     ``12 (1 - w^2) / (7 - 5 w)`` for ``c1_max = c2_max = c``.

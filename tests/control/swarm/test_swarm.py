@@ -5,7 +5,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
-from functools import cache
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -14,36 +14,24 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from formationlab.core.assignment import assign
 from formationlab.cli import main
+from formationlab.control.protocol import Event, StepRecord
+from formationlab.control.safety.freeze import SafetyParams, blocking_pairs, deadlocked
+from formationlab.control.swarm.controller import SwarmController, SwarmParams
+from formationlab.core.assignment import assign
 from formationlab.core.geometry import rectangles_overlap, wrap_angle
 from formationlab.core.models import unicycle_step
-from formationlab.experiments.runner import run_scenario
-from formationlab.control.safety.freeze import SafetyParams, blocking_pairs, deadlocked
+from formationlab.results.summary import SUMMARY_KEYS
+from formationlab.results.trajectory import Trajectory
 from formationlab.scenarios import load_scenario
-from formationlab.sim.loop import simulate_swarm_scenario, swarm_initial_poses
-from formationlab.control.swarm.controller import MovingFormation, SwarmController, SwarmParams
-from formationlab.results.swarm import SwarmResult
+from formationlab.sim.build import swarm_initial_poses
+from formationlab.sim.simulation import Simulation
 
 SAFETY = SafetyParams()  # L_v = 3 m: radius 7.5 m + 0.05 f, cone pi/3, relative bearing
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 FIGURES = [f"fig5.{fig}{region}" for fig in (8, 9) for region in "abcd"]
 SEEDS = (2, 3)
 NPZ_KEYS = {"t", "poses", "commands", "slots", "frozen", "released", "assignment"}
-SUMMARY_KEYS = {
-    "establishment_time",
-    "lower_bound_time",
-    "mean_error_last_30s",
-    "min_separation",
-    "overlaps",
-    "freezes",
-    "deadlocks",
-    "releases",
-    "duplicate_slots",
-    "site_departures",
-    "path_length_total",
-    "claims",
-}
 ERROR_PREFIX = "formationlab: error:"
 
 
@@ -56,23 +44,17 @@ def _block(poses: list[list[float]], f: list[float] | None = None, **kw: Any) ->
     return blocking_pairs(np.array(poses), np.array(f), SafetyParams(**kw))
 
 
-@cache
-def _run(name: str, seed: int | None, overrides: tuple[tuple[str, Any], ...] = ()) -> tuple[Any, dict]:
-    """One full run through the runner (claims included), cached for the tests that share it."""
-    return run_scenario(load_scenario(name, overrides=dict(overrides)), rng=seed)
-
-
-def _check_commands(result: SwarmResult, params: SwarmParams) -> None:
+def _check_commands(result: Trajectory, params: SwarmParams) -> None:
     """|omega| <= gamma_max; 0 <= v <= v_max outside releases, v = -v_rev during them."""
     v, omega = result.commands[..., 0], result.commands[..., 1]
-    rel = result.released
+    rel = result["released"]
     assert np.abs(omega).max() <= params.gamma_max + 1e-12
     assert np.all(v[~rel] >= 0.0)
     assert np.all(v[~rel] <= params.v_max + 1e-12)
     np.testing.assert_array_equal(v[rel], -params.v_rev)
     assert not np.any((v < 0) & ~rel)
     # A frozen robot does not move: v = 0 (it may turn in place, spec 8.6).
-    assert np.all(v[result.frozen] == 0.0)
+    assert np.all(v[result["frozen"]] == 0.0)
 
 
 # --- blocking check (4.11)-(4.14) -------------------------------------------------------------------
@@ -140,28 +122,42 @@ def test_deadlocked_finds_mutual_pairs_and_cycles():
     assert deadlocked(chain, cycles=True) == []
 
 
+# The controller stepped by hand: the `swarm_controller` fixture (tests/conftest.py) gives a controller
+# on still slots (slot r for robot r) whose freeze filter's last outcome, with the blocking matrix, is
+# kept; the filter's release list is `recorder.inner.release`.
+
+
 def _controller(
-    poses: np.ndarray, slots: list[list[float]], **kw: Any
-) -> tuple[SwarmController, SwarmParams]:
+    make: Callable[..., Any], poses: np.ndarray, slots: list[list[float]], *, seed: int = 0, **kw: Any
+) -> tuple[SwarmController, Any, SwarmParams]:
     prm = SwarmParams(**kw)
-    m = len(slots)
-    formation = MovingFormation(slots=np.array(slots, dtype=float), speeds=np.zeros(m))
-    return SwarmController(prm, formation, np.arange(m)), prm
+    ctrl, recorder = make(prm, slots, seed=seed)
+    ctrl.reset(poses)
+    return ctrl, recorder, prm
 
 
-def test_mutual_pair_release_one_reverses_until_its_entry_leaves_the_list():
+def _releases(record: StepRecord) -> list[tuple[int, int]]:
+    """``(robot, blocker)`` of the releases that start at this step."""
+    return [(e.robots[0], e.data["blocker"]) for e in record.events if e.kind == "release"]
+
+
+def _kinds(record: StepRecord, kind: str) -> list[Event]:
+    return [e for e in record.events if e.kind == kind]
+
+
+def test_mutual_pair_release_one_reverses_until_its_entry_leaves_the_list(swarm_controller):
     # Head-on, each slot beyond the other robot.
     poses = np.array([_pose(-3, 0, 0), _pose(3, 0.5, math.pi)])
-    ctrl, prm = _controller(poses, [[25, 0], [-25, 0]], rotate_when_frozen=False)
-    rng = np.random.default_rng(0)
-    mem = ctrl.initial_memory(2)
-    cmd, mem, info = ctrl.step(0.0, poses, mem, rng)
-    assert info["block"][0, 1]
-    assert info["block"][1, 0]
-    assert info["deadlocks"] == [[0, 1]]
-    assert [r[:2] for r in info["new_releases"]] == [(0, 1)]
-    assert info["released"].tolist() == [True, False]
-    assert info["frozen"].tolist() == [False, True]
+    ctrl, recorder, prm = _controller(swarm_controller, poses, [[25, 0], [-25, 0]], rotate_when_frozen=False)
+    cmd, rec = ctrl.step(0.0, poses)
+    block = recorder.last.block
+    assert block[0, 1]
+    assert block[1, 0]
+    assert deadlocked(block, cycles=prm.cycles) == [[0, 1]]
+    assert [e.robots for e in _kinds(rec, "deadlock")] == [(0, 1)]
+    assert _releases(rec) == [(0, 1)]
+    assert rec.released.tolist() == [True, False]
+    assert rec.frozen.tolist() == [False, True]
     assert cmd[0, 0] == -prm.v_rev  # the first-listed robot reverses
     assert cmd[0, 1] == -prm.gamma_max  # the blocker is to its left: nose turns right, away
     assert cmd[1].tolist() == [0.0, 0.0]  # the other one stays frozen
@@ -169,34 +165,35 @@ def test_mutual_pair_release_one_reverses_until_its_entry_leaves_the_list():
     for k in range(1, 200):
         before = poses.copy()
         poses = unicycle_step(poses, cmd, prm.dt)
-        if info["frozen"][1]:
+        if rec.frozen[1]:
             np.testing.assert_array_equal(poses[1], before[1])
-        cmd, mem, info = ctrl.step(k * prm.dt, poses, mem, rng)
-        if not info["block"][0, 1]:
+        cmd, rec = ctrl.step(k * prm.dt, poses)
+        if not recorder.last.block[0, 1]:
             ended = k
             break
-        assert info["released"][0]  # the release goes on while (0, 1) is listed
+        assert rec.released[0]  # the release goes on while (0, 1) is listed
         assert cmd[0, 0] == -prm.v_rev
-        assert mem.release == {0: 1}
+        assert recorder.inner.release == {0: 1}
     assert ended is not None
     assert ended > 1
-    assert not info["released"][0]
-    assert 0 not in mem.release
+    assert not rec.released[0]
+    assert 0 not in recorder.inner.release
+    assert [e.robots for e in _kinds(rec, "release_end")] == [(0,)]
     assert cmd[0, 0] >= 0.0
 
 
-def test_min_release_steps_keeps_the_release_going():
+def test_min_release_steps_keeps_the_release_going(swarm_controller):
     poses = np.array([_pose(-3, 0, 0), _pose(3, 0.5, math.pi)])
-    ctrl, prm = _controller(poses, [[25, 0], [-25, 0]], rotate_when_frozen=False, min_release_steps=40)
-    rng = np.random.default_rng(0)
-    mem = ctrl.initial_memory(2)
+    ctrl, recorder, prm = _controller(
+        swarm_controller, poses, [[25, 0], [-25, 0]], rotate_when_frozen=False, min_release_steps=40
+    )
     released = []
     for k in range(40):
-        cmd, mem, info = ctrl.step(k * prm.dt, poses, mem, rng)
-        released.append(bool(info["released"][0]))
+        cmd, rec = ctrl.step(k * prm.dt, poses)
+        released.append(bool(rec.released[0]))
         poses = unicycle_step(poses, cmd, prm.dt)
     assert all(released)  # the plain release ends after about 20 steps (test above)
-    assert not info["block"][0, 1]
+    assert not recorder.last.block[0, 1]
 
 
 def _block_reference(poses: np.ndarray, f: np.ndarray, prm: SafetyParams) -> np.ndarray:
@@ -235,7 +232,7 @@ def _triangle() -> np.ndarray:
     return np.array(poses)
 
 
-def test_three_cycle_is_blocked_as_a_cycle():
+def test_three_cycle_is_blocked_as_a_cycle(swarm_controller):
     poses = _triangle()
     slots = [[0, -40], [40, 0], [-40, 40]]
     B = blocking_pairs(poses, np.full(3, 40.0), SAFETY)
@@ -243,60 +240,61 @@ def test_three_cycle_is_blocked_as_a_cycle():
     expected[0, 1] = expected[1, 2] = expected[2, 0] = True
     np.testing.assert_array_equal(B, expected)  # a pure 3-cycle, no mutual pair
     # The chapter's rule finds no dead-lock: all three stay frozen.
-    ctrl, _ = _controller(poses, slots)
-    cmd, _, info = ctrl.step(0.0, poses, ctrl.initial_memory(3), np.random.default_rng(0))
-    assert info["new_releases"] == []
-    assert not info["released"].any()
-    assert info["frozen"].all()
+    ctrl, recorder, prm = _controller(swarm_controller, poses, slots)
+    cmd, rec = ctrl.step(0.0, poses)
+    np.testing.assert_array_equal(recorder.last.block, expected)
+    assert deadlocked(recorder.last.block, cycles=prm.cycles) == []
+    assert _kinds(rec, "deadlock") == []
+    assert _releases(rec) == []
+    assert not rec.released.any()
+    assert rec.frozen.all()
     np.testing.assert_array_equal(cmd[:, 0], 0.0)
 
 
-def test_three_cycle_is_released_with_the_cycle_extension():
+def test_three_cycle_is_released_with_the_cycle_extension(swarm_controller):
     poses = _triangle()
-    ctrl, prm = _controller(poses, [[0, -40], [40, 0], [-40, 40]], cycles=True)
-    cmd, mem, info = ctrl.step(0.0, poses, ctrl.initial_memory(3), np.random.default_rng(0))
-    assert info["deadlocks"] == [[0, 1, 2]]
-    assert [r[:2] for r in info["new_releases"]] == [(0, 1)]
-    assert info["released"].tolist() == [True, False, False]
+    ctrl, recorder, prm = _controller(swarm_controller, poses, [[0, -40], [40, 0], [-40, 40]], cycles=True)
+    cmd, rec = ctrl.step(0.0, poses)
+    assert deadlocked(recorder.last.block, cycles=prm.cycles) == [[0, 1, 2]]
+    assert [e.robots for e in _kinds(rec, "deadlock")] == [(0, 1)]  # the first-listed robot, its blocker
+    assert _releases(rec) == [(0, 1)]
+    assert rec.released.tolist() == [True, False, False]
     assert cmd[0, 0] == -prm.v_rev
     np.testing.assert_array_equal(cmd[1:, 0], 0.0)
-    assert mem.release == {0: 1}
+    assert recorder.inner.release == {0: 1}
 
 
 @pytest.mark.parametrize("k", [1, 4, 7])
-def test_starvation_release_fires_after_k_frozen_steps(k):
+def test_starvation_release_fires_after_k_frozen_steps(swarm_controller, k):
     # Robot 1 sits on its (still) slot right in front of robot 0; robot 0's slot is beyond it. One-sided.
     poses = np.array([_pose(0, 0, 0), _pose(5, 0, 0)])
-    ctrl, prm = _controller(poses, [[30, 0], [5, 0]], starvation_steps=k)
-    rng = np.random.default_rng(1)
-    mem = ctrl.initial_memory(2)
+    ctrl, recorder, prm = _controller(swarm_controller, poses, [[30, 0], [5, 0]], seed=1, starvation_steps=k)
     for step in range(k + 1):
-        cmd, mem, info = ctrl.step(step * prm.dt, poses, mem, rng)
-        assert info["block"][0, 1]
-        assert not info["block"][1, 0]
+        cmd, rec = ctrl.step(step * prm.dt, poses)
+        assert recorder.last.block[0, 1]
+        assert not recorder.last.block[1, 0]
         if step < k:
-            assert info["new_releases"] == [], step
-            assert info["frozen"][0]
-            assert not info["released"][0]
+            assert _releases(rec) == [], step
+            assert rec.frozen[0]
+            assert not rec.released[0]
             assert cmd[0, 0] == 0.0
         else:
-            assert [r[:2] for r in info["new_releases"]] == [(0, 1)]
-            assert info["released"][0]
+            assert _releases(rec) == [(0, 1)]
+            assert [e.robots for e in _kinds(rec, "starvation")] == [(0, 1)]
+            assert rec.released[0]
             assert cmd[0, 0] == -prm.v_rev
-        assert not info["frozen"][1]
-        assert not info["released"][1]
+        assert not rec.frozen[1]
+        assert not rec.released[1]
         poses = unicycle_step(poses, cmd, prm.dt)
 
 
-def test_one_sided_block_without_starvation_is_never_released():
+def test_one_sided_block_without_starvation_is_never_released(swarm_controller):
     poses = np.array([_pose(0, 0, 0), _pose(5, 0, 0)])
-    ctrl, prm = _controller(poses, [[30, 0], [5, 0]], cycles=True)
-    rng = np.random.default_rng(1)
-    mem = ctrl.initial_memory(2)
+    ctrl, _, prm = _controller(swarm_controller, poses, [[30, 0], [5, 0]], seed=1, cycles=True)
     for step in range(20):
-        cmd, mem, info = ctrl.step(step * prm.dt, poses, mem, rng)
-        assert info["frozen"][0]
-        assert not info["released"][0]
+        cmd, rec = ctrl.step(step * prm.dt, poses)
+        assert rec.frozen[0]
+        assert not rec.released[0]
         poses = unicycle_step(poses, cmd, prm.dt)
 
 
