@@ -211,7 +211,11 @@ def _swarm_controller(
     vel = np.zeros(len(pts)) if speeds is None else np.asarray(speeds, dtype=float)
     recorder = RecordingFilter(freeze_filter(params))
     ctrl = SwarmController(
-        params, MovingFormation(slots=pts, speeds=vel), assignment, np.random.default_rng(seed), safety=recorder
+        params,
+        MovingFormation(slots=pts, speeds=vel),
+        assignment,
+        np.random.default_rng(seed),
+        safety=recorder,
     )
     return ctrl, recorder
 
@@ -221,4 +225,3 @@ def swarm_controller() -> Callable[..., tuple[SwarmController, RecordingFilter]]
     """``swarm_controller(params, slots, speeds=None, seed=0, assignment="given")`` ->
     ``(SwarmController, RecordingFilter)``: the chapter's freeze filter, its last outcome kept."""
     return _swarm_controller
-

@@ -8,9 +8,9 @@ E2 and E6/E7 are shown in simulation in ``tests/sim/test_simulation.py``
 import numpy as np
 import pytest
 
+from formationlab.control.leader_follower import drive_command, steady_turn, tracking_error
 from formationlab.core.formations import build_scheme, formation_from_rows
 from formationlab.core.geometry import min_separation, offset_point, wrap_angle
-from formationlab.control.leader_follower import drive_command, steady_turn, tracking_error
 from formationlab.core.paths import Path
 from formationlab.sim.simulation import simulate_formation
 

@@ -3,8 +3,6 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from formationlab.core.formations import build_scheme
-from formationlab.core.geometry import offset_point, wrap_angle
 from formationlab.control.leader_follower import (
     LeaderFollowerController,
     drive_command,
@@ -15,6 +13,8 @@ from formationlab.control.leader_follower import (
     zero_dynamics,
     zero_dynamics_printed,
 )
+from formationlab.core.formations import build_scheme
+from formationlab.core.geometry import offset_point, wrap_angle
 from formationlab.core.models import Bounds
 
 coord = st.floats(-20, 20)

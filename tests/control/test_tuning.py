@@ -2,12 +2,12 @@ import numpy as np
 import pytest
 
 from formationlab.control.leader_follower import LevelState, drive_command, zero_dynamics
+from formationlab.control.tuning import OnlineTuner, TuningSpec
 from formationlab.core.models import Bounds
 from formationlab.core.paths import builtin_path
-from formationlab.optim.pso import PSOOptions
 from formationlab.experiments.runner import run_scenario
+from formationlab.optim.pso import PSOOptions
 from formationlab.scenarios import load_scenario
-from formationlab.control.tuning import OnlineTuner, TuningSpec
 from formationlab.sim.build import initial_poses
 from formationlab.sim.offline import _replicate, tune_offline
 from formationlab.sim.simulation import Simulation, simulate_formation

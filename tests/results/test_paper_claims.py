@@ -8,8 +8,8 @@ near the slots), and the main quantities are also checked directly.
 import numpy as np
 import pytest
 
-from formationlab.results.claims import follower_path_length, loss_time
 from formationlab.experiments.runner import run_scenario
+from formationlab.results.claims import follower_path_length, loss_time
 from formationlab.scenarios import load_scenario
 from formationlab.sim.simulation import Simulation
 

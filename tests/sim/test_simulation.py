@@ -3,9 +3,9 @@ import itertools
 import numpy as np
 import pytest
 
+from formationlab.control.leader_follower import steady_turn, zero_dynamics_printed
 from formationlab.core.formations import build_scheme, formation_from_rows
 from formationlab.core.geometry import offset_point, wrap_angle
-from formationlab.control.leader_follower import steady_turn, zero_dynamics_printed
 from formationlab.core.models import Bounds
 from formationlab.core.paths import Path, builtin_path
 from formationlab.sim.loop import Progress

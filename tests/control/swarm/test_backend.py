@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from formationlab.control.swarm import kernel as _swarm_kernel
 from formationlab.cli import main
-from formationlab.experiments.runner import run_scenario
 from formationlab.control.safety.freeze import SafetyParams
-from formationlab.scenarios import load_scenario
+from formationlab.control.swarm import kernel as _swarm_kernel
 from formationlab.control.swarm.controller import MovingFormation, SwarmController, SwarmParams, pattern_slots
+from formationlab.experiments.runner import run_scenario
+from formationlab.scenarios import load_scenario
 
 needs_numba = pytest.mark.skipif(
     not _swarm_kernel.available(), reason="numba (the 'fast' extra) is not installed"

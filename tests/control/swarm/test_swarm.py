@@ -436,23 +436,26 @@ def test_rectangles_overlap_hand_cases():
 
 def test_commands_stay_in_bounds_on_a_short_run():
     sc = load_scenario("fig5.8a", overrides={"t_final": 30.0})
-    result = simulate_swarm_scenario(sc, rng=2)
-    assert result.released.any()  # this seed has a release within 30 s: the reverse branch is checked
-    _check_commands(result, sc.params)
-    # C5.3-2: heading change per step at most gamma_max dt outside releases.
-    dth = np.abs(wrap_angle(np.diff(result.poses[..., 2], axis=0)))
-    assert dth[~result.released].max() <= sc.params.gamma_max * sc.dt + 1e-9
+    released = []
+    for seed in (1, 2, 3):
+        result = Simulation(sc, seed).run()
+        released.append(result["released"].any())
+        _check_commands(result, sc.params)
+        # C5.3-2: heading change per step at most gamma_max dt outside releases.
+        dth = np.abs(wrap_angle(np.diff(result.poses[..., 2], axis=0)))
+        assert dth[~result["released"]].max() <= sc.params.gamma_max * sc.dt + 1e-9, seed
+    assert any(released)  # some seed has a release within 30 s: the reverse branch is checked
 
 
-def test_headon_deadlock_is_released_by_reversing():
+def test_headon_deadlock_is_released_by_reversing(scenario_run):
     sc = load_scenario("deadlock-headon")
-    result, summary = _run("deadlock-headon", None)
+    result, summary = scenario_run("deadlock-headon", None)
     assert summary["deadlocks"] >= 1
     assert summary["releases"] >= 1
     assert summary["establishment_time"] is not None
     assert summary["overlaps"] == 0
     assert all(c["passed"] for c in summary["claims"]), summary["claims"]
-    assert result.released.any()
+    assert result["released"].any()
     _check_commands(result, sc.params)
     types = [e["type"] for e in result.events]
     assert "deadlock" in types
@@ -472,9 +475,9 @@ def test_headon_needs_no_extension():
     assert sc.assignment == "given"
 
 
-def test_headon_claims_pass_for_other_seeds():
+def test_headon_claims_pass_for_other_seeds(scenario_run):
     for seed in (2, 3, 5, 6):
-        summary = _run("deadlock-headon", seed)[1]
+        summary = scenario_run("deadlock-headon", seed)[1]
         assert summary["deadlocks"] >= 1, seed
         assert all(c["passed"] for c in summary["claims"]), seed
 
@@ -485,9 +488,9 @@ def test_headon_claims_pass_for_other_seeds():
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", SEEDS)
 @pytest.mark.parametrize("name", FIGURES)
-def test_fig58_fig59_reach_without_overlaps(name, seed):
+def test_fig58_fig59_reach_without_overlaps(scenario_run, name, seed):
     sc = load_scenario(name)
-    result, summary = _run(name, seed)
+    result, summary = scenario_run(name, seed)
     failed = [c for c in summary["claims"] if not c["passed"]]
     assert not failed, failed
     assert {c["id"] for c in summary["claims"]} >= {"C5.3-1", "C5.3-2", "C5.3-3", "C5.3-4"}
@@ -497,17 +500,17 @@ def test_fig58_fig59_reach_without_overlaps(name, seed):
     assert summary["mean_error_last_30s"] < 0.2
     assert summary["duplicate_slots"] == 0
     assert summary["min_separation"] > 2.0
-    assert sorted(result.assignment.tolist()) == list(range(7))
+    assert sorted(result["assignment"].tolist()) == list(range(7))
     _check_commands(result, sc.params)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", SEEDS)
-def test_nearest_assignment_fails_to_reach(seed):
-    result, summary = _run("fig5.8a", seed, (("swarm.assignment", "nearest"),))
+def test_nearest_assignment_fails_to_reach(scenario_run, seed):
+    result, summary = scenario_run("fig5.8a", seed, (("swarm.assignment", "nearest"),))
     assert summary["duplicate_slots"] >= 1
     assert any(e["type"] == "duplicate_slot" for e in result.events)
-    assert len(set(result.assignment.tolist())) < 7
+    assert len(set(result["assignment"].tolist())) < 7
     assert summary["establishment_time"] is None
     reach = next(c for c in summary["claims"] if c["id"] == "C5.3-1")
     assert not reach["passed"]
@@ -524,9 +527,9 @@ BEARING_RUNS = [
 
 
 @pytest.mark.slow
-def test_absolute_bearing_lets_vehicles_overlap():
-    rel = [_run(n, s)[1] for n, s in BEARING_RUNS]
-    ab = [_run(n, s, (("swarm.bearing", "absolute"),))[1] for n, s in BEARING_RUNS]
+def test_absolute_bearing_lets_vehicles_overlap(scenario_run):
+    rel = [scenario_run(n, s)[1] for n, s in BEARING_RUNS]
+    ab = [scenario_run(n, s, (("swarm.bearing", "absolute"),))[1] for n, s in BEARING_RUNS]
     assert all(r["overlaps"] == 0 for r in rel)
     # Measured: overlaps in 4 of these 6 runs (fig5.8b, 5.8d, 5.9b, 5.9c; spec 8.9: 10/24).
     assert sum(a["overlaps"] > 0 for a in ab) >= 1
@@ -544,15 +547,17 @@ def test_absolute_bearing_lets_vehicles_overlap():
 
 def test_same_seed_same_run_different_seed_different_start():
     sc = load_scenario("fig5.8d", overrides={"t_final": 10.0})
-    a = simulate_swarm_scenario(sc, rng=5)
-    b = simulate_swarm_scenario(sc, rng=5)
-    for key in ("poses", "commands", "slots", "frozen", "released", "assignment"):
-        np.testing.assert_array_equal(getattr(a, key), getattr(b, key), err_msg=key)
+    a = Simulation(sc, 5).run()
+    b = Simulation(sc, 5).run()
+    np.testing.assert_array_equal(a.poses, b.poses)
+    np.testing.assert_array_equal(a.commands, b.commands)
+    for key in ("slots", "frozen", "released", "assignment"):
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
     assert a.events == b.events
-    c = simulate_swarm_scenario(sc, rng=6)
+    c = Simulation(sc, 6).run()
     assert not np.allclose(a.poses[0], c.poses[0])
-    d = simulate_swarm_scenario(sc)  # the file's seed
-    np.testing.assert_array_equal(d.poses, simulate_swarm_scenario(sc, rng=sc.seed).poses)
+    d = Simulation(sc).run()  # the file's seed
+    np.testing.assert_array_equal(d.poses, Simulation(sc, sc.seed).run().poses)
 
 
 @pytest.mark.parametrize("name", ["fig5.8a", "fig5.8b", "fig5.8c", "fig5.8d", "fig5.9d"])
@@ -560,8 +565,10 @@ def test_initial_poses_respect_region_separation_and_clearance(name):
     sc = load_scenario(name)
     x0, x1, y0, y1 = sc.region
     slots = sc.formation.at(0.0)
-    for seed in range(6):
-        p = swarm_initial_poses(sc, np.random.default_rng(seed))
+    # the sampler with any stream, and the start of the run with each seed (its own stream)
+    starts = [swarm_initial_poses(sc, np.random.default_rng(seed)) for seed in range(6)]
+    starts += [Simulation(sc, seed).start for seed in range(6)]
+    for p in starts:
         assert p.shape == (7, 3)
         assert np.all((p[:, 0] >= x0) & (p[:, 0] <= x1) & (p[:, 1] >= y0) & (p[:, 1] <= y1))
         assert np.all((p[:, 2] > -math.pi) & (p[:, 2] <= math.pi))
@@ -631,7 +638,8 @@ def test_cli_run_writes_the_swarm_files(swarm_dir: Path):
 
 def test_cli_run_summary_and_events(swarm_dir: Path):
     summary = json.loads((swarm_dir / "summary.json").read_text(encoding="utf-8"))
-    assert set(summary) >= SUMMARY_KEYS
+    assert set(summary) >= set(SUMMARY_KEYS["swarm"])
+    assert summary["controller"] == "swarm"
     assert summary["t_final"] == pytest.approx(20.0)
     assert summary["establishment_time"] is None  # 20 s is shorter than the lower bound
     assert summary["lower_bound_time"] > 20.0
@@ -736,8 +744,8 @@ def test_cli_compare_accepts_bare_words(tmp_path: Path, capsys: pytest.CaptureFi
 
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [1, 2])
-def test_formation_change_reassigns_and_reestablishes(seed):
-    result, summary = run_scenario(load_scenario("formation-change"), rng=seed)
+def test_formation_change_reassigns_and_reestablishes(scenario_run, seed):
+    result, summary = scenario_run("formation-change", seed)
     reassign = [e for e in result.events if e["type"] == "reassign"]
     assert [e["t"] for e in reassign] == [70.0]
     assert sorted(reassign[0]["robots"]) == list(range(7))  # still one vehicle per slot
@@ -754,9 +762,9 @@ def test_bicycle_turn_rate_is_car_like():
 
 
 @pytest.mark.slow
-def test_bicycle_needs_the_extensions():
+def test_bicycle_needs_the_extensions(scenario_run):
     """Spec 8.5: with the literal fitness a car-like vehicle stalls; with the extensions it reaches."""
-    _, extended = run_scenario(load_scenario("fig5.8c-bicycle"), rng=3)
+    _, extended = scenario_run("fig5.8c-bicycle", 3)
     assert all(c["passed"] for c in extended["claims"])
     literal = {
         "swarm.angle_weight": 1.0,
@@ -764,5 +772,5 @@ def test_bicycle_needs_the_extensions():
         "swarm.starvation_steps": 0,
         "swarm.min_release_steps": 0,
     }
-    _, plain = run_scenario(load_scenario("fig5.8c-bicycle", overrides=literal), rng=3)
+    _, plain = scenario_run("fig5.8c-bicycle", 3, tuple(literal.items()))
     assert plain["establishment_time"] is None
