@@ -4,7 +4,14 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from formationlab.core.geometry import min_separation, offset_point, wrap_angle
-from formationlab.core.models import Bounds, saturate, unicycle_rates, unicycle_step
+from formationlab.core.models import (
+    Bounds,
+    arc_chord,
+    arc_chord_scalar,
+    saturate,
+    unicycle_rates,
+    unicycle_step,
+)
 
 finite = st.floats(-50, 50, allow_nan=False)
 angle = st.floats(-np.pi, np.pi)
@@ -71,6 +78,21 @@ def test_step_respects_rolling_and_non_slip(th, v, w, s):
     heading = th + w * s
     assert xd * np.cos(heading) + yd * np.sin(heading) == pytest.approx(v, abs=1e-5)
     assert xd * np.sin(heading) - yd * np.cos(heading) == pytest.approx(0.0, abs=1e-5)
+
+
+@given(v=st.floats(-3, 3), dth=st.floats(-3, 3) | st.sampled_from([0.0, -0.0, 1e-300, -1e-300]))
+def test_arc_chord_is_the_one_formula(v, dth):
+    """The chord ``v dt sin(h) / h`` (h = dtheta / 2): batched and scalar forms agree bit for bit, tend to
+    ``v dt`` as dtheta -> 0 (signed zero and tiny values included), and the plant steps along it."""
+    dt = 0.25
+    chord = float(arc_chord(v, dth, dt))
+    assert chord == arc_chord_scalar(v, dth, dt)
+    assert np.isfinite(chord)
+    h = 0.5 * dth
+    expected = v * dt if abs(h) < 1e-8 else v * dt * np.sin(h) / h
+    assert chord == pytest.approx(expected, rel=1e-12, abs=1e-300)
+    step = unicycle_step(np.zeros(3), [v, dth / dt], dt)
+    np.testing.assert_allclose(step[:2], [chord * np.cos(h), chord * np.sin(h)], rtol=1e-12, atol=1e-15)
 
 
 def test_step_and_rates_are_batched():

@@ -12,20 +12,27 @@ import pytest
 from formationlab.cli import main
 from formationlab.control.safety.freeze import SafetyParams
 from formationlab.control.swarm import kernel as _swarm_kernel
-from formationlab.control.swarm.controller import MovingFormation, SwarmController, SwarmParams, pattern_slots
-from formationlab.experiments.runner import run_scenario
-from formationlab.scenarios import load_scenario
+from formationlab.control.swarm.controller import SwarmController, SwarmParams, pattern_slots
 
 needs_numba = pytest.mark.skipif(
     not _swarm_kernel.available(), reason="numba (the 'fast' extra) is not installed"
 )
 
 
-def _pair(params: SwarmParams, m: int) -> tuple[SwarmController, SwarmController]:
-    form = MovingFormation(slots=pattern_slots("wedge", m, 10.0), speeds=np.linspace(0.4, 0.55, m))
-    slot_of = np.arange(m)
-    numba_params = dataclasses.replace(params, backend="numba")
-    return SwarmController(params, form, slot_of), SwarmController(numba_params, form, slot_of)
+def _pair(
+    make, params: SwarmParams, poses: np.ndarray, warm: np.ndarray, seed: int
+) -> tuple[SwarmController, SwarmController]:
+    """A numpy and a numba controller on the same moving wedge (slot r for robot r), streams seeded alike,
+    reset with ``poses`` and warm-started from ``warm`` (m, 2)."""
+    m = len(poses)
+    slots, speeds = pattern_slots("wedge", m, 10.0), np.linspace(0.4, 0.55, m)
+    pair = []
+    for prm in (params, dataclasses.replace(params, backend="numba")):
+        ctrl, _ = make(prm, slots, speeds, seed=seed)
+        ctrl.reset(poses)
+        ctrl.u_prev = warm.copy()
+        pair.append(ctrl)
+    return pair[0], pair[1]
 
 
 CASES = [
@@ -42,7 +49,7 @@ CASES = [
 
 @needs_numba
 @pytest.mark.parametrize(("m", "steering", "particles", "iterations", "weight"), CASES)
-def test_backends_choose_the_same_commands(m, steering, particles, iterations, weight):
+def test_backends_choose_the_same_commands(swarm_controller, m, steering, particles, iterations, weight):
     params = SwarmParams(
         steering=steering,
         gamma_max=0.5 if steering == "bicycle" else 0.4,
@@ -51,39 +58,37 @@ def test_backends_choose_the_same_commands(m, steering, particles, iterations, w
         angle_weight=weight,
         safety=SafetyParams(vehicle_length=3.0),
     )
-    slow, fast = _pair(params, m)
     agree = total = 0
     for seed in range(8):
         draw = np.random.default_rng(100 + seed)
         poses = np.column_stack([draw.uniform(-60, 60, (m, 2)), draw.uniform(-np.pi, np.pi, m)])
-        memory = slow.initial_memory(m)
         # warm starts partly outside the box, so that the clipping is exercised
-        memory.u_prev[:] = draw.uniform([-1.0, -1.0], [3.0, 1.0], (m, 2))
-        g_slow, g_fast = np.random.default_rng(seed), np.random.default_rng(seed)
-        cmd_slow, _, info_slow = slow.step(5.0, poses, memory, g_slow)
-        cmd_fast, _, info_fast = fast.step(5.0, poses, memory, g_fast)
+        warm = draw.uniform([-1.0, -1.0], [3.0, 1.0], (m, 2))
+        slow, fast = _pair(swarm_controller, params, poses, warm, seed)
+        cmd_slow, rec_slow = slow.step(5.0, poses)
+        cmd_fast, rec_fast = fast.step(5.0, poses)
         # the same numbers were drawn: both generators are in the same state afterwards
-        assert g_slow.random() == g_fast.random()
+        assert slow.rng.random() == fast.rng.random()
         box_lo = np.array([0.0, -params.gamma_max])
         box_hi = np.array([params.v_max, params.gamma_max])
-        assert np.all(info_fast["u_star"] >= box_lo)
-        assert np.all(info_fast["u_star"] <= box_hi)
+        u_star = fast.u_prev  # the PSO's (v, gamma) of this step
+        assert np.all(u_star >= box_lo)
+        assert np.all(u_star <= box_hi)
         agree += int(np.all(cmd_slow == cmd_fast, axis=1).sum())
-        assert np.array_equal(info_slow["frozen"], info_fast["frozen"])
+        assert np.array_equal(rec_slow.frozen, rec_fast.frozen)
         total += m
     # Bit-identical here; a last-bit difference of the math library may flip a rare choice elsewhere.
     assert agree >= 0.98 * total
 
 
 @needs_numba
-def test_backends_agree_on_the_fallback_of_a_robot_with_no_finite_cost():
+def test_backends_agree_on_the_fallback_of_a_robot_with_no_finite_cost(swarm_controller):
     params = SwarmParams(particles=10, iterations=5)
-    slow, fast = _pair(params, 3)
     poses = np.array([[-50.0, 0.0, 0.0], [np.nan, 0.0, 0.0], [-50.0, 20.0, 0.5]])
-    memory = slow.initial_memory(3)
-    memory.u_prev[:] = [[1.0, 0.1], [1.5, -0.2], [0.5, 0.3]]
-    cmd_slow, _, _ = slow.step(0.0, poses, memory, np.random.default_rng(4))
-    cmd_fast, _, _ = fast.step(0.0, poses, memory, np.random.default_rng(4))
+    warm = np.array([[1.0, 0.1], [1.5, -0.2], [0.5, 0.3]])
+    slow, fast = _pair(swarm_controller, params, poses, warm, 4)
+    cmd_slow, _ = slow.step(0.0, poses)
+    cmd_fast, _ = fast.step(0.0, poses)
     np.testing.assert_array_equal(cmd_fast, cmd_slow)
     # every cost of robot 1 is NaN: both keep its warm start
     np.testing.assert_array_equal(cmd_fast[1], [1.5, -0.2])
@@ -91,11 +96,10 @@ def test_backends_agree_on_the_fallback_of_a_robot_with_no_finite_cost():
 
 @needs_numba
 @pytest.mark.parametrize("name", ["fig5.8a", "fig5.8c-bicycle"])
-def test_a_numba_run_equals_the_numpy_run(name):
-    scenario = load_scenario(name, {"t_final": 40.0})
-    compiled = dataclasses.replace(scenario, params=dataclasses.replace(scenario.params, backend="numba"))
-    slow, slow_summary = run_scenario(scenario, rng=5)
-    fast, fast_summary = run_scenario(compiled, rng=5)
+def test_a_numba_run_equals_the_numpy_run(scenario_run, name):
+    slow, slow_summary = scenario_run(name, 5, (("t_final", 40.0),))
+    fast, fast_summary = scenario_run(name, 5, (("t_final", 40.0), ("swarm.backend", "numba")))
+    np.testing.assert_array_equal(fast.poses[0], slow.poses[0])  # the same start
     np.testing.assert_allclose(fast.poses, slow.poses, rtol=0, atol=1e-9)
     assert [c["passed"] for c in fast_summary["claims"]] == [c["passed"] for c in slow_summary["claims"]]
     assert fast_summary["freezes"] == slow_summary["freezes"]

@@ -531,12 +531,12 @@ def test_absolute_bearing_lets_vehicles_overlap(scenario_run):
     rel = [scenario_run(n, s)[1] for n, s in BEARING_RUNS]
     ab = [scenario_run(n, s, (("swarm.bearing", "absolute"),))[1] for n, s in BEARING_RUNS]
     assert all(r["overlaps"] == 0 for r in rel)
-    # Measured: overlaps in 4 of these 6 runs (fig5.8b, 5.8d, 5.9b, 5.9c; spec 8.9: 10/24).
+    # Measured: overlaps in 2 of these 6 runs (fig5.8d, 5.9c; docs/theory.md §8.9: 10/24).
     assert sum(a["overlaps"] > 0 for a in ab) >= 1
     closest_abs = min(a["min_separation"] for a in ab)
     closest_rel = min(r["min_separation"] for r in rel)
     assert closest_abs < closest_rel
-    assert closest_abs < W_V  # measured 0.15 m; relative 3.33 m
+    assert closest_abs < W_V  # measured 0.10 m; relative 6.39 m
     for a in ab:
         if a["establishment_time"] is not None:
             assert a["establishment_time"] >= a["lower_bound_time"]
