@@ -45,7 +45,7 @@ def _rate(fn: Callable[[], object], budget: float = 0.5) -> float:
 
 def _measure(form, ctrl, lam, bounds, poses, lead, repeat: int) -> tuple[float, float]:
     """Best-of-``repeat`` steps per second of the batched step and of the per-robot loop."""
-    fast = max(_rate(lambda: ctrl.step(0.0, poses, lead, info=False)) for _ in range(repeat))
+    fast = max(_rate(lambda: ctrl.drive(0.0, poses, lead, info=False)) for _ in range(repeat))
     slow = max(_rate(lambda: _loop_step(form, lam, bounds, poses, lead)) for _ in range(repeat))
     return fast, slow
 
@@ -69,7 +69,7 @@ def main() -> None:
             )
             lead = np.array([1.0, 0.1])
             np.testing.assert_allclose(
-                ctrl.step(0.0, poses, lead, info=False)[0], _loop_step(form, lam, bounds, poses, lead)
+                ctrl.drive(0.0, poses, lead, info=False)[0], _loop_step(form, lam, bounds, poses, lead)
             )
             fast, slow = _measure(form, ctrl, lam, bounds, poses, lead, args.repeat)
             print(f"{'chain' if chain else 'single':<8}{n:>6}{fast:>18.0f}{slow:>15.0f}{fast / slow:>8.1f}")

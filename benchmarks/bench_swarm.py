@@ -20,9 +20,10 @@ from collections.abc import Callable
 
 import numpy as np
 
-from formationlab.control.swarm import kernel as _swarm_kernel
 from formationlab.control.safety.freeze import blocking_pairs
+from formationlab.control.swarm import kernel as _swarm_kernel
 from formationlab.control.swarm.controller import MovingFormation, SwarmController, SwarmParams, pattern_slots
+from formationlab.control.swarm.fitness import cost_function, step_terms
 
 
 def _problem(m: int, seed: int = 0) -> tuple[SwarmController, np.ndarray]:
@@ -41,7 +42,9 @@ def _problem(m: int, seed: int = 0) -> tuple[SwarmController, np.ndarray]:
             rng.uniform(-3, 3, m),
         ]
     )
-    return SwarmController(SwarmParams(particles=20, iterations=10), form, np.arange(m)), poses
+    ctrl = SwarmController(SwarmParams(particles=20, iterations=10), form, "given", np.random.default_rng(1))
+    ctrl.reset(poses)
+    return ctrl, poses
 
 
 def _rate(fn: Callable[[], object], budget: float, min_calls: int = 2) -> float:
@@ -64,7 +67,11 @@ def _pyswarms_step(ctrl: SwarmController, poses: np.ndarray) -> None:
     opts = {"c1": prm.c1_max, "c2": prm.c2_max, "w": prm.w}
     for r in range(poses.shape[0]):
         # the same fitness, with the robot's per-step terms prepared once as in the batched step
-        fit = ctrl.cost_function(poses[r : r + 1], nxt[r : r + 1], d_now[r : r + 1], prm.particles)
+        terms = step_terms(poses[r : r + 1], nxt[r : r + 1], d_now[r : r + 1], prm.k_back, prm.k_lat)
+        bicycle = prm.steering == "bicycle"
+        fit = cost_function(
+            terms, prm.particles, prm.dt, prm.safety.vehicle_length, prm.angle_weight, bicycle
+        )
 
         def cost(u: np.ndarray, fit: Callable[[np.ndarray], np.ndarray] = fit) -> np.ndarray:
             return fit(u[None])[0]
@@ -103,21 +110,18 @@ def main() -> None:
     numba_ok = _swarm_kernel.available()
     if not numba_ok:
         print("numba is not installed (pip install 'formationlab[fast]'): the numba backend is not timed")
-    gen = np.random.default_rng(1)
     print(
         f"{'robots':>6}{'numpy steps/s':>15}{'us/robot-step':>15}{'numba steps/s':>15}{'us/robot-step':>15}"
         f"{'pyswarms steps/s':>18}{'ratio numpy':>13}{'ratio numba':>13}"
     )
     for m in (7, 100, 1000):
         ctrl, poses = _problem(m)
-        mem = ctrl.initial_memory(m)
         ctrls = [ctrl]
         if numba_ok:
             compiled = dataclasses.replace(ctrl.p, backend="numba")
-            ctrls.append(SwarmController(compiled, ctrl.formation, ctrl.slot_of))
-        fns: list[Callable[[], object]] = [
-            lambda c=c, poses=poses, mem=mem: c.step(0.0, poses, mem, gen) for c in ctrls
-        ]
+            ctrls.append(SwarmController(compiled, ctrl.formation, "given", np.random.default_rng(1)))
+            ctrls[-1].reset(poses)
+        fns: list[Callable[[], object]] = [lambda c=c, poses=poses: c.step(0.0, poses) for c in ctrls]
         cells = ["-"] * 7
         if pyswarms_ok and m <= 100:
             rates, ratios = _paired(

@@ -129,7 +129,7 @@ def test_pso_stability_defaults_are_the_constriction_point(capsys: pytest.Captur
 
 
 def test_pso_stability_chapter_c2_is_mean_square_unstable(capsys: pytest.CaptureFixture[str]) -> None:
-    # spec 6.3: at w = 0.7298 the chapter's c_max = 2 is stable in the mean but not in the mean square.
+    # theory §6.3: at w = 0.7298 the chapter's c_max = 2 is stable in the mean but not in the mean square.
     code, out, _ = _main(capsys, "pso-stability", "--w", "0.7298", "--c1", "2", "--c2", "2")
     assert code == 0
     rows = _stability_rows(out)

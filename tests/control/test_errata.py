@@ -1,4 +1,4 @@
-"""One test per erratum of spec section 10 that concerns Section 2: printed form fails, corrected holds.
+"""One test per erratum of docs/theory.md §10 that concerns Section 2: printed form fails, corrected holds.
 
 E2 and E6/E7 are shown in simulation in ``tests/sim/test_simulation.py``
 (``test_errors_decay_exactly_exponentially_only_with_corrected_law``,
@@ -133,5 +133,5 @@ def test_E17_line_needs_H_equal_L_not_L_zero():
     lead = res.poses[-1, 0]
     rel = res.poses[-1, 1, :2] - lead[:2]
     lon = rel[0] * np.cos(lead[2]) + rel[1] * np.sin(lead[2])
-    assert abs(lon) < 1e-3  # abreast even in the turn: e_theta* = 0 for H = L (spec 4.2)
+    assert abs(lon) < 1e-3  # abreast even in the turn: e_theta* = 0 for H = L (docs/theory.md §4.2)
     assert abs(wrap_angle(res["errors"][-1, 1, 2])) < 1e-3

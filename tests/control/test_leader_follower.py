@@ -74,7 +74,7 @@ def test_closed_forms_equal_matrix_law(s):
 
 @given(states())
 def test_zero_dynamics_J_is_desired_virtual_speed(s):
-    """Corrected (2.15): L omega_j = J cos(theta_j - phi) and J = |p_h_dot - Lambda e| (spec 5.1)."""
+    """Corrected (2.15): L omega_j = J cos(theta_j - phi) and J = |p_h_dot - Lambda e| (theory §5.1)."""
     leader, follower, off, u_i, lam = s
     J, phi, margin = zero_dynamics(leader, u_i, follower, off, lam)
     e = tracking_error(leader, follower, off)[:2]
@@ -119,10 +119,10 @@ def test_printed_zero_dynamics_differs_from_corrected():
 @pytest.mark.parametrize(
     ("v", "w", "off", "expected"),
     [
-        # H = L: e_theta* = 0 and v_j* = v_i + (R - K) omega_i (spec 4.5).
+        # H = L: e_theta* = 0 and v_j* = v_i + (R - K) omega_i (docs/theory.md §4.5).
         (1.0, 0.3, (1.0, 0.0, 1.0, 1.0), (0.0, 1.3)),
         (1.0, 0.3, (1.0, 0.0, 1.0, -1.0), (0.0, 0.7)),
-        # spec 4.2: H = L = 1, K = 12, v = 1, omega = 0.1 gives e_theta* = 2.214.
+        # docs/theory.md §4.2: H = L = 1, K = 12, v = 1, omega = 0.1 gives e_theta* = 2.214.
         (1.0, 0.1, (1.0, 12.0, 1.0, 0.0), (2.214, None)),
     ],
 )
@@ -134,14 +134,14 @@ def test_steady_turn_examples_from_spec(v, w, off, expected):
 
 
 def test_steady_turn_existence_limit():
-    """K = 0, L > H: an equilibrium exists iff |omega| <= v / sqrt(L^2 - H^2) (spec 4.5): 0.577 for L = 2."""
+    """K = 0, L > H: an equilibrium exists iff |omega| <= v / sqrt(L^2 - H^2) (theory §4.5); 0.577 at L=2."""
     off = np.array([1.0, 0.0, 2.0, 0.0])
     assert np.isfinite(steady_turn(1.0, 0.57, off)[0])
     assert np.isnan(steady_turn(1.0, 0.58, off)[0])
 
 
 def test_controller_uses_parents_applied_command_level_by_level():
-    """Chains (spec 4.3): follower j's u_i is the saturated command of j - 1."""
+    """Chains (docs/theory.md §4.3): follower j's u_i is the saturated command of j - 1."""
     form = build_scheme("ml-column", 3)
     bounds = Bounds(v_min=-1.0, v_max=1.2, omega_max=0.4)
     ctrl = LeaderFollowerController(form, (0.8, 0.6), bounds)

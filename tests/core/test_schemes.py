@@ -54,7 +54,7 @@ def test_every_scheme_converges_to_its_slots(name):
     """Spec 4.4's check: 20 s straight, 90 deg left at 0.1 rad/s, straight to 80 s, from jittered starts."""
     res = Simulation(load_scenario(name), 11).run()
     measured = _in_leader_frame(res.poses[-1])
-    # The single-leader columns keep a slow zero-dynamics transient (rate v_i / L_j, spec 4.4 reports
+    # The single-leader columns keep a slow zero-dynamics transient (rate v_i / L_j, theory §4.4 reports
     # 2.2e-3 and 1.2e-2 m); all other schemes converge to well under a millimetre.
     tol = 2e-2 if name.startswith("sl-column") else 1e-3
     np.testing.assert_allclose(measured, SPEC_SLOTS[name], atol=tol)

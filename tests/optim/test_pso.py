@@ -179,7 +179,7 @@ def test_unstable_settings_are_flagged_and_logged(caplog):
     assert minimize(sphere, [-1, -1], [1, 1], rng=0).stable
 
 
-# --- convergence analysis (spec 6.2, 6.3) -------------------------------------------------------------
+# --- convergence analysis (theory §6.2, §6.3) -------------------------------------------------------------
 
 
 def test_constriction_point_is_stable_in_both_senses():

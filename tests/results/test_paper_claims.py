@@ -1,4 +1,4 @@
-"""Claims C5.1-1 to C5.1-4 of spec 9.1 on the built-in fig5.1a/b and fig5.2a/b scenarios.
+"""Claims C5.1-1 to C5.1-4 of docs/theory.md §9.1 on the built-in fig5.1a/b and fig5.2a/b scenarios.
 
 Each scenario file carries its claims with thresholds and the reason for each tolerance in a comment
 (src/formationlab/scenarios/builtin/fig5.*.toml). Here they are run for several seeds (random starts
@@ -36,7 +36,7 @@ def test_claims_pass(name, seed):
 
 @pytest.mark.slow
 def test_sharp_turns_violate_2_18_only_for_far_single_leader_followers():
-    """Path (b) turns at 0.5 rad/s: beyond the existence limit of L_j >= 3 (0.354, 0.258, 0.204; spec 4.5)."""
+    """Path (b) turns at 0.5 rad/s, past the existence limit of L_j >= 3 (0.354, 0.258, 0.204; §4.5)."""
     res = Simulation(load_scenario("fig5.1b"), 5).run()
     violated = (res["margin"][:, 1:] <= 0).any(axis=0)
     assert violated.tolist() == [False, True, True, True]

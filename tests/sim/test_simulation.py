@@ -63,7 +63,7 @@ ZERO_DYNAMICS_CASES = [
     (0.8, 0.1, 0.5, -1.0, 2.5, -0.5, 2.5),
     (1.0, -0.1, 1.0, 2.0, 1.0, 1.0, -0.7),
     (1.2, 0.25, -0.5, 1.0, 2.0, 0.0, 0.9),
-    (1.0, 0.1, 1.0, 12.0, 1.0, 0.0, 1.0),  # spec 4.2: beyond the turn centre, e_theta* = 2.214
+    (1.0, 0.1, 1.0, 12.0, 1.0, 0.0, 1.0),  # docs/theory.md §4.2: beyond the turn centre, e_theta* = 2.214
 ]
 
 
@@ -83,7 +83,7 @@ def test_zero_dynamics_converge_to_predicted_equilibrium(case):
     )
     assert np.abs(res["errors"][:, 1, :2]).max() < 1e-6  # stays on the manifold
     assert abs(wrap_angle(res["errors"][-1, 1, 2] - e_star)) < 1e-4
-    # Steady turn (spec 4.5): the follower's speed is v_j*, its turn rate the leader's.
+    # Steady turn (docs/theory.md §4.5): the follower's speed is v_j*, its turn rate the leader's.
     assert res.commands[-1, 1, 0] == pytest.approx(float(v_star), abs=1e-4)
     assert res.commands[-1, 1, 1] == pytest.approx(w, abs=1e-4)
     assert res["margin"][-1, 1] > 0
@@ -103,7 +103,7 @@ def test_printed_zero_dynamics_predicts_wrong_equilibrium(case):
 
 
 def test_violated_existence_condition_makes_follower_circle():
-    """|omega_i L| > J0: no equilibrium, e_theta drifts through every angle (spec 5.2) and margin < 0."""
+    """|omega_i L| > J0: no equilibrium, e_theta drifts through every angle (theory §5.2) and margin < 0."""
     off = np.array([1.0, 0.0, 3.0, 0.0])  # limit |omega| <= 1/sqrt(8) = 0.354
     leader = np.array([0.0, 0.0, 0.0])
     start = np.stack([leader, _on_manifold(leader, off, 0.0)])
@@ -126,7 +126,7 @@ def test_line_with_h_equal_l_turns_rigidly():
 
 
 def test_saturation_is_applied_and_flagged():
-    """line-left on the spec 9.2 path: the inner follower needs v < 0 at the sharp corner (spec 4.5)."""
+    """line-left on the theory §9.2 path: the inner follower needs v < 0 at the sharp corner (theory §4.5)."""
     form = build_scheme("line-52", 4, side="left")
     start = np.zeros((5, 3))
     start[:, :2] = form.world_slots([0.0, 0.0, 0.0])
