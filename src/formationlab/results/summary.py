@@ -79,42 +79,14 @@ SUMMARY_KEYS: dict[str, tuple[str, ...]] = {
     "leader-follower": COMMON_KEYS + LEADER_FOLLOWER_KEYS,
     "swarm": COMMON_KEYS + SWARM_KEYS,
 }
+#: Keys left out of the table ``formationlab show`` prints (they are long, or in another table).
+_NOT_SHOWN = frozenset(
+    {"controller", "claims", "tolerance", "final_max_error", "offline_tuning", "lambda_mean", "parent"}
+    | {"offsets", "slots", "radius", "max_error_last_30s", "assignment"}
+)
 #: The rows ``formationlab show`` prints, by controller (the rest is in summary.json).
 _SHOWN: dict[str, tuple[str, ...]] = {
-    "leader-follower": (
-        "scenario",
-        "seed",
-        "n_robots",
-        "dt",
-        "t_final",
-        "settle_time",
-        "max_error_after_settle",
-        "rms_error_after_settle",
-        "min_separation",
-        "zero_dynamics_violations",
-        "saturated_fraction",
-        "iae",
-        "tuning",
-        "tuning_fallbacks",
-    ),
-    "swarm": (
-        "scenario",
-        "seed",
-        "n_robots",
-        "dt",
-        "t_final",
-        "establishment_time",
-        "lower_bound_time",
-        "mean_error_last_30s",
-        "min_separation",
-        "overlaps",
-        "freezes",
-        "deadlocks",
-        "releases",
-        "duplicate_slots",
-        "site_departures",
-        "path_length_total",
-    ),
+    kind: tuple(k for k in keys if k not in _NOT_SHOWN) for kind, keys in SUMMARY_KEYS.items()
 }
 
 
