@@ -13,7 +13,15 @@ from numpy.typing import ArrayLike, NDArray
 
 from formationlab.core.geometry import wrap_angle
 
-__all__ = ["Bounds", "arc_chord", "arc_chord_scalar", "saturate", "unicycle_rates", "unicycle_step"]
+__all__ = [
+    "Bounds",
+    "arc_chord",
+    "arc_chord_half",
+    "arc_chord_scalar",
+    "saturate",
+    "unicycle_rates",
+    "unicycle_step",
+]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -41,13 +49,20 @@ def arc_chord(v: ArrayLike, dtheta: ArrayLike, dt: float) -> FloatArray:
     """Length of the chord of the exact arc (2.1) over ``dt``: ``v dt sin(h) / h`` with ``h = dtheta / 2``.
 
     The one exact-arc formula of formationlab: the plant (:func:`unicycle_step`), the swarm fitness's
-    one-step prediction and (as :func:`arc_chord_scalar`) the compiled kernel use it. ``sin(h) / h``
-    tends to 1 as ``h -> 0``; a signed ``1e-300`` is added to ``h``, which leaves every ``|h| > 1e-284``
-    unchanged and turns ``h = 0`` into a tiny ``h`` for which ``sin(h) = h`` exactly.
+    one-step prediction (through :func:`arc_chord_half`) and, as :func:`arc_chord_scalar`, the compiled
+    kernel use it.
     """
-    h = 0.5 * np.asarray(dtheta, dtype=float)
-    h = h + np.copysign(1e-300, h)
-    out: FloatArray = np.asarray(v, dtype=float) * dt * (np.sin(h) / h)
+    return arc_chord_half(np.asarray(v, dtype=float), 0.5 * np.asarray(dtheta, dtype=float), dt)
+
+
+def arc_chord_half(v: FloatArray, half: FloatArray, dt: float) -> FloatArray:
+    """:func:`arc_chord` from the half turn ``h = dtheta / 2`` (arrays; for callers that need ``h`` too).
+
+    ``sin(h) / h`` tends to 1 as ``h -> 0``; a signed ``1e-300`` is added to ``h``, which leaves every
+    ``|h| > 1e-284`` unchanged and turns ``h = 0`` into a tiny ``h`` for which ``sin(h) = h`` exactly.
+    """
+    h = half + np.copysign(1e-300, half)
+    out: FloatArray = v * dt * (np.sin(h) / h)
     return out
 
 

@@ -16,7 +16,7 @@ from collections.abc import Callable
 import numpy as np
 
 from formationlab._typing import FloatArray
-from formationlab.core.models import arc_chord, arc_chord_scalar
+from formationlab.core.models import arc_chord_half, arc_chord_scalar
 
 __all__ = ["cost_function", "scalar_cost", "step_terms"]
 
@@ -48,8 +48,9 @@ def cost_function(
     def cost(u: FloatArray) -> FloatArray:
         v, gamma = u[..., 0], u[..., 1]
         dth = (v * np.tan(gamma) / length if bicycle else gamma) * dt
-        chord = arc_chord(v, dth, dt)  # the exact arc of (2.1) over dt
-        mid = th0 + 0.5 * dth
+        half = 0.5 * dth
+        chord = arc_chord_half(v, half, dt)  # the exact arc of (2.1) over dt
+        mid = th0 + half
         dx = tx - (px + chord * np.cos(mid))
         dy = ty - (py + chord * np.sin(mid))
         d = np.hypot(dx, dy)
