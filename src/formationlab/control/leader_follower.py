@@ -11,8 +11,9 @@ from dataclasses import dataclass
 from typing import Literal, Protocol
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from formationlab._typing import BoolArray, FloatArray
 from formationlab.control.protocol import Event, StepRecord
 from formationlab.control.safety.protocol import PassThrough, SafetyContext, SafetyFilter
 from formationlab.core.formations import Formation
@@ -32,8 +33,6 @@ __all__ = [
     "zero_dynamics_printed",
 ]
 
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
 Law = Literal["corrected", "printed"]
 
 

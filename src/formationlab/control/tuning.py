@@ -25,16 +25,14 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
-from numpy.typing import NDArray
 
+from formationlab._typing import BoolArray, FloatArray, RngLike
 from formationlab.control.leader_follower import LevelState, TuneChoice, _drive_kernel
 from formationlab.core.models import Bounds
-from formationlab.optim.pso import PSOOptions, PSOResult, RngLike, minimize
+from formationlab.optim.pso import PSOOptions, PSOResult, minimize
 
 __all__ = ["TUNING_MODES", "LevelState", "OnlineTuner", "TuneChoice", "TuningSpec", "minimize_joint"]
 
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
 TuningMode = Literal["fixed", "literal", "one-step", "offline"]
 TUNING_MODES: tuple[str, ...] = ("fixed", "literal", "one-step", "offline")
 

@@ -15,7 +15,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
+
+from formationlab._typing import FloatArray, IntArray
 
 __all__ = [
     "SCHEMES",
@@ -23,9 +25,6 @@ __all__ = [
     "Formation",
     "build_scheme",
 ]
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
 
 
 @dataclass(frozen=True)

@@ -9,9 +9,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["min_separation", "offset_point", "rectangles_overlap", "wrap_angle"]
+from formationlab._typing import FloatArray
 
-FloatArray = NDArray[np.float64]
+__all__ = ["min_separation", "offset_point", "rectangles_overlap", "wrap_angle"]
 
 
 def wrap_angle(angle: ArrayLike) -> FloatArray:

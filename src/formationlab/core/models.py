@@ -9,8 +9,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from formationlab._typing import BoolArray, FloatArray
 from formationlab.core.geometry import wrap_angle
 
 __all__ = [
@@ -22,9 +23,6 @@ __all__ = [
     "unicycle_rates",
     "unicycle_step",
 ]
-
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
 
 
 def unicycle_rates(poses: ArrayLike, commands: ArrayLike) -> FloatArray:

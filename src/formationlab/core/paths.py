@@ -9,11 +9,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
+
+from formationlab._typing import FloatArray
 
 __all__ = ["BUILTIN_PATHS", "Path", "builtin_path"]
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

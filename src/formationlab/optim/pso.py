@@ -25,6 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from formationlab._typing import BoolArray, FloatArray, RngLike
+
 __all__ = [
     "CHAPTER_C_MAX",
     "CLERC_KENNEDY",
@@ -37,11 +39,8 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
 Cost = Callable[[FloatArray], FloatArray]
 Feasible = Callable[[FloatArray], BoolArray]
-RngLike = int | np.random.Generator | Sequence[np.random.Generator] | None
 
 #: Clerc & Kennedy (2002) constriction: phi = 4.1 gives chi = 0.72984 and c = chi * 2.05 = 1.49618.
 CLERC_KENNEDY = (0.7298, 1.49618, 1.49618)

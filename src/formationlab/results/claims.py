@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from formationlab._typing import FloatArray
 from formationlab.core.geometry import wrap_angle
 from formationlab.results.summary import overlap_steps
 from formationlab.results.trajectory import Trajectory
@@ -29,7 +30,6 @@ __all__ = [
     "loss_time",
 ]
 
-FloatArray = NDArray[np.float64]
 ReferenceRunner = Callable[[str], Trajectory]
 
 

@@ -16,8 +16,8 @@ from pathlib import Path as FsPath
 from typing import Any, Literal
 
 import numpy as np
-from numpy.typing import NDArray
 
+from formationlab._typing import FloatArray
 from formationlab.control.safety.freeze import BEARINGS, SafetyParams
 from formationlab.control.swarm import kernel as _swarm_kernel
 from formationlab.control.swarm.controller import (
@@ -53,7 +53,6 @@ __all__ = [
     "parse_scenario",
 ]
 
-FloatArray = NDArray[np.float64]
 InitialMode = Literal["slots", "random", "poses"]
 
 

@@ -15,14 +15,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from formationlab._typing import BoolArray, FloatArray
+from formationlab._typing import BoolArray, FloatArray, RngLike
 from formationlab.control.leader_follower import LeaderFollowerController
 from formationlab.control.tuning import TuningSpec, minimize_joint
 from formationlab.core.budget import check_run_size
 from formationlab.core.formations import Formation
 from formationlab.core.models import Bounds
 from formationlab.core.paths import Path
-from formationlab.optim.pso import RngLike
 from formationlab.sim.loop import Loop
 
 __all__ = ["tune_offline"]

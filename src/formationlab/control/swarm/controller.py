@@ -15,8 +15,9 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from formationlab._typing import FloatArray
 from formationlab.control.protocol import Event, StepRecord
 from formationlab.control.safety.freeze import FreezeFilter, FreezeRules, SafetyParams
 from formationlab.control.safety.protocol import SafetyContext, SafetyFilter
@@ -29,8 +30,6 @@ log = logging.getLogger(__name__)
 
 __all__ = ["BACKENDS", "STEERING", "MovingFormation", "SwarmController", "SwarmParams", "pattern_slots"]
 
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
 Steering = Literal["turn-rate", "bicycle"]
 STEERING: tuple[str, ...] = ("turn-rate", "bicycle")
 Backend = Literal["numpy", "numba"]
@@ -258,7 +257,8 @@ class SwarmController:
         self.assignment_rule = assignment
         self.rng = rng
         self.safety: SafetyFilter = freeze_filter(params) if safety is None else safety
-        self._footprints = None if footprints is None else np.asarray(footprints, dtype=float)
+        self._given_footprints = None if footprints is None else np.asarray(footprints, dtype=float)
+        self.footprints = np.zeros((0, 2))
         self.options = PSOOptions(
             n_particles=params.particles,
             max_iter=params.iterations + 1,  # the initial evaluation plus G iterations
@@ -293,8 +293,8 @@ class SwarmController:
         self.first_assignment = self._assign(0.0, p)
         self.u_prev = np.zeros((m, 2))
         self.safety.reset(m)
-        if self._footprints is None:
-            self._footprints = np.tile([self.p.safety.vehicle_length, 2.0], (m, 1))
+        given = self._given_footprints
+        self.footprints = np.tile([self.p.safety.vehicle_length, 2.0], (m, 1)) if given is None else given
 
     @property
     def slot_speeds(self) -> FloatArray:
@@ -360,8 +360,7 @@ class SwarmController:
         nominal = u_star.copy()
         if prm.steering != "turn-rate":
             nominal[:, 1] = prm.turn_rate(u_star[:, 0], u_star[:, 1])
-        assert self._footprints is not None
-        out = self.safety.filter(t, p, nominal, SafetyContext(self._footprints, d_now))
+        out = self.safety.filter(t, p, nominal, SafetyContext(self.footprints, d_now))
         events = (*self._pending, *out.events)
         self._pending = []
         m = p.shape[0]

@@ -24,13 +24,13 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from formationlab._typing import FloatArray, RngLike
 from formationlab.control.swarm.fitness import scalar_cost
 from formationlab.core.models import arc_chord_scalar
-from formationlab.optim.pso import RngLike, _Streams, initial_swarm, moves_per_chunk
+from formationlab.optim.pso import _Streams, initial_swarm, moves_per_chunk
 
 __all__ = ["available", "swarm_pso"]
 
-FloatArray = NDArray[np.float64]
 
 try:
     from numba import prange
