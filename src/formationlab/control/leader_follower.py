@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike
 
 from formationlab._typing import BoolArray, FloatArray
 from formationlab.control.protocol import Event, StepRecord
+from formationlab.control.safety.guard import Guard
 from formationlab.control.safety.protocol import PassThrough, SafetyContext, SafetyFilter
 from formationlab.core.formations import Formation
 from formationlab.core.geometry import offset_point, wrap_angle
@@ -350,6 +351,7 @@ class LeaderFollowerController:
         rng: np.random.Generator | None = None,
         safety: SafetyFilter | None = None,
         footprints: ArrayLike | None = None,
+        guard: Guard | None = None,
     ) -> None:
         n = formation.n_robots
         lm = np.broadcast_to(np.asarray(lam, dtype=float), (n, 2)).copy()
@@ -370,7 +372,10 @@ class LeaderFollowerController:
         self.dt = float(dt)
         self.rng = rng
         self.safety: SafetyFilter = PassThrough() if safety is None else safety
-        self._footprints = footprints
+        self.footprints = np.zeros((n, 2)) if footprints is None else np.asarray(footprints, dtype=float)
+        if self.footprints.shape != (n, 2):
+            raise ValueError(f"footprints must have shape ({n}, 2), got {self.footprints.shape}")
+        self.guard = Guard(self.dt) if guard is None else guard
         off = formation.offsets
         self._levels = [
             (
@@ -390,6 +395,7 @@ class LeaderFollowerController:
         if p.shape != (n, 3):
             raise ValueError(f"initial poses must have shape ({n}, 3), got {p.shape}")
         self.safety.reset(n)
+        self.guard.reset(n)
 
     def leader_command(self, t: float) -> FloatArray:
         """The path's command to the leader over ``[t, t + dt)``: its average over the step.
@@ -416,12 +422,16 @@ class LeaderFollowerController:
         saturated = np.asarray(info["saturated"], dtype=bool)
         safe, frozen, released = cmd, np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
         events: tuple[Event, ...] = ()
+        context = SafetyContext(self.footprints)
         if not isinstance(self.safety, PassThrough):
-            foot = np.ones((n, 2)) if self._footprints is None else np.asarray(self._footprints, dtype=float)
-            out = self.safety.filter(t, p, cmd, SafetyContext(foot))
+            out = self.safety.filter(t, p, cmd, context)
             safe, sat = saturate(out.commands, self.bounds)
             saturated = saturated | sat
             frozen, released, events = out.frozen, out.released, out.events
+        # the hard guard comes last, after the bounds: its stop may break a positive v_min, never safety
+        guarded = self.guard.filter(t, p, safe, context)
+        safe = guarded.commands
+        events = (*events, *guarded.events)
         record = StepRecord(
             t=t,
             nominal=cmd,
@@ -435,6 +445,7 @@ class LeaderFollowerController:
             tune_fallback=np.asarray(info["tune_fallback"], dtype=bool),
             tune_fitness=np.asarray(info["tune_fitness"], dtype=float),
             leader_command=u0,
+            guarded=guarded.changed,
         )
         return safe, record
 

@@ -77,6 +77,8 @@ class StepRecord:
         Swarm: each robot's assigned virtual robot at ``t``.
     leader_command : ndarray, shape (2,), optional
         Leader-follower: the path's command to the leader over the step (before the bounds).
+    guarded : ndarray of bool, shape (N,), optional
+        Robots whose command the hard guard changed (slowed, turned in place or stopped) over the step.
     """
 
     t: float
@@ -92,6 +94,7 @@ class StepRecord:
     tune_fitness: FloatArray | None = None
     slots: FloatArray | None = None
     leader_command: FloatArray | None = None
+    guarded: BoolArray | None = None
 
     def channels(self) -> dict[str, np.ndarray[Any, Any]]:
         """The recorded channels of this step by name (``None`` fields left out)."""
@@ -105,6 +108,7 @@ class StepRecord:
             "tune_fallback",
             "tune_fitness",
             "slots",
+            "guarded",
         )
         return {n: v for n in names if (v := getattr(self, n)) is not None}
 

@@ -19,6 +19,7 @@ import numpy as np
 
 from formationlab._typing import FloatArray
 from formationlab.control.safety.freeze import BEARINGS, SafetyParams
+from formationlab.control.safety.guard import start_conflicts
 from formationlab.control.swarm import kernel as _swarm_kernel
 from formationlab.control.swarm.controller import (
     BACKENDS,
@@ -34,10 +35,12 @@ from formationlab.core.budget import check_run_size
 from formationlab.core.formations import SCHEMES, SIDED_SCHEMES, Formation, build_scheme
 from formationlab.core.models import Bounds
 from formationlab.core.paths import BUILTIN_PATHS, Path, builtin_path
+from formationlab.core.shapes import Obstacle
 from formationlab.optim.pso import CLERC_KENNEDY, PSOOptions
 from formationlab.results.claims import ClaimSpec, kinds_for
 from formationlab.scenarios._reader import MISSING as _Missing
 from formationlab.scenarios._reader import ScenarioError, TableReader
+from formationlab.scenarios._world import check_start, read_obstacles, read_sizes
 
 __all__ = [
     "SAFETY_METHODS",
@@ -111,6 +114,15 @@ class Scenario:
     description: str = ""
     source: str = "<python>"
     safety: SafetySpec = field(default_factory=lambda: SafetySpec("none"))
+    footprints: FloatArray | None = None
+    obstacles: tuple[Obstacle, ...] = ()
+
+    @property
+    def vehicle_footprints(self) -> FloatArray:
+        """Length and width of each robot (N, 2), leader first; zeros (points) without ``[vehicles]``."""
+        if self.footprints is not None:
+            return np.asarray(self.footprints, dtype=float)
+        return np.zeros((self.formation.n_robots, 2))
 
 
 @dataclass(frozen=True)
@@ -137,11 +149,20 @@ class SwarmScenario:
     description: str = ""
     source: str = "<python>"
     safety: SafetySpec = field(default_factory=lambda: SafetySpec("freeze"))
+    footprints: FloatArray | None = None
+    obstacles: tuple[Obstacle, ...] = ()
 
     @property
     def dt(self) -> float:
         """Control step [s]."""
         return self.params.dt
+
+    @property
+    def vehicle_footprints(self) -> FloatArray:
+        """Length and width of each vehicle (m, 2): ``[vehicles]``, else the scalar length and width."""
+        if self.footprints is not None:
+            return np.asarray(self.footprints, dtype=float)
+        return np.tile([self.params.safety.vehicle_length, self.vehicle_width], (self.n_vehicles, 1))
 
 
 AnyScenario = Scenario | SwarmScenario
@@ -263,6 +284,15 @@ def parse_scenario(
     claims = tuple(_claim(c) for c in top.tables("claims"))
     tuning = _tuning(top.table("tuning"))
     safety = _safety(top.table("safety"), "none", leader_follower=True)
+    footprints = None
+    if top.has("vehicles"):
+        veh = top.table("vehicles")
+        n = formation.n_robots
+        lengths = read_sizes(veh, "length", n, 0.3, ge=0.0, what="robot length [m], leader first")
+        widths = read_sizes(veh, "width", n, 0.2, ge=0.0, what="robot width [m], leader first")
+        veh.finish()
+        footprints = np.column_stack([lengths, widths])
+    obstacles = read_obstacles(top.tables("obstacles"))
     top.finish()
     return Scenario(
         name=name,
@@ -285,6 +315,8 @@ def parse_scenario(
         description=description,
         source=source,
         safety=safety,
+        footprints=footprints,
+        obstacles=obstacles,
     )
 
 
@@ -314,8 +346,9 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
 
     veh = top.table("vehicles")
     m = veh.integer("count", 7, ge=1, le=100_000, what="number of vehicles")
-    length = veh.number("length", 3.0, gt=0.0, what="vehicle length L_v [m]")
-    width = veh.number("width", 2.0, gt=0.0, what="vehicle width [m]")
+    lengths = read_sizes(veh, "length", m, 3.0, ge=0.0, what="vehicle length L_v [m]")
+    widths = read_sizes(veh, "width", m, 2.0, ge=0.0, what="vehicle width [m]")
+    length, width = float(lengths.max()), float(widths.max())
     veh.finish()
     try:
         check_run_size(m, t_final, dt)
@@ -361,6 +394,7 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
     elif raw is not None:
         init.fail("poses", raw, 'only with mode = "poses"')
     init.finish()
+    obstacles = read_obstacles(top.tables("obstacles"))
 
     sw = top.table("swarm")
     safety = SafetyParams(
@@ -399,6 +433,8 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
         )
     except ValueError as exc:
         sw.fail("steering", steering, str(exc))
+    if steering == "bicycle" and not (lengths == length).all():
+        veh.fail("length", veh.data.get("length"), "bicycle steering needs one length (the wheelbase L_v)")
     assignment = sw.string("assignment", "hungarian", choices=ASSIGNMENTS)
     radius = sw.number("radius", 3.0, gt=0.0, what="reach radius for the establishment time [m]")
     site = sw.number("site", 70.0, gt=0.0, what="site half-width [m]")
@@ -409,6 +445,9 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
     claims = tuple(_claim(c, kinds_for("swarm")) for c in top.tables("claims"))
     safety_spec = _safety(top.table("safety"), "freeze", leader_follower=False)
     top.finish()
+    footprints = np.column_stack([lengths, widths])
+    if poses is not None:
+        check_start(source, start_conflicts(poses, footprints, obstacles, site))
     return SwarmScenario(
         name=name,
         params=params,
@@ -430,6 +469,8 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
         description=description,
         source=source,
         safety=safety_spec,
+        footprints=footprints,
+        obstacles=obstacles,
     )
 
 

@@ -16,14 +16,15 @@ from formationlab._typing import FloatArray
 from formationlab.control.leader_follower import LeaderFollowerController
 from formationlab.control.protocol import Controller
 from formationlab.control.safety.freeze import FreezeFilter, FreezeRules
+from formationlab.control.safety.guard import Guard, GuardSettings, start_conflicts
 from formationlab.control.safety.protocol import PassThrough, SafetyFilter
 from formationlab.control.swarm.controller import SwarmController
 from formationlab.control.tuning import OnlineTuner
 from formationlab.core.geometry import wrap_angle
-from formationlab.scenarios import AnyScenario, Scenario, SwarmScenario
+from formationlab.scenarios import AnyScenario, Scenario, ScenarioError, SwarmScenario
 from formationlab.sim.offline import tune_offline
 
-__all__ = ["Streams", "controller_for", "initial_poses", "streams", "swarm_initial_poses"]
+__all__ = ["Streams", "controller_for", "guard_for", "initial_poses", "streams", "swarm_initial_poses"]
 
 
 class Streams(NamedTuple):
@@ -46,10 +47,38 @@ def streams(rng: int | np.random.Generator | None, default: int) -> tuple[int | 
 
 
 def start_poses(scenario: AnyScenario, rng: np.random.Generator) -> FloatArray:
-    """A scenario's start poses (N, 3), drawn from the initial-pose stream."""
+    """A scenario's start poses (N, 3), drawn from the initial-pose stream.
+
+    Raises
+    ------
+    ScenarioError
+        When footprints overlap at the start, or meet an obstacle or the site border.
+    """
     if isinstance(scenario, SwarmScenario):
-        return swarm_initial_poses(scenario, rng)
-    return initial_poses(scenario, rng)
+        out = swarm_initial_poses(scenario, rng)
+        site: float | None = scenario.site
+    else:
+        out, site = initial_poses(scenario, rng), None
+    conflicts = start_conflicts(out, scenario.vehicle_footprints, scenario.obstacles, site)
+    if conflicts:
+        from formationlab.scenarios._world import check_start
+
+        check_start(scenario.source, conflicts)
+    return out
+
+
+def guard_for(scenario: AnyScenario) -> Guard:
+    """The hard guard of a scenario's runs: its obstacles, and for a swarm scenario its site border."""
+    if isinstance(scenario, SwarmScenario):
+        turn = scenario.params.steering == "turn-rate"
+        settings = GuardSettings(
+            obstacles=scenario.obstacles,
+            site=scenario.site,
+            turn_in_place=turn,
+            reverse=scenario.params.v_rev,
+        )
+        return Guard(scenario.dt, settings)
+    return Guard(scenario.dt, GuardSettings(obstacles=scenario.obstacles))
 
 
 def build(
@@ -66,7 +95,13 @@ def build(
     if isinstance(scenario, SwarmScenario):
         safety = PassThrough() if scenario.safety.method == "none" else None  # None: the chapter's freeze
         ctrl: Controller = SwarmController(
-            scenario.params, scenario.formation, scenario.assignment, s.controller, safety=safety
+            scenario.params,
+            scenario.formation,
+            scenario.assignment,
+            s.controller,
+            safety=safety,
+            footprints=scenario.vehicle_footprints,
+            guard=guard_for(scenario),
         )
         return seed, start, ctrl, info
     spec = scenario.tuning
@@ -100,7 +135,8 @@ def build(
         dt=scenario.dt,
         rng=s.tuner,
         safety=_leader_follower_safety(scenario),
-        footprints=np.tile([scenario.safety.params.vehicle_length, 0.0], (start.shape[0], 1)),
+        footprints=scenario.vehicle_footprints,
+        guard=guard_for(scenario),
     )
     return seed, start, ctrl, info
 
@@ -176,20 +212,45 @@ def swarm_initial_poses(scenario: SwarmScenario, rng: np.random.Generator) -> Fl
         return out
     x0, x1, y0, y1 = scenario.region
     slots = scenario.formation.at(0.0)
+    foot = scenario.vehicle_footprints
+    rho = 0.5 * np.hypot(foot[:, 0], foot[:, 1])  # a vehicle of any heading lies in this disc
+    clear = _clearance(scenario)
     pts: list[FloatArray] = []
     for _ in range(10_000):
         p = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)])
         if scenario.slot_clearance > 0 and np.hypot(*(slots - p).T).min() < scenario.slot_clearance:
             continue
-        if pts and np.hypot(*(np.asarray(pts) - p).T).min() < scenario.min_start_separation:
+        k = len(pts)
+        if pts:
+            d = np.hypot(*(np.asarray(pts) - p).T)
+            if d.min() < scenario.min_start_separation or (d <= rho[:k] + rho[k]).any():
+                continue
+        if clear(p) <= rho[k]:
             continue
         pts.append(p)
         if len(pts) == m:
             break
     if len(pts) < m:
-        raise ValueError(
+        raise ScenarioError(
             f"{scenario.source}: initial: cannot place {m} vehicles "
             f"{scenario.min_start_separation:g} m apart "
             f"in x {x0:g}..{x1:g}, y {y0:g}..{y1:g}; enlarge the region or lower min_separation"
         )
     return np.column_stack([np.asarray(pts), rng.uniform(-np.pi, np.pi, m)])
+
+
+def _clearance(scenario: SwarmScenario) -> Any:
+    """``point -> distance`` to the nearest obstacle or the site border (the start region's rejection)."""
+    from formationlab.core.shapes import Circle, point_polygon_distance
+
+    def clear(p: FloatArray) -> float:
+        best = scenario.site - float(np.abs(p).max())
+        for ob in scenario.obstacles:
+            if isinstance(ob, Circle):
+                d = float(np.hypot(p[0] - ob.x, p[1] - ob.y)) - ob.radius
+            else:
+                d = float(point_polygon_distance(p, ob.vertices))
+            best = min(best, d)
+        return best
+
+    return clear

@@ -60,9 +60,10 @@ class Simulation(Loop):
         meta: dict[str, Any] = {"scenario": scenario.name, "seed": used_seed, "controller": ctrl.kind}
         static: dict[str, Any] = {}
         n = start.shape[0]
+        if scenario.obstacles:
+            meta["obstacles"] = [ob.as_dict() for ob in scenario.obstacles]
         if isinstance(scenario, SwarmScenario):
-            length = scenario.params.safety.vehicle_length
-            footprints = np.tile([length, scenario.vehicle_width], (n, 1))
+            footprints = scenario.vehicle_footprints
             meta.update(
                 radius=scenario.radius,
                 v_max=scenario.params.v_max,
@@ -72,7 +73,7 @@ class Simulation(Loop):
             )
             integrator = "zoh"
         else:
-            footprints = np.zeros((n, 2))  # point robots: the chapter's leader-follower model has no size
+            footprints = scenario.vehicle_footprints  # zeros (points) unless [vehicles] gives sizes
             form = scenario.formation
             meta.update(tolerance=scenario.tolerance, **info)
             static = _formation_channels(form, scenario.path)

@@ -61,7 +61,9 @@ class SafetyParams:
             raise ValueError("vehicle_length > 0, s_safe >= 0, k_f >= 0 and 0 < cone <= pi are required")
 
 
-def blocking_pairs(poses: ArrayLike, slot_distance: ArrayLike, params: SafetyParams) -> NDArray[np.bool_]:
+def blocking_pairs(
+    poses: ArrayLike, slot_distance: ArrayLike, params: SafetyParams, lengths: ArrayLike | None = None
+) -> NDArray[np.bool_]:
     """Blocking matrix of (4.11)-(4.14): ``B[i, j]`` is True when robot ``j`` blocks robot ``i``.
 
     Parameters
@@ -70,6 +72,9 @@ def blocking_pairs(poses: ArrayLike, slot_distance: ArrayLike, params: SafetyPar
     slot_distance : array_like, shape (m,)
         ``f_i`` of (4.13), each robot's distance to its slot.
     params : SafetyParams
+    lengths : array_like, shape (m,), optional
+        Per-vehicle lengths: the radius of a pair is ``s_safe (L_i + L_j) / 2 + k_f f_i`` (vehicles of
+        different sizes; with equal lengths it is (4.14) exactly). Default: ``params.vehicle_length``.
 
     Returns
     -------
@@ -82,6 +87,12 @@ def blocking_pairs(poses: ArrayLike, slot_distance: ArrayLike, params: SafetyPar
     radius = params.s_safe * params.vehicle_length + params.k_f * f  # (m,)
     if m < 2:
         return np.zeros((m, m), dtype=bool)
+    half = None
+    if lengths is not None:
+        ln = np.asarray(lengths, dtype=float)
+        if not (ln == params.vehicle_length).all():
+            half = 0.5 * params.s_safe * ln  # each vehicle's share of the pair's radius
+            radius = half + half.max() + params.k_f * f  # the largest radius of each robot (k-d tree)
     if m <= 64:
         # all pairs as (m, m) arrays, entry [i, j] for robot j seen from robot i
         x, y = p[:, 0], p[:, 1]
@@ -91,7 +102,8 @@ def blocking_pairs(poses: ArrayLike, slot_distance: ArrayLike, params: SafetyPar
         bearing = np.arctan2(dy, dx)
         if params.bearing == "relative":
             bearing = wrap_angle(bearing - p[:, 2:3])
-        out: NDArray[np.bool_] = (dist < radius[:, None]) & (np.abs(bearing) < params.cone)
+        pair = radius[:, None] if half is None else (half[:, None] + half[None, :] + params.k_f * f[:, None])
+        out: NDArray[np.bool_] = (dist < pair) & (np.abs(bearing) < params.cone)
         out.flat[:: m + 1] = False  # a robot does not block itself
         return out
     from scipy.spatial import cKDTree
@@ -108,7 +120,8 @@ def blocking_pairs(poses: ArrayLike, slot_distance: ArrayLike, params: SafetyPar
     bearing = np.arctan2(d[:, 1], d[:, 0])
     if params.bearing == "relative":
         bearing = wrap_angle(bearing - p[i, 2])
-    hit = (dist < radius[i]) & (np.abs(bearing) < params.cone)
+    limit = radius[i] if half is None else half[i] + half[j] + params.k_f * f[i]
+    hit = (dist < limit) & (np.abs(bearing) < params.cone)
     out = np.zeros((m, m), dtype=bool)
     out[i[hit], j[hit]] = True
     return out
@@ -168,14 +181,16 @@ class FreezeFilter:
 
     A robot blocked by another inside its cone (:func:`blocking_pairs`) is frozen: its speed is set to 0
     (4.15). Robots that block each other are dead-locked (4.16); the first-listed robot of each group
-    reverses at ``v_rev``, turning away from its blocker, until that blocker has left its list. The filter
+    reverses at ``v_rev``, turning away from its blocker, until that blocker has left its list. With
+    ``per_vehicle`` the radius of each pair comes from the two vehicles' lengths. The filter
     remembers the running releases and how long each robot has been frozen, and reports every change as
     an :class:`~formationlab.control.protocol.Event`.
     """
 
-    def __init__(self, params: SafetyParams, rules: FreezeRules) -> None:
+    def __init__(self, params: SafetyParams, rules: FreezeRules, per_vehicle: bool = False) -> None:
         self.params = params
         self.rules = rules
+        self.per_vehicle = per_vehicle  # radius from each pair's lengths in the context's footprints
         self.reset(0)
 
     def reset(self, n_robots: int) -> None:
@@ -192,7 +207,8 @@ class FreezeFilter:
         m = p.shape[0]
         rules = self.rules
         f = np.zeros(m) if context.slot_distance is None else context.slot_distance
-        block = blocking_pairs(p, f, self.params)
+        lengths = context.footprints[:, 0] if self.per_vehicle else None
+        block = blocking_pairs(p, f, self.params, lengths)
         frozen = block.any(axis=1)
         release, age = self.release, self.release_age
         for r in list(release):  # a release ends when its entry has left the list

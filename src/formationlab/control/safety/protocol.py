@@ -43,13 +43,17 @@ class SafetyContext:
 
 @dataclass(frozen=True)
 class SafetyOutcome:
-    """A filter's answer: the safe commands ``(N, 2)``, who is held or reversing, and the events."""
+    """A filter's answer: the safe commands ``(N, 2)``, who is held or reversing, and the events.
+
+    ``changed`` (the guard's): the robots whose command this filter altered.
+    """
 
     commands: FloatArray
     frozen: BoolArray
     released: BoolArray
     events: tuple[Event, ...] = ()
     block: BoolArray | None = field(default=None, compare=False)
+    changed: BoolArray | None = None
 
 
 @runtime_checkable

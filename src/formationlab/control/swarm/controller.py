@@ -20,9 +20,10 @@ from numpy.typing import ArrayLike
 from formationlab._typing import FloatArray
 from formationlab.control.protocol import Event, StepRecord
 from formationlab.control.safety.freeze import FreezeFilter, FreezeRules, SafetyParams
+from formationlab.control.safety.guard import Guard, GuardSettings
 from formationlab.control.safety.protocol import SafetyContext, SafetyFilter
 from formationlab.control.swarm import kernel as _swarm_kernel
-from formationlab.control.swarm.fitness import cost_function, step_terms
+from formationlab.control.swarm.fitness import World, cost_function, step_terms
 from formationlab.core.assignment import Assignment, assign
 from formationlab.optim.pso import CLERC_KENNEDY, PSOOptions, check_stability, minimize
 
@@ -216,7 +217,7 @@ def freeze_filter(params: SwarmParams) -> FreezeFilter:
         starvation_steps=prm.starvation_steps,
         min_release_steps=prm.min_release_steps,
     )
-    return FreezeFilter(prm.safety, rules)
+    return FreezeFilter(prm.safety, rules, per_vehicle=True)
 
 
 class SwarmController:
@@ -238,6 +239,8 @@ class SwarmController:
         Default: the chapter's freeze and release, :func:`freeze_filter`.
     footprints : array_like, shape (m, 2), optional
         Vehicle length and width per robot; default ``params.safety.vehicle_length`` by 2 m.
+    guard : Guard, optional
+        The hard guard after the safety filter (always on); default: no obstacles, no site border.
     """
 
     kind = "swarm"
@@ -250,6 +253,7 @@ class SwarmController:
         rng: np.random.Generator,
         safety: SafetyFilter | None = None,
         footprints: ArrayLike | None = None,
+        guard: Guard | None = None,
     ) -> None:
         self.p = params
         self.dt = params.dt
@@ -257,6 +261,8 @@ class SwarmController:
         self.assignment_rule = assignment
         self.rng = rng
         self.safety: SafetyFilter = freeze_filter(params) if safety is None else safety
+        turn = params.steering == "turn-rate"
+        self.guard = Guard(params.dt, GuardSettings(turn_in_place=turn)) if guard is None else guard
         self._given_footprints = None if footprints is None else np.asarray(footprints, dtype=float)
         self.footprints = np.zeros((0, 2))
         self.options = PSOOptions(
@@ -273,6 +279,7 @@ class SwarmController:
         self.u_prev = np.zeros((0, 2))
         self._changed = False
         self._pending: list[Event] = []
+        self.world: World | None = None
 
     def _assign(self, t: float, poses: FloatArray) -> Assignment:
         chosen = assign(poses, self.formation.at(t), self.assignment_rule)
@@ -293,8 +300,11 @@ class SwarmController:
         self.first_assignment = self._assign(0.0, p)
         self.u_prev = np.zeros((m, 2))
         self.safety.reset(m)
+        self.guard.reset(m)
         given = self._given_footprints
         self.footprints = np.tile([self.p.safety.vehicle_length, 2.0], (m, 1)) if given is None else given
+        g = self.guard.settings
+        self.world = World.build(g.obstacles, g.site, self.footprints)  # the fitness keeps away from them
 
     @property
     def slot_speeds(self) -> FloatArray:
@@ -324,10 +334,19 @@ class SwarmController:
             check_stability(opt)
             consts = (prm.dt, length, prm.angle_weight, opt.w, opt.c1_max, opt.c2_max, opt.v_clamp)
             return _swarm_kernel.swarm_pso(
-                terms, lo, hi, self.u_prev, self.rng, opt.n_particles, opt.max_iter, consts, bicycle
+                terms,
+                lo,
+                hi,
+                self.u_prev,
+                self.rng,
+                opt.n_particles,
+                opt.max_iter,
+                consts,
+                bicycle,
+                self.world,
             )
         res = minimize(
-            cost_function(terms, prm.particles, prm.dt, length, prm.angle_weight, bicycle),
+            cost_function(terms, prm.particles, prm.dt, length, prm.angle_weight, bicycle, self.world),
             lo,
             hi,
             options=opt,
@@ -360,8 +379,10 @@ class SwarmController:
         nominal = u_star.copy()
         if prm.steering != "turn-rate":
             nominal[:, 1] = prm.turn_rate(u_star[:, 0], u_star[:, 1])
-        out = self.safety.filter(t, p, nominal, SafetyContext(self.footprints, d_now))
-        events = (*self._pending, *out.events)
+        context = SafetyContext(self.footprints, d_now)
+        out = self.safety.filter(t, p, nominal, context)
+        safe = self.guard.filter(t, p, out.commands, context)  # the last stage, always on
+        events = (*self._pending, *out.events, *safe.events)
         self._pending = []
         m = p.shape[0]
         record = StepRecord(
@@ -372,5 +393,6 @@ class SwarmController:
             released=out.released,
             events=events,
             slots=here,
+            guarded=safe.changed,
         )
-        return out.commands, record
+        return safe.commands, record

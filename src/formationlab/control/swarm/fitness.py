@@ -11,14 +11,100 @@ tests check that the two forms agree.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
 from formationlab._typing import FloatArray
 from formationlab.core.models import arc_chord_half, arc_chord_scalar
+from formationlab.core.shapes import Circle, Obstacle
 
-__all__ = ["cost_function", "scalar_cost", "step_terms"]
+__all__ = [
+    "World",
+    "cost_function",
+    "scalar_clearance",
+    "scalar_cost",
+    "scalar_world",
+    "step_terms",
+    "world_penalty",
+]
+
+
+@dataclass(frozen=True)
+class World:
+    """The repulsion term added to the fitness near obstacles and the site border (docs/theory.md §12).
+
+    A candidate whose predicted centre is ``c`` from the nearest obstacle edge, circle or site border
+    costs ``weight * max(0, reach_i - c) ** 2`` more, with ``reach_i`` the vehicle's circumscribed radius
+    plus ``buffer``; the point ``look`` ahead of the predicted pose costs the same, so that a vehicle
+    turns away from a wall it faces instead of stopping in front of it. Far from everything the term is
+    exactly 0, so the chapter's fitness is unchanged.
+
+    Attributes
+    ----------
+    site : float
+        Half-width of the square site (``inf``: none).
+    circles : ndarray, shape (C, 3)
+        ``x, y, radius`` of the circle obstacles.
+    edges : ndarray, shape (E, 4)
+        ``x0, y0, x1, y1`` of every polygon edge.
+    reach : ndarray, shape (m,)
+    weight : float
+    look : float
+    """
+
+    site: float
+    circles: FloatArray
+    edges: FloatArray
+    reach: FloatArray
+    weight: float
+    look: float = 3.0
+
+    @classmethod
+    def build(
+        cls,
+        obstacles: Sequence[Obstacle],
+        site: float | None,
+        footprints: FloatArray,
+        buffer: float = 0.5,
+        weight: float = 10.0,
+        look: float = 3.0,
+    ) -> World | None:
+        """The term for these obstacles, site and footprints (m, 2); None when there is nothing to avoid."""
+        if not obstacles and site is None:
+            return None
+        circles = [(o.x, o.y, o.radius) for o in obstacles if isinstance(o, Circle)]
+        edges = []
+        for o in obstacles:
+            if not isinstance(o, Circle):
+                v = np.asarray(o.vertices, dtype=float)
+                edges += np.hstack([v, np.roll(v, -1, axis=0)]).tolist()
+        foot = np.asarray(footprints, dtype=float)
+        return cls(
+            site=math.inf if site is None else float(site),
+            circles=np.asarray(circles, dtype=float).reshape(-1, 3),
+            edges=np.asarray(edges, dtype=float).reshape(-1, 4),
+            reach=0.5 * np.hypot(foot[:, 0], foot[:, 1]) + buffer,
+            weight=float(weight),
+            look=float(look),
+        )
+
+
+def world_penalty(world: World, cx: FloatArray, cy: FloatArray, reach: FloatArray) -> FloatArray:
+    """The repulsion of :class:`World` for predicted centres ``cx, cy`` (any shape, ``reach`` broadcast)."""
+    clear = world.site - np.maximum(np.abs(cx), np.abs(cy))
+    for x, y, r in world.circles:
+        clear = np.minimum(clear, np.hypot(cx - x, cy - y) - r)
+    for x0, y0, x1, y1 in world.edges:
+        ex, ey = x1 - x0, y1 - y0
+        den = ex * ex + ey * ey
+        u = ((cx - x0) * ex + (cy - y0) * ey) / den if den > 0 else 0.0 * cx
+        u = np.minimum(np.maximum(u, 0.0), 1.0)
+        clear = np.minimum(clear, np.hypot(cx - (x0 + u * ex), cy - (y0 + u * ey)))
+    short = np.maximum(reach - clear, 0.0)
+    out: FloatArray = world.weight * (short * short)
+    return out
 
 
 def step_terms(
@@ -34,16 +120,23 @@ def step_terms(
 
 
 def cost_function(
-    terms: FloatArray, n_particles: int, dt: float, length: float, weight: float, bicycle: bool
+    terms: FloatArray,
+    n_particles: int,
+    dt: float,
+    length: float,
+    weight: float,
+    bicycle: bool,
+    world: World | None = None,
 ) -> Callable[[FloatArray], FloatArray]:
     """The fitness of one control step as a function of the candidates ``u`` (m, P, 2) = ``(v, gamma)``.
 
     ``terms`` from :func:`step_terms`. The per-robot terms are spread to (m, P) once, so that the PSO's
     G + 1 evaluations do no broadcasting (which numpy runs several times slower than same-shape
-    operations on arrays this small).
+    operations on arrays this small). ``world``: the repulsion term near obstacles and the site border.
     """
     px, py, th0, tx, ty, back, lat = terms[:, :, None].repeat(n_particles, axis=2)
     two_pi = 2.0 * np.pi
+    reach = None if world is None else world.reach[:, None]
 
     def cost(u: FloatArray) -> FloatArray:
         v, gamma = u[..., 0], u[..., 1]
@@ -51,14 +144,22 @@ def cost_function(
         half = 0.5 * dth
         chord = arc_chord_half(v, half, dt)  # the exact arc of (2.1) over dt
         mid = th0 + half
-        dx = tx - (px + chord * np.cos(mid))
-        dy = ty - (py + chord * np.sin(mid))
+        cx = px + chord * np.cos(mid)
+        cy = py + chord * np.sin(mid)
+        dx = tx - cx
+        dy = ty - cy
         d = np.hypot(dx, dy)
         dxv = dx - back
         dyv = dy - lat * np.sign(dy)
         # |wrap(.)| of the angle (4.5), wrap as in geometry.wrap_angle
         theta = np.abs(np.pi - np.mod(np.pi - (th0 + dth - np.arctan2(dyv, dxv + length)), two_pi))
         out: FloatArray = d + weight * theta if weight != 1.0 else d + theta
+        if world is not None and reach is not None:
+            ahead = th0 + dth
+            out = out + world_penalty(world, cx, cy, reach)
+            out = out + world_penalty(
+                world, cx + world.look * np.cos(ahead), cy + world.look * np.sin(ahead), reach
+            )
         return out
 
     return cost
@@ -93,3 +194,50 @@ def scalar_cost(
     # Python's float modulo, which numpy's mod also follows (fmod, then the divisor's sign)
     theta = abs(math.pi - a % (2.0 * math.pi))
     return dist + weight * theta if weight != 1.0 else dist + theta
+
+
+def scalar_world(
+    v: float,
+    gamma: float,
+    px: float,
+    py: float,
+    th0: float,
+    dt: float,
+    length: float,
+    bicycle: bool,
+    site: float,
+    circles: FloatArray,
+    edges: FloatArray,
+    reach: float,
+    weight: float,
+    look: float,
+) -> float:
+    """The repulsion of :class:`World` for one candidate of one robot (the numba kernel's form)."""
+    dth = (v * math.tan(gamma) / length if bicycle else gamma) * dt
+    chord = arc_chord_scalar(v, dth, dt)
+    mid = th0 + 0.5 * dth
+    cx = px + chord * math.cos(mid)
+    cy = py + chord * math.sin(mid)
+    ahead = th0 + dth
+    near = scalar_clearance(cx, cy, site, circles, edges, reach, weight)
+    return near + scalar_clearance(
+        cx + look * math.cos(ahead), cy + look * math.sin(ahead), site, circles, edges, reach, weight
+    )
+
+
+def scalar_clearance(
+    cx: float, cy: float, site: float, circles: FloatArray, edges: FloatArray, reach: float, weight: float
+) -> float:
+    """:func:`world_penalty` at one point ``(cx, cy)``, operation by operation (the kernel's form)."""
+    clear = site - max(abs(cx), abs(cy))
+    for k in range(circles.shape[0]):
+        clear = min(clear, math.hypot(cx - circles[k, 0], cy - circles[k, 1]) - circles[k, 2])
+    for k in range(edges.shape[0]):
+        x0, y0 = edges[k, 0], edges[k, 1]
+        ex, ey = edges[k, 2] - x0, edges[k, 3] - y0
+        den = ex * ex + ey * ey
+        u = ((cx - x0) * ex + (cy - y0) * ey) / den if den > 0 else 0.0
+        u = min(max(u, 0.0), 1.0)
+        clear = min(clear, math.hypot(cx - (x0 + u * ex), cy - (y0 + u * ey)))
+    short = max(reach - clear, 0.0)
+    return weight * (short * short)

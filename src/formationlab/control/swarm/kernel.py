@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formationlab._typing import FloatArray, RngLike
-from formationlab.control.swarm.fitness import scalar_cost
+from formationlab.control.swarm.fitness import World, scalar_clearance, scalar_cost, scalar_world
 from formationlab.core.models import arc_chord_scalar
 from formationlab.optim.pso import _Streams, initial_swarm, moves_per_chunk
 
@@ -40,6 +40,7 @@ except ImportError:  # the kernel is only compiled with numba; without it this m
 _compiled: dict[bool, Callable[..., None]] = {}
 #: The fitness the kernel calls: replaced by its compiled form before the kernel is compiled.
 _scalar_cost: Callable[..., float] = scalar_cost
+_scalar_world: Callable[..., float] = scalar_world
 #: From this many robots on, the kernel runs its robots on all cores.
 PARALLEL_FROM = 64
 
@@ -69,6 +70,13 @@ def _pso_iterations(
     consts: FloatArray,
     bicycle: bool,
     final: bool,
+    world: bool,
+    site: float,
+    circles: FloatArray,
+    edges: FloatArray,
+    reach: FloatArray,
+    repulsion: float,
+    look: float,
 ) -> None:
     """``len(block)`` PSO iterations of every robot's swarm, then, with ``final``, one more evaluation.
 
@@ -80,7 +88,8 @@ def _pso_iterations(
     the particle ``g_idx`` holding the group best and its cost ``gfit`` (m,), the fallback point ``fb``
     (m, 2) and its cost ``fb_rank``. ``block`` (k, m, 2, P, 2): the draws of (3.1) for the k moves.
     ``consts``: dt, vehicle length, angle weight, w, c1_max, c2_max, velocity clamp (a fraction of the box
-    width).
+    width). With ``world``, the repulsion of :class:`~formationlab.control.swarm.fitness.World` (``site``,
+    ``circles``, ``edges``, ``reach`` per robot, weight ``repulsion``) is added to each cost.
     """
     dt, length, weight, w, c1, c2, v_clamp = (
         consts[0],
@@ -107,6 +116,23 @@ def _pso_iterations(
                 f = _scalar_cost(
                     x[b, p, 0], x[b, p, 1], px, py, th0, tx, ty, back, lat, dt, length, weight, bicycle
                 )
+                if world:
+                    f = f + _scalar_world(
+                        x[b, p, 0],
+                        x[b, p, 1],
+                        px,
+                        py,
+                        th0,
+                        dt,
+                        length,
+                        bicycle,
+                        site,
+                        circles,
+                        edges,
+                        reach[b],
+                        repulsion,
+                        look,
+                    )
                 if f < pfit[b, p]:
                     pfit[b, p] = f
                     pbest[b, p, 0] = x[b, p, 0]
@@ -139,18 +165,25 @@ def _pso_iterations(
 
 def _kernel(parallel: bool) -> Callable[..., None]:
     """The compiled kernel, serial or multi-threaded (cached on disk under its own name)."""
-    global _scalar_cost
+    global _scalar_cost, _scalar_world
     if parallel not in _compiled:
         import numba
 
         if _scalar_cost is scalar_cost:
             # the fitness, with the arc it calls compiled too (numba resolves globals at compile time);
-            # a copy of the function with its own globals, so the Python forms stay as they are
+            # copies of the functions with their own globals, so the Python forms stay as they are
             arc = numba.njit(cache=True, inline="always")(arc_chord_scalar)
             cost = types.FunctionType(
                 scalar_cost.__code__, {**scalar_cost.__globals__, "arc_chord_scalar": arc}, "_scalar_cost"
             )
             _scalar_cost = numba.njit(cache=True, inline="always")(cost)
+            clear = numba.njit(cache=True, inline="always")(scalar_clearance)
+            near = types.FunctionType(
+                scalar_world.__code__,
+                {**scalar_world.__globals__, "arc_chord_scalar": arc, "scalar_clearance": clear},
+                "_scalar_world",
+            )
+            _scalar_world = numba.njit(cache=True, inline="always")(near)
 
         fn = _pso_iterations
         if parallel:  # a second function object, so that numba's disk cache keeps the two apart
@@ -170,11 +203,13 @@ def swarm_pso(
     n_iterations: int,
     consts: tuple[float, ...],
     bicycle: bool,
+    world: World | None = None,
 ) -> FloatArray:
     """Best command ``(m, 2)`` of every robot's swarm, drawing from ``rng`` exactly as ``minimize`` does.
 
     ``init`` (m, 2) or (1, 2): the warm start (particle 0 of each swarm, clipped to the box).
     ``n_iterations`` counts the cost evaluations (``G + 1``), as ``PSOOptions.max_iter`` does.
+    ``world``: the repulsion term near obstacles and the site border.
     """
     m = lo.shape[0]
     n_p = n_particles
@@ -194,13 +229,16 @@ def swarm_pso(
     c = np.asarray(consts, dtype=float)
     t = np.ascontiguousarray(terms, dtype=float)
     n_moves = n_iterations - 1
+    near = (False, np.inf, np.zeros((0, 3)), np.zeros((0, 4)), np.zeros(m), 0.0, 0.0)
+    if world is not None:
+        near = (True, world.site, world.circles, world.edges, world.reach, world.weight, world.look)
     chunk = moves_per_chunk(m * 2 * n_p * 2, n_moves)
     done = 0
     while True:  # the draws of (3.1) in chunks, as minimize makes them
         k = min(chunk, n_moves - done)
         block = streams.random_block(k, (2, n_p, 2)) if k > 0 else np.zeros((0, m, 2, n_p, 2))
         done += k
-        kernel(t, lo, hi, *state, block, c, bicycle, done == n_moves)
+        kernel(t, lo, hi, *state, block, c, bicycle, done == n_moves, *near)
         if done == n_moves:
             break
     pbest, g_idx, gfit, fb = state[2], state[4], state[5], state[6]

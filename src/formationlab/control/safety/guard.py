@@ -1,0 +1,324 @@
+"""The hard safety guard: the last stage of every safety filter (docs/theory.md §12).
+
+No command the guard lets through can make two footprints overlap, or a footprint meet an obstacle or
+leave the site, at any time of the next step: the whole swept motion is checked, rotation in place
+included. Its fallback is to stop, which this model can always do.
+
+How a motion is checked. A command ``(v, omega)`` held over ``[0, dt]`` moves a robot along an arc
+(the plant's exact zero-order hold, :func:`~formationlab.core.models.unicycle_step`). Every point of a
+footprint whose corners are at most ``rho`` from the centre moves at most at speed
+``s = |v| + |omega| rho``. The guard samples the motion at ``K + 1`` times ``k dt / K`` with the plant's
+own formula, so the last sample is the pose the plant will produce, bit for bit. The distance between
+two moving footprints changes at most at rate ``s_i + s_j``, so between two samples ``h = dt / K`` apart
+with distances ``d_k`` and ``d_{k+1}`` it stays above ``(d_k + d_{k+1} - (s_i + s_j) h) / 2``. A pair
+passes when that is positive in every interval and every sample is at least ``margin`` away (or no
+closer than it started).
+
+Why the sequence of decisions is safe. Robots are decided one at a time in priority order. Robot ``i``
+takes the first of its candidates (the command, the command slowed to 1/2 and 1/4 along the same arc,
+turning in place, backing off, stopping) whose motion passes against every robot already decided
+(with its decided motion) and every robot not yet decided (standing still), and against the obstacles
+and the site.
+Stopping needs no check: a robot decided before ``i`` passed against ``i`` standing still, and one
+decided after passes against ``i``'s decided motion. Robots whose swept discs may meet form groups; a
+group is decided this way as soon as one of its robots fails under the commands as given, and the other
+groups keep their commands (they passed against each other as given, and no robot outside a group can
+meet it). So every pair ends up checked with the motions that are carried out, and two robots cannot both
+take the same gap.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
+
+from formationlab._typing import BoolArray, FloatArray, IntArray
+from formationlab.control.protocol import Event
+from formationlab.control.safety.protocol import SafetyContext, SafetyOutcome
+from formationlab.core.models import unicycle_step
+from formationlab.core.shapes import (
+    Circle,
+    Obstacle,
+    footprint_corners,
+    obstacle_distance,
+    polygon_distance,
+    site_clearance,
+)
+
+__all__ = ["Guard", "GuardSettings", "start_conflicts"]
+
+#: What the guard did to a robot's command, as written in its ``guard`` events.
+ACTIONS: tuple[str, ...] = ("slow", "slower", "turn", "back", "stop")
+
+
+@dataclass(frozen=True)
+class GuardSettings:
+    """The guard's world and tolerances.
+
+    Attributes
+    ----------
+    obstacles : tuple of Circle or Polygon
+    site : float or None
+        Half-width of the square site ``|x|, |y| <= site`` [m]; None: unbounded.
+    margin : float
+        Clearance kept at the sampled instants [m] (the guarantee itself is "no contact").
+    resolution : float
+        Largest distance [m] a footprint point moves between two samples of a checked motion.
+    turn_in_place : bool
+        Whether turning in place is a candidate (not for car-like steering).
+    reverse : float
+        Speed [m/s] of the back-off candidate, tried before stopping (0: none): backwards along the
+        commanded turn (turn-rate steering) or along the same curve (car-like).
+    """
+
+    obstacles: tuple[Obstacle, ...] = ()
+    site: float | None = None
+    margin: float = 1e-3
+    resolution: float = 0.05
+    turn_in_place: bool = True
+    reverse: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (self.margin >= 0 and self.resolution > 0 and self.reverse >= 0):
+            raise ValueError(f"guard margin {self.margin} must be >= 0 and resolution {self.resolution} > 0")
+        if self.site is not None and not self.site > 0:
+            raise ValueError(f"site {self.site} must be > 0")
+
+
+def _radius(obstacle: Obstacle) -> tuple[FloatArray, float]:
+    """Bounding circle ``(centre, radius)`` of an obstacle."""
+    if isinstance(obstacle, Circle):
+        return np.array([obstacle.x, obstacle.y]), float(obstacle.radius)
+    v = np.asarray(obstacle.vertices, dtype=float)
+    c = v.mean(axis=0)
+    return c, float(np.hypot(*(v - c).T).max())
+
+
+def start_conflicts(
+    poses: ArrayLike, footprints: ArrayLike, obstacles: Sequence[Obstacle] = (), site: float | None = None
+) -> list[str]:
+    """What overlaps at the start; empty when the start is clear (the guard's induction starts there).
+
+    Each entry reads ``"vehicles i and j"``, ``"vehicle i and obstacle k"`` or ``"vehicle i and the site
+    border"``.
+    """
+    p = np.asarray(poses, dtype=float)
+    foot = np.asarray(footprints, dtype=float)
+    corners = footprint_corners(p, foot)
+    rho = 0.5 * np.hypot(foot[:, 0], foot[:, 1])
+    solid: BoolArray = np.asarray((foot > 0).all(axis=1))
+    out: list[str] = []
+    n = p.shape[0]
+    if n > 1:
+        i, j = np.triu_indices(n, k=1)
+        near = solid[i] & solid[j] & (np.hypot(*(p[i, :2] - p[j, :2]).T) <= rho[i] + rho[j])
+        i, j = i[near], j[near]
+        if i.size:
+            hit = polygon_distance(corners[i], corners[j]) <= 0.0
+            out += [f"vehicles {a} and {b}" for a, b in zip(i[hit], j[hit], strict=True)]
+    for k, ob in enumerate(obstacles):
+        hit = obstacle_distance(corners, ob) <= 0.0
+        out += [f"vehicle {a} and obstacle {k}" for a in np.flatnonzero(hit)]
+    if site is not None:
+        outside = np.flatnonzero(site_clearance(corners, site) <= 0)
+        out += [f"vehicle {a} and the site border" for a in outside]
+    return out
+
+
+class Guard:
+    """The hard guard for a plant with control period ``dt``; see the module docstring for the proof.
+
+    ``filter`` returns the commands it lets through; ``frozen`` marks the robots it stopped, and one
+    ``guard`` event per step lists the robots whose command it changed, with what it did (``slow``: half
+    speed, ``slower``: a quarter, ``turn``: in place, ``back``: backing off, ``stop``). ``interventions``
+    counts changed commands since :meth:`reset`.
+    """
+
+    def __init__(self, dt: float, settings: GuardSettings | None = None) -> None:
+        if not dt > 0:
+            raise ValueError(f"dt = {dt} must be > 0")
+        self.dt = float(dt)
+        self.settings = GuardSettings() if settings is None else settings
+        self._bounds = [_radius(ob) for ob in self.settings.obstacles]
+        self.interventions = 0
+
+    def reset(self, n_robots: int) -> None:
+        """A new run: the count starts again."""
+        self.interventions = 0
+
+    # -- checks ------------------------------------------------------------------------------------
+
+    def _n_samples(self, speed: FloatArray) -> int:
+        reach = float(speed.max(initial=0.0)) * self.dt
+        return int(min(64, max(1, np.ceil(reach / self.settings.resolution))))
+
+    def _sweep(self, poses: FloatArray, cmd: FloatArray, dims: FloatArray, k: int) -> FloatArray:
+        """Footprint corners ``(k + 1, n, 4, 2)`` at ``k + 1`` instants of the step (first: now)."""
+        frac = np.arange(1, k + 1) / k  # the last fraction is exactly 1.0: the plant's own end pose
+        steps = [poses] + [unicycle_step(poses, cmd, self.dt * f) for f in frac]
+        return footprint_corners(np.stack(steps), dims)
+
+    def _interval_ok(self, d: FloatArray, slack: FloatArray) -> BoolArray:
+        """Pairs (columns of ``d`` (k + 1, P)) whose distance stays positive and above the margin."""
+        floor = np.minimum(self.settings.margin, d[0])
+        sampled = (d[1:] >= floor).all(axis=0) & (d[1:] > 0).all(axis=0)
+        between = (d[:-1] + d[1:] > slack).all(axis=0)
+        out: BoolArray = sampled & between
+        return out
+
+    def _world_ok(
+        self, sweep: FloatArray, centre: FloatArray, reach: FloatArray, slack: FloatArray
+    ) -> BoolArray:
+        """Robots (columns of ``sweep`` (k + 1, n, 4, 2)) clear of every obstacle and of the site border."""
+        ok = np.ones(sweep.shape[1], dtype=bool)
+        for ob, (c, r) in zip(self.settings.obstacles, self._bounds, strict=True):
+            near = np.hypot(*(centre - c).T) <= reach + r + self.settings.margin
+            if near.any():
+                d = obstacle_distance(sweep[:, near], ob)
+                ok[near] &= self._interval_ok(d, slack[near])
+        if self.settings.site is not None:
+            ok &= self._interval_ok(site_clearance(sweep, self.settings.site), slack)
+        return ok
+
+    # -- the filter --------------------------------------------------------------------------------
+
+    def filter(self, t: float, poses: ArrayLike, nominal: ArrayLike, context: SafetyContext) -> SafetyOutcome:
+        """Commands for ``[t, t + dt)`` that cannot lead to contact; see the class docstring."""
+        p = np.asarray(poses, dtype=float)
+        cmd = np.array(nominal, dtype=float)
+        n = p.shape[0]
+        dims = np.asarray(context.footprints, dtype=float)
+        rho = 0.5 * np.hypot(dims[:, 0], dims[:, 1])
+        solid: BoolArray = np.asarray((dims > 0).all(axis=1))
+        speed = np.abs(cmd[:, 0]) + np.abs(cmd[:, 1]) * rho
+        reach = rho + np.abs(cmd[:, 0]) * self.dt  # the swept set lies in this disc around the centre
+        k = self._n_samples(speed)
+        h = self.dt / k
+        sweep = self._sweep(p, cmd, dims, k)
+        ok = self._world_ok(sweep, p[:, :2], reach, speed * h)
+        pi, pj = self._pairs(p, reach, solid)
+        if pi.size:
+            d = polygon_distance(sweep[:, pi], sweep[:, pj])
+            bad = ~self._interval_ok(d, (speed[pi] + speed[pj]) * h)
+            ok[pi[bad]] = False
+            ok[pj[bad]] = False
+        none = np.zeros(n, dtype=bool)
+        if ok.all():
+            return SafetyOutcome(commands=cmd, frozen=none, released=none.copy(), changed=none.copy())
+        return self._resolve(t, p, cmd, dims, rho, reach, solid, ok, pi, pj)
+
+    def _pairs(self, p: FloatArray, reach: FloatArray, solid: BoolArray) -> tuple[IntArray, IntArray]:
+        """Pairs ``i < j`` of solid robots whose swept discs may meet."""
+        n = p.shape[0]
+        if n < 2:
+            empty = np.zeros(0, dtype=np.int64)
+            return empty, empty.copy()
+        gap = reach + self.settings.margin
+        if n <= 256:
+            i, j = np.triu_indices(n, k=1)
+            near = np.hypot(*(p[i, :2] - p[j, :2]).T) <= gap[i] + gap[j]
+        else:
+            from scipy.spatial import cKDTree
+
+            pairs = cKDTree(p[:, :2]).query_pairs(r=2.0 * float(gap.max()), output_type="ndarray")
+            i, j = pairs[:, 0], pairs[:, 1]
+            near = np.hypot(*(p[i, :2] - p[j, :2]).T) <= gap[i] + gap[j]
+        keep = near & solid[i] & solid[j]
+        return i[keep].astype(np.int64), j[keep].astype(np.int64)
+
+    def _resolve(
+        self,
+        t: float,
+        p: FloatArray,
+        cmd: FloatArray,
+        dims: FloatArray,
+        rho: FloatArray,
+        reach: FloatArray,
+        solid: BoolArray,
+        ok: BoolArray,
+        pi: IntArray,
+        pj: IntArray,
+    ) -> SafetyOutcome:
+        """Decide the robots in conflict one at a time (priority: index order), as the proof requires."""
+        n = p.shape[0]
+        neighbours: list[list[int]] = [[] for _ in range(n)]
+        for a, b in zip(pi.tolist(), pj.tolist(), strict=True):
+            neighbours[a].append(b)
+            neighbours[b].append(a)
+        # A robot keeps its command untouched only when no robot it may meet can change its motion: every
+        # connected group of the near-pair graph with a failing robot in it is decided one robot at a time.
+        involved = ~ok
+        if pi.size:
+            graph = csr_matrix((np.ones(pi.size), (pi, pj)), shape=(n, n))
+            _, label = connected_components(graph, directed=False)
+            involved = np.isin(label, label[~ok])
+        decided = ~involved
+        final = cmd.copy()
+        action: dict[int, str] = {}
+        for i in np.flatnonzero(involved).tolist():
+            v, w = cmd[i]
+            options = [("", v, w), ("slow", 0.5 * v, 0.5 * w), ("slower", 0.25 * v, 0.25 * w)]
+            if self.settings.turn_in_place and w != 0.0 and v != 0.0:
+                options.append(("turn", 0.0, w))
+            rev = self.settings.reverse
+            if rev > 0 and (v > 0 or (v == 0 and self.settings.turn_in_place)):
+                options.append(("back", -rev, w if self.settings.turn_in_place else -rev * w / v))
+            chosen = ("stop", 0.0, 0.0)
+            for name, cv, cw in options:
+                if (cv, cw) == (0.0, 0.0):
+                    chosen = (name, cv, cw)
+                    break
+                if self._one_ok(i, p, np.array([cv, cw]), final, decided, dims, rho, neighbours[i]):
+                    chosen = (name, cv, cw)
+                    break
+            name, cv, cw = chosen
+            final[i] = (cv, cw)
+            decided[i] = True
+            if name:
+                action[i] = name
+        robots = tuple(sorted(action))
+        self.interventions += len(robots)
+        stopped = np.zeros(n, dtype=bool)
+        stopped[[r for r in robots if action[r] == "stop"]] = True
+        changed = np.zeros(n, dtype=bool)
+        changed[list(robots)] = True
+        events: tuple[Event, ...] = ()
+        if robots:
+            events = (Event(t, "guard", robots, {"action": [action[r] for r in robots]}),)
+        return SafetyOutcome(
+            commands=final, frozen=stopped, released=np.zeros(n, dtype=bool), events=events, changed=changed
+        )
+
+    def _one_ok(
+        self,
+        i: int,
+        p: FloatArray,
+        c: FloatArray,
+        final: FloatArray,
+        decided: BoolArray,
+        dims: FloatArray,
+        rho: FloatArray,
+        neighbours: list[int],
+    ) -> bool:
+        """Robot ``i`` under command ``c`` against the world and its neighbours' decided or still motions."""
+        idx = np.array([i, *neighbours], dtype=np.int64)
+        motion = np.zeros((idx.size, 2))
+        motion[0] = c
+        others = idx[1:]
+        motion[1:] = np.where(decided[others, None], final[others], 0.0)
+        speed = np.abs(motion[:, 0]) + np.abs(motion[:, 1]) * rho[idx]
+        k = self._n_samples(speed)
+        h = self.dt / k
+        sweep = self._sweep(p[idx], motion, dims[idx], k)
+        reach = rho[i] + abs(float(c[0])) * self.dt
+        if not self._world_ok(sweep[:, :1], p[i : i + 1, :2], np.array([reach]), speed[:1] * h).all():
+            return False
+        if others.size == 0:
+            return True
+        d = polygon_distance(np.repeat(sweep[:, :1], others.size, axis=1), sweep[:, 1:])
+        return bool(self._interval_ok(d, (speed[0] + speed[1:]) * h).all())

@@ -1,0 +1,120 @@
+"""Readers of the physical world of a scenario: ``[vehicles]`` sizes and ``[[obstacles]]``."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from formationlab._typing import FloatArray
+from formationlab.core.shapes import Circle, Obstacle, Polygon, polygon_distance, rectangle
+from formationlab.scenarios._reader import ScenarioError, TableReader
+
+__all__ = ["OBSTACLE_SHAPES", "read_obstacles", "read_sizes"]
+
+#: Shapes an ``[[obstacles]]`` table may have.
+OBSTACLE_SHAPES: tuple[str, ...] = ("rectangle", "circle", "polygon")
+_MAX = 1e6
+
+
+def read_sizes(tab: TableReader, key: str, m: int, default: float, *, ge: float, what: str) -> FloatArray:
+    """One number for every vehicle, or a list with one entry per vehicle (``m``), each ``> ge``."""
+    raw = tab.raw(key, default)
+    if isinstance(raw, list):
+        if len(raw) != m:
+            tab.fail(key, raw, f"expected one number or a list of {m} numbers, one per vehicle ({what})")
+        values = [tab_number(tab, key, raw, x, ge, what) for x in raw]
+        return np.asarray(values, dtype=float)
+    return np.full(m, tab_number(tab, key, raw, raw, ge, what))
+
+
+def tab_number(tab: TableReader, key: str, shown: Any, x: Any, ge: float, what: str) -> float:
+    """``x`` as a float in ``(ge, 1e6]``, or a ScenarioError naming ``key`` with the value ``shown``."""
+    if isinstance(x, bool) or not isinstance(x, int | float):
+        tab.fail(key, shown, f"expected a number or a list of numbers ({what})")
+    try:
+        v = float(x)
+    except OverflowError:
+        v = math.inf
+    if not (math.isfinite(v) and ge < v <= _MAX):
+        tab.fail(key, shown, f"each must be > {ge:g} and <= {_MAX:g} ({what})")
+    return v
+
+
+def _point(tab: TableReader, key: str) -> tuple[float, float]:
+    xy = tab.numbers(key, 2, what="[x, y] [m]")
+    if max(abs(xy[0]), abs(xy[1])) > _MAX:
+        tab.fail(key, xy, f"coordinates must be within +-{_MAX:g} m")
+    return xy[0], xy[1]
+
+
+def _simple(vertices: FloatArray) -> bool:
+    """Whether a polygon's edges meet only where neighbours share a vertex, and it has an area."""
+    k = vertices.shape[0]
+    x, y = vertices[:, 0], vertices[:, 1]
+    area = 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+    if abs(area) <= 1e-12:
+        return False
+    for a in range(k):
+        for b in range(a + 2, k):
+            if a == 0 and b == k - 1:
+                continue  # neighbours through the closing edge
+            ea = vertices[[a, (a + 1) % k]]
+            eb = vertices[[b, (b + 1) % k]]
+            if float(polygon_distance(ea, eb)) <= 0.0:
+                return False
+    return True
+
+
+def read_obstacles(tables: list[TableReader]) -> tuple[Obstacle, ...]:
+    """The ``[[obstacles]]`` tables: rectangles, circles and simple polygons.
+
+    ``shape = "rectangle"`` (``center``, ``length``, ``width``, ``heading``), ``"circle"`` (``center``,
+    ``radius``) or ``"polygon"`` (``vertices``, at least 3, edges not crossing).
+    """
+    out: list[Obstacle] = []
+    for tab in tables:
+        shape = tab.string("shape", choices=OBSTACLE_SHAPES)
+        if shape == "circle":
+            x, y = _point(tab, "center")
+            r = tab_number(tab, "radius", tab.raw("radius"), tab.raw("radius"), 0.0, "radius [m]")
+            out.append(Circle(x, y, r))
+        elif shape == "rectangle":
+            x, y = _point(tab, "center")
+            length = tab_number(tab, "length", tab.raw("length"), tab.raw("length"), 0.0, "length [m]")
+            width = tab_number(tab, "width", tab.raw("width"), tab.raw("width"), 0.0, "width [m]")
+            heading = tab.number("heading", 0.0, what="heading of the length [rad]")
+            out.append(rectangle(x, y, length, width, heading))
+        else:
+            raw = tab.raw("vertices")
+            ok = isinstance(raw, list) and len(raw) >= 3
+            ok = ok and all(
+                isinstance(p, list)
+                and len(p) == 2
+                and all(isinstance(c, int | float) and not isinstance(c, bool) for c in p)
+                for p in raw
+            )
+            if not ok:
+                tab.fail("vertices", raw, "expected a list of at least 3 [x, y] points")
+            try:
+                verts = np.asarray(raw, dtype=float)
+            except OverflowError:
+                verts = np.full((1, 2), np.inf)
+            if not (np.isfinite(verts).all() and np.abs(verts).max() <= _MAX):
+                tab.fail("vertices", raw, f"coordinates must be finite and within +-{_MAX:g} m")
+            if not _simple(verts):
+                tab.fail("vertices", raw, "the polygon must have an area and edges that do not cross")
+            out.append(Polygon(verts))
+        tab.finish()
+    return tuple(out)
+
+
+def check_start(source: str, conflicts: list[str]) -> None:
+    """Refuse a start where footprints overlap (the guard's proof starts from a clear configuration)."""
+    if conflicts:
+        more = f" (and {len(conflicts) - 3} more)" if len(conflicts) > 3 else ""
+        raise ScenarioError(
+            f"{source}: initial: the start overlaps: {'; '.join(conflicts[:3])}{more}; "
+            "vehicles must start apart, clear of the obstacles and inside the site"
+        )
