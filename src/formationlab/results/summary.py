@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike
 
 from formationlab._typing import FloatArray
 from formationlab.core.geometry import min_separation, rectangles_overlap
+from formationlab.results.bounds import swarm_lower_bound
 from formationlab.results.trajectory import Trajectory
 
 __all__ = [
@@ -64,6 +65,8 @@ SWARM_KEYS: tuple[str, ...] = (
     "establishment_time",
     "radius",
     "lower_bound_time",
+    "lower_bound_straight",
+    "establishment_ratio",
     "mean_error_last_30s",
     "max_error_last_30s",
     "overlaps",
@@ -174,12 +177,12 @@ def overlap_steps(poses: FloatArray, footprints: ArrayLike) -> int:
 def lower_bound_time(
     start: FloatArray, slots0: FloatArray, speeds: FloatArray, v_max: float, radius: float
 ) -> float:
-    """A lower bound on the establishment time: each vehicle driving straight at ``v_max`` to its moving slot.
+    """The straight-line bound (``lower_bound_straight``): each vehicle drives straight at v_max to its slot.
 
     For vehicle r the first ``t`` with ``|p_r(0) - F_r(t)| - radius <= v_max t``; the bound is the largest.
-    Turning limits only make it later, so this is a true lower bound (a Dubins bound would be tighter).
-    ``inf`` when a slot moves away at least as fast as ``v_max``. It uses the assignment at ``t = 0`` and
-    ignores a later change of the formation.
+    It ignores the headings and the turn-rate limit, uses the assignment at ``t = 0`` and ignores a later
+    change of the formation; ``inf`` when a slot moves away at least as fast as ``v_max``. The summary's
+    ``lower_bound_time`` is the tighter :func:`~formationlab.results.bounds.swarm_lower_bound`.
     """
     worst = 0.0
     for p, s, v in zip(start[:, :2], slots0, speeds, strict=True):
@@ -211,10 +214,12 @@ def _swarm_metrics(result: Trajectory) -> dict[str, Any]:
     steps = np.diff(result.poses[..., :2], axis=0)
     types = [e["type"] for e in result.events]
     outside = np.abs(result.poses[..., :2]).max(axis=-1) > float(result.meta["site"])
+    bound = swarm_lower_bound(result)  # docs/theory.md §8.10
     return {
         "establishment_time": None if k is None else float(result.t[k]),
         "radius": radius,
-        "lower_bound_time": _finite(
+        "lower_bound_time": _finite(bound),
+        "lower_bound_straight": _finite(
             lower_bound_time(
                 result.poses[0],
                 result["slots"][0],
@@ -223,6 +228,7 @@ def _swarm_metrics(result: Trajectory) -> dict[str, Any]:
                 radius,
             )
         ),
+        "establishment_ratio": None if k is None or not 0 < bound < math.inf else float(result.t[k]) / bound,
         "mean_error_last_30s": float(dist[last].mean()),
         "max_error_last_30s": float(dist[last].max()),
         "overlaps": overlap_steps(result.poses, result.footprints),

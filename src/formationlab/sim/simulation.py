@@ -69,6 +69,7 @@ class Simulation(Loop):
                 site=scenario.site,
                 assignment_rule=scenario.assignment,
                 omega_max=scenario.params.omega_max,
+                v_rev=scenario.params.v_rev,
             )
             integrator = "zoh"
         else:

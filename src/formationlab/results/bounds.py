@@ -1,0 +1,179 @@
+"""A lower bound on a swarm run's establishment time that no run can beat (docs/theory.md §8.10).
+
+A vehicle obeys (2.1) with a speed ``v`` in ``[-v_rev, v_max]`` and a turn rate ``|omega| <= omega_max``
+(for bicycle steering ``omega_max = v_max tan(gamma_max) / L_v``). :func:`reach_distance` bounds how far
+such a vehicle can get along a fixed direction within ``t``, from the angle between its start heading and
+that direction. :func:`establishment_lower_bound` turns this into a bound on the first sample at which
+every vehicle can be within ``radius`` of a distinct slot: with any heading, any one-to-one assignment
+(also one that changes over time) and slots that jump at a formation change.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import maximum_bipartite_matching
+
+from formationlab._typing import BoolArray, FloatArray
+from formationlab.core.geometry import wrap_angle
+from formationlab.results.trajectory import Trajectory
+
+__all__ = ["establishment_lower_bound", "reach_distance", "reachable", "swarm_lower_bound"]
+
+#: Pairs ``(vehicle, slot)`` times samples evaluated at once.
+_CHUNK = 200_000
+
+
+def _clip(x: FloatArray, lo: FloatArray | float, hi: FloatArray | float) -> FloatArray:
+    return np.minimum(np.maximum(x, lo), hi)
+
+
+def reach_distance(
+    t: ArrayLike, angle: ArrayLike, v_max: float, v_rev: float, omega_max: float
+) -> FloatArray:
+    """Upper bound ``D(t, a)`` on the displacement along a direction ``a`` radians off the start heading.
+
+    Any admissible control (``-v_rev <= v <= v_max``, ``|omega| <= omega_max``) moves the vehicle, within
+    time ``t``, by at most ``D`` along a direction whose angle to the start heading is ``a`` (any real;
+    it is wrapped). ``D`` is the integral over ``[0, t]`` of the larger of ``v_max cos+ max(|a| - omega_max
+    s, 0)`` (driving forwards, the heading turned towards the direction as fast as it can) and ``v_rev cos+
+    max(pi - |a| - omega_max s, 0)`` (reversing); docs/theory.md §8.10 gives the proof and this closed form.
+
+    Parameters
+    ----------
+    t : array_like
+        Times [s], ``>= 0``.
+    angle : array_like
+        Angle between the start heading and the direction [rad]; broadcast with ``t``.
+    v_max, v_rev : float
+        Largest forward and reverse speed [m/s], ``>= 0`` (not both 0).
+    omega_max : float
+        Largest turn rate [rad/s], ``> 0`` (``inf``: the vehicle turns at once).
+
+    Returns
+    -------
+    ndarray
+        ``D`` [m], the broadcast shape of ``t`` and ``angle``.
+    """
+    if not (v_max >= 0 and v_rev >= 0 and v_max + v_rev > 0 and omega_max > 0):
+        raise ValueError(
+            f"v_max = {v_max}, v_rev = {v_rev}, omega_max = {omega_max}: "
+            "speeds >= 0 (not both 0) and omega_max > 0 are required"
+        )
+    tt = np.asarray(t, dtype=float)
+    a = np.abs(wrap_angle(angle))
+    vf, vb = float(v_max), float(v_rev)
+    if vb > vf:  # reversing is the faster way: the same integral with the roles and the angle swapped
+        vf, vb, a = vb, vf, np.pi - a
+    if math.isinf(omega_max):
+        out: FloatArray = np.broadcast_to(vf * tt, np.broadcast(tt, a).shape).copy()
+        return out
+    x = omega_max * tt  # the integral runs over the turned angle x = omega_max s
+    m = np.minimum(a, np.pi - a)  # the first of the two angle bounds to reach 0
+    delta = np.arctan2((vf - vb) * np.sin(a), (vf + vb) * np.cos(a))
+    x_star = _clip(delta - np.pi / 2, 0.0, m)  # reversing is the better bound before x_star
+    x_c = _clip(a - np.arccos(vb / vf), m, a)  # a > pi/2: reversing straight back until x_c
+    y1 = _clip(x, 0.0, x_star)
+    y2 = _clip(x, x_star, m)
+    y3 = _clip(x, m, x_c)
+    y4 = _clip(x, x_c, a)
+    y5 = np.maximum(x, a)
+    integral = (
+        vb * (np.sin(a) - np.sin(a + y1))  # reversing, heading turning towards the back
+        + vf * (np.sin(a - x_star) - np.sin(a - y2))  # forwards, heading turning towards the direction
+        + vb * (y3 - m)  # reversing straight back
+        + vf * (np.sin(a - x_c) - np.sin(a - y4))  # forwards again, still turning
+        + vf * (y5 - a)  # forwards, aligned
+    )
+    out = np.asarray(integral / omega_max, dtype=float)
+    return out
+
+
+def reachable(
+    start: FloatArray,
+    t: FloatArray,
+    slots: FloatArray,
+    radius: float,
+    v_max: float,
+    v_rev: float,
+    omega_max: float,
+) -> BoolArray:
+    """``R[k, i, j]``: whether vehicle ``i`` may be within ``radius`` of slot ``j`` at time ``t[k]``.
+
+    False means no admissible control can bring it there (docs/theory.md §8.10).
+
+    Parameters
+    ----------
+    start : ndarray, shape (N, 3)
+        Start poses.
+    t : ndarray, shape (K,)
+        Times since the start.
+    slots : ndarray, shape (K, M, 2)
+        Slot positions at those times.
+    """
+    p0 = start[:, :2]
+    d = slots[:, None, :, :] - p0[None, :, None, :]  # (K, N, M, 2)
+    dist = np.hypot(d[..., 0], d[..., 1])
+    angle = np.arctan2(d[..., 1], d[..., 0]) - start[None, :, None, 2]
+    reach = reach_distance(t[:, None, None], angle, v_max, v_rev, omega_max)
+    # a margin far above rounding keeps a vehicle that drives straight at v_max inside
+    out: BoolArray = reach + 1e-9 * (1.0 + dist) >= dist - radius
+    return out
+
+
+def _perfect_matching(r: BoolArray) -> bool:
+    """Whether the bipartite graph ``r`` (N vehicles, N slots) has a matching that covers every vehicle."""
+    if not (r.any(axis=1).all() and r.any(axis=0).all()):
+        return False
+    match = maximum_bipartite_matching(csr_matrix(r.astype(np.int8)), perm_type="column")
+    return bool((match >= 0).all())
+
+
+def establishment_lower_bound(
+    start: FloatArray,
+    t: FloatArray,
+    slots: FloatArray,
+    radius: float,
+    v_max: float,
+    v_rev: float,
+    omega_max: float,
+) -> float:
+    """The first sample time at which some one-to-one assignment lets every vehicle be within ``radius``.
+
+    No run from these start poses, under these limits, has all vehicles within ``radius`` of distinct
+    slots (the recorded slots of each sample, so a formation change is included) at an earlier sample;
+    ``inf`` if no sample qualifies. Arguments as in :func:`reachable`; ``slots`` is (T, N, 2).
+    """
+    n = start.shape[0]
+    if n == 0:
+        return 0.0
+    chunk = max(1, _CHUNK // (n * n))
+    for k0 in range(0, t.shape[0], chunk):
+        r = reachable(start, t[k0 : k0 + chunk], slots[k0 : k0 + chunk], radius, v_max, v_rev, omega_max)
+        for k in range(r.shape[0]):
+            if _perfect_matching(r[k]):
+                return float(t[k0 + k])
+    return math.inf
+
+
+def swarm_lower_bound(result: Trajectory) -> float:
+    """:func:`establishment_lower_bound` of a recorded swarm run (its start poses, slots and limits).
+
+    The limits come from ``result.meta``: ``v_max``, ``omega_max`` (the run's turn-rate bound; none
+    recorded means no limit) and ``v_rev`` (the release speed; none recorded means ``v_max``, which can
+    only lower the bound).
+    """
+    meta = result.meta
+    v_max = float(meta["v_max"])
+    return establishment_lower_bound(
+        result.poses[0],
+        result.t,
+        np.asarray(result["slots"], dtype=float),
+        float(meta["radius"]),
+        v_max,
+        float(meta.get("v_rev", v_max)),
+        float(meta.get("omega_max", math.inf)),
+    )
