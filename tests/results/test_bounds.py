@@ -1,0 +1,224 @@
+"""The swarm lower bound (formationlab.results.bounds, docs/theory.md §8.10): valid, tight, and able to fail."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+
+import numpy as np
+import pytest
+from hypothesis import Phase, find, given, settings
+from hypothesis import strategies as st
+
+from formationlab.core.geometry import wrap_angle
+from formationlab.core.models import unicycle_step
+from formationlab.results.bounds import establishment_lower_bound, reach_distance, reachable, swarm_lower_bound
+from formationlab.results.summary import SUMMARY_KEYS
+from formationlab.results.trajectory import Trajectory
+
+Bound = Callable[[np.ndarray, float, float], np.ndarray]  # (t, heading, direction) -> reach along it
+Piece = tuple[float, float, float]  # (duration, v fraction, omega fraction), fractions in [-1, 1]
+
+# --- D against its defining integral and against simulated controls ----------------------------------
+
+
+def _integral(t: float, a: float, vf: float, vb: float, w: float, n: int = 20001) -> float:
+    """The integral that defines D, by the trapezoid rule on a fine grid."""
+    s = np.linspace(0.0, t, n)
+    a = abs(float(wrap_angle(a)))
+    fwd = vf * np.maximum(np.cos(np.maximum(a - w * s, 0.0)), 0.0)
+    rev = vb * np.maximum(np.cos(np.maximum(np.pi - a - w * s, 0.0)), 0.0)
+    return float(np.trapezoid(np.maximum(fwd, rev), s))
+
+
+speeds = st.floats(0.0, 3.0)
+LIMITS = st.tuples(st.floats(0.1, 3.0), speeds, st.floats(0.05, 3.0))  # v_max, v_rev, omega_max
+
+
+@given(t=st.floats(0.0, 30.0), a=st.floats(-8.0, 8.0), lim=LIMITS)
+def test_closed_form_is_the_integral(t, a, lim):
+    vf, vb, w = lim
+    assert reach_distance(t, a, vf, vb, w) == pytest.approx(_integral(t, a, vf, vb, w), rel=1e-6, abs=1e-6)
+
+
+def test_closed_form_special_cases():
+    # aligned: straight ahead at v_max; opposite: straight back at v_rev until the forward turn pays
+    assert reach_distance(10.0, 0.0, 2.0, 0.5, 0.4) == pytest.approx(20.0)
+    assert reach_distance(2.0, np.pi, 2.0, 0.5, 0.4) == pytest.approx(1.0)
+    assert reach_distance(5.0, 1.0, 2.0, 0.5, math.inf) == pytest.approx(10.0)  # turns at once
+    assert reach_distance(0.0, 2.0, 2.0, 0.5, 0.4) == 0.0
+    # the heading is wrapped: 2 pi - 0.1 off is 0.1 off
+    assert reach_distance(7.0, 2 * np.pi - 0.1, 2.0, 0.5, 0.4) == pytest.approx(reach_distance(7.0, 0.1, 2, 0.5, 0.4))
+    with pytest.raises(ValueError, match="omega_max"):
+        reach_distance(1.0, 0.0, 2.0, 0.5, 0.0)
+
+
+def _simulate(pose: Sequence[float], pieces: Sequence[Piece], vf: float, vb: float, w: float, h: float = 0.05):
+    """Poses and times of a unicycle under piecewise-constant admissible commands, sampled every ``h``.
+
+    Each sample is the exact arc (:func:`unicycle_step`) from the start of its piece.
+    """
+    p = np.asarray(pose, dtype=float)
+    times, poses, t0 = [np.zeros(1)], [p[None]], 0.0
+    for dur, fv, fw in pieces:
+        u = np.array([fv * (vf if fv > 0 else vb), fw * w])
+        s = dur * np.arange(1, max(1, math.ceil(dur / h)) + 1) / max(1, math.ceil(dur / h))
+        along = unicycle_step(np.broadcast_to(p, (s.size, 3)), np.broadcast_to(u, (s.size, 2)), s)
+        times.append(t0 + s)
+        poses.append(along)
+        p, t0 = along[-1], t0 + dur
+    return np.concatenate(times), np.concatenate(poses)
+
+
+def _excess(bound: Bound, heading: float, phi: float, pieces: Sequence[Piece], vf: float, vb: float, w: float):
+    """Largest ``projection - bound`` over the samples of the simulated run (> 0: the run beats the bound)."""
+    t, poses = _simulate((0.0, 0.0, heading), pieces, vf, vb, w)
+    proj = poses[:, 0] * math.cos(phi) + poses[:, 1] * math.sin(phi)
+    return float((proj - bound(t, heading, phi)).max())
+
+
+fraction = st.one_of(st.sampled_from([-1.0, 0.0, 1.0]), st.floats(-1.0, 1.0))  # extremes are likely
+PIECES = st.lists(st.tuples(st.floats(0.0, 6.0), fraction, fraction), min_size=1, max_size=6)
+ANGLE = st.floats(-np.pi, np.pi)
+
+
+@settings(max_examples=300)
+@given(heading=ANGLE, phi=ANGLE, pieces=PIECES, lim=LIMITS)
+def test_no_admissible_control_beats_the_reach_distance(heading, phi, pieces, lim):
+    vf, vb, w = lim
+
+    def bound(t: float, th: float, ph: float) -> float:
+        return reach_distance(t, ph - th, vf, vb, w)
+
+    assert _excess(bound, heading, phi, pieces, vf, vb, w) <= 1e-9
+
+
+@pytest.mark.parametrize("a", [0.0, 0.5, 1.5, 2.5, 3.1])
+def test_forward_only_bound_is_attained(a):
+    """Without reversing, turning in place until 90 degrees off and then driving while turning attains D."""
+    vf, w = 2.0, 0.4
+    turn_in_place = max(a - np.pi / 2, 0.0) / w
+    pieces = [(turn_in_place, 0.0, -1.0), (min(a, np.pi / 2) / w, 1.0, -1.0), (5.0, 1.0, 0.0)]
+    t, poses = _simulate((0.0, 0.0, a), pieces, vf, 0.0, w, h=0.01)
+    np.testing.assert_allclose(poses[:, 0], reach_distance(t, -a, vf, 0.0, w), atol=1e-6)
+
+
+# The invalid variants: each is beaten by some admissible control, and the search above finds it.
+
+
+def _no_wrap(vf: float, vb: float, w: float) -> Bound:
+    """Heading wrap forgotten: the raw difference, capped at pi, is taken as the angle to turn."""
+    return lambda t, th, ph: reach_distance(t, min(abs(ph - th), np.pi), vf, vb, w)
+
+
+def _no_reverse(vf: float, vb: float, w: float) -> Bound:
+    """Reversing forgotten: v_rev = 0."""
+    return lambda t, th, ph: reach_distance(t, ph - th, vf, 0.0, w)
+
+
+@pytest.mark.parametrize(
+    ("variant", "heading", "phi", "pieces"),
+    [
+        (_no_wrap, 3.0, -3.0, [(5.0, 1.0, 0.0)]),  # nearly aligned across the +-pi seam, straight ahead
+        (_no_reverse, 0.0, np.pi, [(3.0, -1.0, 0.0)]),  # straight back
+    ],
+)
+def test_invalid_variants_are_beaten(variant, heading, phi, pieces):
+    vf, vb, w = 2.0, 0.5, 0.4
+    assert _excess(variant(vf, vb, w), heading, phi, pieces, vf, vb, w) > 0.5
+    valid = _excess(lambda t, th, ph: reach_distance(t, ph - th, vf, vb, w), heading, phi, pieces, vf, vb, w)
+    assert valid <= 1e-9
+
+
+@pytest.mark.parametrize("variant", [_no_wrap, _no_reverse])
+def test_the_random_search_finds_a_control_that_beats_an_invalid_variant(variant):
+    vf, vb, w = 2.0, 0.5, 0.4
+    found = find(
+        st.tuples(ANGLE, ANGLE, PIECES),
+        lambda c: _excess(variant(vf, vb, w), c[0], c[1], c[2], vf, vb, w) > 1e-6,
+        settings=settings(max_examples=2000, database=None, phases=[Phase.generate]),
+    )
+    assert _excess(variant(vf, vb, w), *found, vf, vb, w) > 1e-6
+
+
+# --- the establishment bound ------------------------------------------------------------------------
+
+
+def test_assignment_is_one_to_one():
+    """Two vehicles next to one slot: one of them must reach the far slot, which takes longer."""
+    start = np.array([[0.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    t = np.arange(0.0, 40.0, 0.25)
+    slots = np.broadcast_to(np.array([[1.0, 0.0], [41.0, 0.0]]), (t.size, 2, 2))
+    one_to_one = establishment_lower_bound(start, t, slots, 3.0, 2.0, 0.5, 0.4)
+    assert one_to_one == pytest.approx(19.0, abs=0.25)  # 38 m at 2 m/s, already aligned
+    both_near = np.broadcast_to(np.array([[1.0, 0.0], [1.0, 0.0]]), (t.size, 2, 2))
+    assert establishment_lower_bound(start, t, both_near, 3.0, 2.0, 0.5, 0.4) == 0.0
+    assert establishment_lower_bound(start, t[:10], slots[:10], 3.0, 2.0, 0.5, 0.4) == math.inf
+
+
+def test_a_slot_jump_counts():
+    """A slot that jumps away (a formation change) makes the bound later than the first reach."""
+    start = np.array([[0.0, 0.0, 0.0]])
+    t = np.arange(0.0, 60.0, 0.5)
+    near = np.where(t[:, None] < 1.0, [[50.0, 0.0]], [[100.0, 0.0]])[:, None, :]
+    assert establishment_lower_bound(start, t, near, 3.0, 2.0, 0.5, 0.4) == pytest.approx(48.5)
+
+
+# --- recorded runs never beat it --------------------------------------------------------------------
+
+FIGURES = [f"fig5.{fig}{region}" for fig in (8, 9) for region in "abcd"]
+#: Runs the swarm tests also make (the session cache shares them): the figures on their seeds, a formation
+#: change (a reassignment at 70 s), the car-like vehicle over 300 s, the head-on pair and absolute bearing.
+RUNS = [pytest.param(n, s, (), id=f"{n}-{s}") for n in FIGURES for s in (2, 3)] + [
+    pytest.param("formation-change", 1, (), id="formation-change-1"),
+    pytest.param("formation-change", 2, (), id="formation-change-2"),
+    pytest.param("fig5.8c-bicycle", 3, (("t_final", 300.0),), id="bicycle-3"),
+    pytest.param("deadlock-headon", None, (), id="deadlock-headon"),
+    pytest.param("fig5.9c", 2, (("swarm.bearing", "absolute"),), id="fig5.9c-2-absolute"),
+]
+
+
+def _limits(result: Trajectory) -> tuple[float, float, float]:
+    meta = result.meta
+    return float(meta["v_max"]), float(meta["v_rev"]), float(meta["omega_max"])
+
+
+def _run_excess(result: Trajectory, vf: float, vb: float, w: float, wrap: bool = True) -> float:
+    """Largest ``|p(t) - p(0)| - D`` over vehicles and samples, along each vehicle's own displacement."""
+    d = result.poses[:, :, :2] - result.poses[0, :, :2]
+    dist = np.hypot(d[..., 0], d[..., 1])
+    angle = np.arctan2(d[..., 1], d[..., 0]) - result.poses[0, :, 2]
+    if not wrap:
+        angle = np.minimum(np.abs(angle), np.pi)
+    return float((dist - reach_distance(result.t[:, None], angle, vf, vb, w)).max())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("name", "seed", "overrides"), RUNS)
+def test_no_recorded_run_beats_the_bound(scenario_run, name, seed, overrides):
+    result, summary = scenario_run(name, seed, overrides)
+    vf, vb, w = _limits(result)
+    v, omega = result.commands[..., 0], result.commands[..., 1]
+    assert v.min() >= -vb - 1e-12 and v.max() <= vf + 1e-12  # the model the proof assumes
+    assert np.abs(omega).max() <= w + 1e-12
+    assert _run_excess(result, vf, vb, w) <= 1e-9  # no vehicle gets further than D, at any sample
+    assert set(summary) == set(SUMMARY_KEYS["swarm"])
+    est, bound = summary["establishment_time"], summary["lower_bound_time"]
+    assert bound == swarm_lower_bound(result) > 0
+    assert est is not None and est >= bound
+    assert summary["establishment_ratio"] == pytest.approx(est / bound)
+    # the bound holds for the assignment the controller used: each vehicle could reach its own slot
+    k = int(np.flatnonzero(result.t == est)[0])
+    own = reachable(result.poses[0], result.t[k : k + 1], result["slots"][k : k + 1], result.meta["radius"], vf, vb, w)
+    assert own[0].diagonal().all()
+
+
+@pytest.mark.slow
+def test_recorded_runs_beat_an_invalid_variant(scenario_run):
+    """Halving the turn rate (a vehicle assumed to turn slower than it does) is beaten by recorded runs."""
+    beaten = 0
+    for name in FIGURES:
+        result, summary = scenario_run(name, 2)
+        vf, vb, w = _limits(result)
+        beaten += _run_excess(result, vf, vb, 0.5 * w) > 0.5
+    assert beaten >= 4
