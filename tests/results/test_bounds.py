@@ -1,4 +1,4 @@
-"""The swarm lower bound (formationlab.results.bounds, docs/theory.md §8.10): valid, tight, and able to fail."""
+"""The swarm lower bound (formationlab.results.bounds, docs/theory.md §8.10): valid, tight, can fail."""
 
 from __future__ import annotations
 
@@ -12,7 +12,12 @@ from hypothesis import strategies as st
 
 from formationlab.core.geometry import wrap_angle
 from formationlab.core.models import unicycle_step
-from formationlab.results.bounds import establishment_lower_bound, reach_distance, reachable, swarm_lower_bound
+from formationlab.results.bounds import (
+    establishment_lower_bound,
+    reach_distance,
+    reachable,
+    swarm_lower_bound,
+)
 from formationlab.results.summary import SUMMARY_KEYS
 from formationlab.results.trajectory import Trajectory
 
@@ -48,12 +53,16 @@ def test_closed_form_special_cases():
     assert reach_distance(5.0, 1.0, 2.0, 0.5, math.inf) == pytest.approx(10.0)  # turns at once
     assert reach_distance(0.0, 2.0, 2.0, 0.5, 0.4) == 0.0
     # the heading is wrapped: 2 pi - 0.1 off is 0.1 off
-    assert reach_distance(7.0, 2 * np.pi - 0.1, 2.0, 0.5, 0.4) == pytest.approx(reach_distance(7.0, 0.1, 2, 0.5, 0.4))
+    assert reach_distance(7.0, 2 * np.pi - 0.1, 2.0, 0.5, 0.4) == pytest.approx(
+        reach_distance(7.0, 0.1, 2, 0.5, 0.4)
+    )
     with pytest.raises(ValueError, match="omega_max"):
         reach_distance(1.0, 0.0, 2.0, 0.5, 0.0)
 
 
-def _simulate(pose: Sequence[float], pieces: Sequence[Piece], vf: float, vb: float, w: float, h: float = 0.05):
+def _simulate(
+    pose: Sequence[float], pieces: Sequence[Piece], vf: float, vb: float, w: float, h: float = 0.05
+):
     """Poses and times of a unicycle under piecewise-constant admissible commands, sampled every ``h``.
 
     Each sample is the exact arc (:func:`unicycle_step`) from the start of its piece.
@@ -70,7 +79,9 @@ def _simulate(pose: Sequence[float], pieces: Sequence[Piece], vf: float, vb: flo
     return np.concatenate(times), np.concatenate(poses)
 
 
-def _excess(bound: Bound, heading: float, phi: float, pieces: Sequence[Piece], vf: float, vb: float, w: float):
+def _excess(
+    bound: Bound, heading: float, phi: float, pieces: Sequence[Piece], vf: float, vb: float, w: float
+):
     """Largest ``projection - bound`` over the samples of the simulated run (> 0: the run beats the bound)."""
     t, poses = _simulate((0.0, 0.0, heading), pieces, vf, vb, w)
     proj = poses[:, 0] * math.cos(phi) + poses[:, 1] * math.sin(phi)
@@ -199,26 +210,37 @@ def test_no_recorded_run_beats_the_bound(scenario_run, name, seed, overrides):
     result, summary = scenario_run(name, seed, overrides)
     vf, vb, w = _limits(result)
     v, omega = result.commands[..., 0], result.commands[..., 1]
-    assert v.min() >= -vb - 1e-12 and v.max() <= vf + 1e-12  # the model the proof assumes
+    assert v.min() >= -vb - 1e-12  # the model the proof assumes
+    assert v.max() <= vf + 1e-12
     assert np.abs(omega).max() <= w + 1e-12
     assert _run_excess(result, vf, vb, w) <= 1e-9  # no vehicle gets further than D, at any sample
     assert set(summary) == set(SUMMARY_KEYS["swarm"])
     est, bound = summary["establishment_time"], summary["lower_bound_time"]
     assert bound == swarm_lower_bound(result) > 0
-    assert est is not None and est >= bound
+    assert est is not None
+    assert est >= bound
     assert summary["establishment_ratio"] == pytest.approx(est / bound)
     # the bound holds for the assignment the controller used: each vehicle could reach its own slot
     k = int(np.flatnonzero(result.t == est)[0])
-    own = reachable(result.poses[0], result.t[k : k + 1], result["slots"][k : k + 1], result.meta["radius"], vf, vb, w)
+    own = reachable(
+        result.poses[0], result.t[k : k + 1], result["slots"][k : k + 1], result.meta["radius"], vf, vb, w
+    )
     assert own[0].diagonal().all()
 
 
 @pytest.mark.slow
-def test_recorded_runs_beat_an_invalid_variant(scenario_run):
-    """Halving the turn rate (a vehicle assumed to turn slower than it does) is beaten by recorded runs."""
-    beaten = 0
+def test_recorded_runs_beat_invalid_variants(scenario_run):
+    """Recorded vehicles get further than D computed with half the turn rate, or without the heading wrap,
+    and some run is established before the bound with half the turn rate: the checks above can fail."""
+    half_turn = no_wrap = early = 0
     for name in FIGURES:
         result, summary = scenario_run(name, 2)
         vf, vb, w = _limits(result)
-        beaten += _run_excess(result, vf, vb, 0.5 * w) > 0.5
-    assert beaten >= 4
+        half_turn += _run_excess(result, vf, vb, 0.5 * w) > 0.5
+        no_wrap += _run_excess(result, vf, vb, w, wrap=False) > 0.5
+        radius = float(result.meta["radius"])
+        slow = establishment_lower_bound(result.poses[0], result.t, result["slots"], radius, vf, vb, 0.5 * w)
+        early += summary["establishment_time"] < slow
+    assert half_turn >= 4
+    assert no_wrap >= 2
+    assert early >= 1
