@@ -207,14 +207,15 @@ def _run_excess(result: Trajectory, vf: float, vb: float, w: float, wrap: bool =
 @pytest.mark.slow
 @pytest.mark.parametrize(("name", "seed", "overrides"), RUNS)
 def test_no_recorded_run_beats_the_bound(scenario_run, name, seed, overrides):
-    result, summary = scenario_run(name, seed, overrides)
+    # called as the swarm tests call it, so that the session cache shares the runs
+    result, summary = scenario_run(name, seed, overrides) if overrides else scenario_run(name, seed)
     vf, vb, w = _limits(result)
     v, omega = result.commands[..., 0], result.commands[..., 1]
     assert v.min() >= -vb - 1e-12  # the model the proof assumes
     assert v.max() <= vf + 1e-12
     assert np.abs(omega).max() <= w + 1e-12
     assert _run_excess(result, vf, vb, w) <= 1e-9  # no vehicle gets further than D, at any sample
-    assert set(summary) == set(SUMMARY_KEYS["swarm"])
+    assert set(summary) >= set(SUMMARY_KEYS["swarm"])  # run_scenario adds figure, description, source
     est, bound = summary["establishment_time"], summary["lower_bound_time"]
     assert bound == swarm_lower_bound(result) > 0
     assert est is not None

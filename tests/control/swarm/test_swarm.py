@@ -657,7 +657,9 @@ def test_cli_run_summary_and_events(swarm_dir: Path):
     assert summary["controller"] == "swarm"
     assert summary["t_final"] == pytest.approx(20.0)
     assert summary["establishment_time"] is None  # 20 s is shorter than the lower bound
-    assert summary["lower_bound_time"] > 20.0
+    assert summary["lower_bound_time"] is None  # no sample of the 20 s run can be established
+    assert summary["lower_bound_straight"] > 20.0
+    assert summary["establishment_ratio"] is None
     assert summary["overlaps"] == 0
     assert summary["duplicate_slots"] == 0
     assert summary["path_length_total"] > 0
