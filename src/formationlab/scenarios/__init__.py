@@ -69,7 +69,14 @@ class InitialSpec:
 
 
 #: Safety filters a scenario may choose in ``[safety] method``.
-SAFETY_METHODS: tuple[str, ...] = ("none", "freeze")
+SAFETY_METHODS: tuple[str, ...] = ("none", "freeze", "orca", "cbf")
+#: Optional ``[safety]`` fields of the baselines (``orca``, ``cbf``) and the methods each applies to.
+BASELINE_FIELDS: dict[str, tuple[str, ...]] = {
+    "projection": ("orca", "cbf"),
+    "margin": ("orca", "cbf"),
+    "time_horizon": ("orca",),
+    "gamma": ("cbf",),
+}
 
 
 @dataclass(frozen=True)
@@ -79,12 +86,15 @@ class SafetySpec:
     ``method``: ``"none"`` (the leader-follower default, as in the chapter) or ``"freeze"`` (the
     chapter's freeze and dead-lock release (4.11)-(4.16), the swarm default). For a leader-follower
     scenario, ``freeze`` uses ``params`` (the blocking radius ``s_safe * vehicle_length``, the cone) and
-    reverses at ``v_rev``.
+    reverses at ``v_rev``. The baselines ``"orca"`` (reciprocal velocity obstacles) and ``"cbf"``
+    (barrier certificates) need the ``[safety]`` extra; ``options`` holds their optional fields
+    (:data:`BASELINE_FIELDS`), absent ones take the filters' defaults.
     """
 
     method: str
     params: SafetyParams = field(default_factory=SafetyParams)
     v_rev: float = 0.2
+    options: Mapping[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -288,18 +298,45 @@ def parse_scenario(
     )
 
 
+def _baseline_options(tab: TableReader, method: str) -> dict[str, float]:
+    """The optional fields of ``[safety] method = "orca"`` / ``"cbf"``; others name the method they need."""
+    from formationlab.control.safety import cbf, orca
+
+    what = {
+        "projection": "distance [m] of the controlled point ahead of the pose",
+        "margin": "extra clearance [m] between two robots' circles",
+        "time_horizon": "ORCA's look-ahead time [s]",
+        "gamma": "barrier gain [1/s], with gamma * dt <= 1",
+    }
+    out: dict[str, float] = {}
+    for key, methods in BASELINE_FIELDS.items():
+        if not tab.has(key):
+            continue
+        if method not in methods:
+            tab.fail(key, tab.raw(key), f"applies only to method = {' or '.join(map(repr, methods))}")
+        if key == "margin":
+            out[key] = tab.number(key, ge=0.0, what=what[key])
+        else:
+            out[key] = tab.number(key, gt=0.0, what=what[key])
+    if method in ("orca", "cbf") and not (orca.available() if method == "orca" else cbf.available()):
+        need = "pyrvo" if method == "orca" else "qpsolvers and clarabel"
+        tab.fail("method", method, f"needs {need}: pip install 'formationlab[safety]'")
+    return out
+
+
 def _safety(tab: TableReader, default: str, *, leader_follower: bool) -> SafetySpec:
     method = tab.string("method", default, choices=SAFETY_METHODS)
+    options = _baseline_options(tab, method)
     if not leader_follower:
         tab.finish()
-        return SafetySpec(method)
+        return SafetySpec(method, options=options)
     length = tab.number("vehicle_length", 0.3, gt=0.0, what="vehicle length L_v [m] of the freeze radius")
     s_safe = tab.number("s_safe", 2.5, ge=0.0, what="blocking radius in vehicle lengths (4.14)")
     cone = tab.number("cone", math.pi / 3, gt=0.0, what="half-angle of the blocking cone [rad] (4.14)")
     v_rev = tab.number("v_rev", 0.2, ge=0.0, what="reverse speed of a release [m/s]")
     tab.finish()
     params = SafetyParams(vehicle_length=length, s_safe=s_safe, k_f=0.0, cone=min(cone, math.pi))
-    return SafetySpec(method, params, v_rev)
+    return SafetySpec(method, params, v_rev, options)
 
 
 def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[str, Any]) -> SwarmScenario:

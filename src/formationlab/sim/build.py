@@ -20,7 +20,7 @@ from formationlab.control.safety.protocol import PassThrough, SafetyFilter
 from formationlab.control.swarm.controller import SwarmController
 from formationlab.control.tuning import OnlineTuner
 from formationlab.core.geometry import wrap_angle
-from formationlab.scenarios import AnyScenario, Scenario, SwarmScenario
+from formationlab.scenarios import AnyScenario, SafetySpec, Scenario, SwarmScenario
 from formationlab.sim.offline import tune_offline
 
 __all__ = ["Streams", "controller_for", "initial_poses", "streams", "swarm_initial_poses"]
@@ -64,7 +64,7 @@ def build(
     start = start_poses(scenario, s.initial)
     info: dict[str, Any] = {}
     if isinstance(scenario, SwarmScenario):
-        safety = PassThrough() if scenario.safety.method == "none" else None  # None: the chapter's freeze
+        safety = _swarm_safety(scenario)  # None: the chapter's freeze
         ctrl: Controller = SwarmController(
             scenario.params, scenario.formation, scenario.assignment, s.controller, safety=safety
         )
@@ -110,9 +110,47 @@ def _leader_follower_safety(scenario: Scenario) -> SafetyFilter:
     spec = scenario.safety
     if spec.method == "none":
         return PassThrough()
+    if spec.method in ("orca", "cbf"):
+        b = scenario.bounds
+        rev = max(0.0, min(spec.v_rev, -b.v_min))
+        return baseline_filter(spec, scenario.dt, b.v_max, b.omega_max, rev, spec.params.vehicle_length)
     omega = scenario.bounds.omega_max if np.isfinite(scenario.bounds.omega_max) else 1.0
     rules = FreezeRules(v_rev=spec.v_rev, release_turn=lambda sign: -omega * sign, hold_turn=None)
     return FreezeFilter(spec.params, rules)
+
+
+def _swarm_safety(scenario: SwarmScenario) -> SafetyFilter | None:
+    """``[safety] method`` of a swarm scenario; None: the chapter's freeze (built by the controller)."""
+    spec, prm = scenario.safety, scenario.params
+    if spec.method == "none":
+        return PassThrough()
+    if spec.method in ("orca", "cbf"):
+        if prm.steering != "turn-rate":
+            raise ValueError(f'safety.method = {spec.method!r} supports steering = "turn-rate" only')
+        return baseline_filter(spec, prm.dt, prm.v_max, prm.omega_max, prm.v_rev, prm.safety.vehicle_length)
+    return None
+
+
+def baseline_filter(
+    spec: SafetySpec, dt: float, v_max: float, omega_max: float, v_rev: float, length: float
+) -> SafetyFilter:
+    """The ORCA or barrier-certificate filter of ``spec``.
+
+    Defaults of the optional fields: the point ahead at a third of the vehicle length, a margin of a
+    tenth of it; ORCA looks 4 s ahead, the barrier gain is ``min(1, 1 / dt)`` per second.
+    """
+    from formationlab.control.safety._unicycle import PointAhead
+    from formationlab.control.safety.cbf import CbfFilter, CbfParams
+    from formationlab.control.safety.orca import OrcaFilter, OrcaParams
+
+    opt = spec.options
+    if not (np.isfinite(v_max) and np.isfinite(omega_max)):
+        raise ValueError(f"safety.method = {spec.method!r} needs finite bounds v_max and omega_max")
+    box = PointAhead(v_max, omega_max, v_rev, opt.get("projection", length / 3.0))
+    margin = opt.get("margin", 0.1 * length)
+    if spec.method == "orca":
+        return OrcaFilter(OrcaParams(dt, box, opt.get("time_horizon", 4.0), margin))
+    return CbfFilter(CbfParams(dt, box, opt.get("gamma", min(1.0, 1.0 / dt)), margin))
 
 
 def controller_for(
