@@ -1,7 +1,8 @@
 """Unicycle barrier certificates as a baseline filter, ``[safety] method = "cbf"``.
 
 Each unicycle is a single integrator at its point ahead ``q_i``
-(:mod:`formationlab.control.safety._unicycle`), ``q_dot_i = M_i u_i`` with ``u_i = (v_i, omega_i)``. For two robots the barrier is
+(:mod:`formationlab.control.safety._unicycle`), ``q_dot_i = M_i u_i`` with ``u_i = (v_i, omega_i)``.
+For two robots the barrier is
 
     h_ij = |q_i - q_j|^2 - D_ij^2,   D_ij = R_i + R_j + 2 l + margin,
 
