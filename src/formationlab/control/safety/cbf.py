@@ -28,6 +28,7 @@ Not the chapter's method: a baseline to compare the freeze of (4.11)-(4.16) with
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -192,7 +193,9 @@ class CbfFilter:
         for stage, rhs in (("", prm.gamma * h), ("relaxed", prm.gamma * np.maximum(h, 0.0))):
             if stage and (h >= 0).all():
                 break  # relaxing changes nothing
-            x = self._qp.solve_qp(big_p, lin, big_g, rhs, lb=lb, ub=ub, solver="clarabel")
+            with warnings.catch_warnings():  # an infeasible programme is reported as an event instead
+                warnings.simplefilter("ignore", UserWarning)
+                x = self._qp.solve_qp(big_p, lin, big_g, rhs, lb=lb, ub=ub, solver="clarabel")
             if x is not None and np.all(np.isfinite(x)):
                 return np.clip(np.asarray(x, dtype=float).reshape(n, 2), box.lower, box.upper), stage
         return None, "stop"
