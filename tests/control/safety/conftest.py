@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
+from formationlab.control.safety.protocol import SafetyContext
 from formationlab.core.geometry import wrap_angle
 from formationlab.core.models import unicycle_step
-from formationlab.control.safety.protocol import SafetyContext
 
 FOOT = (3.0, 2.0)  # the chapter's 3 m x 2 m vehicles
 #: Sum of two circumscribed radii: footprints cannot touch while the centres are farther apart.

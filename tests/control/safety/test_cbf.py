@@ -53,7 +53,8 @@ def test_same_inputs_give_the_same_commands(drive_case):
 
 def test_commands_stay_in_the_box(drive_case):
     _, cmd, _ = drive_case(cbf(), "head-on-offset", steps=160)
-    assert cmd[..., 0].min() >= -0.5 - 1e-9 and cmd[..., 0].max() <= 2.0 + 1e-9
+    assert cmd[..., 0].min() >= -0.5 - 1e-9
+    assert cmd[..., 0].max() <= 2.0 + 1e-9
     assert np.abs(cmd[..., 1]).max() <= 0.4 + 1e-9
 
 
@@ -78,7 +79,8 @@ def test_an_infeasible_programme_falls_back_and_says_so():
         0.0, poses, np.array([[2.0, 0.0], [2.0, 0.0]]), SafetyContext(np.tile([3.0, 2.0], (2, 1)))
     )
     fallbacks = [e for e in out.events if e.kind == "cbf_fallback"]
-    assert fallbacks and fallbacks[0].data["stage"] == "relaxed"
+    assert fallbacks
+    assert fallbacks[0].data["stage"] == "relaxed"
     assert fallbacks[0].robots == (0, 1)
     q = box.points(poses)
     qdot = box.to_point(poses, out.commands)

@@ -60,7 +60,8 @@ def test_a_robot_far_from_others_keeps_its_nominal_command():
 
 def test_commands_stay_in_the_box(drive_case):
     _, cmd, _ = drive_case(orca(), "head-on-offset")
-    assert cmd[..., 0].min() >= -0.5 and cmd[..., 0].max() <= 2.0
+    assert cmd[..., 0].min() >= -0.5
+    assert cmd[..., 0].max() <= 2.0
     assert np.abs(cmd[..., 1]).max() <= 0.4
 
 
