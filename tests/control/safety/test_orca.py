@@ -91,3 +91,11 @@ def test_a_missing_pyrvo_names_the_extra(monkeypatch):
     with pytest.raises(ScenarioError, match=r"safety.method = \"orca\": needs pyrvo: pip install") as err2:
         fl.load_scenario("fig5.8a", overrides={"safety.method": "orca"})
     assert "\n" not in str(err2.value)
+
+
+def test_a_leader_follower_run_can_choose_orca():
+    result, summary = fl.run_scenario(
+        fl.load_scenario("fig5.1a", overrides={"safety.method": "orca"}), rng=2, t_final=10.0
+    )
+    assert any(e["type"] == "orca_adjust" for e in result.events)
+    assert summary["min_separation"] > 0.3  # the 0.3 m vehicles' circles, 0.15 m each, stay apart
