@@ -95,5 +95,6 @@ def test_leader_follower_freeze_replays_through_controller_for():
 def test_bad_safety_method_is_rejected():
     import pytest
 
-    with pytest.raises(fl.ScenarioError, match=r"safety\.method = \"magic\": allowed: \"none\", \"freeze\", \"orca\", \"cbf\""):
+    allowed = r"safety\.method = \"magic\": allowed: \"none\", \"freeze\", \"orca\", \"cbf\""
+    with pytest.raises(fl.ScenarioError, match=allowed):
         fl.load_scenario("fig5.8a", overrides={"safety.method": "magic"})
