@@ -90,15 +90,24 @@ def min_separation(positions: ArrayLike, max_pairs: int = 4_000_000) -> float:
     return best
 
 
-def rectangles_overlap(a: ArrayLike, b: ArrayLike, length: float, width: float) -> NDArray[np.bool_]:
+def rectangles_overlap(
+    a: ArrayLike,
+    b: ArrayLike,
+    length: ArrayLike,
+    width: ArrayLike,
+    length_b: ArrayLike | None = None,
+    width_b: ArrayLike | None = None,
+) -> NDArray[np.bool_]:
     """Whether oriented rectangles centred on poses ``a`` and ``b`` overlap (separating-axis test).
 
     Parameters
     ----------
     a, b : array_like, shape (..., 3)
         Poses; each rectangle is ``length`` along its heading and ``width`` across, centred on the pose.
-    length, width : float
+    length, width : float or array_like broadcast to ``a[..., 0]``
         Vehicle footprint [m] (3 m x 2 m in the chapter's section 5.3).
+    length_b, width_b : float or array_like, optional
+        The footprints of ``b`` when they differ from those of ``a``.
 
     Returns
     -------
@@ -107,7 +116,9 @@ def rectangles_overlap(a: ArrayLike, b: ArrayLike, length: float, width: float) 
     """
     pa = np.asarray(a, dtype=float)
     pb = np.asarray(b, dtype=float)
-    h1, h2 = 0.5 * length, 0.5 * width
+    h1, h2 = 0.5 * np.asarray(length, dtype=float), 0.5 * np.asarray(width, dtype=float)
+    g1 = h1 if length_b is None else 0.5 * np.asarray(length_b, dtype=float)
+    g2 = h2 if width_b is None else 0.5 * np.asarray(width_b, dtype=float)
     axes = []
     for p in (pa, pb):
         c, s = np.cos(p[..., 2]), np.sin(p[..., 2])
@@ -117,6 +128,6 @@ def rectangles_overlap(a: ArrayLike, b: ArrayLike, length: float, width: float) 
     overlap = np.ones(np.broadcast_shapes(pa.shape[:-1], pb.shape[:-1]), dtype=bool)
     for n in axes:
         ra = h1 * np.abs((ua * n).sum(-1)) + h2 * np.abs((va * n).sum(-1))
-        rb = h1 * np.abs((ub * n).sum(-1)) + h2 * np.abs((vb * n).sum(-1))
+        rb = g1 * np.abs((ub * n).sum(-1)) + g2 * np.abs((vb * n).sum(-1))
         overlap &= np.abs((d * n).sum(-1)) < ra + rb
     return overlap

@@ -9,6 +9,7 @@ Euclidean distances between closed sets, 0 when they touch or overlap; the safet
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -21,6 +22,7 @@ __all__ = [
     "Polygon",
     "footprint_corners",
     "obstacle_distance",
+    "obstacle_from_dict",
     "point_polygon_distance",
     "polygon_distance",
     "rectangle",
@@ -53,6 +55,14 @@ class Polygon:
 
 
 Obstacle = Circle | Polygon
+
+
+def obstacle_from_dict(data: dict[str, Any]) -> Obstacle:
+    """The obstacle of its stored form (:meth:`Circle.as_dict`, :meth:`Polygon.as_dict`)."""
+    if data.get("shape") == "circle":
+        x, y = data["center"]
+        return Circle(float(x), float(y), float(data["radius"]))
+    return Polygon(np.asarray(data["vertices"], dtype=float))
 
 
 def rectangle(x: float, y: float, length: float, width: float, heading: float = 0.0) -> Polygon:

@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike
 
 from formationlab._typing import FloatArray
 from formationlab.core.geometry import min_separation, rectangles_overlap
+from formationlab.core.shapes import footprint_corners, obstacle_distance, obstacle_from_dict
 from formationlab.results.bounds import swarm_lower_bound
 from formationlab.results.trajectory import Trajectory
 
@@ -40,6 +41,8 @@ COMMON_KEYS: tuple[str, ...] = (
     "dt",
     "t_final",
     "min_separation",
+    "guard_interventions",
+    "obstacle_overlaps",
     "claims",
 )
 #: What a leader-follower summary adds.
@@ -153,25 +156,45 @@ def _leader_follower_metrics(result: Trajectory) -> dict[str, Any]:
 def overlap_steps(poses: FloatArray, footprints: ArrayLike) -> int:
     """Number of samples with at least one pair of overlapping vehicle rectangles.
 
-    ``footprints`` (N, 2): length and width of each vehicle (all equal here; per-vehicle sizes are
-    checked with the largest).
+    ``footprints`` (N, 2): length and width of each vehicle; a vehicle without area (a point robot)
+    overlaps nothing.
     """
     n = poses.shape[1]
     if n < 2:
         return 0
-    i, j = np.triu_indices(n, k=1)
     foot = np.asarray(footprints, dtype=float)
-    length, width = float(foot[:, 0].max()), float(foot[:, 1].max())
-    if length <= 0 or width <= 0:
+    i, j = np.triu_indices(n, k=1)
+    solid = (foot[i] > 0).all(axis=1) & (foot[j] > 0).all(axis=1)
+    i, j = i[solid], j[solid]
+    if i.size == 0:
         return 0
-    reach = math.hypot(length, width)
+    rho = 0.5 * np.hypot(foot[:, 0], foot[:, 1])
+    reach = rho[i] + rho[j]
     count = 0
     for frame in poses:
         d = frame[j, :2] - frame[i, :2]
         near = np.hypot(d[:, 0], d[:, 1]) < reach
-        if near.any() and rectangles_overlap(frame[i[near]], frame[j[near]], length, width).any():
-            count += 1
+        if near.any():
+            a, b = i[near], j[near]
+            hit = rectangles_overlap(frame[a], frame[b], foot[a, 0], foot[a, 1], foot[b, 0], foot[b, 1])
+            count += bool(hit.any())
     return count
+
+
+def obstacle_steps(poses: FloatArray, footprints: ArrayLike, obstacles: list[dict[str, Any]]) -> int:
+    """Number of samples where a footprint meets an obstacle (``obstacles`` as a run stores them)."""
+    if not obstacles:
+        return 0
+    corners = footprint_corners(poses, np.asarray(footprints, dtype=float))
+    hit = np.zeros(poses.shape[0], dtype=bool)
+    for ob in obstacles:
+        hit |= (obstacle_distance(corners, obstacle_from_dict(ob)) <= 0.0).any(axis=1)
+    return int(hit.sum())
+
+
+def _guard_count(events: list[dict[str, Any]]) -> int:
+    """Commands the hard guard changed over a run: one per robot of each ``guard`` event."""
+    return sum(len(e.get("robots", ())) for e in events if e.get("type") == "guard")
 
 
 def lower_bound_time(
@@ -252,6 +275,10 @@ def summarize(result: Trajectory, claims: list[dict[str, Any]] | None = None) ->
         "dt": result.dt,
         "t_final": float(result.t[-1]),
         "min_separation": _finite(min_separation(result.poses)),
+        "guard_interventions": _guard_count(result.events),
+        "obstacle_overlaps": obstacle_steps(
+            result.poses, result.footprints, list(result.meta.get("obstacles") or [])
+        ),
     }
     out.update(_swarm_metrics(result) if result.controller == "swarm" else _leader_follower_metrics(result))
     out["claims"] = claims or []
