@@ -141,12 +141,13 @@ def test_run_summary(run_dir: Path) -> None:
         assert summary["rms_error_after_settle"] <= summary["max_error_after_settle"]
     claims = summary["claims"]
     assert isinstance(claims, list)
-    assert [c["id"] for c in claims] == ["slots"]
+    assert [c["id"] for c in claims] == ["slots", "apart"]
     for c in claims:
         assert set(c) >= CLAIM_KEYS
         assert isinstance(c["passed"], bool)
-        assert c["threshold"] == 0.05
-        assert c["passed"] == (c["value"] is not None and c["value"] < c["threshold"])
+        assert c["threshold"] == {"slots": 0.05, "apart": 0.9}[c["id"]]
+        below = c["value"] is not None and c["value"] < c["threshold"]
+        assert c["passed"] == (below if c["compare"] == "<" else c["value"] is not None and not below)
 
 
 def test_run_prints_summary_and_written_files(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -263,11 +264,13 @@ def test_run_check(
 ) -> None:
     user = _user_file(tmp_path, "threshold = 0.05", f"threshold = {threshold}")
     out_dir = tmp_path / "out"
-    argv = ["run", str(user), "--out", str(out_dir), "--t-final", "3", "--no-plots"]
+    # 20 s: long enough for the "apart" claim (the robots start up to 0.5 m off their slots 1 m apart)
+    argv = ["run", str(user), "--out", str(out_dir), "--t-final", "20", "--no-plots"]
     code, out, _ = _main(capsys, *argv, *(["--check"] if check else []))
     assert code == expected_code
     _, summary = _load(out_dir)
-    (claim,) = summary["claims"]
+    claim, apart = summary["claims"]
+    assert apart["id"] == "apart" and apart["passed"]
     assert claim["id"] == "slots"
     assert claim["threshold"] == float(threshold)
     assert claim["passed"] is passed

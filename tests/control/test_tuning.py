@@ -185,11 +185,11 @@ def test_literal_reading_settles_later_than_one_step():
 
 
 C52 = {
-    "fig5.3": {"C5.2-1a", "C5.2-1b"},
+    "fig5.3": {"C5.2-1a", "C5.2-1b", "decay"},
     "fig5.4": {"C5.2-2a", "C5.2-2b", "C5.2-2c"},
     "fig5.5": {"C5.2-3a", "C5.2-3b"},
     "fig5.6": {"C5.2-4a", "C5.2-4b"},
-    "fig5.7": {"C5.2-5a", "C5.2-5b", "C5.2-5c"},
+    "fig5.7": {"C5.2-5a", "C5.2-5b", "C5.2-5c", "decay"},
 }
 
 

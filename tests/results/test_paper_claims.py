@@ -14,8 +14,8 @@ from formationlab.scenarios import load_scenario
 from formationlab.sim.simulation import Simulation
 
 EXPECTED = {
-    "fig5.1a": {"C5.1-1", "C5.1-2"},
-    "fig5.1b": {"C5.1-1", "C5.1-2", "C5.1-3"},
+    "fig5.1a": {"C5.1-1", "C5.1-2", "decay"},
+    "fig5.1b": {"C5.1-1", "C5.1-2", "C5.1-3", "decay"},
     "fig5.2a": {"C5.1-1", "C5.1-4a", "C5.1-4b"},
     "fig5.2b": {"C5.1-1", "C5.1-3", "C5.1-4a", "C5.1-4b"},
 }

@@ -16,7 +16,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formationlab._typing import FloatArray
-from formationlab.core.geometry import wrap_angle
 from formationlab.results.summary import overlap_steps
 from formationlab.results.trajectory import Trajectory
 
@@ -228,7 +227,8 @@ def turn_heading_peak_ratio(
     """Peak ``|e_theta|`` during the leader's turns over the peak in the second halves of its straights.
 
     Both after ``t_start`` (past the initial gathering). A ratio well above 1 says the heading-error peaks
-    coincide with the turns.
+    coincide with the turns. A turn peak below ``params["floor"]`` [rad] gives 0 (the claim fails): a ratio
+    of two round-off errors says nothing about the turns.
     """
     turn, straight = _turn_mask(result, result.t, second_half_straights=True)
     after = result.t >= params["t_start"]
@@ -236,6 +236,8 @@ def turn_heading_peak_ratio(
     a, b = eth[turn & after], eth[straight & after]
     if not a.size or not b.size:
         return math.nan
+    if float(a.max()) < float(params["floor"]):
+        return 0.0  # the peak in the turns is too small to be a tracking error (numerical noise)
     return float(a.max()) / float(b.max()) if b.max() > 0 else math.inf
 
 
@@ -259,6 +261,65 @@ def iae_ratio(result: Trajectory, params: Mapping[str, Any], ref: ReferenceRunne
     return own / other if other > 0 else (math.inf if own > 0 else 1.0)
 
 
+def min_separation(result: Trajectory, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
+    """Smallest distance [m] between two robots (the leader included) over the last ``window`` seconds.
+
+    The slots of a scheme are apart by construction (docs/theory.md §4.4), so converged robots must be
+    too; the printed column case 1 (erratum E4, ``L_j = L``) stacks every follower on one point and gives 0.
+    """
+    mask = result.t >= result.t[-1] - params["window"]
+    p = result.poses[mask, :, :2]
+    n = p.shape[1]
+    if n < 2:
+        return math.nan
+    i, j = np.triu_indices(n, k=1)
+    d = p[:, i] - p[:, j]
+    return float(np.hypot(d[..., 0], d[..., 1]).min())
+
+
+def _decay_segments(result: Trajectory, params: Mapping[str, Any]) -> list[float]:
+    """Observed over predicted e-folds of ``|e_x|``, ``|e_y|`` per follower (see :func:`decay_rate_error`)."""
+    err = np.abs(result["errors"][:, 1:, :2])
+    lam = result["lam"][:, 1:, :]
+    n_steps = lam.shape[0]
+    free = ~result["saturated"][:, 1:, :].any(axis=2) & (result.t[:-1] >= float(params["t_start"]))[:, None]
+    norm = np.hypot(err[..., 0], err[..., 1])
+    ratios = []
+    for j in range(err.shape[1]):
+        for c in range(2):
+            e = err[:, j, c]
+            good = free[:, j] & (e[:n_steps] > float(params["floor"]))
+            k = 0
+            while k < n_steps:
+                if not good[k]:
+                    k += 1
+                    continue
+                k0 = k
+                while k < n_steps and good[k]:
+                    k += 1
+                predicted = float(lam[k0:k, j, c].sum()) * result.dt
+                if predicted >= float(params["min_efolds"]) and e[k0] >= float(params["min_share"]) * norm[k0, j]:
+                    ratios.append(math.log(e[k0] / e[k]) / predicted)
+    return ratios
+
+
+def decay_rate_error(result: Trajectory, params: Mapping[str, Any], ref: ReferenceRunner | None) -> float:
+    """Largest relative miss of the rates ``lambda`` (2.16)-(2.17) by the decay of the tracking error.
+
+    With the law of (2.12)-(2.13) the errors obey ``e_x' = -lambda_x e_x``, ``e_y' = -lambda_y e_y`` while
+    no bound clips the command (docs/theory.md §5). For every follower and component, over each stretch
+    of samples after ``t_start`` that are unsaturated with ``|e| > floor`` [m], the observed e-folds
+    ``ln(|e(t_0)| / |e(t_1)|)`` are divided by the predicted ``sum lambda dt``. Stretches with fewer than
+    ``min_efolds`` predicted e-folds are skipped, and so are those where the component starts below
+    ``min_share`` of ``|(e_x, e_y)|``: the held command of a sampled run (ZOH) leaks a small part of the
+    larger component into the smaller one, which the floor alone does not hide. The value is the
+    largest ``|ratio - 1|`` (NaN if no stretch qualifies). The printed speed command (erratum E2,
+    ``law = "printed"``) couples ``e_y`` into ``v`` and misses the rates by tens of per cent.
+    """
+    ratios = _decay_segments(result, params)
+    return max(abs(r - 1.0) for r in ratios) if ratios else math.nan
+
+
 def reach_error(result: Trajectory, params: Mapping[str, Any], ref: Any) -> float:
     """Mean distance to the slots over the last window [m] (C5.3-1: reach, then track).
 
@@ -271,13 +332,29 @@ def reach_error(result: Trajectory, params: Mapping[str, Any], ref: Any) -> floa
     return float(result.slot_distance[last].mean())
 
 
-def heading_change_excess(result: Trajectory, params: Mapping[str, Any], ref: Any) -> float:
-    """Largest heading change per step outside releases, over ``gamma_max dt`` (C5.3-2: smooth paths)."""
-    dth = np.abs(wrap_angle(np.diff(result.poses[..., 2], axis=0)))
-    dth = np.where(result["released"], 0.0, dth)
-    bound = float(params["gamma_max"]) or float(result.meta.get("omega_max", 0.0))
-    limit = bound * result.dt
-    return float(dth.max() / limit) if limit > 0 else math.inf
+def _steady_steps(result: Trajectory) -> NDArray[np.bool_]:
+    """(T - 2, N): the command changes from step k to k + 1 that no release, freeze or unfreeze explains."""
+    rel, fr = result["released"], result["frozen"]
+    return ~(rel[1:] | rel[:-1] | (fr[1:] != fr[:-1]))
+
+
+def turn_rate_variation(result: Trajectory, params: Mapping[str, Any], ref: Any) -> float:
+    """Mean change of the turn-rate command per step over its bound, for the roughest vehicle (C5.3-2).
+
+    ``max_j mean_k |omega_{k+1,j} - omega_{k,j}| / omega_max`` over the steps whose change is not explained
+    by a release or by the vehicle freezing or unfreezing (both switch the command by rule, (4.15)-(4.16)).
+    The clamp (4.10) bounds it by 2 only (full turns alternating left and right); commands drawn at
+    random within the clamp give 2/3. ``omega_max`` is ``gamma_max`` for turn-rate steering and
+    ``v_max tan(gamma_max) / L_v`` for the bicycle; ``params["omega_max"] = 0`` takes the run's.
+    """
+    w = result.commands[..., 1]
+    if w.shape[0] < 2:
+        return math.nan
+    steady = _steady_steps(result)
+    change = np.where(steady, np.abs(np.diff(w, axis=0)), 0.0).sum(axis=0)
+    per_vehicle = change / np.maximum(steady.sum(axis=0), 1)
+    bound = float(params["omega_max"]) or float(result.meta.get("omega_max", 0.0))
+    return float(per_vehicle.max() / bound) if bound > 0 else math.inf
 
 
 def overlaps(result: Trajectory, params: Mapping[str, Any], ref: Any) -> float:
@@ -286,17 +363,33 @@ def overlaps(result: Trajectory, params: Mapping[str, Any], ref: Any) -> float:
 
 
 def unreleased_deadlocks(result: Trajectory, params: Mapping[str, Any], ref: Any) -> float:
-    """Dead-locks not released by a reverse move, plus vehicles still frozen at the end (C5.3-4).
+    """Dead-locks not released by a backward move, plus vehicles still frozen at the end (C5.3-4).
 
-    Every dead-lock must be released by a backward move and none may persist.
+    Counted from the record, not from the controller's intent: a ``deadlock`` (or ``starvation``) event
+    whose robots get no ``release`` event at the same time; a ``release`` of robot ``r`` whose recorded
+    speed command is never negative from that step until its ``release_end`` (or the end of the run),
+    which is what the printed ``v >= 0`` (erratum E15, ``v_rev = 0``) or a stopping safety stage gives;
+    and every vehicle frozen at the last step.
     """
     bad = 0
+    n_steps = result.commands.shape[0]
+    released_at: dict[int, set[int]] = {}
     for e in result.events:
         if e["type"] == "release":
+            released_at.setdefault(round(e["t"] / result.dt), set()).add(int(e["robots"][0]))
+    for e in result.events:
+        k = round(e["t"] / result.dt)
+        if e["type"] in ("deadlock", "starvation"):
+            bad += not released_at.get(k, set()) & {int(r) for r in e["robots"]}
+        elif e["type"] == "release":
             r = int(e["robots"][0])
-            k = round(e["t"] / result.dt)
-            if not (result.commands[k:, r, 0] < 0).any():
-                bad += 1
+            ends = [
+                round(x["t"] / result.dt)
+                for x in result.events
+                if x["type"] == "release_end" and int(x["robots"][0]) == r and x["t"] > e["t"]
+            ]
+            stop = min(ends, default=n_steps)
+            bad += not (result.commands[k:stop, r, 0] < 0).any()
     return float(bad + int(result["frozen"][-1].sum()))
 
 
@@ -363,8 +456,9 @@ _LEADER_FOLLOWER_KINDS: dict[str, ClaimKind] = {
     "turn_heading_peak_ratio": ClaimKind(
         turn_heading_peak_ratio,
         ">",
-        {"t_start": 30.0},
-        "peak |e_theta| in the leader's turns / peak in the second halves of its straights, after t_start",
+        {"t_start": 30.0, "floor": 0.01},
+        "peak |e_theta| in the leader's turns / peak in the second halves of its straights, after t_start"
+        " (0 if the turn peak is below floor [rad])",
     ),
     "violations_in_turns": ClaimKind(
         violations_in_turns, ">", {}, "fraction of the (2.18) violations that fall in the leader's turns"
@@ -377,6 +471,18 @@ _LEADER_FOLLOWER_KINDS: dict[str, ClaimKind] = {
     ),
     "path_length_ratio": ClaimKind(
         path_length_ratio, ">", {"reference": ""}, "followers' path length / the reference scenario's"
+    ),
+    "min_separation": ClaimKind(
+        min_separation,
+        ">",
+        {"window": 5.0},
+        "smallest distance [m] between two robots over the last `window` seconds",
+    ),
+    "decay_rate_error": ClaimKind(
+        decay_rate_error,
+        "<",
+        {"t_start": 0.0, "floor": 0.05, "min_efolds": 1.0, "min_share": 0.25},
+        "max |observed / predicted e-folds - 1| of |e_x|, |e_y| per follower while unsaturated and above floor",
     ),
     "loss_time_ratio": ClaimKind(
         loss_time_ratio,
@@ -391,16 +497,20 @@ _SWARM_KINDS: dict[str, ClaimKind] = {
     "reach_error": ClaimKind(
         reach_error, "<", {"window": 30.0}, "mean slot distance over the last window [m]", "swarm"
     ),
-    "heading_change_excess": ClaimKind(
-        heading_change_excess,
+    "turn_rate_variation": ClaimKind(
+        turn_rate_variation,
         "<",
-        {"gamma_max": 0.0},
-        "max heading change per step / (gamma_max dt), no releases",
+        {"omega_max": 0.0},
+        "roughest vehicle's mean |change of omega| per step / omega_max, outside releases and freeze switches",
         "swarm",
     ),
     "overlaps": ClaimKind(overlaps, "<", {}, "samples with overlapping vehicle rectangles", "swarm"),
     "unreleased_deadlocks": ClaimKind(
-        unreleased_deadlocks, "<", {}, "dead-locks not released by reversing", "swarm"
+        unreleased_deadlocks,
+        "<",
+        {},
+        "dead-locks without a release with v < 0 in the recorded commands, plus vehicles frozen at the end",
+        "swarm",
     ),
     "deadlocks": ClaimKind(deadlocks, ">", {}, "number of dead-locks detected", "swarm"),
     "reference_reaches": ClaimKind(
