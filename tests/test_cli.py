@@ -270,7 +270,8 @@ def test_run_check(
     assert code == expected_code
     _, summary = _load(out_dir)
     claim, apart = summary["claims"]
-    assert apart["id"] == "apart" and apart["passed"]
+    assert apart["id"] == "apart"
+    assert apart["passed"]
     assert claim["id"] == "slots"
     assert claim["threshold"] == float(threshold)
     assert claim["passed"] is passed

@@ -298,7 +298,10 @@ def _decay_segments(result: Trajectory, params: Mapping[str, Any]) -> list[float
                 while k < n_steps and good[k]:
                     k += 1
                 predicted = float(lam[k0:k, j, c].sum()) * result.dt
-                if predicted >= float(params["min_efolds"]) and e[k0] >= float(params["min_share"]) * norm[k0, j]:
+                if (
+                    predicted >= float(params["min_efolds"])
+                    and e[k0] >= float(params["min_share"]) * norm[k0, j]
+                ):
                     ratios.append(math.log(e[k0] / e[k]) / predicted)
     return ratios
 
@@ -335,7 +338,8 @@ def reach_error(result: Trajectory, params: Mapping[str, Any], ref: Any) -> floa
 def _steady_steps(result: Trajectory) -> NDArray[np.bool_]:
     """(T - 2, N): the command changes from step k to k + 1 that no release, freeze or unfreeze explains."""
     rel, fr = result["released"], result["frozen"]
-    return ~(rel[1:] | rel[:-1] | (fr[1:] != fr[:-1]))
+    steady: NDArray[np.bool_] = ~(rel[1:] | rel[:-1] | (fr[1:] != fr[:-1]))
+    return steady
 
 
 def turn_rate_variation(result: Trajectory, params: Mapping[str, Any], ref: Any) -> float:
@@ -482,7 +486,7 @@ _LEADER_FOLLOWER_KINDS: dict[str, ClaimKind] = {
         decay_rate_error,
         "<",
         {"t_start": 0.0, "floor": 0.05, "min_efolds": 1.0, "min_share": 0.25},
-        "max |observed / predicted e-folds - 1| of |e_x|, |e_y| per follower while unsaturated and above floor",
+        "max |observed / predicted e-folds - 1| of |e_x|, |e_y| per follower, unsaturated and above floor",
     ),
     "loss_time_ratio": ClaimKind(
         loss_time_ratio,
@@ -501,7 +505,7 @@ _SWARM_KINDS: dict[str, ClaimKind] = {
         turn_rate_variation,
         "<",
         {"omega_max": 0.0},
-        "roughest vehicle's mean |change of omega| per step / omega_max, outside releases and freeze switches",
+        "roughest vehicle's mean |change of omega| per step / omega_max, no releases or freeze switches",
         "swarm",
     ),
     "overlaps": ClaimKind(overlaps, "<", {}, "samples with overlapping vehicle rectangles", "swarm"),

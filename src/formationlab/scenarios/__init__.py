@@ -22,6 +22,7 @@ from formationlab.control.safety.freeze import BEARINGS, SafetyParams
 from formationlab.control.swarm import kernel as _swarm_kernel
 from formationlab.control.swarm.controller import (
     BACKENDS,
+    OBJECTIVES,
     PATTERNS,
     STEERING,
     MovingFormation,
@@ -378,6 +379,9 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
     backend = sw.string("backend", "numpy", choices=BACKENDS)
     if backend == "numba" and not _swarm_kernel.available():
         sw.fail("backend", backend, "needs numba, which is not installed: pip install 'formationlab[fast]'")
+    objective = sw.string("objective", "min", choices=OBJECTIVES)  # "printed": maximised, erratum E11
+    if objective == "printed" and backend == "numba":
+        sw.fail("objective", objective, "runs on backend 'numpy' only")
     try:
         params = SwarmParams(
             dt=dt,
@@ -396,6 +400,7 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
             min_release_steps=sw.integer("min_release_steps", 0, ge=0, what="shortest release [steps]"),
             safety=safety,
             backend="numba" if backend == "numba" else "numpy",
+            objective="printed" if objective == "printed" else "min",
         )
     except ValueError as exc:
         sw.fail("steering", steering, str(exc))

@@ -28,12 +28,22 @@ from formationlab.optim.pso import CLERC_KENNEDY, PSOOptions, check_stability, m
 
 log = logging.getLogger(__name__)
 
-__all__ = ["BACKENDS", "STEERING", "MovingFormation", "SwarmController", "SwarmParams", "pattern_slots"]
+__all__ = [
+    "BACKENDS",
+    "OBJECTIVES",
+    "STEERING",
+    "MovingFormation",
+    "SwarmController",
+    "SwarmParams",
+    "pattern_slots",
+]
 
 Steering = Literal["turn-rate", "bicycle"]
 STEERING: tuple[str, ...] = ("turn-rate", "bicycle")
 Backend = Literal["numpy", "numba"]
 BACKENDS: tuple[str, ...] = ("numpy", "numba")
+Objective = Literal["min", "printed"]
+OBJECTIVES: tuple[str, ...] = ("min", "printed")
 PATTERNS: tuple[str, ...] = ("line", "wedge", "column", "diamond")
 NUMBA_MISSING = "backend 'numba' needs numba, which is not installed: pip install 'formationlab[fast]'"
 
@@ -135,6 +145,10 @@ class SwarmParams:
         robots and particles (needs the optional numba, ``pip install 'formationlab[fast]'``). Both draw
         the same random numbers and do the same arithmetic, so they give the same commands up to rare
         last-bit differences of the math library.
+    objective : {"min", "printed"}
+        ``min`` (default): the PSO minimises the fitness (4.6), a cost (erratum E11). ``printed``: it
+        maximises it, as (4.7)-(4.8) are printed; the robots then drive away from their slots. numpy
+        backend only.
     """
 
     dt: float = 0.25
@@ -156,6 +170,7 @@ class SwarmParams:
     min_release_steps: int = 0
     safety: SafetyParams = field(default_factory=SafetyParams)
     backend: Backend = "numpy"
+    objective: Objective = "min"
 
     def __post_init__(self) -> None:
         if self.steering not in STEERING:
@@ -164,6 +179,10 @@ class SwarmParams:
             raise ValueError(f"backend {self.backend!r}: allowed {', '.join(BACKENDS)}")
         if self.backend == "numba" and not _swarm_kernel.available():
             raise ValueError(NUMBA_MISSING)
+        if self.objective not in OBJECTIVES:
+            raise ValueError(f"objective {self.objective!r}: allowed {', '.join(OBJECTIVES)}")
+        if self.objective == "printed" and self.backend == "numba":
+            raise ValueError("objective 'printed' (erratum E11) runs on backend 'numpy' only, not 'numba'")
         if not (self.dt > 0 and self.v_max > 0 and self.gamma_max > 0 and self.v_rev >= 0):
             raise ValueError("dt, v_max and gamma_max must be > 0 and v_rev >= 0")
         if self.steering == "bicycle" and not self.gamma_max < np.pi / 2:
@@ -326,8 +345,15 @@ class SwarmController:
             return _swarm_kernel.swarm_pso(
                 terms, lo, hi, self.u_prev, self.rng, opt.n_particles, opt.max_iter, consts, bicycle
             )
+        cost = cost_function(terms, prm.particles, prm.dt, length, prm.angle_weight, bicycle)
+        if prm.objective == "printed":  # maximise the fitness as (4.7)-(4.8) are printed (erratum E11)
+            fitness = cost
+
+            def cost(u: FloatArray) -> FloatArray:
+                return -fitness(u)
+
         res = minimize(
-            cost_function(terms, prm.particles, prm.dt, length, prm.angle_weight, bicycle),
+            cost,
             lo,
             hi,
             options=opt,
