@@ -521,7 +521,7 @@ BAD_CASES: list[object] = [
     ),
     pytest.param(
         SL_LINE_2,
-        _r("window = 5.0", "window = -5.0"),
+        _r('kind = "final_slot_error"\nwindow = 5.0', 'kind = "final_slot_error"\nwindow = -5.0'),
         "claims[0].window",
         "-5.0",
         (">= 0",),
