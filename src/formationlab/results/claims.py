@@ -288,7 +288,8 @@ def _decay_segments(result: Trajectory, params: Mapping[str, Any]) -> list[float
     for j in range(err.shape[1]):
         for c in range(2):
             e = err[:, j, c]
-            good = free[:, j] & (e[:n_steps] > float(params["floor"]))
+            big = e[:n_steps] >= float(params["min_share"]) * norm[:n_steps, j]
+            good = free[:, j] & (e[:n_steps] > float(params["floor"])) & big
             k = 0
             while k < n_steps:
                 if not good[k]:
@@ -298,10 +299,7 @@ def _decay_segments(result: Trajectory, params: Mapping[str, Any]) -> list[float
                 while k < n_steps and good[k]:
                     k += 1
                 predicted = float(lam[k0:k, j, c].sum()) * result.dt
-                if (
-                    predicted >= float(params["min_efolds"])
-                    and e[k0] >= float(params["min_share"]) * norm[k0, j]
-                ):
+                if predicted >= float(params["min_efolds"]):
                     ratios.append(math.log(e[k0] / e[k]) / predicted)
     return ratios
 
@@ -313,7 +311,7 @@ def decay_rate_error(result: Trajectory, params: Mapping[str, Any], ref: Referen
     no bound clips the command (docs/theory.md §5). For every follower and component, over each stretch
     of samples after ``t_start`` that are unsaturated with ``|e| > floor`` [m], the observed e-folds
     ``ln(|e(t_0)| / |e(t_1)|)`` are divided by the predicted ``sum lambda dt``. Stretches with fewer than
-    ``min_efolds`` predicted e-folds are skipped, and so are those where the component starts below
+    ``min_efolds`` predicted e-folds are skipped, and a stretch also ends where the component falls below
     ``min_share`` of ``|(e_x, e_y)|``: the held command of a sampled run (ZOH) leaks a small part of the
     larger component into the smaller one, which the floor alone does not hide. The value is the
     largest ``|ratio - 1|`` (NaN if no stretch qualifies). The printed speed command (erratum E2,
