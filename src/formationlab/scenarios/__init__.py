@@ -23,10 +23,12 @@ from formationlab.control.swarm import kernel as _swarm_kernel
 from formationlab.control.swarm.controller import (
     BACKENDS,
     PATTERNS,
+    SPEED_PROFILES,
     STEERING,
     MovingFormation,
     SwarmParams,
     pattern_slots,
+    slot_speeds,
 )
 from formationlab.control.tuning import TUNING_MODES, TuningSpec
 from formationlab.core.assignment import ASSIGNMENTS
@@ -51,6 +53,7 @@ __all__ = [
     "builtin_text",
     "load_scenario",
     "parse_scenario",
+    "size_scale",
 ]
 
 InitialMode = Literal["slots", "random", "poses"]
@@ -334,22 +337,31 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
         slots0 = pattern_slots(pattern, m, spacing)
     v_first = form.number("speed_first", 0.40, ge=0.0, what="speed of slot 1 along +x [m/s]")
     v_last = form.number("speed_last", 0.55, ge=0.0, what="speed of the last slot along +x [m/s]")
+    profile = form.string("speed_profile", "lateral", choices=SPEED_PROFILES)
     change_time = form.number("change_time", math.inf, gt=0.0, allow_inf=True, what="pattern change time [s]")
     new_pattern = form.string("change_to", "", choices=(*PATTERNS, ""))
     if math.isfinite(change_time) != bool(new_pattern):
         form.fail("change_to", new_pattern, "give change_time and change_to together")
     form.finish()
+    new_slots = pattern_slots(new_pattern, m, spacing) if new_pattern else None
+    k = _size_scale(top, m, slots0 if new_slots is None else np.vstack([slots0, new_slots]))
+    if k != 1.0:
+        t_final *= k
+        try:
+            check_run_size(m, t_final, dt)
+        except ValueError as exc:
+            top.fail("scale", k, str(exc))
     formation = MovingFormation(
         slots=slots0,
-        speeds=np.linspace(v_first, v_last, m),
+        speeds=slot_speeds(slots0, v_first, v_last, profile),
         change_time=change_time,
-        new_slots=pattern_slots(new_pattern, m, spacing) if new_pattern else None,
+        new_slots=new_slots,
     )
 
     init = top.table("initial")
     mode = init.string("mode", "region", choices=("region", "poses"))
-    xr = init.numbers("x", 2, [-68.0, -45.0], what="[x_min, x_max] [m]")
-    yr = init.numbers("y", 2, [-30.0, 30.0], what="[y_min, y_max] [m]")
+    xr = [k * v for v in init.numbers("x", 2, [-68.0, -45.0], what="[x_min, x_max] [m]")]
+    yr = [k * v for v in init.numbers("y", 2, [-30.0, 30.0], what="[y_min, y_max] [m]")]
     if not (xr[0] <= xr[1] and yr[0] <= yr[1]):
         init.fail("x", [xr, yr], "need x_min <= x_max and y_min <= y_max")
     sep = init.number("min_separation", 8.0, ge=0.0, what="smallest distance between start positions [m]")
@@ -373,6 +385,7 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
         bearing="absolute"
         if sw.string("bearing", "relative", choices=BEARINGS) == "absolute"
         else "relative",
+        close_range=sw.number("close_range", 0.0, ge=0.0, what="close-range half-plane block [m]"),
     )
     steering = sw.string("steering", "turn-rate", choices=STEERING)
     backend = sw.string("backend", "numpy", choices=BACKENDS)
@@ -394,6 +407,8 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
             cycles=bool(sw.raw("cycles", False)),
             starvation_steps=sw.integer("starvation_steps", 0, ge=0, what="frozen steps before a release"),
             min_release_steps=sw.integer("min_release_steps", 0, ge=0, what="shortest release [steps]"),
+            swap_steps=sw.integer("swap_steps", 0, ge=0, le=100_000, what="frozen steps before a slot swap"),
+            swap_tolerance=sw.number("swap_tolerance", 3.0, ge=0.0, what="allowed growth of a swap [m]"),
             safety=safety,
             backend="numba" if backend == "numba" else "numpy",
         )
@@ -401,7 +416,7 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
         sw.fail("steering", steering, str(exc))
     assignment = sw.string("assignment", "hungarian", choices=ASSIGNMENTS)
     radius = sw.number("radius", 3.0, gt=0.0, what="reach radius for the establishment time [m]")
-    site = sw.number("site", 70.0, gt=0.0, what="site half-width [m]")
+    site = k * sw.number("site", 70.0, gt=0.0, what="site half-width [m]")
     for key in ("rotate_when_frozen", "cycles"):
         if not isinstance(sw.data.get(key, True), bool):
             sw.fail(key, sw.data[key], "expected true or false")
@@ -431,6 +446,31 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
         source=source,
         safety=safety_spec,
     )
+
+
+#: The chapter's group: 7 vehicles whose line spans 60 m (docs/swarm-control.md, larger groups).
+CHAPTER_COUNT = 7
+CHAPTER_EXTENT = 60.0
+
+
+def size_scale(m: int, slots: FloatArray) -> float:
+    """The ``scale = "auto"`` factor: ``max(1, sqrt(m / 7), extent / 60 m)``.
+
+    ``extent`` is the larger side of the slots' bounding box. The start region, the site and
+    ``t_final`` of a swarm scenario are given for the chapter's 7 vehicles; multiplied by this factor,
+    a larger group keeps the chapter's density of start positions and the proportion between the
+    formation, the region and the site, and gets time in proportion to the longer distances.
+    """
+    s = np.asarray(slots, dtype=float)
+    extent = float(np.ptp(s, axis=0).max()) if s.size else 0.0
+    return max(1.0, math.sqrt(m / CHAPTER_COUNT), extent / CHAPTER_EXTENT)
+
+
+def _size_scale(top: TableReader, m: int, slots: FloatArray) -> float:
+    raw = top.raw("scale", "auto")
+    if raw == "auto":
+        return size_scale(m, slots)
+    return top.number("scale", gt=0.0, what='"auto" or a factor > 0 for the region, site and t_final')
 
 
 def _points(tab: TableReader, key: str, raw: Any, m: int, width: int = 2) -> FloatArray:

@@ -46,6 +46,12 @@ class SafetyParams:
         Half-angle of the blocking cone [rad], pi/3 in (4.14).
     bearing : {"relative", "absolute"}
         Bearing of (4.12) relative to the robot's heading (default, E12) or absolute (as printed).
+    close_range : float
+        Extension [m]: closer than this, a robot is also blocked by any robot in its front half-plane
+        (``|bearing| < close_cone``), so that two robots that close in side by side, each outside the
+        other's cone, freeze and are released as a dead-lock (0: off, the chapter's rule).
+    close_cone : float
+        Half-angle [rad] of the close-range rule, pi/2 (the front half-plane).
     """
 
     vehicle_length: float = 3.0
@@ -53,12 +59,16 @@ class SafetyParams:
     k_f: float = 0.05
     cone: float = np.pi / 3
     bearing: Bearing = "relative"
+    close_range: float = 0.0
+    close_cone: float = np.pi / 2
 
     def __post_init__(self) -> None:
         if self.bearing not in BEARINGS:
             raise ValueError(f"bearing {self.bearing!r}: allowed {', '.join(BEARINGS)}")
         if not (self.vehicle_length > 0 and self.s_safe >= 0 and self.k_f >= 0 and 0 < self.cone <= np.pi):
             raise ValueError("vehicle_length > 0, s_safe >= 0, k_f >= 0 and 0 < cone <= pi are required")
+        if not (self.close_range >= 0 and 0 < self.close_cone <= np.pi):
+            raise ValueError("close_range >= 0 and 0 < close_cone <= pi are required")
 
 
 def blocking_pairs(poses: ArrayLike, slot_distance: ArrayLike, params: SafetyParams) -> NDArray[np.bool_]:
@@ -92,12 +102,15 @@ def blocking_pairs(poses: ArrayLike, slot_distance: ArrayLike, params: SafetyPar
         if params.bearing == "relative":
             bearing = wrap_angle(bearing - p[:, 2:3])
         out: NDArray[np.bool_] = (dist < radius[:, None]) & (np.abs(bearing) < params.cone)
+        if params.close_range > 0:
+            out |= (dist < params.close_range) & (np.abs(bearing) < params.close_cone)
         out.flat[:: m + 1] = False  # a robot does not block itself
         return out
     from scipy.spatial import cKDTree
 
     # each robot's own radius: neighbours within it, found in O(m log m) rather than O(m^2)
-    near = cKDTree(p[:, :2]).query_ball_point(p[:, :2], r=radius, return_sorted=False)
+    reach = np.maximum(radius, params.close_range)
+    near = cKDTree(p[:, :2]).query_ball_point(p[:, :2], r=reach, return_sorted=False)
     counts = np.fromiter((len(n) for n in near), dtype=np.int64, count=m)
     i = np.repeat(np.arange(m), counts)
     j = np.fromiter((k for n in near for k in n), dtype=np.int64, count=int(counts.sum()))
@@ -109,6 +122,8 @@ def blocking_pairs(poses: ArrayLike, slot_distance: ArrayLike, params: SafetyPar
     if params.bearing == "relative":
         bearing = wrap_angle(bearing - p[i, 2])
     hit = (dist < radius[i]) & (np.abs(bearing) < params.cone)
+    if params.close_range > 0:
+        hit |= (dist < params.close_range) & (np.abs(bearing) < params.close_cone)
     out = np.zeros((m, m), dtype=bool)
     out[i[hit], j[hit]] = True
     return out

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from formationlab._typing import FloatArray
 from formationlab.control.protocol import Event, StepRecord
@@ -28,13 +28,24 @@ from formationlab.optim.pso import CLERC_KENNEDY, PSOOptions, check_stability, m
 
 log = logging.getLogger(__name__)
 
-__all__ = ["BACKENDS", "STEERING", "MovingFormation", "SwarmController", "SwarmParams", "pattern_slots"]
+__all__ = [
+    "BACKENDS",
+    "SPEED_PROFILES",
+    "STEERING",
+    "MovingFormation",
+    "SwarmController",
+    "SwarmParams",
+    "pattern_slots",
+    "slot_speeds",
+]
 
 Steering = Literal["turn-rate", "bicycle"]
 STEERING: tuple[str, ...] = ("turn-rate", "bicycle")
 Backend = Literal["numpy", "numba"]
 BACKENDS: tuple[str, ...] = ("numpy", "numba")
 PATTERNS: tuple[str, ...] = ("line", "wedge", "column", "diamond")
+SpeedProfile = Literal["index", "lateral", "uniform"]
+SPEED_PROFILES: tuple[str, ...] = ("lateral", "index", "uniform")
 NUMBA_MISSING = "backend 'numba' needs numba, which is not installed: pip install 'formationlab[fast]'"
 
 
@@ -61,6 +72,33 @@ def pattern_slots(pattern: str, m: int, spacing: float = 10.0) -> FloatArray:
         out[0] = 0.0
         return out
     raise ValueError(f"pattern {pattern!r}: allowed {', '.join(PATTERNS)}")
+
+
+def slot_speeds(slots: ArrayLike, first: float, last: float, profile: str = "lateral") -> FloatArray:
+    """Speed of each slot along +x (m,), from ``first`` (slot 1, on top) to ``last`` (docs/swarm-control.md).
+
+    * ``index``: the chapter's profile, linear in the slot's number, ``first`` ... ``last``. Slots that
+      lie one behind the other (a column, a diamond's middle row) then move at different speeds and drive
+      into each other.
+    * ``lateral``: linear in the slot's lateral position ``y``: the top slot moves at ``first``, the
+      bottom one at ``last``, and slots with the same ``y`` at the same speed, so that no two slots of
+      one row close up. All slots on one row (a column): all at ``(first + last) / 2``. For the line and
+      the wedge this is the chapter's profile, and then the chapter's values are returned as they are.
+    * ``uniform``: every slot at ``(first + last) / 2``.
+    """
+    y = np.asarray(slots, dtype=float)[:, 1]
+    m = y.shape[0]
+    chapter = np.linspace(first, last, m)
+    if profile == "index":
+        return chapter
+    if profile not in SPEED_PROFILES:
+        raise ValueError(f"speed profile {profile!r}: allowed {', '.join(SPEED_PROFILES)}")
+    mean = np.full(m, 0.5 * (first + last))
+    span = float(y.max() - y.min()) if m else 0.0
+    if profile == "uniform" or span <= 1e-9 * max(1.0, float(np.abs(y).max())):
+        return mean
+    lateral = first + (y.max() - y) / span * (last - first)
+    return chapter if np.allclose(lateral, chapter, rtol=0.0, atol=1e-12) else lateral
 
 
 @dataclass(frozen=True)
@@ -129,6 +167,12 @@ class SwarmParams:
         Extension: release a robot frozen for more than this many steps (0: off).
     min_release_steps : int
         Extension: a release lasts at least this many steps.
+    swap_steps : int
+        Extension: a robot frozen for this many steps by a blocker that lies on its way (nearer to the
+        robot's slot than the robot) swaps slots with it, when that does not lengthen the two robots'
+        distances by more than ``swap_tolerance`` (0: off; docs/swarm-control.md).
+    swap_tolerance : float
+        Allowed growth of the summed distance of a swap [m].
     safety : SafetyParams
     backend : {"numpy", "numba"}
         How the PSO of a step is computed: batched numpy operations (default), or one compiled loop over
@@ -154,6 +198,8 @@ class SwarmParams:
     cycles: bool = False
     starvation_steps: int = 0
     min_release_steps: int = 0
+    swap_steps: int = 0
+    swap_tolerance: float = 3.0
     safety: SafetyParams = field(default_factory=SafetyParams)
     backend: Backend = "numpy"
 
@@ -166,6 +212,8 @@ class SwarmParams:
             raise ValueError(NUMBA_MISSING)
         if not (self.dt > 0 and self.v_max > 0 and self.gamma_max > 0 and self.v_rev >= 0):
             raise ValueError("dt, v_max and gamma_max must be > 0 and v_rev >= 0")
+        if not (self.swap_steps >= 0 and self.swap_tolerance >= 0):
+            raise ValueError("swap_steps and swap_tolerance must be >= 0")
         if self.steering == "bicycle" and not self.gamma_max < np.pi / 2:
             raise ValueError(f"gamma_max = {self.gamma_max}: a steering angle must be < pi/2")
         if self.steering == "bicycle":
@@ -273,6 +321,7 @@ class SwarmController:
         self.u_prev = np.zeros((0, 2))
         self._changed = False
         self._pending: list[Event] = []
+        self._stuck = np.zeros(0, dtype=np.int64)
 
     def _assign(self, t: float, poses: FloatArray) -> Assignment:
         chosen = assign(poses, self.formation.at(t), self.assignment_rule)
@@ -292,6 +341,7 @@ class SwarmController:
         self._changed = False
         self.first_assignment = self._assign(0.0, p)
         self.u_prev = np.zeros((m, 2))
+        self._stuck = np.zeros(m, dtype=np.int64)
         self.safety.reset(m)
         given = self._given_footprints
         self.footprints = np.tile([self.p.safety.vehicle_length, 2.0], (m, 1)) if given is None else given
@@ -336,6 +386,44 @@ class SwarmController:
         )
         return np.asarray(res.x, dtype=float)
 
+    def _swap_blocked(
+        self, t: float, p: FloatArray, frozen: NDArray[np.bool_], block: NDArray[np.bool_] | None
+    ) -> list[Event]:
+        """Swap the slots of robots frozen ``swap_steps`` steps with a blocker on their way (from ``t + dt``).
+
+        Robot ``i``, frozen by ``j``, takes ``j``'s slot and ``j`` takes ``i``'s when ``j`` is nearer to
+        ``i``'s slot than ``i`` is, ``j``'s slot is nearer to ``i`` than its own, and the two distances
+        together grow by at most ``swap_tolerance``. Robots are examined in order, each swaps at most
+        once a step, and the counters of both restart.
+        """
+        self._stuck = np.where(frozen, self._stuck + 1, 0)
+        if block is None:
+            return []
+        slots = self.formation.at(t)
+        events: list[Event] = []
+        done: set[int] = set()
+        tol = self.p.swap_tolerance
+        for i in np.flatnonzero(self._stuck >= self.p.swap_steps).tolist():
+            if i in done:
+                continue
+            for j in np.flatnonzero(block[i]).tolist():
+                if j in done:
+                    continue
+                si, sj = slots[self.slot_of[i]], slots[self.slot_of[j]]
+                d_ii = float(np.hypot(*(p[i, :2] - si)))
+                d_jj = float(np.hypot(*(p[j, :2] - sj)))
+                d_ij = float(np.hypot(*(p[i, :2] - sj)))
+                d_ji = float(np.hypot(*(p[j, :2] - si)))
+                if d_ji < d_ii and d_ij < d_ii and d_ij + d_ji <= d_ii + d_jj + tol:
+                    a, b = int(self.slot_of[i]), int(self.slot_of[j])
+                    self.slot_of = self.slot_of.copy()
+                    self.slot_of[i], self.slot_of[j] = b, a
+                    self._stuck[i] = self._stuck[j] = 0
+                    done |= {i, j}
+                    events.append(Event(t, "swap", (i, j), {"slots": [b, a]}))
+                    break
+        return events
+
     def step(self, t: float, poses: ArrayLike) -> tuple[FloatArray, StepRecord]:
         """Commands ``(m, 2)`` as ``(v, omega)`` over ``[t, t + dt)``, and the step's record.
 
@@ -361,7 +449,8 @@ class SwarmController:
         if prm.steering != "turn-rate":
             nominal[:, 1] = prm.turn_rate(u_star[:, 0], u_star[:, 1])
         out = self.safety.filter(t, p, nominal, SafetyContext(self.footprints, d_now))
-        events = (*self._pending, *out.events)
+        swaps = self._swap_blocked(t, p, out.frozen, out.block) if prm.swap_steps > 0 else []
+        events = (*self._pending, *out.events, *swaps)
         self._pending = []
         m = p.shape[0]
         record = StepRecord(
