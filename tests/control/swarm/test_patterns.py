@@ -1,0 +1,233 @@
+"""Every pattern forms (docs/swarm-control.md, "Patterns beyond the line and the wedge").
+
+Slot speeds that keep the slots apart, slot swaps of robots frozen behind a blocker on their way, the
+close-range block, and the scaling of the region, site and duration with the group.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pytest
+
+from formationlab.control.safety.freeze import SafetyParams, blocking_pairs
+from formationlab.control.swarm.controller import MovingFormation, SwarmParams, pattern_slots, slot_speeds
+from formationlab.scenarios import ScenarioError, load_scenario, size_scale
+
+REGIONS = {
+    "left": ([-68.0, -45.0], [-30.0, 30.0]),
+    "top-left": ([-68.0, -35.0], [35.0, 68.0]),
+    "bottom-left": ([-68.0, -35.0], [-68.0, -35.0]),
+    "everywhere": ([-68.0, 68.0], [-68.0, 68.0]),
+}
+
+
+def _min_slot_gap(formation: MovingFormation, t: float) -> float:
+    s = formation.at(t)
+    d = np.hypot(*(s[:, None, :] - s[None, :, :]).transpose(2, 0, 1))
+    return float(d[np.triu_indices(len(s), 1)].min())
+
+
+# --- slot speeds ------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("pattern", ["line", "wedge"])
+@pytest.mark.parametrize("m", [2, 7, 12, 20, 50])
+def test_lateral_profile_is_the_chapters_for_line_and_wedge(pattern: str, m: int) -> None:
+    slots = pattern_slots(pattern, m)
+    np.testing.assert_array_equal(slot_speeds(slots, 0.40, 0.55), np.linspace(0.40, 0.55, m))
+
+
+@pytest.mark.parametrize("pattern", ["column", "diamond"])
+def test_index_profile_drives_slots_into_each_other_and_the_lateral_one_does_not(pattern: str) -> None:
+    slots = pattern_slots(pattern, 7)
+    gap0 = _min_slot_gap(MovingFormation(slots, slot_speeds(slots, 0.4, 0.55, "lateral")), 0.0)
+    assert gap0 == pytest.approx(10.0)
+    chapter = MovingFormation(slots, slot_speeds(slots, 0.4, 0.55, "index"))
+    lateral = MovingFormation(slots, slot_speeds(slots, 0.4, 0.55, "lateral"))
+    # the chapter's profile: a slower slot 10 m ahead of a faster one on the same row
+    assert _min_slot_gap(chapter, 120.0) < 7.5  # inside the freeze radius s_safe L_v
+    for t in (0.0, 120.0, 1000.0):
+        assert _min_slot_gap(lateral, t) >= gap0 - 1e-9
+
+
+def test_lateral_profile_rows_share_a_speed() -> None:
+    slots = pattern_slots("diamond", 13)
+    v = slot_speeds(slots, 0.4, 0.55)
+    for y in np.unique(slots[:, 1]):
+        assert np.ptp(v[slots[:, 1] == y]) == 0.0
+    assert v[np.argmax(slots[:, 1])] == 0.4
+    assert v[np.argmin(slots[:, 1])] == pytest.approx(0.55)
+    np.testing.assert_allclose(slot_speeds(pattern_slots("column", 5), 0.4, 0.55), np.full(5, 0.475))
+    np.testing.assert_allclose(slot_speeds(slots, 0.4, 0.55, "uniform"), np.full(13, 0.475))
+    with pytest.raises(ValueError, match="speed profile 'fast'"):
+        slot_speeds(slots, 0.4, 0.55, "fast")
+
+
+def test_scenario_speed_profile_field() -> None:
+    col = load_scenario("fig5.8a", overrides={"formation.pattern": "column"})
+    np.testing.assert_allclose(col.formation.speeds, np.full(7, 0.475))
+    printed = load_scenario(
+        "fig5.8a", overrides={"formation.pattern": "column", "formation.speed_profile": "index"}
+    )
+    np.testing.assert_array_equal(printed.formation.speeds, np.linspace(0.4, 0.55, 7))
+    with pytest.raises(ScenarioError, match="formation.speed_profile"):
+        load_scenario("fig5.8a", overrides={"formation.speed_profile": "fast"})
+
+
+# --- the close-range block ------------------------------------------------------------------------------
+
+
+def test_close_range_blocks_a_side_by_side_pair_that_the_cone_misses() -> None:
+    # Measured in a column run: two robots 2.6 m apart, each at 68-78 degrees off the other's heading.
+    poses = np.array([[-51.01, -6.95, 0.56], [-48.89, -8.49, 1.15]])
+    chapter = blocking_pairs(poses, np.zeros(2), SafetyParams())
+    assert not chapter.any()
+    close = blocking_pairs(poses, np.zeros(2), SafetyParams(close_range=5.0))
+    assert close[0, 1]
+    assert close[1, 0]  # a mutual pair: a dead-lock, released by reversing
+    behind = np.array([[0.0, 0.0, 0.0], [-3.0, 0.0, 0.0]])  # robot 1 directly behind robot 0
+    assert blocking_pairs(behind, np.zeros(2), SafetyParams(close_range=5.0)).tolist() == [
+        [False, False],
+        [True, False],
+    ]
+
+
+@pytest.mark.parametrize("m", [9, 65, 200])  # the dense check and the k-d tree
+def test_close_range_dense_and_tree_agree_with_a_pairwise_reference(m: int) -> None:
+    rng = np.random.default_rng(m)
+    poses = np.column_stack([rng.uniform(-15, 15, (m, 2)) * math.sqrt(m / 9), rng.uniform(-np.pi, np.pi, m)])
+    prm = SafetyParams(close_range=6.0, s_safe=0.5)  # the close range reaches beyond the cone's radius
+    got = blocking_pairs(poses, np.zeros(m), prm)
+    ref = np.zeros((m, m), dtype=bool)
+    for i in range(m):
+        for j in range(m):
+            if i == j:
+                continue
+            dx, dy = poses[j, :2] - poses[i, :2]
+            d = math.hypot(dx, dy)
+            b = abs(math.remainder(math.atan2(dy, dx) - poses[i, 2], 2 * math.pi))
+            ref[i, j] = (d < 1.5 and b < math.pi / 3) or (d < 6.0 and b < math.pi / 2)
+    assert (got == ref).all()
+
+
+# --- slot swaps -------------------------------------------------------------------------------------------
+
+
+def test_a_robot_stuck_behind_one_on_its_slot_swaps_slots(swarm_controller: Callable[..., Any]) -> None:
+    # Robot 0 sits on slot 1 at (-10, 0); robot 1, 8 m behind it, must get to slot 0 at (0, 0).
+    poses = np.array([[-10.0, 0.0, 0.0], [-18.0, 0.0, 0.0]])
+    slots = [[0.0, 0.0], [-10.0, 0.0]]
+    for steps, swapped in ((0, False), (3, True)):
+        prm = SwarmParams(swap_steps=steps)
+        ctrl, _ = swarm_controller(prm, slots, assignment="given")
+        ctrl.reset(poses)
+        ctrl.slot_of = np.array([1, 0])
+        events = []
+        for k in range(6):
+            _, rec = ctrl.step(k * prm.dt, poses)  # the robots are kept where they are
+            if not events:
+                assert rec.frozen[1]  # robot 1 is held behind robot 0
+            events += [e for e in rec.events if e.kind == "swap"]
+        assert bool(events) == swapped
+        if swapped:
+            assert [(e.t, e.robots) for e in events] == [(2 * prm.dt, (1, 0))]  # after 3 frozen steps
+            assert ctrl.slot_of.tolist() == [0, 1]  # and it does not swap back
+        else:
+            assert ctrl.slot_of.tolist() == [1, 0]
+
+
+def test_no_swap_when_the_blocker_is_not_on_the_way(swarm_controller: Callable[..., Any]) -> None:
+    # Robot 1 is frozen by robot 0, but its slot lies behind it: robot 0 is farther from it.
+    poses = np.array([[-10.0, 0.0, 0.0], [-18.0, 0.0, 0.0]])
+    prm = SwarmParams(swap_steps=1)
+    ctrl, _ = swarm_controller(prm, [[0.0, 0.0], [-40.0, 0.0]], assignment="given")
+    ctrl.reset(poses)
+    for k in range(4):
+        _, rec = ctrl.step(k * prm.dt, poses)
+        assert not [e for e in rec.events if e.kind == "swap"]
+    assert ctrl.slot_of.tolist() == [0, 1]
+
+
+def test_swap_settings_are_checked() -> None:
+    with pytest.raises(ValueError, match="swap_steps"):
+        SwarmParams(swap_steps=-1)
+    with pytest.raises(ScenarioError, match="swarm.swap_steps"):
+        load_scenario("fig5.8a", overrides={"swarm.swap_steps": -2})
+
+
+# --- size scaling -------------------------------------------------------------------------------------------
+
+
+def test_size_scale() -> None:
+    assert size_scale(7, pattern_slots("line", 7)) == 1.0
+    assert size_scale(7, pattern_slots("diamond", 7)) == 1.0
+    assert size_scale(12, pattern_slots("line", 12)) == pytest.approx(110 / 60)
+    assert size_scale(50, pattern_slots("diamond", 50)) == pytest.approx(250 / 60)
+    grid = np.array([[-10.0 * (f // 8), 10.0 * (f % 8)] for f in range(50)])
+    assert size_scale(50, grid) == pytest.approx(math.sqrt(50 / 7))
+
+
+def test_a_larger_group_gets_a_larger_region_site_and_time() -> None:
+    sc = load_scenario("fig5.8a", overrides={"vehicles.count": 20})
+    k = 190 / 60
+    assert sc.site == pytest.approx(70 * k)
+    assert sc.t_final == pytest.approx(120 * k)
+    np.testing.assert_allclose(sc.region, np.array([-68.0, -45.0, -30.0, 30.0]) * k)
+    fixed = load_scenario("fig5.8a", overrides={"vehicles.count": 20, "scale": 1})
+    assert (fixed.site, fixed.t_final, fixed.region) == (70.0, 120.0, (-68.0, -45.0, -30.0, 30.0))
+    with pytest.raises(ScenarioError, match="scale"):
+        load_scenario("fig5.8a", overrides={"scale": "big"})
+    with pytest.raises(ScenarioError, match="scale"):
+        load_scenario("fig5.8a", overrides={"scale": 1e6, "vehicles.count": 50})
+
+
+# --- whole runs ---------------------------------------------------------------------------------------------
+
+
+def _grid(m: int) -> list[list[float]]:
+    cols = math.ceil(math.sqrt(m))
+    return [[-10.0 * (f // cols), 10.0 * ((cols - 1) / 2 - f % cols)] for f in range(m)]
+
+
+def _case(pattern: str, m: int, region: str) -> dict[str, Any]:
+    xr, yr = REGIONS[region]
+    ov: dict[str, Any] = {"vehicles.count": m, "initial.x": xr, "initial.y": yr}
+    if pattern == "grid":
+        ov.update({"formation.pattern": "custom", "formation.points": _grid(m)})
+    else:
+        ov["formation.pattern"] = pattern
+    return ov
+
+
+RUNS = [
+    *[("column", 7, r, s) for r in REGIONS for s in (11, 12)],
+    *[("diamond", 7, r, s) for r in REGIONS for s in (11, 12)],
+    *[("grid", 12, r, 13) for r in REGIONS],
+    *[("line", 20, r, 14) for r in REGIONS],
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("pattern", "m", "region", "seed"), RUNS)
+def test_pattern_establishes(scenario_run: Callable[..., Any], pattern: str, m: int, region: str, seed: int):
+    result, summary = scenario_run("fig5.8a", seed, tuple(_case(pattern, m, region).items()))
+    assert summary["n_robots"] == m
+    assert summary["establishment_time"] is not None
+    assert summary["establishment_time"] >= summary["lower_bound_time"]
+    assert summary["mean_error_last_30s"] < 0.2
+    assert sorted(result["assignment"].tolist()) == list(range(m))  # swaps keep one robot per slot
+    assert summary["overlaps"] <= 20  # few, without the hard guard (measured: see docs)
+
+
+@pytest.mark.slow
+def test_column_without_the_additions_never_forms(scenario_run: Callable[..., Any]) -> None:
+    """The chapter's rules alone: slots at different speeds along the column, no swaps."""
+    chapter = {"formation.speed_profile": "index", "swarm.swap_steps": 0, "swarm.close_range": 0.0}
+    ov = {**_case("column", 7, "left"), **chapter}
+    _, summary = scenario_run("fig5.8a", 11, tuple(ov.items()))
+    assert summary["establishment_time"] is None
+    assert summary["freezes"] > 100
