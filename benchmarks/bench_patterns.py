@@ -114,7 +114,9 @@ def main(argv: list[str] | None = None) -> int:
     for (pattern, m), runs in sorted(rows.items(), key=lambda kv: (kv[0][1], kv[0][0])):
         ok = sum(r["established"] for r in runs)
         clean = sum(r["overlaps"] == 0 for r in runs)
-        sys.stdout.write(f"{pattern:8} {m:3d} {len(runs):5d} {ok / len(runs):7.1%} {clean / len(runs):13.1%}\n")
+        sys.stdout.write(
+            f"{pattern:8} {m:3d} {len(runs):5d} {ok / len(runs):7.1%} {clean / len(runs):13.1%}\n"
+        )
     return 0
 
 

@@ -385,7 +385,7 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
         bearing="absolute"
         if sw.string("bearing", "relative", choices=BEARINGS) == "absolute"
         else "relative",
-        close_range=sw.number("close_range", 0.0, ge=0.0, what="close-range half-plane block [m]"),
+        close_range=sw.number("close_range", 5.0, ge=0.0, what="close-range half-plane block [m]"),
     )
     steering = sw.string("steering", "turn-rate", choices=STEERING)
     backend = sw.string("backend", "numpy", choices=BACKENDS)
@@ -407,7 +407,7 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
             cycles=bool(sw.raw("cycles", False)),
             starvation_steps=sw.integer("starvation_steps", 0, ge=0, what="frozen steps before a release"),
             min_release_steps=sw.integer("min_release_steps", 0, ge=0, what="shortest release [steps]"),
-            swap_steps=sw.integer("swap_steps", 0, ge=0, le=100_000, what="frozen steps before a slot swap"),
+            swap_steps=sw.integer("swap_steps", 2, ge=0, le=100_000, what="frozen steps before a slot swap"),
             swap_tolerance=sw.number("swap_tolerance", 3.0, ge=0.0, what="allowed growth of a swap [m]"),
             safety=safety,
             backend="numba" if backend == "numba" else "numpy",

@@ -74,7 +74,7 @@ def test_scenario_speed_profile_field() -> None:
         "fig5.8a", overrides={"formation.pattern": "column", "formation.speed_profile": "index"}
     )
     np.testing.assert_array_equal(printed.formation.speeds, np.linspace(0.4, 0.55, 7))
-    with pytest.raises(ScenarioError, match="formation.speed_profile"):
+    with pytest.raises(ScenarioError, match=r"formation\.speed_profile"):
         load_scenario("fig5.8a", overrides={"formation.speed_profile": "fast"})
 
 
@@ -155,7 +155,7 @@ def test_no_swap_when_the_blocker_is_not_on_the_way(swarm_controller: Callable[.
 def test_swap_settings_are_checked() -> None:
     with pytest.raises(ValueError, match="swap_steps"):
         SwarmParams(swap_steps=-1)
-    with pytest.raises(ScenarioError, match="swarm.swap_steps"):
+    with pytest.raises(ScenarioError, match=r"swarm\.swap_steps"):
         load_scenario("fig5.8a", overrides={"swarm.swap_steps": -2})
 
 
