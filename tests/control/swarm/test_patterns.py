@@ -15,6 +15,7 @@ import pytest
 
 from formationlab.control.safety.freeze import SafetyParams, blocking_pairs
 from formationlab.control.swarm.controller import MovingFormation, SwarmParams, pattern_slots, slot_speeds
+from formationlab.experiments.runner import run_scenario
 from formationlab.scenarios import ScenarioError, load_scenario, size_scale
 
 REGIONS = {
@@ -213,21 +214,21 @@ RUNS = [
 
 @pytest.mark.slow
 @pytest.mark.parametrize(("pattern", "m", "region", "seed"), RUNS)
-def test_pattern_establishes(scenario_run: Callable[..., Any], pattern: str, m: int, region: str, seed: int):
-    result, summary = scenario_run("fig5.8a", seed, tuple(_case(pattern, m, region).items()))
+def test_pattern_establishes(pattern: str, m: int, region: str, seed: int) -> None:
+    result, summary = run_scenario(load_scenario("fig5.8a", overrides=_case(pattern, m, region)), rng=seed)
     assert summary["n_robots"] == m
     assert summary["establishment_time"] is not None
-    assert summary["establishment_time"] >= summary["lower_bound_time"]
+    # not compared with lower_bound_time: that bound assumes the first assignment, which a swap changes
     assert summary["mean_error_last_30s"] < 0.2
     assert sorted(result["assignment"].tolist()) == list(range(m))  # swaps keep one robot per slot
     assert summary["overlaps"] <= 20  # few, without the hard guard (measured: see docs)
 
 
 @pytest.mark.slow
-def test_column_without_the_additions_never_forms(scenario_run: Callable[..., Any]) -> None:
+def test_column_without_the_additions_never_forms() -> None:
     """The chapter's rules alone: slots at different speeds along the column, no swaps."""
     chapter = {"formation.speed_profile": "index", "swarm.swap_steps": 0, "swarm.close_range": 0.0}
     ov = {**_case("column", 7, "left"), **chapter}
-    _, summary = scenario_run("fig5.8a", 11, tuple(ov.items()))
+    _, summary = run_scenario(load_scenario("fig5.8a", overrides=ov), rng=11)
     assert summary["establishment_time"] is None
     assert summary["freezes"] > 100
