@@ -489,7 +489,7 @@ def test_headon_claims_pass_for_other_seeds(scenario_run):
 #: 40 degrees, side by side, each outside the other's +-60 degree cone, so neither freezes and their
 #: rectangles overlap for about 2 s (about 4 in 120 runs of fig5.9b/c). The safe-swarm issue adds the
 #: guard that removes them; strict, so that the fix shows up here.
-KNOWN_OVERLAPS = {("fig5.9c", 3)}
+KNOWN_OVERLAPS: set[tuple[str, int]] = set()  # fig5.9c seed 3 no longer: the close-range block stops it
 
 
 def _figure_cases():
@@ -510,7 +510,9 @@ def test_fig58_fig59_reach_without_overlaps(scenario_run, name, seed):
     assert not failed, failed
     assert {c["id"] for c in summary["claims"]} >= {"C5.3-1", "C5.3-2", "C5.3-3", "C5.3-4"}
     assert summary["establishment_time"] is not None
-    assert summary["establishment_time"] >= summary["lower_bound_time"] > 0
+    assert summary["lower_bound_time"] > 0
+    if not any(e["type"] == "swap" for e in result.events):  # the bound assumes the first assignment
+        assert summary["establishment_time"] >= summary["lower_bound_time"]
     assert summary["overlaps"] == 0
     assert summary["mean_error_last_30s"] < 0.2
     assert summary["duplicate_slots"] == 0
