@@ -49,7 +49,9 @@ def crowds(draw):
     site = draw(st.sampled_from([None, 9.0, 14.0]))
     obstacles = []
     if draw(st.booleans()):
-        obstacles.append(rectangle(*rng.uniform(-4, 4, 2), rng.uniform(0.5, 4), rng.uniform(0.3, 2), rng.uniform(-3, 3)))
+        obstacles.append(
+            rectangle(*rng.uniform(-4, 4, 2), rng.uniform(0.5, 4), rng.uniform(0.3, 2), rng.uniform(-3, 3))
+        )
     if draw(st.booleans()):
         obstacles.append(Circle(*rng.uniform(-5, 5, 2), rng.uniform(0.3, 2)))
     if draw(st.booleans()):
@@ -95,7 +97,9 @@ def crowds(draw):
 @given(crowds(), st.sampled_from([0.0, 1e-3, 0.05]), st.booleans())
 def test_no_command_through_the_guard_makes_footprints_meet(crowd, margin, turn):
     p, cmd, dims, obstacles, site = crowd
-    guard = Guard(DT, GuardSettings(obstacles=obstacles, site=site, margin=margin, turn_in_place=turn, reverse=0.5))
+    guard = Guard(
+        DT, GuardSettings(obstacles=obstacles, site=site, margin=margin, turn_in_place=turn, reverse=0.5)
+    )
     out = guard.filter(0.0, p, cmd, SafetyContext(dims))
     assert clearance_along(p, out.commands, dims, obstacles, site) > 0.0
     # the guard only slows, turns, backs off or stops; a robot it left alone keeps its command exactly
@@ -176,8 +180,10 @@ def test_the_guard_is_deterministic_and_leaves_clear_robots_alone():
     g = Guard(DT)
     a = g.filter(0.0, p, cmd, SafetyContext(dims))
     b = g.filter(0.0, p, cmd, SafetyContext(dims))
-    assert np.array_equal(a.commands, cmd) and np.array_equal(a.commands, b.commands)
-    assert a.events == () and g.interventions == 0
+    assert np.array_equal(a.commands, cmd)
+    assert np.array_equal(a.commands, b.commands)
+    assert a.events == ()
+    assert g.interventions == 0
 
 
 def test_start_conflicts_are_named():
