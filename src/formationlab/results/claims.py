@@ -16,7 +16,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formationlab._typing import FloatArray
-from formationlab.results.summary import overlap_steps
+from formationlab.core.shapes import footprint_corners
+from formationlab.results.summary import obstacle_steps, overlap_steps
 from formationlab.results.trajectory import Trajectory
 
 __all__ = [
@@ -412,6 +413,26 @@ def reference_reaches(result: Trajectory, params: Mapping[str, Any], ref: Refere
     return 1.0 if all(both) else 0.0
 
 
+def obstacle_overlaps(result: Trajectory, params: Mapping[str, Any], ref: Any) -> float:
+    """Samples where a vehicle's footprint meets an obstacle of the run."""
+    return float(obstacle_steps(result.poses, result.footprints, list(result.meta.get("obstacles") or [])))
+
+
+def passage(result: Trajectory, params: Mapping[str, Any], ref: Any) -> float:
+    """Vehicles whose footprint is not wholly beyond ``x`` (the far side of a passage) at the end."""
+    corners = footprint_corners(result.poses[-1], result.footprints)
+    return float((corners[..., 0].min(axis=-1) <= float(params["x"])).sum())
+
+
+#: Kinds that apply to runs of either controller.
+_WORLD_KINDS: dict[str, ClaimKind] = {
+    "obstacle_overlaps": ClaimKind(
+        obstacle_overlaps, "<", {}, "samples with a footprint meeting an obstacle", "any"
+    ),
+    "passage": ClaimKind(passage, "<", {"x": 0.0}, "vehicles not wholly beyond x at the end", "any"),
+}
+
+
 _LEADER_FOLLOWER_KINDS: dict[str, ClaimKind] = {
     "straight_slot_error": ClaimKind(
         straight_slot_error, "<", {}, "max slot error [m], second half of each straight leader segment"
@@ -506,7 +527,7 @@ _SWARM_KINDS: dict[str, ClaimKind] = {
         "roughest vehicle's mean |change of omega| per step / omega_max, no releases or freeze switches",
         "swarm",
     ),
-    "overlaps": ClaimKind(overlaps, "<", {}, "samples with overlapping vehicle rectangles", "swarm"),
+    "overlaps": ClaimKind(overlaps, "<", {}, "samples with overlapping vehicle rectangles", "any"),
     "unreleased_deadlocks": ClaimKind(
         unreleased_deadlocks,
         "<",
@@ -522,12 +543,12 @@ _SWARM_KINDS: dict[str, ClaimKind] = {
 
 
 #: Claim kinds by name, of both controllers (``ClaimKind.controller`` says which).
-CLAIM_KINDS: dict[str, ClaimKind] = {**_LEADER_FOLLOWER_KINDS, **_SWARM_KINDS}
+CLAIM_KINDS: dict[str, ClaimKind] = {**_LEADER_FOLLOWER_KINDS, **_SWARM_KINDS, **_WORLD_KINDS}
 
 
 def kinds_for(controller: str) -> dict[str, ClaimKind]:
     """The claim kinds a scenario of this controller may use."""
-    return {k: v for k, v in CLAIM_KINDS.items() if v.controller == controller}
+    return {k: v for k, v in CLAIM_KINDS.items() if v.controller in (controller, "any")}
 
 
 def evaluate_claims(

@@ -6,6 +6,7 @@ name (``load_scenario("fig5.1a")``). ``docs/scenarios.md`` documents every field
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 import tomllib
@@ -409,12 +410,11 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
     v_first = form.number("speed_first", 0.40, ge=0.0, what="speed of slot 1 along +x [m/s]")
     v_last = form.number("speed_last", 0.55, ge=0.0, what="speed of the last slot along +x [m/s]")
     profile = form.string("speed_profile", "lateral", choices=SPEED_PROFILES)
-    change_time = form.number("change_time", math.inf, gt=0.0, allow_inf=True, what="pattern change time [s]")
-    new_pattern = form.string("change_to", "", choices=(*PATTERNS, ""))
-    if math.isfinite(change_time) != bool(new_pattern):
-        form.fail("change_to", new_pattern, "give change_time and change_to together")
+    times, patterns = _changes(form)
+    change_time = times[0] if times else math.inf
     form.finish()
-    new_slots = pattern_slots(new_pattern, m, spacing) if new_pattern else None
+    new_slots = pattern_slots(patterns[0], m, spacing) if patterns else None
+    later = tuple((tk, pattern_slots(pk, m, spacing)) for tk, pk in zip(times[1:], patterns[1:], strict=True))
     k = _size_scale(top, m, slots0 if new_slots is None else np.vstack([slots0, new_slots]))
     if k != 1.0:
         t_final *= k
@@ -427,6 +427,7 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
         speeds=slot_speeds(slots0, v_first, v_last, profile),
         change_time=change_time,
         new_slots=new_slots,
+        later=later,
     )
 
     init = top.table("initial")
@@ -554,6 +555,33 @@ def _size_scale(top: TableReader, m: int, slots: FloatArray) -> float:
     if raw == "auto":
         return size_scale(m, slots)
     return top.number("scale", gt=0.0, what='"auto" or a factor > 0 for the region, site and t_final')
+
+
+def _changes(form: TableReader) -> tuple[list[float], list[str]]:
+    """``change_time`` and ``change_to``: one change, or lists of increasing times and their patterns."""
+    raw_t, raw_p = form.raw("change_time", None), form.raw("change_to", None)
+    if raw_t is None and raw_p is None:
+        return [], []
+    if isinstance(raw_t, list) or isinstance(raw_p, list):
+        if not (isinstance(raw_t, list) and isinstance(raw_p, list) and len(raw_t) == len(raw_p) > 0):
+            form.fail("change_to", raw_p, "give change_time and change_to as lists of the same length")
+        times = form.numbers("change_time", len(raw_t), what="pattern change times [s]")
+        patterns = list(raw_p)
+    else:
+        if raw_t is None or raw_p in (None, ""):
+            form.fail("change_to", raw_p, "give change_time and change_to together")
+        t = form.number("change_time", gt=0.0, allow_inf=True, what="pattern change time [s]")
+        if not math.isfinite(t):
+            return [], []
+        times, patterns = [t], [raw_p]
+    if any(not (t > 0 and math.isfinite(t)) for t in times) or any(
+        b <= a for a, b in itertools.pairwise(times)
+    ):
+        form.fail("change_time", raw_t, "times must be finite, > 0 and increasing")
+    for p in patterns:
+        if p not in PATTERNS:
+            form.fail("change_to", raw_p, "allowed: " + ", ".join(f'"{c}"' for c in PATTERNS))
+    return times, [str(p) for p in patterns]
 
 
 def _points(tab: TableReader, key: str, raw: Any, m: int, width: int = 2) -> FloatArray:

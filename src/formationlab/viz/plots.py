@@ -14,7 +14,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
-from matplotlib.patches import Polygon
+from matplotlib.patches import Circle, Polygon
 
 from formationlab.results.io import atomic_write
 from formationlab.results.trajectory import Trajectory
@@ -80,6 +80,7 @@ def plot_trajectories(result: Trajectory, ax: Axes | None = None, *, n_marks: in
                     lw=1.0,
                 )
             )
+    plot_obstacles(result, ax)
     _finish_plan_view(ax, f"{result.scenario}: trajectories (hollow: start)", "small")
     return ax
 
@@ -234,6 +235,20 @@ def _rectangle(pose: np.ndarray[Any, Any], length: float, width: float) -> np.nd
     return np.column_stack([x + local[:, 0] * c - local[:, 1] * s, y + local[:, 0] * s + local[:, 1] * c])
 
 
+def plot_obstacles(result: Trajectory, ax: Axes) -> None:
+    """The run's obstacles (grey) and the guard's interventions (small black squares)."""
+    for ob in result.meta.get("obstacles") or []:
+        if ob.get("shape") == "circle":
+            ax.add_patch(Circle(tuple(ob["center"]), float(ob["radius"]), facecolor="0.75", edgecolor="0.4"))
+        else:
+            ax.add_patch(Polygon(np.asarray(ob["vertices"]), closed=True, facecolor="0.75", edgecolor="0.4"))
+    k = np.flatnonzero(np.asarray(result.channels.get("guarded", np.zeros((0, 0))), dtype=bool).any(axis=1))
+    if k.size:
+        hit = np.asarray(result["guarded"], dtype=bool)[k]
+        pts = np.concatenate([result.poses[kk, hit[i], :2] for i, kk in enumerate(k)])
+        ax.plot(pts[:, 0], pts[:, 1], "s", color="k", ms=2.5, label="guard")
+
+
 def plot_swarm_trajectories(result: Trajectory, ax: Axes | None = None, *, n_marks: int = 6) -> Axes:
     """Vehicle paths with their rectangles at regular intervals (hollow at the start).
 
@@ -264,8 +279,11 @@ def plot_swarm_trajectories(result: Trajectory, ax: Axes | None = None, *, n_mar
         ax.plot(pos[rel, r, 0], pos[rel, r, 1], "o", mfc="none", mec="red", ms=9)
     site = float(result.meta["site"])
     ax.plot([-site, site, site, -site, -site], [-site, -site, site, site, -site], color="0.6", lw=0.8)
+    plot_obstacles(result, ax)
     _finish_plan_view(
-        ax, f"{result.scenario}: trajectories (hollow: start; x freeze; red o release)", "x-small"
+        ax,
+        f"{result.scenario}: trajectories (hollow: start; x freeze; red o release; square guard)",
+        "x-small",
     )
     return ax
 

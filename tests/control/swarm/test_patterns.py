@@ -175,11 +175,11 @@ def test_size_scale() -> None:
 def test_a_larger_group_gets_a_larger_region_site_and_time() -> None:
     sc = load_scenario("fig5.8a", overrides={"vehicles.count": 20})
     k = 190 / 60
-    assert sc.site == pytest.approx(70 * k)
+    assert sc.site == pytest.approx(85 * k)  # the built-in border at 85 m, scaled
     assert sc.t_final == pytest.approx(120 * k)
     np.testing.assert_allclose(sc.region, np.array([-68.0, -45.0, -30.0, 30.0]) * k)
     fixed = load_scenario("fig5.8a", overrides={"vehicles.count": 20, "scale": 1})
-    assert (fixed.site, fixed.t_final, fixed.region) == (70.0, 120.0, (-68.0, -45.0, -30.0, 30.0))
+    assert (fixed.site, fixed.t_final, fixed.region) == (85.0, 120.0, (-68.0, -45.0, -30.0, 30.0))
     with pytest.raises(ScenarioError, match="scale"):
         load_scenario("fig5.8a", overrides={"scale": "big"})
     with pytest.raises(ScenarioError, match="scale"):

@@ -119,12 +119,23 @@ class MovingFormation:
         Time of a pattern change (``inf``: none).
     new_slots : ndarray, shape (m, 2), optional
         Slot offsets after the change, relative to the formation's centre at that time.
+    later : tuple of (float, ndarray), optional
+        Further changes ``(time, offsets)`` after the first, in time order; each pattern is placed around
+        the centre of the one before at its time.
     """
 
     slots: FloatArray
     speeds: FloatArray
     change_time: float = np.inf
     new_slots: FloatArray | None = None
+    later: tuple[tuple[float, FloatArray], ...] = ()
+
+    @property
+    def change_times(self) -> tuple[float, ...]:
+        """The times of every pattern change, in order (empty: none)."""
+        if self.new_slots is None or not np.isfinite(self.change_time):
+            return ()
+        return (float(self.change_time), *(float(tk) for tk, _ in self.later))
 
     def at(self, t: float) -> FloatArray:
         """Slot positions at time ``t``, shape (m, 2)."""
@@ -136,7 +147,13 @@ class MovingFormation:
         at_change = self.slots + np.column_stack([self.speeds * self.change_time, 0 * self.speeds])
         centre = at_change.mean(axis=0)
         mean_speed = float(self.speeds.mean())
-        return np.asarray(centre + self.new_slots + [mean_speed * (t - self.change_time), 0.0])
+        t0, offsets = self.change_time, self.new_slots
+        for tk, sk in self.later:
+            if t < tk:
+                break
+            centre = centre + offsets.mean(axis=0) + [mean_speed * (tk - t0), 0.0]
+            t0, offsets = tk, np.asarray(sk, dtype=float)
+        return np.asarray(centre + offsets + [mean_speed * (t - t0), 0.0])
 
 
 @dataclass(frozen=True)
@@ -337,7 +354,7 @@ class SwarmController:
         self.slot_of = np.zeros(0, dtype=np.int64)
         self.first_assignment: Assignment | None = None
         self.u_prev = np.zeros((0, 2))
-        self._changed = False
+        self._n_changes = 0
         self._pending: list[Event] = []
         self.world: World | None = None
         self._stuck = np.zeros(0, dtype=np.int64)
@@ -357,7 +374,7 @@ class SwarmController:
         if self.formation.slots.shape != (m, 2):
             raise ValueError(f"{m} vehicles need {m} slots, got {self.formation.slots.shape[0]}")
         self._pending = []
-        self._changed = False
+        self._n_changes = 0
         self.first_assignment = self._assign(0.0, p)
         self.u_prev = np.zeros((m, 2))
         self._stuck = np.zeros(m, dtype=np.int64)
@@ -472,8 +489,9 @@ class SwarmController:
             raise RuntimeError("reset() the controller with the start poses first")
         prm = self.p
         p = np.asarray(poses, dtype=float)
-        if not self._changed and t >= self.formation.change_time:  # assign again (docs/theory.md §8.2)
-            self._changed = True
+        changes = self.formation.change_times
+        if self._n_changes < len(changes) and t >= changes[self._n_changes]:  # assign again (§8.2)
+            self._n_changes += 1
             self._pending.append(Event(t, "reassign", ()))
             at = len(self._pending) - 1
             chosen = self._assign(t, p)
