@@ -22,6 +22,7 @@ from formationlab.control.leader_follower import (
 )
 from formationlab.control.protocol import Controller, Event, StepRecord
 from formationlab.control.safety.freeze import FreezeFilter, SafetyParams, blocking_pairs, deadlocked
+from formationlab.control.safety.guard import Guard, GuardSettings, start_conflicts
 from formationlab.control.safety.protocol import PassThrough, SafetyContext, SafetyFilter, SafetyOutcome
 from formationlab.control.swarm.controller import MovingFormation, SwarmController, SwarmParams, pattern_slots
 from formationlab.core.assignment import assign
@@ -29,6 +30,7 @@ from formationlab.core.formations import SCHEMES, SIDED_SCHEMES, Formation, buil
 from formationlab.core.geometry import min_separation, offset_point, wrap_angle
 from formationlab.core.models import Bounds, saturate, unicycle_rates, unicycle_step
 from formationlab.core.paths import BUILTIN_PATHS, Path, builtin_path
+from formationlab.core.shapes import Circle, Polygon, rectangle
 from formationlab.experiments.runner import run_scenario
 from formationlab.optim.pso import PSOOptions, minimize, stability
 from formationlab.results.claims import ClaimSpec, evaluate_claims
@@ -43,7 +45,7 @@ from formationlab.scenarios import (
     load_scenario,
     parse_scenario,
 )
-from formationlab.sim.build import controller_for, initial_poses
+from formationlab.sim.build import controller_for, guard_for, initial_poses
 from formationlab.sim.loop import Loop, Progress
 from formationlab.sim.simulation import Simulation, simulate_formation
 
@@ -55,17 +57,21 @@ __all__ = [
     "SIDED_SCHEMES",
     "SUMMARY_KEYS",
     "Bounds",
+    "Circle",
     "ClaimSpec",
     "Controller",
     "Event",
     "Formation",
     "FreezeFilter",
+    "Guard",
+    "GuardSettings",
     "LeaderFollowerController",
     "Loop",
     "MovingFormation",
     "PSOOptions",
     "PassThrough",
     "Path",
+    "Polygon",
     "Progress",
     "SafetyContext",
     "SafetyFilter",
@@ -91,6 +97,7 @@ __all__ = [
     "error_matrices",
     "evaluate_claims",
     "formation_from_rows",
+    "guard_for",
     "header_velocity",
     "initial_poses",
     "load_result",
@@ -100,11 +107,13 @@ __all__ = [
     "offset_point",
     "parse_scenario",
     "pattern_slots",
+    "rectangle",
     "run_scenario",
     "saturate",
     "save_result",
     "simulate_formation",
     "stability",
+    "start_conflicts",
     "steady_turn",
     "summarize",
     "tracking_error",

@@ -118,13 +118,16 @@ class Loop:
             return self.poses.copy()
         rec.step(k, cmd, record)
         law = None
-        if self.integrator == "rk4":
+        integrator = self.integrator
+        if record.guarded is not None and record.guarded.any():
+            integrator = "zoh"  # the guard changed a command: hold the commands it checked over the step
+        if integrator == "rk4":
             closed_loop = getattr(self.controller, "closed_loop")  # noqa: B009
 
             def law(tt: float, p: FloatArray) -> FloatArray:
                 return np.asarray(closed_loop(tt, p, record), dtype=float)
 
-        rec.poses[k + 1] = advance(rec.poses[k], cmd, self.dt, t, self.integrator, law)
+        rec.poses[k + 1] = advance(rec.poses[k], cmd, self.dt, t, integrator, law)
         self.k += 1
         if self.callback is not None and (k % self._every == 0 or k == self.n_steps - 1):
             self.callback(Progress(k + 1, self.n_steps, float(rec.t[k + 1])))
