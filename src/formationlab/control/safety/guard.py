@@ -197,20 +197,51 @@ class Guard:
         solid: BoolArray = np.asarray((dims > 0).all(axis=1))
         speed = np.abs(cmd[:, 0]) + np.abs(cmd[:, 1]) * rho
         reach = rho + np.abs(cmd[:, 0]) * self.dt  # the swept set lies in this disc around the centre
-        k = self._n_samples(speed)
+        pi, pj = self._pairs(p, reach, solid)
+        none = np.zeros(n, dtype=bool)
+        if pi.size == 0 and self._far_from_world(p, reach):  # nothing within reach: nothing to check
+            return SafetyOutcome(commands=cmd, frozen=none, released=none.copy(), changed=none.copy())
+        # one coarse check first (start and end only, valid by the same bound); the fine one if it fails
+        ok = self._check(p, cmd, dims, speed, reach, pi, pj, 1)
+        if not ok.all():
+            ok = self._check(p, cmd, dims, speed, reach, pi, pj, self._n_samples(speed))
+        if ok.all():
+            return SafetyOutcome(commands=cmd, frozen=none, released=none.copy(), changed=none.copy())
+        return self._resolve(t, p, cmd, dims, rho, reach, solid, ok, pi, pj)
+
+    def _far_from_world(self, p: FloatArray, reach: FloatArray) -> bool:
+        """Whether every robot's swept disc stays clear of the obstacles' bounding circles and the border."""
+        gap = reach + self.settings.margin
+        for c, r in self._bounds:
+            if (np.hypot(*(p[:, :2] - c).T) <= gap + r).any():
+                return False
+        site = self.settings.site
+        return site is None or bool((site - np.abs(p[:, :2]).max(axis=1) > gap).all())
+
+    def _check(
+        self,
+        p: FloatArray,
+        cmd: FloatArray,
+        dims: FloatArray,
+        speed: FloatArray,
+        reach: FloatArray,
+        pi: IntArray,
+        pj: IntArray,
+        k: int,
+    ) -> BoolArray:
+        """Robots whose commanded motion passes against the world and the others' commanded motions.
+
+        The step is sampled at ``k + 1`` instants.
+        """
         h = self.dt / k
         sweep = self._sweep(p, cmd, dims, k)
         ok = self._world_ok(sweep, p[:, :2], reach, speed * h)
-        pi, pj = self._pairs(p, reach, solid)
         if pi.size:
             d = polygon_distance(sweep[:, pi], sweep[:, pj])
             bad = ~self._interval_ok(d, (speed[pi] + speed[pj]) * h)
             ok[pi[bad]] = False
             ok[pj[bad]] = False
-        none = np.zeros(n, dtype=bool)
-        if ok.all():
-            return SafetyOutcome(commands=cmd, frozen=none, released=none.copy(), changed=none.copy())
-        return self._resolve(t, p, cmd, dims, rho, reach, solid, ok, pi, pj)
+        return ok
 
     def _pairs(self, p: FloatArray, reach: FloatArray, solid: BoolArray) -> tuple[IntArray, IntArray]:
         """Pairs ``i < j`` of solid robots whose swept discs may meet."""

@@ -23,7 +23,7 @@ from formationlab.control.safety.freeze import FreezeFilter, FreezeRules, Safety
 from formationlab.control.safety.guard import Guard, GuardSettings
 from formationlab.control.safety.protocol import SafetyContext, SafetyFilter
 from formationlab.control.swarm import kernel as _swarm_kernel
-from formationlab.control.swarm.fitness import World, cost_function, step_terms
+from formationlab.control.swarm.fitness import World, cost_function, step_terms, world_near
 from formationlab.core.assignment import Assignment, assign
 from formationlab.optim.pso import CLERC_KENNEDY, PSOOptions, check_stability, minimize
 
@@ -407,6 +407,9 @@ class SwarmController:
         prm, opt = self.p, self.options
         lo, hi = self._box(poses.shape[0])
         terms = step_terms(poses, target, d_now, prm.k_back, prm.k_lat)
+        world = self.world
+        if world is not None and not world_near(world, poses, prm.v_max * prm.dt):
+            world = None  # no candidate can feel it this step: the term would add exactly 0
         length = prm.safety.vehicle_length
         bicycle = prm.steering == "bicycle"
         if prm.backend == "numba":
@@ -422,9 +425,9 @@ class SwarmController:
                 opt.max_iter,
                 consts,
                 bicycle,
-                self.world,
+                world,
             )
-        cost = cost_function(terms, prm.particles, prm.dt, length, prm.angle_weight, bicycle, self.world)
+        cost = cost_function(terms, prm.particles, prm.dt, length, prm.angle_weight, bicycle, world)
         if prm.objective == "printed":  # maximise the fitness as (4.7)-(4.8) are printed (erratum E11)
             fitness = cost
 

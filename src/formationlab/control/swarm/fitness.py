@@ -27,6 +27,7 @@ __all__ = [
     "scalar_cost",
     "scalar_world",
     "step_terms",
+    "world_near",
     "world_penalty",
 ]
 
@@ -89,6 +90,22 @@ class World:
             weight=float(weight),
             look=float(look),
         )
+
+
+def world_near(world: World, poses: FloatArray, travel: float) -> bool:
+    """Whether any candidate of a robot at ``poses`` (m, 3) moving at most ``travel`` can feel the term."""
+    cx, cy = poses[:, 0], poses[:, 1]
+    clear = world.site - np.maximum(np.abs(cx), np.abs(cy))
+    for x, y, r in world.circles:
+        clear = np.minimum(clear, np.hypot(cx - x, cy - y) - r)
+    for x0, y0, x1, y1 in world.edges:
+        ex, ey = x1 - x0, y1 - y0
+        den = ex * ex + ey * ey
+        u = ((cx - x0) * ex + (cy - y0) * ey) / den if den > 0 else 0.0 * cx
+        u = np.minimum(np.maximum(u, 0.0), 1.0)
+        clear = np.minimum(clear, np.hypot(cx - (x0 + u * ex), cy - (y0 + u * ey)))
+    # the look-ahead point is within travel + look of the centre; the centre within travel
+    return bool((clear <= world.reach + travel + world.look).any())
 
 
 def world_penalty(world: World, cx: FloatArray, cy: FloatArray, reach: FloatArray) -> FloatArray:
