@@ -134,7 +134,8 @@ CASES = [
 
 
 def test_every_claim_kind_has_a_failing_case():
-    covered = {c[0] for c in CASES} | {"turn_heading_peak_ratio", "iae_ratio"}
+    # passage and obstacle_overlaps fail in tests/scenarios/test_world_runs.py (narrow-passage built-ins)
+    covered = {c[0] for c in CASES} | {"turn_heading_peak_ratio", "iae_ratio", "passage", "obstacle_overlaps"}
     assert covered == set(CLAIM_KINDS)
 
 
