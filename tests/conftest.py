@@ -13,8 +13,11 @@ from hypothesis import HealthCheck, settings
 from formationlab.control.safety.protocol import SafetyContext, SafetyFilter, SafetyOutcome
 from formationlab.control.swarm.controller import MovingFormation, SwarmController, SwarmParams, freeze_filter
 from formationlab.experiments.runner import run_scenario
+from formationlab.results.claims import evaluate_claims
+from formationlab.results.summary import summarize
 from formationlab.results.trajectory import Trajectory
 from formationlab.scenarios import load_scenario
+from formationlab.sim.simulation import Simulation
 
 # Derandomised so that CI and every developer see the same examples; FORMATIONLAB_HYPOTHESIS=explore
 # turns the random search back on.
@@ -170,6 +173,42 @@ def _scenario_run(
     name: str, seed: int | None, overrides: tuple[tuple[str, Any], ...] = ()
 ) -> tuple[Trajectory, dict[str, Any]]:
     return run_scenario(load_scenario(name, overrides=dict(overrides)), rng=seed)
+
+
+class NoGuard:
+    """The hard guard taken out, for the tests that show what the chapter's rules alone let happen.
+
+    It keeps the guard's ``settings`` (the obstacles and the site), which the fitness's repulsion reads.
+    """
+
+    def __init__(self, settings: Any) -> None:
+        self.settings = settings
+
+    def reset(self, n_robots: int) -> None:
+        pass
+
+    def filter(self, t: float, poses: Any, nominal: Any, context: SafetyContext) -> SafetyOutcome:
+        cmd = np.array(nominal, dtype=float)
+        none = np.zeros(cmd.shape[0], dtype=bool)
+        return SafetyOutcome(commands=cmd, frozen=none, released=none.copy())
+
+
+@cache
+def _unguarded_run(
+    name: str, seed: int | None, overrides: tuple[tuple[str, Any], ...] = ()
+) -> tuple[Trajectory, dict[str, Any]]:
+    scenario = load_scenario(name, overrides=dict(overrides))
+    sim = Simulation(scenario, seed)
+    sim.controller.guard = NoGuard(sim.controller.guard.settings)  # type: ignore[attr-defined]
+    result = sim.run()
+    own = [c for c in scenario.claims if c.kind != "reference_reaches"]
+    return result, summarize(result, evaluate_claims(result, own))
+
+
+@pytest.fixture(scope="session")
+def unguarded_run() -> Callable[..., tuple[Trajectory, dict[str, Any]]]:
+    """Like ``scenario_run``, with the guard taken out (:class:`NoGuard`) and without reference claims."""
+    return _unguarded_run
 
 
 @pytest.fixture(scope="session")

@@ -179,13 +179,13 @@ def test_a_slot_jump_counts():
 
 FIGURES = [f"fig5.{fig}{region}" for fig in (8, 9) for region in "abcd"]
 #: Runs the swarm tests also make (the session cache shares them): the figures on their seeds, a formation
-#: change (a reassignment at 70 s), the car-like vehicle over 300 s, the head-on pair and absolute bearing.
+#: change (a reassignment at 70 s), the car-like vehicle, the head-on pair and absolute bearing.
 RUNS = [pytest.param(n, s, (), id=f"{n}-{s}") for n in FIGURES for s in (2, 3)] + [
     pytest.param("formation-change", 1, (), id="formation-change-1"),
     pytest.param("formation-change", 2, (), id="formation-change-2"),
-    pytest.param("fig5.8c-bicycle", 3, (("t_final", 300.0),), id="bicycle-3"),
+    pytest.param("fig5.8c-bicycle", 3, (), id="bicycle-3"),
     pytest.param("deadlock-headon", None, (), id="deadlock-headon"),
-    pytest.param("fig5.9c", 2, (("swarm.bearing", "absolute"),), id="fig5.9c-2-absolute"),
+    pytest.param("fig5.9c", 3, (("swarm.bearing", "absolute"),), id="fig5.9c-3-absolute"),
 ]
 
 

@@ -127,8 +127,21 @@ CASES = [
         {"swarm.particles": 5, "swarm.iterations": 2, "t_final": 40.0},
         "a half-converged swarm",
     ),
-    ("overlaps", "deadlock-headon", "C5.3-3", {"swarm.s_safe": 0.0}, "no safety radius"),
-    ("deadlocks", "deadlock-headon", "dead-lock", {"swarm.s_safe": 0.0}, "no safety radius, nobody blocks"),
+    # the guard keeps overlaps at 0 whatever the freeze does: the bad setting here is the guard taken out
+    (
+        "overlaps",
+        "deadlock-headon",
+        "C5.3-3",
+        {"swarm.s_safe": 0.0, "unguarded": True},
+        "no radius, no guard",
+    ),
+    (
+        "deadlocks",
+        "deadlock-headon",
+        "dead-lock",
+        {"swarm.s_safe": 0.0, "swarm.close_range": 0.0},
+        "no safety radius, nobody blocks",
+    ),
     ("unreleased_deadlocks", "deadlock-headon", "C5.3-4", {"swarm.v_rev": 0.0}, "erratum E15"),
 ]
 
@@ -140,8 +153,13 @@ def test_every_claim_kind_has_a_failing_case():
 
 
 @pytest.mark.parametrize(("kind", "name", "claim_id", "bad", "why"), CASES, ids=[c[0] for c in CASES])
-def test_claim_fails_under_a_bad_setting(kind, name, claim_id, bad, why):
-    claim = _claims(name, **bad)[claim_id]
+def test_claim_fails_under_a_bad_setting(kind, name, claim_id, bad, why, unguarded_run):
+    fields = dict(bad)
+    if fields.pop("unguarded", False):
+        _, summary = unguarded_run(name, None, tuple(sorted(fields.items())))
+        claim = {c["id"]: c for c in summary["claims"]}[claim_id]
+    else:
+        claim = _claims(name, **fields)[claim_id]
     assert claim["kind"] == kind
     assert claim["passed"] is False, (why, claim)
 

@@ -499,6 +499,16 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
     for key in ("rotate_when_frozen", "cycles"):
         if not isinstance(sw.data.get(key, True), bool):
             sw.fail(key, sw.data[key], "expected true or false")
+    rho = 0.5 * float(np.hypot(lengths, widths).max())
+    times = np.append(np.linspace(0.0, t_final, 241), formation.change_times)
+    reach = max(float(np.abs(formation.at(float(tt))).max()) for tt in times if tt <= t_final) + rho
+    if reach >= site:
+        sw.fail(
+            "site",
+            site,
+            f"the slots (with a vehicle on them) reach {reach:.4g} m from the centre by t_final = "
+            f"{t_final:g} s; the site, which the guard enforces, must contain them",
+        )
     sw.finish()
     claims = tuple(_claim(c, kinds_for("swarm")) for c in top.tables("claims"))
     safety_spec = _safety(top.table("safety"), "freeze", leader_follower=False)

@@ -544,9 +544,10 @@ BEARING_RUNS = [
 
 
 @pytest.mark.slow
-def test_absolute_bearing_lets_vehicles_overlap(scenario_run):
-    rel = [scenario_run(n, s)[1] for n, s in BEARING_RUNS]
-    ab = [scenario_run(n, s, (("swarm.bearing", "absolute"),))[1] for n, s in BEARING_RUNS]
+def test_absolute_bearing_lets_vehicles_overlap(unguarded_run):
+    # the chapter's rules alone: the hard guard would keep both readings free of overlaps
+    rel = [unguarded_run(n, s)[1] for n, s in BEARING_RUNS]
+    ab = [unguarded_run(n, s, (("swarm.bearing", "absolute"),))[1] for n, s in BEARING_RUNS]
     assert all(r["overlaps"] == 0 for r in rel)
     # Measured: overlaps in 2 of these 6 runs (fig5.8d, 5.9c; docs/theory.md §8.9: 10/24).
     assert sum(a["overlaps"] > 0 for a in ab) >= 1
@@ -784,9 +785,9 @@ def test_bicycle_turn_rate_is_car_like():
 def test_bicycle_needs_the_extensions(scenario_run):
     """theory §8.5: with the literal fitness a car-like vehicle stalls; with the extensions it reaches.
 
-    Over 300 s: about a quarter of the starts need more than the built-in 120 s (seed 3 reaches at 129 s).
+    Over the built-in 180 s (the chapter's 120 s is too short for about a quarter of the starts).
     """
-    longer = (("t_final", 300.0),)
+    longer = ()
     _, extended = scenario_run("fig5.8c-bicycle", 3, longer)
     assert all(c["passed"] for c in extended["claims"])
     literal = {
