@@ -132,8 +132,8 @@ CASES = [
         "overlaps",
         "deadlock-headon",
         "C5.3-3",
-        {"swarm.s_safe": 0.0, "unguarded": True},
-        "no radius, no guard",
+        {"swarm.s_safe": 0.0, "swarm.close_range": 0.0, "unguarded": True},
+        "no blocking at all, no guard",
     ),
     (
         "deadlocks",
