@@ -500,8 +500,8 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
         if not isinstance(sw.data.get(key, True), bool):
             sw.fail(key, sw.data[key], "expected true or false")
     rho = 0.5 * float(np.hypot(lengths, widths).max())
-    times = np.append(np.linspace(0.0, t_final, 241), formation.change_times)
-    reach = max(float(np.abs(formation.at(float(tt))).max()) for tt in times if tt <= t_final) + rho
+    instants = np.append(np.linspace(0.0, t_final, 241), formation.change_times)
+    reach = max(float(np.abs(formation.at(float(tt))).max()) for tt in instants if tt <= t_final) + rho
     if reach >= site:
         sw.fail(
             "site",

@@ -27,6 +27,7 @@ __all__ = [
     "scalar_cost",
     "scalar_world",
     "step_terms",
+    "world_clearance",
     "world_near",
     "world_penalty",
 ]
@@ -92,9 +93,8 @@ class World:
         )
 
 
-def world_near(world: World, poses: FloatArray, travel: float) -> bool:
-    """Whether any candidate of a robot at ``poses`` (m, 3) moving at most ``travel`` can feel the term."""
-    cx, cy = poses[:, 0], poses[:, 1]
+def world_clearance(world: World, cx: FloatArray, cy: FloatArray) -> FloatArray:
+    """Distance of points ``cx, cy`` (any shape) to the nearest obstacle edge, circle or the site border."""
     clear = world.site - np.maximum(np.abs(cx), np.abs(cy))
     for x, y, r in world.circles:
         clear = np.minimum(clear, np.hypot(cx - x, cy - y) - r)
@@ -104,22 +104,20 @@ def world_near(world: World, poses: FloatArray, travel: float) -> bool:
         u = ((cx - x0) * ex + (cy - y0) * ey) / den if den > 0 else 0.0 * cx
         u = np.minimum(np.maximum(u, 0.0), 1.0)
         clear = np.minimum(clear, np.hypot(cx - (x0 + u * ex), cy - (y0 + u * ey)))
+    out: FloatArray = clear
+    return out
+
+
+def world_near(world: World, poses: FloatArray, travel: float) -> bool:
+    """Whether any candidate of a robot at ``poses`` (m, 3) moving at most ``travel`` can feel the term."""
+    clear = world_clearance(world, poses[:, 0], poses[:, 1])
     # the look-ahead point is within travel + look of the centre; the centre within travel
     return bool((clear <= world.reach + travel + world.look).any())
 
 
 def world_penalty(world: World, cx: FloatArray, cy: FloatArray, reach: FloatArray) -> FloatArray:
     """The repulsion of :class:`World` for predicted centres ``cx, cy`` (any shape, ``reach`` broadcast)."""
-    clear = world.site - np.maximum(np.abs(cx), np.abs(cy))
-    for x, y, r in world.circles:
-        clear = np.minimum(clear, np.hypot(cx - x, cy - y) - r)
-    for x0, y0, x1, y1 in world.edges:
-        ex, ey = x1 - x0, y1 - y0
-        den = ex * ex + ey * ey
-        u = ((cx - x0) * ex + (cy - y0) * ey) / den if den > 0 else 0.0 * cx
-        u = np.minimum(np.maximum(u, 0.0), 1.0)
-        clear = np.minimum(clear, np.hypot(cx - (x0 + u * ex), cy - (y0 + u * ey)))
-    short = np.maximum(reach - clear, 0.0)
+    short = np.maximum(reach - world_clearance(world, cx, cy), 0.0)
     out: FloatArray = world.weight * (short * short)
     return out
 
