@@ -178,8 +178,10 @@ def test_a_larger_group_gets_a_larger_region_site_and_time() -> None:
     assert sc.site == pytest.approx(85 * k)  # the built-in border at 85 m, scaled
     assert sc.t_final == pytest.approx(120 * k)
     np.testing.assert_allclose(sc.region, np.array([-68.0, -45.0, -30.0, 30.0]) * k)
-    fixed = load_scenario("fig5.8a", overrides={"vehicles.count": 20, "scale": 1})
-    assert (fixed.site, fixed.t_final, fixed.region) == (85.0, 120.0, (-68.0, -45.0, -30.0, 30.0))
+    with pytest.raises(ScenarioError, match=r"swarm.site = 85.0: the slots .* reach 96.8 m"):
+        load_scenario("fig5.8a", overrides={"vehicles.count": 20, "scale": 1})  # a 190 m line in 170 m
+    fixed = load_scenario("fig5.8a", overrides={"vehicles.count": 20, "scale": 1, "swarm.site": 100.0})
+    assert (fixed.site, fixed.t_final, fixed.region) == (100.0, 120.0, (-68.0, -45.0, -30.0, 30.0))
     with pytest.raises(ScenarioError, match="scale"):
         load_scenario("fig5.8a", overrides={"scale": "big"})
     with pytest.raises(ScenarioError, match="scale"):
