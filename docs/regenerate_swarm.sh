@@ -1,19 +1,24 @@
 #!/usr/bin/env bash
-# Regenerates the measured numbers and figures of docs/swarm-control.md, docs/scenarios.md and the
-# numeric statements of docs/theory.md (sections 8.2, 8.5-8.7, 8.9, 9.3 and the E10/E12 rows of 10).
+# Regenerates the measured numbers and figures of docs/swarm-control.md, the swarm numbers of
+# docs/scenarios.md and the numeric statements of docs/theory.md (sections 8.2, 8.5-8.7, 8.9, 9.3 and the
+# E10/E12 rows of 10), with the controller as it is now: the hard guard after the safety method
+# (docs/theory.md section 12), slot swaps and the close-range block on by default, lateral slot speeds,
+# the enforced site (85 m for the figure built-ins, 110 m for fig5.8c-bicycle), obstacles and mixed sizes.
 #
 # Run from the repository root with the package installed (pip install -e .):
 #
 #     bash docs/regenerate_swarm.sh [OUT]            # OUT defaults to runs/regen-swarm
-#     bash docs/regenerate_swarm.sh OUT figures      # only step 1 (runs and images), about 3 minutes
+#     bash docs/regenerate_swarm.sh OUT figures      # only step 1 (runs and images), a few minutes
 #
-# Everything runs sequentially in one process per step (about 800 swarm runs in all); on the 2-core
-# development machine, with other jobs running, the whole script takes about 15 minutes. It writes the
+# Everything runs sequentially in one process per step (about 550 swarm runs in all); on the 2-core
+# development machine, with other jobs running, the whole script takes about 25 minutes. It writes the
 # run folders, JSON files and printed tables into OUT, and copies the figures into docs/img/. The
 # numbers in the pages are read off OUT/*.txt by hand. Python steps run the same library calls as
 # `formationlab compare` (load_scenario with the overrides, then Simulation and the claims as in
-# run_scenario), but keep the per-claim verdicts, and reuse a run of fig5.8x as the C5.3-5 reference of
-# the fig5.9x run with the same seed and overrides instead of simulating it again.
+# run_scenario), but keep the per-claim verdicts and values, and reuse a run of fig5.8x as the C5.3-5
+# reference of the fig5.9x run with the same seed and overrides instead of simulating it again.
+# The rates (step "rates") use seeds 0-19, which also give the lower-bound ratios of swarm-control.md
+# section 4 (the same numbers as benchmarks/lower_bound_ratio.py --seeds 0-19, from the same runs).
 set -euo pipefail
 
 OUT=${1:-runs/regen-swarm}
@@ -26,29 +31,41 @@ export NUMBA_NUM_THREADS=1  # the default numpy backend is used throughout; keep
 #    section 5, the fig5.8c-bicycle and formation-change numbers of sections 1 and 8, and the images.
 # ---------------------------------------------------------------------------------------------------
 for name in fig5.8a fig5.8b fig5.8c fig5.8d fig5.9a fig5.9b fig5.9c fig5.9d deadlock-headon \
-    fig5.8c-bicycle formation-change; do
+    fig5.8c-bicycle formation-change narrow-passage mixed-sizes narrow-passage-lf; do
     formationlab run "$name" --out "$OUT/run-$name" >"$OUT/run-$name.txt"
 done
 python - "$OUT" >"$OUT/seed1-table.txt" <<'EOF'
 import json, sys
 out = sys.argv[1]
 print("| scenario | establishment [s] | lower bound [s] | mean err last 30 s [m] | min separation [m] "
-      "| overlaps | freezes | dead-locks | site departures | claims |")
+      "| overlaps | freezes | dead-locks | swaps | guard interventions | obstacle overlaps | site departures "
+      "| claims |")
 for name in ["fig5.8a", "fig5.8b", "fig5.8c", "fig5.8d", "fig5.9a", "fig5.9b", "fig5.9c", "fig5.9d",
-             "deadlock-headon", "fig5.8c-bicycle", "formation-change"]:
+             "deadlock-headon", "fig5.8c-bicycle", "formation-change", "narrow-passage", "mixed-sizes"]:
     s = json.load(open(f"{out}/run-{name}/summary.json"))
+    ev = json.load(open(f"{out}/run-{name}/events.json"))
     c = s["claims"]
-    print(f"| {name} | {s['establishment_time']} | {s['lower_bound_time']:.1f} | {s['mean_error_last_30s']:.2g} "
-          f"| {s['min_separation']:.2f} | {s['overlaps']} | {s['freezes']} | {s['deadlocks']} "
-          f"| {s['site_departures']} | {sum(x['passed'] for x in c)}/{len(c)} |")
+    lb = s["lower_bound_time"]
+    print(f"| {name} | {s['establishment_time']} | {'-' if lb is None else f'{lb:.2f}'} "
+          f"| {s['mean_error_last_30s']:.2g} | {s['min_separation']:.2f} | {s['overlaps']} | {s['freezes']} "
+          f"| {s['deadlocks']} | {sum(e['type'] == 'swap' for e in ev)} | {s['guard_interventions']} "
+          f"| {s['obstacle_overlaps']} | {s['site_departures']} | {sum(x['passed'] for x in c)}/{len(c)} |")
+    print("    claims: " + ", ".join(f"{x['id']} {x['value']:.3g} {'pass' if x['passed'] else 'FAIL'}" for x in c))
+# The leader-follower narrow passage (its summary has the leader-follower keys).
+s = json.load(open(f"{out}/run-narrow-passage-lf/summary.json"))
+print("narrow-passage-lf: " + json.dumps({k: v for k, v in s.items() if not isinstance(v, (list, dict))}))
+print("    claims: " + ", ".join(f"{x['id']} {x['value']:.3g} {'pass' if x['passed'] else 'FAIL'}"
+                                 for x in s["claims"]))
 EOF
 # The images shown in swarm-control.md, from the same runs (the file's seed, 1).
-cp "$OUT/run-fig5.8c/trajectories.png" docs/img/fig5.8c-trajectories.png
+for name in fig5.8a fig5.8b fig5.8c fig5.8d fig5.9a fig5.9b fig5.9c fig5.9d fig5.8c-bicycle \
+    narrow-passage mixed-sizes narrow-passage-lf; do
+    cp "$OUT/run-$name/trajectories.png" "docs/img/$name-trajectories.png"
+done
+cp "$OUT/run-narrow-passage/distance.png" docs/img/narrow-passage-distance.png
+cp "$OUT/run-mixed-sizes/distance.png" docs/img/mixed-sizes-distance.png
 cp "$OUT/run-fig5.8c/distance.png" docs/img/fig5.8c-distance.png
-cp "$OUT/run-fig5.9a/trajectories.png" docs/img/fig5.9a-trajectories.png
 cp "$OUT/run-fig5.9a/distance.png" docs/img/fig5.9a-distance.png
-cp "$OUT/run-fig5.9c/trajectories.png" docs/img/fig5.9c-trajectories.png
-cp "$OUT/run-fig5.8c-bicycle/trajectories.png" docs/img/fig5.8c-bicycle-trajectories.png
 cp "$OUT/run-deadlock-headon/trajectories.png" docs/img/deadlock-headon-trajectories.png
 cp "$OUT/run-deadlock-headon/distance.png" docs/img/deadlock-headon-distance.png
 # The zoom of the head-on dead-lock is the python block of swarm-control.md section 5 (it also prints the
@@ -66,7 +83,7 @@ cp "$OUT/deadlock-headon-zoom.png" docs/img/deadlock-headon-zoom.png
 python - >"$OUT/leader-follower-claims.txt" <<'EOF'
 from formationlab import load_scenario, run_scenario
 for name in ["fig5.1a", "fig5.1b", "fig5.2a", "fig5.2b", "sl-line-1", "sl-line-2", "sl-column-1", "sl-column-2",
-             "ml-line", "ml-column", "wedge", "diamond", "line-left", "line-right"]:
+             "ml-line", "ml-column", "wedge", "diamond", "line-left", "line-right", "narrow-passage-lf"]:
     _, s = run_scenario(load_scenario(name))
     claims = ", ".join(f"{c['id']} {c['value']:.3g} {'pass' if c['passed'] else 'FAIL'}" for c in s["claims"])
     print(f"{name}: zero_dynamics_violations {s['zero_dynamics_violations']}; {claims}")
@@ -135,6 +152,10 @@ def experiment(tag, name, variants, seeds, overrides=None, claims=True):
             rows.append(row)
             detail.append({**row, "scenario": name, "freezes": s["freezes"], "releases": s["releases"],
                            "site_departures": s["site_departures"],
+                           "guard_interventions": s["guard_interventions"],
+                           "obstacle_overlaps": s["obstacle_overlaps"],
+                           "establishment_ratio": s["establishment_ratio"],
+                           "values": {x["id"]: x["value"] for x in c},
                            "failed": [x["id"] for x in c if not x["passed"]]})
     summary = aggregate(rows)
     head, cells = compare_columns(summary)
@@ -157,7 +178,9 @@ def experiment(tag, name, variants, seeds, overrides=None, claims=True):
                   f"{max(d['mean_error_last_30s'] for d in sub):.3g}; dead-locks per run "
                   f"{min(d['deadlocks'] for d in sub)}-{max(d['deadlocks'] for d in sub)}; overlap seeds "
                   f"{[d['seed'] for d in sub if d['overlaps']]}; unreached seeds "
-                  f"{[d['seed'] for d in sub if d['establishment_time'] is None]}", file=fh)
+                  f"{[d['seed'] for d in sub if d['establishment_time'] is None]}; guard interventions "
+                  f"{sum(d['guard_interventions'] for d in sub)} in "
+                  f"{sum(d['guard_interventions'] > 0 for d in sub)} runs", file=fh)
     return detail
 
 
@@ -231,12 +254,35 @@ if step == "theory":
         print(f"nearest-slot duplicates in fig5.8a start draws, seeds 0-999: {dup}/1000", file=fh)
 
 if step == "rates":
-    # Rates over more seeds (the corrected controller, M2, as built in), and the bicycle's reach times.
-    for name in SCENARIOS:
-        experiment(f"rates-{name}", name, [("as built in", {})], range(30))
-    for name in ("fig5.9b", "fig5.9c"):  # overlaps only (no claims, so no reference runs needed)
-        experiment(f"rates30-89-{name}", name, [("as built in", {})], range(30, 90), claims=False)
-    experiment("rates-fig5.8c-bicycle", "fig5.8c-bicycle", [("as built in", {})], range(30))
+    # Rates over more seeds (the corrected controller, M2, as built in), the bicycle's reach times, and the
+    # lower-bound ratios of swarm-control.md section 4 from the same runs (seeds 0-19; seeds 0-29 before the
+    # guard, cut to fit the run time).
+    sys.path.insert(0, "benchmarks")
+    from lower_bound_ratio import limiting_vehicle, own_assignment_bound
+
+    seeds = range(20)
+    ratios = {}
+    with open(f"{out}/lower-bound.txt", "w") as fh:
+        for name in SCENARIOS:
+            runs = experiment(f"rates-{name}", name, [("as built in", {})], seeds)
+            for r in runs:
+                res = simulate(name, (), r["seed"])
+                own = own_assignment_bound(res)
+                lim = limiting_vehicle(res) if r["establishment_time"] is not None else None
+                print(f"{name} seed {r['seed']}: est {r['establishment_time']} bound {r['lower_bound_time']} "
+                      f"ratio {r['establishment_ratio']} own {own} limiting {lim} "
+                      f"trv {r['values'].get('C5.3-2')}", file=fh)
+                if r["establishment_ratio"] is not None:
+                    ratios.setdefault(name, []).append((r["establishment_ratio"], r["establishment_time"] / own))
+        print("| scenario | median | worst | best | median over the own-assignment bound |", file=fh)
+        allr = [x for v in ratios.values() for x in v]
+        for name, v in [*ratios.items(), (f"all {len(allr)}", allr)]:
+            a = np.array(v)
+            print(f"| {name} | {np.median(a[:, 0]):.2f} | {a[:, 0].max():.2f} | {a[:, 0].min():.2f} "
+                  f"| {np.median(a[:, 1]):.2f} |", file=fh)
+        a = np.array(allr)[:, 0]
+        print(f"share <= 1.15: {np.mean(a <= 1.15):.2f}; share <= 1.4: {np.mean(a <= 1.4):.2f}", file=fh)
+    experiment("rates-fig5.8c-bicycle", "fig5.8c-bicycle", [("as built in", {})], seeds)
 EOF
 python "$OUT/experiments.py" "$OUT" section6
 python "$OUT/experiments.py" "$OUT" theory
