@@ -9,9 +9,10 @@
 #
 #     bash docs/regenerate_swarm.sh [OUT]            # OUT defaults to runs/regen-swarm
 #     bash docs/regenerate_swarm.sh OUT figures      # only step 1 (runs and images), a few minutes
+#     bash docs/regenerate_swarm.sh OUT world        # only step 5 (the world built-ins over seeds)
 #
 # Everything runs sequentially in one process per step (about 550 swarm runs in all); on the 2-core
-# development machine, with other jobs running, the whole script takes about 25 minutes. It writes the
+# development machine, with other jobs running, the whole script takes about 25 minutes (22 at 1abe73c). It writes the
 # run folders, JSON files and printed tables into OUT, and copies the figures into docs/img/. The
 # numbers in the pages are read off OUT/*.txt by hand. Python steps run the same library calls as
 # `formationlab compare` (load_scenario with the overrides, then Simulation and the claims as in
@@ -26,6 +27,7 @@ ONLY=${2:-all}
 mkdir -p "$OUT"
 export NUMBA_NUM_THREADS=1  # the default numpy backend is used throughout; keep any numba on one core
 
+if [ "$ONLY" != world ]; then
 # ---------------------------------------------------------------------------------------------------
 # 1. The file seed (1) of every swarm scenario: the table "The file seed (1)" of swarm-control.md
 #    section 5, the fig5.8c-bicycle and formation-change numbers of sections 1 and 8, and the images.
@@ -287,8 +289,42 @@ EOF
 python "$OUT/experiments.py" "$OUT" section6
 python "$OUT/experiments.py" "$OUT" theory
 python "$OUT/experiments.py" "$OUT" rates
+fi
 
 # ---------------------------------------------------------------------------------------------------
-# 5. The python examples of the pages still run (their printed output is in the comments).
+# 5. The built-ins with sizes and obstacles over the seeds quoted in scenarios.md ("Built-ins with sizes
+#    and obstacles") and swarm-control.md section 8: narrow-passage and narrow-passage-lf seeds 1-2,
+#    mixed-sizes seeds 1-5; then a few contrasts quoted in swarm-control.md section 5.
+# ---------------------------------------------------------------------------------------------------
+python - >"$OUT/world.txt" <<'PYEOF'
+from formationlab import load_scenario, run_scenario
+for name, seeds in (("narrow-passage", (1, 2)), ("narrow-passage-lf", (1, 2)), ("mixed-sizes", range(1, 6))):
+    sc = load_scenario(name)
+    for seed in seeds:
+        _, s = run_scenario(sc, rng=seed)
+        keys = ("establishment_time", "settle_time", "min_separation", "overlaps", "obstacle_overlaps",
+                "guard_interventions", "freezes", "deadlocks")
+        head = ", ".join(f"{k} {s[k]}" for k in keys if k in s)
+        claims = ", ".join(f"{c['id']} {c['value']:.3g} {'pass' if c['passed'] else 'FAIL'}" for c in s["claims"])
+        print(f"{name} seed {seed}: {head}; {claims}")
+PYEOF
+# The C5.3-2 contrasts of swarm-control.md section 5 (a half-converged swarm, no angle weight; seeds 1-3) and
+# the printed v >= 0 (E15) in deadlock-headon.
+python - >"$OUT/contrasts.txt" <<'PYEOF'
+from formationlab import load_scenario, run_scenario
+for ov in ({"swarm.particles": 5, "swarm.iterations": 2}, {"swarm.angle_weight": 0.0}):
+    for name in ("fig5.8a", "fig5.9d"):
+        sc = load_scenario(name, overrides=ov)
+        vals = [next(c["value"] for c in run_scenario(sc, rng=seed)[1]["claims"] if c["id"] == "C5.3-2")
+                for seed in (1, 2, 3)]
+        print(f"{ov} {name} C5.3-2 seeds 1-3: {[round(v, 3) for v in vals]}")
+_, s = run_scenario(load_scenario("deadlock-headon", overrides={"swarm.v_rev": 0.0}))
+print("deadlock-headon v_rev=0:", {k: s[k] for k in ("establishment_time", "deadlocks", "releases", "overlaps")},
+      [(c["id"], c["value"], c["passed"]) for c in s["claims"]])
+PYEOF
+[ "$ONLY" = world ] && exit 0
+
+# ---------------------------------------------------------------------------------------------------
+# 6. The python examples of the pages still run (their printed output is in the comments).
 # ---------------------------------------------------------------------------------------------------
 python -m pytest -q -p no:cacheprovider tests/test_docs.py
