@@ -11,6 +11,7 @@ beside the chapter's freeze.
 
 from __future__ import annotations
 
+import importlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,6 +22,16 @@ __all__ = ["SAFETY_EXTRA", "PointAhead", "circumscribed_radius", "missing"]
 
 #: The install hint of a missing optional dependency.
 SAFETY_EXTRA = "pip install 'formationlab[safety]'"
+
+
+def importable(*modules: str) -> bool:
+    """Whether every one of these modules (an optional extra's) can be imported."""
+    try:
+        for name in modules:
+            importlib.import_module(name)
+    except ImportError:
+        return False
+    return True
 
 
 def missing(method: str, module: str) -> str:

@@ -37,7 +37,7 @@ from numpy.typing import ArrayLike
 
 from formationlab._typing import FloatArray
 from formationlab.control.protocol import Event
-from formationlab.control.safety._unicycle import PointAhead, circumscribed_radius, missing
+from formationlab.control.safety._unicycle import PointAhead, circumscribed_radius, importable, missing
 from formationlab.control.safety.protocol import SafetyContext, SafetyOutcome
 
 __all__ = ["CbfFilter", "CbfParams", "available"]
@@ -47,12 +47,7 @@ _TOL = 1e-7
 
 def available() -> bool:
     """Whether ``qpsolvers`` and ``clarabel`` (the ``[safety]`` extra) can be imported."""
-    try:
-        import clarabel  # noqa: F401
-        import qpsolvers  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    return importable("clarabel", "qpsolvers")
 
 
 @dataclass(frozen=True)

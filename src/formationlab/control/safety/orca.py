@@ -22,7 +22,7 @@ from numpy.typing import ArrayLike
 
 from formationlab._typing import FloatArray
 from formationlab.control.protocol import Event
-from formationlab.control.safety._unicycle import PointAhead, circumscribed_radius, missing
+from formationlab.control.safety._unicycle import PointAhead, circumscribed_radius, importable, missing
 from formationlab.control.safety.protocol import SafetyContext, SafetyOutcome
 
 __all__ = ["OrcaFilter", "OrcaParams", "available"]
@@ -32,11 +32,7 @@ _TOL = 1e-6
 
 def available() -> bool:
     """Whether the ``pyrvo`` package (the ``[safety]`` extra) can be imported."""
-    try:
-        import pyrvo  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    return importable("pyrvo")
 
 
 @dataclass(frozen=True)
