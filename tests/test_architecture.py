@@ -13,7 +13,19 @@ import formationlab as fl
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "src" / "formationlab"
 #: Packages from the bottom up: each may import only from those before it.
-LAYERS = ["_typing", "core", "optim", "control", "results", "scenarios", "sim", "viz", "experiments", "cli"]
+LAYERS = [
+    "_typing",
+    "core",
+    "optim",
+    "control",
+    "results",
+    "scenarios",
+    "sim",
+    "viz",
+    "experiments",
+    "robots",
+    "cli",
+]
 
 
 def _module_name(path: Path) -> str:
