@@ -10,13 +10,24 @@ Units are SI throughout: metres, radians, seconds, m/s and rad/s. Times are ``ti
 
 from __future__ import annotations
 
+import importlib
 import math
 from dataclasses import dataclass
+from types import ModuleType
 from typing import Protocol, runtime_checkable
 
 from formationlab._typing import FloatArray
 
-__all__ = ["Link", "LinkError", "PoseSample", "PoseSource", "RobotLimits", "compose", "relative"]
+__all__ = [
+    "Link",
+    "LinkError",
+    "PoseSample",
+    "PoseSource",
+    "RobotLimits",
+    "compose",
+    "relative",
+    "require_extra",
+]
 
 
 class LinkError(ValueError):
@@ -135,3 +146,20 @@ def relative(a: tuple[float, float, float], b: tuple[float, float, float]) -> tu
     dx, dy = b[0] - a[0], b[1] - a[1]
     th = b[2] - a[2]
     return (c * dx + s * dy, -s * dx + c * dy, math.atan2(math.sin(th), math.cos(th)))
+
+
+def require_extra(module: str, what: str, extra: str = "robots") -> ModuleType:
+    """Import an optional dependency, or raise :class:`LinkError` naming the extra that provides it.
+
+    ``what`` says what needs it (``"--link ros2"``); the message reads ``--link ros2 needs the Python
+    package 'zenoh' (eclipse-zenoh): pip install 'formationlab[robots]'``.
+    """
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        dist = {"zenoh": "eclipse-zenoh", "serial": "pyserial", "mcap_ros2": "mcap-ros2-support"}.get(
+            module, module
+        )
+        raise LinkError(
+            f"{what} needs the Python package {module!r} ({dist}): pip install 'formationlab[{extra}]'"
+        ) from None
