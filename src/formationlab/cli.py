@@ -1,6 +1,8 @@
 """Command-line interface: a thin layer that parses, calls the library and prints; nothing else.
 
-Exit codes: 0 success; 1 with ``run --check`` when a claim fails; 2 bad input (one line, no traceback).
+Exit codes: 0 success; 1 with ``run --check`` or ``drive --check`` when a claim fails; 2 bad input (one
+line, no traceback); 3 when ``drive`` stopped the robots because a pose went stale; 130 when interrupted
+(``drive`` still stops the robots and writes its run folder).
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from formationlab.experiments.overrides import (
 from formationlab.experiments.rundir import check_duration, check_folder, check_output_file, write_run
 from formationlab.optim.pso import CLERC_KENNEDY
 from formationlab.results.io import SUMMARY_FILE, load_result, read_summary
-from formationlab.results.summary import claim_rows, formation_rows, summary_rows
+from formationlab.results.summary import claim_rows, formation_rows, live_rows, summary_rows
 from formationlab.scenarios import ScenarioError, builtin_names, builtin_text, load_scenario
 from formationlab.sim.loop import Progress as SimProgress
 
@@ -128,7 +130,76 @@ def build_parser() -> argparse.ArgumentParser:
 
     plot = sub.add_parser("plot", help="(re)draw a run's plots")
     plot.add_argument("run_dir", type=FsPath)
+    _add_drive(sub)
+    _add_robots(sub)
     return parser
+
+
+def _add_drive(sub: Any) -> None:
+    drv = sub.add_parser("drive", help="drive real (or emulated) robots with a scenario's controller, live")
+    drv.add_argument("scenario", help="built-in name or FILE.toml")
+    drv.add_argument(
+        "--link", required=True, choices=("arcos", "ros2", "local"), help="how to reach the robots"
+    )
+    drv.add_argument(
+        "--robots",
+        help="comma-separated, one per vehicle in order: HOST:PORT or /dev/ttyUSB0 (arcos), namespaces"
+        " (ros2)",
+    )
+    drv.add_argument(
+        "--baud", type=_arg(_positive_int("--baud")), default=9600, help="serial baud rate (arcos)"
+    )
+    drv.add_argument("--zenoh", default="tcp/127.0.0.1:7447", help="Zenoh router endpoint (ros2)")
+    drv.add_argument("--domain", type=_arg(_positive_int("--domain", 0)), default=0, help="ROS 2 domain id")
+    drv.add_argument(
+        "--pose-topic", help="take poses from PoseStamped on this topic ('{ns}' = namespace; ros2)"
+    )
+    drv.add_argument("--seed", type=_arg(seed_value), help="seed of the controller (default: the file's)")
+    drv.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", help="override a field")
+    drv.add_argument("--duration", type=_arg(duration_value), help="seconds to drive (default: t_final)")
+    drv.add_argument("--stale", type=_arg(number_value("--stale")), default=0.5, help="max pose age [s]")
+    drv.add_argument("--initial", help="FILE (.json/.toml poses) or SCENARIO: where each robot starts")
+    drv.add_argument(
+        "--connect-timeout", type=_arg(number_value("--connect-timeout")), default=5.0, help="handshake [s]"
+    )
+    drv.add_argument("--out", type=FsPath, help="output folder (default: runs/NAME-live-sSEED)")
+    drv.add_argument("--mcap", type=FsPath, help="also write the run as an MCAP file (ROS 2 types)")
+    drv.add_argument("--no-plots", action="store_true", help="write result.npz and summary.json only")
+    drv.add_argument("--check", action="store_true", help="exit with code 1 if a claim fails")
+
+
+def _add_robots(sub: Any) -> None:
+    emu = sub.add_parser("robots", help="emulate robots that speak ARCOS or ROS 2 over Zenoh, until Ctrl-C")
+    emu.add_argument("--link", required=True, choices=("arcos", "ros2"), help="the protocol to speak")
+    emu.add_argument(
+        "--count", type=_arg(_positive_int("--count", 1)), required=True, help="number of robots"
+    )
+    emu.add_argument(
+        "--port", type=_arg(_positive_int("--port", 1)), default=8101, help="arcos: robot k on PORT+k"
+    )
+    emu.add_argument("--zenoh", default="tcp/127.0.0.1:7447", help="ros2: endpoint the router listens on")
+    emu.add_argument("--latency", type=_arg(number_value("--latency")), default=0.0, help="added delay [ms]")
+    emu.add_argument("--loss", type=_arg(number_value("--loss")), default=0.0, help="packet loss probability")
+    emu.add_argument(
+        "--noise", type=_arg(number_value("--noise")), default=0.0, help="pose noise sigma [m, rad]"
+    )
+    emu.add_argument("--start", help="FILE (.json/.toml poses) or SCENARIO: where the robots stand")
+    emu.add_argument("--seed", type=_arg(seed_value), help="seed of the start draw and the noise")
+    emu.add_argument("--watchdog", type=_arg(number_value("--watchdog")), default=0.5, help="stop after [s]")
+    emu.add_argument("--subtypes", default="p3dx", help="arcos: robot subtypes, e.g. p3dx,amigo,amigo")
+
+
+def _positive_int(flag: str, low: int = 1) -> Any:
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise ValueError(f"{flag} = {text!r}: expected an integer >= {low}") from None
+        if value < low or value > 10_000_000:
+            raise ValueError(f"{flag} = {text!r}: expected an integer in {low}..10000000")
+        return value
+
+    return parse
 
 
 def _table(title: str, columns: Sequence[str], rows: Sequence[Sequence[str]], **kw: Any) -> Table:
@@ -149,6 +220,9 @@ def _tables(summary: dict[str, Any]) -> list[Table]:
         cols = ("robot", "parent", "H", "K", "L", "R", "slot lon [m]", "slot lat [m]")
         title = "formation: slots (H - L, K - R) in the leader's frame"
         tables.append(_table(title, cols, rows, justify="right"))
+    live = live_rows(summary)
+    if live is not None:
+        tables.append(_table("live run: timing and link", ("field", "value"), live, show_header=False))
     if summary.get("claims"):
         tables.append(_table("claims", ("id", "claim", "value", "check", "result"), claim_rows(summary)))
     return tables
@@ -314,6 +388,119 @@ def _cmd_compare(args: argparse.Namespace, out: Console, err: Console) -> int:
     return 0
 
 
+def _cmd_drive(args: argparse.Namespace, out: Console, err: Console) -> int:
+    from formationlab.robots.session import (
+        drive_to_folder,
+        make_link,
+        make_pose_source,
+        parse_robots,
+        read_poses,
+    )
+    from formationlab.sim.build import build
+
+    with _user_input():
+        scenario = load_scenario(args.scenario, overrides=parse_overrides(args.set))
+        seed = scenario.seed if args.seed is None else args.seed
+        out_dir: FsPath = args.out or FsPath("runs") / f"{scenario.name}-live-s{seed}"
+        check_folder(out_dir)
+        if args.mcap is not None:
+            check_output_file(args.mcap, "--mcap", ".mcap")
+        if args.duration is not None:
+            check_duration(scenario, args.duration)
+        n = build(scenario, seed)[1].shape[0]
+        initial = None if args.initial is None else read_poses(args.initial, n, seed=seed)
+        if args.link == "local":
+            robots = [f"local{i}" for i in range(n)]
+        elif args.robots is None:
+            raise InputError(f"--link {args.link} needs --robots (one per vehicle, {n} for {scenario.name})")
+        else:
+            robots = parse_robots(args.robots)
+        if len(robots) != n:
+            raise InputError(f"--robots: {len(robots)} robot(s) given, {scenario.name} has {n} vehicles")
+        starts = initial if initial is not None else build(scenario, seed)[1]
+        link = make_link(
+            args.link, robots, baud=args.baud, zenoh=args.zenoh, domain=args.domain, starts=starts
+        )
+        pose_source = make_pose_source(link, args.pose_topic)
+    progress = Progress(
+        TextColumn(f"drive {scenario.name}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total} cycles"),
+        TimeRemainingColumn(),
+        console=err,
+        transient=True,
+    )
+    with progress:
+        task = progress.add_task("cycles", total=None)
+
+        def on_cycle(k: int, n_steps: int) -> None:
+            if k % 10 == 0:
+                progress.update(task, completed=k + 1, total=n_steps)
+
+        with _user_input():  # a robot that does not answer, a start that overlaps
+            outcome = drive_to_folder(
+                scenario,
+                link,
+                out_dir,
+                seed=seed,
+                duration=args.duration,
+                stale=args.stale,
+                initial=initial,
+                poses=pose_source,
+                connect_timeout=args.connect_timeout,
+                plots=not args.no_plots,
+                mcap=args.mcap,
+                on_cycle=on_cycle,
+            )
+    for table in _tables(outcome.summary):
+        out.print(table)
+    out.print(f"wrote {', '.join(str(p) for p in outcome.written)}")
+    if outcome.exit_code:
+        err.print(f"formationlab: {outcome.run.status}: {outcome.run.reason}; every robot was sent a stop")
+        return outcome.exit_code
+    failed = [c["id"] for c in outcome.summary["claims"] if not c["passed"]]
+    return 1 if args.check and failed else 0
+
+
+def _cmd_robots(args: argparse.Namespace, out: Console) -> int:
+    import threading
+
+    from formationlab.robots.session import make_emulator, read_poses
+
+    with _user_input():
+        starts = (
+            None if args.start is None else read_poses(args.start, args.count, seed=args.seed, flag="--start")
+        )
+        emulator = make_emulator(
+            args.link,
+            args.count,
+            port=args.port,
+            zenoh=args.zenoh,
+            latency=args.latency / 1e3,
+            loss=args.loss,
+            noise=args.noise,
+            starts=starts,
+            watchdog=args.watchdog,
+            seed=args.seed,
+            subtypes=[s.strip() for s in args.subtypes.split(",")],
+        )
+        emulator.start()
+    where = (
+        f"127.0.0.1:{args.port}..{args.port + args.count - 1}"
+        if args.link == "arcos"
+        else f"router {args.zenoh}"
+    )
+    out.print(f"emulating {args.count} {args.link} robot(s) on {where}; Ctrl-C to stop")
+    stop = threading.Event()
+    try:
+        emulator.run_until(stop)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        emulator.close()
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``formationlab`` command; returns the exit code."""
     out = Console()
@@ -333,6 +520,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_pso_stability(args, out)
         if args.command == "compare":
             return _cmd_compare(args, out, err)
+        if args.command == "drive":
+            return _cmd_drive(args, out, err)
+        if args.command == "robots":
+            return _cmd_robots(args, out)
         return _cmd_plot(args, out)
     except (InputError, ScenarioError) as exc:
         print(f"formationlab: error: {exc}", file=sys.stderr)

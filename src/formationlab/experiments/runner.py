@@ -15,7 +15,7 @@ from formationlab.scenarios import AnyScenario, Scenario, load_scenario
 from formationlab.sim.loop import ProgressCallback
 from formationlab.sim.simulation import Simulation
 
-__all__ = ["run_scenario"]
+__all__ = ["judge", "run_scenario"]
 
 
 def _reference_scenario(name: str, overrides: Mapping[str, Any]) -> Any:
@@ -52,6 +52,15 @@ def run_scenario(
         the scenario's figure, description and source.
     """
     result = Simulation(scenario, rng, t_final=t_final, callback=callback).run()
+    return result, judge(scenario, result, t_final=t_final)
+
+
+def judge(scenario: AnyScenario, result: Trajectory, *, t_final: float | None = None) -> dict[str, Any]:
+    """The ``summary.json`` of a recorded run of ``scenario``: its metrics and its claims' verdicts.
+
+    Used for simulated runs and for live ones (``formationlab drive``) alike. A claim's reference
+    scenario is simulated with the run's seed and ``t_final``.
+    """
     seed = result.seed if result.seed is not None else scenario.seed
 
     @cache
@@ -64,4 +73,4 @@ def run_scenario(
     if isinstance(scenario, Scenario):
         summary["scheme"] = scenario.formation.name
     summary["source"] = scenario.source
-    return result, summary
+    return summary

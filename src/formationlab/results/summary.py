@@ -296,6 +296,28 @@ def summary_rows(summary: dict[str, Any]) -> list[tuple[str, str]]:
     return rows
 
 
+def live_rows(summary: dict[str, Any]) -> list[tuple[str, str]] | None:
+    """``(field, value)`` rows of a live run's timing (``formationlab drive``), None for a simulation."""
+    live = summary.get("live")
+    if not isinstance(live, dict):
+        return None
+    rows = [(k, str(live.get(k))) for k in ("status", "reason", "cycles", "late_cycles", "skipped_cycles")]
+    rows.append(("clipped_commands", str(live.get("clipped_commands"))))
+    for key, label in (("period_ms", "period"), ("lateness_ms", "lateness"), ("pose_age_ms", "pose age")):
+        q = live.get(key) or {}
+        if isinstance(q, dict) and q:
+            rows.append(
+                (
+                    f"{label} [ms]",
+                    f"p50 {q.get('p50', 0):.2f}, p99 {q.get('p99', 0):.2f}, max {q.get('max', 0):.2f}",
+                )
+            )
+    link = live.get("link")
+    if isinstance(link, dict) and link:
+        rows.append(("link", ", ".join(f"{k} {v}" for k, v in link.items())))
+    return rows
+
+
 def formation_rows(summary: dict[str, Any]) -> list[list[str]] | None:
     """Rows ``robot, parent, H, K, L, R, slot lon, slot lat`` of a leader-follower summary (else None)."""
     parents, slots = summary.get("parent"), summary.get("slots")

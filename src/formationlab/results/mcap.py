@@ -1,0 +1,138 @@
+"""A run as an MCAP file with ROS 2 message types, to open in Foxglove or any rosbag2-aware tool.
+
+Topics, for each robot ``i`` (``robotI``):
+
+* ``/robotI/odom`` (``nav_msgs/msg/Odometry``): the recorded pose at every sample, in the frame ``map``
+  (the scenario's frame), with the body-frame speeds estimated from the next sample;
+* ``/robotI/cmd_vel`` (``geometry_msgs/msg/Twist``): the command applied over each step;
+* ``/robotI/slot`` (``geometry_msgs/msg/PoseStamped``): the robot's slot (its virtual vehicle) in ``map``;
+
+and ``/formationlab/events`` (``std_msgs/msg/String``): each event of the run as one JSON object.
+
+The message definitions come from the ROS 2 (Jazzy) definitions that ``rosbags`` ships, so nothing is
+fetched at run time. Writing needs the ``mcap`` and ``mcap-ros2-support`` packages (``[robots]`` extra).
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import math
+from pathlib import Path as FsPath
+from typing import Any
+
+import numpy as np
+
+from formationlab.results.io import atomic_write
+from formationlab.results.trajectory import Trajectory
+
+__all__ = ["TOPIC_TYPES", "write_mcap"]
+
+#: ROS 2 type of each topic kind.
+TOPIC_TYPES = {
+    "odom": "nav_msgs/msg/Odometry",
+    "cmd_vel": "geometry_msgs/msg/Twist",
+    "slot": "geometry_msgs/msg/PoseStamped",
+    "events": "std_msgs/msg/String",
+}
+
+
+def _need(module: str, dist: str) -> Any:
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise ValueError(
+            f"--mcap needs the Python package {dist!r}: pip install 'formationlab[robots]'"
+        ) from None
+
+
+def _stamp(ns: int) -> dict[str, int]:
+    return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
+
+
+def _quat(yaw: float) -> dict[str, float]:
+    return {"x": 0.0, "y": 0.0, "z": math.sin(0.5 * yaw), "w": math.cos(0.5 * yaw)}
+
+
+def _vec(x: float = 0.0, y: float = 0.0, z: float = 0.0) -> dict[str, float]:
+    return {"x": x, "y": y, "z": z}
+
+
+def write_mcap(result: Trajectory, path: FsPath | str, *, start_time: float | None = None) -> FsPath:
+    """Write ``result`` as an MCAP file at ``path`` (atomically) and return the path.
+
+    ``start_time`` is the wall-clock time [s since the epoch] of the first sample; default the run's
+    ``meta["live"]["wall_start"]`` for a live run, else 0.
+    """
+    writer_mod = _need("mcap_ros2.writer", "mcap-ros2-support")
+    _need("mcap", "mcap")
+    typesys = _need("rosbags.typesys", "rosbags")
+    store = typesys.get_typestore(typesys.Stores.ROS2_JAZZY)
+    out = FsPath(path)
+    if start_time is None:
+        start_time = float(result.meta.get("live", {}).get("wall_start", 0.0))
+    t0 = round(start_time * 1e9)
+    times = [t0 + round(float(t) * 1e9) for t in result.t]
+    poses = np.asarray(result.poses, dtype=float)
+    slots = result.world_slots() if "slots" in result else None
+    lead_heading = poses[:, 0, 2]
+    n = result.n_robots
+
+    def write(tmp: FsPath) -> None:
+        with open(tmp, "wb") as fh:
+            w = writer_mod.Writer(fh)
+            schema = {
+                kind: w.register_msgdef(name, store.generate_msgdef(name, ros_version=2)[0])
+                for kind, name in TOPIC_TYPES.items()
+            }
+            for k, ns in enumerate(times):
+                for i in range(n):
+                    x, y, th = (float(c) for c in poses[k, i])
+                    if k + 1 < len(times):
+                        dx, dy = poses[k + 1, i, :2] - poses[k, i, :2]
+                        dth = math.remainder(float(poses[k + 1, i, 2]) - th, 2 * math.pi)
+                        v = float(dx * math.cos(th) + dy * math.sin(th)) / result.dt
+                        w_ = dth / result.dt
+                    else:
+                        v = w_ = 0.0
+                    header = {"stamp": _stamp(ns), "frame_id": "map"}
+                    odom = {
+                        "header": header,
+                        "child_frame_id": f"robot{i}/base_link",
+                        "pose": {
+                            "pose": {"position": _vec(x, y), "orientation": _quat(th)},
+                            "covariance": [0.0] * 36,
+                        },
+                        "twist": {
+                            "twist": {"linear": _vec(v), "angular": _vec(z=w_)},
+                            "covariance": [0.0] * 36,
+                        },
+                    }
+                    w.write_message(f"/robot{i}/odom", schema["odom"], odom, log_time=ns, publish_time=ns)
+                    if k < result.commands.shape[0]:
+                        cv, cw = (float(c) for c in result.commands[k, i])
+                        twist = {"linear": _vec(cv), "angular": _vec(z=cw)}
+                        w.write_message(
+                            f"/robot{i}/cmd_vel", schema["cmd_vel"], twist, log_time=ns, publish_time=ns
+                        )
+                    if slots is not None and np.isfinite(slots[k, i]).all():
+                        sx, sy = (float(c) for c in slots[k, i])
+                        yaw = float(lead_heading[k]) if result.controller == "leader-follower" else 0.0
+                        slot = {
+                            "header": header,
+                            "pose": {"position": _vec(sx, sy), "orientation": _quat(yaw)},
+                        }
+                        w.write_message(f"/robot{i}/slot", schema["slot"], slot, log_time=ns, publish_time=ns)
+            for e in result.events:
+                ns = t0 + round(float(e["t"]) * 1e9)
+                w.write_message(
+                    "/formationlab/events",
+                    schema["events"],
+                    {"data": json.dumps(e)},
+                    log_time=ns,
+                    publish_time=ns,
+                )
+            w.finish()
+
+    atomic_write(out, write)
+    return out

@@ -1,0 +1,277 @@
+"""What ``formationlab drive`` and ``formationlab robots`` do, as library calls the command line wraps.
+
+* :func:`make_link` builds the link a ``--link`` / ``--robots`` pair names;
+* :func:`read_poses` reads per-robot poses from a file or takes a scenario's start poses;
+* :func:`drive_to_folder` drives, judges the claims on what happened and writes the run folder;
+* :func:`make_emulator` builds the emulator of ``formationlab robots``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+import tomllib
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path as FsPath
+from typing import Any, Protocol
+
+import numpy as np
+
+from formationlab._typing import FloatArray
+from formationlab.experiments.rundir import write_run
+from formationlab.experiments.runner import judge
+from formationlab.robots.drive import DriveResult, drive
+from formationlab.robots.link import Link, PoseSource, RobotLimits
+from formationlab.scenarios import AnyScenario, load_scenario
+
+__all__ = [
+    "LINKS",
+    "DriveOutcome",
+    "Emulator",
+    "drive_to_folder",
+    "make_emulator",
+    "make_link",
+    "make_pose_source",
+    "parse_robots",
+    "read_poses",
+]
+
+#: The ``--link`` kinds.
+LINKS = ("arcos", "ros2", "local")
+#: Largest number of robots one link or emulator serves.
+MAX_ROBOTS = 1000
+
+
+def parse_robots(text: str, flag: str = "--robots") -> list[str]:
+    """A comma-separated robot list (addresses, serial devices or namespaces); ValueError when empty."""
+    items = [s.strip() for s in text.split(",")]
+    if not text.strip() or any(not s for s in items):
+        raise ValueError(f"{flag} = {text!r}: expected a comma-separated list of robots, none empty")
+    if len(set(items)) != len(items):
+        dup = next(s for s in items if items.count(s) > 1)
+        raise ValueError(f"{flag} = {text!r}: robot {dup!r} is given twice")
+    if len(items) > MAX_ROBOTS:
+        raise ValueError(f"{flag}: {len(items)} robots given, at most {MAX_ROBOTS} allowed")
+    return items
+
+
+def make_link(
+    kind: str,
+    robots: Sequence[str],
+    *,
+    baud: int = 9600,
+    zenoh: str = "tcp/127.0.0.1:7447",
+    domain: int = 0,
+    limits: RobotLimits | None = None,
+    starts: FloatArray | None = None,
+) -> Link:
+    """The link of ``--link KIND --robots ...``; ``local`` emulates the robots at ``starts`` in-process."""
+    if kind == "arcos":
+        from formationlab.robots.arcos.link import ArcosLink
+
+        return ArcosLink(list(robots), baud=baud)
+    if kind == "ros2":
+        from formationlab.robots.ros2.link import Ros2Link
+
+        ros_limits = None if limits is None else [limits] * len(robots)
+        return Ros2Link(list(robots), endpoint=zenoh, domain_id=domain, limits=ros_limits)
+    if kind == "local":
+        from formationlab.robots.local import DEFAULT_LIMITS, LocalLink
+
+        if starts is None:
+            raise ValueError("--link local: the robots' start poses are needed")
+        return LocalLink(starts, limits or DEFAULT_LIMITS)
+    raise ValueError(f"--link = {kind!r}: allowed {', '.join(LINKS)}")
+
+
+def make_pose_source(link: Link, topic: str | None) -> PoseSource | None:
+    """The external pose source of ``--pose-topic`` (ROS 2 ``PoseStamped`` in the scenario frame)."""
+    if topic is None:
+        return None
+    if link.kind != "ros2":
+        raise ValueError(f"--pose-topic = {topic!r}: only with --link ros2")
+    source: PoseSource = link.pose_source(topic)  # type: ignore[attr-defined]
+    return source
+
+
+def _poses_array(data: Any, where: str, n: int | None) -> FloatArray:
+    rows = data.get("poses") if isinstance(data, dict) else data
+    try:
+        arr = np.asarray(rows, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where}: poses must be a list of [x, y, theta] rows of numbers") from None
+    if arr.ndim != 2 or arr.shape[1] != 3 or arr.shape[0] == 0:
+        raise ValueError(f"{where}: poses must be a list of [x, y, theta] rows, got shape {arr.shape}")
+    if not np.isfinite(arr).all() or np.abs(arr).max() > 1e6:
+        raise ValueError(f"{where}: poses must be finite and within +-1e6")
+    if n is not None and arr.shape[0] != n:
+        raise ValueError(f"{where}: {arr.shape[0]} poses given, {n} robots expected")
+    return arr
+
+
+def read_poses(spec: str, n: int | None, *, seed: int | None = None, flag: str = "--initial") -> FloatArray:
+    """Per-robot poses ``(N, 3)`` from ``spec``.
+
+    ``spec`` is a ``.json`` file (a list of ``[x, y, theta]`` rows, or ``{"poses": [...]}``), a ``.toml``
+    file with ``poses = [[x, y, theta], ...]``, or a scenario (built-in name or file): its start poses for
+    ``seed``.
+    """
+    path = FsPath(spec)
+    if path.suffix.lower() in (".json", ".toml") and not path.is_file():
+        raise ValueError(f"{flag} = {spec}: no such file")
+    if path.suffix.lower() == ".json":
+        if path.stat().st_size > 10_000_000:
+            raise ValueError(f"{flag} = {spec}: larger than 10 MB")
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ValueError(f"{flag} = {spec}: not JSON ({exc})") from None
+        return _poses_array(data, f"{flag} = {spec}", n)
+    if path.suffix.lower() == ".toml":
+        try:
+            data = tomllib.loads(path.read_text(encoding="utf-8"))
+        except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+            raise ValueError(f"{flag} = {spec}: not TOML ({exc})") from None
+        if "poses" in data:  # a poses file; anything else is a scenario
+            return _poses_array(data, f"{flag} = {spec}", n)
+    from formationlab.sim.build import build
+
+    scenario = load_scenario(spec)
+    start = build(scenario, seed)[1]
+    if n is not None and start.shape[0] != n:
+        raise ValueError(f"{flag} = {spec}: the scenario has {start.shape[0]} vehicles, {n} robots expected")
+    return start
+
+
+@dataclass
+class DriveOutcome:
+    """A finished ``drive``: the run, its summary (claims included) and the files written."""
+
+    run: DriveResult
+    summary: dict[str, Any]
+    written: list[FsPath]
+
+    @property
+    def exit_code(self) -> int:
+        """3 when a stale pose ended the run, 130 when it was interrupted, else 0."""
+        return {"stale": 3, "interrupted": 130}.get(self.run.status, 0)
+
+
+def drive_to_folder(
+    scenario: AnyScenario,
+    link: Link,
+    out_dir: FsPath,
+    *,
+    seed: int | None = None,
+    duration: float | None = None,
+    stale: float = 0.5,
+    initial: FloatArray | None = None,
+    poses: PoseSource | None = None,
+    connect_timeout: float = 5.0,
+    plots: bool = True,
+    mcap: FsPath | None = None,
+    stop: threading.Event | None = None,
+    on_cycle: Callable[[int, int], None] | None = None,
+) -> DriveOutcome:
+    """Drive (:func:`formationlab.robots.drive.drive`), judge the claims, write the run folder (and MCAP)."""
+    run = drive(
+        scenario,
+        link,
+        seed=seed,
+        duration=duration,
+        stale=stale,
+        initial=initial,
+        poses=poses,
+        connect_timeout=connect_timeout,
+        stop=stop,
+        on_cycle=on_cycle,
+    )
+    summary = judge(scenario, run.result, t_final=duration)
+    summary["live"] = _json_safe(run.live)
+    written = write_run(run.result, summary, out_dir, plots=plots)
+    if mcap is not None:
+        from formationlab.results.mcap import write_mcap
+
+        written.append(write_mcap(run.result, mcap))
+    return DriveOutcome(run, summary, written)
+
+
+def _json_safe(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+class Emulator(Protocol):
+    """What ``formationlab robots`` runs: emulated robots serving a link until an event is set."""
+
+    def start(self) -> None: ...  # noqa: D102
+
+    def close(self) -> None: ...  # noqa: D102
+
+    def run_until(self, event: threading.Event) -> None: ...  # noqa: D102
+
+
+def make_emulator(
+    kind: str,
+    count: int,
+    *,
+    port: int = 8101,
+    zenoh: str = "tcp/127.0.0.1:7447",
+    latency: float = 0.0,
+    loss: float = 0.0,
+    noise: float = 0.0,
+    starts: FloatArray | None = None,
+    watchdog: float = 0.5,
+    seed: int | None = None,
+    subtypes: Sequence[str] = ("p3dx",),
+) -> Emulator:
+    """The emulator of ``formationlab robots --link KIND --count N ...`` (not started)."""
+    if not 1 <= count <= MAX_ROBOTS:
+        raise ValueError(f"--count = {count}: must be 1..{MAX_ROBOTS}")
+    if not 0.0 <= loss < 1.0:
+        raise ValueError(f"--loss = {loss:g}: must be in [0, 1)")
+    if not (math.isfinite(latency) and 0.0 <= latency <= 10.0):
+        raise ValueError(f"--latency = {latency * 1e3:g} ms: must be 0..10000 ms")
+    if not (math.isfinite(noise) and 0.0 <= noise <= 10.0):
+        raise ValueError(f"--noise = {noise:g}: must be 0..10 (m and rad)")
+    if not (math.isfinite(watchdog) and 0.0 < watchdog <= 60.0):
+        raise ValueError(f"--watchdog = {watchdog:g}: must be in (0, 60] s")
+    if starts is not None and starts.shape[0] != count:
+        raise ValueError(f"--start: {starts.shape[0]} poses for --count {count}")
+    common: dict[str, Any] = {
+        "starts": starts,
+        "latency": latency,
+        "loss": loss,
+        "noise": noise,
+        "watchdog": watchdog,
+        "seed": seed,
+    }
+    if kind == "arcos":
+        from formationlab.robots.arcos.emulator import ArcosEmulator
+
+        if not 1 <= port <= 65535 - count:
+            raise ValueError(
+                f"--port = {port}: robots use ports {port}..{port + count - 1}, must be <= 65535"
+            )
+        subs = (
+            list(subtypes)
+            if len(subtypes) == count
+            else [subtypes[0]] * count
+            if len(subtypes) == 1
+            else None
+        )
+        if subs is None:
+            raise ValueError(f"--subtypes: give one subtype or {count}, got {len(subtypes)}")
+        return ArcosEmulator(count, port=port, subtypes=tuple(subs), **common)  # type: ignore[no-any-return]
+    if kind == "ros2":
+        from formationlab.robots.ros2.emulator import Ros2Emulator
+
+        return Ros2Emulator(count, endpoint=zenoh, **common)  # type: ignore[no-any-return]
+    raise ValueError(f"--link = {kind!r}: the emulator speaks arcos or ros2")
