@@ -1,0 +1,11 @@
+"""The ARCOS link (Pioneer / AmigoBot robots over TCP or serial) and its emulator.
+
+The protocol is the one ARIA/AriaCoda speaks to ARCOS firmware and to MobileSim: :mod:`.codec` holds its
+bytes, :mod:`.params` the per-subtype units, :mod:`.link` the client (:class:`ArcosLink`) and
+:mod:`.emulator` a server that moves emulated robots (:class:`ArcosEmulator`). Only the serial transport
+needs an optional package (pyserial); TCP uses the standard library.
+"""
+
+from __future__ import annotations
+
+__all__: list[str] = []
