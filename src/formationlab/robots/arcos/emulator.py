@@ -1,0 +1,580 @@
+"""An ARCOS robot server for tests and demos: ``N`` emulated Pioneers/AmigoBots on ``N`` TCP ports.
+
+Robot ``k`` listens on ``host:port + k`` (as MobileSim does) and speaks the ARCOS protocol as ARIA/AriaCoda
+expects it: it answers the SYNC0/1/2 handshake (the SYNC2 reply names the robot, its type and subtype),
+sends a SIP every ``sip_period`` seconds after OPEN, answers CONFIG with a configuration packet and obeys
+the motion commands. The robots move with :class:`~formationlab.robots.kinematics.EmulatedRobot` (exact
+arcs, acceleration limits, command watchdog).
+
+Faults can be injected: ``latency`` delays every outgoing packet and every incoming command, ``loss``
+drops packets in either direction, ``noise`` perturbs the reported poses. Each robot draws from its own
+generator (spawned from ``seed``); nothing touches global random state.
+
+All sockets are served by one thread (``selectors``); :meth:`ArcosEmulator.start` runs it in the
+background, :meth:`ArcosEmulator.serve` in the calling thread until an event is set.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import heapq
+import itertools
+import math
+import selectors
+import socket
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from types import TracebackType
+
+import numpy as np
+
+from formationlab._typing import FloatArray
+from formationlab.robots.arcos import codec as c
+from formationlab.robots.arcos.params import PARAMS, RobotParams
+from formationlab.robots.kinematics import EmulatedRobot
+from formationlab.robots.link import relative
+
+__all__ = ["ArcosEmulator"]
+
+#: Outgoing bytes a connection may hold back before SIPs to it are skipped (the client does not read).
+_MAX_BACKLOG = 1 << 16
+_SELECT_MAX = 0.02
+
+
+@dataclass
+class _Conn:
+    sock: socket.socket
+    robot: _Robot
+    peer: str
+    reader: c.PacketReader = field(default_factory=c.PacketReader)
+    out: bytearray = field(default_factory=bytearray)
+    opened: bool = False
+    next_sip: float = math.inf
+    closed: bool = False
+    writing: bool = False
+
+
+@dataclass
+class _Robot:
+    index: int
+    params: RobotParams
+    body: EmulatedRobot
+    rng: np.random.Generator
+    name: str
+    listener: socket.socket | None = None
+    port: int = 0
+    conn: _Conn | None = None
+    origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    decel: float = 0.0
+    rot_decel: float = 0.0
+
+
+class ArcosEmulator:
+    """``count`` emulated ARCOS robots, robot ``k`` on TCP ``host:port + k``.
+
+    Parameters
+    ----------
+    count : int
+        Number of robots.
+    host : str
+        Address to listen on.
+    port : int
+        Port of robot 0; robot ``k`` uses ``port + k``. ``0`` gives every robot a free port (see
+        :attr:`ports`).
+    subtypes : sequence of str
+        One subtype for all robots, or one per robot (``"p3dx"``, ``"p3dx-sh"``, ``"amigo"``, ...).
+    starts : array (count, 3), optional
+        World poses ``(x, y, theta)`` at power-on [m, m, rad]; by default the robots stand 1 m apart on
+        the x axis.
+    latency : float
+        Seconds by which every outgoing packet and every incoming command is delayed.
+    loss : float
+        Probability in [0, 1) of dropping each packet, in either direction.
+    noise : float
+        Standard deviation of the noise added to reported poses (metres on x, y; radians on heading).
+    watchdog : float
+        Seconds without a command after which a robot brakes to a stop (0: never).
+    sip_period : float
+        Seconds between SIPs.
+    seed : int, optional
+        Seed of the per-robot random generators (loss and noise).
+    """
+
+    def __init__(
+        self,
+        count: int,
+        *,
+        host: str = "127.0.0.1",
+        port: int = 8101,
+        subtypes: Sequence[str] = ("p3dx",),
+        starts: FloatArray | Sequence[Sequence[float]] | None = None,
+        latency: float = 0.0,
+        loss: float = 0.0,
+        noise: float = 0.0,
+        watchdog: float = 0.5,
+        sip_period: float = 0.1,
+        seed: int | None = None,
+    ) -> None:
+        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+            raise ValueError(f"ArcosEmulator count = {count!r}: must be an integer >= 1")
+        if isinstance(subtypes, str):
+            subtypes = (subtypes,)
+        if len(subtypes) not in (1, count):
+            raise ValueError(
+                f"ArcosEmulator subtypes: {len(subtypes)} given for {count} robots; give 1 or {count}"
+            )
+        for s in subtypes:
+            if s.lower() not in PARAMS:
+                raise ValueError(
+                    f"ArcosEmulator subtype {s!r} is unknown; known subtypes: {', '.join(PARAMS)}"
+                )
+        if not 0 <= port <= 65535 or (port and port + count - 1 > 65535):
+            raise ValueError(
+                f"ArcosEmulator port = {port}: ports {port}..{port + count - 1} must lie in 1..65535"
+            )
+        for name, value, ok, allowed in (
+            ("latency", latency, latency >= 0, ">= 0"),
+            ("loss", loss, 0 <= loss < 1, "in [0, 1)"),
+            ("noise", noise, noise >= 0, ">= 0"),
+            ("watchdog", watchdog, watchdog >= 0, ">= 0"),
+            ("sip_period", sip_period, sip_period > 0, "> 0"),
+        ):
+            if not (math.isfinite(value) and ok):
+                raise ValueError(f"ArcosEmulator {name} = {value!r}: must be {allowed}")
+        if starts is None:
+            poses = np.column_stack([np.arange(count, dtype=float), np.zeros(count), np.zeros(count)])
+        else:
+            poses = np.asarray(starts, dtype=float)
+            if poses.shape != (count, 3) or not np.all(np.isfinite(poses)):
+                raise ValueError(
+                    f"ArcosEmulator starts: shape {poses.shape}, must be ({count}, 3) finite poses"
+                )
+        self.host = host
+        self.base_port = port
+        self.latency = float(latency)
+        self.loss = float(loss)
+        self.noise = float(noise)
+        self.watchdog = float(watchdog)
+        self.sip_period = float(sip_period)
+        rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(count)]
+        now = time.monotonic()
+        self._robots: list[_Robot] = []
+        for k in range(count):
+            p = PARAMS[(subtypes[k] if len(subtypes) == count else subtypes[0]).lower()]
+            lim = p.limits()
+            body = EmulatedRobot(
+                x=float(poses[k, 0]),
+                y=float(poses[k, 1]),
+                theta=float(poses[k, 2]),
+                v_max=lim.v_max,
+                omega_max=lim.omega_max,
+                accel=float(lim.accel or 0.3),
+                rot_accel=float(lim.rot_accel or 1.7),
+                watchdog=self.watchdog,
+                now=now,
+                enabled=False,
+            )
+            self._robots.append(_Robot(k, p, body, rngs[k], name=f"emu{k}"))
+        self._lock = threading.RLock()
+        self._sel: selectors.DefaultSelector | None = None
+        self._events: list[tuple[float, int, str, _Conn, bytes | c.Packet]] = []
+        self._seq = itertools.count()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._stats = dict.fromkeys(
+            (
+                "connections",
+                "sips",
+                "commands",
+                "dropped_in",
+                "dropped_out",
+                "bad_packets",
+                "garbage_bytes",
+                "eof_stops",
+                "ignored",
+                "replaced",
+                "skipped_sips",
+            ),
+            0,
+        )
+
+    # --- public ---------------------------------------------------------------------------------------
+
+    @property
+    def robots(self) -> list[EmulatedRobot]:
+        """The emulated robots (world-frame truth). Read them while holding :attr:`lock`."""
+        return [r.body for r in self._robots]
+
+    @property
+    def lock(self) -> threading.RLock:
+        """The lock the server thread holds while it changes robots."""
+        return self._lock
+
+    @property
+    def ports(self) -> list[int]:
+        """The TCP port of every robot (known after :meth:`start`)."""
+        return [r.port for r in self._robots]
+
+    @property
+    def addresses(self) -> list[str]:
+        """``host:port`` of every robot, as :class:`~formationlab.robots.arcos.link.ArcosLink` takes them."""
+        host = f"[{self.host}]" if ":" in self.host else self.host
+        return [f"{host}:{p}" for p in self.ports]
+
+    @property
+    def stats(self) -> dict[str, int]:
+        """Counters: connections, sips, commands, dropped_in/out, bad_packets, eof_stops, watchdog_stops."""
+        with self._lock:
+            out = dict(self._stats)
+            out["watchdog_stops"] = sum(r.body.watchdog_stops for r in self._robots)
+            out["connected"] = sum(1 for r in self._robots if r.conn is not None)
+            return out
+
+    def truth(self) -> FloatArray:
+        """Every robot's world state now: rows ``(x, y, theta, v, omega)``."""
+        now = time.monotonic()
+        with self._lock:
+            for r in self._robots:
+                r.body.advance(now)
+            return np.array(
+                [[r.body.x, r.body.y, r.body.theta, r.body.v, r.body.omega] for r in self._robots]
+            )
+
+    def start(self) -> ArcosEmulator:
+        """Listen on every robot's port and serve in a background thread; returns ``self``."""
+        self._bind()
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="arcos-emulator", daemon=True)
+        self._thread.start()
+        return self
+
+    def serve(self, stop_event: threading.Event) -> None:
+        """Listen (if not yet) and serve in this thread until ``stop_event`` is set or :meth:`close`."""
+        if self._sel is None:
+            self._bind()
+        while not (stop_event.is_set() or self._stop.is_set()):
+            self._step()
+        self._teardown()
+
+    def close(self) -> None:
+        """Stop serving and close every socket. Idempotent."""
+        self._stop.set()
+        t = self._thread
+        if t is not None and t is not threading.current_thread():
+            t.join(timeout=5.0)
+        self._thread = None
+        if t is None:
+            self._teardown()
+
+    def __enter__(self) -> ArcosEmulator:
+        return self.start()
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+    # --- sockets ----------------------------------------------------------------------------------------
+
+    def _bind(self) -> None:
+        if self._sel is not None:
+            raise ValueError("ArcosEmulator is already listening")
+        sel = selectors.DefaultSelector()
+        family = socket.AF_INET6 if ":" in self.host else socket.AF_INET
+        bound: list[socket.socket] = []
+        try:
+            for r in self._robots:
+                port = self.base_port + r.index if self.base_port else 0
+                s = socket.socket(family, socket.SOCK_STREAM)
+                bound.append(s)
+                try:
+                    s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+                    s.bind((self.host, port))
+                    s.listen(4)
+                except OSError as e:
+                    raise OSError(
+                        e.errno,
+                        f"ARCOS emulator robot {r.index}: cannot listen on {self.host}:{port}: {e.strerror}",
+                    ) from None
+                s.setblocking(False)
+                r.listener, r.port = s, int(s.getsockname()[1])
+                sel.register(s, selectors.EVENT_READ, r)
+        except BaseException:
+            for s in bound:
+                s.close()
+            sel.close()
+            for r in self._robots:
+                r.listener = None
+            raise
+        self._sel = sel
+
+    def _teardown(self) -> None:
+        with self._lock:
+            now = time.monotonic()
+            for r in self._robots:
+                if r.conn is not None:
+                    self._drop(r.conn, now, eof=False)
+                if r.listener is not None:
+                    r.listener.close()
+                    r.listener = None
+            if self._sel is not None:
+                self._sel.close()
+                self._sel = None
+            self._events.clear()
+
+    def _run(self) -> None:
+        try:
+            while not self._stop.is_set():
+                self._step()
+        finally:
+            self._teardown()
+
+    def _step(self) -> None:
+        sel = self._sel
+        if sel is None:
+            self._stop.set()
+            return
+        now = time.monotonic()
+        due = min([self._events[0][0]] if self._events else [], default=math.inf)
+        for r in self._robots:
+            if r.conn is not None and r.conn.opened:
+                due = min(due, r.conn.next_sip)
+        ready = sel.select(max(0.0, min(_SELECT_MAX, due - now)))
+        with self._lock:
+            for key, mask in ready:
+                data = key.data
+                if isinstance(data, _Robot):
+                    self._accept(data)
+                elif isinstance(data, _Conn):
+                    if mask & selectors.EVENT_READ:
+                        self._read(data)
+                    if mask & selectors.EVENT_WRITE and not data.closed:
+                        self._flush(data)
+            now = time.monotonic()
+            while self._events and self._events[0][0] <= now:
+                _, _, kind, conn, payload = heapq.heappop(self._events)
+                if conn.closed:
+                    continue
+                if kind == "in" and isinstance(payload, c.Packet):
+                    self._handle(conn, payload, now)
+                elif isinstance(payload, bytes):
+                    self._write(conn, payload)
+            for r in self._robots:
+                rc = r.conn
+                if rc is not None and rc.opened and rc.next_sip <= now:
+                    self._send(rc, self._sip(r, now), now)
+                    self._stats["sips"] += 1
+                    rc.next_sip += self.sip_period
+                    if rc.next_sip <= now:
+                        rc.next_sip = now + self.sip_period
+
+    def _accept(self, r: _Robot) -> None:
+        assert r.listener is not None
+        assert self._sel is not None
+        try:
+            sock, addr = r.listener.accept()
+        except OSError:
+            return
+        sock.setblocking(False)
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        now = time.monotonic()
+        if r.conn is not None:  # a new client replaces a stale one
+            self._stats["replaced"] += 1
+            self._drop(r.conn, now, eof=False)
+        conn = _Conn(sock, r, peer=str(addr))
+        r.conn = conn
+        self._sel.register(sock, selectors.EVENT_READ, conn)
+        self._stats["connections"] += 1
+
+    def _read(self, conn: _Conn) -> None:
+        now = time.monotonic()
+        try:
+            data = conn.sock.recv(65536)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            data = b""
+        if not data:
+            self._drop(conn, now, eof=True)
+            return
+        before = conn.reader.bad_packets, conn.reader.garbage_bytes
+        packets = conn.reader.feed(data, now)
+        self._stats["bad_packets"] += conn.reader.bad_packets - before[0]
+        self._stats["garbage_bytes"] += conn.reader.garbage_bytes - before[1]
+        rng = conn.robot.rng
+        for pkt in packets:
+            if self.loss and rng.random() < self.loss:
+                self._stats["dropped_in"] += 1
+                continue
+            if self.latency:
+                heapq.heappush(self._events, (now + self.latency, next(self._seq), "in", conn, pkt))
+            else:
+                self._handle(conn, pkt, now)
+
+    def _send(self, conn: _Conn, packet: bytes, now: float) -> None:
+        if self.loss and conn.robot.rng.random() < self.loss:
+            self._stats["dropped_out"] += 1
+            return
+        if self.latency:
+            heapq.heappush(self._events, (now + self.latency, next(self._seq), "out", conn, packet))
+        else:
+            self._write(conn, packet)
+
+    def _write(self, conn: _Conn, packet: bytes) -> None:
+        if len(conn.out) > _MAX_BACKLOG:
+            self._stats["skipped_sips"] += 1
+            return
+        conn.out += packet
+        self._flush(conn)
+
+    def _flush(self, conn: _Conn) -> None:
+        try:
+            n = conn.sock.send(conn.out)
+            del conn.out[:n]
+        except (BlockingIOError, InterruptedError):
+            pass
+        except OSError:
+            self._drop(conn, time.monotonic(), eof=True)
+            return
+        want = bool(conn.out)
+        if want != conn.writing and self._sel is not None:
+            conn.writing = want
+            events = selectors.EVENT_READ | (selectors.EVENT_WRITE if want else 0)
+            self._sel.modify(conn.sock, events, conn)
+
+    def _drop(self, conn: _Conn, now: float, *, eof: bool) -> None:
+        """Close a connection and stop its robot (a vanished client must not leave a robot driving)."""
+        if conn.closed:
+            return
+        conn.closed = True
+        r = conn.robot
+        if r.conn is conn:
+            r.conn = None
+        r.body.stop(now)
+        r.body.enabled = False
+        if eof:
+            self._stats["eof_stops"] += 1
+        if self._sel is not None:
+            with contextlib.suppress(KeyError, ValueError):
+                self._sel.unregister(conn.sock)
+        conn.sock.close()
+
+    # --- the robot ---------------------------------------------------------------------------------------
+
+    def _handle(self, conn: _Conn, pkt: c.Packet, now: float) -> None:
+        r = conn.robot
+        body = r.body
+        arg = c.decode_int_arg(pkt.data)
+        self._stats["commands"] += 1
+        body.advance(now)
+        if conn.opened:
+            body.last_command = now  # every command feeds the watchdog (PULSE exists only for that)
+        cid = pkt.id
+        if cid == c.SYNC0:
+            if not conn.opened:
+                self._send(conn, c.frame(c.SYNC0), now)
+        elif cid == c.SYNC1 and arg is None:
+            self._send(conn, c.frame(c.SYNC1), now)
+        elif cid == c.OPEN:
+            if not conn.opened:
+                conn.opened = True
+                conn.next_sip = now
+        elif cid == c.SYNC2 and arg is None:
+            p = r.params
+            self._send(conn, c.encode_sync2(r.name, p.robot_type, p.subtype), now)
+        elif cid == c.CLOSE:
+            conn.opened = False
+            conn.next_sip = math.inf
+            body.stop(now)
+            body.enabled = False
+        elif arg is None and cid not in (c.STOP, c.SETO, c.CONFIG):
+            self._stats["ignored"] += 1
+        elif cid == c.ENABLE:
+            body.enabled = bool(arg)
+        elif cid == c.VEL:
+            body.command((arg or 0) / 1000.0, body.omega_cmd, now)
+        elif cid in (c.RVEL, c.ROTATE):
+            body.command(body.v_cmd, math.radians(arg or 0), now)
+        elif cid == c.VEL2:
+            left, right = c.split_vel2(arg or 0)
+            lv, rv = left * r.params.vel2_divisor, right * r.params.vel2_divisor
+            body.command((lv + rv) / 2000.0, (rv - lv) / 2.0 * r.params.diff_conv, now)
+        elif cid == c.STOP:
+            body.stop(now)
+        elif cid == c.SETV and arg is not None and arg > 0:
+            body.v_max = min(arg, r.params.max_vel) / 1000.0
+        elif cid == c.SETRV and arg is not None and arg > 0:
+            body.omega_max = math.radians(min(arg, r.params.max_rot_vel))
+        elif cid == c.SETA and arg:
+            if arg > 0:
+                body.accel = arg / 1000.0
+            else:
+                r.decel = -arg / 1000.0  # recorded only: the emulated robot brakes at its accel
+        elif cid == c.SETRA and arg:
+            if arg > 0:
+                body.rot_accel = math.radians(arg)
+            else:
+                r.rot_decel = math.radians(-arg)
+        elif cid == c.SETO:
+            r.origin = (body.x, body.y, body.theta)
+        elif cid == c.CONFIG:
+            self._send(conn, c.encode_config(self._config(r)), now)
+        else:
+            self._stats["ignored"] += 1
+
+    def _config(self, r: _Robot) -> c.ConfigPacket:
+        p, b = r.params, r.body
+        return c.ConfigPacket(
+            robot_type=p.robot_type,
+            subtype=p.subtype,
+            serial_number="EMU",
+            rot_vel_top=round(p.max_rot_vel),
+            trans_vel_top=round(p.max_vel),
+            rot_accel_top=round(p.rot_accel * 3),
+            trans_accel_top=round(p.accel * 3),
+            pwm_max=1000,
+            name=r.name,
+            sip_cycle=max(1, min(255, round(self.sip_period * 1000))),
+            watchdog=min(65535, round(self.watchdog * 1000)),
+            rot_vel_max=round(math.degrees(b.omega_max)),
+            trans_vel_max=round(b.v_max * 1000),
+            rot_accel=round(math.degrees(b.rot_accel)),
+            rot_decel=round(math.degrees(b.rot_accel)),
+            trans_accel=round(b.accel * 1000),
+            trans_decel=round(b.accel * 1000),
+            firmware_version="formationlab-emulator",
+        )
+
+    def _sip(self, r: _Robot, now: float) -> bytes:
+        b, p = r.body, r.params
+        b.advance(now)
+        x, y, th = relative(r.origin, (b.x, b.y, b.theta))
+        if self.noise:
+            dx, dy, dth = r.rng.normal(0.0, self.noise, 3)
+            x, y, th = x + dx, y + dy, math.atan2(math.sin(th + dth), math.cos(th + dth))
+        v_mm = b.v * 1000.0
+        half = b.omega / p.diff_conv
+        th_raw = round(th / p.angle_conv)
+
+        def s16(value: float) -> int:
+            return max(-32768, min(32767, round(value)))
+
+        sip = c.Sip(
+            x=round(x * 1000.0 / p.dist_conv) & 0x7FFF,
+            y=round(y * 1000.0 / p.dist_conv) & 0x7FFF,
+            th=s16(th_raw),
+            left_vel=s16((v_mm - half) / p.vel_conv),
+            right_vel=s16((v_mm + half) / p.vel_conv),
+            battery=130,
+            control=s16(th_raw),
+            flags=1 if b.enabled else 0,
+            moving=b.moving,
+            analog=(0, 0, 0, 0),
+            battery_x10=130,
+            charge_state=0,
+            rot_vel=s16(math.degrees(b.omega) * 10.0),
+            fault_flags=0,
+        )
+        return c.encode_sip(sip)

@@ -1,0 +1,548 @@
+"""The ARCOS link: ``N`` Pioneer/AmigoBot robots (or MobileSim, or our emulator) over TCP or serial.
+
+Each robot is one address: ``HOST:PORT`` (IPv4, a hostname, or ``[IPv6]:PORT``) is TCP, ``/dev/...`` or
+``COMn`` is a serial port (needs pyserial). :meth:`ArcosLink.open` connects to all robots in parallel and
+runs the handshake of the ARCOS protocol as ARIA/AriaCoda speaks it: SYNC0, SYNC1, SYNC2 (with retries;
+the SYNC2 reply names the robot and its subtype), OPEN, CONFIG (used when the configuration packet comes
+within about a second), ENABLE 1 (until the SIP flags confirm it).
+
+One background thread reads every robot's packets. :meth:`ArcosLink.latest` reports each robot's newest
+SIP as a pose in its odometry frame with the first SIP as origin, as ARIA does: the differences between
+successive SIPs are integrated (x, y in 15-bit raw units with ARIA's wrap rule). :meth:`ArcosLink.send`
+writes VEL and RVEL for every robot; there is no keep-alive thread, so a client that hangs lets the
+robots' watchdogs stop them.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ipaddress
+import math
+import selectors
+import socket
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from formationlab._typing import FloatArray
+from formationlab.robots.arcos import codec as c
+from formationlab.robots.arcos.params import RobotParams, params_for
+from formationlab.robots.link import LinkError, PoseSample, RobotLimits, require_extra
+
+__all__ = ["ArcosLink", "parse_address"]
+
+_FORMS = "HOST:PORT (IPv4, hostname or [IPv6]:PORT) for TCP, /dev/... or COMn for serial"
+#: Seconds to wait for one handshake reply before sending the request again.
+SYNC_RETRY = 0.3
+#: Seconds after OPEN during which a configuration packet is waited for.
+CONFIG_WINDOW = 1.0
+
+
+def parse_address(address: str) -> tuple[str, str, int]:
+    """``("tcp", host, port)`` or ``("serial", device, 0)``; :class:`LinkError` for anything else."""
+    text = address.strip()
+    if text.startswith("/dev/") or (text.upper().startswith("COM") and text[3:].isdigit()):
+        return ("serial", text, 0)
+    host, sep, port_text = text.rpartition(":")
+    if host.startswith("[") and host.endswith("]"):
+        host = host[1:-1]
+        try:
+            ipaddress.IPv6Address(host)
+        except ValueError:
+            host = ""
+    elif ":" in host:
+        host = ""  # a bare IPv6 address is ambiguous: it needs brackets
+    if not sep or not host or not port_text.isdigit() or not 1 <= int(port_text) <= 65535:
+        raise LinkError(f"robot address {address!r} is not valid; allowed: {_FORMS}")
+    return ("tcp", host, int(port_text))
+
+
+class _Transport(Protocol):
+    def fileno(self) -> int: ...
+    def write(self, data: bytes) -> None: ...
+    def recv(self, timeout: float) -> bytes: ...
+    def read_ready(self) -> bytes: ...
+    def close(self) -> None: ...
+
+
+class _Tcp:
+    def __init__(self, sock: socket.socket) -> None:
+        self.sock = sock
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def write(self, data: bytes) -> None:
+        self.sock.sendall(data)
+
+    def recv(self, timeout: float) -> bytes:
+        """Bytes that arrive within ``timeout`` s (``b""`` if none); ``EOFError`` when the peer closed."""
+        r, _, _ = _select_one(self.sock, timeout)
+        if not r:
+            return b""
+        data = self.sock.recv(65536)
+        if not data:
+            raise EOFError("connection closed by the robot")
+        return data
+
+    def read_ready(self) -> bytes:
+        """The bytes waiting (after the selector said so); ``EOFError`` when the peer closed."""
+        data = self.sock.recv(65536)
+        if not data:
+            raise EOFError("connection closed by the robot")
+        return data
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def _select_one(sock: socket.socket, timeout: float) -> tuple[list[Any], list[Any], list[Any]]:
+    sel = selectors.DefaultSelector()
+    try:
+        sel.register(sock, selectors.EVENT_READ)
+        return ([1] if sel.select(max(0.0, timeout)) else [], [], [])
+    finally:
+        sel.close()
+
+
+class _Serial:
+    def __init__(self, port: Any) -> None:
+        self.port = port
+
+    def fileno(self) -> int:
+        return int(self.port.fileno())
+
+    def write(self, data: bytes) -> None:
+        self.port.write(data)
+
+    def recv(self, timeout: float) -> bytes:
+        self.port.timeout = max(0.0, timeout)
+        first = bytes(self.port.read(1))
+        if not first:
+            return b""
+        self.port.timeout = 0
+        return first + bytes(self.port.read(4096))
+
+    def read_ready(self) -> bytes:
+        self.port.timeout = 0
+        return bytes(self.port.read(max(1, int(self.port.in_waiting))))
+
+    def close(self) -> None:
+        self.port.close()
+
+
+@dataclass
+class _Robot:
+    address: str
+    transport: _Transport | None = None
+    reader: c.PacketReader = field(default_factory=c.PacketReader)
+    params: RobotParams | None = None
+    name: str = ""
+    robot_type: str = ""
+    config: c.ConfigPacket | None = None
+    first: bool = True
+    last_raw: tuple[int, int, int] = (0, 0, 0)
+    pose: tuple[float, float, float] = (0.0, 0.0, 0.0)  # mm, mm, rad from the first SIP's encoder pose
+    th0: float = 0.0
+    sample: PoseSample | None = None
+    enabled_seen: bool = False
+    lost: str = ""
+    sips: int = 0
+    send_lock: threading.Lock = field(default_factory=threading.Lock)
+
+
+class ArcosLink:
+    """A :class:`~formationlab.robots.link.Link` to ARCOS robots.
+
+    Parameters
+    ----------
+    addresses : sequence of str
+        One address per robot: ``HOST:PORT`` (TCP) or a serial device (``/dev/ttyUSB0``, ``COM3``).
+    baud : int
+        Serial speed (ignored for TCP).
+    connect_timeout : float
+        Seconds a TCP connect may take (at most the ``open`` timeout).
+    """
+
+    kind = "arcos"
+
+    def __init__(self, addresses: Sequence[str], *, baud: int = 9600, connect_timeout: float = 5.0) -> None:
+        if isinstance(addresses, str):
+            addresses = [addresses]
+        if not addresses:
+            raise LinkError("the ARCOS link needs at least one robot address; allowed: " + _FORMS)
+        self._targets = [parse_address(a) for a in addresses]
+        if len(set(addresses)) != len(addresses):
+            raise LinkError(f"robot addresses {list(addresses)} name one robot twice")
+        self.names: tuple[str, ...] = tuple(addresses)
+        self.baud = int(baud)
+        self.connect_timeout = float(connect_timeout)
+        self._robots = [_Robot(a) for a in addresses]
+        self._lock = threading.Lock()
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._open = False
+        self._closed = False
+        self._counts = dict.fromkeys(("sent", "send_errors", "other_packets", "bad_sips", "lost"), 0)
+
+    # --- open -------------------------------------------------------------------------------------------
+
+    def open(self, timeout: float) -> None:
+        """Connect and hand-shake every robot in parallel; :class:`LinkError` naming any that fails."""
+        if self._open:
+            return
+        if self._closed:
+            raise LinkError("the ARCOS link was closed; make a new one")
+        deadline = time.monotonic() + timeout
+        errors: list[str | None] = [None] * len(self._robots)
+
+        def one(k: int) -> None:
+            try:
+                self._handshake(k, deadline)
+            except LinkError as e:
+                errors[k] = str(e)
+            except Exception as e:  # anything else from a device is still that robot's failure
+                errors[k] = f"robot {self.names[k]}: {type(e).__name__}: {e}"
+
+        threads = [threading.Thread(target=one, args=(k,), daemon=True) for k in range(len(self._robots))]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(max(0.0, deadline - time.monotonic()) + 2.0)
+        failed = [e for e in errors if e]
+        failed += [
+            f"robot {self.names[k]}: handshake did not finish" for k, t in enumerate(threads) if t.is_alive()
+        ]
+        if failed:
+            self._release()
+            raise LinkError("; ".join(failed))
+        self._open = True
+        self._thread = threading.Thread(target=self._read_loop, name="arcos-link-reader", daemon=True)
+        self._thread.start()
+
+    def _connect(self, k: int, deadline: float) -> _Transport:
+        kind, host, port = self._targets[k]
+        addr = self.names[k]
+        if kind == "serial":
+            serial = require_extra("serial", "serial ARCOS links")
+            try:
+                return _Serial(serial.Serial(host, baudrate=self.baud, timeout=0))
+            except Exception as e:
+                raise LinkError(f"robot {addr}: cannot open the serial port: {e}") from None
+        wait = max(0.01, min(self.connect_timeout, deadline - time.monotonic()))
+        try:
+            sock = socket.create_connection((host, port), timeout=wait)
+        except ConnectionRefusedError:
+            raise LinkError(f"robot {addr}: connection refused (nothing listens on that port)") from None
+        except TimeoutError:
+            raise LinkError(f"robot {addr}: no TCP connection within {wait:.1f} s") from None
+        except OSError as e:
+            raise LinkError(f"robot {addr}: cannot connect: {e.strerror or e}") from None
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        sock.settimeout(0.5)  # bounds sendall; reads go through select
+        return _Tcp(sock)
+
+    def _handshake(self, k: int, deadline: float) -> None:
+        r = self._robots[k]
+        addr = self.names[k]
+        tr = self._connect(k, deadline)
+        r.transport = tr
+        what = "connected but silent"
+
+        def wait_packet(until: float) -> c.Packet | None:
+            while True:
+                left = min(until, deadline) - time.monotonic()
+                if left <= 0:
+                    return None
+                try:
+                    data = tr.recv(left)
+                except (EOFError, OSError):
+                    raise LinkError(
+                        f"robot {addr}: closed the connection during the handshake ({what})"
+                    ) from None
+                pkts = r.reader.feed(data, time.monotonic()) if data else []
+                if pkts:
+                    for extra in pkts[1:]:
+                        self._early(r, extra)
+                    return pkts[0]
+
+        def fail(step: str) -> LinkError:
+            return LinkError(f"robot {addr}: {step} within the {deadline - start:.1f} s timeout ({what})")
+
+        start = time.monotonic()
+        state = 0
+        while state < 3:
+            if time.monotonic() >= deadline:
+                raise fail(f"no answer to SYNC{state}")
+            tr.write(c.encode(state))
+            pkt = wait_packet(time.monotonic() + SYNC_RETRY)
+            if pkt is None:
+                state = 0
+                continue
+            if pkt.id == state:
+                if state == 2:
+                    r.name, r.robot_type, subtype = c.decode_sync2(pkt.data)
+                    try:
+                        r.params = params_for(subtype, addr)
+                    except LinkError:
+                        tr.write(c.encode(c.CLOSE, 1))
+                        raise
+                state += 1
+                what = f"answered SYNC{state - 1}"
+            elif pkt.id in (c.SIP_STOPPED, c.SIP_MOVING):
+                tr.write(c.encode(c.CLOSE, 1))  # a previous connection is still open: close it, start over
+                what = "sent SIPs before OPEN"
+                state = 0
+            else:
+                what = f"wrong reply: packet id 0x{pkt.id:02X} to SYNC{state}"
+                state = 0
+        # OPEN until the first SIP; CONFIG until its packet or the window closes; ENABLE until confirmed
+        opened_at = time.monotonic()
+        next_open = next_config = next_enable = 0.0
+        while True:
+            now = time.monotonic()
+            if now >= deadline:
+                if r.sips == 0:
+                    raise fail("no SIP after OPEN")
+                raise fail("motors not enabled (e-stop or motor switch?)")
+            out = b""
+            if r.sips == 0 and now >= next_open:
+                out += c.encode(c.OPEN, 1)
+                next_open = now + SYNC_RETRY
+            if r.config is None and now - opened_at < CONFIG_WINDOW and now >= next_config:
+                out += c.encode(c.CONFIG, 1)
+                next_config = now + 0.2
+            if r.sips and not r.enabled_seen and now >= next_enable:
+                out += c.encode(c.ENABLE, 1)
+                next_enable = now + SYNC_RETRY
+            if out:
+                tr.write(out)
+            if r.sips and r.enabled_seen and (r.config is not None or now - opened_at >= CONFIG_WINDOW):
+                return
+            pkt = wait_packet(time.monotonic() + 0.05)
+            if pkt is not None:
+                self._early(r, pkt)
+                if r.sips:
+                    what = "sends SIPs"
+
+    def _early(self, r: _Robot, pkt: c.Packet) -> None:
+        """A packet that arrived during the handshake."""
+        if pkt.id == c.CONFIG_PACKET and r.config is None:
+            r.config = c.decode_config(pkt.id, pkt.data)
+        else:
+            self._packet(r, pkt, time.monotonic())
+
+    # --- reading ------------------------------------------------------------------------------------------
+
+    def _packet(self, r: _Robot, pkt: c.Packet, now: float) -> None:
+        if pkt.id in (c.SIP_STOPPED, c.SIP_MOVING):
+            sip = c.decode_sip(pkt.id, pkt.data)
+            if sip is None or r.params is None:
+                self._counts["bad_sips"] += 1
+                return
+            self._integrate(r, sip, now)
+        elif pkt.id in (0xFF, 0xFE) and r.sips:
+            self._lose(r, "the robot's microcontroller reset")
+        elif pkt.id == c.CONFIG_PACKET and r.config is None:
+            r.config = c.decode_config(pkt.id, pkt.data)
+        else:
+            self._counts["other_packets"] += 1
+
+    def _integrate(self, r: _Robot, sip: c.Sip, now: float) -> None:
+        p = r.params
+        assert p is not None
+        raw = (sip.x & 0x7FFF, sip.y & 0x7FFF, sip.th)
+        if r.first:
+            r.first = False
+            r.th0 = raw[2] * p.angle_conv
+            r.pose = (0.0, 0.0, r.th0)
+        else:
+            qx, qy = raw[0] - r.last_raw[0], raw[1] - r.last_raw[1]
+            qx = qx - 0x8000 if qx > 0x1000 else qx + 0x8000 if qx < -0x1000 else qx
+            qy = qy - 0x8000 if qy > 0x1000 else qy + 0x8000 if qy < -0x1000 else qy
+            dth = (raw[2] - r.last_raw[2]) * p.angle_conv
+            dth = math.atan2(math.sin(dth), math.cos(dth))
+            r.pose = (r.pose[0] + qx * p.dist_conv, r.pose[1] + qy * p.dist_conv, r.pose[2] + dth)
+        r.last_raw = raw
+        # the encoder pose in the frame of the first SIP
+        cs, sn = math.cos(r.th0), math.sin(r.th0)
+        ex, ey = r.pose[0] / 1000.0, r.pose[1] / 1000.0
+        th = r.pose[2] - r.th0
+        left, right = sip.left_vel * p.vel_conv, sip.right_vel * p.vel_conv
+        omega = (
+            math.radians(sip.rot_vel / 10.0)
+            if sip.rot_vel is not None
+            else (right - left) / 2.0 * p.diff_conv
+        )
+        sample = PoseSample(
+            x=cs * ex + sn * ey,
+            y=-sn * ex + cs * ey,
+            theta=math.atan2(math.sin(th), math.cos(th)),
+            v=(left + right) / 2000.0,
+            omega=omega,
+            received=now,
+        )
+        with self._lock:
+            r.sample = sample
+            r.sips += 1
+            r.enabled_seen = r.enabled_seen or sip.motors_enabled
+
+    def _lose(self, r: _Robot, why: str) -> None:
+        if not r.lost:
+            r.lost = why
+            self._counts["lost"] += 1
+
+    def _read_loop(self) -> None:
+        sel = selectors.DefaultSelector()
+        try:
+            for r in self._robots:
+                if r.transport is not None:
+                    sel.register(r.transport.fileno(), selectors.EVENT_READ, r)
+            while not self._stop.is_set():
+                if not sel.get_map():
+                    self._stop.wait(0.05)
+                    continue
+                for key, _ in sel.select(0.05):
+                    r = key.data
+                    tr = r.transport
+                    try:
+                        data = tr.read_ready() if tr is not None else b""
+                    except (EOFError, OSError) as e:
+                        self._lose(r, f"connection lost: {e}")
+                        sel.unregister(key.fd)
+                        continue
+                    now = time.monotonic()
+                    for pkt in r.reader.feed(data, now) if data else []:
+                        try:
+                            self._packet(r, pkt, now)
+                        except Exception:  # a packet must never stop the reader
+                            self._counts["bad_sips"] += 1
+        except Exception:  # the reader thread must not die silently mid-run: mark every robot lost
+            for r in self._robots:
+                self._lose(r, "link reader failed")
+        finally:
+            sel.close()
+
+    # --- the Link interface ---------------------------------------------------------------------------
+
+    def latest(self) -> list[PoseSample | None]:
+        """The newest SIP of every robot as a pose in its odometry frame (first SIP = origin)."""
+        with self._lock:
+            return [r.sample for r in self._robots]
+
+    def limits(self) -> list[RobotLimits]:
+        """Every robot's limits: from its configuration packet when one came, else from its subtype."""
+        out = []
+        for r in self._robots:
+            p = r.params or params_for("default")
+            base = p.limits()
+            cfg = r.config
+            if cfg is None:
+                out.append(base)
+                continue
+
+            def pick(*values: int) -> float | None:
+                return next((float(v) for v in values if v > 0), None)
+
+            v = pick(cfg.trans_vel_max, cfg.trans_vel_top)
+            w = pick(cfg.rot_vel_max, cfg.rot_vel_top)
+            a = pick(cfg.trans_accel, cfg.trans_accel_top)
+            ra = pick(cfg.rot_accel, cfg.rot_accel_top)
+            out.append(
+                RobotLimits(
+                    v_max=v / 1000.0 if v else base.v_max,
+                    omega_max=math.radians(w) if w else base.omega_max,
+                    accel=a / 1000.0 if a else base.accel,
+                    rot_accel=math.radians(ra) if ra else base.rot_accel,
+                )
+            )
+        return out
+
+    def send(self, commands: FloatArray) -> None:
+        """VEL [mm/s] and RVEL [deg/s] to every robot, rounded and clipped to its limits."""
+        cmd = np.asarray(commands, dtype=float)
+        if cmd.shape != (len(self._robots), 2):
+            raise ValueError(f"ARCOS link commands: shape {cmd.shape}, must be ({len(self._robots)}, 2)")
+        lims = self.limits()
+        for k, r in enumerate(self._robots):
+            v, w = float(cmd[k, 0]), float(cmd[k, 1])
+            if not (math.isfinite(v) and math.isfinite(w)):
+                v = w = 0.0
+            vm = lims[k].v_max * 1000.0
+            wm = math.degrees(lims[k].omega_max)
+            mm = int(max(-vm, min(vm, round(v * 1000.0))))
+            deg = int(max(-wm, min(wm, round(math.degrees(w)))))
+            self._write(r, c.encode(c.VEL, max(-32768, min(32767, mm))) + c.encode(c.RVEL, deg), 2)
+
+    def _write(self, r: _Robot, data: bytes, packets: int) -> bool:
+        tr = r.transport
+        if tr is None or r.lost:
+            return False
+        with r.send_lock:
+            try:
+                tr.write(data)
+            except Exception as e:  # a vanished peer must not crash the caller
+                self._counts["send_errors"] += 1
+                self._lose(r, f"send failed: {e}")
+                return False
+        self._counts["sent"] += packets
+        return True
+
+    def stop(self) -> None:
+        """VEL 0 and RVEL 0 to every robot. Never raises."""
+        for r in self._robots:
+            with contextlib.suppress(Exception):  # best effort
+                self._write(r, c.encode(c.VEL, 0) + c.encode(c.RVEL, 0), 2)
+
+    def close(self) -> None:
+        """Stop the robots, disable their motors, send CLOSE and release the connections. Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self.stop()
+            for r in self._robots:
+                self._write(r, c.encode(c.ENABLE, 0) + c.encode(c.CLOSE, 1), 2)
+        except Exception:
+            pass
+        self._release()
+
+    def _release(self) -> None:
+        self._stop.set()
+        t = self._thread
+        if t is not None and t is not threading.current_thread():
+            t.join(timeout=2.0)
+        self._thread = None
+        for r in self._robots:
+            tr, r.transport = r.transport, None
+            if tr is not None:
+                with contextlib.suppress(Exception):
+                    tr.close()
+        self._open = False
+
+    def stats(self) -> dict[str, int]:
+        """Counters: received, sips, bad_packets, garbage_bytes, sent, send_errors, lost, ..."""
+        out = dict(self._counts)
+        out["received"] = sum(r.reader.packets for r in self._robots)
+        out["sips"] = sum(r.sips for r in self._robots)
+        out["bad_packets"] = sum(r.reader.bad_packets for r in self._robots) + self._counts["bad_sips"]
+        out["garbage_bytes"] = sum(r.reader.garbage_bytes for r in self._robots)
+        return out
+
+    def lost(self) -> list[str]:
+        """Why each robot's link was lost (``""`` while it is fine)."""
+        return [r.lost for r in self._robots]
+
+    def robot_info(self) -> list[tuple[str, str, str]]:
+        """``(name, type, subtype)`` each robot reported in its SYNC2 reply."""
+        return [(r.name, r.robot_type, r.params.subtype if r.params else "") for r in self._robots]
+
+    def __enter__(self) -> ArcosLink:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
