@@ -190,6 +190,7 @@ class ArcosEmulator:
                 "commands",
                 "dropped_in",
                 "dropped_out",
+                "dropped_sips",
                 "bad_packets",
                 "garbage_bytes",
                 "eof_stops",
@@ -241,6 +242,15 @@ class ArcosEmulator:
             return np.array(
                 [[r.body.x, r.body.y, r.body.theta, r.body.v, r.body.omega] for r in self._robots]
             )
+
+    def inject(self, robot: int, data: bytes) -> bool:
+        """Write raw bytes to robot ``robot``'s client (for fault tests); False when it has none."""
+        with self._lock:
+            conn = self._robots[robot].conn
+            if conn is None or conn.closed:
+                return False
+            self._write(conn, bytes(data))
+            return True
 
     def start(self) -> ArcosEmulator:
         """Listen on every robot's port and serve in a background thread; returns ``self``."""
@@ -364,7 +374,8 @@ class ArcosEmulator:
             for r in self._robots:
                 rc = r.conn
                 if rc is not None and rc.opened and rc.next_sip <= now:
-                    self._send(rc, self._sip(r, now), now)
+                    if not self._send(rc, self._sip(r, now), now):
+                        self._stats["dropped_sips"] += 1
                     self._stats["sips"] += 1
                     rc.next_sip += self.sip_period
                     if rc.next_sip <= now:
@@ -413,14 +424,16 @@ class ArcosEmulator:
             else:
                 self._handle(conn, pkt, now)
 
-    def _send(self, conn: _Conn, packet: bytes, now: float) -> None:
+    def _send(self, conn: _Conn, packet: bytes, now: float) -> bool:
+        """Send (or delay) one packet; False when the injected loss dropped it."""
         if self.loss and conn.robot.rng.random() < self.loss:
             self._stats["dropped_out"] += 1
-            return
+            return False
         if self.latency:
             heapq.heappush(self._events, (now + self.latency, next(self._seq), "out", conn, packet))
         else:
             self._write(conn, packet)
+        return True
 
     def _write(self, conn: _Conn, packet: bytes) -> None:
         if len(conn.out) > _MAX_BACKLOG:

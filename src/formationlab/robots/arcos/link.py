@@ -274,15 +274,21 @@ class ArcosLink:
             return LinkError(f"robot {addr}: {step} within the {deadline - start:.1f} s timeout ({what})")
 
         start = time.monotonic()
-        state = 0
+        state = silent = 0
         while state < 3:
             if time.monotonic() >= deadline:
                 raise fail(f"no answer to SYNC{state}")
             tr.write(c.encode(state))
-            pkt = wait_packet(time.monotonic() + SYNC_RETRY)
-            if pkt is None:
-                state = 0
+            until = time.monotonic() + min(1.0, SYNC_RETRY * 2**silent)
+            pkt = wait_packet(until)
+            while pkt is not None and pkt.id < state:  # a late duplicate of an earlier reply
+                pkt = wait_packet(until)
+            if pkt is None:  # ask again; after three silent tries start over, as ARIA does
+                silent += 1
+                if silent >= 3:
+                    state = silent = 0
                 continue
+            silent = 0
             if pkt.id == state:
                 if state == 2:
                     r.name, r.robot_type, subtype = c.decode_sync2(pkt.data)
