@@ -88,11 +88,11 @@ def test_odometry_follows_the_exact_arc_and_the_truth(subtype, start, w_deg):
             link.close()
     assert truth[2] > 0.25  # it turned
     # against the emulator's truth relative to the start
-    assert math.hypot(sample.x - truth[0], sample.y - truth[1]) < 0.003
+    assert math.hypot(sample.x - truth[0], sample.y - truth[1]) < 0.0015
     assert abs(sample.theta - truth[2]) < 0.004
     # against the exact arc for the heading the link reports
     ax, ay, _ = arc(0.0, 0.0, 0.0, v, w, sample.theta / w)
-    assert math.hypot(sample.x - ax, sample.y - ay) < 0.003
+    assert math.hypot(sample.x - ax, sample.y - ay) < 0.0015
     assert sample.v == 0.0
 
 
@@ -362,3 +362,24 @@ def test_emulator_rejects_bad_settings():
         ArcosEmulator(1, loss=1.0)
     with pytest.raises(ValueError, match=r"starts: shape \(2, 3\), must be \(1, 3\)"):
         ArcosEmulator(1, starts=[[0, 0, 0], [1, 1, 1]])
+
+
+def test_serve_blocks_until_the_event_is_set():
+    import threading
+
+    stop = threading.Event()
+    emu = ArcosEmulator(2, port=0)
+    t = threading.Thread(target=emu.serve, args=(stop,))
+    emu_ports = []
+    t.start()
+    assert _wait(lambda: all(emu.ports))
+    emu_ports = emu.ports
+    with ArcosLink(emu.addresses) as link:
+        link.open(3.0)
+        assert link.stats()["sips"] >= 2
+    assert t.is_alive()
+    stop.set()
+    t.join(2.0)
+    assert not t.is_alive()
+    with pytest.raises(LinkError, match="refused"):  # the ports are closed again
+        ArcosLink([f"127.0.0.1:{emu_ports[0]}"]).open(1.0)

@@ -3,9 +3,13 @@
 The protocol is the one ARIA/AriaCoda speaks to ARCOS firmware and to MobileSim: :mod:`.codec` holds its
 bytes, :mod:`.params` the per-subtype units, :mod:`.link` the client (:class:`ArcosLink`) and
 :mod:`.emulator` a server that moves emulated robots (:class:`ArcosEmulator`). Only the serial transport
-needs an optional package (pyserial); TCP uses the standard library.
+needs an optional package (pyserial, imported when a serial address is opened); TCP uses the standard
+library.
 """
 
 from __future__ import annotations
 
-__all__: list[str] = []
+from formationlab.robots.arcos.emulator import ArcosEmulator
+from formationlab.robots.arcos.link import ArcosLink
+
+__all__ = ["ArcosEmulator", "ArcosLink"]
