@@ -1,0 +1,141 @@
+"""`formationlab drive` over ARCOS against the emulator, all on loopback: fig5.10c forms; watchdogs act."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import formationlab as fl
+from formationlab.results.io import load_result
+from formationlab.robots.arcos import ArcosEmulator, ArcosLink
+from formationlab.robots.drive import drive
+from formationlab.robots.session import drive_to_folder
+
+SUBTYPES = ("p3dx", "amigo", "amigo")
+
+
+def _replay(scenario, result, seed):
+    ctrl = fl.controller_for(scenario, seed)
+    ctrl.reset(result.poses[0])
+    ok = ~result["cycle_skipped"]
+    out = np.full_like(result.commands, np.nan)
+    for k in np.flatnonzero(ok):
+        out[k], _ = ctrl.step(float(result.t[k]), result.poses[k])
+    return out, ok
+
+
+def _start(seed=1):
+    return fl.Simulation(fl.load_scenario("fig5.10c"), seed).start
+
+
+def test_fig510c_over_arcos_forms_the_wedge_and_records_what_the_controller_computed(tmp_path):
+    scenario = fl.load_scenario("fig5.10c")
+    with ArcosEmulator(3, port=0, subtypes=SUBTYPES, starts=_start(), seed=3) as emu:
+        out = drive_to_folder(
+            scenario, ArcosLink(emu.addresses), tmp_path / "run", seed=1, duration=20.0, plots=False
+        )
+        truth = emu.truth()
+    res, summary = out.run.result, out.summary
+    assert out.run.status == "done" and out.exit_code == 0
+    claims = {c["id"]: c for c in summary["claims"]}
+    assert claims["established"]["passed"], claims["established"]  # within 0.1 m from 10 s to 20 s
+    assert claims["apart"]["passed"]
+    want, ok = _replay(scenario, res, 1)
+    assert np.array_equal(res.commands[ok], want[ok])
+    # the odometry, placed by the start poses, agrees with the emulator's truth (within the encoding)
+    assert np.abs(res.poses[-1, :, :2] - truth[:, :2]).max() < 0.05
+    live = summary["live"]
+    assert live["cycles"] == 201 and live["link"]["bad_packets"] == 0
+    assert live["pose_age_ms"]["max"] < 250  # status packets every 100 ms
+    assert load_result(tmp_path / "run")["pose_age"].shape == (200, 3)
+
+
+def test_killing_the_robots_mid_drive_stops_everything_and_exits_3(tmp_path):
+    emu = ArcosEmulator(3, port=0, subtypes=SUBTYPES, starts=_start()).start()
+    cmd = [sys.executable, "-m", "formationlab", "drive", "fig5.10c", "--link", "arcos", "--no-plots"]
+    cmd += ["--robots", ",".join(emu.addresses), "--out", str(tmp_path / "run"), "--stale", "0.4"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and not any(r.v != 0 for r in emu.robots):
+            time.sleep(0.05)
+        time.sleep(2.0)
+    finally:
+        emu.close()  # the robots vanish: no more status packets
+    gone = time.monotonic()
+    _, err = proc.communicate(timeout=20)
+    took = time.monotonic() - gone
+    assert proc.returncode == 3, err
+    assert "pose of robot" in err and "--stale 0.4" in err and "Traceback" not in err
+    assert took < 0.4 + 0.1 + 1.5  # --stale plus a period, plus the process's exit and the folder write
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["live"]["status"] == "stale"
+
+
+def test_sigkill_of_drive_lets_the_robots_watchdogs_stop_them(tmp_path):
+    with ArcosEmulator(3, port=0, subtypes=SUBTYPES, starts=_start(), watchdog=0.5) as emu:
+        cmd = [sys.executable, "-m", "formationlab", "drive", "fig5.10c", "--link", "arcos", "--no-plots"]
+        cmd += ["--robots", ",".join(emu.addresses), "--out", str(tmp_path / "run")]
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and not all(abs(r.v) > 0.05 for r in emu.robots):
+            time.sleep(0.05)
+        with emu.lock:
+            assert all(abs(r.v) > 0.05 for r in emu.robots)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=10)
+        killed = time.monotonic()
+        # the socket closes with the process: the emulator stops at once; the watchdog covers a hung one
+        time.sleep(0.5 + 0.3)
+        with emu.lock:
+            for r in emu.robots:
+                r.advance(time.monotonic())
+            speeds = [abs(r.v) for r in emu.robots]
+        assert max(speeds) == 0.0, speeds
+        assert time.monotonic() - killed < 2.0
+
+
+def test_a_hung_client_is_stopped_by_the_watchdog_alone():
+    """A client that keeps its sockets open but stops sending: only the watchdog can stop the robots."""
+    with ArcosEmulator(2, port=0, starts=[[0, 0, 0], [0, 2, 0]], watchdog=0.5) as emu:
+        link = ArcosLink(emu.addresses)
+        link.open(3.0)
+        try:
+            for _ in range(10):
+                link.send(np.array([[0.3, 0.0], [0.3, 0.0]]))
+                time.sleep(0.05)
+            last = time.monotonic()
+            time.sleep(0.5 + 1.0)  # watchdog, then braking from 0.3 m/s
+            with emu.lock:
+                for r in emu.robots:
+                    r.advance(time.monotonic())
+                assert all(r.v == 0.0 for r in emu.robots)
+                assert all(r.watchdog_stops >= 1 for r in emu.robots)
+            assert time.monotonic() - last < 2.5
+        finally:
+            link.close()
+
+
+@pytest.mark.parametrize(("latency", "loss", "noise"), [(0.03, 0.0, 0.0), (0.0, 0.1, 0.0), (0.0, 0.0, 0.02)])
+def test_injected_faults_keep_the_period_and_the_claims_report_honestly(latency, loss, noise):
+    scenario = fl.load_scenario("fig5.10c")
+    with ArcosEmulator(
+        3, port=0, subtypes=SUBTYPES, starts=_start(), latency=latency, loss=loss, noise=noise, seed=5
+    ) as emu:
+        run = drive(scenario, ArcosLink(emu.addresses), seed=1, duration=6.0, stale=1.0, connect_timeout=8.0)
+    live = run.live
+    assert run.status == "done", run.reason
+    assert abs(live["period_ms"]["p50"] - 100.0) < 2.0 and live["skipped_cycles"] == 0
+    if latency:  # pose_age counts from a report's arrival here; the link's own delay comes on top
+        assert live["lateness_ms"]["p99"] < 10.0
+    if loss:
+        assert live["pose_age_ms"]["max"] >= 200.0  # a lost status packet doubles a pose's age
+    if noise:
+        # 2 cm of noise on every report: the leader's recorded path is no longer straight
+        lead = run.result.poses[:50, 0, 1]
+        assert np.std(np.diff(lead)) > 0.01
