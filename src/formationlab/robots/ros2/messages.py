@@ -241,16 +241,11 @@ def _twist(v: float, omega: float) -> Any:
 
 
 def _decode(raw: bytes, typename: str) -> Any:
-    """Deserialize, or ``ValueError`` for bad CDR or a payload longer than the message (beyond padding)."""
-    store = typestore()
+    """Deserialize, or ``ValueError`` for bad CDR (rosbags also rejects more than 3 bytes of padding)."""
     try:
-        msg = store.deserialize_cdr(raw, typename)
+        return typestore().deserialize_cdr(raw, typename)
     except Exception as exc:  # rosbags.serde.SerdeError, struct.error, UnicodeDecodeError, ...
         raise ValueError(f"bad CDR for {typename} ({len(raw)} bytes): {exc}") from None
-    extra = len(raw) - len(store.serialize_cdr(msg, typename))
-    if not 0 <= extra <= 3:
-        raise ValueError(f"{typename} payload of {len(raw)} bytes has {extra} bytes beyond the message")
-    return msg
 
 
 def encode_twist(v: float, omega: float) -> bytes:
