@@ -97,7 +97,7 @@ def test_constant_command_gives_the_truth_and_the_exact_arc(emu_link: tuple[Ros2
     # sub-step, by which the emulator's speed steps are resolved; accelerations of 1e6 make the ramps short)
     log = list(emu.command_log)
     for i, (v, w) in enumerate(cmd):
-        times = [t for j, _, t in log if j == i]
+        times = [t for j, _, t, _ in log if j == i]
         duration = times[-1] - times[0]
         assert 0.9 < duration < 1.5
         x, y, th = odom[i]
@@ -117,7 +117,7 @@ def test_finite_acceleration_leaves_the_arc(endpoint: str) -> None:
         link.open(3.0)
         _drive(link, [[0.3, 0.6]], 0.6)
         link.stop()
-        times = [t for _, _, t in emu.command_log]
+        times = [e[2] for e in emu.command_log]
         odom = emu.truth_odom(times[-1])
         link.close()
     assert math.dist(odom[0, :2], arc(0.0, 0.0, 0.0, 0.3, 0.6, times[-1] - times[0])[:2]) > 0.02
@@ -267,7 +267,10 @@ def test_latency_is_injected(endpoint: str) -> None:
         t = time.monotonic()
         link.send(np.array([[0.1, 0.0]]))
         assert wait_for(lambda: len(emu.command_log) == 1)
-        applied = emu.command_log[0][2] - t
+        robot, seq, applied_at, delay = emu.command_log[0]
+        applied = applied_at - t
+        assert (robot, seq) == (0, 1)  # the attachment's sequence number of the link's first Twist
+        assert 0.2 <= delay < 0.5  # measured from the attachment's source timestamp
         ages = []
         for _ in range(10):
             p = link.latest()[0]

@@ -160,3 +160,57 @@ def test_pose_topics() -> None:
     assert m.pose_topic("/", "/mocap/{ns}/pose") == "/mocap/pose"
     with pytest.raises(LinkError, match="pose topic '/robot1/po-se'"):
         m.pose_topic("robot1", "po-se")
+
+
+def _rosbags_odometry(x, y, yaw, v, w, stamp, frame, child):  # the reference: rosbags' own message classes
+    import numpy as np
+
+    t = m.typestore().types
+    sec = math.floor(stamp)
+    qx, qy, qz, qw = m.yaw_to_quaternion(yaw)
+    vec = t["geometry_msgs/msg/Vector3"]
+    msg = t[m.ODOMETRY](
+        header=t["std_msgs/msg/Header"](
+            stamp=t["builtin_interfaces/msg/Time"](sec=sec, nanosec=round((stamp - sec) * 1e9)),
+            frame_id=frame,
+        ),
+        child_frame_id=child,
+        pose=t["geometry_msgs/msg/PoseWithCovariance"](
+            pose=t["geometry_msgs/msg/Pose"](
+                position=t["geometry_msgs/msg/Point"](x=x, y=y, z=0.0),
+                orientation=t["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw),
+            ),
+            covariance=np.zeros(36),
+        ),
+        twist=t["geometry_msgs/msg/TwistWithCovariance"](
+            twist=t[m.TWIST](linear=vec(x=v, y=0.0, z=0.0), angular=vec(x=0.0, y=0.0, z=w)),
+            covariance=np.zeros(36),
+        ),
+    )
+    return bytes(m.typestore().serialize_cdr(msg, m.ODOMETRY))
+
+
+@pytest.mark.parametrize(
+    ("frame", "child"), [("odom", "base_link"), ("", ""), ("r1/odom", "r1/base_footprint"), ("abc", "a")]
+)
+def test_the_encoders_write_what_rosbags_writes(frame: str, child: str) -> None:
+    # every string length modulo 8, so that every alignment case is met
+    assert m.encode_odometry(1.5, -2.0, 0.7, 0.3, -0.2, 12.25, frame, child) == _rosbags_odometry(
+        1.5, -2.0, 0.7, 0.3, -0.2, 12.25, frame, child
+    )
+    t = m.typestore().types
+    ref = t[m.POSE_STAMPED](
+        header=t["std_msgs/msg/Header"](
+            stamp=t["builtin_interfaces/msg/Time"](sec=3, nanosec=5), frame_id=frame
+        ),
+        pose=t["geometry_msgs/msg/Pose"](
+            position=t["geometry_msgs/msg/Point"](x=1.0, y=2.0, z=0.0),
+            orientation=t["geometry_msgs/msg/Quaternion"](*m.yaw_to_quaternion(-1.0)),
+        ),
+    )
+    assert m.encode_pose_stamped(1.0, 2.0, -1.0, 3.000000005, frame) == bytes(
+        m.typestore().serialize_cdr(ref, m.POSE_STAMPED)
+    )
+    vec = t["geometry_msgs/msg/Vector3"]
+    twist = t[m.TWIST](linear=vec(x=0.4, y=0.0, z=0.0), angular=vec(x=0.0, y=0.0, z=-0.9))
+    assert m.encode_twist(0.4, -0.9) == bytes(m.typestore().serialize_cdr(twist, m.TWIST))

@@ -171,10 +171,10 @@ class Ros2Emulator:
             )
             for i in range(n)
         ]
-        streams = np.random.SeedSequence(seed).spawn(n)
-        # two streams per robot: commands (loss) and odometry (loss, noise), each used in one thread's order
-        self._cmd_rng = [np.random.default_rng(s.spawn(2)[0]) for s in streams]
-        self._odom_rng = [np.random.default_rng(s.spawn(2)[1]) for s in streams]
+        # two streams per robot: commands (loss) and odometry (loss, noise), each drawn in one thread's order
+        streams = [s.spawn(2) for s in np.random.SeedSequence(seed).spawn(n)]
+        self._cmd_rng = [np.random.default_rng(c) for c, _ in streams]
+        self._odom_rng = [np.random.default_rng(o) for _, o in streams]
         self._lock = threading.Lock()
         self._wake = threading.Condition(self._lock)
         self._events: list[tuple[float, int, Callable[[], None] | None, list[_Put]]] = []
@@ -190,7 +190,8 @@ class Ros2Emulator:
             ),
             0,
         )
-        self.command_log: deque[tuple[int, int, float]] = deque(maxlen=100_000)
+        #: per command: (robot, sequence number, time.monotonic() applied, delay [s] since the sender's stamp)
+        self.command_log: deque[tuple[int, int, float, float]] = deque(maxlen=100_000)
         self._session: Any = None
         self._entities: list[Any] = []
         self._odom_pubs: list[tuple[Any, bytes]] = []  # (publisher, GID)
@@ -276,7 +277,7 @@ class Ros2Emulator:
 
     def _publisher(self, zenoh: Any, topic: str, typename: str) -> Any:
         return self._session.declare_publisher(
-            topic_key(self.domain_id, topic, typename), encoding=zenoh.Encoding.APPLICATION_CDR, express=True
+            topic_key(self.domain_id, topic, typename), encoding=zenoh.Encoding.APPLICATION_CDR
         )
 
     def close(self) -> None:
@@ -345,7 +346,7 @@ class Ros2Emulator:
             try:
                 v, w = decode_twist(bytes(sample.payload.to_bytes()))
                 att = sample.attachment
-                seq = decode_attachment(bytes(att.to_bytes())).seq if att is not None else -1
+                sent = decode_attachment(bytes(att.to_bytes())) if att is not None else None
             except Exception:  # malformed Twist or attachment: counted, ignored
                 with self._lock:
                     self._counts["bad_packets"] += 1
@@ -355,18 +356,21 @@ class Ros2Emulator:
                     self._counts["commands_dropped"] += 1
                     return
                 if self.latency > 0:
-                    self._schedule(time.monotonic() + self.latency, lambda: self._apply(i, v, w, seq), [])
+                    self._schedule(time.monotonic() + self.latency, lambda: self._apply(i, v, w, sent), [])
                 else:
-                    self._apply(i, v, w, seq)
+                    self._apply(i, v, w, sent)
 
         return on_sample
 
-    def _apply(self, i: int, v: float, w: float, seq: int) -> None:
+    def _apply(self, i: int, v: float, w: float, sent: Attachment | None) -> None:
         """Apply a command now (the lock is held)."""
         now = time.monotonic()
         self.robots[i].command(v, w, now)
         self._counts["commands"] += 1
-        self.command_log.append((i, seq, now))
+        if sent is None:
+            self.command_log.append((i, -1, now, math.nan))
+        else:
+            self.command_log.append((i, sent.seq, now, 1e-9 * (time.time_ns() - sent.stamp_ns)))
 
     def _schedule(self, at: float, action: Callable[[], None] | None, puts: list[_Put]) -> None:
         """At ``at``, run ``action`` (with the lock) and publish ``puts`` (without it), in the thread."""

@@ -233,7 +233,8 @@ class Ros2Link:
                 session.declare_publisher(
                     topic_key(self.domain_id, cmd, TWIST),
                     encoding=zenoh.Encoding.APPLICATION_CDR,
-                    express=True,
+                    # batched, not express: express samples each take a slot of the transmit queue, and
+                    # bursts of one Twist per robot then drop many of them on a busy machine
                 )
             )
             self._gids.append(gid(node.zid, eid))

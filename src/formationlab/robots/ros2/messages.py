@@ -21,6 +21,7 @@ from __future__ import annotations
 import hashlib
 import math
 import re
+import struct
 from dataclasses import dataclass
 from functools import cache
 from typing import Any
@@ -215,29 +216,32 @@ def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
     return math.atan2(2.0 * (w * z + x * y), n2 - 2.0 * (y * y + z * z))
 
 
-def _stamp(t: float) -> Any:
+def _stamp(t: float) -> tuple[int, int]:
     sec = math.floor(t)
-    nsec = min(999_999_999, round((t - sec) * 1e9))
-    return typestore().types["builtin_interfaces/msg/Time"](sec=int(sec), nanosec=int(nsec))
+    return int(sec), min(999_999_999, round((t - sec) * 1e9))
 
 
-def _header(t: float, frame: str) -> Any:
-    return typestore().types["std_msgs/msg/Header"](stamp=_stamp(t), frame_id=frame)
+# The encoders write CDR with struct directly (tests check them byte for byte against rosbags): building
+# rosbags' message objects costs ~100 µs per Odometry, too much for 50 robots at 50 Hz in one thread.
+_HEADER = b"\x00\x01\x00\x00"  # CDR, little-endian, no options
+_ZERO_COV = bytes(36 * 8)
 
 
-def _pose(x: float, y: float, yaw: float) -> Any:
-    types = typestore().types
-    qx, qy, qz, qw = yaw_to_quaternion(yaw)
-    return types["geometry_msgs/msg/Pose"](
-        position=types["geometry_msgs/msg/Point"](x=float(x), y=float(y), z=0.0),
-        orientation=types["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw),
-    )
+def _cdr_string(body: bytearray, text: str) -> None:
+    """Append a CDR string (aligned uint32 length with the NUL, the bytes, NUL) to ``body``."""
+    body += bytes(-len(body) % 4)
+    raw = text.encode() + b"\x00"
+    body += struct.pack("<I", len(raw)) + raw
 
 
-def _twist(v: float, omega: float) -> Any:
-    types = typestore().types
-    vec = types["geometry_msgs/msg/Vector3"]
-    return types[TWIST](linear=vec(x=float(v), y=0.0, z=0.0), angular=vec(x=0.0, y=0.0, z=float(omega)))
+def _cdr_header(stamp: float, frame: str) -> bytearray:
+    body = bytearray(struct.pack("<iI", *_stamp(stamp)))
+    _cdr_string(body, frame)
+    return body
+
+
+def _align8(body: bytearray) -> None:
+    body += bytes(-len(body) % 8)
 
 
 def _decode(raw: bytes, typename: str) -> Any:
@@ -250,7 +254,7 @@ def _decode(raw: bytes, typename: str) -> Any:
 
 def encode_twist(v: float, omega: float) -> bytes:
     """A ``geometry_msgs/msg/Twist`` with ``linear.x = v``, ``angular.z = omega`` (52 bytes)."""
-    return bytes(typestore().serialize_cdr(_twist(v, omega), TWIST))
+    return _HEADER + struct.pack("<6d", v, 0.0, 0.0, 0.0, 0.0, omega)
 
 
 def decode_twist(raw: bytes) -> tuple[float, float]:
@@ -298,16 +302,12 @@ def encode_odometry(
     child_frame_id: str = "base_link",
 ) -> bytes:
     """A ``nav_msgs/msg/Odometry``: planar pose in ``frame_id``, body-frame twist, ``stamp`` [s]."""
-    types = typestore().types
-    import numpy as np
-
-    msg = types[ODOMETRY](
-        header=_header(stamp, frame_id),
-        child_frame_id=child_frame_id,
-        pose=types["geometry_msgs/msg/PoseWithCovariance"](pose=_pose(x, y, yaw), covariance=np.zeros(36)),
-        twist=types["geometry_msgs/msg/TwistWithCovariance"](twist=_twist(v, omega), covariance=np.zeros(36)),
-    )
-    return bytes(typestore().serialize_cdr(msg, ODOMETRY))
+    body = _cdr_header(stamp, frame_id)
+    _cdr_string(body, child_frame_id)
+    _align8(body)
+    body += struct.pack("<7d", x, y, 0.0, *yaw_to_quaternion(yaw)) + _ZERO_COV
+    body += struct.pack("<6d", v, 0.0, 0.0, 0.0, 0.0, omega) + _ZERO_COV
+    return _HEADER + bytes(body)
 
 
 def _planar(pose: Any, typename: str) -> tuple[float, float, float]:
@@ -344,8 +344,10 @@ def decode_odometry(raw: bytes) -> OdomReport:
 
 def encode_pose_stamped(x: float, y: float, yaw: float, stamp: float, frame_id: str = "map") -> bytes:
     """A ``geometry_msgs/msg/PoseStamped`` of the planar pose ``(x, y, yaw)`` in ``frame_id``."""
-    msg = typestore().types[POSE_STAMPED](header=_header(stamp, frame_id), pose=_pose(x, y, yaw))
-    return bytes(typestore().serialize_cdr(msg, POSE_STAMPED))
+    body = _cdr_header(stamp, frame_id)
+    _align8(body)
+    body += struct.pack("<7d", x, y, 0.0, *yaw_to_quaternion(yaw))
+    return _HEADER + bytes(body)
 
 
 def decode_pose_stamped(raw: bytes) -> PoseReport:
