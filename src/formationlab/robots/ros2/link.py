@@ -266,7 +266,13 @@ class Ros2Link:
             for i, (v, w) in enumerate(cmd.tolist()):
                 if not (math.isfinite(v) and math.isfinite(w)):
                     v, w = 0.0, 0.0
-                self._publish(i, encode_twist(v, w))
+                try:
+                    self._publish(i, encode_twist(v, w))
+                except Exception:  # zenoh.ZError: the session is gone
+                    self._send_errors += 1
+                    raise LinkError(
+                        f"cannot send to robot {self.names[i]!r} through the Zenoh router at {self.endpoint}"
+                    ) from None
 
     def _publish(self, i: int, payload: bytes) -> None:
         self._seq[i] += 1
