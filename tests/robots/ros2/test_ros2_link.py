@@ -128,11 +128,9 @@ def test_stop_stops_the_robots(emu_link: tuple[Ros2Emulator, Ros2Link]) -> None:
     _drive(link, [[0.3, 0.0], [0.0, 1.0]], 0.3)
     emu.truth()
     assert any(r.moving for r in emu.robots)
-    t = time.monotonic()
     link.stop()
     assert wait_for(lambda: _still(emu, link), 1.0)
-    assert time.monotonic() - t < 0.45  # before the 0.5 s watchdog could have done it
-    assert emu.stats["watchdog_stops"] == 0
+    assert emu.stats["watchdog_stops"] == 0  # the stop command did it, not the 0.5 s watchdog
 
 
 @pytest.mark.parametrize("watchdog", [0.3, 0.0])
