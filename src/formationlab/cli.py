@@ -465,7 +465,7 @@ def _cmd_drive(args: argparse.Namespace, out: Console, err: Console) -> int:
 def _cmd_robots(args: argparse.Namespace, out: Console) -> int:
     import threading
 
-    from formationlab.robots.session import make_emulator, read_poses
+    from formationlab.robots.session import make_emulator, read_poses, serve
 
     with _user_input():
         starts = (
@@ -484,20 +484,16 @@ def _cmd_robots(args: argparse.Namespace, out: Console) -> int:
             seed=args.seed,
             subtypes=[s.strip() for s in args.subtypes.split(",")],
         )
-        emulator.start()
     where = (
         f"127.0.0.1:{args.port}..{args.port + args.count - 1}"
         if args.link == "arcos"
         else f"router {args.zenoh}"
     )
-    out.print(f"emulating {args.count} {args.link} robot(s) on {where}; Ctrl-C to stop")
-    stop = threading.Event()
-    try:
-        emulator.run_until(stop)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        emulator.close()
+
+    def ready() -> None:
+        out.print(f"emulating {args.count} {args.link} robot(s) on {where}; Ctrl-C to stop")
+
+    serve(emulator, threading.Event(), ready)
     return 0
 
 

@@ -139,3 +139,69 @@ def test_injected_faults_keep_the_period_and_the_claims_report_honestly(latency,
         # 2 cm of noise on every report: the leader's recorded path is no longer straight
         lead = run.result.poses[:50, 0, 1]
         assert np.std(np.diff(lead)) > 0.01
+
+
+def _free_ports(count):
+    """A base port with ``count`` free consecutive ports after it (robot k of the emulator is on base + k)."""
+    import random
+    import socket
+
+    rng = random.Random()
+    for _ in range(50):
+        base = rng.randrange(20000, 60000)
+        socks = []
+        try:
+            for k in range(count):
+                s = socket.socket()
+                socks.append(s)
+                s.bind(("127.0.0.1", base + k))
+            return base
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    raise RuntimeError("no free ports")
+
+
+def test_drive_and_robots_commands_over_arcos(tmp_path):
+    """The user's path: `formationlab robots` in one process, `formationlab drive` in another."""
+    base = _free_ports(3)
+    emu = subprocess.Popen(
+        [sys.executable, "-m", "formationlab", "robots", "--link", "arcos", "--count", "3", "--port", str(base),
+         "--subtypes", "p3dx,amigo,amigo", "--start", "fig5.10c", "--latency", "20", "--seed", "4"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert f"127.0.0.1:{base}..{base + 2}" in emu.stdout.readline()
+        robots = ",".join(f"127.0.0.1:{base + k}" for k in range(3))
+        drive = subprocess.run(
+            [sys.executable, "-m", "formationlab", "drive", "fig5.10c", "--link", "arcos", "--robots", robots,
+             "--duration", "4", "--out", str(tmp_path / "run"), "--mcap", str(tmp_path / "run.mcap")],
+            capture_output=True, text=True, timeout=60,
+        )  # fmt: skip
+        assert drive.returncode == 0, drive.stderr
+        summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+        assert summary["live"]["cycles"] == 41 and summary["live"]["link"]["bad_packets"] == 0
+        assert (tmp_path / "run" / "trajectories.png").is_file() and (tmp_path / "run.mcap").is_file()
+        show = subprocess.run(
+            [sys.executable, "-m", "formationlab", "show", str(tmp_path / "run")], capture_output=True, text=True
+        )
+        assert show.returncode == 0 and "skipped_cycles" in show.stdout
+    finally:
+        emu.terminate()
+        emu.communicate(timeout=10)
+
+
+def test_robots_command_bad_input_is_exit_2():
+    for argv, words in [
+        (["robots", "--link", "arcos", "--count", "0"], "--count"),
+        (["robots", "--link", "arcos", "--count", "2", "--loss", "1.5"], "--loss = 1.5"),
+        (["robots", "--link", "arcos", "--count", "2", "--subtypes", "p3dx,amigo,amigo"], "--subtypes"),
+        (["robots", "--link", "arcos", "--count", "2", "--subtypes", "roomba"], "roomba"),
+        (["robots", "--link", "arcos", "--count", "2", "--port", "65535"], "--port = 65535"),
+        (["robots", "--link", "arcos", "--count", "3", "--start", "fig5.8a"], "7 vehicles, 3 robots expected"),
+    ]:
+        proc = subprocess.run([sys.executable, "-m", "formationlab", *argv], capture_output=True, text=True)
+        assert proc.returncode == 2, (argv, proc.stderr)
+        assert words in proc.stderr and "Traceback" not in proc.stderr, (argv, proc.stderr)

@@ -36,6 +36,7 @@ __all__ = [
     "make_pose_source",
     "parse_robots",
     "read_poses",
+    "serve",
 ]
 
 #: The ``--link`` kinds.
@@ -209,13 +210,29 @@ def _json_safe(value: Any) -> Any:
 
 
 class Emulator(Protocol):
-    """What ``formationlab robots`` runs: emulated robots serving a link until an event is set."""
+    """What ``formationlab robots`` runs: emulated robots that serve a link from a background thread."""
 
-    def start(self) -> None: ...  # noqa: D102
+    def start(self) -> Any:
+        """Listen and serve in the background (an OSError naming the port or endpoint when it cannot)."""
+        ...
 
-    def close(self) -> None: ...  # noqa: D102
+    def close(self) -> None:
+        """Stop serving; the robots' connections close."""
+        ...
 
-    def run_until(self, event: threading.Event) -> None: ...  # noqa: D102
+
+def serve(emulator: Emulator, stop: threading.Event, on_ready: Callable[[], None] | None = None) -> None:
+    """Start ``emulator``, call ``on_ready``, serve until ``stop`` is set or Ctrl-C, then close it."""
+    emulator.start()
+    try:
+        if on_ready is not None:
+            on_ready()
+        while not stop.wait(0.2):
+            pass
+    except KeyboardInterrupt:
+        pass
+    finally:
+        emulator.close()
 
 
 def make_emulator(
@@ -269,9 +286,9 @@ def make_emulator(
         )
         if subs is None:
             raise ValueError(f"--subtypes: give one subtype or {count}, got {len(subtypes)}")
-        return ArcosEmulator(count, port=port, subtypes=tuple(subs), **common)  # type: ignore[no-any-return]
+        return ArcosEmulator(count, port=port, subtypes=tuple(subs), **common)
     if kind == "ros2":
         from formationlab.robots.ros2.emulator import Ros2Emulator
 
-        return Ros2Emulator(count, endpoint=zenoh, **common)  # type: ignore[no-any-return]
+        return Ros2Emulator(count, endpoint=zenoh, **common)
     raise ValueError(f"--link = {kind!r}: the emulator speaks arcos or ros2")

@@ -1,0 +1,124 @@
+"""`formationlab drive` over ROS 2 (rmw_zenoh wire format) against the emulator acting as the router."""
+
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import formationlab as fl
+
+pytest.importorskip("zenoh", reason="the [robots] extra (eclipse-zenoh) is not installed")
+pytest.importorskip("rosbags", reason="the [robots] extra (rosbags) is not installed")
+
+from formationlab.results.io import load_result, read_summary  # noqa: E402
+from formationlab.robots.ros2 import Ros2Emulator, Ros2Link  # noqa: E402
+from formationlab.robots.session import drive_to_folder  # noqa: E402
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _start(seed=1):
+    return fl.Simulation(fl.load_scenario("fig5.10c"), seed).start
+
+
+def test_fig510c_over_ros2_forms_the_wedge_and_records_what_the_controller_computed(tmp_path):
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    scenario = fl.load_scenario("fig5.10c")
+    names = ["pioneer", "amigo1", "amigo2"]
+    with Ros2Emulator(3, endpoint=endpoint, namespaces=names, starts=_start(), seed=2) as emu:
+        out = drive_to_folder(
+            scenario,
+            Ros2Link(names, endpoint=endpoint),
+            tmp_path / "run",
+            seed=1,
+            duration=20.0,
+            plots=False,
+            mcap=tmp_path / "run.mcap",
+        )
+        truth = emu.truth()
+    res = out.run.result
+    assert out.run.status == "done", out.run.reason
+    claims = {c["id"]: c for c in out.summary["claims"]}
+    assert claims["established"]["passed"], claims["established"]
+    assert claims["apart"]["passed"]
+    ctrl = fl.controller_for(scenario, 1)
+    ctrl.reset(res.poses[0])
+    ok = ~res["cycle_skipped"]
+    for k in np.flatnonzero(ok):
+        cmd, _ = ctrl.step(float(res.t[k]), res.poses[k])
+        assert np.array_equal(cmd, res.commands[k]), k
+    assert np.abs(res.poses[-1, :, :2] - truth[:, :2]).max() < 0.05
+    live = read_summary(tmp_path / "run")["live"]
+    assert live["link"]["bad_packets"] == 0 and live["pose_age_ms"]["max"] < 100  # odom at 50 Hz
+    assert (tmp_path / "run.mcap").stat().st_size > 10_000
+    assert load_result(tmp_path / "run").poses.shape == (201, 3, 3)
+
+
+def test_drive_and_robots_commands_over_ros2(tmp_path):
+    """The user's path: `formationlab robots` in one process, `formationlab drive` in another."""
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    emu = subprocess.Popen(
+        [sys.executable, "-m", "formationlab", "robots", "--link", "ros2", "--count", "3", "--zenoh", endpoint,
+         "--start", "fig5.10c", "--noise", "0.005", "--seed", "4"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert "emulating 3 ros2 robot(s)" in emu.stdout.readline()
+        drive = subprocess.run(
+            [sys.executable, "-m", "formationlab", "drive", "fig5.10c", "--link", "ros2", "--zenoh", endpoint,
+             "--robots", "robot0,robot1,robot2", "--duration", "4", "--out", str(tmp_path / "run"),
+             "--no-plots"],
+            capture_output=True, text=True, timeout=60,
+        )  # fmt: skip
+        assert drive.returncode == 0, drive.stderr
+        assert "live run: timing and link" in drive.stdout
+        summary = read_summary(tmp_path / "run")
+        assert summary["live"]["cycles"] == 41 and summary["live"]["status"] == "done"
+        # the emulator's noise shows in the recorded poses: the leader does not drive a clean line
+        poses = load_result(tmp_path / "run").poses
+        assert np.std(np.diff(poses[:, 0, 1])) > 0.002
+    finally:
+        emu.terminate()
+        emu.communicate(timeout=10)
+
+
+def test_killing_the_ros2_robots_mid_drive_exits_3(tmp_path):
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    emu = Ros2Emulator(3, endpoint=endpoint, starts=_start()).start()
+    cmd = [sys.executable, "-m", "formationlab", "drive", "fig5.10c", "--link", "ros2", "--zenoh", endpoint]
+    cmd += ["--robots", "robot0,robot1,robot2", "--out", str(tmp_path / "run"), "--no-plots", "--stale", "0.3"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and emu.stats["commands"] < 30:
+            time.sleep(0.05)
+        assert emu.stats["commands"] >= 30
+    finally:
+        emu.close()
+    gone = time.monotonic()
+    _, err = proc.communicate(timeout=20)
+    assert proc.returncode == 3, err
+    assert "pose of robot" in err and "Traceback" not in err
+    assert time.monotonic() - gone < 0.3 + 0.1 + 1.5
+    assert read_summary(tmp_path / "run")["live"]["status"] == "stale"
+
+
+def test_a_namespace_with_no_robot_is_exit_2_naming_it(tmp_path):
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    with Ros2Emulator(2, endpoint=endpoint):
+        proc = subprocess.run(
+            [sys.executable, "-m", "formationlab", "drive", "fig5.10c", "--link", "ros2", "--zenoh", endpoint,
+             "--robots", "robot0,robot1,ghost", "--connect-timeout", "1", "--out", str(tmp_path / "run")],
+            capture_output=True, text=True, timeout=60,
+        )  # fmt: skip
+    assert proc.returncode == 2
+    assert "ghost" in proc.stderr and "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "run").exists()
