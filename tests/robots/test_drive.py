@@ -42,7 +42,8 @@ def test_frame_helpers_invert_each_other():
     a = (1.0, -2.0, 2.5)
     b = (0.3, 4.0, -3.0)
     back = compose(a, relative(a, b))
-    assert np.allclose(back[:2], b[:2]) and np.isclose(np.cos(back[2] - b[2]), 1.0)
+    assert np.allclose(back[:2], b[:2])
+    assert np.isclose(np.cos(back[2] - b[2]), 1.0)
     # and the order matters: composing the other way round is a different pose
     assert not np.allclose(compose(b, relative(a, b))[:2], b[:2])
 
@@ -53,7 +54,8 @@ def test_drive_records_what_the_controller_computes_for_the_recorded_poses():
     run = drive(sc, link, seed=1, duration=4.0)
     res = run.result
     assert run.status == "done"
-    assert res.poses.shape == (41, 3, 3) and res.commands.shape == (40, 3, 2)
+    assert res.poses.shape == (41, 3, 3)
+    assert res.commands.shape == (40, 3, 2)
     want, skipped = replay(sc, res, 1)
     assert np.array_equal(res.commands[~skipped], want[~skipped])
     # the poses are the emulated robots' true poses (odometry placed by the start poses)
@@ -62,7 +64,8 @@ def test_drive_records_what_the_controller_computes_for_the_recorded_poses():
     # the robots moved: the leader drives its path at 0.25 m/s
     assert 0.8 < res.poses[-1, 0, 0] - res.poses[0, 0, 0] < 1.05
     live = res.meta["live"]
-    assert live["cycles"] == 41 and abs(live["period_ms"]["p50"] - 100.0) < 5.0
+    assert live["cycles"] == 41
+    assert abs(live["period_ms"]["p50"] - 100.0) < 5.0
     assert {"cycle_lateness", "cycle_period", "pose_age", "cycle_skipped"} <= set(res.channels)
 
 
@@ -115,7 +118,8 @@ def test_a_stale_pose_stops_every_robot_within_stale_plus_a_period():
     run = drive(sc, link, seed=1, duration=20.0, stale=0.3)
     ended = time.monotonic()
     assert run.status == "stale"
-    assert "robot 2" in run.reason and "--stale 0.3" in run.reason
+    assert "robot 2" in run.reason
+    assert "--stale 0.3" in run.reason
     assert ended - link.frozen_at <= 0.3 + sc.dt + 0.15  # stop commands take 3 x 20 ms
     assert ended - t0 < 3.0
     assert all(r.v_cmd == 0.0 and r.omega_cmd == 0.0 for r in link.robots)
@@ -130,7 +134,7 @@ def test_a_robot_that_never_reports_is_an_error_naming_it():
             out[1] = None
             return out
 
-    with pytest.raises(ValueError, match="no pose from local1 within 0.3 s"):
+    with pytest.raises(ValueError, match=r"no pose from local1 within 0\.3 s"):
         drive(fl.load_scenario("fig5.10c"), Silent(_start(), AMIGO), seed=1, connect_timeout=0.3)
 
 
@@ -150,7 +154,8 @@ def test_late_cycles_are_counted_and_skipped_never_queued():
     sc = fl.load_scenario("fig5.10c")
     run = drive(sc, SlowLink(_start(), AMIGO), seed=1, duration=4.0)
     res, live = run.result, run.live
-    assert live["skipped_cycles"] >= 4 and res["cycle_skipped"].sum() == live["skipped_cycles"]
+    assert live["skipped_cycles"] >= 4
+    assert res["cycle_skipped"].sum() == live["skipped_cycles"]
     lateness = res["cycle_lateness"][~res["cycle_skipped"]]
     # after a slow cycle the next one starts at its own deadline: no burst of queued cycles
     assert np.sort(lateness)[-3:].max() < 0.06
@@ -165,22 +170,35 @@ def test_a_stop_request_ends_the_run_stops_the_robots_and_writes_the_folder(tmp_
     stop = threading.Event()
     threading.Timer(1.0, stop.set).start()
     out = drive_to_folder(sc, link, tmp_path / "run", seed=1, plots=False, stop=stop)
-    assert out.run.status == "interrupted" and out.exit_code == 130
+    assert out.run.status == "interrupted"
+    assert out.exit_code == 130
     assert all(r.v_cmd == 0.0 and r.omega_cmd == 0.0 for r in link.robots)
     summary = read_summary(tmp_path / "run")
-    assert summary["live"]["status"] == "interrupted" and summary["t_final"] < 2.0
+    assert summary["live"]["status"] == "interrupted"
+    assert summary["t_final"] < 2.0
     assert load_result(tmp_path / "run").poses.shape[0] == summary["live"]["cycles"]
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_ctrl_c_and_sigterm_stop_the_robots_and_write_the_run_folder(tmp_path, sig):
-    cmd = [sys.executable, "-m", "formationlab", "drive", "fig5.10c", "--link", "local", "--out", str(tmp_path)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "formationlab",
+        "drive",
+        "fig5.10c",
+        "--link",
+        "local",
+        "--out",
+        str(tmp_path),
+    ]
     proc = subprocess.Popen([*cmd, "--no-plots"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(4.0)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 130, err
-    assert "every robot was sent a stop" in err and signal.Signals(sig).name in err
+    assert "every robot was sent a stop" in err
+    assert signal.Signals(sig).name in err
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["live"]["status"] == "interrupted"
     result = load_result(tmp_path)
@@ -195,9 +213,13 @@ def test_drive_cli_bad_input_is_exit_2_with_one_line(tmp_path, capsys):
     assert "2 robot(s) given, fig5.10c has 3 vehicles" in capsys.readouterr().err
     bad = tmp_path / "poses.json"
     bad.write_text("[[0, 0, 0], [0.1, 0, 0], [5, 5, 0]]")
-    assert main(["drive", "fig5.10c", "--link", "local", "--initial", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert (
+        main(["drive", "fig5.10c", "--link", "local", "--initial", str(bad), "--out", str(tmp_path / "o")])
+        == 2
+    )
     err = capsys.readouterr().err
-    assert "the measured start overlaps: vehicles 0 and 1" in err and "Traceback" not in err
+    assert "the measured start overlaps: vehicles 0 and 1" in err
+    assert "Traceback" not in err
     assert not (tmp_path / "o").exists()
     assert main(["drive", "fig5.10c", "--link", "local", "--stale", "0"]) == 2
     assert "--stale" in capsys.readouterr().err
@@ -205,9 +227,12 @@ def test_drive_cli_bad_input_is_exit_2_with_one_line(tmp_path, capsys):
 
 def test_missing_extra_is_exit_2_naming_it(monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "zenoh", None)
-    assert main(["drive", "fig5.10c", "--link", "ros2", "--robots", "r0,r1,r2", "--connect-timeout", "1"]) == 2
+    assert (
+        main(["drive", "fig5.10c", "--link", "ros2", "--robots", "r0,r1,r2", "--connect-timeout", "1"]) == 2
+    )
     err = capsys.readouterr().err
-    assert "eclipse-zenoh" in err and "formationlab[robots]" in err
+    assert "eclipse-zenoh" in err
+    assert "formationlab[robots]" in err
 
 
 def test_read_poses_from_files_and_scenarios(tmp_path):
@@ -232,7 +257,13 @@ def test_mcap_of_a_live_run_opens_with_the_ros2_types(tmp_path):
     reader = pytest.importorskip("mcap_ros2.reader", reason="the [robots] extra (mcap-ros2-support)")
     sc = fl.load_scenario("fig5.10c")
     out = drive_to_folder(
-        sc, LocalLink(_start(), AMIGO), tmp_path / "run", seed=1, duration=1.0, plots=False, mcap=tmp_path / "r.mcap"
+        sc,
+        LocalLink(_start(), AMIGO),
+        tmp_path / "run",
+        seed=1,
+        duration=1.0,
+        plots=False,
+        mcap=tmp_path / "r.mcap",
     )
     res = out.run.result
     counts: dict[str, int] = {}
@@ -252,4 +283,5 @@ def test_mcap_of_a_live_run_opens_with_the_ros2_types(tmp_path):
 
 def test_pose_sample_defaults():
     s = PoseSample(1.0, 2.0, 0.5)
-    assert s.pose == (1.0, 2.0, 0.5) and np.isnan(s.v)
+    assert s.pose == (1.0, 2.0, 0.5)
+    assert np.isnan(s.v)

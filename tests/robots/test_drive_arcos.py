@@ -41,7 +41,8 @@ def test_fig510c_over_arcos_forms_the_wedge_and_records_what_the_controller_comp
         )
         truth = emu.truth()
     res, summary = out.run.result, out.summary
-    assert out.run.status == "done" and out.exit_code == 0
+    assert out.run.status == "done"
+    assert out.exit_code == 0
     claims = {c["id"]: c for c in summary["claims"]}
     assert claims["established"]["passed"], claims["established"]  # within 0.1 m from 10 s to 20 s
     assert claims["apart"]["passed"]
@@ -50,7 +51,8 @@ def test_fig510c_over_arcos_forms_the_wedge_and_records_what_the_controller_comp
     # the odometry, placed by the start poses, agrees with the emulator's truth (within the encoding)
     assert np.abs(res.poses[-1, :, :2] - truth[:, :2]).max() < 0.05
     live = summary["live"]
-    assert live["cycles"] == 201 and live["link"]["bad_packets"] == 0
+    assert live["cycles"] == 201
+    assert live["link"]["bad_packets"] == 0
     assert live["pose_age_ms"]["max"] < 250  # status packets every 100 ms
     assert load_result(tmp_path / "run")["pose_age"].shape == (200, 3)
 
@@ -71,7 +73,9 @@ def test_killing_the_robots_mid_drive_stops_everything_and_exits_3(tmp_path):
     _, err = proc.communicate(timeout=20)
     took = time.monotonic() - gone
     assert proc.returncode == 3, err
-    assert "pose of robot" in err and "--stale 0.4" in err and "Traceback" not in err
+    assert "pose of robot" in err
+    assert "--stale 0.4" in err
+    assert "Traceback" not in err
     assert took < 0.4 + 0.1 + 1.5  # --stale plus a period, plus the process's exit and the folder write
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["live"]["status"] == "stale"
@@ -130,7 +134,8 @@ def test_injected_faults_keep_the_period_and_the_claims_report_honestly(latency,
         run = drive(scenario, ArcosLink(emu.addresses), seed=1, duration=6.0, stale=1.0, connect_timeout=8.0)
     live = run.live
     assert run.status == "done", run.reason
-    assert abs(live["period_ms"]["p50"] - 100.0) < 2.0 and live["skipped_cycles"] == 0
+    assert abs(live["period_ms"]["p50"] - 100.0) < 2.0
+    assert live["skipped_cycles"] == 0
     if latency:  # pose_age counts from a report's arrival here; the link's own delay comes on top
         assert live["lateness_ms"]["p99"] < 10.0
     if loss:
@@ -168,26 +173,68 @@ def test_drive_and_robots_commands_over_arcos(tmp_path):
     """The user's path: `formationlab robots` in one process, `formationlab drive` in another."""
     base = _free_ports(3)
     emu = subprocess.Popen(
-        [sys.executable, "-m", "formationlab", "robots", "--link", "arcos", "--count", "3", "--port", str(base),
-         "--subtypes", "p3dx,amigo,amigo", "--start", "fig5.10c", "--latency", "20", "--seed", "4"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "formationlab",
+            "robots",
+            "--link",
+            "arcos",
+            "--count",
+            "3",
+            "--port",
+            str(base),
+            "--subtypes",
+            "p3dx,amigo,amigo",
+            "--start",
+            "fig5.10c",
+            "--latency",
+            "20",
+            "--seed",
+            "4",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert f"127.0.0.1:{base}..{base + 2}" in emu.stdout.readline()
         robots = ",".join(f"127.0.0.1:{base + k}" for k in range(3))
         drive = subprocess.run(
-            [sys.executable, "-m", "formationlab", "drive", "fig5.10c", "--link", "arcos", "--robots", robots,
-             "--duration", "4", "--out", str(tmp_path / "run"), "--mcap", str(tmp_path / "run.mcap")],
-            capture_output=True, text=True, timeout=60,
-        )  # fmt: skip
+            [
+                sys.executable,
+                "-m",
+                "formationlab",
+                "drive",
+                "fig5.10c",
+                "--link",
+                "arcos",
+                "--robots",
+                robots,
+                "--duration",
+                "4",
+                "--out",
+                str(tmp_path / "run"),
+                "--mcap",
+                str(tmp_path / "run.mcap"),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         assert drive.returncode == 0, drive.stderr
         summary = json.loads((tmp_path / "run" / "summary.json").read_text())
-        assert summary["live"]["cycles"] == 41 and summary["live"]["link"]["bad_packets"] == 0
-        assert (tmp_path / "run" / "trajectories.png").is_file() and (tmp_path / "run.mcap").is_file()
+        assert summary["live"]["cycles"] == 41
+        assert summary["live"]["link"]["bad_packets"] == 0
+        assert (tmp_path / "run" / "trajectories.png").is_file()
+        assert (tmp_path / "run.mcap").is_file()
         show = subprocess.run(
-            [sys.executable, "-m", "formationlab", "show", str(tmp_path / "run")], capture_output=True, text=True
+            [sys.executable, "-m", "formationlab", "show", str(tmp_path / "run")],
+            capture_output=True,
+            text=True,
         )
-        assert show.returncode == 0 and "skipped_cycles" in show.stdout
+        assert show.returncode == 0
+        assert "skipped_cycles" in show.stdout
     finally:
         emu.terminate()
         emu.communicate(timeout=10)
@@ -200,8 +247,12 @@ def test_robots_command_bad_input_is_exit_2():
         (["robots", "--link", "arcos", "--count", "2", "--subtypes", "p3dx,amigo,amigo"], "--subtypes"),
         (["robots", "--link", "arcos", "--count", "2", "--subtypes", "roomba"], "roomba"),
         (["robots", "--link", "arcos", "--count", "2", "--port", "65535"], "--port = 65535"),
-        (["robots", "--link", "arcos", "--count", "3", "--start", "fig5.8a"], "7 vehicles, 3 robots expected"),
+        (
+            ["robots", "--link", "arcos", "--count", "3", "--start", "fig5.8a"],
+            "7 vehicles, 3 robots expected",
+        ),
     ]:
         proc = subprocess.run([sys.executable, "-m", "formationlab", *argv], capture_output=True, text=True)
         assert proc.returncode == 2, (argv, proc.stderr)
-        assert words in proc.stderr and "Traceback" not in proc.stderr, (argv, proc.stderr)
+        assert words in proc.stderr, (argv, proc.stderr)
+        assert "Traceback" not in proc.stderr

@@ -13,9 +13,9 @@ import formationlab as fl
 pytest.importorskip("zenoh", reason="the [robots] extra (eclipse-zenoh) is not installed")
 pytest.importorskip("rosbags", reason="the [robots] extra (rosbags) is not installed")
 
-from formationlab.results.io import load_result, read_summary  # noqa: E402
-from formationlab.robots.ros2 import Ros2Emulator, Ros2Link  # noqa: E402
-from formationlab.robots.session import drive_to_folder  # noqa: E402
+from formationlab.results.io import load_result, read_summary
+from formationlab.robots.ros2 import Ros2Emulator, Ros2Link
+from formationlab.robots.session import drive_to_folder
 
 
 def _free_port():
@@ -56,7 +56,8 @@ def test_fig510c_over_ros2_forms_the_wedge_and_records_what_the_controller_compu
         assert np.array_equal(cmd, res.commands[k]), k
     assert np.abs(res.poses[-1, :, :2] - truth[:, :2]).max() < 0.05
     live = read_summary(tmp_path / "run")["live"]
-    assert live["link"]["bad_packets"] == 0 and live["pose_age_ms"]["max"] < 100  # odom at 50 Hz
+    assert live["link"]["bad_packets"] == 0
+    assert live["pose_age_ms"]["max"] < 100
     assert (tmp_path / "run.mcap").stat().st_size > 10_000
     assert load_result(tmp_path / "run").poses.shape == (201, 3, 3)
 
@@ -65,22 +66,58 @@ def test_drive_and_robots_commands_over_ros2(tmp_path):
     """The user's path: `formationlab robots` in one process, `formationlab drive` in another."""
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     emu = subprocess.Popen(
-        [sys.executable, "-m", "formationlab", "robots", "--link", "ros2", "--count", "3", "--zenoh", endpoint,
-         "--start", "fig5.10c", "--noise", "0.005", "--seed", "4"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "formationlab",
+            "robots",
+            "--link",
+            "ros2",
+            "--count",
+            "3",
+            "--zenoh",
+            endpoint,
+            "--start",
+            "fig5.10c",
+            "--noise",
+            "0.005",
+            "--seed",
+            "4",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert "emulating 3 ros2 robot(s)" in emu.stdout.readline()
         drive = subprocess.run(
-            [sys.executable, "-m", "formationlab", "drive", "fig5.10c", "--link", "ros2", "--zenoh", endpoint,
-             "--robots", "robot0,robot1,robot2", "--duration", "4", "--out", str(tmp_path / "run"),
-             "--no-plots"],
-            capture_output=True, text=True, timeout=60,
-        )  # fmt: skip
+            [
+                sys.executable,
+                "-m",
+                "formationlab",
+                "drive",
+                "fig5.10c",
+                "--link",
+                "ros2",
+                "--zenoh",
+                endpoint,
+                "--robots",
+                "robot0,robot1,robot2",
+                "--duration",
+                "4",
+                "--out",
+                str(tmp_path / "run"),
+                "--no-plots",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         assert drive.returncode == 0, drive.stderr
         assert "live run: timing and link" in drive.stdout
         summary = read_summary(tmp_path / "run")
-        assert summary["live"]["cycles"] == 41 and summary["live"]["status"] == "done"
+        assert summary["live"]["cycles"] == 41
+        assert summary["live"]["status"] == "done"
         # the emulator's noise shows in the recorded poses: the leader does not drive a clean line
         poses = load_result(tmp_path / "run").poses
         assert np.std(np.diff(poses[:, 0, 1])) > 0.002
@@ -93,7 +130,15 @@ def test_killing_the_ros2_robots_mid_drive_exits_3(tmp_path):
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     emu = Ros2Emulator(3, endpoint=endpoint, starts=_start()).start()
     cmd = [sys.executable, "-m", "formationlab", "drive", "fig5.10c", "--link", "ros2", "--zenoh", endpoint]
-    cmd += ["--robots", "robot0,robot1,robot2", "--out", str(tmp_path / "run"), "--no-plots", "--stale", "0.3"]
+    cmd += [
+        "--robots",
+        "robot0,robot1,robot2",
+        "--out",
+        str(tmp_path / "run"),
+        "--no-plots",
+        "--stale",
+        "0.3",
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 20
@@ -105,7 +150,8 @@ def test_killing_the_ros2_robots_mid_drive_exits_3(tmp_path):
     gone = time.monotonic()
     _, err = proc.communicate(timeout=20)
     assert proc.returncode == 3, err
-    assert "pose of robot" in err and "Traceback" not in err
+    assert "pose of robot" in err
+    assert "Traceback" not in err
     assert time.monotonic() - gone < 0.3 + 0.1 + 1.5
     assert read_summary(tmp_path / "run")["live"]["status"] == "stale"
 
@@ -114,11 +160,29 @@ def test_a_namespace_with_no_robot_is_exit_2_naming_it(tmp_path):
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     with Ros2Emulator(2, endpoint=endpoint):
         proc = subprocess.run(
-            [sys.executable, "-m", "formationlab", "drive", "fig5.10c", "--link", "ros2", "--zenoh", endpoint,
-             "--robots", "robot0,robot1,ghost", "--connect-timeout", "1", "--out", str(tmp_path / "run")],
-            capture_output=True, text=True, timeout=60,
-        )  # fmt: skip
+            [
+                sys.executable,
+                "-m",
+                "formationlab",
+                "drive",
+                "fig5.10c",
+                "--link",
+                "ros2",
+                "--zenoh",
+                endpoint,
+                "--robots",
+                "robot0,robot1,ghost",
+                "--connect-timeout",
+                "1",
+                "--out",
+                str(tmp_path / "run"),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
     assert proc.returncode == 2
-    assert "ghost" in proc.stderr and "Traceback" not in proc.stderr
+    assert "ghost" in proc.stderr
+    assert "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "run").exists()
