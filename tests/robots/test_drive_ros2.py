@@ -14,6 +14,7 @@ pytest.importorskip("zenoh", reason="the [robots] extra (eclipse-zenoh) is not i
 pytest.importorskip("rosbags", reason="the [robots] extra (rosbags) is not installed")
 
 from formationlab.results.io import load_result, read_summary
+from formationlab.robots.drive import drive
 from formationlab.robots.ros2 import Ros2Emulator, Ros2Link
 from formationlab.robots.session import drive_to_folder
 
@@ -186,3 +187,24 @@ def test_a_namespace_with_no_robot_is_exit_2_naming_it(tmp_path):
     assert "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "run").exists()
+
+
+def test_an_external_pose_source_replaces_odometry():
+    """Motion capture (PoseStamped in the scenario frame) is used as is: a wrong --initial does not matter."""
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    scenario = fl.load_scenario("fig5.10c")
+    start = _start()
+    wrong = start + np.array([5.0, -3.0, 1.0])
+    names = ["robot0", "robot1", "robot2"]
+    with Ros2Emulator(3, endpoint=endpoint, starts=start, pose_topic="/mocap/{ns}/pose") as emu:
+        link = Ros2Link(names, endpoint=endpoint)
+        mocap = drive(
+            scenario, link, seed=1, duration=3.0, initial=wrong, poses=link.pose_source("/mocap/{ns}/pose")
+        )
+        truth = emu.truth()
+        # the same with odometry: the wrong placement is taken at its word
+        odo = drive(scenario, Ros2Link(names, endpoint=endpoint), seed=1, duration=0.5, initial=wrong)
+    assert mocap.status == "done", mocap.reason
+    assert np.abs(mocap.result.poses[0] - start).max() < 1e-6
+    assert np.abs(mocap.result.poses[-1, :, :2] - truth[:, :2]).max() < 0.05
+    assert np.abs(odo.result.poses[0] - wrong).max() < 1e-6

@@ -24,6 +24,7 @@ import selectors
 import socket
 import threading
 import time
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from types import TracebackType
@@ -183,6 +184,8 @@ class ArcosEmulator:
         self._seq = itertools.count()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        #: ``(robot, time.monotonic())`` of every VEL command applied (after any injected latency).
+        self.command_log: deque[tuple[int, float]] = deque(maxlen=100_000)
         self._stats = dict.fromkeys(
             (
                 "connections",
@@ -508,6 +511,7 @@ class ArcosEmulator:
             body.enabled = bool(arg)
         elif cid == c.VEL:
             body.command((arg or 0) / 1000.0, body.omega_cmd, now)
+            self.command_log.append((r.index, now))
         elif cid in (c.RVEL, c.ROTATE):
             body.command(body.v_cmd, math.radians(arg or 0), now)
         elif cid == c.VEL2:
