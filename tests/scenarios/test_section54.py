@@ -49,4 +49,5 @@ def test_apart_fails_when_two_robots_touch():
     poses[100:110, 1, 2] = lead[:, 2]
     touched = fl.Trajectory(**{**result.__dict__, "poses": poses})
     verdicts = {c["id"]: c for c in evaluate_claims(touched, list(scenario.claims))}
-    assert verdicts["apart"]["passed"] is False and verdicts["apart"]["value"] == 10
+    assert verdicts["apart"]["passed"] is False
+    assert verdicts["apart"]["value"] == 10
