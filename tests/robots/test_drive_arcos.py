@@ -256,3 +256,105 @@ def test_robots_command_bad_input_is_exit_2():
         assert proc.returncode == 2, (argv, proc.stderr)
         assert words in proc.stderr, (argv, proc.stderr)
         assert "Traceback" not in proc.stderr
+
+
+def test_a_serial_link_through_pyserial(tmp_path):
+    """A pseudo-terminal stands in for the robot's serial port; a relay joins it to an emulated robot."""
+    import pty
+    import selectors
+    import socket
+    import threading
+
+    pytest.importorskip("serial", reason="the [robots] extra (pyserial) is not installed")
+    master, slave = pty.openpty()
+    import tty
+
+    tty.setraw(slave)
+    device = os.ttyname(slave)
+    with ArcosEmulator(1, port=0, subtypes=("amigo",), starts=[[0.0, 0.0, 0.0]]) as emu:
+        sock = socket.create_connection(("127.0.0.1", emu.ports[0]))
+        stop = threading.Event()
+
+        def relay():
+            sel = selectors.DefaultSelector()
+            sel.register(master, selectors.EVENT_READ, "pty")
+            sel.register(sock, selectors.EVENT_READ, "tcp")
+            while not stop.is_set():
+                for key, _ in sel.select(0.05):
+                    try:
+                        if key.data == "pty":
+                            sock.sendall(os.read(master, 4096))
+                        else:
+                            os.write(master, sock.recv(4096))
+                    except OSError:
+                        return
+
+        t = threading.Thread(target=relay, daemon=True)
+        t.start()
+        link = ArcosLink([device], baud=115200)
+        try:
+            link.open(5.0)
+            assert link.robot_info()[0][2] == "amigo"
+            for _ in range(20):
+                link.send(np.array([[0.2, 0.0]]))
+                time.sleep(0.05)
+            sample = link.latest()[0]
+            assert 0.05 < sample.x < 0.25  # about 1 s at up to 0.2 m/s, with the acceleration ramp
+            assert abs(sample.y) < 1e-3
+        finally:
+            link.close()
+            stop.set()
+            t.join(2)
+            sock.close()
+            os.close(master)
+            os.close(slave)
+
+
+def test_a_robot_that_does_not_answer_the_handshake_is_exit_2_naming_it(tmp_path):
+    import socket
+
+    silent = socket.socket()
+    silent.bind(("127.0.0.1", 0))
+    silent.listen()
+    port = silent.getsockname()[1]
+    with ArcosEmulator(2, port=0, subtypes=SUBTYPES[:2], starts=_start()[:2]) as emu:
+        robots = ",".join([*emu.addresses, f"127.0.0.1:{port}"])
+        t0 = time.monotonic()
+        cmd = [sys.executable, "-m", "formationlab", "drive", "fig5.10c", "--link", "arcos"]
+        cmd += ["--robots", robots, "--connect-timeout", "1.5", "--out", str(tmp_path / "run")]
+        proc = subprocess.run(
+            cmd,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        took = time.monotonic() - t0
+        with emu.lock:
+            assert all(r.v_cmd == 0.0 for r in emu.robots)  # the robots that did answer were not driven
+    silent.close()
+    assert proc.returncode == 2
+    assert f"127.0.0.1:{port}" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert "Traceback" not in proc.stderr
+    assert took < 1.5 + 4.0  # the timeout, plus starting Python
+    assert not (tmp_path / "run").exists()
+
+
+def test_ctrl_c_sends_stop_commands_to_the_robots(tmp_path):
+    """The robots stop because drive told them to: their watchdog (10 s here) cannot explain it."""
+    with ArcosEmulator(3, port=0, subtypes=SUBTYPES, starts=_start(), watchdog=10.0) as emu:
+        cmd = [sys.executable, "-m", "formationlab", "drive", "fig5.10c", "--link", "arcos", "--no-plots"]
+        cmd += ["--robots", ",".join(emu.addresses), "--out", str(tmp_path / "run")]
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and not all(abs(r.v_cmd) > 0.05 for r in emu.robots):
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+        with emu.lock:
+            targets = [(r.v_cmd, r.omega_cmd) for r in emu.robots]
+            stops = emu.stats["watchdog_stops"]
+    assert proc.returncode == 130, err
+    assert targets == [(0.0, 0.0)] * 3
+    assert stops == 0
+    assert json.loads((tmp_path / "run" / "summary.json").read_text())["live"]["status"] == "interrupted"

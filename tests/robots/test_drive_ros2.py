@@ -208,3 +208,31 @@ def test_an_external_pose_source_replaces_odometry():
     assert np.abs(mocap.result.poses[0] - start).max() < 1e-6
     assert np.abs(mocap.result.poses[-1, :, :2] - truth[:, :2]).max() < 0.05
     assert np.abs(odo.result.poses[0] - wrong).max() < 1e-6
+
+
+def test_sigkill_of_drive_lets_the_ros2_robots_watchdogs_stop_them(tmp_path):
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    with Ros2Emulator(3, endpoint=endpoint, starts=_start(), watchdog=0.5) as emu:
+        cmd = [
+            sys.executable,
+            "-m",
+            "formationlab",
+            "drive",
+            "fig5.10c",
+            "--link",
+            "ros2",
+            "--zenoh",
+            endpoint,
+        ]
+        cmd += ["--robots", "robot0,robot1,robot2", "--out", str(tmp_path / "run"), "--no-plots"]
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and not all(abs(r.v) > 0.05 for r in emu.robots):
+            time.sleep(0.05)
+        assert all(abs(r.v) > 0.05 for r in emu.robots)
+        proc.kill()
+        proc.wait(timeout=10)
+        time.sleep(0.5 + 0.6)  # the watchdog, then braking from about 0.3 m/s at 1 m/s²
+        emu.truth()  # brings every robot to now, under the emulator's lock
+        assert max(abs(r.v) for r in emu.robots) == 0.0
+        assert emu.stats["watchdog_stops"] >= 3
