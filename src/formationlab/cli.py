@@ -152,6 +152,11 @@ def _add_drive(sub: Any) -> None:
     drv.add_argument("--zenoh", default="tcp/127.0.0.1:7447", help="Zenoh router endpoint (ros2)")
     drv.add_argument("--domain", type=_arg(_positive_int("--domain", 0)), default=0, help="ROS 2 domain id")
     drv.add_argument(
+        "--robot-limits",
+        metavar="V,OMEGA",
+        help="ros2, local: the robots' own speed limits [m/s, rad/s] (ARCOS robots report theirs)",
+    )
+    drv.add_argument(
         "--pose-topic", help="take poses from PoseStamped on this topic ('{ns}' = namespace; ros2)"
     )
     drv.add_argument("--seed", type=_arg(seed_value), help="seed of the controller (default: the file's)")
@@ -393,10 +398,11 @@ def _cmd_drive(args: argparse.Namespace, out: Console, err: Console) -> int:
         drive_to_folder,
         make_link,
         make_pose_source,
+        parse_limits,
         parse_robots,
         read_poses,
     )
-    from formationlab.sim.build import build
+    from formationlab.sim.build import start_poses, streams
 
     with _user_input():
         scenario = load_scenario(args.scenario, overrides=parse_overrides(args.set))
@@ -407,7 +413,8 @@ def _cmd_drive(args: argparse.Namespace, out: Console, err: Console) -> int:
             check_output_file(args.mcap, "--mcap", ".mcap")
         if args.duration is not None:
             check_duration(scenario, args.duration)
-        n = build(scenario, seed)[1].shape[0]
+        start = start_poses(scenario, streams(seed, scenario.seed)[1].initial)  # where the robots should be
+        n = start.shape[0]
         initial = None if args.initial is None else read_poses(args.initial, n, seed=seed)
         if args.link == "local":
             robots = [f"local{i}" for i in range(n)]
@@ -417,9 +424,16 @@ def _cmd_drive(args: argparse.Namespace, out: Console, err: Console) -> int:
             robots = parse_robots(args.robots)
         if len(robots) != n:
             raise InputError(f"--robots: {len(robots)} robot(s) given, {scenario.name} has {n} vehicles")
-        starts = initial if initial is not None else build(scenario, seed)[1]
+        starts = initial if initial is not None else start
+        limits = None if args.robot_limits is None else parse_limits(args.robot_limits)
         link = make_link(
-            args.link, robots, baud=args.baud, zenoh=args.zenoh, domain=args.domain, starts=starts
+            args.link,
+            robots,
+            baud=args.baud,
+            zenoh=args.zenoh,
+            domain=args.domain,
+            limits=limits,
+            starts=starts,
         )
         pose_source = make_pose_source(link, args.pose_topic)
     progress = Progress(

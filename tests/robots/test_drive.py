@@ -285,3 +285,14 @@ def test_pose_sample_defaults():
     s = PoseSample(1.0, 2.0, 0.5)
     assert s.pose == (1.0, 2.0, 0.5)
     assert np.isnan(s.v)
+
+
+def test_robot_limits_from_the_command_line(tmp_path, capsys):
+    out = tmp_path / "run"
+    argv = ["drive", "fig5.10a", "--link", "local", "--duration", "2", "--robot-limits", "0.1,0.2"]
+    assert main([*argv, "--out", str(out), "--no-plots"]) == 0
+    res = load_result(out)
+    assert np.abs(res.commands[..., 0]).max() <= 0.1 + 1e-12
+    assert np.abs(res.commands[..., 1]).max() <= 0.2 + 1e-12
+    assert main(["drive", "fig5.10a", "--link", "local", "--robot-limits", "fast"]) == 2
+    assert "--robot-limits = 'fast': expected V_MAX,OMEGA_MAX" in capsys.readouterr().err

@@ -34,6 +34,7 @@ __all__ = [
     "make_emulator",
     "make_link",
     "make_pose_source",
+    "parse_limits",
     "parse_robots",
     "read_poses",
     "serve",
@@ -56,6 +57,20 @@ def parse_robots(text: str, flag: str = "--robots") -> list[str]:
     if len(items) > MAX_ROBOTS:
         raise ValueError(f"{flag}: {len(items)} robots given, at most {MAX_ROBOTS} allowed")
     return items
+
+
+def parse_limits(text: str, flag: str = "--robot-limits") -> RobotLimits:
+    """``"V,OMEGA"`` as the robots' own limits [m/s, rad/s]; ValueError unless two positive numbers."""
+    parts = text.split(",")
+    try:
+        v, w = (float(p) for p in parts)
+    except ValueError:
+        raise ValueError(
+            f"{flag} = {text!r}: expected V_MAX,OMEGA_MAX in m/s and rad/s, e.g. 0.5,1.5"
+        ) from None
+    if not (0 < v <= 100 and 0 < w <= 100):
+        raise ValueError(f"{flag} = {text!r}: both limits must be in (0, 100]")
+    return RobotLimits(v, w)
 
 
 def make_link(
@@ -137,10 +152,10 @@ def read_poses(spec: str, n: int | None, *, seed: int | None = None, flag: str =
             raise ValueError(f"{flag} = {spec}: not TOML ({exc})") from None
         if "poses" in data:  # a poses file; anything else is a scenario
             return _poses_array(data, f"{flag} = {spec}", n)
-    from formationlab.sim.build import build
+    from formationlab.sim.build import start_poses, streams
 
     scenario = load_scenario(spec)
-    start = build(scenario, seed)[1]
+    start = start_poses(scenario, streams(seed, scenario.seed)[1].initial)
     if n is not None and start.shape[0] != n:
         raise ValueError(f"{flag} = {spec}: the scenario has {start.shape[0]} vehicles, {n} robots expected")
     return start
