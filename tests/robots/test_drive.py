@@ -157,8 +157,11 @@ def test_late_cycles_are_counted_and_skipped_never_queued():
     assert live["skipped_cycles"] >= 4
     assert res["cycle_skipped"].sum() == live["skipped_cycles"]
     lateness = res["cycle_lateness"][~res["cycle_skipped"]]
-    # after a slow cycle the next one starts at its own deadline: no burst of queued cycles
-    assert np.sort(lateness)[-3:].max() < 0.06
+    # a cycle never starts more than a period after its deadline: the missed ones were skipped, not run
+    # late in a burst (queued, every cycle after the first slow send would lag by 0.15 s or more)
+    assert lateness.max() < sc.dt
+    assert np.median(lateness) < 0.01
+    assert (~res["cycle_skipped"]).sum() + live["skipped_cycles"] == res.commands.shape[0]
     assert live["late_cycles"] >= 1
     want, skipped = replay(sc, res, 1)
     assert np.array_equal(res.commands[~skipped], want[~skipped])
