@@ -86,6 +86,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-plots", action="store_true", help="write result.npz and summary.json only")
     run.add_argument("--check", action="store_true", help="exit with code 1 if a claim fails")
     run.add_argument(
+        "--animate",
+        nargs="?",
+        const="gif",
+        choices=("gif", "mp4", "html"),
+        help="also write animation.gif (or .mp4, .html) into the run folder",
+    )
+    run.add_argument(
         "--set",
         action="append",
         default=[],
@@ -122,8 +129,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", type=FsPath, help="folder for compare.json and compare.csv (default runs/compare-NAME)"
     )
 
-    export = sub.add_parser("export", help="print a built-in scenario's TOML, to start one's own")
-    export.add_argument("name")
+    export = sub.add_parser(
+        "export", help="print a built-in scenario's TOML, or write a run folder as MCAP (Foxglove) or CSV"
+    )
+    export.add_argument("name", help="built-in name, or a run folder written by 'formationlab run'")
+    export.add_argument("--format", choices=("mcap", "csv"), help="write the run in this format (run folders)")
+    export.add_argument("--out", type=FsPath, help="output file (default RUN/result.mcap or RUN/result.csv)")
 
     show = sub.add_parser("show", help="print a run's summary and claims")
     show.add_argument("run_dir", type=FsPath)
@@ -132,7 +143,26 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("run_dir", type=FsPath)
     _add_drive(sub)
     _add_robots(sub)
+    _add_animate(sub)
     return parser
+
+
+def _add_animate(sub: Any) -> None:
+    ani = sub.add_parser("animate", help="animate a run folder: GIF, MP4 or a single-file HTML viewer")
+    ani.add_argument("run_dir", type=FsPath, help="a run folder written by 'formationlab run'")
+    ani.add_argument(
+        "--format", choices=("gif", "mp4", "html"), help="default: the --out suffix, else gif"
+    )
+    ani.add_argument("--fps", type=_arg(number_value("--fps")), default=20.0, help="frames per second")
+    ani.add_argument(
+        "--speed", type=_arg(number_value("--speed")), help="simulated s per s (default: at most ~15 s long)"
+    )
+    ani.add_argument("--window", metavar="T0:T1", help="only this time span [s], e.g. 10:40")
+    ani.add_argument("--follow", type=_arg(_positive_int("--follow", 0)), metavar="ROBOT", help="centre on it")
+    ani.add_argument(
+        "--max-frames", type=_arg(_positive_int("--max-frames", 2)), help="cap (default 400; html 1000)"
+    )
+    ani.add_argument("--out", type=FsPath, help="output file (default RUN/animation.FORMAT)")
 
 
 def _add_drive(sub: Any) -> None:
@@ -275,6 +305,10 @@ def _cmd_run(args: argparse.Namespace, out: Console, err: Console) -> int:
         check_folder(out_dir)
         if args.t_final is not None:
             check_duration(scenario, args.t_final)
+        if args.animate is not None:
+            from formationlab.viz.animate import require_extra
+
+            require_extra(args.animate)
     bar = _ProgressBar(err, scenario.name)
     try:
         with _user_input():  # a start region too small for the vehicles, found while drawing
@@ -282,6 +316,8 @@ def _cmd_run(args: argparse.Namespace, out: Console, err: Console) -> int:
     finally:
         bar.close()
     written = write_run(result, summary, out_dir, plots=not args.no_plots)
+    if args.animate is not None:
+        written.append(_animate(result, out_dir / f"animation.{args.animate}", err).path)
     for table in _tables(summary):
         out.print(table)
     out.print(f"wrote {', '.join(str(p) for p in written)}")
@@ -313,6 +349,80 @@ def _cmd_plot(args: argparse.Namespace, out: Console) -> int:
         raise InputError(str(exc)) from None
     written = save_plots(result, args.run_dir)
     out.print(f"wrote {', '.join(str(p) for p in written)}")
+    return 0
+
+
+def _animate(result: Any, path: FsPath, err: Console, **kw: Any) -> Any:
+    """Write an animation of ``result`` with a progress bar on stderr; return its AnimationInfo."""
+    from formationlab.viz.animate import write_animation
+
+    bar = _ProgressBar(err, f"animate {result.scenario}")
+    try:
+        with _user_input():
+            return write_animation(result, path, callback=lambda k, n, t: bar(SimProgress(k, n, t)), **kw)
+    finally:
+        bar.close()
+
+
+def _cmd_animate(args: argparse.Namespace, out: Console, err: Console) -> int:
+    from formationlab.viz.animate import parse_window, require_extra
+
+    suffix = args.out.suffix.lower().lstrip(".") if args.out is not None else ""
+    fmt = args.format or (suffix if suffix in ("gif", "mp4", "html") else "gif")
+    path: FsPath = args.out or args.run_dir / f"animation.{fmt}"
+    with _user_input():
+        require_extra(fmt)
+        window = parse_window(args.window) if args.window is not None else (None, None)
+        check_output_file(path, "--out", f".{fmt}")
+    try:
+        result = load_result(args.run_dir)
+    except (FileNotFoundError, ValueError, KeyError) as exc:
+        raise InputError(str(exc)) from None
+    info = _animate(
+        result,
+        path,
+        err,
+        fmt=fmt,
+        fps=args.fps,
+        speed=args.speed,
+        window=window,
+        follow=args.follow,
+        max_frames=args.max_frames,
+    )
+    plan = info.plan
+    what = f"{plan.n_frames} frames" + ("" if fmt == "html" else f" at {plan.fps:.3g} fps")
+    out.print(f"wrote {info.path} ({what}, x{plan.speed:.3g}, {info.path.stat().st_size / 1e6:.2f} MB)")
+    return 0
+
+
+def _cmd_export(args: argparse.Namespace, out: Console) -> int:
+    from formationlab.results.io import RESULT_FILE
+
+    run_dir = FsPath(args.name)
+    is_run = (run_dir / RESULT_FILE).is_file()
+    if args.format is None and (args.name in builtin_names() or not is_run):
+        if args.out is not None:
+            raise InputError(f"export {args.name}: --out needs a run folder and --format mcap or csv")
+        sys.stdout.write(builtin_text(args.name))
+        return 0
+    fmt = args.format or "mcap"
+    path: FsPath = args.out or run_dir / f"result.{fmt}"
+    with _user_input():
+        check_output_file(path, "--out", f".{fmt}")
+    try:
+        result = load_result(run_dir)
+    except (FileNotFoundError, ValueError, KeyError) as exc:
+        raise InputError(str(exc)) from None
+    with _user_input():
+        if fmt == "mcap":
+            from formationlab.results.mcap import write_mcap
+
+            write_mcap(result, path, markers=True, flag="export --format mcap")
+        else:
+            from formationlab.results.export import write_csv
+
+            write_csv(result, path)
+    out.print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)")
     return 0
 
 
@@ -512,8 +622,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "run":
             return _cmd_run(args, out, err)
         if args.command == "export":
-            sys.stdout.write(builtin_text(args.name))
-            return 0
+            return _cmd_export(args, out)
+        if args.command == "animate":
+            return _cmd_animate(args, out, err)
         if args.command == "show":
             return _cmd_show(args, out)
         if args.command == "pso-stability":

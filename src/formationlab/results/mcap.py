@@ -7,7 +7,10 @@ Topics, for each robot ``i`` (``robotI``):
 * ``/robotI/cmd_vel`` (``geometry_msgs/msg/Twist``): the command applied over each step;
 * ``/robotI/slot`` (``geometry_msgs/msg/PoseStamped``): the robot's slot (its virtual vehicle) in ``map``;
 
-and ``/formationlab/events`` (``std_msgs/msg/String``): each event of the run as one JSON object.
+and ``/formationlab/events`` (``std_msgs/msg/String``): each event of the run as one JSON object. With
+``markers=True`` also ``/formationlab/footprints`` (``visualization_msgs/msg/MarkerArray``): at every
+sample one flat box per vehicle of its footprint's length and width (a small sphere for a point vehicle),
+in the robot's colour, which Foxglove's 3D panel draws.
 
 The message definitions come from the ROS 2 (Jazzy) definitions that ``rosbags`` ships, so nothing is
 fetched at run time. Writing needs the ``mcap`` and ``mcap-ros2-support`` packages (``[robots]`` extra).
@@ -34,15 +37,16 @@ TOPIC_TYPES = {
     "cmd_vel": "geometry_msgs/msg/Twist",
     "slot": "geometry_msgs/msg/PoseStamped",
     "events": "std_msgs/msg/String",
+    "footprints": "visualization_msgs/msg/MarkerArray",
 }
 
 
-def _need(module: str, dist: str) -> Any:
+def _need(module: str, dist: str, flag: str = "--mcap") -> Any:
     try:
         return importlib.import_module(module)
     except ImportError:
         raise ValueError(
-            f"--mcap needs the Python package {dist!r}: pip install 'formationlab[robots]'"
+            f"{flag} needs the Python package {dist!r}: pip install 'formationlab[robots]'"
         ) from None
 
 
@@ -58,15 +62,60 @@ def _vec(x: float = 0.0, y: float = 0.0, z: float = 0.0) -> dict[str, float]:
     return {"x": x, "y": y, "z": z}
 
 
-def write_mcap(result: Trajectory, path: FsPath | str, *, start_time: float | None = None) -> FsPath:
+def _colour(i: int, n: int) -> dict[str, float]:
+    """A distinct opaque colour for robot ``i`` of ``n`` (hue spread around the circle)."""
+    import colorsys
+
+    golden = 0.618033988749895
+    r, g, b = colorsys.hsv_to_rgb((i * golden) % 1.0 if n > 10 else i / max(n, 1), 0.75, 0.9)
+    return {"r": r, "g": g, "b": b, "a": 1.0}
+
+
+def _marker(header: dict[str, Any], i: int, pose: Any, dims: Any, colour: dict[str, float]) -> dict[str, Any]:
+    """A ``visualization_msgs/msg/Marker`` of robot ``i``'s footprint at ``pose`` (all fields set)."""
+    length, width = (float(c) for c in dims)
+    point = length <= 0 or width <= 0
+    x, y, th = (float(c) for c in pose)
+    return {
+        "header": header,
+        "ns": "footprints",
+        "id": i,
+        "type": 2 if point else 1,  # SPHERE or CUBE
+        "action": 0,
+        "pose": {"position": _vec(x, y, 0.1), "orientation": _quat(th)},
+        "scale": _vec(0.2, 0.2, 0.2) if point else _vec(length, width, 0.2),
+        "color": colour,
+        "lifetime": {"sec": 0, "nanosec": 0},
+        "frame_locked": False,
+        "points": [],
+        "colors": [],
+        "texture_resource": "",
+        "texture": {"header": header, "format": "", "data": []},
+        "uv_coordinates": [],
+        "text": f"robot{i}",
+        "mesh_resource": "",
+        "mesh_file": {"filename": "", "data": []},
+        "mesh_use_embedded_materials": False,
+    }
+
+
+def write_mcap(
+    result: Trajectory,
+    path: FsPath | str,
+    *,
+    start_time: float | None = None,
+    markers: bool = False,
+    flag: str = "--mcap",
+) -> FsPath:
     """Write ``result`` as an MCAP file at ``path`` (atomically) and return the path.
 
     ``start_time`` is the wall-clock time [s since the epoch] of the first sample; default the run's
-    ``meta["live"]["wall_start"]`` for a live run, else 0.
+    ``meta["live"]["wall_start"]`` for a live run, else 0 (the simulation's time). ``markers`` adds the
+    footprint markers; ``flag`` names the option in the error about a missing package.
     """
-    writer_mod = _need("mcap_ros2.writer", "mcap-ros2-support")
-    _need("mcap", "mcap")
-    typesys = _need("rosbags.typesys", "rosbags")
+    writer_mod = _need("mcap_ros2.writer", "mcap-ros2-support", flag)
+    _need("mcap", "mcap", flag)
+    typesys = _need("rosbags.typesys", "rosbags", flag)
     store = typesys.get_typestore(typesys.Stores.ROS2_JAZZY)
     out = FsPath(path)
     if start_time is None:
@@ -84,7 +133,9 @@ def write_mcap(result: Trajectory, path: FsPath | str, *, start_time: float | No
             schema = {
                 kind: w.register_msgdef(name, store.generate_msgdef(name, ros_version=2)[0])
                 for kind, name in TOPIC_TYPES.items()
+                if markers or kind != "footprints"
             }
+            colours = [_colour(i, n) for i in range(n)]
             for k, ns in enumerate(times):
                 for i in range(n):
                     x, y, th = (float(c) for c in poses[k, i])
@@ -123,6 +174,16 @@ def write_mcap(result: Trajectory, path: FsPath | str, *, start_time: float | No
                             "pose": {"position": _vec(sx, sy), "orientation": _quat(yaw)},
                         }
                         w.write_message(f"/robot{i}/slot", schema["slot"], slot, log_time=ns, publish_time=ns)
+                if markers:
+                    header = {"stamp": _stamp(ns), "frame_id": "map"}
+                    array = {
+                        "markers": [
+                            _marker(header, i, poses[k, i], result.footprints[i], colours[i]) for i in range(n)
+                        ]
+                    }
+                    w.write_message(
+                        "/formationlab/footprints", schema["footprints"], array, log_time=ns, publish_time=ns
+                    )
             for e in result.events:
                 ns = t0 + round(float(e["t"]) * 1e9)
                 w.write_message(

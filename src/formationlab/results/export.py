@@ -1,0 +1,75 @@
+"""A run as a CSV table: one row per sample and robot, for spreadsheets and data-frame libraries.
+
+Columns: ``t`` [s], ``robot``, the pose ``x``, ``y`` [m] and ``theta`` [rad], the command ``v`` [m/s] and
+``omega`` [rad/s] applied from this sample to the next (empty at the last sample), the robot's slot
+``slot_x``, ``slot_y`` [m] in the world frame (empty where the run has none), and the step's state flags
+``frozen``, ``releasing``, ``guarded`` and ``saturated`` (0 or 1; empty at the last sample). Leader-follower
+runs add the tracking errors ``e_x``, ``e_y``, ``e_theta`` (2.6) (empty for the leader).
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path as FsPath
+from typing import Any
+
+import numpy as np
+
+from formationlab.results.io import atomic_write
+from formationlab.results.trajectory import Trajectory
+
+__all__ = ["CSV_COLUMNS", "csv_columns", "write_csv"]
+
+#: The columns of every run.
+CSV_COLUMNS = (
+    "t", "robot", "x", "y", "theta", "v", "omega", "slot_x", "slot_y",
+    "frozen", "releasing", "guarded", "saturated",
+)  # fmt: skip
+_FLAGS = (("frozen", "frozen"), ("releasing", "released"), ("guarded", "guarded"), ("saturated", "saturated"))
+
+
+def csv_columns(result: Trajectory) -> tuple[str, ...]:
+    """The header of :func:`write_csv` for ``result``."""
+    extra = ("e_x", "e_y", "e_theta") if result.controller == "leader-follower" and "errors" in result else ()
+    return (*CSV_COLUMNS, *extra)
+
+
+def _num(v: float) -> str:
+    return "" if not np.isfinite(v) else repr(float(v))
+
+
+def write_csv(result: Trajectory, path: FsPath | str) -> FsPath:
+    """Write ``result`` as CSV at ``path`` (atomically); return the path."""
+    out = FsPath(path)
+    n, steps = result.n_robots, result.commands.shape[0]
+    slots = result.world_slots() if "slots" in result else None
+    flags: list[np.ndarray[Any, Any] | None] = []
+    for _, channel in _FLAGS:
+        if channel in result:
+            a = np.asarray(result[channel], dtype=bool)
+            flags.append(a.any(axis=-1) if a.ndim == 3 else a)
+        else:
+            flags.append(None)
+    columns = csv_columns(result)
+    errors = result["errors"] if len(columns) > len(CSV_COLUMNS) else None
+
+    def write(tmp: FsPath) -> None:
+        with open(tmp, "w", encoding="utf-8", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(columns)
+            for k, t in enumerate(result.t.tolist()):
+                for r in range(n):
+                    x, y, th = result.poses[k, r]
+                    row = [repr(float(t)), str(r), _num(x), _num(y), _num(th)]
+                    if k < steps:
+                        row += [_num(result.commands[k, r, 0]), _num(result.commands[k, r, 1])]
+                    else:
+                        row += ["", ""]
+                    row += [_num(slots[k, r, 0]), _num(slots[k, r, 1])] if slots is not None else ["", ""]
+                    row += ["" if f is None or k >= steps else str(int(f[k, r])) for f in flags]
+                    if errors is not None:
+                        row += [_num(errors[k, r, c]) for c in range(3)]
+                    w.writerow(row)
+
+    atomic_write(out, write)
+    return out

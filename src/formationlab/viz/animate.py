@@ -1,0 +1,540 @@
+"""Moving pictures of a run: GIF and MP4 animations drawn with matplotlib, and a single-file HTML viewer.
+
+The frames of an animation are samples of the run, chosen so that the playback lasts ``span / speed``
+seconds at ``fps`` frames per second and never holds more than ``max_frames`` frames (the frame rate is
+lowered instead). Each frame shows the vehicles as their footprints with a nose toward the heading (a
+triangle for a point vehicle), their slots (virtual vehicles), the obstacles, the trails since the first
+frame, and, as they happen, freezes (x), dead-lock releases (red ring), dead-locks (red star) and guard
+interventions (black square); a frozen vehicle is outlined in black, a releasing one in red. GIF and MP4
+need the ``[viz]`` extra (imageio, and the ffmpeg binary that the ``imageio-ffmpeg`` wheel ships).
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import math
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path as FsPath
+from typing import Any
+
+import numpy as np
+from matplotlib import colormaps
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import PolyCollection
+from matplotlib.colors import to_hex, to_rgb
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle, Polygon
+
+from formationlab._typing import FloatArray, IntArray
+from formationlab.results.io import atomic_write
+from formationlab.results.trajectory import Trajectory
+
+__all__ = [
+    "DEFAULT_FPS",
+    "FORMATS",
+    "AnimationInfo",
+    "FramePlan",
+    "frame_states",
+    "parse_window",
+    "plan_frames",
+    "render_frames",
+    "require_extra",
+    "robot_colors",
+    "write_animation",
+]
+
+FORMATS = ("gif", "mp4", "html")
+DEFAULT_FPS = 20.0
+#: The default speed is the larger of this and ``span / DEFAULT_PLAYBACK``: a 60 s run plays in 12 s.
+MIN_DEFAULT_SPEED = 5.0
+DEFAULT_PLAYBACK = 15.0
+#: Frame caps: a GIF or MP4 (each frame a picture) and the HTML viewer (each frame a few numbers a robot).
+MAX_FRAMES = 400
+MAX_HTML_FRAMES = 1000
+#: State bits of :func:`frame_states`.
+FROZEN, RELEASING, GUARDED, SATURATED = 1, 2, 4, 8
+
+#: Callback of a long render: frame ``k`` (1-based, done) of ``n``, at simulated time ``t``.
+RenderCallback = Callable[[int, int, float], None]
+
+
+@dataclass(frozen=True)
+class FramePlan:
+    """Which samples become frames: ``indices`` into ``result.t``, shown at ``fps`` frames per second.
+
+    ``speed`` is simulated seconds per second of playback.
+    """
+
+    indices: IntArray
+    fps: float
+    speed: float
+
+    @property
+    def n_frames(self) -> int:
+        """Number of frames."""
+        return int(self.indices.size)
+
+
+@dataclass(frozen=True)
+class AnimationInfo:
+    """What :func:`write_animation` wrote."""
+
+    path: FsPath
+    format: str
+    plan: FramePlan
+    size: tuple[int, int]  # width, height [px]; (0, 0) for the HTML viewer
+
+
+def require_extra(fmt: str) -> None:
+    """ValueError (one line naming ``formationlab[viz]``) when ``fmt`` needs a package that is missing."""
+    if fmt not in FORMATS:
+        raise ValueError(f"--format = {fmt!r}: allowed {', '.join(FORMATS)}")
+    needed = {"gif": ("PIL",), "mp4": ("imageio", "imageio_ffmpeg"), "html": ()}[fmt]
+    for module in needed:
+        try:
+            importlib.import_module(module)
+        except ImportError:
+            dist = {"PIL": "pillow"}.get(module, module.replace("_", "-"))
+            raise ValueError(
+                f"--format {fmt} needs the Python package {dist!r}: pip install 'formationlab[viz]'"
+            ) from None
+
+
+def parse_window(text: str) -> tuple[float | None, float | None]:
+    """``"T0:T1"`` (either side may be empty) as ``(t0, t1)``; ValueError naming ``--window``."""
+    parts = text.split(":")
+    if len(parts) != 2:
+        raise ValueError(f"--window = {text!r}: expected T0:T1 in seconds, e.g. 10:40, 10: or :40")
+    out: list[float | None] = []
+    for part in parts:
+        if not part.strip():
+            out.append(None)
+            continue
+        try:
+            value = float(part)
+        except ValueError:
+            raise ValueError(f"--window = {text!r}: {part!r} is not a number of seconds") from None
+        if not math.isfinite(value):
+            raise ValueError(f"--window = {text!r}: {part!r} is not a finite number of seconds")
+        out.append(value)
+    if out[0] is not None and out[1] is not None and out[0] >= out[1]:
+        raise ValueError(f"--window = {text!r}: T0 must be less than T1")
+    return out[0], out[1]
+
+
+def plan_frames(
+    t: FloatArray,
+    *,
+    fps: float = DEFAULT_FPS,
+    speed: float | None = None,
+    window: tuple[float | None, float | None] = (None, None),
+    max_frames: int = MAX_FRAMES,
+) -> FramePlan:
+    """Choose the frames of a playback of the samples ``t`` (see the module's docstring).
+
+    Raises
+    ------
+    ValueError
+        For a non-positive ``fps``, ``speed`` or ``max_frames``, or a window outside the run.
+    """
+    t = np.asarray(t, dtype=float)
+    if not (math.isfinite(fps) and fps > 0):
+        raise ValueError(f"--fps = {fps:g}: expected a number > 0")
+    if speed is not None and not (math.isfinite(speed) and speed > 0):
+        raise ValueError(f"--speed = {speed:g}: expected a number > 0")
+    if max_frames < 2:
+        raise ValueError(f"max_frames = {max_frames}: expected at least 2")
+    lo = float(t[0]) if window[0] is None else window[0]
+    hi = float(t[-1]) if window[1] is None else window[1]
+    if lo < t[0] - 1e-9 or hi > t[-1] + 1e-9 or lo >= hi:
+        raise ValueError(
+            f"--window = {_w(window)}: must lie inside the run's {t[0]:g}..{t[-1]:g} s with T0 < T1"
+        )
+    first = int(np.searchsorted(t, lo - 1e-9))
+    last = int(np.searchsorted(t, hi + 1e-9)) - 1
+    if last <= first:
+        raise ValueError(f"--window = {_w(window)}: holds fewer than two samples of the run")
+    span = float(t[last] - t[first])
+    if speed is None:
+        speed = max(MIN_DEFAULT_SPEED, span / DEFAULT_PLAYBACK)
+    playback = span / speed
+    n = max(2, round(playback * fps) + 1)
+    n = min(n, max_frames, last - first + 1)
+    times = np.linspace(float(t[first]), float(t[last]), n)
+    indices = np.unique(np.clip(np.searchsorted(t, times - 1e-9), first, last)).astype(np.int64)
+    eff_fps = fps if playback <= 0 else min(fps, max(1.0, (indices.size - 1) / playback))
+    return FramePlan(indices=indices, fps=float(eff_fps), speed=float(speed))
+
+
+def _w(window: tuple[float | None, float | None]) -> str:
+    return ":".join("" if v is None else f"{v:g}" for v in window)
+
+
+def robot_colors(n: int) -> list[tuple[float, float, float]]:
+    """One colour per robot that does not repeat: the tab10 cycle up to 10 robots, else a spread colormap."""
+    if n <= 10:
+        return [to_rgb(f"C{i}") for i in range(n)]
+    cmap = colormaps["turbo"]
+    # spread over the map, then interleave so that neighbours in number differ in colour
+    base = [tuple(float(c) for c in cmap(0.05 + 0.9 * k / (n - 1))[:3]) for k in range(n)]
+    order = [*range(0, n, 2), *range(1, n, 2)]
+    return [base[order[i]] for i in range(n)]  # type: ignore[misc]
+
+
+def robot_labels(result: Trajectory) -> list[str]:
+    """``leader``/``follower j`` for leader-follower runs, ``vehicle r`` for swarms."""
+    if result.controller == "leader-follower":
+        return ["leader", *(f"follower {j}" for j in range(1, result.n_robots))]
+    return [f"vehicle {r}" for r in range(result.n_robots)]
+
+
+def _channel(result: Trajectory, name: str, shape: tuple[int, int]) -> np.ndarray[Any, Any]:
+    """A boolean per-step channel (T - 1, N), all False when the run does not have it."""
+    if name not in result:
+        return np.zeros(shape, dtype=bool)
+    a = np.asarray(result[name], dtype=bool)
+    return a.any(axis=-1) if a.ndim == 3 else a
+
+
+def frame_states(result: Trajectory, indices: IntArray) -> np.ndarray[Any, Any]:
+    """State bits (F, N) of each robot at each frame: what held on any step since the previous frame.
+
+    Bits: :data:`FROZEN`, :data:`RELEASING`, :data:`GUARDED`, :data:`SATURATED`. Frame ``f`` covers the
+    steps ``indices[f-1] .. indices[f] - 1`` (the first frame its own step), so a freeze shorter than the
+    gap between frames still shows.
+    """
+    steps = result.commands.shape[0]
+    shape = (steps, result.n_robots)
+    bits = np.zeros(shape, dtype=np.uint8)
+    for name, bit in (("frozen", FROZEN), ("released", RELEASING), ("guarded", GUARDED), ("saturated", SATURATED)):
+        bits |= np.where(_channel(result, name, shape), bit, 0).astype(np.uint8)
+    if steps == 0:
+        return np.zeros((indices.size, result.n_robots), dtype=np.uint8)
+    idx = np.clip(np.asarray(indices, dtype=np.int64), 0, steps - 1)
+    starts = np.concatenate([[idx[0]], np.minimum(idx[:-1] + 1, idx[1:])])
+    out = np.zeros((idx.size, result.n_robots), dtype=np.uint8)
+    for f in range(idx.size):
+        out[f] = np.bitwise_or.reduce(bits[starts[f] : idx[f] + 1], axis=0)
+    return out
+
+
+def _rising(a: np.ndarray[Any, Any]) -> tuple[IntArray, IntArray]:
+    """Steps and robots where a boolean (T - 1, N) channel turns on."""
+    prev = np.vstack([np.zeros((1, a.shape[1]), dtype=bool), a[:-1]])
+    k, r = np.nonzero(a & ~prev)
+    return k.astype(np.int64), r.astype(np.int64)
+
+
+#: Event marks: kind -> (matplotlib marker, face, edge, size).
+_MARKS = {
+    "freeze": ("x", "k", "k", 5.0),
+    "release": ("o", "none", "red", 9.0),
+    "deadlock": ("*", "red", "red", 8.0),
+    "guard": ("s", "k", "k", 3.5),
+}
+
+
+def event_marks(result: Trajectory) -> list[tuple[int, str, int, float, float]]:
+    """Marks of a run as ``(sample, kind, robot, x, y)``, in time order.
+
+    Freezes, releases and guard interventions come from the channels ``frozen``, ``released`` and
+    ``guarded`` (where each turns on); dead-locks (and starvations) from ``events``.
+    """
+    steps = result.commands.shape[0]
+    shape = (steps, result.n_robots)
+    marks: list[tuple[int, str, int, float, float]] = []
+    for name, kind in (("frozen", "freeze"), ("released", "release"), ("guarded", "guard")):
+        ks, rs = _rising(_channel(result, name, shape))
+        for k, r in zip(ks.tolist(), rs.tolist(), strict=True):
+            x, y = (float(c) for c in result.poses[k, r, :2])
+            marks.append((k, kind, r, x, y))
+    for e in result.events:
+        if e.get("type") in ("deadlock", "starvation") and e.get("robots"):
+            k = min(int(np.searchsorted(result.t, float(e["t"]) - 1e-9)), result.t.size - 1)
+            r = int(e["robots"][0])
+            if 0 <= r < result.n_robots:
+                x, y = (float(c) for c in result.poses[k, r, :2])
+                marks.append((k, "deadlock", r, x, y))
+    marks.sort(key=lambda m: (m[0], m[2]))
+    return marks
+
+
+def _event_text(e: dict[str, Any]) -> str:
+    robots = [int(r) for r in e.get("robots", ())]
+    kind = str(e.get("type", "?"))
+    if kind in ("deadlock", "starvation") and len(robots) >= 2:
+        return f"{kind} {robots[0]} by {robots[1]}"
+    if kind == "freeze" and robots:
+        return f"freeze {robots[0]}" + (f" (by {', '.join(map(str, robots[1:]))})" if robots[1:] else "")
+    return f"{kind} {', '.join(map(str, robots))}".rstrip()
+
+
+def _shapes(poses: FloatArray, foot: FloatArray, point_size: float) -> FloatArray:
+    """Outlines (N, 5, 2): the footprint with a nose toward the heading, or a triangle for a point.
+
+    A footprint shorter than ``point_size / 2`` (a few pixels) is drawn as the triangle too.
+    """
+    rect = np.array([[0.5, 0.0], [0.25, 0.5], [-0.5, 0.5], [-0.5, -0.5], [0.25, -0.5]])
+    tri = np.array([[1.0, 0.0], [-0.6, 0.55], [-0.6, 0.0], [-0.6, 0.0], [-0.6, -0.55]]) * point_size
+    point = (foot <= 0).any(axis=1) | (foot[:, 0] < 0.5 * point_size)
+    local = np.where(point[:, None, None], tri[None], rect[None] * foot[:, None, :])
+    c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+    x = poses[:, 0, None] + local[..., 0] * c - local[..., 1] * s
+    y = poses[:, 1, None] + local[..., 0] * s + local[..., 1] * c
+    return np.stack([x, y], axis=-1)
+
+
+def _set_limits(ax: Any, cx: float, cy: float, width: float, ratio: float) -> None:
+    """Axes limits ``width`` metres wide around ``(cx, cy)``, as tall as the axes' pixel ratio gives."""
+    ax.set_xlim(cx - width / 2, cx + width / 2)
+    ax.set_ylim(cy - width * ratio / 2, cy + width * ratio / 2)
+
+
+def _extent(result: Trajectory, first: int, last: int) -> tuple[float, float, float, float]:
+    """Bounds of the motion (poses and slots) in samples ``first..last``, padded."""
+    pts = [result.poses[first : last + 1, :, :2].reshape(-1, 2)]
+    if "slots" in result:
+        s = result.world_slots()[first : last + 1].reshape(-1, 2)
+        pts.append(s[np.isfinite(s).all(axis=1)])
+    p = np.concatenate(pts)
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    pad = 0.06 * float(max(hi - lo)) + float(result.footprints.max(initial=0.0)) + 0.2
+    return float(lo[0] - pad), float(hi[0] + pad), float(lo[1] - pad), float(hi[1] + pad)
+
+
+def render_frames(
+    result: Trajectory,
+    plan: FramePlan,
+    *,
+    follow: int | None = None,
+    size: tuple[int, int] = (640, 512),
+    dpi: float = 80.0,
+    callback: RenderCallback | None = None,
+) -> Iterator[np.ndarray[Any, Any]]:
+    """Yield the frames of ``plan`` as RGB arrays (height, width, 3) of ``size`` = (width, height) pixels.
+
+    ``follow`` keeps robot ``follow`` at the centre of a view that does not zoom; else the view is fitted to
+    the motion in the frames' time span.
+    """
+    n = result.n_robots
+    if follow is not None and not 0 <= follow < n:
+        raise ValueError(f"--follow = {follow}: this run has robots 0..{n - 1}")
+    idx = plan.indices
+    first, last = int(idx[0]), int(idx[-1])
+    x0, x1, y0, y1 = _extent(result, first, last)
+    foot = np.asarray(result.footprints, dtype=float)
+    if follow is not None:
+        half = max(12.0, 8.0 * float(foot.max(initial=0.0)), 0.15 * max(x1 - x0, y1 - y0))
+        span = 2.0 * half
+    else:
+        span = max(x1 - x0, y1 - y0)
+    point_size = 0.018 * span
+    colors = robot_colors(n)
+    edge = [tuple(0.6 * c for c in col) for col in colors]
+    slots = result.world_slots() if "slots" in result else None
+    states = frame_states(result, idx)
+    marks = event_marks(result)
+    events = sorted(result.events, key=lambda e: float(e.get("t", 0.0)))
+    ev_t = np.array([float(e.get("t", 0.0)) for e in events])
+
+    fig = Figure(figsize=(size[0] / dpi, size[1] / dpi), dpi=dpi)
+    canvas = FigureCanvasAgg(fig)
+    ax = fig.add_axes((0.09, 0.08, 0.89, 0.84))
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(True, alpha=0.3)
+    box = ax.get_position()
+    ratio = box.height * size[1] / (box.width * size[0])  # axes height over width, in pixels
+    _set_limits(ax, (x0 + x1) / 2, (y0 + y1) / 2, max(x1 - x0, (y1 - y0) / ratio), ratio)
+    fig.text(
+        0.5,
+        0.965,
+        f"{result.scenario}: x freeze, red o release, red * dead-lock, square guard; black/red edge frozen/releasing",
+        ha="center",
+        va="center",
+        fontsize=7.5,
+    )
+    for ob in result.meta.get("obstacles") or []:
+        if ob.get("shape") == "circle":
+            ax.add_patch(Circle(tuple(ob["center"]), float(ob["radius"]), facecolor="0.75", edgecolor="0.4"))
+        else:
+            ax.add_patch(Polygon(np.asarray(ob["vertices"]), closed=True, facecolor="0.75", edgecolor="0.4"))
+    if result.controller == "swarm" and "site" in result.meta:
+        site = float(result.meta["site"])
+        ax.plot([-site, site, site, -site, -site], [-site, -site, site, site, -site], color="0.6", lw=0.8)
+    trails = [ax.plot([], [], color=colors[r], lw=0.9, alpha=0.55, animated=True)[0] for r in range(n)]
+    slot_art = ax.scatter(
+        np.zeros(n), np.zeros(n), s=28, facecolors="none", edgecolors=colors, lw=1.0, animated=True
+    )
+    bodies = PolyCollection(
+        _shapes(result.poses[first], foot, point_size), facecolors=colors, edgecolors=edge, lw=0.8, animated=True
+    )
+    ax.add_collection(bodies)
+    mark_art = {
+        kind: ax.plot([], [], m, mfc=face, mec=ec, ms=ms, ls="none", animated=True)[0]
+        for kind, (m, face, ec, ms) in _MARKS.items()
+    }
+    mark_k = np.array([m[0] for m in marks], dtype=np.int64)
+    mark_kind = np.array([m[1] for m in marks], dtype=object)
+    mark_xy = np.array([[m[3], m[4]] for m in marks], dtype=float).reshape(-1, 2)
+    clock = ax.text(
+        0.015, 0.985, "", transform=ax.transAxes, va="top", ha="left", fontsize=10, family="monospace",
+        bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "0.7"}, animated=True,
+    )  # fmt: skip
+    log = ax.text(
+        0.985, 0.015, "", transform=ax.transAxes, va="bottom", ha="right", fontsize=7.5, family="monospace",
+        bbox={"facecolor": "white", "alpha": 0.75, "edgecolor": "0.8"}, animated=True,
+    )  # fmt: skip
+    dynamic = [*trails, slot_art, bodies, *mark_art.values(), clock, log]
+
+    background = None
+    if follow is None:
+        canvas.draw()
+        background = canvas.copy_from_bbox(fig.bbox)
+    t = result.t
+    for f, k in enumerate(idx.tolist()):
+        if follow is not None:
+            cx, cy = (float(c) for c in result.poses[k, follow, :2])
+            _set_limits(ax, cx, cy, span, ratio)
+        for r in range(n):
+            trails[r].set_data(result.poses[first : k + 1, r, 0], result.poses[first : k + 1, r, 1])
+        if slots is not None:
+            sl = slots[k]
+            slot_art.set_offsets(np.where(np.isfinite(sl), sl, np.nan))
+        bodies.set_verts(list(_shapes(result.poses[k], foot, point_size)))
+        st = states[f]
+        bodies.set_edgecolors(
+            ["k" if s & FROZEN else "red" if s & RELEASING else edge[r] for r, s in enumerate(st.tolist())]
+        )
+        bodies.set_linewidths([2.0 if s & (FROZEN | RELEASING) else 0.8 for s in st.tolist()])
+        shown = (mark_k >= first) & (mark_k <= k)
+        for kind, art in mark_art.items():
+            sel = shown & (mark_kind == kind)
+            art.set_data(mark_xy[sel, 0], mark_xy[sel, 1])
+        clock.set_text(f"t = {t[k]:7.2f} s  x{plan.speed:.3g}")
+        recent = np.flatnonzero((ev_t <= t[k] + 1e-9) & (ev_t >= t[k] - 4.0 * plan.speed))[-5:]
+        log.set_text("\n".join(f"{ev_t[j]:6.2f} {_event_text(events[j])}" for j in recent))
+        log.set_visible(recent.size > 0)
+        if background is None:
+            canvas.draw()
+        else:
+            canvas.restore_region(background)
+        for art in dynamic:
+            ax.draw_artist(art)
+        frame = np.asarray(canvas.buffer_rgba())[..., :3].copy()
+        if callback is not None:
+            callback(f + 1, idx.size, float(t[k]))
+        yield frame
+
+
+def write_animation(
+    result: Trajectory,
+    path: FsPath | str,
+    *,
+    fmt: str | None = None,
+    fps: float = DEFAULT_FPS,
+    speed: float | None = None,
+    window: tuple[float | None, float | None] = (None, None),
+    follow: int | None = None,
+    max_frames: int | None = None,
+    callback: RenderCallback | None = None,
+) -> AnimationInfo:
+    """Write an animation of ``result`` (GIF, MP4) or the HTML viewer to ``path``, atomically.
+
+    ``fmt`` defaults to the suffix of ``path``. Raises ValueError (one line) for bad settings or a missing
+    optional package.
+    """
+    out = FsPath(path)
+    fmt = fmt or out.suffix.lower().lstrip(".")
+    require_extra(fmt)
+    if out.suffix.lower() != f".{fmt}":
+        raise ValueError(f"--out = {out}: expected a .{fmt} file name for --format {fmt}")
+    if fmt == "html":
+        from formationlab.viz.viewer import write_viewer
+
+        plan = plan_frames(
+            result.t, fps=fps, speed=speed, window=window, max_frames=max_frames or MAX_HTML_FRAMES
+        )
+        plan = _all_samples_upto(result.t, plan, max_frames or MAX_HTML_FRAMES)
+        write_viewer(result, out, plan, follow=follow)
+        return AnimationInfo(out, fmt, plan, (0, 0))
+    plan = plan_frames(result.t, fps=fps, speed=speed, window=window, max_frames=max_frames or MAX_FRAMES)
+    size = (640, 512)
+    frames = render_frames(result, plan, follow=follow, size=size, callback=callback)
+    if fmt == "gif":
+
+        def write(tmp: FsPath) -> None:
+            _write_gif(tmp, list(frames), plan.fps)
+
+    else:
+        v2 = importlib.import_module("imageio.v2")
+
+        def write(tmp: FsPath) -> None:
+            writer = v2.get_writer(
+                str(tmp),
+                format="FFMPEG",
+                mode="I",
+                fps=plan.fps,
+                codec="libx264",
+                pixelformat="yuv420p",
+                macro_block_size=16,
+                ffmpeg_log_level="error",
+            )
+            try:
+                for frame in frames:
+                    writer.append_data(frame)
+            finally:
+                writer.close()
+
+    atomic_write(out, write)
+    return AnimationInfo(out, fmt, plan, size)
+
+
+def _write_gif(path: FsPath, frames: list[np.ndarray[Any, Any]], fps: float) -> None:
+    """Write RGB frames as a looping GIF with one palette for all frames (Pillow).
+
+    One shared palette, taken from a few frames spread over the run, keeps the unchanged pixels of
+    consecutive frames identical, so that each frame stores only what moved (about a quarter of the size
+    of a palette per frame, and much faster to write).
+    """
+    from PIL import Image
+
+    picks = np.linspace(0, len(frames) - 1, min(len(frames), 6)).round().astype(int)
+    sample = Image.fromarray(np.concatenate([frames[i] for i in picks]))
+    palette = sample.quantize(255, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    images = [Image.fromarray(f).quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
+    images[0].save(path, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0)
+
+
+def _all_samples_upto(t: FloatArray, plan: FramePlan, cap: int) -> FramePlan:
+    """For the viewer: every sample of the window when they fit under ``cap``, else evenly thinned."""
+    first, last = int(plan.indices[0]), int(plan.indices[-1])
+    count = last - first + 1
+    if count <= cap:
+        indices = np.arange(first, last + 1, dtype=np.int64)
+    else:
+        indices = np.unique(np.linspace(first, last, cap).round().astype(np.int64))
+    return FramePlan(indices=indices, fps=plan.fps, speed=plan.speed)
+
+
+def colors_hex(n: int) -> list[str]:
+    """:func:`robot_colors` as ``#rrggbb`` strings."""
+    return [to_hex(c) for c in robot_colors(n)]
+
+
+def dumps_compact(data: Any) -> str:
+    """Compact JSON (no spaces, no NaN)."""
+    return json.dumps(data, separators=(",", ":"), allow_nan=False)
+
+
+def event_log(result: Trajectory, first: float, last: float, cap: int = 5000) -> list[list[Any]]:
+    """The run's events between ``first`` and ``last`` as ``[t, text]``, at most ``cap`` of them."""
+    rows = [
+        [round(float(e.get("t", 0.0)), 3), _event_text(e)]
+        for e in result.events
+        if first - 1e-9 <= float(e.get("t", 0.0)) <= last + 1e-9
+    ]
+    rows.sort(key=lambda r: r[0])
+    return rows[:cap]
