@@ -14,7 +14,7 @@ from __future__ import annotations
 import importlib
 import json
 import math
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Collection, Iterator
 from dataclasses import dataclass
 from pathlib import Path as FsPath
 from typing import Any
@@ -34,6 +34,7 @@ from formationlab.results.trajectory import Trajectory
 __all__ = [
     "DEFAULT_FPS",
     "FORMATS",
+    "LAYERS",
     "AnimationInfo",
     "FramePlan",
     "frame_states",
@@ -46,6 +47,8 @@ __all__ = [
 ]
 
 FORMATS = ("gif", "mp4", "html")
+#: Layers that can be left out of a picture (as in the viewer).
+LAYERS = ("trails", "slots", "footprints", "events")
 DEFAULT_FPS = 20.0
 #: The default speed is the larger of this and ``span / DEFAULT_PLAYBACK``: a 60 s run plays in 12 s.
 MIN_DEFAULT_SPEED = 5.0
@@ -311,13 +314,18 @@ def render_frames(
     follow: int | None = None,
     size: tuple[int, int] = (640, 512),
     dpi: float = 80.0,
+    layers: Collection[str] = LAYERS,
     callback: RenderCallback | None = None,
 ) -> Iterator[np.ndarray[Any, Any]]:
     """Yield the frames of ``plan`` as RGB arrays (height, width, 3) of ``size`` = (width, height) pixels.
 
     ``follow`` keeps robot ``follow`` at the centre of a view that does not zoom; else the view is fitted to
-    the motion in the frames' time span.
+    the motion in the frames' time span. ``layers`` are those of :data:`LAYERS` to draw (the vehicles
+    always are; without ``"footprints"`` as dots).
     """
+    unknown = set(layers) - set(LAYERS)
+    if unknown:
+        raise ValueError(f"layers: {', '.join(sorted(unknown))}: allowed {', '.join(LAYERS)}")
     n = result.n_robots
     if follow is not None and not 0 <= follow < n:
         raise ValueError(f"--follow = {follow}: this run has robots 0..{n - 1}")
@@ -387,7 +395,18 @@ def render_frames(
         0.985, 0.015, "", transform=ax.transAxes, va="bottom", ha="right", fontsize=7.5, family="monospace",
         bbox={"facecolor": "white", "alpha": 0.75, "edgecolor": "0.8"}, animated=True,
     )  # fmt: skip
-    dynamic = [*trails, slot_art, bodies, *mark_art.values(), clock, log]
+    if "footprints" not in layers:
+        bodies.set_visible(False)
+    dots = ax.scatter(np.zeros(n), np.zeros(n), s=12, c=colors, animated=True, visible="footprints" not in layers)
+    dynamic = [
+        *(trails if "trails" in layers else []),
+        *([slot_art] if "slots" in layers else []),
+        bodies,
+        dots,
+        *(mark_art.values() if "events" in layers else []),
+        clock,
+        *([log] if "events" in layers else []),
+    ]
 
     background = None
     if follow is None:
@@ -404,6 +423,7 @@ def render_frames(
             sl = slots[k]
             slot_art.set_offsets(np.where(np.isfinite(sl), sl, np.nan))
         bodies.set_verts(list(_shapes(result.poses[k], foot, point_size)))
+        dots.set_offsets(result.poses[k, :, :2])
         st = states[f]
         bodies.set_edgecolors(
             ["k" if s & FROZEN else "red" if s & RELEASING else edge[r] for r, s in enumerate(st.tolist())]
