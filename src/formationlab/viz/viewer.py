@@ -7,7 +7,8 @@ robot's id, pose, command and state, layer toggles (trails, slots, footprints, e
 distance plot below, linked to the time cursor (click or drag it to move in time).
 
 The URL's hash sets the start: ``#t=12.5`` (time in seconds), ``hide=trails,slots`` (layers off),
-``follow=3`` (keep robot 3 in the centre) and ``play=1``. The page marks itself ready with
+``follow=3`` (keep robot 3 in the centre), ``play=1`` and ``canvas=900x500`` (the view's size in pixels,
+instead of the window's width and 64 % of its height). The page marks itself ready with
 ``data-fl="ready"`` on ``<body>`` after its first drawing, or ``data-fl="error"`` with the messages in
 ``#fl-errors`` when a script error happened.
 """
@@ -492,6 +493,8 @@ function readHash() {
   if (h.get('play') === '1') setPlaying(true);
 }
 function init() {
+  const size = /(?:^#|&)canvas=(\d+)x(\d+)/.exec(location.hash);
+  if (size) { main.style.width = size[1] + 'px'; main.style.height = size[2] + 'px'; }
   $('scrub').max = F - 1;
   const sel = $('speed');
   for (const v of [0.5, 1, 2, 5, 10, 20, 50, 100, speed].filter((v, i, a) => a.indexOf(v) === i).sort((a, b) => a - b)) {
