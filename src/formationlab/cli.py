@@ -133,7 +133,9 @@ def build_parser() -> argparse.ArgumentParser:
         "export", help="print a built-in scenario's TOML, or write a run folder as MCAP (Foxglove) or CSV"
     )
     export.add_argument("name", help="built-in name, or a run folder written by 'formationlab run'")
-    export.add_argument("--format", choices=("mcap", "csv"), help="write the run in this format (run folders)")
+    export.add_argument(
+        "--format", choices=("mcap", "csv"), help="write the run in this format (run folders)"
+    )
     export.add_argument("--out", type=FsPath, help="output file (default RUN/result.mcap or RUN/result.csv)")
 
     show = sub.add_parser("show", help="print a run's summary and claims")
@@ -150,15 +152,15 @@ def build_parser() -> argparse.ArgumentParser:
 def _add_animate(sub: Any) -> None:
     ani = sub.add_parser("animate", help="animate a run folder: GIF, MP4 or a single-file HTML viewer")
     ani.add_argument("run_dir", type=FsPath, help="a run folder written by 'formationlab run'")
-    ani.add_argument(
-        "--format", choices=("gif", "mp4", "html"), help="default: the --out suffix, else gif"
-    )
+    ani.add_argument("--format", choices=("gif", "mp4", "html"), help="default: the --out suffix, else gif")
     ani.add_argument("--fps", type=_arg(number_value("--fps")), default=20.0, help="frames per second")
     ani.add_argument(
         "--speed", type=_arg(number_value("--speed")), help="simulated s per s (default: at most ~15 s long)"
     )
     ani.add_argument("--window", metavar="T0:T1", help="only this time span [s], e.g. 10:40")
-    ani.add_argument("--follow", type=_arg(_positive_int("--follow", 0)), metavar="ROBOT", help="centre on it")
+    ani.add_argument(
+        "--follow", type=_arg(_positive_int("--follow", 0)), metavar="ROBOT", help="centre on it"
+    )
     ani.add_argument(
         "--max-frames", type=_arg(_positive_int("--max-frames", 2)), help="cap (default 400; html 1000)"
     )

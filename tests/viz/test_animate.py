@@ -205,7 +205,7 @@ def test_animate_command_writes_the_file(capsys, swarm_run: Path, tmp_path: Path
     ],
 )
 def test_animate_bad_input_is_one_line_and_exit_2(capsys, swarm_run: Path, args, needle):
-    code, out, err = _cli(capsys, "animate", swarm_run, *args)
+    code, _, err = _cli(capsys, "animate", swarm_run, *args)
     assert code == 2
     assert needle in err
     assert err.startswith("formationlab: error:")
@@ -230,7 +230,7 @@ def test_missing_extra_names_it(capsys, swarm_run: Path, monkeypatch):
 
 def test_run_animate_writes_one_next_to_the_plots(capsys, tmp_path: Path):
     out = tmp_path / "r"
-    code, text, err = _cli(capsys, "run", "sl-line-2", "--t-final", "2", "--out", out, "--animate")
+    code, _, err = _cli(capsys, "run", "sl-line-2", "--t-final", "2", "--out", out, "--animate")
     assert code == 0, err
     assert (out / "animation.gif").is_file()
     assert (out / "trajectories.png").is_file()

@@ -54,7 +54,9 @@ def test_payload_decodes_to_the_run(swarm_run: Path, tmp_path: Path):
     info = write_animation(r, tmp_path / "v.html")
     assert info.plan.n_frames == r.t.size  # 121 samples: all kept
     text = info.path.read_text(encoding="utf-8")
-    data = json.loads(re.search(r'<script id="fl-data" type="application/json">(.*?)</script>', text, re.S)[1])
+    data = json.loads(
+        re.search(r'<script id="fl-data" type="application/json">(.*?)</script>', text, re.S)[1]
+    )
     n, f = data["n"], data["f"]
     assert (n, f) == (7, 121)
     assert np.cumsum(data["t"]) / 1000 == pytest.approx(r.t)
@@ -117,7 +119,9 @@ def _chromium() -> str:
         path = shutil.which(name)
         if path:
             return path
-    pytest.skip("no chromium on PATH (Debian: apt-get install chromium); the HTML viewer is not browser-tested")
+    pytest.skip(
+        "no chromium on PATH (Debian: apt-get install chromium); the HTML viewer is not browser-tested"
+    )
 
 
 def _browse(page: Path, fragment: str, profile: Path, screenshot: Path | None = None) -> str:
@@ -145,7 +149,9 @@ def _status(dom: str) -> dict[str, str]:
     body = re.search(r"<body([^>]*)>", dom)
     status = re.search(r'<div id="fl-status"([^>]*)>([^<]*)</div>', dom)
     errors = re.search(r'<pre id="fl-errors"[^>]*>([^<]*)</pre>', dom)
-    assert body and status and errors, dom[:500]
+    assert body, dom[:500]
+    assert status, dom[:500]
+    assert errors, dom[:500]
     attrs = dict(re.findall(r'([\w-]+)="([^"]*)"', body[1] + status[1]))
     attrs["text"], attrs["errors"] = status[2], errors[1]
     return attrs

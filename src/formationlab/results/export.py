@@ -47,7 +47,7 @@ def write_csv(result: Trajectory, path: FsPath | str) -> FsPath:
     for _, channel in _FLAGS:
         if channel in result:
             a = np.asarray(result[channel], dtype=bool)
-            flags.append(a.any(axis=-1) if a.ndim == 3 else a)
+            flags.append(np.asarray(a.any(axis=-1) if a.ndim == 3 else a))
         else:
             flags.append(None)
     columns = csv_columns(result)

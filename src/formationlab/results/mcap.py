@@ -178,7 +178,8 @@ def write_mcap(
                     header = {"stamp": _stamp(ns), "frame_id": "map"}
                     array = {
                         "markers": [
-                            _marker(header, i, poses[k, i], result.footprints[i], colours[i]) for i in range(n)
+                            _marker(header, i, poses[k, i], result.footprints[i], colours[i])
+                            for i in range(n)
                         ]
                     }
                     w.write_message(

@@ -183,7 +183,7 @@ def robot_colors(n: int) -> list[tuple[float, float, float]]:
     # spread over the map, then interleave so that neighbours in number differ in colour
     base = [tuple(float(c) for c in cmap(0.05 + 0.9 * k / (n - 1))[:3]) for k in range(n)]
     order = [*range(0, n, 2), *range(1, n, 2)]
-    return [base[order[i]] for i in range(n)]  # type: ignore[misc]
+    return [(base[order[i]][0], base[order[i]][1], base[order[i]][2]) for i in range(n)]
 
 
 def robot_labels(result: Trajectory) -> list[str]:
@@ -198,7 +198,7 @@ def _channel(result: Trajectory, name: str, shape: tuple[int, int]) -> np.ndarra
     if name not in result:
         return np.zeros(shape, dtype=bool)
     a = np.asarray(result[name], dtype=bool)
-    return a.any(axis=-1) if a.ndim == 3 else a
+    return np.asarray(a.any(axis=-1) if a.ndim == 3 else a)
 
 
 def frame_states(result: Trajectory, indices: IntArray) -> np.ndarray[Any, Any]:
@@ -211,7 +211,12 @@ def frame_states(result: Trajectory, indices: IntArray) -> np.ndarray[Any, Any]:
     steps = result.commands.shape[0]
     shape = (steps, result.n_robots)
     bits = np.zeros(shape, dtype=np.uint8)
-    for name, bit in (("frozen", FROZEN), ("released", RELEASING), ("guarded", GUARDED), ("saturated", SATURATED)):
+    for name, bit in (
+        ("frozen", FROZEN),
+        ("released", RELEASING),
+        ("guarded", GUARDED),
+        ("saturated", SATURATED),
+    ):
         bits |= np.where(_channel(result, name, shape), bit, 0).astype(np.uint8)
     if steps == 0:
         return np.zeros((indices.size, result.n_robots), dtype=np.uint8)
@@ -340,7 +345,7 @@ def render_frames(
         span = max(x1 - x0, y1 - y0)
     point_size = 0.018 * span
     colors = robot_colors(n)
-    edge = [tuple(0.6 * c for c in col) for col in colors]
+    edge: list[Any] = [tuple(0.6 * c for c in col) for col in colors]
     slots = result.world_slots() if "slots" in result else None
     states = frame_states(result, idx)
     marks = event_marks(result)
@@ -348,7 +353,7 @@ def render_frames(
     ev_t = np.array([float(e.get("t", 0.0)) for e in events])
 
     fig = Figure(figsize=(size[0] / dpi, size[1] / dpi), dpi=dpi)
-    canvas = FigureCanvasAgg(fig)
+    canvas: Any = FigureCanvasAgg(fig)  # its blitting methods are untyped
     ax = fig.add_axes((0.09, 0.08, 0.89, 0.84))
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -359,7 +364,8 @@ def render_frames(
     fig.text(
         0.5,
         0.965,
-        f"{result.scenario}: x freeze, red o release, red * dead-lock, square guard; black/red edge frozen/releasing",
+        f"{result.scenario}: x freeze, red o release, red * dead-lock, square guard;"
+        " black/red edge frozen/releasing",
         ha="center",
         va="center",
         fontsize=7.5,
@@ -377,7 +383,11 @@ def render_frames(
         np.zeros(n), np.zeros(n), s=28, facecolors="none", edgecolors=colors, lw=1.0, animated=True
     )
     bodies = PolyCollection(
-        _shapes(result.poses[first], foot, point_size), facecolors=colors, edgecolors=edge, lw=0.8, animated=True
+        list(_shapes(result.poses[first], foot, point_size)),
+        facecolors=colors,
+        edgecolors=edge,
+        lw=0.8,
+        animated=True,
     )
     ax.add_collection(bodies)
     mark_art = {
@@ -397,8 +407,10 @@ def render_frames(
     )  # fmt: skip
     if "footprints" not in layers:
         bodies.set_visible(False)
-    dots = ax.scatter(np.zeros(n), np.zeros(n), s=12, c=colors, animated=True, visible="footprints" not in layers)
-    dynamic = [
+    dots = ax.scatter(
+        np.zeros(n), np.zeros(n), s=12, c=colors, animated=True, visible="footprints" not in layers
+    )
+    dynamic: list[Any] = [
         *(trails if "trails" in layers else []),
         *([slot_art] if "slots" in layers else []),
         bodies,
@@ -425,10 +437,10 @@ def render_frames(
         bodies.set_verts(list(_shapes(result.poses[k], foot, point_size)))
         dots.set_offsets(result.poses[k, :, :2])
         st = states[f]
-        bodies.set_edgecolors(
+        bodies.set_edgecolor(
             ["k" if s & FROZEN else "red" if s & RELEASING else edge[r] for r, s in enumerate(st.tolist())]
         )
-        bodies.set_linewidths([2.0 if s & (FROZEN | RELEASING) else 0.8 for s in st.tolist()])
+        bodies.set_linewidth([2.0 if s & (FROZEN | RELEASING) else 0.8 for s in st.tolist()])
         shown = (mark_k >= first) & (mark_k <= k)
         for kind, art in mark_art.items():
             sel = shown & (mark_kind == kind)
@@ -525,7 +537,9 @@ def _write_gif(path: FsPath, frames: list[np.ndarray[Any, Any]], fps: float) -> 
     sample = Image.fromarray(np.concatenate([frames[i] for i in picks]))
     palette = sample.quantize(255, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
     images = [Image.fromarray(f).quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
-    images[0].save(path, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0)
+    images[0].save(
+        path, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0
+    )
 
 
 def _all_samples_upto(t: FloatArray, plan: FramePlan, cap: int) -> FramePlan:
@@ -551,10 +565,10 @@ def dumps_compact(data: Any) -> str:
 
 def event_log(result: Trajectory, first: float, last: float, cap: int = 5000) -> list[list[Any]]:
     """The run's events between ``first`` and ``last`` as ``[t, text]``, at most ``cap`` of them."""
-    rows = [
+    rows: list[list[Any]] = [
         [round(float(e.get("t", 0.0)), 3), _event_text(e)]
         for e in result.events
         if first - 1e-9 <= float(e.get("t", 0.0)) <= last + 1e-9
     ]
-    rows.sort(key=lambda r: r[0])
+    rows.sort(key=lambda r: float(r[0]))
     return rows[:cap]

@@ -90,7 +90,9 @@ def viewer_payload(result: Trajectory, plan: FramePlan, *, follow: int | None = 
         "colors": colors_hex(n),
         "labels": robot_labels(result),
         "obstacles": result.meta.get("obstacles") or [],
-        "site": float(result.meta["site"]) if result.controller == "swarm" and "site" in result.meta else None,
+        "site": float(result.meta["site"])
+        if result.controller == "swarm" and "site" in result.meta
+        else None,
         "follow": follow,
         "speed": plan.speed,
     }
@@ -136,11 +138,17 @@ def viewer_html(payload: dict[str, Any]) -> str:
     return _PAGE.replace("%TITLE%", title).replace("%DATA%", data).replace("%SCRIPT%", _SCRIPT)
 
 
-def write_viewer(result: Trajectory, path: FsPath | str, plan: FramePlan, *, follow: int | None = None) -> FsPath:
+def write_viewer(
+    result: Trajectory, path: FsPath | str, plan: FramePlan, *, follow: int | None = None
+) -> FsPath:
     """Write the viewer of ``result`` (frames ``plan.indices``) to ``path``, atomically."""
     text = viewer_html(viewer_payload(result, plan, follow=follow))
     out = FsPath(path)
-    atomic_write(out, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+
+    def write(tmp: FsPath) -> None:
+        tmp.write_text(text, encoding="utf-8")
+
+    atomic_write(out, write)
     return out
 
 
@@ -186,7 +194,8 @@ window.addEventListener('error', function (ev) {
 <label><input type="checkbox" id="L-footprints" checked> footprints</label>
 <label><input type="checkbox" id="L-events" checked> events</label>
 <button id="fit" title="double-click the view">fit</button>
-<span id="legend">x freeze · red o release · red * dead-lock · ■ guard · black/red edge: frozen/releasing</span>
+<span id="legend">x freeze · red o release · red * dead-lock · ■ guard ·
+black/red edge: frozen/releasing</span>
 </div>
 <div id="wrap"><canvas id="main"></canvas><pre id="log"></pre></div>
 <canvas id="plot"></canvas>
@@ -262,8 +271,12 @@ function grid(ctx) {
     ctx.moveTo(0, sy(y)); ctx.lineTo(W(), sy(y));
   }
   ctx.stroke();
-  for (let x = Math.ceil(x0 / step) * step; x <= x1; x += step) ctx.fillText(+x.toFixed(6) + ' m', sx(x) + 2, H() - 3);
-  for (let y = Math.ceil(y0 / step) * step; y <= y1; y += step) ctx.fillText(+y.toFixed(6) + ' m', 2, sy(y) - 2);
+  for (let x = Math.ceil(x0 / step) * step; x <= x1; x += step) {
+    ctx.fillText(+x.toFixed(6) + ' m', sx(x) + 2, H() - 3);
+  }
+  for (let y = Math.ceil(y0 / step) * step; y <= y1; y += step) {
+    ctx.fillText(+y.toFixed(6) + ' m', 2, sy(y) - 2);
+  }
 }
 function obstacles(ctx) {
   ctx.fillStyle = '#bfbfbf'; ctx.strokeStyle = '#666'; ctx.lineWidth = 1;
@@ -309,7 +322,8 @@ function mark(ctx, kind, x, y) {
   ctx.beginPath();
   if (kind === 0) {
     ctx.strokeStyle = '#000'; ctx.lineWidth = 1.3;
-    ctx.moveTo(px - 4, py - 4); ctx.lineTo(px + 4, py + 4); ctx.moveTo(px - 4, py + 4); ctx.lineTo(px + 4, py - 4);
+    ctx.moveTo(px - 4, py - 4); ctx.lineTo(px + 4, py + 4);
+    ctx.moveTo(px - 4, py + 4); ctx.lineTo(px + 4, py - 4);
     ctx.stroke();
   } else if (kind === 1) {
     ctx.strokeStyle = '#e00'; ctx.lineWidth = 1.5; ctx.arc(px, py, 7, 0, 2 * Math.PI); ctx.stroke();
@@ -317,7 +331,8 @@ function mark(ctx, kind, x, y) {
     ctx.fillStyle = '#e00';
     for (let j = 0; j < 10; j++) {
       const a = -Math.PI / 2 + j * Math.PI / 5, rr = j % 2 ? 3.5 : 8;
-      j ? ctx.lineTo(px + rr * Math.cos(a), py + rr * Math.sin(a)) : ctx.moveTo(px + rr * Math.cos(a), py + rr * Math.sin(a));
+      const qx = px + rr * Math.cos(a), qy = py + rr * Math.sin(a);
+      j ? ctx.lineTo(qx, qy) : ctx.moveTo(qx, qy);
     }
     ctx.closePath(); ctx.fill();
   } else {
@@ -367,8 +382,8 @@ function drawMain() {
   if (layers.events && D.log.length) {
     let hi = 0, lo = D.log.length;
     while (hi < lo) { const m = (hi + lo) >> 1; if (D.log[m][0] <= T[frame] + 1e-9) hi = m + 1; else lo = m; }
-    log.textContent = D.log.slice(Math.max(0, hi - 6), hi).map((e) => e[0].toFixed(2).padStart(7) + ' ' + e[1])
-      .join('\n');
+    log.textContent = D.log.slice(Math.max(0, hi - 6), hi)
+      .map((e) => e[0].toFixed(2).padStart(7) + ' ' + e[1]).join('\n');
   } else log.textContent = '';
   $('clock').textContent = 't = ' + T[frame].toFixed(2) + ' s / ' + T[F - 1].toFixed(1) + ' s';
   const rect = main.getBoundingClientRect();
@@ -388,7 +403,8 @@ function plotFrame() {
   const ymax = PYMAX;
   const t0 = T[0], t1 = T[F - 1] > T[0] ? T[F - 1] : T[0] + 1;
   return {w, h, ml, mr, mt, mb, ymax: ymax * 1.05, t0, t1,
-    px: (t) => ml + (t - t0) / (t1 - t0) * (w - ml - mr), py: (v) => h - mb - yPlot(v) / (ymax * 1.05) * (h - mt - mb)};
+    px: (t) => ml + (t - t0) / (t1 - t0) * (w - ml - mr),
+    py: (v) => h - mb - yPlot(v) / (ymax * 1.05) * (h - mt - mb)};
 }
 function drawPlot() {
   const P = plotFrame();
@@ -405,7 +421,8 @@ function drawPlot() {
     for (const v of ticks) {
       if (yPlot(v) > P.ymax) continue;
       c.fillText(+v.toPrecision(3) + '', 4, P.py(v) + 4);
-      c.strokeStyle = '#eee'; c.beginPath(); c.moveTo(P.ml, P.py(v)); c.lineTo(P.w - P.mr, P.py(v)); c.stroke();
+      c.strokeStyle = '#eee'; c.beginPath();
+      c.moveTo(P.ml, P.py(v)); c.lineTo(P.w - P.mr, P.py(v)); c.stroke();
     }
     c.fillText(P.t0.toFixed(0) + ' s', P.ml, P.h - 4);
     c.fillText(P.t1.toFixed(0) + ' s', P.w - P.mr - 40, P.h - 4);
@@ -422,7 +439,8 @@ function drawPlot() {
   pctx.drawImage(plotCache, 0, 0);
   pctx.setTransform(dpr, 0, 0, dpr, 0, 0);
   const x = P.px(T[frame]);
-  pctx.strokeStyle = '#000'; pctx.lineWidth = 1; pctx.beginPath(); pctx.moveTo(x, P.mt); pctx.lineTo(x, P.h - P.mb);
+  pctx.strokeStyle = '#000'; pctx.lineWidth = 1; pctx.beginPath();
+  pctx.moveTo(x, P.mt); pctx.lineTo(x, P.h - P.mb);
   pctx.stroke();
   for (const r of D.plot.robots) {
     pctx.fillStyle = D.colors[r]; pctx.beginPath(); pctx.arc(x, P.py(PY[r * F + frame]), 2.5, 0, 2 * Math.PI);
@@ -488,7 +506,9 @@ function readHash() {
   if (h.has('hide')) for (const name of h.get('hide').split(',')) {
     if (name in layers) { layers[name] = false; $('L-' + name).checked = false; }
   }
-  if (h.has('follow')) { follow = Math.max(-1, Math.min(N - 1, parseInt(h.get('follow'), 10))); $('follow').value = follow; }
+  if (h.has('follow')) {
+    follow = Math.max(-1, Math.min(N - 1, parseInt(h.get('follow'), 10) || 0)); $('follow').value = follow;
+  }
   if (h.has('t')) setFrame(frameAt(parseFloat(h.get('t')) || 0));
   if (h.get('play') === '1') setPlaying(true);
 }
@@ -497,7 +517,8 @@ function init() {
   if (size) { main.style.width = size[1] + 'px'; main.style.height = size[2] + 'px'; }
   $('scrub').max = F - 1;
   const sel = $('speed');
-  for (const v of [0.5, 1, 2, 5, 10, 20, 50, 100, speed].filter((v, i, a) => a.indexOf(v) === i).sort((a, b) => a - b)) {
+  const speeds = [0.5, 1, 2, 5, 10, 20, 50, 100, speed].filter((v, i, a) => a.indexOf(v) === i);
+  for (const v of speeds.sort((a, b) => a - b)) {
     const o = document.createElement('option'); o.value = v; o.textContent = v + '×'; sel.appendChild(o);
   }
   sel.value = speed;
