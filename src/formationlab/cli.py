@@ -319,7 +319,10 @@ def _cmd_run(args: argparse.Namespace, out: Console, err: Console) -> int:
         bar.close()
     written = write_run(result, summary, out_dir, plots=not args.no_plots)
     if args.animate is not None:
-        written.append(_animate(result, out_dir / f"animation.{args.animate}", err).path)
+        from formationlab.viz.animate import write_animation
+
+        path = out_dir / f"animation.{args.animate}"
+        written.append(_animate(err, scenario.name, write_animation, result=result, path=path).path)
     for table in _tables(summary):
         out.print(table)
     out.print(f"wrote {', '.join(str(p) for p in written)}")
@@ -354,76 +357,35 @@ def _cmd_plot(args: argparse.Namespace, out: Console) -> int:
     return 0
 
 
-def _animate(result: Any, path: FsPath, err: Console, **kw: Any) -> Any:
-    """Write an animation of ``result`` with a progress bar on stderr; return its AnimationInfo."""
-    from formationlab.viz.animate import write_animation
-
-    bar = _ProgressBar(err, f"animate {result.scenario}")
+def _animate(err: Console, label: str, run: Any, **kw: Any) -> Any:
+    """``run(**kw)`` (an animation writer) with a progress bar on stderr; its AnimationInfo."""
+    bar = _ProgressBar(err, f"animate {label}")
     try:
         with _user_input():
-            return write_animation(result, path, callback=lambda k, n, t: bar(SimProgress(k, n, t)), **kw)
+            return run(callback=lambda k, n, t: bar(SimProgress(k, n, t)), **kw)
     finally:
         bar.close()
 
 
 def _cmd_animate(args: argparse.Namespace, out: Console, err: Console) -> int:
-    from formationlab.viz.animate import parse_window, require_extra
+    from formationlab.viz.animate import animate_run
 
-    suffix = args.out.suffix.lower().lstrip(".") if args.out is not None else ""
-    fmt = args.format or (suffix if suffix in ("gif", "mp4", "html") else "gif")
-    path: FsPath = args.out or args.run_dir / f"animation.{fmt}"
-    with _user_input():
-        require_extra(fmt)
-        window = parse_window(args.window) if args.window is not None else (None, None)
-        check_output_file(path, "--out", f".{fmt}")
-    try:
-        result = load_result(args.run_dir)
-    except (FileNotFoundError, ValueError, KeyError) as exc:
-        raise InputError(str(exc)) from None
-    info = _animate(
-        result,
-        path,
-        err,
-        fmt=fmt,
-        fps=args.fps,
-        speed=args.speed,
-        window=window,
-        follow=args.follow,
-        max_frames=args.max_frames,
-    )
-    plan = info.plan
-    what = f"{plan.n_frames} frames" + ("" if fmt == "html" else f" at {plan.fps:.3g} fps")
-    out.print(f"wrote {info.path} ({what}, x{plan.speed:.3g}, {info.path.stat().st_size / 1e6:.2f} MB)")
+    kw = {k: getattr(args, k) for k in ("out", "format", "fps", "speed", "window", "follow", "max_frames")}
+    info = _animate(err, str(args.run_dir), animate_run, run_dir=args.run_dir, **kw)
+    out.print(f"wrote {info.describe()}")
     return 0
 
 
 def _cmd_export(args: argparse.Namespace, out: Console) -> int:
-    from formationlab.results.io import RESULT_FILE
+    from formationlab.results.export import export_run, is_run_folder
 
-    run_dir = FsPath(args.name)
-    is_run = (run_dir / RESULT_FILE).is_file()
-    if args.format is None and (args.name in builtin_names() or not is_run):
+    if args.format is None and (args.name in builtin_names() or not is_run_folder(args.name)):
         if args.out is not None:
             raise InputError(f"export {args.name}: --out needs a run folder and --format mcap or csv")
         sys.stdout.write(builtin_text(args.name))
         return 0
-    fmt = args.format or "mcap"
-    path: FsPath = args.out or run_dir / f"result.{fmt}"
     with _user_input():
-        check_output_file(path, "--out", f".{fmt}")
-    try:
-        result = load_result(run_dir)
-    except (FileNotFoundError, ValueError, KeyError) as exc:
-        raise InputError(str(exc)) from None
-    with _user_input():
-        if fmt == "mcap":
-            from formationlab.results.mcap import write_mcap
-
-            write_mcap(result, path, markers=True, flag="export --format mcap")
-        else:
-            from formationlab.results.export import write_csv
-
-            write_csv(result, path)
+        path = export_run(args.name, args.format or "mcap", args.out)
     out.print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)")
     return 0
 

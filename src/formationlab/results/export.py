@@ -15,10 +15,12 @@ from typing import Any
 
 import numpy as np
 
-from formationlab.results.io import atomic_write
+from formationlab.results.io import RESULT_FILE, atomic_write, load_result
 from formationlab.results.trajectory import Trajectory
 
-__all__ = ["CSV_COLUMNS", "csv_columns", "write_csv"]
+__all__ = ["CSV_COLUMNS", "EXPORT_FORMATS", "csv_columns", "export_run", "is_run_folder", "write_csv"]
+
+EXPORT_FORMATS = ("mcap", "csv")
 
 #: The columns of every run.
 CSV_COLUMNS = (
@@ -73,3 +75,30 @@ def write_csv(result: Trajectory, path: FsPath | str) -> FsPath:
 
     atomic_write(out, write)
     return out
+
+
+def is_run_folder(name: FsPath | str) -> bool:
+    """Whether ``name`` is a folder with a ``result.npz``."""
+    return (FsPath(name) / RESULT_FILE).is_file()
+
+
+def export_run(run_dir: FsPath | str, fmt: str, out: FsPath | str | None = None) -> FsPath:
+    """Write the run folder ``run_dir`` as MCAP or CSV to ``out`` (default ``run_dir/result.FORMAT``).
+
+    MCAP time stamps are the simulation's time (a live run's: the wall clock). Every problem (a missing
+    run, a wrong file name, a missing package) is a ValueError with one line.
+    """
+    if fmt not in EXPORT_FORMATS:
+        raise ValueError(f"--format = {fmt!r}: allowed {', '.join(EXPORT_FORMATS)}")
+    path = FsPath(out) if out is not None else FsPath(run_dir) / f"result.{fmt}"
+    if path.suffix.lower() != f".{fmt}" or path.is_dir():
+        raise ValueError(f"--out = {path}: expected a .{fmt} file name")
+    try:
+        result = load_result(run_dir)
+    except FileNotFoundError as exc:
+        raise ValueError(str(exc)) from None
+    if fmt == "csv":
+        return write_csv(result, path)
+    from formationlab.results.mcap import write_mcap
+
+    return write_mcap(result, path, markers=True, flag="export --format mcap")

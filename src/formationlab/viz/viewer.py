@@ -24,7 +24,7 @@ import numpy as np
 
 from formationlab.results.io import atomic_write
 from formationlab.results.trajectory import Trajectory
-from formationlab.viz.animate import (
+from formationlab.viz.frames import (
     FramePlan,
     colors_hex,
     event_log,
