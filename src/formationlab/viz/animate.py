@@ -5,8 +5,9 @@ seconds at ``fps`` frames per second and never holds more than ``max_frames`` fr
 lowered instead). Each frame shows the vehicles as their footprints with a nose toward the heading (a
 triangle for a point vehicle), their slots (virtual vehicles), the obstacles, the trails since the first
 frame, and, as they happen, freezes (x), dead-lock releases (red ring), dead-locks (red star) and guard
-interventions (black square); a frozen vehicle is outlined in black, a releasing one in red. GIF and MP4
-need the ``[viz]`` extra (imageio, and the ffmpeg binary that the ``imageio-ffmpeg`` wheel ships).
+interventions (black square); a frozen vehicle is outlined in black, a releasing one in red. A GIF is
+written with Pillow (a matplotlib dependency) and one palette for all frames; MP4 needs the ``[viz]``
+extra (imageio, and the ffmpeg binary that the ``imageio-ffmpeg`` wheel ships).
 """
 
 from __future__ import annotations
