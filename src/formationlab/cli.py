@@ -86,6 +86,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-plots", action="store_true", help="write result.npz and summary.json only")
     run.add_argument("--check", action="store_true", help="exit with code 1 if a claim fails")
     run.add_argument(
+        "--animate",
+        nargs="?",
+        const="gif",
+        choices=("gif", "mp4", "html"),
+        help="also write animation.gif (or .mp4, .html) into the run folder",
+    )
+    run.add_argument(
         "--set",
         action="append",
         default=[],
@@ -122,8 +129,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", type=FsPath, help="folder for compare.json and compare.csv (default runs/compare-NAME)"
     )
 
-    export = sub.add_parser("export", help="print a built-in scenario's TOML, to start one's own")
-    export.add_argument("name")
+    export = sub.add_parser(
+        "export", help="print a built-in scenario's TOML, or write a run folder as MCAP (Foxglove) or CSV"
+    )
+    export.add_argument("name", help="built-in name, or a run folder written by 'formationlab run'")
+    export.add_argument(
+        "--format", choices=("mcap", "csv"), help="write the run in this format (run folders)"
+    )
+    export.add_argument("--out", type=FsPath, help="output file (default RUN/result.mcap or RUN/result.csv)")
 
     show = sub.add_parser("show", help="print a run's summary and claims")
     show.add_argument("run_dir", type=FsPath)
@@ -132,7 +145,26 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("run_dir", type=FsPath)
     _add_drive(sub)
     _add_robots(sub)
+    _add_animate(sub)
     return parser
+
+
+def _add_animate(sub: Any) -> None:
+    ani = sub.add_parser("animate", help="animate a run folder: GIF, MP4 or a single-file HTML viewer")
+    ani.add_argument("run_dir", type=FsPath, help="a run folder written by 'formationlab run'")
+    ani.add_argument("--format", choices=("gif", "mp4", "html"), help="default: the --out suffix, else gif")
+    ani.add_argument("--fps", type=_arg(number_value("--fps")), default=20.0, help="frames per second")
+    ani.add_argument(
+        "--speed", type=_arg(number_value("--speed")), help="simulated s per s (default: at most ~15 s long)"
+    )
+    ani.add_argument("--window", metavar="T0:T1", help="only this time span [s], e.g. 10:40")
+    ani.add_argument(
+        "--follow", type=_arg(_positive_int("--follow", 0)), metavar="ROBOT", help="centre on it"
+    )
+    ani.add_argument(
+        "--max-frames", type=_arg(_positive_int("--max-frames", 2)), help="cap (default 400; html 1000)"
+    )
+    ani.add_argument("--out", type=FsPath, help="output file (default RUN/animation.FORMAT)")
 
 
 def _add_drive(sub: Any) -> None:
@@ -280,6 +312,10 @@ def _cmd_run(args: argparse.Namespace, out: Console, err: Console) -> int:
         check_folder(out_dir)
         if args.t_final is not None:
             check_duration(scenario, args.t_final)
+        if args.animate is not None:
+            from formationlab.viz.animate import require_extra
+
+            require_extra(args.animate)
     bar = _ProgressBar(err, scenario.name)
     try:
         with _user_input():  # a start region too small for the vehicles, found while drawing
@@ -287,6 +323,11 @@ def _cmd_run(args: argparse.Namespace, out: Console, err: Console) -> int:
     finally:
         bar.close()
     written = write_run(result, summary, out_dir, plots=not args.no_plots)
+    if args.animate is not None:
+        from formationlab.viz.animate import write_animation
+
+        path = out_dir / f"animation.{args.animate}"
+        written.append(_animate(err, scenario.name, write_animation, result=result, path=path).path)
     for table in _tables(summary):
         out.print(table)
     out.print(f"wrote {', '.join(str(p) for p in written)}")
@@ -318,6 +359,39 @@ def _cmd_plot(args: argparse.Namespace, out: Console) -> int:
         raise InputError(str(exc)) from None
     written = save_plots(result, args.run_dir)
     out.print(f"wrote {', '.join(str(p) for p in written)}")
+    return 0
+
+
+def _animate(err: Console, label: str, run: Any, **kw: Any) -> Any:
+    """``run(**kw)`` (an animation writer) with a progress bar on stderr; its AnimationInfo."""
+    bar = _ProgressBar(err, f"animate {label}")
+    try:
+        with _user_input():
+            return run(callback=lambda k, n, t: bar(SimProgress(k, n, t)), **kw)
+    finally:
+        bar.close()
+
+
+def _cmd_animate(args: argparse.Namespace, out: Console, err: Console) -> int:
+    from formationlab.viz.animate import animate_run
+
+    kw = {k: getattr(args, k) for k in ("out", "format", "fps", "speed", "window", "follow", "max_frames")}
+    info = _animate(err, str(args.run_dir), animate_run, run_dir=args.run_dir, **kw)
+    out.print(f"wrote {info.describe()}")
+    return 0
+
+
+def _cmd_export(args: argparse.Namespace, out: Console) -> int:
+    from formationlab.results.export import export_run, is_run_folder
+
+    if args.format is None and (args.name in builtin_names() or not is_run_folder(args.name)):
+        if args.out is not None:
+            raise InputError(f"export {args.name}: --out needs a run folder and --format mcap or csv")
+        sys.stdout.write(builtin_text(args.name))
+        return 0
+    with _user_input():
+        path = export_run(args.name, args.format or "mcap", args.out)
+    out.print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)")
     return 0
 
 
@@ -522,8 +596,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "run":
             return _cmd_run(args, out, err)
         if args.command == "export":
-            sys.stdout.write(builtin_text(args.name))
-            return 0
+            return _cmd_export(args, out)
+        if args.command == "animate":
+            return _cmd_animate(args, out, err)
         if args.command == "show":
             return _cmd_show(args, out)
         if args.command == "pso-stability":
