@@ -1,0 +1,306 @@
+"""Command-line interface: a thin layer that parses, calls the library and prints; nothing else.
+
+Exit codes: 0 success; 1 with ``run --check`` or ``drive --check`` when a claim fails; 2 bad input (one
+line, no traceback); 3 when ``drive`` stopped the robots because a pose went stale; 130 when interrupted
+(``drive`` still stops the robots and writes its run folder).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path as FsPath
+from typing import Any
+
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+from formationlab import __version__
+from formationlab.cli._common import (
+    InputError,
+    _arg,
+    _Parser,
+    _ProgressBar,
+    _table,
+    _tables,
+    _user_input,
+)
+from formationlab.cli.robots import _add_drive, _add_robots, _cmd_drive, _cmd_robots
+from formationlab.cli.seeing import _add_animate, _animate, _cmd_animate, _cmd_export
+from formationlab.experiments.overrides import (
+    duration_value,
+    number_value,
+    parse_overrides,
+    parse_variants,
+    seed_value,
+    tuning_variants,
+)
+from formationlab.experiments.rundir import check_duration, check_folder, check_output_file, write_run
+from formationlab.optim.pso import CLERC_KENNEDY
+from formationlab.results.io import SUMMARY_FILE, load_result, read_summary
+from formationlab.scenarios import ScenarioError, builtin_names, load_scenario
+
+__all__ = ["InputError", "build_parser", "entry", "main"]
+
+DEFAULT_SCENARIO = "fig5.1a"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser (exposed for the docs and tests)."""
+    parser = _Parser(prog="formationlab", description="Formation control of groups of mobile robots.")
+    parser.add_argument("--version", action="version", version=f"formationlab {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    sub.add_parser("list", help="list the built-in scenarios")
+
+    run = sub.add_parser("run", help="run a scenario, write results and plots, check its claims")
+    run.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help="built-in name or FILE.toml")
+    run.add_argument(
+        "--seed", type=_arg(seed_value), help="seed for the random initial poses (default: the file's)"
+    )
+    run.add_argument("--out", type=FsPath, help="output folder (default: runs/NAME-sSEED)")
+    run.add_argument("--t-final", type=_arg(duration_value), help="override the duration [s]")
+    run.add_argument("--no-plots", action="store_true", help="write result.npz and summary.json only")
+    run.add_argument("--check", action="store_true", help="exit with code 1 if a claim fails")
+    run.add_argument(
+        "--animate",
+        nargs="?",
+        const="gif",
+        choices=("gif", "mp4", "html"),
+        help="also write animation.gif (or .mp4, .html) into the run folder",
+    )
+    run.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="override a scenario field, e.g. --set tuning=literal --set tuning.box=[0.2,2] --set dt=0.02",
+    )
+
+    stab = sub.add_parser("pso-stability", help="order-1 and order-2 stability of PSO settings (3.7)-(3.10)")
+    stab.add_argument("--w", type=_arg(number_value("--w")), default=CLERC_KENNEDY[0], help="inertia weight")
+    stab.add_argument(
+        "--c1", type=_arg(number_value("--c1")), default=CLERC_KENNEDY[1], help="c1_max (group best)"
+    )
+    stab.add_argument(
+        "--c2", type=_arg(number_value("--c2")), default=CLERC_KENNEDY[2], help="c2_max (personal best)"
+    )
+    stab.add_argument("--plot", type=FsPath, help="draw both regions with the point marked into this PNG")
+
+    cmp_ = sub.add_parser("compare", help="run a scenario under several tunings or settings and seeds")
+    cmp_.add_argument("scenario", help="built-in name or FILE.toml")
+    cmp_.add_argument(
+        "--tuning",
+        help="comma-separated tuning modes, e.g. fixed,literal,one-step,offline (default: the file's)",
+    )
+    cmp_.add_argument(
+        "--vary",
+        metavar="FIELD=V1,V2",
+        help="compare values of another field instead, e.g. --vary tuning.box=[0.1,2],[0.2,2]",
+    )
+    cmp_.add_argument("--seeds", default="0-4", help="seeds, e.g. 0-9 or 1,4,7 (default 0-4)")
+    cmp_.add_argument(
+        "--set", action="append", default=[], metavar="FIELD=VALUE", help="override for every run"
+    )
+    cmp_.add_argument(
+        "--out", type=FsPath, help="folder for compare.json and compare.csv (default runs/compare-NAME)"
+    )
+
+    export = sub.add_parser(
+        "export", help="print a built-in scenario's TOML, or write a run folder as MCAP (Foxglove) or CSV"
+    )
+    export.add_argument("name", help="built-in name, or a run folder written by 'formationlab run'")
+    export.add_argument(
+        "--format", choices=("mcap", "csv"), help="write the run in this format (run folders)"
+    )
+    export.add_argument("--out", type=FsPath, help="output file (default RUN/result.mcap or RUN/result.csv)")
+
+    show = sub.add_parser("show", help="print a run's summary and claims")
+    show.add_argument("run_dir", type=FsPath)
+
+    plot = sub.add_parser("plot", help="(re)draw a run's plots")
+    plot.add_argument("run_dir", type=FsPath)
+    _add_drive(sub)
+    _add_robots(sub)
+    _add_animate(sub)
+    return parser
+
+
+def _cmd_list(out: Console) -> int:
+    rows = [(n, (s := load_scenario(n)).figure, s.description) for n in builtin_names()]
+    out.print(_table("built-in scenarios", ("name", "figure", "description"), rows))
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace, out: Console, err: Console) -> int:
+    from formationlab.experiments.runner import run_scenario
+
+    with _user_input():
+        scenario = load_scenario(args.scenario, overrides=parse_overrides(args.set))
+        seed = scenario.seed if args.seed is None else args.seed
+        out_dir: FsPath = args.out or FsPath("runs") / f"{scenario.name}-s{seed}"
+        check_folder(out_dir)
+        if args.t_final is not None:
+            check_duration(scenario, args.t_final)
+        if args.animate is not None:
+            from formationlab.viz.animate import require_extra
+
+            require_extra(args.animate)
+    bar = _ProgressBar(err, scenario.name)
+    try:
+        with _user_input():  # a start region too small for the vehicles, found while drawing
+            result, summary = run_scenario(scenario, rng=seed, t_final=args.t_final, callback=bar)
+    finally:
+        bar.close()
+    written = write_run(result, summary, out_dir, plots=not args.no_plots)
+    if args.animate is not None:
+        from formationlab.viz.animate import write_animation
+
+        path = out_dir / f"animation.{args.animate}"
+        written.append(_animate(err, scenario.name, write_animation, result=result, path=path).path)
+    for table in _tables(summary):
+        out.print(table)
+    out.print(f"wrote {', '.join(str(p) for p in written)}")
+    failed = [c["id"] for c in summary["claims"] if not c["passed"]]
+    return 1 if args.check and failed else 0
+
+
+def _cmd_show(args: argparse.Namespace, out: Console) -> int:
+    with _user_input():
+        summary = read_summary(args.run_dir)
+    try:
+        tables = _tables(summary)
+    except (TypeError, KeyError, ValueError, IndexError) as exc:
+        path = args.run_dir / SUMMARY_FILE
+        raise InputError(
+            f"{path}: not a summary written by 'formationlab run' ({type(exc).__name__}: {exc})"
+        ) from None
+    for table in tables:
+        out.print(table)
+    return 0
+
+
+def _cmd_plot(args: argparse.Namespace, out: Console) -> int:
+    from formationlab.viz.plots import save_plots
+
+    try:
+        result = load_result(args.run_dir)
+    except (FileNotFoundError, ValueError, KeyError) as exc:
+        raise InputError(str(exc)) from None
+    written = save_plots(result, args.run_dir)
+    out.print(f"wrote {', '.join(str(p) for p in written)}")
+    return 0
+
+
+def _cmd_pso_stability(args: argparse.Namespace, out: Console) -> int:
+    from formationlab.optim.pso import stability
+
+    if args.plot is not None:
+        with _user_input():
+            check_output_file(args.plot, "--plot")
+    v = stability(args.w, args.c1, args.c2)
+    rows = [(*r[:3], "stable" if r[3] else "[red]UNSTABLE[/red]") for r in v.rows()]
+    title = f"PSO stability: w = {v.w:g}, c1_max = {v.c1_max:g}, c2_max = {v.c2_max:g}"
+    table = _table(title, ("order", "condition", "spectral radius", "verdict"), rows)
+    out.print(table)
+    if args.plot is not None:
+        from formationlab.viz.plots import save_pso_stability
+
+        out.print(f"wrote {save_pso_stability(args.w, args.c1, args.c2, args.plot)}")
+    return 0
+
+
+def _cmd_compare(args: argparse.Namespace, out: Console, err: Console) -> int:
+    from formationlab.experiments.compare import (
+        aggregate,
+        compare,
+        compare_columns,
+        parse_seeds,
+        write_compare,
+    )
+
+    try:
+        seeds = parse_seeds(args.seeds)
+    except ValueError as exc:
+        raise InputError(f"--seeds = {exc}") from None
+    if args.tuning is not None and args.vary is not None:
+        raise InputError("--tuning and --vary: give one of them")
+    variants: list[dict[str, Any]] = [{}]
+    with _user_input():
+        overrides = parse_overrides(args.set)
+        if args.tuning is not None:
+            variants = tuning_variants(args.tuning)
+        elif args.vary is not None:
+            variants = parse_variants(args.vary)
+    for variant in variants:  # validate every variant before the first run
+        load_scenario(args.scenario, overrides={**overrides, **variant})
+    name = load_scenario(args.scenario, overrides=overrides).name
+    out_dir: FsPath = args.out or FsPath("runs") / f"compare-{name}"
+    with _user_input():
+        check_folder(out_dir)
+    progress = Progress(
+        TextColumn(f"compare {name}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total} runs"),
+        TimeRemainingColumn(),
+        console=err,
+        transient=True,
+    )
+    with progress:
+        task = progress.add_task("runs", total=len(variants) * len(seeds))
+        rows = compare(
+            args.scenario,
+            variants,
+            seeds,
+            overrides=overrides,
+            callback=lambda done, total: progress.update(task, completed=done),
+        )
+    summary = aggregate(rows)
+    title = f"{name}: {len(seeds)} seeds ({args.seeds}) per variant; medians over runs"
+    headers, cells = compare_columns(summary)
+    out.print(_table(title, headers, cells))
+    written = write_compare(out_dir, rows, summary)
+    out.print(f"wrote {', '.join(str(p) for p in written)}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``formationlab`` command; returns the exit code."""
+    out = Console()
+    err = Console(stderr=True)
+    try:
+        args = build_parser().parse_args(argv)
+        if args.command == "list":
+            return _cmd_list(out)
+        if args.command == "run":
+            return _cmd_run(args, out, err)
+        if args.command == "export":
+            return _cmd_export(args, out)
+        if args.command == "animate":
+            return _cmd_animate(args, out, err)
+        if args.command == "show":
+            return _cmd_show(args, out)
+        if args.command == "pso-stability":
+            return _cmd_pso_stability(args, out)
+        if args.command == "compare":
+            return _cmd_compare(args, out, err)
+        if args.command == "drive":
+            return _cmd_drive(args, out, err)
+        if args.command == "robots":
+            return _cmd_robots(args, out)
+        return _cmd_plot(args, out)
+    except (InputError, ScenarioError) as exc:
+        print(f"formationlab: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a folder that cannot be created, a file that cannot be read or written
+        print(f"formationlab: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("formationlab: interrupted", file=sys.stderr)
+        return 130
+
+
+def entry() -> None:
+    """Console-script wrapper: exit with :func:`main`'s code."""
+    raise SystemExit(main())

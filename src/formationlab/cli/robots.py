@@ -1,0 +1,203 @@
+"""``formationlab drive`` and ``formationlab robots``: parse, call ``formationlab.robots.session``, print."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path as FsPath
+from typing import Any
+
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+from formationlab.cli._common import (
+    InputError,
+    _arg,
+    _positive_int,
+    _tables,
+    _user_input,
+)
+from formationlab.experiments.overrides import (
+    duration_value,
+    number_value,
+    parse_overrides,
+    seed_value,
+)
+from formationlab.experiments.rundir import check_duration, check_folder, check_output_file
+from formationlab.scenarios import load_scenario
+
+
+def _add_drive(sub: Any) -> None:
+    drv = sub.add_parser("drive", help="drive real (or emulated) robots with a scenario's controller, live")
+    drv.add_argument("scenario", help="built-in name or FILE.toml")
+    drv.add_argument(
+        "--link", required=True, choices=("arcos", "ros2", "local"), help="how to reach the robots"
+    )
+    drv.add_argument(
+        "--robots",
+        help="comma-separated, one per vehicle in order: HOST:PORT or /dev/ttyUSB0 (arcos), namespaces"
+        " (ros2)",
+    )
+    drv.add_argument(
+        "--baud", type=_arg(_positive_int("--baud")), default=9600, help="serial baud rate (arcos)"
+    )
+    drv.add_argument("--zenoh", default="tcp/127.0.0.1:7447", help="Zenoh router endpoint (ros2)")
+    drv.add_argument("--domain", type=_arg(_positive_int("--domain", 0)), default=0, help="ROS 2 domain id")
+    drv.add_argument(
+        "--robot-limits",
+        metavar="V,OMEGA",
+        help="ros2, local: the robots' own speed limits [m/s, rad/s] (ARCOS robots report theirs)",
+    )
+    drv.add_argument(
+        "--pose-topic", help="take poses from PoseStamped on this topic ('{ns}' = namespace; ros2)"
+    )
+    drv.add_argument("--seed", type=_arg(seed_value), help="seed of the controller (default: the file's)")
+    drv.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", help="override a field")
+    drv.add_argument("--duration", type=_arg(duration_value), help="seconds to drive (default: t_final)")
+    drv.add_argument("--stale", type=_arg(number_value("--stale")), default=0.5, help="max pose age [s]")
+    drv.add_argument("--initial", help="FILE (.json/.toml poses) or SCENARIO: where each robot starts")
+    drv.add_argument(
+        "--connect-timeout", type=_arg(number_value("--connect-timeout")), default=5.0, help="handshake [s]"
+    )
+    drv.add_argument("--out", type=FsPath, help="output folder (default: runs/NAME-live-sSEED)")
+    drv.add_argument("--mcap", type=FsPath, help="also write the run as an MCAP file (ROS 2 types)")
+    drv.add_argument("--no-plots", action="store_true", help="write result.npz and summary.json only")
+    drv.add_argument("--check", action="store_true", help="exit with code 1 if a claim fails")
+
+
+def _add_robots(sub: Any) -> None:
+    emu = sub.add_parser("robots", help="emulate robots that speak ARCOS or ROS 2 over Zenoh, until Ctrl-C")
+    emu.add_argument("--link", required=True, choices=("arcos", "ros2"), help="the protocol to speak")
+    emu.add_argument(
+        "--count", type=_arg(_positive_int("--count", 1)), required=True, help="number of robots"
+    )
+    emu.add_argument(
+        "--port", type=_arg(_positive_int("--port", 1)), default=8101, help="arcos: robot k on PORT+k"
+    )
+    emu.add_argument("--zenoh", default="tcp/127.0.0.1:7447", help="ros2: endpoint the router listens on")
+    emu.add_argument("--latency", type=_arg(number_value("--latency")), default=0.0, help="added delay [ms]")
+    emu.add_argument("--loss", type=_arg(number_value("--loss")), default=0.0, help="packet loss probability")
+    emu.add_argument(
+        "--noise", type=_arg(number_value("--noise")), default=0.0, help="pose noise sigma [m, rad]"
+    )
+    emu.add_argument("--start", help="FILE (.json/.toml poses) or SCENARIO: where the robots stand")
+    emu.add_argument("--seed", type=_arg(seed_value), help="seed of the start draw and the noise")
+    emu.add_argument("--watchdog", type=_arg(number_value("--watchdog")), default=0.5, help="stop after [s]")
+    emu.add_argument("--subtypes", default="p3dx", help="arcos: robot subtypes, e.g. p3dx,amigo,amigo")
+
+
+def _cmd_drive(args: argparse.Namespace, out: Console, err: Console) -> int:
+    from formationlab.robots.session import (
+        drive_to_folder,
+        make_link,
+        make_pose_source,
+        parse_limits,
+        parse_robots,
+        read_poses,
+    )
+    from formationlab.sim.build import start_poses, streams
+
+    with _user_input():
+        scenario = load_scenario(args.scenario, overrides=parse_overrides(args.set))
+        seed = scenario.seed if args.seed is None else args.seed
+        out_dir: FsPath = args.out or FsPath("runs") / f"{scenario.name}-live-s{seed}"
+        check_folder(out_dir)
+        if args.mcap is not None:
+            check_output_file(args.mcap, "--mcap", ".mcap")
+        if args.duration is not None:
+            check_duration(scenario, args.duration)
+        start = start_poses(scenario, streams(seed, scenario.seed)[1].initial)  # where the robots should be
+        n = start.shape[0]
+        initial = None if args.initial is None else read_poses(args.initial, n, seed=seed)
+        if args.link == "local":
+            robots = [f"local{i}" for i in range(n)]
+        elif args.robots is None:
+            raise InputError(f"--link {args.link} needs --robots (one per vehicle, {n} for {scenario.name})")
+        else:
+            robots = parse_robots(args.robots)
+        if len(robots) != n:
+            raise InputError(f"--robots: {len(robots)} robot(s) given, {scenario.name} has {n} vehicles")
+        starts = initial if initial is not None else start
+        limits = None if args.robot_limits is None else parse_limits(args.robot_limits)
+        link = make_link(
+            args.link,
+            robots,
+            baud=args.baud,
+            zenoh=args.zenoh,
+            domain=args.domain,
+            limits=limits,
+            starts=starts,
+        )
+        pose_source = make_pose_source(link, args.pose_topic)
+    progress = Progress(
+        TextColumn(f"drive {scenario.name}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total} cycles"),
+        TimeRemainingColumn(),
+        console=err,
+        transient=True,
+    )
+    with progress:
+        task = progress.add_task("cycles", total=None)
+
+        def on_cycle(k: int, n_steps: int) -> None:
+            if k % 10 == 0:
+                progress.update(task, completed=k + 1, total=n_steps)
+
+        with _user_input():  # a robot that does not answer, a start that overlaps
+            outcome = drive_to_folder(
+                scenario,
+                link,
+                out_dir,
+                seed=seed,
+                duration=args.duration,
+                stale=args.stale,
+                initial=initial,
+                poses=pose_source,
+                connect_timeout=args.connect_timeout,
+                plots=not args.no_plots,
+                mcap=args.mcap,
+                on_cycle=on_cycle,
+            )
+    for table in _tables(outcome.summary):
+        out.print(table)
+    out.print(f"wrote {', '.join(str(p) for p in outcome.written)}")
+    if outcome.exit_code:
+        err.print(f"formationlab: {outcome.run.status}: {outcome.run.reason}; every robot was sent a stop")
+        return outcome.exit_code
+    failed = [c["id"] for c in outcome.summary["claims"] if not c["passed"]]
+    return 1 if args.check and failed else 0
+
+
+def _cmd_robots(args: argparse.Namespace, out: Console) -> int:
+    import threading
+
+    from formationlab.robots.session import make_emulator, read_poses, serve
+
+    with _user_input():
+        starts = (
+            None if args.start is None else read_poses(args.start, args.count, seed=args.seed, flag="--start")
+        )
+        emulator = make_emulator(
+            args.link,
+            args.count,
+            port=args.port,
+            zenoh=args.zenoh,
+            latency=args.latency / 1e3,
+            loss=args.loss,
+            noise=args.noise,
+            starts=starts,
+            watchdog=args.watchdog,
+            seed=args.seed,
+            subtypes=[s.strip() for s in args.subtypes.split(",")],
+        )
+    where = (
+        f"127.0.0.1:{args.port}..{args.port + args.count - 1}"
+        if args.link == "arcos"
+        else f"router {args.zenoh}"
+    )
+
+    def ready() -> None:
+        out.print(f"emulating {args.count} {args.link} robot(s) on {where}; Ctrl-C to stop")
+
+    serve(emulator, threading.Event(), ready)
+    return 0

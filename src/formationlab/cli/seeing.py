@@ -1,0 +1,74 @@
+"""``formationlab animate`` and ``formationlab export``: parse, call the library, print."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path as FsPath
+from typing import Any
+
+from rich.console import Console
+
+from formationlab.cli._common import (
+    InputError,
+    _arg,
+    _positive_int,
+    _ProgressBar,
+    _user_input,
+)
+from formationlab.experiments.overrides import (
+    number_value,
+)
+from formationlab.scenarios import builtin_names, builtin_text
+from formationlab.sim.loop import Progress as SimProgress
+
+
+def _add_animate(sub: Any) -> None:
+    ani = sub.add_parser("animate", help="animate a run folder: GIF, MP4 or a single-file HTML viewer")
+    ani.add_argument("run_dir", type=FsPath, help="a run folder written by 'formationlab run'")
+    ani.add_argument("--format", choices=("gif", "mp4", "html"), help="default: the --out suffix, else gif")
+    ani.add_argument("--fps", type=_arg(number_value("--fps")), default=20.0, help="frames per second")
+    ani.add_argument(
+        "--speed", type=_arg(number_value("--speed")), help="simulated s per s (default: at most ~15 s long)"
+    )
+    ani.add_argument("--window", metavar="T0:T1", help="only this time span [s], e.g. 10:40")
+    ani.add_argument(
+        "--follow", type=_arg(_positive_int("--follow", 0)), metavar="ROBOT", help="centre on it"
+    )
+    ani.add_argument(
+        "--max-frames", type=_arg(_positive_int("--max-frames", 2)), help="cap (default 400; html 1000)"
+    )
+    ani.add_argument("--out", type=FsPath, help="output file (default RUN/animation.FORMAT)")
+
+
+def _animate(err: Console, label: str, run: Any, **kw: Any) -> Any:
+    """``run(**kw)`` (an animation writer) with a progress bar on stderr; its AnimationInfo."""
+    bar = _ProgressBar(err, f"animate {label}")
+    try:
+        with _user_input():
+            return run(callback=lambda k, n, t: bar(SimProgress(k, n, t)), **kw)
+    finally:
+        bar.close()
+
+
+def _cmd_animate(args: argparse.Namespace, out: Console, err: Console) -> int:
+    from formationlab.viz.animate import animate_run
+
+    kw = {k: getattr(args, k) for k in ("out", "format", "fps", "speed", "window", "follow", "max_frames")}
+    info = _animate(err, str(args.run_dir), animate_run, run_dir=args.run_dir, **kw)
+    out.print(f"wrote {info.describe()}")
+    return 0
+
+
+def _cmd_export(args: argparse.Namespace, out: Console) -> int:
+    from formationlab.results.export import export_run, is_run_folder
+
+    if args.format is None and (args.name in builtin_names() or not is_run_folder(args.name)):
+        if args.out is not None:
+            raise InputError(f"export {args.name}: --out needs a run folder and --format mcap or csv")
+        sys.stdout.write(builtin_text(args.name))
+        return 0
+    with _user_input():
+        path = export_run(args.name, args.format or "mcap", args.out)
+    out.print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)")
+    return 0
