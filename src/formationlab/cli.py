@@ -8,6 +8,7 @@ line, no traceback); 3 when ``drive`` stopped the robots because a pose went sta
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from collections.abc import Iterator, Sequence
@@ -16,8 +17,9 @@ from pathlib import Path as FsPath
 from typing import Any, NoReturn
 
 from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.progress import BarColumn, Progress, ProgressColumn, TextColumn, TimeRemainingColumn
 from rich.table import Table
+from rich.text import Text
 
 from formationlab import __version__
 from formationlab.experiments.overrides import (
@@ -28,7 +30,14 @@ from formationlab.experiments.overrides import (
     seed_value,
     tuning_variants,
 )
-from formationlab.experiments.rundir import check_duration, check_folder, check_output_file, write_run
+from formationlab.experiments.rundir import (
+    check_duration,
+    check_folder,
+    check_output_file,
+    check_reuse,
+    titled,
+    write_run,
+)
 from formationlab.optim.pso import CLERC_KENNEDY
 from formationlab.results.io import SUMMARY_FILE, load_result, read_summary
 from formationlab.results.summary import claim_rows, formation_rows, live_rows, summary_rows
@@ -81,10 +90,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--seed", type=_arg(seed_value), help="seed for the random initial poses (default: the file's)"
     )
-    run.add_argument("--out", type=FsPath, help="output folder (default: runs/NAME-sSEED)")
+    run.add_argument(
+        "--out", type=FsPath, help="output folder (default: runs/NAME-sSEED[-HASH of overrides])"
+    )
     run.add_argument("--t-final", type=_arg(duration_value), help="override the duration [s]")
     run.add_argument("--no-plots", action="store_true", help="write result.npz and summary.json only")
     run.add_argument("--check", action="store_true", help="exit with code 1 if a claim fails")
+    run.add_argument("--force", action="store_true", help="replace a folder that holds another run")
     run.add_argument(
         "--set",
         action="append",
@@ -132,7 +144,22 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("run_dir", type=FsPath)
     _add_drive(sub)
     _add_robots(sub)
+    _add_sweep(sub)
     return parser
+
+
+def _add_sweep(sub: Any) -> None:
+    swp = sub.add_parser("sweep", help="run a scenario over a grid of overrides and seeds (docs/sweeps.md)")
+    swp.add_argument("spec", type=FsPath, help="the sweep file, SWEEP.toml")
+    swp.add_argument(
+        "--jobs", type=_arg(_positive_int("--jobs")), help="processes or Dask workers (default: all cores)"
+    )
+    swp.add_argument("--executor", choices=("local", "dask"), default="local", help="where the runs execute")
+    swp.add_argument(
+        "--scheduler", metavar="tcp://HOST:PORT", help="a running Dask scheduler (--executor dask)"
+    )
+    swp.add_argument("--out", type=FsPath, help="sweep folder (default: runs/sweep-NAME, NAME of the file)")
+    swp.add_argument("--force", action="store_true", help="start over a folder that holds another sweep")
 
 
 def _add_drive(sub: Any) -> None:
@@ -276,10 +303,7 @@ def _cmd_run(args: argparse.Namespace, out: Console, err: Console) -> int:
     with _user_input():
         scenario = load_scenario(args.scenario, overrides=parse_overrides(args.set))
         seed = scenario.seed if args.seed is None else args.seed
-        out_dir: FsPath = args.out or FsPath("runs") / f"{scenario.name}-s{seed}"
-        check_folder(out_dir)
-        if args.t_final is not None:
-            check_duration(scenario, args.t_final)
+        out_dir = _run_folder(args, scenario, seed)
     bar = _ProgressBar(err, scenario.name)
     try:
         with _user_input():  # a start region too small for the vehicles, found while drawing
@@ -294,7 +318,77 @@ def _cmd_run(args: argparse.Namespace, out: Console, err: Console) -> int:
     return 1 if args.check and failed else 0
 
 
+def _run_folder(args: argparse.Namespace, scenario: Any, seed: int) -> FsPath:
+    """``--out`` or the default folder of the run, checked: never another run's folder without --force."""
+    from formationlab.experiments.provenance import default_folder, run_key
+
+    out_dir: FsPath = default_folder(scenario, seed, args.t_final) if args.out is None else args.out
+    check_folder(out_dir)
+    if args.t_final is not None:
+        check_duration(scenario, args.t_final)
+    check_reuse(out_dir, run_key(scenario, seed, args.t_final), force=args.force)
+    return out_dir
+
+
+def _cmd_sweep(args: argparse.Namespace, out: Console, err: Console) -> int:
+    import os
+
+    from formationlab.experiments.sweep import format_sweep, load_sweep, run_sweep
+
+    spec = load_sweep(args.spec)
+    out_dir: FsPath = args.out or FsPath("runs") / f"sweep-{args.spec.stem}"
+    check_folder(out_dir)
+    jobs = args.jobs or (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count())
+    bar = Progress(
+        TextColumn(f"sweep {spec.scenario_name}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total} runs"),
+        _SteadyEta(),
+        console=err,
+        transient=True,
+    )
+    with bar:
+        task = bar.add_task("runs", total=len(spec.tasks), start_done=0)
+
+        def progress(done: int, total: int, skipped: int) -> None:
+            bar.update(task, completed=done, total=total, start_done=skipped)
+
+        outcome = run_sweep(
+            spec,
+            out_dir,
+            jobs=jobs or 1,
+            executor=args.executor,
+            scheduler=args.scheduler,
+            force=args.force,
+            on_progress=progress,
+        )
+    record = json.loads((out_dir / "sweep.json").read_text(encoding="utf-8"))
+    for line in format_sweep(record, outcome.rows):
+        out.print(line, markup=False, highlight=False, overflow="ignore", crop=False)
+    out.print(
+        f"ran {outcome.ran}, skipped {outcome.skipped} finished; wrote {', '.join(map(str, outcome.written))}"
+    )
+    return 0
+
+
+class _SteadyEta(ProgressColumn):
+    """Time left from the mean time per run of this session: it moves smoothly, runs finishing in bursts."""
+
+    def render(self, task: Any) -> Text:
+        done = task.completed - task.fields.get("start_done", 0)
+        if task.total is None or done <= 0 or task.elapsed is None:
+            return Text("eta -:--:--")
+        left = task.elapsed / done * (task.total - task.completed)
+        return Text(f"eta {int(left) // 3600}:{int(left) // 60 % 60:02d}:{int(left) % 60:02d}")
+
+
 def _cmd_show(args: argparse.Namespace, out: Console) -> int:
+    if (args.run_dir / "sweep.json").is_file():
+        from formationlab.experiments.sweep import format_sweep, read_sweep
+
+        for line in format_sweep(*read_sweep(args.run_dir), width=min(out.width, 120)):
+            out.print(line, markup=False, highlight=False, overflow="ignore", crop=False)
+        return 0
     with _user_input():
         summary = read_summary(args.run_dir)
     try:
@@ -316,7 +410,7 @@ def _cmd_plot(args: argparse.Namespace, out: Console) -> int:
         result = load_result(args.run_dir)
     except (FileNotFoundError, ValueError, KeyError) as exc:
         raise InputError(str(exc)) from None
-    written = save_plots(result, args.run_dir)
+    written = save_plots(titled(result), args.run_dir)
     out.print(f"wrote {', '.join(str(p) for p in written)}")
     return 0
 
@@ -534,6 +628,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_drive(args, out, err)
         if args.command == "robots":
             return _cmd_robots(args, out)
+        if args.command == "sweep":
+            return _cmd_sweep(args, out, err)
         return _cmd_plot(args, out)
     except (InputError, ScenarioError) as exc:
         print(f"formationlab: error: {exc}", file=sys.stderr)

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from formationlab.experiments.provenance import provenance
 from formationlab.results.claims import evaluate_claims
 from formationlab.results.summary import summarize
 from formationlab.results.trajectory import Trajectory
@@ -59,7 +60,8 @@ def judge(scenario: AnyScenario, result: Trajectory, *, t_final: float | None = 
     """The ``summary.json`` of a recorded run of ``scenario``: its metrics and its claims' verdicts.
 
     Used for simulated runs and for live ones (``formationlab drive``) alike. A claim's reference
-    scenario is simulated with the run's seed and ``t_final``.
+    scenario is simulated with the run's seed and ``t_final``. ``provenance`` records where the run came
+    from (:func:`formationlab.experiments.provenance.provenance`).
     """
     seed = result.seed if result.seed is not None else scenario.seed
 
@@ -73,4 +75,5 @@ def judge(scenario: AnyScenario, result: Trajectory, *, t_final: float | None = 
     if isinstance(scenario, Scenario):
         summary["scheme"] = scenario.formation.name
     summary["source"] = scenario.source
+    summary["provenance"] = provenance(scenario, result.seed, t_final)
     return summary

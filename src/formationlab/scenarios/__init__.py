@@ -6,6 +6,8 @@ name (``load_scenario("fig5.1a")``). ``docs/scenarios.md`` documents every field
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import itertools
 import math
 import re
@@ -43,7 +45,7 @@ from formationlab.core.shapes import Obstacle
 from formationlab.optim.pso import CLERC_KENNEDY, PSOOptions
 from formationlab.results.claims import ClaimSpec, kinds_for
 from formationlab.scenarios._reader import MISSING as _Missing
-from formationlab.scenarios._reader import ScenarioError, TableReader
+from formationlab.scenarios._reader import ScenarioError, TableReader, read_text_file
 from formationlab.scenarios._world import check_start, read_obstacles, read_sizes
 
 __all__ = [
@@ -129,6 +131,7 @@ class Scenario:
     description: str = ""
     source: str = "<python>"
     safety: SafetySpec = field(default_factory=lambda: SafetySpec("none"))
+    source_sha256: str = ""
     footprints: FloatArray | None = None
     obstacles: tuple[Obstacle, ...] = ()
 
@@ -164,6 +167,7 @@ class SwarmScenario:
     description: str = ""
     source: str = "<python>"
     safety: SafetySpec = field(default_factory=lambda: SafetySpec("freeze"))
+    source_sha256: str = ""
     footprints: FloatArray | None = None
     obstacles: tuple[Obstacle, ...] = ()
 
@@ -226,12 +230,7 @@ def load_scenario(name_or_path: str | FsPath, overrides: Mapping[str, Any] | Non
             f"{text_name}: not a built-in scenario and not a .toml file; "
             f"built-in: {', '.join(builtin_names())}"
         )
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ScenarioError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"{path}: cannot read: {exc}") from None
+    text = read_text_file(path)
     return parse_scenario(text, source=str(path), default_name=path.stem, overrides=overrides)
 
 
@@ -248,8 +247,15 @@ def parse_scenario(
     :class:`SwarmScenario` (section 4).
 
     ``overrides`` maps dotted field paths to values (``{"tuning.mode": "literal"}``); they replace the
-    file's values before validation, so they are checked like the file's own.
+    file's values before validation, so they are checked like the file's own. The scenario records
+    the SHA-256 of ``text`` (before the overrides) in ``source_sha256``.
     """
+    scenario = _parse(text, source, default_name, overrides)
+    digest = hashlib.sha256(text.encode("utf-8", "surrogatepass")).hexdigest()
+    return dataclasses.replace(scenario, source_sha256=digest)
+
+
+def _parse(text: str, source: str, default_name: str, overrides: Mapping[str, Any] | None) -> AnyScenario:
     try:
         data = tomllib.loads(text.removeprefix("\ufeff"))  # a byte-order mark is not TOML, but harmless
     except tomllib.TOMLDecodeError as exc:

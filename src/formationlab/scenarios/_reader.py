@@ -4,10 +4,16 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import stat
 from collections.abc import Sequence
+from pathlib import Path as FsPath
 from typing import Any
 
-__all__ = ["ScenarioError", "TableReader"]
+__all__ = ["MAX_FILE_BYTES", "ScenarioError", "TableReader", "read_text_file"]
+
+#: Largest scenario or sweep file read [bytes]; the built-in scenarios are under 10 kB.
+MAX_FILE_BYTES = 1 << 20
 
 #: Marker for an absent field: shown as "(missing)" in messages.
 MISSING: Any = object()
@@ -16,6 +22,49 @@ _MISSING = MISSING
 
 class ScenarioError(ValueError):
     """A scenario file or value is invalid; the message names the file, field, value and what is allowed."""
+
+
+def read_text_file(path: FsPath, limit: int = MAX_FILE_BYTES) -> str:
+    """The UTF-8 text of a regular file of at most ``limit`` bytes, else a ScenarioError naming it.
+
+    Opened without blocking and checked with ``fstat`` before reading: a FIFO, a device (``/dev/zero``), a
+    folder or a socket is refused without waiting for or reading from it.
+    """
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0))
+    except FileNotFoundError:
+        raise ScenarioError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise ScenarioError(f"{path}: is a folder, expected a .toml file") from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    try:
+        info = os.fstat(fd)
+        if stat.S_ISDIR(info.st_mode):
+            raise ScenarioError(f"{path}: is a folder, expected a .toml file")
+        if not stat.S_ISREG(info.st_mode):
+            raise ScenarioError(
+                f"{path}: not a regular file (a FIFO, device or socket); expected a .toml file"
+            )
+        if info.st_size > limit:
+            raise ScenarioError(f"{path}: {info.st_size} bytes, more than the {limit} allowed")
+        chunks, size = [], 0
+        while size <= limit:
+            chunk = os.read(fd, limit + 1 - size)
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+        if size > limit:
+            raise ScenarioError(f"{path}: more than the {limit} bytes allowed")
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    finally:
+        os.close(fd)
+    try:
+        return b"".join(chunks).decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
 
 
 def show(value: Any) -> str:
