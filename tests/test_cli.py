@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -173,7 +174,12 @@ def test_run_default_out_folder(
     monkeypatch.chdir(tmp_path)
     code, _, _ = _main(capsys, "run", "sl-line-2", "--seed", "4", "--t-final", "3", "--no-plots")
     assert code == 0
-    assert {p.name for p in (tmp_path / "runs" / "sl-line-2-s4").iterdir()} == DATA_FILES
+    (folder,) = (tmp_path / "runs").iterdir()  # --t-final changes the run: its hash is in the name
+    assert re.fullmatch(r"sl-line-2-s4-[0-9a-f]{6}", folder.name)
+    assert {p.name for p in folder.iterdir()} == DATA_FILES
+    code, _, _ = _main(capsys, "run", "sl-line-2", "--seed", "4", "--set", "t_final=3", "--no-plots")
+    assert code == 0
+    assert len(list((tmp_path / "runs").iterdir())) == 2  # --set t_final=3: another hash
 
 
 def test_run_seed(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -221,14 +227,40 @@ def test_run_user_toml(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> No
     np.testing.assert_array_equal(arrays["parent"], [-1, 0, 0])
 
 
-def test_run_into_existing_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_run_refuses_a_folder_that_is_not_a_run_folder(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # a run replaces its folder whole, so a folder with other files is refused, even with --force
     out_dir = tmp_path / "out"
     out_dir.mkdir()
     (out_dir / "notes.txt").write_text("keep me", encoding="utf-8")
-    code, _, _ = _main(capsys, "run", "sl-line-2", "--out", out_dir, "--t-final", "3", "--no-plots")
-    assert code == 0
-    assert {p.name for p in out_dir.iterdir()} == {*DATA_FILES, "notes.txt"}
+    for force in ([], ["--force"]):
+        argv = ["run", "sl-line-2", "--out", out_dir, "--t-final", "3", "--no-plots", *force]
+        code, _, err = _main(capsys, *argv)
+        assert code == 2
+        assert "not a run folder" in err
+    assert {p.name for p in out_dir.iterdir()} == {"notes.txt"}
     assert (out_dir / "notes.txt").read_text(encoding="utf-8") == "keep me"
+    out_dir.joinpath("notes.txt").unlink()  # an empty folder is fine
+    assert _main(capsys, "run", "sl-line-2", "--out", out_dir, "--t-final", "3", "--no-plots")[0] == 0
+
+
+def test_run_replaces_the_same_run_and_needs_force_for_another(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out_dir = tmp_path / "out"
+    argv = ["run", "sl-line-2", "--out", out_dir, "--t-final", "3", "--no-plots"]
+    assert _main(capsys, *argv)[0] == 0
+    assert _main(capsys, *argv)[0] == 0  # the same run again: replaced
+    code, _, err = _main(capsys, *argv, "--set", "dt=0.01")
+    assert code == 2
+    assert "holds another run" in err
+    assert "--force" in err
+    _, summary = _load(out_dir)
+    assert summary["provenance"]["overrides"] == {}
+    assert _main(capsys, *argv, "--set", "dt=0.01", "--force")[0] == 0
+    _, summary = _load(out_dir)
+    assert summary["provenance"]["overrides"] == {"dt": 0.01}
 
 
 def test_run_files_respect_umask(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -585,7 +617,9 @@ def test_no_plots_run_removes_stale_plots_and_leaves_no_staging(
     out_dir = tmp_path / "out"
     assert _main(capsys, "run", "sl-line-2", "--out", out_dir, "--t-final", "2")[0] == 0
     assert {p.name for p in out_dir.iterdir()} == DATA_FILES | PNG_FILES
-    assert _main(capsys, "run", "sl-line-2", "--out", out_dir, "--t-final", "3", "--no-plots")[0] == 0
+    assert (
+        _main(capsys, "run", "sl-line-2", "--out", out_dir, "--t-final", "3", "--no-plots", "--force")[0] == 0
+    )
     assert {p.name for p in out_dir.iterdir()} == DATA_FILES  # the old plots showed another run
     assert [p.name for p in tmp_path.iterdir()] == ["out"]  # no staging folder left behind
 

@@ -133,6 +133,9 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument(
         "--out", type=FsPath, help="folder for compare.json and compare.csv (default runs/compare-NAME)"
     )
+    cmp_.add_argument(
+        "--jobs", type=_arg(_positive_int("--jobs")), default=1, help="local processes (default 1)"
+    )
 
     export = sub.add_parser("export", help="print a built-in scenario's TOML, to start one's own")
     export.add_argument("name")
@@ -477,6 +480,7 @@ def _cmd_compare(args: argparse.Namespace, out: Console, err: Console) -> int:
             seeds,
             overrides=overrides,
             callback=lambda done, total: progress.update(task, completed=done),
+            jobs=args.jobs,
         )
     summary = aggregate(rows)
     title = f"{name}: {len(seeds)} seeds ({args.seeds}) per variant; medians over runs"

@@ -6,16 +6,15 @@ import csv
 import io
 import json
 import math
-import re
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path as FsPath
 from typing import Any
 
 import numpy as np
 
-from formationlab.experiments.runner import run_scenario
+from formationlab.experiments.sweep import execute, sweep_spec
+from formationlab.experiments.sweep import parse_seeds as sweep_seeds
 from formationlab.results.io import atomic_write
-from formationlab.scenarios import load_scenario
 
 __all__ = [
     "METRICS",
@@ -44,26 +43,14 @@ SWARM_METRICS = (
 
 
 def parse_seeds(text: str) -> list[int]:
-    """``"0-9"``, ``"1,4,7"`` or ``"0-3,10"`` to a list of seeds >= 0.
+    """``"0-9"``, ``"1,4,7"`` or ``"0-3,10"`` to a list of seeds >= 0 (at most :data:`MAX_SEEDS`).
 
     Raises
     ------
     ValueError
         For anything else, or an empty range.
     """
-    seeds: list[int] = []
-    for part in text.split(","):
-        part = part.strip()
-        lo, sep, hi = part.partition("-")
-        if not re.fullmatch(r"[0-9]+", lo) or (sep and not re.fullmatch(r"[0-9]+", hi)):
-            raise ValueError(f"{text!r}: expected seeds like 0-9 or 1,4,7 (integers >= 0)")
-        a, b = int(lo), int(hi) if sep else int(lo)
-        if b < a:
-            raise ValueError(f"{text!r}: empty range {part}")
-        if len(seeds) + (b - a + 1) > MAX_SEEDS:
-            raise ValueError(f"{text!r}: more than {MAX_SEEDS} seeds")
-        seeds.extend(range(a, b + 1))
-    return seeds
+    return sweep_seeds(text, MAX_SEEDS)
 
 
 def compare(
@@ -73,38 +60,36 @@ def compare(
     *,
     overrides: Mapping[str, Any] | None = None,
     callback: Callable[[int, int], None] | None = None,
+    jobs: int = 1,
 ) -> list[dict[str, Any]]:
-    """Run ``scenario`` for every variant (a dict of field overrides) and seed.
+    """Run ``scenario`` for every variant (a dict of field overrides) and seed: a sweep without folders.
+
+    The runs are those of :func:`formationlab.experiments.sweep.sweep_spec` (each one equal to
+    ``formationlab run`` with that seed and those overrides), on ``jobs`` local processes.
 
     Returns
     -------
     list of dict
-        One row per run: ``variant`` (a label), ``seed``, the :data:`METRICS`, ``claims_passed`` and
-        ``claims_total``.
+        One row per run, variant by variant and seed by seed: ``variant`` (a label), ``seed``, the
+        :data:`METRICS` (or :data:`SWARM_METRICS`), ``claims_passed`` and ``claims_total``.
     """
-    rows: list[dict[str, Any]] = []
-    total = len(variants) * len(seeds)
-    done = 0
-    for variant in variants:
-        label = ", ".join(f"{k}={v}" for k, v in variant.items()) or "as given"
-        sc = load_scenario(scenario, overrides={**(overrides or {}), **variant})
-        for seed in seeds:
-            _, summary = run_scenario(sc, rng=seed)
-            claims = summary["claims"]
-            metrics = SWARM_METRICS if summary.get("controller") == "swarm" else METRICS
-            rows.append(
-                {
-                    "variant": label,
-                    "seed": seed,
-                    **{m: summary.get(m) for m in metrics},
-                    "claims_passed": sum(bool(c["passed"]) for c in claims),
-                    "claims_total": len(claims),
-                }
-            )
-            done += 1
-            if callback is not None:
-                callback(done, total)
-    return rows
+    cases = [{**(overrides or {}), **variant} for variant in variants]
+    spec = sweep_spec(scenario, cases, list(seeds))
+    labels = [", ".join(f"{k}={v}" for k, v in variant.items()) or "as given" for variant in variants]
+    found: dict[int, dict[str, Any]] = {}
+    for task, (_, summary) in execute(spec.tasks, jobs=jobs):
+        claims = summary["claims"]
+        metrics = SWARM_METRICS if summary.get("controller") == "swarm" else METRICS
+        found[task.index] = {
+            "variant": labels[task.case],
+            "seed": task.seed,
+            **{m: summary.get(m) for m in metrics},
+            "claims_passed": sum(bool(c["passed"]) for c in claims),
+            "claims_total": len(claims),
+        }
+        if callback is not None:
+            callback(len(found), len(spec.tasks))
+    return [found[i] for i in range(len(spec.tasks))]
 
 
 def aggregate(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:

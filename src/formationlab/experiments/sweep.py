@@ -344,6 +344,11 @@ def load_sweep(path: FsPath) -> SweepSpec:
     if not isinstance(scenario, str) or not scenario:
         raise ScenarioError(f"{src}: scenario = {scenario!r}: expected a built-in name or a .toml path")
     if scenario not in builtin_names():
+        if not scenario.lower().endswith(".toml"):
+            raise ScenarioError(
+                f"{src}: scenario = {scenario!r}: not a built-in scenario and not a .toml file; "
+                f"built-in: {', '.join(builtin_names())}"
+            )
         scenario = str(path.parent / scenario)
     plots = data.get("plots", False)
     if not isinstance(plots, bool):

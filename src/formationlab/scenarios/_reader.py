@@ -35,19 +35,19 @@ def read_text_file(path: FsPath, limit: int = MAX_FILE_BYTES) -> str:
     except FileNotFoundError:
         raise ScenarioError(f"{path}: no such file") from None
     except IsADirectoryError:
-        raise ScenarioError(f"{path}: is a folder, expected a .toml file") from None
+        raise ScenarioError(f"{path}: cannot read: is a folder, expected a .toml file") from None
     except OSError as exc:
         raise ScenarioError(f"{path}: cannot read: {exc.strerror or exc}") from None
     try:
         info = os.fstat(fd)
         if stat.S_ISDIR(info.st_mode):
-            raise ScenarioError(f"{path}: is a folder, expected a .toml file")
+            raise ScenarioError(f"{path}: cannot read: is a folder, expected a .toml file")
         if not stat.S_ISREG(info.st_mode):
             raise ScenarioError(
-                f"{path}: not a regular file (a FIFO, device or socket); expected a .toml file"
+                f"{path}: cannot read: not a regular file (a FIFO, device or socket)"
             )
         if info.st_size > limit:
-            raise ScenarioError(f"{path}: {info.st_size} bytes, more than the {limit} allowed")
+            raise ScenarioError(f"{path}: cannot read: {info.st_size} bytes, more than the {limit} allowed")
         chunks, size = [], 0
         while size <= limit:
             chunk = os.read(fd, limit + 1 - size)
@@ -56,7 +56,7 @@ def read_text_file(path: FsPath, limit: int = MAX_FILE_BYTES) -> str:
             chunks.append(chunk)
             size += len(chunk)
         if size > limit:
-            raise ScenarioError(f"{path}: more than the {limit} bytes allowed")
+            raise ScenarioError(f"{path}: cannot read: more than the {limit} bytes allowed")
     except OSError as exc:
         raise ScenarioError(f"{path}: cannot read: {exc.strerror or exc}") from None
     finally:
@@ -64,7 +64,7 @@ def read_text_file(path: FsPath, limit: int = MAX_FILE_BYTES) -> str:
     try:
         return b"".join(chunks).decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise ScenarioError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+        raise ScenarioError(f"{path}: cannot read: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
 
 
 def show(value: Any) -> str:

@@ -1,0 +1,221 @@
+"""Sweeps: the same table whichever executor, job count or order; kill -9 and resume; the sweep file."""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from formationlab.cli import main
+from formationlab.experiments.sweep import (
+    execute,
+    format_sweep,
+    load_sweep,
+    read_sweep,
+    run_sweep,
+    sweep_spec,
+)
+from formationlab.scenarios import ScenarioError
+
+SRC = Path(__file__).resolve().parents[2] / "src"
+SPEC = """\
+scenario = "fig5.1a"
+seeds = "0-2"
+[set]
+t_final = 2
+[grid]
+"gains.lambda_x" = [0.5, 1.0]
+"""
+
+
+def _cli(cwd: Path, *argv: str, timeout: float = 240) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, "PYTHONPATH": str(SRC)}
+    return subprocess.run(
+        [sys.executable, "-m", "formationlab", *argv],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
+        check=False,
+    )
+
+
+def _spec_file(tmp_path: Path, text: str = SPEC, name: str = "s.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def test_jobs_1_jobs_2_and_dask_give_the_same_table(tmp_path: Path) -> None:
+    pytest.importorskip("distributed")
+    _spec_file(tmp_path)
+    tables = {}
+    for label, extra in (("j1", ["--jobs", "1"]), ("j2", ["--jobs", "2"]), ("dask", ["--executor", "dask"])):
+        proc = _cli(tmp_path, "sweep", "s.toml", "--out", label, "--jobs", "2", *extra)
+        assert proc.returncode == 0, proc.stderr
+        assert "Traceback" not in proc.stderr
+        tables[label] = (tmp_path / label / "results.csv").read_text(encoding="utf-8")
+    assert tables["j1"] == tables["j2"] == tables["dask"]
+    lines = tables["j1"].splitlines()
+    assert len(lines) == 1 + 6
+    header = lines[0].split(",")
+    assert header[:6] == ["run", "run_key", "folder", "gains.lambda_x", "seed", "n_robots"]
+    assert "iae" in header
+    assert "claim:C5.1-1" in header
+    # the setting that makes the comparison fail: another seed list is another table
+    _spec_file(tmp_path, SPEC.replace('"0-2"', '"1-3"'), "other.toml")
+    assert _cli(tmp_path, "sweep", "other.toml", "--out", "other", "--jobs", "1").returncode == 0
+    assert (tmp_path / "other" / "results.csv").read_text(encoding="utf-8") != tables["j1"]
+
+
+def test_a_row_equals_formationlab_run_with_its_seed_and_overrides(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    spec = sweep_spec("fig5.1a", [{"gains.lambda_x": 1.0}], [5], base={"t_final": 2})
+    outcome = run_sweep(spec, tmp_path / "sw", jobs=1)
+    (row,) = outcome.rows
+    argv = ["run", "fig5.1a", "--seed", "5", "--set", "t_final=2", "--set", "gains.lambda_x=1.0"]
+    assert main([*argv, "--out", str(tmp_path / "solo"), "--no-plots"]) == 0
+    capsys.readouterr()
+    with (
+        np.load(tmp_path / "sw" / row["folder"] / "result.npz") as a,
+        np.load(tmp_path / "solo" / "result.npz") as b,
+    ):
+        assert sorted(a.files) == sorted(b.files)
+        for name in a.files:
+            assert a[name].tobytes() == b[name].tobytes(), name
+    solo = json.loads((tmp_path / "solo" / "summary.json").read_text(encoding="utf-8"))
+    assert row["iae"] == solo["iae"]
+    assert row["run_key"] == solo["provenance"]["run_key"]
+    # the default folder of that run has the same name as the row's folder
+    assert row["folder"].split("/")[-1] == f"fig5.1a-s5-{row['folder'].split('-')[-1]}"
+
+
+def test_the_order_of_the_runs_does_not_change_them() -> None:
+    spec = sweep_spec("fig5.8a", [{}, {"formation.pattern": "column"}], [1, 2], base={"t_final": 3})
+    forward = {t.index: s for t, (_, s) in execute(spec.tasks)}
+    backward = {t.index: s for t, (_, s) in execute(list(reversed(spec.tasks)))}
+    assert forward == backward
+    assert forward[0] != forward[1]  # the seeds matter: the check can fail
+
+
+def test_derived_seeds_are_keyed_by_the_replicate_not_the_order() -> None:
+    a = sweep_spec("fig5.1a", [{"dt": 0.02}, {"dt": 0.01}], {"count": 3, "key": 7}, base={"t_final": 1})
+    b = sweep_spec("fig5.1a", [{"dt": 0.01}, {"dt": 0.02}], {"count": 3, "key": 7}, base={"t_final": 1})
+    seeds_a = {(t.overrides["dt"], t.seed) for t in a.tasks}
+    assert seeds_a == {(t.overrides["dt"], t.seed) for t in b.tasks}
+    assert [t.seed for t in a.tasks[:3]] == [t.seed for t in a.tasks[3:]]  # common random numbers
+    assert len({t.seed for t in a.tasks}) == 3
+    other = sweep_spec("fig5.1a", [{}], {"count": 3, "key": 8}, base={"t_final": 1})
+    assert {t.seed for t in other.tasks}.isdisjoint({t.seed for t in a.tasks})
+    per = sweep_spec("fig5.1a", [{"dt": 0.02}, {"dt": 0.01}], {"count": 3, "per_case": True})
+    assert [t.seed for t in per.tasks[:3]] != [t.seed for t in per.tasks[3:]]
+
+
+def _rows(folder: Path) -> int:
+    return len(list((folder / "rows").glob("*.json"))) if (folder / "rows").is_dir() else 0
+
+
+def test_kill_9_at_random_moments_then_resume_equals_an_uninterrupted_sweep(tmp_path: Path) -> None:
+    text = SPEC.replace('"0-2"', '"0-5"')  # 12 runs
+    _spec_file(tmp_path, text)
+    assert _cli(tmp_path, "sweep", "s.toml", "--out", "whole", "--jobs", "1").returncode == 0
+    whole = (tmp_path / "whole" / "results.csv").read_text(encoding="utf-8")
+    rng = random.Random(12)
+    env = {**os.environ, "PYTHONPATH": str(SRC)}
+    kills = 0
+    for _ in range(3):
+        target = rng.randint(1, 11)
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "formationlab", "sweep", "s.toml", "--out", "cut", "--jobs", "2"],
+            cwd=tmp_path,
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            start_new_session=True,
+        )
+        deadline = time.monotonic() + 120
+        while proc.poll() is None and _rows(tmp_path / "cut") < target and time.monotonic() < deadline:
+            time.sleep(0.01)
+        time.sleep(rng.uniform(0.0, 0.3))  # somewhere inside the next run or write
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            kills += 1
+        proc.wait()
+    assert kills >= 2
+    done = _cli(tmp_path, "sweep", "s.toml", "--out", "cut", "--jobs", "2")
+    assert done.returncode == 0, done.stderr
+    assert "skipped" in done.stdout
+    assert (tmp_path / "cut" / "results.csv").read_text(encoding="utf-8") == whole
+    runs = sorted(p.name for p in (tmp_path / "cut" / "runs").iterdir())
+    assert len(runs) == 12
+    assert not [n for n in runs if n.startswith(".")]  # no staging folder left
+    assert _rows(tmp_path / "cut") == 12
+
+
+def test_a_sweep_folder_refuses_another_spec_unless_force(tmp_path: Path) -> None:
+    spec = sweep_spec("fig5.1a", [{}], [0, 1], base={"t_final": 1})
+    run_sweep(spec, tmp_path / "sw")
+    again = run_sweep(spec, tmp_path / "sw")
+    assert (again.ran, again.skipped) == (0, 2)
+    other = sweep_spec("fig5.1a", [{}], [0, 2], base={"t_final": 1})
+    with pytest.raises(ScenarioError, match="holds another sweep.*--force"):
+        run_sweep(other, tmp_path / "sw")
+    forced = run_sweep(other, tmp_path / "sw", force=True)
+    assert (forced.ran, forced.skipped) == (2, 0)
+    assert [r["seed"] for r in forced.rows] == [0, 2]
+    assert len(list((tmp_path / "sw" / "runs").iterdir())) == 2  # the old runs went with the old spec
+
+
+def test_show_prints_the_table_grouped_by_the_varied_fields_at_80_columns(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = _spec_file(tmp_path, SPEC + '"tuning.mode" = ["fixed", "literal"]\n')
+    spec = load_sweep(path)
+    assert spec.varied == ["gains.lambda_x", "tuning.mode"]
+    run_sweep(spec, tmp_path / "sw")
+    assert main(["show", str(tmp_path / "sw")]) == 0
+    out = capsys.readouterr().out
+    lines = out.splitlines()
+    assert max(len(line) for line in lines) <= 80
+    assert "12/12 runs finished" in lines[0]
+    assert "gains.lambda_x=0.5, tuning.mode=literal" in lines
+    assert sum(line.strip().startswith("median") for line in lines) == 4
+    record, rows = read_sweep(tmp_path / "sw")
+    narrow = format_sweep(record, rows, width=40)
+    assert max(len(line) for line in narrow) <= 40
+    assert any("more column(s)" in line for line in narrow)
+
+
+@pytest.mark.parametrize(
+    ("text", "fragment"),
+    [
+        ('scenario = "fig5.1a"\nseeds = "0-2"\nbogus = 1\n', "bogus: unknown field"),
+        ('scenario = "fig5.1a"\nseeds = "2-0"\n', "seeds = '2-0': empty range"),
+        ('scenario = "fig5.1a"\nseeds = [1, 1]\n', "seeds = [1, 1]"),
+        ('scenario = "fig5.1a"\n', "seeds = (missing)"),
+        ('scenario = "nope"\nseeds = "0"\n', "not a built-in scenario"),
+        ('scenario = "fig5.1a"\nseeds = "0"\n[grid]\n"gains.lambda_x" = [0.5, -1]\n', "gains.lambda_x = -1"),
+        ('scenario = "fig5.1a"\nseeds = "0"\n[grid]\n"dt" = 0.1\n', "grid.dt = 0.1"),
+        ('scenario = "fig5.1a"\nseeds = {count = 0}\n', "seeds.count = 0"),
+        ('scenario = "fig5.1a"\nseeds = "0"\n[set]\ndt = 0.02\n[grid]\ndt = [0.01]\n', "dt is also in [set]"),
+    ],
+)
+def test_bad_sweep_files_are_exit_2_naming_the_field(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, fragment: str
+) -> None:
+    path = _spec_file(tmp_path, text)
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert fragment in err, err
+    assert len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()
