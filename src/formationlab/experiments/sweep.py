@@ -193,6 +193,8 @@ class SweepSpec:
 
 def _flatten(value: Any, prefix: str, leaf_lists: bool) -> dict[str, Any]:
     """``{"tuning": {"mode": x}}`` to ``{"tuning.mode": x}``; a list ends the descent."""
+    if isinstance(value, dict) and not value and not prefix:
+        return {}
     if isinstance(value, dict) and value:
         out: dict[str, Any] = {}
         for k, v in value.items():
