@@ -60,6 +60,22 @@ def _user_input() -> Iterator[None]:
         raise InputError(str(exc)) from None
 
 
+@contextmanager
+def _named_input() -> Iterator[None]:
+    """Only the package's named input error (ScenarioError) becomes exit 2; any other error is a bug."""
+    try:
+        yield
+    except ScenarioError as exc:
+        raise InputError(str(exc)) from None
+
+
+def _folder(text: str) -> FsPath:
+    """An ``--out`` folder: a non-empty name."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("expected a folder name, not an empty string")
+    return FsPath(text)
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
         raise InputError(f"{self.prog}: {message}")
@@ -131,7 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--set", action="append", default=[], metavar="FIELD=VALUE", help="override for every run"
     )
     cmp_.add_argument(
-        "--out", type=FsPath, help="folder for compare.json and compare.csv (default runs/compare-NAME)"
+        "--out", type=_folder, help="folder for compare.json and compare.csv (default runs/compare-NAME)"
     )
     cmp_.add_argument(
         "--jobs", type=_arg(_positive_int("--jobs")), default=1, help="local processes (default 1)"
@@ -161,7 +177,7 @@ def _add_sweep(sub: Any) -> None:
     swp.add_argument(
         "--scheduler", metavar="tcp://HOST:PORT", help="a running Dask scheduler (--executor dask)"
     )
-    swp.add_argument("--out", type=FsPath, help="sweep folder (default: runs/sweep-NAME, NAME of the file)")
+    swp.add_argument("--out", type=_folder, help="sweep folder (default: runs/sweep-NAME, NAME of the file)")
     swp.add_argument("--force", action="store_true", help="start over a folder that holds another sweep")
 
 
@@ -303,13 +319,13 @@ def _cmd_list(out: Console) -> int:
 def _cmd_run(args: argparse.Namespace, out: Console, err: Console) -> int:
     from formationlab.experiments.runner import run_scenario
 
-    with _user_input():
+    with _named_input():
         scenario = load_scenario(args.scenario, overrides=parse_overrides(args.set))
         seed = scenario.seed if args.seed is None else args.seed
         out_dir = _run_folder(args, scenario, seed)
     bar = _ProgressBar(err, scenario.name)
     try:
-        with _user_input():  # a start region too small for the vehicles, found while drawing
+        with _named_input():  # a start region too small for the vehicles, found while drawing
             result, summary = run_scenario(scenario, rng=seed, t_final=args.t_final, callback=bar)
     finally:
         bar.close()
@@ -452,7 +468,7 @@ def _cmd_compare(args: argparse.Namespace, out: Console, err: Console) -> int:
     if args.tuning is not None and args.vary is not None:
         raise InputError("--tuning and --vary: give one of them")
     variants: list[dict[str, Any]] = [{}]
-    with _user_input():
+    with _named_input():
         overrides = parse_overrides(args.set)
         if args.tuning is not None:
             variants = tuning_variants(args.tuning)

@@ -8,6 +8,8 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from formationlab.control.tuning import TUNING_MODES
+from formationlab.experiments.provenance import MAX_SEED
+from formationlab.scenarios import ScenarioError
 
 __all__ = [
     "duration_value",
@@ -56,7 +58,7 @@ def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
         key, sep, value = item.partition("=")
         key = key.strip()
         if not sep or not key or any(not part for part in key.split(".")):
-            raise ValueError(f"--set {item!r}: expected FIELD=VALUE, e.g. tuning.mode=literal")
+            raise ScenarioError(f"--set {item!r}: expected FIELD=VALUE, e.g. tuning.mode=literal")
         out["tuning.mode" if key == "tuning" else key] = toml_value(value.strip())
     return out
 
@@ -65,12 +67,12 @@ def parse_variants(vary: str) -> list[dict[str, Any]]:
     """``"FIELD=V1,V2"`` to one override dict per value; values are TOML, or bare words split on commas."""
     key, sep, values = vary.partition("=")
     if not sep or not key.strip():
-        raise ValueError(f"--vary = {vary!r}: expected FIELD=V1,V2,...")
+        raise ScenarioError(f"--vary = {vary!r}: expected FIELD=V1,V2,...")
     parsed = toml_value(f"[{values}]")
     if not isinstance(parsed, list):  # bare words: split on commas outside brackets and quotes
         parsed = [toml_value(item.strip()) for item in split_top_level(values)]
     if not parsed or any(isinstance(v, str) and not v for v in parsed):
-        raise ValueError(f"--vary = {vary!r}: expected FIELD=V1,V2,... with non-empty values")
+        raise ScenarioError(f"--vary = {vary!r}: expected FIELD=V1,V2,... with non-empty values")
     return [{key.strip(): v} for v in parsed]
 
 
@@ -79,18 +81,23 @@ def tuning_variants(modes_text: str) -> list[dict[str, Any]]:
     modes = [m.strip() for m in modes_text.split(",")]
     bad = [m for m in modes if m not in TUNING_MODES]
     if bad or not modes:
-        raise ValueError(f"--tuning = {modes_text!r}: allowed modes {', '.join(TUNING_MODES)}")
+        raise ScenarioError(f"--tuning = {modes_text!r}: allowed modes {', '.join(TUNING_MODES)}")
     return [{"tuning.mode": m} for m in modes]
 
 
 def seed_value(text: str) -> int:
     """``--seed``: an integer >= 0."""
+    if len(text.strip()) > 30:
+        raise ScenarioError(
+            f"--seed = {text[:20]}... ({len(text)} characters): expected an integer in 0..{MAX_SEED}"
+        )
     try:
         value = int(text)
     except ValueError:
-        raise ValueError(f"--seed = {text!r}: expected an integer >= 0") from None
-    if value < 0:
-        raise ValueError(f"--seed = {value}: expected an integer >= 0")
+        raise ScenarioError(f"--seed = {text!r}: expected an integer >= 0") from None
+    if not 0 <= value <= MAX_SEED:
+        shown = text if len(text) <= 24 else f"{text[:20]}... ({len(text)} digits)"
+        raise ScenarioError(f"--seed = {shown}: expected an integer in 0..{MAX_SEED}")
     return value
 
 
@@ -99,9 +106,9 @@ def duration_value(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        raise ValueError(f"--t-final = {text!r}: expected a number > 0 (seconds)") from None
+        raise ScenarioError(f"--t-final = {text!r}: expected a number > 0 (seconds)") from None
     if not (value > 0 and math.isfinite(value)):
-        raise ValueError(f"--t-final = {text}: expected a finite number > 0 (seconds)")
+        raise ScenarioError(f"--t-final = {text}: expected a finite number > 0 (seconds)")
     return value
 
 
@@ -112,9 +119,9 @@ def number_value(flag: str) -> Callable[[str], float]:
         try:
             value = float(text)
         except ValueError:
-            raise ValueError(f"{flag} = {text!r}: expected a number") from None
+            raise ScenarioError(f"{flag} = {text!r}: expected a number") from None
         if not (math.isfinite(value) and abs(value) <= 1e6):
-            raise ValueError(f"{flag} = {text}: expected a finite number within +-1e6")
+            raise ScenarioError(f"{flag} = {text}: expected a finite number within +-1e6")
         return value
 
     return parse

@@ -36,12 +36,12 @@ __all__ = [
 def check_duration(scenario: AnyScenario, t_final: float) -> None:
     """ValueError (naming ``--t-final``) unless a run of ``t_final`` seconds is possible for the scenario."""
     if t_final < scenario.dt:
-        raise ValueError(f"--t-final = {t_final:g}: must be >= the scenario's dt = {scenario.dt:g}")
+        raise ScenarioError(f"--t-final = {t_final:g}: must be >= the scenario's dt = {scenario.dt:g}")
     robots = scenario.n_vehicles if isinstance(scenario, SwarmScenario) else scenario.formation.n_robots
     try:
         check_run_size(robots, t_final, scenario.dt)
     except ValueError as exc:
-        raise ValueError(f"--t-final = {t_final:g}: {exc}") from None
+        raise ScenarioError(f"--t-final = {t_final:g}: {exc}") from None
 
 
 def check_folder(out_dir: FsPath, flag: str = "--out") -> None:

@@ -7,6 +7,7 @@ name (``load_scenario("fig5.1a")``). ``docs/scenarios.md`` documents every field
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import itertools
 import math
@@ -44,8 +45,14 @@ from formationlab.core.paths import BUILTIN_PATHS, Path, builtin_path
 from formationlab.core.shapes import Obstacle
 from formationlab.optim.pso import CLERC_KENNEDY, PSOOptions
 from formationlab.results.claims import ClaimSpec, kinds_for
+from formationlab.scenarios._reader import (
+    MAX_NUMBER,
+    ScenarioError,
+    TableReader,
+    finite_number,
+    read_text_file,
+)
 from formationlab.scenarios._reader import MISSING as _Missing
-from formationlab.scenarios._reader import ScenarioError, TableReader, read_text_file
 from formationlab.scenarios._world import check_start, read_obstacles, read_sizes
 
 __all__ = [
@@ -192,6 +199,13 @@ _NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,63}")
 MAX_FOLLOWERS = 100_000
 #: Largest coordinate [m] (and heading [rad]) accepted in a scenario file.
 MAX_COORDINATE = 1e6
+#: Largest speed [m/s] and turn rate [rad/s] a scenario may give (mobile robots, with a wide margin).
+MAX_SPEED = 100.0
+MAX_TURN_RATE = 100.0
+#: Real stability limit of classical RK4 on e' = -lambda e: |1 - z + z^2/2 - z^3/6 + z^4/24| <= 1 up to it.
+RK4_LIMIT = 2.785
+#: Largest formation spacing [m].
+MAX_SPACING = 1e4
 
 
 def builtin_names() -> list[str]:
@@ -293,6 +307,10 @@ def _parse(text: str, source: str, default_name: str, overrides: Mapping[str, An
     except ValueError as exc:
         top.fail("dt", dt, str(exc))
     lam = _gains(top.table("gains"))
+    bounds = _bounds(top.table("bounds"))
+    initial = _initial(top.table("initial"), formation.n_robots)
+    claims = tuple(_claim(c, None, "leader-follower", formation.n_robots - 1) for c in top.tables("claims"))
+    tuning = _tuning(top.table("tuning"))
     if integrator == "zoh" and max(lam) * dt >= 2.0:
         top.fail(
             "dt",
@@ -300,10 +318,14 @@ def _parse(text: str, source: str, default_name: str, overrides: Mapping[str, An
             f"lambda * dt = {max(lam) * dt:g} >= 2: the sampled loop e(k+1) ~ (1 - lambda dt) e(k) diverges; "
             "use a smaller dt or smaller gains",
         )
-    bounds = _bounds(top.table("bounds"))
-    initial = _initial(top.table("initial"), formation.n_robots)
-    claims = tuple(_claim(c) for c in top.tables("claims"))
-    tuning = _tuning(top.table("tuning"))
+    lam_top = max(*lam, tuning.box[1] if tuning.mode != "fixed" else 0.0)
+    if integrator == "rk4" and lam_top * dt > RK4_LIMIT:
+        top.fail(
+            "dt",
+            dt,
+            f"lambda * dt = {lam_top * dt:g} > {RK4_LIMIT}: rk4 is unstable on e' = -lambda e beyond it "
+            "(the largest lambda of the gains or of the tuning box); use a smaller dt or smaller gains",
+        )
     safety = _safety(top.table("safety"), "none", leader_follower=True)
     footprints = None
     if top.has("vehicles"):
@@ -375,10 +397,12 @@ def _safety(tab: TableReader, default: str, *, leader_follower: bool) -> SafetyS
         return SafetySpec(method, options=options)
     length = tab.number("vehicle_length", 0.3, gt=0.0, what="vehicle length L_v [m] of the freeze radius")
     s_safe = tab.number("s_safe", 2.5, ge=0.0, what="blocking radius in vehicle lengths (4.14)")
-    cone = tab.number("cone", math.pi / 3, gt=0.0, what="half-angle of the blocking cone [rad] (4.14)")
-    v_rev = tab.number("v_rev", 0.2, ge=0.0, what="reverse speed of a release [m/s]")
+    cone = tab.number(
+        "cone", math.pi / 3, gt=0.0, le=math.pi, what="half-angle of the blocking cone [rad] (4.14)"
+    )
+    v_rev = tab.number("v_rev", 0.2, ge=0.0, le=MAX_SPEED, what="reverse speed of a release [m/s]")
     tab.finish()
-    params = SafetyParams(vehicle_length=length, s_safe=s_safe, k_f=0.0, cone=min(cone, math.pi))
+    params = SafetyParams(vehicle_length=length, s_safe=s_safe, k_f=0.0, cone=cone)
     return SafetySpec(method, params, v_rev, options)
 
 
@@ -405,16 +429,23 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
 
     form = top.table("formation", required=True)
     pattern = form.string("pattern", "line", choices=(*PATTERNS, "custom"))
-    spacing = form.number("spacing", 10.0, gt=0.0, what="slot spacing [m]")
+    spacing = form.number("spacing", 10.0, gt=0.0, le=MAX_SPACING, what="slot spacing [m]")
     points = form.raw("points", None)
     if pattern == "custom":
         slots0 = _points(form, "points", points, m)
+        pair = _coincident(slots0)
+        if pair is not None:
+            form.fail(
+                "points", points, f"slots {pair[0]} and {pair[1]} are the same point; every slot must differ"
+            )
     else:
         if points is not None:
             form.fail("points", points, 'only with pattern = "custom"')
         slots0 = pattern_slots(pattern, m, spacing)
-    v_first = form.number("speed_first", 0.40, ge=0.0, what="speed of slot 1 along +x [m/s]")
-    v_last = form.number("speed_last", 0.55, ge=0.0, what="speed of the last slot along +x [m/s]")
+    v_first = form.number("speed_first", 0.40, ge=0.0, le=MAX_SPEED, what="speed of slot 1 along +x [m/s]")
+    v_last = form.number(
+        "speed_last", 0.55, ge=0.0, le=MAX_SPEED, what="speed of the last slot along +x [m/s]"
+    )
     profile = form.string("speed_profile", "lateral", choices=SPEED_PROFILES)
     times, patterns = _changes(form)
     change_time = times[0] if times else math.inf
@@ -440,8 +471,10 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
     mode = init.string("mode", "region", choices=("region", "poses"))
     xr = [k * v for v in init.numbers("x", 2, [-68.0, -45.0], what="[x_min, x_max] [m]")]
     yr = [k * v for v in init.numbers("y", 2, [-30.0, 30.0], what="[y_min, y_max] [m]")]
-    if not (xr[0] <= xr[1] and yr[0] <= yr[1]):
-        init.fail("x", [xr, yr], "need x_min <= x_max and y_min <= y_max")
+    if not xr[0] <= xr[1]:
+        init.fail("x", xr, "need x_min <= x_max")
+    if not yr[0] <= yr[1]:
+        init.fail("y", yr, "need y_min <= y_max")
     sep = init.number("min_separation", 8.0, ge=0.0, what="smallest distance between start positions [m]")
     clear = init.number("slot_clearance", 0.0, ge=0.0, what="smallest distance from any slot [m]")
     raw = init.raw("poses", None)
@@ -454,17 +487,20 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
     obstacles = read_obstacles(top.tables("obstacles"))
 
     sw = top.table("swarm")
+    cone = sw.number(
+        "cone", math.pi / 3, gt=0.0, le=math.pi, what="half-angle of the blocking cone [rad] (4.14)"
+    )
     safety = SafetyParams(
         vehicle_length=length,
-        s_safe=sw.number("s_safe", 2.5, ge=0.0, what="safety radius in vehicle lengths (4.14)"),
-        k_f=sw.number("k_f", 0.05, ge=0.0, what="growth of the radius with the slot distance (4.14)"),
-        cone=min(
-            sw.number("cone", math.pi / 3, gt=0.0, what="half-angle of the blocking cone [rad] (4.14)"), 9.0
-        ),
+        s_safe=sw.number("s_safe", 2.5, ge=0.0, le=1e3, what="safety radius in vehicle lengths (4.14)"),
+        k_f=sw.number("k_f", 0.05, ge=0.0, le=1e3, what="growth of the radius with the slot distance (4.14)"),
+        cone=cone,
         bearing="absolute"
         if sw.string("bearing", "relative", choices=BEARINGS) == "absolute"
         else "relative",
-        close_range=sw.number("close_range", 5.0, ge=0.0, what="close-range half-plane block [m]"),
+        close_range=sw.number(
+            "close_range", 5.0, ge=0.0, le=MAX_SPACING, what="close-range half-plane block [m]"
+        ),
     )
     steering = sw.string("steering", "turn-rate", choices=STEERING)
     backend = sw.string("backend", "numpy", choices=BACKENDS)
@@ -473,29 +509,39 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
     objective = sw.string("objective", "min", choices=OBJECTIVES)  # "printed": maximised, erratum E11
     if objective == "printed" and backend == "numba":
         sw.fail("objective", objective, "runs on backend 'numpy' only")
+    gamma_what = "steering bound (4.10): a turn rate [rad/s], or a steering angle < pi/2 for bicycle"
+    values: dict[str, Any] = {
+        "v_max": sw.number("v_max", 2.0, gt=0.0, le=MAX_SPEED, what="speed bound (4.9) [m/s]"),
+        "gamma_max": sw.number("gamma_max", 0.4, gt=0.0, le=MAX_TURN_RATE, what=gamma_what),
+        "k_back": sw.number("k_back", 0.85, what="pseudo-target offset behind the slot (4.4)"),
+        "k_lat": sw.number("k_lat", 0.05, what="pseudo-target lateral offset (4.4)"),
+        "angle_weight": sw.number("angle_weight", 1.0, ge=0.0, what="weight of |theta| in (4.6) [m/rad]"),
+        "v_rev": sw.number("v_rev", 0.5, ge=0.0, le=MAX_SPEED, what="reverse speed of the release [m/s]"),
+        "particles": sw.integer("particles", 20, ge=1, le=10_000, what="particles per robot"),
+        "iterations": sw.integer("iterations", 10, ge=1, le=10_000, what="PSO iterations per step"),
+        "rotate_when_frozen": bool(sw.raw("rotate_when_frozen", True)),
+        "cycles": bool(sw.raw("cycles", False)),
+        "starvation_steps": sw.integer(
+            "starvation_steps", 0, ge=0, le=10_000_000, what="frozen steps before a release"
+        ),
+        "min_release_steps": sw.integer(
+            "min_release_steps", 0, ge=0, le=10_000_000, what="shortest release [steps]"
+        ),
+        "swap_steps": sw.integer("swap_steps", 2, ge=0, le=100_000, what="frozen steps before a slot swap"),
+        "swap_tolerance": sw.number("swap_tolerance", 3.0, ge=0.0, what="allowed growth of a swap [m]"),
+    }
+    if steering == "bicycle" and not values["gamma_max"] < math.pi / 2:
+        sw.fail("gamma_max", values["gamma_max"], "a steering angle must be < pi/2 for bicycle steering")
     try:
         params = SwarmParams(
             dt=dt,
-            v_max=sw.number("v_max", 2.0, gt=0.0, what="speed bound (4.9) [m/s]"),
-            gamma_max=sw.number("gamma_max", 0.4, gt=0.0, what="steering bound (4.10)"),
             steering="bicycle" if steering == "bicycle" else "turn-rate",
-            k_back=sw.number("k_back", 0.85, what="pseudo-target offset behind the slot (4.4)"),
-            k_lat=sw.number("k_lat", 0.05, what="pseudo-target lateral offset (4.4)"),
-            angle_weight=sw.number("angle_weight", 1.0, ge=0.0, what="weight of |theta| in (4.6) [m/rad]"),
-            v_rev=sw.number("v_rev", 0.5, ge=0.0, what="reverse speed of the release [m/s]"),
-            particles=sw.integer("particles", 20, ge=1, le=10_000, what="particles per robot"),
-            iterations=sw.integer("iterations", 10, ge=1, le=10_000, what="PSO iterations per step"),
-            rotate_when_frozen=bool(sw.raw("rotate_when_frozen", True)),
-            cycles=bool(sw.raw("cycles", False)),
-            starvation_steps=sw.integer("starvation_steps", 0, ge=0, what="frozen steps before a release"),
-            min_release_steps=sw.integer("min_release_steps", 0, ge=0, what="shortest release [steps]"),
-            swap_steps=sw.integer("swap_steps", 2, ge=0, le=100_000, what="frozen steps before a slot swap"),
-            swap_tolerance=sw.number("swap_tolerance", 3.0, ge=0.0, what="allowed growth of a swap [m]"),
             safety=safety,
             backend="numba" if backend == "numba" else "numpy",
             objective="printed" if objective == "printed" else "min",
+            **values,
         )
-    except ValueError as exc:
+    except ValueError as exc:  # a combination the fields above cannot see alone
         sw.fail("steering", steering, str(exc))
     if steering == "bicycle" and not (lengths == length).all():
         veh.fail("length", veh.data.get("length"), "bicycle steering needs one length (the wheelbase L_v)")
@@ -516,7 +562,10 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
             f"{t_final:g} s; the site, which the guard enforces, must contain them",
         )
     sw.finish()
-    claims = tuple(_claim(c, kinds_for("swarm")) for c in top.tables("claims"))
+    for key, rng_ in (("x", xr), ("y", yr)):
+        if max(abs(v) for v in rng_) > site:
+            init.fail(key, rng_, f"the start region must lie inside the site, within +-{site:g} m")
+    claims = tuple(_claim(c, kinds_for("swarm"), "swarm", m) for c in top.tables("claims"))
     safety_spec = _safety(top.table("safety"), "freeze", leader_follower=False)
     top.finish()
     footprints = np.column_stack([lengths, widths])
@@ -602,18 +651,23 @@ def _changes(form: TableReader) -> tuple[list[float], list[str]]:
 
 def _points(tab: TableReader, key: str, raw: Any, m: int, width: int = 2) -> FloatArray:
     ok = isinstance(raw, list) and len(raw) == m
-    ok = ok and all(
-        isinstance(p, list)
-        and len(p) == width
-        and all(isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) for x in p)
-        for p in raw
-    )
+    ok = ok and all(isinstance(p, list) and len(p) == width and all(finite_number(x) for x in p) for p in raw)
     if not ok:
-        tab.fail(key, _Missing if raw is None else raw, f"expected {m} rows of {width} numbers")
+        tab.fail(key, _Missing if raw is None else raw, f"expected {m} rows of {width} finite numbers")
     arr = np.asarray(raw, dtype=float)
     if np.abs(arr).max() > MAX_COORDINATE:
         tab.fail(key, raw, f"values must be within +-{MAX_COORDINATE:g}")
     return arr
+
+
+def _coincident(points: FloatArray) -> tuple[int, int] | None:
+    """The first pair of rows closer than 1 mm, or None."""
+    pts = np.asarray(points, dtype=float)
+    for i in range(pts.shape[0] - 1):
+        near = np.flatnonzero(np.hypot(*(pts[i + 1 :] - pts[i]).T) < 1e-3)
+        if near.size:
+            return i, i + 1 + int(near[0])
+    return None
 
 
 def _set_dotted(data: dict[str, Any], dotted: str, value: Any, source: str) -> None:
@@ -654,7 +708,7 @@ def _formation(tab: TableReader) -> Formation:
     side = tab.string("side", "left", choices=("left", "right"))
     if tab.has("side") and scheme not in SIDED_SCHEMES:
         tab.fail("side", side, f"only line schemes have a side: {', '.join(SIDED_SCHEMES)}")
-    spacing = tab.number("spacing", 1.0, gt=0.0, what="spacing d [m]")
+    spacing = tab.number("spacing", 1.0, gt=0.0, le=MAX_SPACING, what="spacing d [m]")
     robots = tab.tables("robots")
     if scheme != "custom":
         n = tab.integer("n_followers", 4, ge=1, le=MAX_FOLLOWERS, what="number of followers")
@@ -715,13 +769,18 @@ def _leader(tab: TableReader) -> tuple[Path, tuple[float, float, float]]:
         rows = []
         for i, s in enumerate(segs):
             ok = isinstance(s, list) and len(s) == 3
-            ok = ok and all(
-                isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) for x in s
-            )
+            ok = ok and all(finite_number(x) for x in s)
             if not ok:
                 tab.fail_at(f"{tab.field('segments')}[{i}]", s, "expected [duration s, v m/s, omega rad/s]")
             if s[0] <= 0:
                 tab.fail_at(f"{tab.field('segments')}[{i}]", s, "duration must be > 0")
+            if abs(s[1]) > MAX_SPEED or abs(s[2]) > MAX_TURN_RATE or s[0] > MAX_NUMBER:
+                tab.fail_at(
+                    f"{tab.field('segments')}[{i}]",
+                    s,
+                    f"need |v| <= {MAX_SPEED:g} m/s, |omega| <= {MAX_TURN_RATE:g} rad/s and "
+                    f"duration <= {MAX_NUMBER:g} s",
+                )
             rows.append([float(x) for x in s])
         path = Path(segments=np.asarray(rows), name="custom")
     tab.finish()
@@ -736,8 +795,14 @@ def _gains(tab: TableReader) -> tuple[float, float]:
 
 
 def _bounds(tab: TableReader) -> Bounds:
-    v_max = tab.number("v_max", math.inf, gt=0.0, allow_inf=True, what="speed limit [m/s], > 0")
+    v_max = tab.number(
+        "v_max", math.inf, gt=0.0, allow_inf=True, what=f"speed limit [m/s], > 0, <= {MAX_SPEED:g} or inf"
+    )
+    if math.isfinite(v_max) and v_max > MAX_SPEED:
+        tab.fail("v_max", v_max, f"must be <= {MAX_SPEED:g} m/s, or inf (no limit)")
     omega_max = tab.number("omega_max", math.inf, gt=0.0, allow_inf=True, what="turn-rate limit [rad/s], > 0")
+    if math.isfinite(omega_max) and omega_max > MAX_TURN_RATE:
+        tab.fail("omega_max", omega_max, f"must be <= {MAX_TURN_RATE:g} rad/s, or inf (no limit)")
     v_min = tab.number("v_min", -v_max, allow_inf=True, what="lowest speed [m/s]")
     if not v_min < v_max:
         tab.fail("v_min", v_min, f"must be < v_max = {v_max:g}")
@@ -760,10 +825,7 @@ def _initial(tab: TableReader, n: int) -> InitialSpec:
     if mode == "poses":
         ok = isinstance(poses_raw, list) and len(poses_raw) == n - 1
         ok = ok and all(
-            isinstance(p, list)
-            and len(p) == 3
-            and all(isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) for x in p)
-            for p in poses_raw
+            isinstance(p, list) and len(p) == 3 and all(finite_number(x) for x in p) for p in poses_raw
         )
         if not ok:
             shown = _Missing if poses_raw is None else poses_raw
@@ -771,6 +833,11 @@ def _initial(tab: TableReader, n: int) -> InitialSpec:
         poses = np.asarray(poses_raw, dtype=float)
         if np.abs(poses).max() > MAX_COORDINATE:
             tab.fail("poses", poses_raw, f"coordinates and headings must be within +-{MAX_COORDINATE:g}")
+        pair = _coincident(poses[:, :2])
+        if pair is not None:
+            tab.fail(
+                "poses", poses_raw, f"followers {pair[0] + 1} and {pair[1] + 1} start at the same position"
+            )
     elif poses_raw is not None:
         tab.fail("poses", poses_raw, 'only with mode = "poses"')
     tab.finish()
@@ -784,7 +851,16 @@ def _initial(tab: TableReader, n: int) -> InitialSpec:
     )
 
 
-def _claim(tab: TableReader, kinds: Mapping[str, Any] | None = None) -> ClaimSpec:
+@functools.cache
+def _builtin_controller(name: str) -> str:
+    """The ``controller`` of a built-in scenario (a claim's reference must be of the same kind)."""
+    return str(tomllib.loads(builtin_text(name)).get("controller", "leader-follower"))
+
+
+def _claim(
+    tab: TableReader, kinds: Mapping[str, Any] | None = None, controller: str = "leader-follower", n: int = 0
+) -> ClaimSpec:
+    """A ``[[claims]]`` table, checked against the scenario's controller and ``n`` followers (vehicles)."""
     kinds = kinds_for("leader-follower") if kinds is None else kinds
     cid = tab.string("id")
     text = tab.string("text", "")
@@ -796,10 +872,11 @@ def _claim(tab: TableReader, kinds: Mapping[str, Any] | None = None) -> ClaimSpe
     for key, default in kind.params.items():
         if isinstance(default, str):
             value: Any = tab.string(key, choices=builtin_names())
+            if _builtin_controller(value) != controller:
+                tab.fail(key, value, f"is a {_builtin_controller(value)} scenario; this one is {controller}")
         elif key == "follower":
-            value = float(
-                tab.integer(key, int(default), ge=-1, what="follower index, 0 = all, -1 = the last")
-            )
+            what = f"follower index 1..{n}, 0 = all, -1 = the last"
+            value = float(tab.integer(key, int(default), ge=-1, le=n, what=what))
         else:
             value = tab.number(key, default, ge=0.0)
         params[key] = value

@@ -14,6 +14,21 @@ __all__ = ["MAX_FILE_BYTES", "ScenarioError", "TableReader", "read_text_file"]
 
 #: Largest scenario or sweep file read [bytes]; the built-in scenarios are under 10 kB.
 MAX_FILE_BYTES = 1 << 20
+#: Largest magnitude of any number in a scenario unless a field states its own range.
+MAX_NUMBER = 1e9
+#: Largest integer (seeds, counts) in a scenario.
+MAX_INTEGER = 2**64 - 1
+
+
+def finite_number(x: Any) -> bool:
+    """Whether ``x`` is an int or float (not a bool) that is finite as a float (huge integers are not)."""
+    if isinstance(x, bool) or not isinstance(x, int | float):
+        return False
+    try:
+        return math.isfinite(float(x))
+    except OverflowError:
+        return False
+
 
 #: Marker for an absent field: shown as "(missing)" in messages.
 MISSING: Any = object()
@@ -43,9 +58,7 @@ def read_text_file(path: FsPath, limit: int = MAX_FILE_BYTES) -> str:
         if stat.S_ISDIR(info.st_mode):
             raise ScenarioError(f"{path}: cannot read: is a folder, expected a .toml file")
         if not stat.S_ISREG(info.st_mode):
-            raise ScenarioError(
-                f"{path}: cannot read: not a regular file (a FIFO, device or socket)"
-            )
+            raise ScenarioError(f"{path}: cannot read: not a regular file (a FIFO, device or socket)")
         if info.st_size > limit:
             raise ScenarioError(f"{path}: cannot read: {info.st_size} bytes, more than the {limit} allowed")
         chunks, size = [], 0
@@ -64,7 +77,9 @@ def read_text_file(path: FsPath, limit: int = MAX_FILE_BYTES) -> str:
     try:
         return b"".join(chunks).decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise ScenarioError(f"{path}: cannot read: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+        raise ScenarioError(
+            f"{path}: cannot read: not UTF-8 text ({exc.reason} at byte {exc.start})"
+        ) from None
 
 
 def show(value: Any) -> str:
@@ -124,10 +139,11 @@ class TableReader:
         *,
         gt: float | None = None,
         ge: float | None = None,
+        le: float | None = None,
         allow_inf: bool = False,
         what: str = "a number",
     ) -> float:
-        """A float (integers accepted) with optional bounds."""
+        """A float (integers accepted) with optional bounds; finite values within +-:data:`MAX_NUMBER`."""
         v = self.raw(key, default)
         if isinstance(v, bool) or not isinstance(v, int | float):
             self.fail(key, v, f"expected {what}")
@@ -141,6 +157,10 @@ class TableReader:
             self.fail(key, v, f"must be > {gt:g} ({what})")
         if ge is not None and not x >= ge:
             self.fail(key, v, f"must be >= {ge:g} ({what})")
+        if le is not None and not x <= le:
+            self.fail(key, v, f"must be <= {le:g} ({what})")
+        if math.isfinite(x) and abs(x) > MAX_NUMBER:
+            self.fail(key, v, f"must be within +-{MAX_NUMBER:g} ({what})")
         return x
 
     def integer(
@@ -160,6 +180,8 @@ class TableReader:
             self.fail(key, v, f"must be >= {ge} ({what})")
         if le is not None and v > le:
             self.fail(key, v, f"must be <= {le} ({what})")
+        if abs(v) > MAX_INTEGER:
+            self.fail(key, v, f"must be within +-{MAX_INTEGER} ({what})")
         return int(v)
 
     def string(self, key: str, default: Any = _MISSING, *, choices: Sequence[str] | None = None) -> str:
@@ -182,8 +204,10 @@ class TableReader:
         if not isinstance(v, list) or (length is not None and len(v) != length):
             self.fail(key, v, f"expected {desc}")
         for x in v:
-            if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
+            if not finite_number(x):
                 self.fail(key, v, f"expected {desc}")
+            if abs(float(x)) > MAX_NUMBER:
+                self.fail(key, v, f"expected {desc}, each within +-{MAX_NUMBER:g}")
         return [float(x) for x in v]
 
     def table(self, key: str, *, required: bool = False) -> TableReader:

@@ -162,7 +162,7 @@ def _swarm_safety(scenario: SwarmScenario) -> SafetyFilter | None:
         return PassThrough()
     if spec.method in ("orca", "cbf"):
         if prm.steering != "turn-rate":
-            raise ValueError(f'safety.method = {spec.method!r} supports steering = "turn-rate" only')
+            raise ScenarioError(f'safety.method = {spec.method!r} supports steering = "turn-rate" only')
         return baseline_filter(spec, prm.dt, prm.v_max, prm.omega_max, prm.v_rev, prm.safety.vehicle_length)
     return None
 
@@ -181,7 +181,7 @@ def baseline_filter(
 
     opt = spec.options
     if not (np.isfinite(v_max) and np.isfinite(omega_max)):
-        raise ValueError(f"safety.method = {spec.method!r} needs finite bounds v_max and omega_max")
+        raise ScenarioError(f"safety.method = {spec.method!r} needs finite bounds v_max and omega_max")
     box = PointAhead(v_max, omega_max, v_rev, opt.get("projection", length / 3.0))
     margin = opt.get("margin", 0.1 * length)
     if spec.method == "orca":
