@@ -1,4 +1,4 @@
-"""Fuzz the input boundary: hundreds of malformed variants of built-ins, each exit 2, one line, nothing written.
+"""Fuzz the input boundary: hundreds of malformed variants of built-ins; each exit 2, one line, no files.
 
 The variants come from a seeded generator: every mutation is invalid by construction (a value outside
 the field's range, of the wrong type, a number too large for a float, an unknown field, a broken file),

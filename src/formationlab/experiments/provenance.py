@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 import platform
+import sys
 from collections.abc import Mapping
 from importlib import metadata
 from pathlib import Path as FsPath
@@ -70,14 +71,13 @@ def run_key(scenario: AnyScenario, seed: int | None, t_final: float | None = Non
 
 def versions() -> dict[str, str | None]:
     """The versions of formationlab, Python, numpy and numba (None when numba is not installed)."""
-    from formationlab import __version__
-
+    package = sys.modules.get(__name__.partition(".")[0])  # imported already: this module is inside it
     try:
         numba: str | None = metadata.version("numba")
     except metadata.PackageNotFoundError:
         numba = None
     return {
-        "formationlab": __version__,
+        "formationlab": getattr(package, "__version__", None),
         "python": platform.python_version(),
         "numpy": np.__version__,
         "numba": numba,
