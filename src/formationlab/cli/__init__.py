@@ -20,14 +20,19 @@ from formationlab import __version__
 from formationlab.cli._common import (
     InputError,
     _arg,
+    _folder,
+    _named_input,
     _Parser,
+    _positive_int,
     _ProgressBar,
+    _run_folder,
     _table,
     _tables,
     _user_input,
 )
 from formationlab.cli.robots import _add_drive, _add_robots, _cmd_drive, _cmd_robots
 from formationlab.cli.seeing import _add_animate, _animate, _cmd_animate, _cmd_export
+from formationlab.cli.sweep import _add_sweep, _cmd_sweep, _show_sweep
 from formationlab.experiments.overrides import (
     duration_value,
     number_value,
@@ -36,7 +41,7 @@ from formationlab.experiments.overrides import (
     seed_value,
     tuning_variants,
 )
-from formationlab.experiments.rundir import check_duration, check_folder, check_output_file, write_run
+from formationlab.experiments.rundir import check_folder, check_output_file, titled, write_run
 from formationlab.optim.pso import CLERC_KENNEDY
 from formationlab.results.io import SUMMARY_FILE, load_result, read_summary
 from formationlab.scenarios import ScenarioError, builtin_names, load_scenario
@@ -59,10 +64,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--seed", type=_arg(seed_value), help="seed for the random initial poses (default: the file's)"
     )
-    run.add_argument("--out", type=FsPath, help="output folder (default: runs/NAME-sSEED)")
+    run.add_argument(
+        "--out", type=FsPath, help="output folder (default: runs/NAME-sSEED[-HASH of overrides])"
+    )
     run.add_argument("--t-final", type=_arg(duration_value), help="override the duration [s]")
     run.add_argument("--no-plots", action="store_true", help="write result.npz and summary.json only")
     run.add_argument("--check", action="store_true", help="exit with code 1 if a claim fails")
+    run.add_argument("--force", action="store_true", help="replace a folder that holds another run")
     run.add_argument(
         "--animate",
         nargs="?",
@@ -104,7 +112,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--set", action="append", default=[], metavar="FIELD=VALUE", help="override for every run"
     )
     cmp_.add_argument(
-        "--out", type=FsPath, help="folder for compare.json and compare.csv (default runs/compare-NAME)"
+        "--out", type=_folder, help="folder for compare.json and compare.csv (default runs/compare-NAME)"
+    )
+    cmp_.add_argument(
+        "--jobs", type=_arg(_positive_int("--jobs")), default=1, help="local processes (default 1)"
     )
 
     export = sub.add_parser(
@@ -123,6 +134,7 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("run_dir", type=FsPath)
     _add_drive(sub)
     _add_robots(sub)
+    _add_sweep(sub)
     _add_animate(sub)
     return parser
 
@@ -136,20 +148,18 @@ def _cmd_list(out: Console) -> int:
 def _cmd_run(args: argparse.Namespace, out: Console, err: Console) -> int:
     from formationlab.experiments.runner import run_scenario
 
-    with _user_input():
+    with _named_input():
         scenario = load_scenario(args.scenario, overrides=parse_overrides(args.set))
         seed = scenario.seed if args.seed is None else args.seed
-        out_dir: FsPath = args.out or FsPath("runs") / f"{scenario.name}-s{seed}"
-        check_folder(out_dir)
-        if args.t_final is not None:
-            check_duration(scenario, args.t_final)
-        if args.animate is not None:
-            from formationlab.viz.animate import require_extra
+        out_dir = _run_folder(args, scenario, seed)
+    if args.animate is not None:
+        from formationlab.viz.animate import require_extra
 
+        with _user_input():
             require_extra(args.animate)
     bar = _ProgressBar(err, scenario.name)
     try:
-        with _user_input():  # a start region too small for the vehicles, found while drawing
+        with _named_input():  # a start region too small for the vehicles, found while drawing
             result, summary = run_scenario(scenario, rng=seed, t_final=args.t_final, callback=bar)
     finally:
         bar.close()
@@ -167,6 +177,8 @@ def _cmd_run(args: argparse.Namespace, out: Console, err: Console) -> int:
 
 
 def _cmd_show(args: argparse.Namespace, out: Console) -> int:
+    if _show_sweep(args.run_dir, out):
+        return 0
     with _user_input():
         summary = read_summary(args.run_dir)
     try:
@@ -188,7 +200,7 @@ def _cmd_plot(args: argparse.Namespace, out: Console) -> int:
         result = load_result(args.run_dir)
     except (FileNotFoundError, ValueError, KeyError) as exc:
         raise InputError(str(exc)) from None
-    written = save_plots(result, args.run_dir)
+    written = save_plots(titled(result), args.run_dir)
     out.print(f"wrote {', '.join(str(p) for p in written)}")
     return 0
 
@@ -227,7 +239,7 @@ def _cmd_compare(args: argparse.Namespace, out: Console, err: Console) -> int:
     if args.tuning is not None and args.vary is not None:
         raise InputError("--tuning and --vary: give one of them")
     variants: list[dict[str, Any]] = [{}]
-    with _user_input():
+    with _named_input():
         overrides = parse_overrides(args.set)
         if args.tuning is not None:
             variants = tuning_variants(args.tuning)
@@ -255,6 +267,7 @@ def _cmd_compare(args: argparse.Namespace, out: Console, err: Console) -> int:
             seeds,
             overrides=overrides,
             callback=lambda done, total: progress.update(task, completed=done),
+            jobs=args.jobs,
         )
     summary = aggregate(rows)
     title = f"{name}: {len(seeds)} seeds ({args.seeds}) per variant; medians over runs"
@@ -289,6 +302,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_drive(args, out, err)
         if args.command == "robots":
             return _cmd_robots(args, out)
+        if args.command == "sweep":
+            return _cmd_sweep(args, out, err)
         return _cmd_plot(args, out)
     except (InputError, ScenarioError) as exc:
         print(f"formationlab: error: {exc}", file=sys.stderr)

@@ -6,13 +6,16 @@ import argparse
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
+from pathlib import Path as FsPath
 from typing import Any, NoReturn
 
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
+from formationlab.experiments.rundir import check_duration, check_folder, check_reuse
 from formationlab.results.summary import claim_rows, formation_rows, live_rows, summary_rows
+from formationlab.scenarios import ScenarioError
 from formationlab.sim.loop import Progress as SimProgress
 
 
@@ -27,6 +30,34 @@ def _user_input() -> Iterator[None]:
         yield
     except ValueError as exc:
         raise InputError(str(exc)) from None
+
+
+@contextmanager
+def _named_input() -> Iterator[None]:
+    """Only the package's named input error (ScenarioError) becomes exit 2; any other error is a bug."""
+    try:
+        yield
+    except ScenarioError as exc:
+        raise InputError(str(exc)) from None
+
+
+def _folder(text: str) -> FsPath:
+    """An ``--out`` folder: a non-empty name."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("expected a folder name, not an empty string")
+    return FsPath(text)
+
+
+def _run_folder(args: argparse.Namespace, scenario: Any, seed: int) -> FsPath:
+    """``--out`` or the default folder of the run, checked: never another run's folder without --force."""
+    from formationlab.experiments.provenance import default_folder, run_key
+
+    out_dir: FsPath = default_folder(scenario, seed, args.t_final) if args.out is None else args.out
+    check_folder(out_dir)
+    if args.t_final is not None:
+        check_duration(scenario, args.t_final)
+    check_reuse(out_dir, run_key(scenario, seed, args.t_final), force=args.force)
+    return out_dir
 
 
 class _Parser(argparse.ArgumentParser):

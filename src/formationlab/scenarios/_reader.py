@@ -4,10 +4,31 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import stat
 from collections.abc import Sequence
+from pathlib import Path as FsPath
 from typing import Any
 
-__all__ = ["ScenarioError", "TableReader"]
+__all__ = ["MAX_FILE_BYTES", "ScenarioError", "TableReader", "read_text_file"]
+
+#: Largest scenario or sweep file read [bytes]; the built-in scenarios are under 10 kB.
+MAX_FILE_BYTES = 1 << 20
+#: Largest magnitude of any number in a scenario unless a field states its own range.
+MAX_NUMBER = 1e9
+#: Largest integer (seeds, counts) in a scenario.
+MAX_INTEGER = 2**64 - 1
+
+
+def finite_number(x: Any) -> bool:
+    """Whether ``x`` is an int or float (not a bool) that is finite as a float (huge integers are not)."""
+    if isinstance(x, bool) or not isinstance(x, int | float):
+        return False
+    try:
+        return math.isfinite(float(x))
+    except OverflowError:
+        return False
+
 
 #: Marker for an absent field: shown as "(missing)" in messages.
 MISSING: Any = object()
@@ -16,6 +37,49 @@ _MISSING = MISSING
 
 class ScenarioError(ValueError):
     """A scenario file or value is invalid; the message names the file, field, value and what is allowed."""
+
+
+def read_text_file(path: FsPath, limit: int = MAX_FILE_BYTES) -> str:
+    """The UTF-8 text of a regular file of at most ``limit`` bytes, else a ScenarioError naming it.
+
+    Opened without blocking and checked with ``fstat`` before reading: a FIFO, a device (``/dev/zero``), a
+    folder or a socket is refused without waiting for or reading from it.
+    """
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0))
+    except FileNotFoundError:
+        raise ScenarioError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise ScenarioError(f"{path}: cannot read: is a folder, expected a .toml file") from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    try:
+        info = os.fstat(fd)
+        if stat.S_ISDIR(info.st_mode):
+            raise ScenarioError(f"{path}: cannot read: is a folder, expected a .toml file")
+        if not stat.S_ISREG(info.st_mode):
+            raise ScenarioError(f"{path}: cannot read: not a regular file (a FIFO, device or socket)")
+        if info.st_size > limit:
+            raise ScenarioError(f"{path}: cannot read: {info.st_size} bytes, more than the {limit} allowed")
+        chunks, size = [], 0
+        while size <= limit:
+            chunk = os.read(fd, limit + 1 - size)
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+        if size > limit:
+            raise ScenarioError(f"{path}: cannot read: more than the {limit} bytes allowed")
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    finally:
+        os.close(fd)
+    try:
+        return b"".join(chunks).decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(
+            f"{path}: cannot read: not UTF-8 text ({exc.reason} at byte {exc.start})"
+        ) from None
 
 
 def show(value: Any) -> str:
@@ -75,10 +139,11 @@ class TableReader:
         *,
         gt: float | None = None,
         ge: float | None = None,
+        le: float | None = None,
         allow_inf: bool = False,
         what: str = "a number",
     ) -> float:
-        """A float (integers accepted) with optional bounds."""
+        """A float (integers accepted) with optional bounds; finite values within +-:data:`MAX_NUMBER`."""
         v = self.raw(key, default)
         if isinstance(v, bool) or not isinstance(v, int | float):
             self.fail(key, v, f"expected {what}")
@@ -92,6 +157,10 @@ class TableReader:
             self.fail(key, v, f"must be > {gt:g} ({what})")
         if ge is not None and not x >= ge:
             self.fail(key, v, f"must be >= {ge:g} ({what})")
+        if le is not None and not x <= le:
+            self.fail(key, v, f"must be <= {le:g} ({what})")
+        if math.isfinite(x) and abs(x) > MAX_NUMBER:
+            self.fail(key, v, f"must be within +-{MAX_NUMBER:g} ({what})")
         return x
 
     def integer(
@@ -111,6 +180,8 @@ class TableReader:
             self.fail(key, v, f"must be >= {ge} ({what})")
         if le is not None and v > le:
             self.fail(key, v, f"must be <= {le} ({what})")
+        if abs(v) > MAX_INTEGER:
+            self.fail(key, v, f"must be within +-{MAX_INTEGER} ({what})")
         return int(v)
 
     def string(self, key: str, default: Any = _MISSING, *, choices: Sequence[str] | None = None) -> str:
@@ -133,8 +204,10 @@ class TableReader:
         if not isinstance(v, list) or (length is not None and len(v) != length):
             self.fail(key, v, f"expected {desc}")
         for x in v:
-            if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
+            if not finite_number(x):
                 self.fail(key, v, f"expected {desc}")
+            if abs(float(x)) > MAX_NUMBER:
+                self.fail(key, v, f"expected {desc}, each within +-{MAX_NUMBER:g}")
         return [float(x) for x in v]
 
     def table(self, key: str, *, required: bool = False) -> TableReader:

@@ -1,0 +1,92 @@
+"""``formationlab sweep``, and ``show`` of a sweep folder: parse, call the sweep library, print."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path as FsPath
+from typing import Any
+
+from rich.console import Console
+from rich.progress import BarColumn, Progress, ProgressColumn, TextColumn
+from rich.text import Text
+
+from formationlab.cli._common import _arg, _folder, _positive_int
+from formationlab.experiments.rundir import check_folder
+
+
+def _add_sweep(sub: Any) -> None:
+    swp = sub.add_parser("sweep", help="run a scenario over a grid of overrides and seeds (docs/sweeps.md)")
+    swp.add_argument("spec", type=FsPath, help="the sweep file, SWEEP.toml")
+    swp.add_argument(
+        "--jobs", type=_arg(_positive_int("--jobs")), help="processes or Dask workers (default: all cores)"
+    )
+    swp.add_argument("--executor", choices=("local", "dask"), default="local", help="where the runs execute")
+    swp.add_argument(
+        "--scheduler", metavar="tcp://HOST:PORT", help="a running Dask scheduler (--executor dask)"
+    )
+    swp.add_argument("--out", type=_folder, help="sweep folder (default: runs/sweep-NAME, NAME of the file)")
+    swp.add_argument("--force", action="store_true", help="start over a folder that holds another sweep")
+
+
+def _cmd_sweep(args: argparse.Namespace, out: Console, err: Console) -> int:
+    import os
+
+    from formationlab.experiments.sweep import format_sweep, load_sweep, run_sweep
+
+    spec = load_sweep(args.spec)
+    out_dir: FsPath = args.out or FsPath("runs") / f"sweep-{args.spec.stem}"
+    check_folder(out_dir)
+    jobs = args.jobs or (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count())
+    bar = Progress(
+        TextColumn(f"sweep {spec.scenario_name}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total} runs"),
+        _SteadyEta(),
+        console=err,
+        transient=True,
+    )
+    with bar:
+        task = bar.add_task("runs", total=len(spec.tasks), start_done=0)
+
+        def progress(done: int, total: int, skipped: int) -> None:
+            bar.update(task, completed=done, total=total, start_done=skipped)
+
+        outcome = run_sweep(
+            spec,
+            out_dir,
+            jobs=jobs or 1,
+            executor=args.executor,
+            scheduler=args.scheduler,
+            force=args.force,
+            on_progress=progress,
+        )
+    record = json.loads((out_dir / "sweep.json").read_text(encoding="utf-8"))
+    for line in format_sweep(record, outcome.rows):
+        out.print(line, markup=False, highlight=False, overflow="ignore", crop=False)
+    out.print(
+        f"ran {outcome.ran}, skipped {outcome.skipped} finished; wrote {', '.join(map(str, outcome.written))}"
+    )
+    return 0
+
+
+class _SteadyEta(ProgressColumn):
+    """Time left from the mean time per run of this session: it moves smoothly, runs finishing in bursts."""
+
+    def render(self, task: Any) -> Text:
+        done = task.completed - task.fields.get("start_done", 0)
+        if task.total is None or done <= 0 or task.elapsed is None:
+            return Text("eta -:--:--")
+        left = task.elapsed / done * (task.total - task.completed)
+        return Text(f"eta {int(left) // 3600}:{int(left) // 60 % 60:02d}:{int(left) % 60:02d}")
+
+
+def _show_sweep(run_dir: FsPath, out: Console) -> bool:
+    """Print a sweep folder's table, grouped by the varied fields; False when ``run_dir`` is not one."""
+    if not (run_dir / "sweep.json").is_file():
+        return False
+    from formationlab.experiments.sweep import format_sweep, read_sweep
+
+    for line in format_sweep(*read_sweep(run_dir), width=min(out.width, 120)):
+        out.print(line, markup=False, highlight=False, overflow="ignore", crop=False)
+    return True
