@@ -299,3 +299,16 @@ def test_robot_limits_from_the_command_line(tmp_path, capsys):
     assert np.abs(res.commands[..., 1]).max() <= 0.2 + 1e-12
     assert main(["drive", "fig5.10a", "--link", "local", "--robot-limits", "fast"]) == 2
     assert "--robot-limits = 'fast': expected V_MAX,OMEGA_MAX" in capsys.readouterr().err
+
+
+def test_a_live_run_never_replaces_another_without_force(tmp_path, capsys):
+    out = tmp_path / "run"
+    argv = ["drive", "fig5.10c", "--link", "local", "--duration", "0.5", "--no-plots", "--out", str(out)]
+    assert main(argv) == 0
+    first = read_summary(out)["provenance"]["run_key"]
+    assert first.startswith("live-local-")
+    assert main(argv) == 2
+    assert "holds another run" in capsys.readouterr().err
+    assert read_summary(out)["provenance"]["run_key"] == first
+    assert main([*argv, "--force"]) == 0
+    assert read_summary(out)["provenance"]["run_key"] != first

@@ -22,7 +22,7 @@ from formationlab.experiments.overrides import (
     parse_overrides,
     seed_value,
 )
-from formationlab.experiments.rundir import check_duration, check_folder, check_output_file
+from formationlab.experiments.rundir import check_duration, check_folder, check_output_file, check_reuse
 from formationlab.scenarios import load_scenario
 
 
@@ -58,10 +58,11 @@ def _add_drive(sub: Any) -> None:
     drv.add_argument(
         "--connect-timeout", type=_arg(number_value("--connect-timeout")), default=5.0, help="handshake [s]"
     )
-    drv.add_argument("--out", type=FsPath, help="output folder (default: runs/NAME-live-sSEED)")
+    drv.add_argument("--out", type=FsPath, help="output folder (default: runs/NAME-live-sSEED-DATE-TIME)")
     drv.add_argument("--mcap", type=FsPath, help="also write the run as an MCAP file (ROS 2 types)")
     drv.add_argument("--no-plots", action="store_true", help="write result.npz and summary.json only")
     drv.add_argument("--check", action="store_true", help="exit with code 1 if a claim fails")
+    drv.add_argument("--force", action="store_true", help="replace a folder that holds another run")
 
 
 def _add_robots(sub: Any) -> None:
@@ -88,6 +89,7 @@ def _add_robots(sub: Any) -> None:
 def _cmd_drive(args: argparse.Namespace, out: Console, err: Console) -> int:
     from formationlab.robots.session import (
         drive_to_folder,
+        live_folder,
         make_link,
         make_pose_source,
         parse_limits,
@@ -99,8 +101,9 @@ def _cmd_drive(args: argparse.Namespace, out: Console, err: Console) -> int:
     with _user_input():
         scenario = load_scenario(args.scenario, overrides=parse_overrides(args.set))
         seed = scenario.seed if args.seed is None else args.seed
-        out_dir: FsPath = args.out or FsPath("runs") / f"{scenario.name}-live-s{seed}"
+        out_dir: FsPath = args.out or live_folder(scenario, seed)
         check_folder(out_dir)
+        check_reuse(out_dir, "a new live run", force=args.force)
         if args.mcap is not None:
             check_output_file(args.mcap, "--mcap", ".mcap")
         if args.duration is not None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import math
 import threading
+import time
 import tomllib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -31,6 +32,7 @@ __all__ = [
     "DriveOutcome",
     "Emulator",
     "drive_to_folder",
+    "live_folder",
     "make_emulator",
     "make_link",
     "make_pose_source",
@@ -175,6 +177,15 @@ class DriveOutcome:
         return {"stale": 3, "interrupted": 130}.get(self.run.status, 0)
 
 
+def live_folder(scenario: AnyScenario, seed: int, started: float | None = None) -> FsPath:
+    """The default folder of a live run: ``runs/NAME-live-sSEED-YYYYmmdd-HHMMSS`` (local time of the start).
+
+    Every live run gets its own folder: a robot run cannot be repeated, so none replaces another.
+    """
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(started))
+    return FsPath("runs") / f"{scenario.name}-live-s{seed}-{stamp}"
+
+
 def drive_to_folder(
     scenario: AnyScenario,
     link: Link,
@@ -206,6 +217,10 @@ def drive_to_folder(
     )
     summary = judge(scenario, run.result, t_final=duration)
     summary["live"] = _json_safe(run.live)
+    prov = summary.setdefault("provenance", {})
+    # a live run is never the same run twice: its key names the link, the robots and the start time
+    prov["run_key"] = f"live-{link.kind}-{int(run.live['wall_start'] * 1e3)}-{prov.get('run_key', '')}"
+    prov["robots"] = list(link.names)
     written = write_run(run.result, summary, out_dir, plots=plots)
     if mcap is not None:
         from formationlab.results.mcap import write_mcap
