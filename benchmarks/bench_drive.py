@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 import formationlab as fl
+from formationlab.robots.arcos.emulator import free_port_range
 from formationlab.robots.drive import drive
 
 
@@ -29,25 +30,6 @@ def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
-
-
-def _free_base(count: int) -> int:
-    rng = np.random.default_rng()
-    for _ in range(100):
-        base = int(rng.integers(20000, 60000 - count))
-        socks = []
-        try:
-            for k in range(count):
-                s = socket.socket()
-                socks.append(s)
-                s.bind(("127.0.0.1", base + k))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError("no free port range")
 
 
 def _serve(kind: str, n: int, where: Any, starts: Any, ready: Any, done: Any, out: Any) -> None:
@@ -98,7 +80,7 @@ def run(kind: str, n: int, seconds: float) -> dict[str, Any]:
     else:
         from formationlab.robots.arcos import ArcosLink
 
-        where = _free_base(n)
+        where = free_port_range(n)
         link = ArcosLink([f"127.0.0.1:{where + i}" for i in range(n)])
     proc = ctx.Process(target=_serve, args=(kind, n, where, starts, ready, done, out))
     proc.start()

@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 import pytest
+from robot_helpers import cli
 
 import formationlab as fl
 from formationlab.cli import main
@@ -184,19 +185,10 @@ def test_a_stop_request_ends_the_run_stops_the_robots_and_writes_the_folder(tmp_
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_ctrl_c_and_sigterm_stop_the_robots_and_write_the_run_folder(tmp_path, sig):
-    cmd = [
-        sys.executable,
-        "-m",
-        "formationlab",
-        "drive",
-        "fig5.10c",
-        "--link",
-        "local",
-        "--out",
-        str(tmp_path),
-    ]
+    cmd = cli("drive fig5.10c --link local --out", tmp_path)
     proc = subprocess.Popen([*cmd, "--no-plots"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(4.0)
+    assert "driving 3 robot(s) over local: Ctrl-C stops them" in proc.stderr.readline()
+    time.sleep(1.0)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 130, err

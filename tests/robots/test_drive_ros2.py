@@ -1,8 +1,6 @@
 """`formationlab drive` over ROS 2 (rmw_zenoh wire format) against the emulator acting as the router."""
 
-import socket
 import subprocess
-import sys
 import time
 
 import numpy as np
@@ -13,27 +11,19 @@ import formationlab as fl
 pytest.importorskip("zenoh", reason="the [robots] extra (eclipse-zenoh) is not installed")
 pytest.importorskip("rosbags", reason="the [robots] extra (rosbags) is not installed")
 
+from robot_helpers import cli, fig510c_start, free_port
+
 from formationlab.results.io import load_result, read_summary
 from formationlab.robots.drive import drive
 from formationlab.robots.ros2 import Ros2Emulator, Ros2Link
 from formationlab.robots.session import drive_to_folder
 
 
-def _free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _start(seed=1):
-    return fl.Simulation(fl.load_scenario("fig5.10c"), seed).start
-
-
 def test_fig510c_over_ros2_forms_the_wedge_and_records_what_the_controller_computed(tmp_path):
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     scenario = fl.load_scenario("fig5.10c")
     names = ["pioneer", "amigo1", "amigo2"]
-    with Ros2Emulator(3, endpoint=endpoint, namespaces=names, starts=_start(), seed=2) as emu:
+    with Ros2Emulator(3, endpoint=endpoint, namespaces=names, starts=fig510c_start(), seed=2) as emu:
         out = drive_to_folder(
             scenario,
             Ros2Link(names, endpoint=endpoint),
@@ -65,26 +55,9 @@ def test_fig510c_over_ros2_forms_the_wedge_and_records_what_the_controller_compu
 
 def test_drive_and_robots_commands_over_ros2(tmp_path):
     """The user's path: `formationlab robots` in one process, `formationlab drive` in another."""
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     emu = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "formationlab",
-            "robots",
-            "--link",
-            "ros2",
-            "--count",
-            "3",
-            "--zenoh",
-            endpoint,
-            "--start",
-            "fig5.10c",
-            "--noise",
-            "0.005",
-            "--seed",
-            "4",
-        ],
+        cli("robots --link ros2 --count 3 --zenoh", endpoint, "--start fig5.10c --noise 0.005 --seed 4"),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -92,24 +65,13 @@ def test_drive_and_robots_commands_over_ros2(tmp_path):
     try:
         assert "emulating 3 ros2 robot(s)" in emu.stdout.readline()
         drive = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "formationlab",
-                "drive",
-                "fig5.10c",
-                "--link",
-                "ros2",
-                "--zenoh",
+            cli(
+                "drive fig5.10c --link ros2 --zenoh",
                 endpoint,
-                "--robots",
-                "robot0,robot1,robot2",
-                "--duration",
-                "4",
-                "--out",
-                str(tmp_path / "run"),
+                "--robots robot0,robot1,robot2 --duration 4 --out",
+                tmp_path / "run",
                 "--no-plots",
-            ],
+            ),
             capture_output=True,
             text=True,
             timeout=60,
@@ -128,9 +90,9 @@ def test_drive_and_robots_commands_over_ros2(tmp_path):
 
 
 def test_killing_the_ros2_robots_mid_drive_exits_3(tmp_path):
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
-    emu = Ros2Emulator(3, endpoint=endpoint, starts=_start()).start()
-    cmd = [sys.executable, "-m", "formationlab", "drive", "fig5.10c", "--link", "ros2", "--zenoh", endpoint]
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    emu = Ros2Emulator(3, endpoint=endpoint, starts=fig510c_start()).start()
+    cmd = cli("drive fig5.10c --link ros2 --zenoh", endpoint)
     cmd += [
         "--robots",
         "robot0,robot1,robot2",
@@ -158,26 +120,15 @@ def test_killing_the_ros2_robots_mid_drive_exits_3(tmp_path):
 
 
 def test_a_namespace_with_no_robot_is_exit_2_naming_it(tmp_path):
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     with Ros2Emulator(2, endpoint=endpoint):
         proc = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "formationlab",
-                "drive",
-                "fig5.10c",
-                "--link",
-                "ros2",
-                "--zenoh",
+            cli(
+                "drive fig5.10c --link ros2 --zenoh",
                 endpoint,
-                "--robots",
-                "robot0,robot1,ghost",
-                "--connect-timeout",
-                "1",
-                "--out",
-                str(tmp_path / "run"),
-            ],
+                "--robots robot0,robot1,ghost --connect-timeout 1 --out",
+                tmp_path / "run",
+            ),
             capture_output=True,
             text=True,
             timeout=60,
@@ -191,9 +142,9 @@ def test_a_namespace_with_no_robot_is_exit_2_naming_it(tmp_path):
 
 def test_an_external_pose_source_replaces_odometry():
     """Motion capture (PoseStamped in the scenario frame) is used as is: a wrong --initial does not matter."""
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     scenario = fl.load_scenario("fig5.10c")
-    start = _start()
+    start = fig510c_start()
     wrong = start + np.array([5.0, -3.0, 1.0])
     names = ["robot0", "robot1", "robot2"]
     with Ros2Emulator(3, endpoint=endpoint, starts=start, pose_topic="/mocap/{ns}/pose") as emu:
@@ -211,19 +162,9 @@ def test_an_external_pose_source_replaces_odometry():
 
 
 def test_sigkill_of_drive_lets_the_ros2_robots_watchdogs_stop_them(tmp_path):
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
-    with Ros2Emulator(3, endpoint=endpoint, starts=_start(), watchdog=0.5) as emu:
-        cmd = [
-            sys.executable,
-            "-m",
-            "formationlab",
-            "drive",
-            "fig5.10c",
-            "--link",
-            "ros2",
-            "--zenoh",
-            endpoint,
-        ]
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    with Ros2Emulator(3, endpoint=endpoint, starts=fig510c_start(), watchdog=0.5) as emu:
+        cmd = cli("drive fig5.10c --link ros2 --zenoh", endpoint)
         cmd += ["--robots", "robot0,robot1,robot2", "--out", str(tmp_path / "run"), "--no-plots"]
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         deadline = time.monotonic() + 20

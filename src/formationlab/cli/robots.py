@@ -143,6 +143,8 @@ def _cmd_drive(args: argparse.Namespace, out: Console, err: Console) -> int:
         task = progress.add_task("cycles", total=None)
 
         def on_cycle(k: int, n_steps: int) -> None:
+            if k == 0:
+                err.print(f"driving {n} robot(s) over {args.link}: Ctrl-C stops them", highlight=False)
             if k % 10 == 0:
                 progress.update(task, completed=k + 1, total=n_steps)
 

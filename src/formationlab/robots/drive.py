@@ -321,7 +321,7 @@ def drive(
     live = {
         "status": status,
         "reason": reason,
-        "cycles": int(k_done),
+        "cycles": int(k_done) - skipped,  # cycles that ran (the record has cycles + skipped samples)
         "late_cycles": late,
         "skipped_cycles": skipped,
         "clipped_commands": clipped,

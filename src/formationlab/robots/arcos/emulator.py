@@ -37,7 +37,7 @@ from formationlab.robots.arcos.params import PARAMS, RobotParams
 from formationlab.robots.kinematics import EmulatedRobot
 from formationlab.robots.link import relative
 
-__all__ = ["ArcosEmulator"]
+__all__ = ["ArcosEmulator", "free_port_range"]
 
 #: Outgoing bytes a connection may hold back before SIPs to it are skipped (the client does not read).
 _MAX_BACKLOG = 1 << 16
@@ -70,6 +70,29 @@ class _Robot:
     origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
     decel: float = 0.0
     rot_decel: float = 0.0
+
+
+def free_port_range(count: int, host: str = "127.0.0.1", tries: int = 200) -> int:
+    """A base port ``P`` with ``P .. P + count - 1`` all free on ``host`` now (for ``--port P``).
+
+    Free at the moment of the call: another program may take one before the emulator binds it.
+    """
+    rng = np.random.default_rng()
+    for _ in range(tries):
+        base = int(rng.integers(20000, 60000 - count))
+        socks: list[socket.socket] = []
+        try:
+            for k in range(count):
+                s = socket.socket()
+                socks.append(s)
+                s.bind((host, base + k))
+            return base
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    raise OSError(f"no {count} free consecutive ports on {host} after {tries} tries")
 
 
 class ArcosEmulator:
