@@ -219,3 +219,27 @@ def test_bad_sweep_files_are_exit_2_naming_the_field(
     assert fragment in err, err
     assert len(err.strip().splitlines()) == 1
     assert not (tmp_path / "out").exists()
+
+
+def test_an_existing_dask_cluster_by_its_scheduler_address(tmp_path: Path) -> None:
+    """``--scheduler tcp://HOST:PORT``: a cluster that was running before the sweep (here on loopback)."""
+    distributed = pytest.importorskip("distributed")
+    _spec_file(tmp_path)
+    assert _cli(tmp_path, "sweep", "s.toml", "--out", "j1", "--jobs", "1").returncode == 0
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None, processes=True
+    ) as cluster:
+        address = cluster.scheduler_address
+        assert address.startswith("tcp://127.0.0.1:")
+        proc = _cli(
+            tmp_path, "sweep", "s.toml", "--out", "remote", "--executor", "dask", "--scheduler", address
+        )
+    assert proc.returncode == 0, proc.stderr
+    table = (tmp_path / "remote" / "results.csv").read_text(encoding="utf-8")
+    assert table == (tmp_path / "j1" / "results.csv").read_text(encoding="utf-8")
+    # and a scheduler that is not there is a one-line exit 2, not a hang
+    proc = _cli(
+        tmp_path, "sweep", "s.toml", "--out", "none", "--executor", "dask", "--scheduler", "tcp://127.0.0.1:9"
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr
