@@ -10,6 +10,7 @@ import pytest
 from hypothesis import Phase, find, given, settings
 from hypothesis import strategies as st
 
+import formationlab as fl
 from formationlab.core.geometry import wrap_angle
 from formationlab.core.models import unicycle_step
 from formationlab.results.bounds import (
@@ -245,3 +246,11 @@ def test_recorded_runs_beat_invalid_variants(scenario_run):
     assert half_turn >= 4
     assert no_wrap >= 2
     assert early >= 1
+
+
+def test_the_summary_counts_the_slot_swaps():
+    """fig5.9d seed 13 swaps slots twice (docs/swarm-control.md): the summary says so; seed 1 has none."""
+    result, summary = fl.run_scenario(fl.load_scenario("fig5.9d"), rng=13)
+    assert summary["swaps"] == sum(e["type"] == "swap" for e in result.events) == 2
+    off = fl.load_scenario("fig5.9d", overrides={"swarm.swap_steps": 0})
+    assert fl.run_scenario(off, rng=13)[1]["swaps"] == 0
