@@ -86,7 +86,7 @@ def test_formation_rejects_bad_trees(parent, match):
     ("kwargs", "match"),
     [
         ({"name": "star"}, "unknown scheme"),
-        ({"name": "wedge", "n_followers": 3}, "4 followers"),
+        ({"name": "star"}, 'scheme = "custom"'),
         ({"name": "ml-line", "n_followers": 0}, "n_followers"),
         ({"name": "ml-line", "spacing": 0.0}, "spacing"),
         ({"name": "ml-line", "side": "up"}, "side"),
@@ -104,3 +104,54 @@ def test_every_scheme_builds():
         form = build_scheme(name, 4)
         assert form.n_robots == 5
         assert np.all(form.offsets[1:, 2] > 0)
+
+
+#: The patterns of any size: slot of follower j (lon, lat-left) from its rank k = ceil(j / 2) and side.
+def _rank_side(n):
+    j = np.arange(1, n + 1)
+    return (j + 1) // 2, np.where(j % 2 == 1, 1, -1)
+
+
+def _pattern_slots(name, n):
+    k, s = _rank_side(n)
+    if name in ("wedge", "wedge-tree"):
+        return np.column_stack([-k, s * k])
+    if name == "line":
+        return np.column_stack([0 * k, s * k])
+    if name == "column":
+        return np.column_stack([-np.arange(1, n + 1), 0 * k])
+    # diamonds: block b behind the one ahead by 2 (its rear vertex), corners (-1, +-1), (-2, 0), (-1, 0)
+    b, i = np.divmod(np.arange(n), 4)
+    corner = np.array([[-1, 1], [-1, -1], [-2, 0], [-1, 0]])[i]
+    return corner + np.column_stack([-2 * b, 0 * b])
+
+
+PATTERNS = ("wedge", "wedge-tree", "diamond", "diamond-tree", "line", "column")
+
+
+@pytest.mark.parametrize("name", PATTERNS)
+@pytest.mark.parametrize("n", [1, 2, 3, 5, 12, 49])
+def test_patterns_of_any_size_have_their_slots(name, n):
+    form = build_scheme(name, n)
+    np.testing.assert_allclose(form.slots()[1:], _pattern_slots(name, n), atol=1e-12)
+    slots = form.slots()
+    gaps = np.linalg.norm(slots[:, None] - slots[None], axis=-1) + np.eye(n + 1) * 9
+    assert gaps.min() >= 1.0 - 1e-12  # no two slots closer than the spacing
+    assert np.all(form.offsets[1:, 2] <= 3.0)  # a tree of local rows: L stays small for any n
+
+
+def test_four_follower_wedge_and_diamond_keep_their_tables():
+    """The five-robot tables of docs/theory.md §4.4, row by row (the reference runs depend on them)."""
+    w = build_scheme("wedge", 4)
+    assert w.parent.tolist() == [-1, 0, 0, 0, 0]
+    np.testing.assert_array_equal(w.offsets[1:], [[1, 0, 2, -1], [1, 0, 2, 1], [1, 0, 3, -2], [1, 0, 3, 2]])
+    dm = build_scheme("diamond", 4)
+    assert dm.parent.tolist() == [-1, 0, 0, 0, 0]
+    np.testing.assert_array_equal(dm.offsets[1:], [[1, 0, 2, -1], [1, 0, 2, 1], [1, 0, 3, 0], [1, 0, 2, 0]])
+
+
+@pytest.mark.parametrize("name", ["wedge", "diamond", "line", "column"])
+def test_a_twelve_follower_pattern_converges(name):
+    scenario = load_scenario("wedge", overrides={"formation.scheme": name, "formation.n_followers": 12})
+    res = Simulation(scenario, 3).run()
+    np.testing.assert_allclose(_in_leader_frame(res.poses[-1]), _pattern_slots(name, 12), atol=1e-3)

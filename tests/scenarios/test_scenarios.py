@@ -366,7 +366,7 @@ BAD_CASES: list[object] = [
         _r('scheme = "wedge"', 'scheme = "wedge"\nside = "right"'),
         "formation.side",
         '"right"',
-        ("only line schemes",),
+        ("only line schemes", 'scheme = "custom"'),
         id="side-on-a-scheme-without-sides",
     ),
     pytest.param(
@@ -481,11 +481,11 @@ BAD_CASES: list[object] = [
     ),
     pytest.param(
         WEDGE,
-        _r("n_followers = 4", "n_followers = 3"),
-        "formation.n_followers",
-        "3",
-        ("4 followers",),
-        id="wedge-three-followers",
+        _r('scheme = "wedge"', 'scheme = "vee"'),
+        "formation.scheme",
+        '"vee"',
+        ('scheme = "custom"', "[[formation.robots]]"),
+        id="unknown-scheme-points-to-custom",
     ),
     pytest.param(
         SL_LINE_2,

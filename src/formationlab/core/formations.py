@@ -11,7 +11,7 @@ All schemes are given in units of a spacing ``d`` (default 1 m) that scales H, K
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -116,9 +116,7 @@ class Formation:
         return np.stack([x, y], axis=-1)
 
 
-def _table(
-    parent: list[int], rows: list[tuple[float, float, float, float]], d: float, name: str
-) -> Formation:
+def _table(parent: list[int], rows: Sequence[Sequence[float]], d: float, name: str) -> Formation:
     off = np.full((len(parent), 4), np.nan)
     off[1:] = np.asarray(rows, dtype=float) * d
     return Formation(parent=np.asarray(parent, dtype=np.int64), offsets=off, name=name)
@@ -174,37 +172,87 @@ def line_52(n: int, d: float = 1.0, side: str = "left") -> Formation:
     return _table(list(range(-1, n)), [(1, 0, 1, r)] * n, d, f"line-{side}")
 
 
-def _fixed_five(name: str, n: int) -> None:
-    if n != 4:
-        raise ValueError(f"scheme {name!r} is defined for 4 followers (5 robots), got n_followers = {n}")
+def _arm(j: int) -> tuple[int, float]:
+    """Rank ``k = ceil(j / 2)`` of follower ``j`` on a two-armed pattern and its side (+1 left, -1 right)."""
+    return (j + 1) // 2, 1.0 if j % 2 == 1 else -1.0
 
 
 def wedge(n: int = 4, d: float = 1.0, side: str = "left") -> Formation:
-    """Five-robot wedge, leader at the apex (docs/theory.md §4.4 proposal); slots (-1, +-1), (-2, +-2)."""
-    _fixed_five("wedge", n)
-    return _table([-1, 0, 0, 0, 0], [(1, 0, 2, -1), (1, 0, 2, 1), (1, 0, 3, -2), (1, 0, 3, 2)], d, "wedge")
+    """Wedge, leader at the apex; slot of rank ``k`` at ``(-k, +-k)`` (odd followers left, even right).
+
+    Ranks 1 and 2 follow the leader with the five-robot table of docs/theory.md §4.4 (``L = k + 1``,
+    ``R = -+k``); every later follower continues its arm as a multi-leader chain: it follows the robot one
+    rank ahead on its side (``j - 2``) with that robot's rank-1 row ``(1, 0, 2, -+1)``.
+    """
+    parent, rows = [-1], []
+    for j in range(1, n + 1):
+        k, s = _arm(j)
+        parent.append(0 if k <= 2 else j - 2)
+        rows.append((1.0, 0.0, k + 1.0, -s * k) if k <= 2 else (1.0, 0.0, 2.0, -s))
+    return _table(parent, rows, d, "wedge")
 
 
 def wedge_tree(n: int = 4, d: float = 1.0, side: str = "left") -> Formation:
-    """Five-robot wedge as a tree (docs/theory.md §4.4): F3 follows F1 and F4 follows F2, all ``L = 2``."""
-    _fixed_five("wedge-tree", n)
-    return _table(
-        [-1, 0, 0, 1, 2], [(1, 0, 2, -1), (1, 0, 2, 1), (1, 0, 2, -1), (1, 0, 2, 1)], d, "wedge-tree"
-    )
+    """Wedge as a tree (docs/theory.md §4.4): rank 1 follows the leader, each later rank the one ahead.
+
+    Every row is ``(1, 0, 2, -+1)``, so each arm is a multi-leader chain of diagonal steps ``(-1, +-1)``.
+    """
+    parent = [-1] + [0 if j <= 2 else j - 2 for j in range(1, n + 1)]
+    return _table(parent, [(1.0, 0.0, 2.0, -_arm(j)[1]) for j in range(1, n + 1)], d, "wedge-tree")
+
+
+#: Rows ``(H, K, L, R)`` of the five-robot diamonds (docs/theory.md §4.4), followers 1..4 of one block.
+_DIAMOND = ((1.0, 0.0, 2.0, -1.0), (1.0, 0.0, 2.0, 1.0), (1.0, 0.0, 3.0, 0.0), (1.0, 0.0, 2.0, 0.0))
+_DIAMOND_TREE = ((1.0, 0.0, 2.0, -1.0), (1.0, 0.0, 2.0, 1.0), (1.0, 0.0, 2.0, 1.0), (1.0, 0.0, 2.0, 0.0))
+
+
+def _diamonds(
+    n: int, rows: tuple[tuple[float, ...], ...], local: tuple[int, ...]
+) -> tuple[list[int], list[tuple[float, ...]]]:
+    """Parents and rows of a column of diamonds.
+
+    Block ``b`` (followers ``4b + 1 .. 4b + 4``) is led by the rear vertex of the block ahead (follower
+    ``4b - 1``; the leader for ``b = 0``). ``local`` names each row's parent inside its block: 0 the
+    block's leader, ``i`` its ``i``-th follower.
+    """
+    parent, out = [-1], []
+    for j in range(1, n + 1):
+        b, i = divmod(j - 1, 4)
+        head = 0 if b == 0 else 4 * b - 1
+        parent.append(head if local[i] == 0 else 4 * b + local[i])
+        out.append(rows[i])
+    return parent, out
 
 
 def diamond(n: int = 4, d: float = 1.0, side: str = "left") -> Formation:
-    """Five-robot diamond, leader at the front vertex (docs/theory.md §4.4 proposal); F3 rear, F4 centre."""
-    _fixed_five("diamond", n)
-    return _table([-1, 0, 0, 0, 0], [(1, 0, 2, -1), (1, 0, 2, 1), (1, 0, 3, 0), (1, 0, 2, 0)], d, "diamond")
+    """Diamonds, leader at the front vertex (docs/theory.md §4.4 proposal): F1 left, F2 right, F3 rear.
+
+    F4 is the centre; further followers form the next diamond behind, led by the rear vertex of the one
+    ahead.
+    """
+    parent, rows = _diamonds(n, _DIAMOND, (0, 0, 0, 0))
+    return _table(parent, rows, d, "diamond")
 
 
 def diamond_tree(n: int = 4, d: float = 1.0, side: str = "left") -> Formation:
-    """Five-robot diamond as a tree (docs/theory.md §4.4): F3 follows F1, the others the leader, L = 2."""
-    _fixed_five("diamond-tree", n)
-    return _table(
-        [-1, 0, 0, 1, 0], [(1, 0, 2, -1), (1, 0, 2, 1), (1, 0, 2, 1), (1, 0, 2, 0)], d, "diamond-tree"
-    )
+    """Diamonds as trees (docs/theory.md §4.4): in each block F3 follows F1, the others the block's head."""
+    parent, rows = _diamonds(n, _DIAMOND_TREE, (0, 0, 1, 0))
+    return _table(parent, rows, d, "diamond-tree")
+
+
+def line(n: int, d: float = 1.0, side: str = "left") -> Formation:
+    """Line abreast centred on the leader: rank ``k`` at ``(0, +-k)``, two multi-leader line chains (E5).
+
+    Follower ``j`` follows the leader (rank 1) or the robot one rank nearer on its side (``j - 2``), with
+    the corrected multi-leader row ``(1, +-1, 1, 0)``.
+    """
+    parent = [-1] + [0 if j <= 2 else j - 2 for j in range(1, n + 1)]
+    return _table(parent, [(1.0, _arm(j)[1], 1.0, 0.0) for j in range(1, n + 1)], d, "line")
+
+
+def column(n: int, d: float = 1.0, side: str = "left") -> Formation:
+    """Column behind the leader: the multi-leader column chain (section 2.3.4), slot ``(-j, 0)``."""
+    return _table(list(range(-1, n)), [(0.0, 0.0, 1.0, 0.0)] * n, d, "column")
 
 
 SchemeBuilder = Callable[[int, float, str], Formation]
@@ -227,6 +275,8 @@ SCHEMES: dict[str, SchemeBuilder] = {
     "wedge-tree": wedge_tree,
     "diamond": diamond,
     "diamond-tree": diamond_tree,
+    "line": line,
+    "column": column,
 }
 
 
@@ -239,7 +289,10 @@ def build_scheme(name: str, n_followers: int, spacing: float = 1.0, side: str = 
         For an unknown name, ``n_followers < 1``, ``spacing <= 0`` or a bad ``side``.
     """
     if name not in SCHEMES:
-        raise ValueError(f"unknown scheme {name!r}; allowed: {', '.join(SCHEMES)}")
+        raise ValueError(
+            f"unknown scheme {name!r}; allowed: {', '.join(SCHEMES)}; any other tree: "
+            'scheme = "custom" with [[formation.robots]] rows (docs/schemes.md)'
+        )
     if n_followers < 1:
         raise ValueError(f"n_followers = {n_followers} must be >= 1")
     if not spacing > 0:

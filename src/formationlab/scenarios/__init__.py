@@ -704,10 +704,14 @@ def _tuning(tab: TableReader) -> TuningSpec:
 
 
 def _formation(tab: TableReader) -> Formation:
-    scheme = tab.string("scheme", choices=(*SCHEMES, "custom"))
+    scheme = tab.string("scheme")
+    custom = 'any other tree: scheme = "custom" with [[formation.robots]] tables (docs/schemes.md)'
+    if scheme not in (*SCHEMES, "custom"):
+        allowed = ", ".join(f'"{c}"' for c in (*SCHEMES, "custom"))
+        tab.fail("scheme", scheme, f"allowed: {allowed}; {custom}")
     side = tab.string("side", "left", choices=("left", "right"))
     if tab.has("side") and scheme not in SIDED_SCHEMES:
-        tab.fail("side", side, f"only line schemes have a side: {', '.join(SIDED_SCHEMES)}")
+        tab.fail("side", side, f"only line schemes have a side: {', '.join(SIDED_SCHEMES)}; {custom}")
     spacing = tab.number("spacing", 1.0, gt=0.0, le=MAX_SPACING, what="spacing d [m]")
     robots = tab.tables("robots")
     if scheme != "custom":
