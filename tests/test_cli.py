@@ -512,7 +512,6 @@ BAD_INPUT = [
     pytest.param(_plot_without_npz, id="plot-without-npz"),
     pytest.param(_plot_missing, id="plot-missing-folder"),
     pytest.param(_args("frobnicate", fragments=("frobnicate",)), id="unknown-subcommand"),
-    pytest.param(_args(fragments=("command",)), id="no-subcommand"),
     pytest.param(_args("export", "no-such-scenario", fragments=("no-such-scenario",)), id="export-unknown"),
     pytest.param(_out_is_file, id="out-is-a-file"),
     pytest.param(

@@ -8,28 +8,26 @@ line, no traceback); 3 when ``drive`` stopped the robots because a pose went sta
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path as FsPath
-from typing import Any
 
 from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
 from formationlab import __version__
 from formationlab.cli._common import (
     InputError,
     _arg,
-    _folder,
     _named_input,
     _Parser,
-    _positive_int,
     _ProgressBar,
     _run_folder,
     _table,
     _tables,
     _user_input,
 )
+from formationlab.cli.compare import _add_compare, _cmd_compare
 from formationlab.cli.robots import _add_drive, _add_robots, _cmd_drive, _cmd_robots
 from formationlab.cli.seeing import _add_animate, _animate, _cmd_animate, _cmd_export
 from formationlab.cli.sweep import _add_sweep, _cmd_sweep, _show_sweep
@@ -37,11 +35,9 @@ from formationlab.experiments.overrides import (
     duration_value,
     number_value,
     parse_overrides,
-    parse_variants,
     seed_value,
-    tuning_variants,
 )
-from formationlab.experiments.rundir import check_folder, check_output_file, titled, write_run
+from formationlab.experiments.rundir import check_output_file, titled, write_run
 from formationlab.optim.pso import CLERC_KENNEDY
 from formationlab.results.io import SUMMARY_FILE, load_result, read_summary
 from formationlab.scenarios import ScenarioError, builtin_names, load_scenario
@@ -95,28 +91,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--c2", type=_arg(number_value("--c2")), default=CLERC_KENNEDY[2], help="c2_max (personal best)"
     )
     stab.add_argument("--plot", type=FsPath, help="draw both regions with the point marked into this PNG")
-
-    cmp_ = sub.add_parser("compare", help="run a scenario under several tunings or settings and seeds")
-    cmp_.add_argument("scenario", help="built-in name or FILE.toml")
-    cmp_.add_argument(
-        "--tuning",
-        help="comma-separated tuning modes, e.g. fixed,literal,one-step,offline (default: the file's)",
-    )
-    cmp_.add_argument(
-        "--vary",
-        metavar="FIELD=V1,V2",
-        help="compare values of another field instead, e.g. --vary tuning.box=[0.1,2],[0.2,2]",
-    )
-    cmp_.add_argument("--seeds", default="0-4", help="seeds, e.g. 0-9 or 1,4,7 (default 0-4)")
-    cmp_.add_argument(
-        "--set", action="append", default=[], metavar="FIELD=VALUE", help="override for every run"
-    )
-    cmp_.add_argument(
-        "--out", type=_folder, help="folder for compare.json and compare.csv (default runs/compare-NAME)"
-    )
-    cmp_.add_argument(
-        "--jobs", type=_arg(_positive_int("--jobs")), default=1, help="local processes (default 1)"
-    )
+    _add_compare(sub)
 
     export = sub.add_parser(
         "export", help="print a built-in scenario's TOML, or write a run folder as MCAP (Foxglove) or CSV"
@@ -129,6 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     show = sub.add_parser("show", help="print a run's summary and claims")
     show.add_argument("run_dir", type=FsPath)
+    show.add_argument("--json", action="store_true", help="print summary.json (or a sweep's rows) as JSON")
 
     plot = sub.add_parser("plot", help="(re)draw a run's plots")
     plot.add_argument("run_dir", type=FsPath)
@@ -177,10 +153,13 @@ def _cmd_run(args: argparse.Namespace, out: Console, err: Console) -> int:
 
 
 def _cmd_show(args: argparse.Namespace, out: Console) -> int:
-    if _show_sweep(args.run_dir, out):
+    if _show_sweep(args.run_dir, out, as_json=args.json):
         return 0
     with _user_input():
         summary = read_summary(args.run_dir)
+    if args.json:  # for scripts: plain JSON on stdout, no table, no markup
+        print(json.dumps(summary, indent=2, allow_nan=False))
+        return 0
     try:
         tables = _tables(summary)
     except (TypeError, KeyError, ValueError, IndexError) as exc:
@@ -223,65 +202,14 @@ def _cmd_pso_stability(args: argparse.Namespace, out: Console) -> int:
     return 0
 
 
-def _cmd_compare(args: argparse.Namespace, out: Console, err: Console) -> int:
-    from formationlab.experiments.compare import (
-        aggregate,
-        compare,
-        compare_columns,
-        parse_seeds,
-        write_compare,
-    )
-
-    try:
-        seeds = parse_seeds(args.seeds)
-    except ValueError as exc:
-        raise InputError(f"--seeds = {exc}") from None
-    if args.tuning is not None and args.vary is not None:
-        raise InputError("--tuning and --vary: give one of them")
-    variants: list[dict[str, Any]] = [{}]
-    with _named_input():
-        overrides = parse_overrides(args.set)
-        if args.tuning is not None:
-            variants = tuning_variants(args.tuning)
-        elif args.vary is not None:
-            variants = parse_variants(args.vary)
-    for variant in variants:  # validate every variant before the first run
-        load_scenario(args.scenario, overrides={**overrides, **variant})
-    name = load_scenario(args.scenario, overrides=overrides).name
-    out_dir: FsPath = args.out or FsPath("runs") / f"compare-{name}"
-    with _user_input():
-        check_folder(out_dir)
-    progress = Progress(
-        TextColumn(f"compare {name}"),
-        BarColumn(),
-        TextColumn("{task.completed}/{task.total} runs"),
-        TimeRemainingColumn(),
-        console=err,
-        transient=True,
-    )
-    with progress:
-        task = progress.add_task("runs", total=len(variants) * len(seeds))
-        rows = compare(
-            args.scenario,
-            variants,
-            seeds,
-            overrides=overrides,
-            callback=lambda done, total: progress.update(task, completed=done),
-            jobs=args.jobs,
-        )
-    summary = aggregate(rows)
-    title = f"{name}: {len(seeds)} seeds ({args.seeds}) per variant; medians over runs"
-    headers, cells = compare_columns(summary)
-    out.print(_table(title, headers, cells))
-    written = write_compare(out_dir, rows, summary)
-    out.print(f"wrote {', '.join(str(p) for p in written)}")
-    return 0
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``formationlab`` command; returns the exit code."""
     out = Console()
     err = Console(stderr=True)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if not argv:  # a bare 'formationlab': what it can do, as argparse would print it
+        print(build_parser().format_help(), end="", file=sys.stderr)
+        return 2
     try:
         args = build_parser().parse_args(argv)
         if args.command == "list":

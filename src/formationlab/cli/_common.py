@@ -3,18 +3,21 @@
 from __future__ import annotations
 
 import argparse
+import math
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path as FsPath
 from typing import Any, NoReturn
 
+from rich import box
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from formationlab.experiments.rundir import check_duration, check_folder, check_reuse
-from formationlab.results.summary import claim_rows, formation_rows, live_rows, summary_rows
+from formationlab.results.summary import formation_rows, live_rows, summary_rows
 from formationlab.scenarios import ScenarioError
 from formationlab.sim.loop import Progress as SimProgress
 
@@ -62,7 +65,9 @@ def _run_folder(args: argparse.Namespace, scenario: Any, seed: int) -> FsPath:
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
-        raise InputError(f"{self.prog}: {message}")
+        # one line, "formationlab: error: run: argument --seed: ...": the command once, not twice
+        command = self.prog.removeprefix("formationlab").strip()
+        raise InputError(f"{command}: {message}" if command else message)
 
 
 def _arg(parse: Any) -> Any:
@@ -100,6 +105,98 @@ def _table(title: str, columns: Sequence[str], rows: Sequence[Sequence[str]], **
     return table
 
 
+def _holds(value: float, compare: str, threshold: float) -> bool:
+    return not math.isnan(value) and (value < threshold if compare == "<" else value > threshold)
+
+
+def claim_value(value: float | None, compare: str, threshold: float) -> str:
+    """A claim's value with the digits that show its verdict: ``0.99996`` against ``< 1``, never ``1``.
+
+    Four significant digits, more while the shown number would read as the other verdict or as the
+    threshold itself.
+    """
+    if value is None:
+        return "n/a"
+    for digits in range(4, 18):
+        text = f"{value:.{digits}g}"
+        shown = float(text)
+        if _holds(shown, compare, threshold) == _holds(value, compare, threshold) and (
+            shown != threshold or value == threshold
+        ):
+            return text
+    return repr(value)
+
+
+def _claim_rows(summary: dict[str, Any]) -> list[list[str]]:
+    """Rows ``id, claim, value, check, result`` of a summary's claims (result with rich markup)."""
+    rows = []
+    for c in summary.get("claims") or []:
+        compare, threshold = str(c.get("compare", "<")), float(c["threshold"])
+        value = None if c["value"] is None else float(c["value"])
+        verdict = "[green]pass[/green]" if c["passed"] else "[red]FAIL[/red]"
+        rows.append(
+            [
+                str(c["id"]),
+                str(c["text"]),
+                claim_value(value, compare, threshold),
+                f"{compare} {threshold:g}",
+                verdict,
+            ]
+        )
+    return rows
+
+
+#: Short headers for tables too wide for the terminal, with their meaning for the legend below.
+SHORT_HEADERS: dict[str, tuple[str, str]] = {
+    "reached": ("reach", "runs that reached their slots"),
+    "establishment [s]": ("est", "establishment time [s]"),
+    "lower bound [s]": ("LB", "its lower bound [s]"),
+    "mean err last 30 s [m]": ("err30", "mean error over the last 30 s [m]"),
+    "overlap runs": ("ovl", "runs with an overlap"),
+    "min separation [m]": ("sep", "minimum separation [m]"),
+    "dead-locks": ("DL", "dead-locks"),
+    "duplicate slots": ("dup", "duplicate slots"),
+    "claims passed": ("claims", "claims passed"),
+    "settle time [s]": ("settle", "settling time [s]"),
+    "max err after settle [m]": ("maxerr", "max error after settling [m]"),
+    "(2.18) violations": ("ZD", "zero-dynamics (2.18) violations"),
+    "fallbacks": ("fb", "tuning fallbacks"),
+}
+
+
+def _fitted_table(title: str, headers: Sequence[str], rows: Sequence[Sequence[str]], width: int) -> Table:
+    """A table whose cells are never cut to an ellipsis.
+
+    The variants' common ``FIELD=`` goes into the first header; when the full headers do not fit
+    ``width``, short ones replace them, explained in a legend below the table.
+    """
+    headers, rows = list(headers), [list(r) for r in rows]
+    labels = [r[0] for r in rows]
+    prefix = labels[0] if labels else ""
+    while any(not lab.startswith(prefix) for lab in labels):
+        prefix = prefix[:-1]
+    prefix = prefix[: prefix.rfind("=") + 1] if "=" in prefix and "," not in prefix else ""
+    if prefix:
+        headers[0] = prefix[:-1]
+        rows = [[r[0][len(prefix) :], *r[1:]] for r in rows]
+    cells = [max((len(r[i]) for r in rows), default=0) for i in range(len(headers))]
+    full = sum(max(c, len(h)) for c, h in zip(cells, headers, strict=True)) + 3 * len(headers) + 1
+    legend = []
+    if full > width:
+        for i, h in enumerate(headers):
+            if h in SHORT_HEADERS:
+                headers[i], meaning = SHORT_HEADERS[h]
+                legend.append(f"{headers[i]}: {meaning}")
+    compact = {"box": box.SIMPLE_HEAD, "show_edge": False, "collapse_padding": True, "pad_edge": False}
+    kw: dict[str, Any] = {} if full <= width else compact
+    table = Table(title=title, caption=escape("; ".join(legend)) or None, caption_justify="left", **kw)
+    for i, (h, c) in enumerate(zip(headers, cells, strict=True)):
+        table.add_column(escape(h), overflow="fold", min_width=min(max(c, len(h)) if i == 0 else c, 24))
+    for row in rows:
+        table.add_row(*row)
+    return table
+
+
 def _tables(summary: dict[str, Any]) -> list[Table]:
     """The summary, the formation (leader-follower runs) and the claims of a run, as tables."""
     tables = [_table("summary", ("field", "value"), summary_rows(summary), show_header=False)]
@@ -112,7 +209,7 @@ def _tables(summary: dict[str, Any]) -> list[Table]:
     if live is not None:
         tables.append(_table("live run: timing and link", ("field", "value"), live, show_header=False))
     if summary.get("claims"):
-        tables.append(_table("claims", ("id", "claim", "value", "check", "result"), claim_rows(summary)))
+        tables.append(_table("claims", ("id", "claim", "value", "check", "result"), _claim_rows(summary)))
     return tables
 
 
@@ -137,6 +234,7 @@ class _ProgressBar:
                 TimeRemainingColumn(),
                 console=self.console,
                 transient=True,
+                disable=not self.console.is_terminal,  # piped: no bar, and no blank line where it was
             )
             self.bar.start()
             self.task = self.bar.add_task(self.label, total=p.n_steps, t=p.t)

@@ -138,6 +138,7 @@ def _cmd_drive(args: argparse.Namespace, out: Console, err: Console) -> int:
         TimeRemainingColumn(),
         console=err,
         transient=True,
+        disable=not err.is_terminal,  # piped: no bar, and no blank line where it was
     )
     with progress:
         task = progress.add_task("cycles", total=None)

@@ -45,6 +45,7 @@ def _cmd_sweep(args: argparse.Namespace, out: Console, err: Console) -> int:
         _SteadyEta(),
         console=err,
         transient=True,
+        disable=not err.is_terminal,  # piped: no bar, and no blank line where it was
     )
     with bar:
         task = bar.add_task("runs", total=len(spec.tasks), start_done=0)
@@ -81,12 +82,19 @@ class _SteadyEta(ProgressColumn):
         return Text(f"eta {int(left) // 3600}:{int(left) // 60 % 60:02d}:{int(left) % 60:02d}")
 
 
-def _show_sweep(run_dir: FsPath, out: Console) -> bool:
-    """Print a sweep folder's table, grouped by the varied fields; False when ``run_dir`` is not one."""
+def _show_sweep(run_dir: FsPath, out: Console, *, as_json: bool = False) -> bool:
+    """Print a sweep folder's table, grouped by the varied fields; False when ``run_dir`` is not one.
+
+    With ``as_json``: the sweep's record and rows as one JSON object instead.
+    """
     if not (run_dir / "sweep.json").is_file():
         return False
     from formationlab.experiments.sweep import format_sweep, read_sweep
 
+    if as_json:
+        record, rows = read_sweep(run_dir)
+        print(json.dumps({"sweep": record, "rows": rows}, indent=2, default=str))
+        return True
     for line in format_sweep(*read_sweep(run_dir), width=min(out.width, 120)):
         out.print(line, markup=False, highlight=False, overflow="ignore", crop=False)
     return True

@@ -49,6 +49,7 @@ from formationlab.scenarios._reader import (
     MAX_NUMBER,
     ScenarioError,
     TableReader,
+    did_you_mean,
     finite_number,
     read_text_file,
 )
@@ -214,10 +215,19 @@ def builtin_names() -> list[str]:
     return sorted(p.name[: -len(".toml")] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
+def _builtin_hint(name: str) -> str:
+    """The built-in names close to ``name`` (all of them when none is close)."""
+    names = builtin_names()
+    near = did_you_mean(name, names)
+    if near:
+        return f"{near}('formationlab list' shows all {len(names)} built-in scenarios)"
+    return f"built-in: {', '.join(names)}"
+
+
 def builtin_text(name: str) -> str:
     """TOML text of a built-in scenario."""
     if name not in builtin_names():
-        raise ScenarioError(f"unknown scenario {name!r}; built-in: {', '.join(builtin_names())}")
+        raise ScenarioError(f"unknown scenario {name!r}; {_builtin_hint(name)}")
     return resources.files(__package__).joinpath(_BUILTIN, f"{name}.toml").read_text(encoding="utf-8")
 
 
@@ -241,8 +251,7 @@ def load_scenario(name_or_path: str | FsPath, overrides: Mapping[str, Any] | Non
     path = FsPath(name_or_path)
     if path.suffix.lower() != ".toml" and not path.exists():
         raise ScenarioError(
-            f"{text_name}: not a built-in scenario and not a .toml file; "
-            f"built-in: {', '.join(builtin_names())}"
+            f"{text_name}: not a built-in scenario and not a .toml file; {_builtin_hint(text_name)}"
         )
     text = read_text_file(path)
     return parse_scenario(text, source=str(path), default_name=path.stem, overrides=overrides)
@@ -708,7 +717,7 @@ def _formation(tab: TableReader) -> Formation:
     custom = 'any other tree: scheme = "custom" with [[formation.robots]] tables (docs/schemes.md)'
     if scheme not in (*SCHEMES, "custom"):
         allowed = ", ".join(f'"{c}"' for c in (*SCHEMES, "custom"))
-        tab.fail("scheme", scheme, f"allowed: {allowed}; {custom}")
+        tab.fail("scheme", scheme, f"{did_you_mean(scheme, list(SCHEMES))}allowed: {allowed}; {custom}")
     side = tab.string("side", "left", choices=("left", "right"))
     if tab.has("side") and scheme not in SIDED_SCHEMES:
         tab.fail("side", side, f"only line schemes have a side: {', '.join(SIDED_SCHEMES)}; {custom}")

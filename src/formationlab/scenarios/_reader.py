@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import difflib
 import json
 import math
 import os
@@ -93,6 +94,18 @@ def show(value: Any) -> str:
     if isinstance(value, list):
         return "[" + ", ".join(show(v) for v in value) + "]"
     return str(value)
+
+
+def did_you_mean(name: str, choices: Sequence[str]) -> str:
+    """``"did you mean A, B? "`` for the choices that start with ``name`` or are close to it, else ``""``.
+
+    >>> did_you_mean("fig5.1", ["fig5.1a", "fig5.1b", "fig5.2a"])
+    'did you mean fig5.1a, fig5.1b? '
+    """
+    near = [c for c in choices if name and c.startswith(name)]
+    near = [c for c in near if len(c) == min(map(len, near))]  # fig5.1 -> fig5.1a, not fig5.10a
+    near = near or difflib.get_close_matches(name, list(choices), n=3, cutoff=0.75)
+    return f"did you mean {', '.join(near[:6])}? " if near else ""
 
 
 class TableReader:
@@ -190,7 +203,7 @@ class TableReader:
         if not isinstance(v, str):
             self.fail(key, v, "expected a string")
         if choices is not None and v not in choices:
-            self.fail(key, v, "allowed: " + ", ".join(f'"{c}"' for c in choices))
+            self.fail(key, v, did_you_mean(v, choices) + "allowed: " + ", ".join(f'"{c}"' for c in choices))
         return str(v)
 
     def numbers(
