@@ -46,7 +46,9 @@ LF_ROWS = [
 ]
 
 
-@pytest.mark.parametrize(("columns", "rows"), [(SWARM_COLUMNS, SWARM_ROWS), (LEADER_FOLLOWER_COLUMNS, LF_ROWS)])
+@pytest.mark.parametrize(
+    ("columns", "rows"), [(SWARM_COLUMNS, SWARM_ROWS), (LEADER_FOLLOWER_COLUMNS, LF_ROWS)]
+)
 def test_compare_tables_fit_80_columns_and_cut_no_cell(columns, rows):
     headers = [h for h, _ in columns]
     text = _render(_fitted_table("a title", headers, rows, width=80), 80)
@@ -77,7 +79,8 @@ def test_unknown_scenario_suggests_the_near_names(capsys):
     err = capsys.readouterr().err
     assert len(err.splitlines()) == 1
     assert "did you mean fig5.1a, fig5.1b?" in err
-    assert "fig5.10a" not in err and "deadlock-headon" not in err
+    assert "fig5.10a" not in err
+    assert "deadlock-headon" not in err
     assert main(["run", "fig58c"]) == 2
     assert "fig5.8c" in capsys.readouterr().err
 
@@ -91,7 +94,8 @@ def test_bare_command_prints_usage(capsys):
     assert main([]) == 2
     err = capsys.readouterr().err
     assert err.startswith("usage: formationlab")
-    assert "compare" in err and "error" not in err
+    assert "compare" in err
+    assert "error" not in err
 
 
 def test_argument_errors_name_the_command_once(capsys):
