@@ -21,6 +21,7 @@ from formationlab.cli._common import (
     _arg,
     _named_input,
     _Parser,
+    _positive_int,
     _ProgressBar,
     _run_folder,
     _table,
@@ -108,6 +109,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     plot = sub.add_parser("plot", help="(re)draw a run's plots")
     plot.add_argument("run_dir", type=FsPath)
+    plot.add_argument("--window", metavar="T0:T1", help="only this time span [s], e.g. 20:60")
+    plot.add_argument("--zoom", metavar="F|X0:X1,Y0:Y1", help="a factor around the motion, or a box [m]")
+    plot.add_argument("--dpi", type=_arg(_positive_int("--dpi", 10)), default=120, help="dots per inch")
+    plot.add_argument("--format", choices=("png", "svg", "pdf"), default="png", help="file format")
     _add_drive(sub)
     _add_robots(sub)
     _add_sweep(sub)
@@ -179,7 +184,15 @@ def _cmd_plot(args: argparse.Namespace, out: Console) -> int:
         result = load_result(args.run_dir)
     except (FileNotFoundError, ValueError, KeyError) as exc:
         raise InputError(str(exc)) from None
-    written = save_plots(titled(result), args.run_dir)
+    from formationlab.viz.frames import parse_window
+    from formationlab.viz.plots import parse_zoom
+
+    with _user_input():
+        window = (None, None) if args.window is None else parse_window(args.window)
+        zoom = None if args.zoom is None else parse_zoom(args.zoom)
+        written = save_plots(
+            titled(result), args.run_dir, window=window, zoom=zoom, dpi=args.dpi, fmt=args.format
+        )
     out.print(f"wrote {', '.join(str(p) for p in written)}")
     return 0
 
