@@ -24,6 +24,7 @@ LAYERS = [
     "viz",
     "experiments",
     "robots",
+    "envs",
     "cli",
 ]
 

@@ -50,8 +50,10 @@ def test_crowded_plan_view_fits_the_motion_and_keeps_the_legend_outside(crowd):
     site = float(result.meta["site"])
     (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
     motion = np.concatenate([result.poses[..., :2], result["slots"][..., :2]], axis=1).reshape(-1, 2)
-    assert x0 <= motion[:, 0].min() and x1 >= motion[:, 0].max()
-    assert y0 <= motion[:, 1].min() and y1 >= motion[:, 1].max()
+    assert x0 <= motion[:, 0].min()
+    assert x1 >= motion[:, 0].max()
+    assert y0 <= motion[:, 1].min()
+    assert y1 >= motion[:, 1].max()
     assert (x1 - x0) * (y1 - y0) < 0.5 * (2 * site) ** 2  # not the whole site
     legend = ax.get_legend().get_window_extent()
     assert legend.x0 >= ax.get_window_extent().x1  # beside the data, not on it
