@@ -11,14 +11,14 @@ from formationlab.envs import FormationEnv, FormationParallelEnv
 def episode(env: FormationEnv, policy: str, seed: int = 1) -> float:
     """Total reward of one episode; ``policy`` is "random" or "scripted" (the scenario's own controller)."""
     rng = np.random.default_rng(seed)
-    obs, info = env.reset(seed=seed)
+    _, info = env.reset(seed=seed)
     total, done = 0.0, False
     while not done:
         if policy == "scripted":
             action = env.scripted_action()
         else:
             action = rng.uniform(env.action_space.low, env.action_space.high).astype(np.float32)
-        obs, reward, terminated, truncated, info = env.step(action)
+        _, reward, terminated, truncated, info = env.step(action)
         total, done = total + reward, terminated or truncated
     print(f"{policy:8s} total reward {total:9.1f}; last terms {info['reward_terms']}")
     return total
