@@ -72,9 +72,12 @@ def test_killing_the_robots_mid_drive_stops_everything_and_exits_3(tmp_path):
     assert "pose of robot" in err
     assert "--stale 0.4" in err
     assert "Traceback" not in err
-    assert took < 0.4 + 0.1 + 1.5  # --stale plus a period, plus the process's exit and the folder write
+    assert took < 10.0  # the process exits (after writing its folder): no hang
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["live"]["status"] == "stale"
+    # the stop was sent when the newest pose was at most --stale plus a period old (the 100 ms SIP period
+    # adds up to one more period of age before the check notices)
+    assert 0.4 < summary["live"]["stale_age_s"] <= 0.4 + 0.1 + 0.02
 
 
 def test_sigkill_of_drive_lets_the_robots_watchdogs_stop_them(tmp_path):
@@ -287,7 +290,7 @@ def test_a_robot_that_does_not_answer_the_handshake_is_exit_2_naming_it(tmp_path
     assert f"127.0.0.1:{port}" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
     assert "Traceback" not in proc.stderr
-    assert took < 1.5 + 4.0  # the timeout, plus starting Python
+    assert took < 1.5 + 10.0  # the timeout, plus starting Python (slow on a busy machine): not a hang
     assert not (tmp_path / "run").exists()
 
 

@@ -115,8 +115,10 @@ def test_killing_the_ros2_robots_mid_drive_exits_3(tmp_path):
     assert proc.returncode == 3, err
     assert "pose of robot" in err
     assert "Traceback" not in err
-    assert time.monotonic() - gone < 0.3 + 0.1 + 1.5
-    assert read_summary(tmp_path / "run")["live"]["status"] == "stale"
+    assert time.monotonic() - gone < 10.0  # no hang
+    live = read_summary(tmp_path / "run")["live"]
+    assert live["status"] == "stale"
+    assert 0.3 < live["stale_age_s"] <= 0.3 + 0.1 + 0.02  # --stale plus a period
 
 
 def test_a_namespace_with_no_robot_is_exit_2_naming_it(tmp_path):

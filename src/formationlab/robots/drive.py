@@ -218,6 +218,7 @@ def drive(
         "pose_age": np.zeros((n_steps, n)),
     }
     status, reason = "done", f"drove {horizon:g} s"
+    stale_age: float | None = None  # how old the stale pose was when the loop stopped the robots
     k_done = 0  # rows of poses recorded
     clipped = late = skipped = 0
     source: PoseSource = link if poses is None else poses
@@ -264,6 +265,7 @@ def drive(
                     if not (ages <= stale).all():
                         i = int(np.argmax(ages))
                         what = "never reported" if not math.isfinite(ages[i]) else f"is {ages[i]:.2f} s old"
+                        stale_age = float(ages[i])
                         status, reason = (
                             "stale",
                             f"pose of robot {i} ({source.names[i]}) {what} at t = {k * dt:.2f} s"
@@ -321,6 +323,7 @@ def drive(
     live = {
         "status": status,
         "reason": reason,
+        "stale_age_s": stale_age,
         "cycles": int(k_done) - skipped,  # cycles that ran (the record has cycles + skipped samples)
         "late_cycles": late,
         "skipped_cycles": skipped,
