@@ -29,6 +29,7 @@ from formationlab._typing import BoolArray, FloatArray, RngLike
 
 __all__ = [
     "CHAPTER_C_MAX",
+    "BOUNDARIES",
     "CLERC_KENNEDY",
     "PSOOptions",
     "PSOResult",
@@ -48,6 +49,10 @@ CLERC_KENNEDY = (0.7298, 1.49618, 1.49618)
 _WARNED: set[tuple[float, float, float]] = set()
 #: The chapter's acceleration bound (section 3.3).
 CHAPTER_C_MAX = 2.0
+#: What happens to a particle component that leaves the box (``PSOOptions.boundary``): ``clip`` puts it
+#: on the bound; ``reflect`` mirrors it back into the box and reverses that velocity component;
+#: ``random`` re-draws it uniformly in the box; ``periodic`` wraps it around (the box is a torus).
+BOUNDARIES: tuple[str, ...] = ("clip", "reflect", "random", "periodic")
 
 
 @dataclass(frozen=True)
@@ -69,6 +74,8 @@ class PSOOptions:
     max_reinit : int
         How many times infeasible initial particles are re-drawn before the run starts (the chapter's
         "until all satisfy" needs a cap, docs/theory.md §7.3 item 5).
+    boundary : str
+        One of :data:`BOUNDARIES`. ``clip`` (the default) is what every built-in scenario uses.
     """
 
     n_particles: int = 20
@@ -78,8 +85,11 @@ class PSOOptions:
     c2_max: float = CLERC_KENNEDY[2]
     v_clamp: float = 0.5
     max_reinit: int = 10
+    boundary: str = "clip"
 
     def __post_init__(self) -> None:
+        if self.boundary not in BOUNDARIES:
+            raise ValueError(f"boundary = {self.boundary!r}: allowed {', '.join(BOUNDARIES)}")
         if self.n_particles < 1:
             raise ValueError(f"n_particles = {self.n_particles} must be >= 1")
         if self.max_iter < 1:
@@ -238,6 +248,7 @@ def minimize(
     violation: Cost | None = None,
     init: ArrayLike | None = None,
     callback: Callable[[int, FloatArray, FloatArray], bool | None] | None = None,
+    boundary: str | None = None,
 ) -> PSOResult:
     """Minimise ``cost`` over a box with a particle swarm, for one or ``B`` problems at once.
 
@@ -261,12 +272,17 @@ def minimize(
         Seed particles (warm start), clipped to the box; the other ``P - k`` are drawn uniformly.
     callback : callable, optional
         ``callback(iteration, g_best (B, D), g_fit (B,))`` after every iteration; returning True stops.
+    boundary : str, optional
+        One of :data:`BOUNDARIES`; overrides ``options.boundary``.
 
     Returns
     -------
     PSOResult
     """
     opt = options or PSOOptions()
+    rule = opt.boundary if boundary is None else boundary
+    if rule not in BOUNDARIES:
+        raise ValueError(f"boundary = {rule!r}: allowed {', '.join(BOUNDARIES)}")
     lo, hi, single = _as_batch(lower, upper)
     n_swarms, dim = lo.shape
     n_p = opt.n_particles
@@ -312,6 +328,9 @@ def minimize(
     fb_rank = np.full(n_swarms, np.inf)
     rows = np.arange(n_swarms)
     n_draws = 2 if feasible is None else 3  # r1, r2 of (3.1), and fresh draws for infeasible particles
+    k_redraw = n_draws  # draws for components leaving the box under the ``random`` rule
+    n_draws += rule == "random"
+    flat = width3 <= 0  # a zero-width box dimension: every rule puts the particle on the bound
     n_moves = opt.max_iter - 1
     # Without a callback every iteration runs, so the draws of several iterations can be made at once, in
     # chunks of at most CHUNK_DOUBLES numbers: the same numbers in the same order as one draw per iteration
@@ -375,7 +394,7 @@ def minimize(
         vel = np.minimum(np.maximum(vel, neg_vmax), vmax)
         if not all_found:  # a swarm with no feasible particle yet waits for its re-drawn ones
             vel[~np.isfinite(gfit)] = 0.0
-        x = np.minimum(np.maximum(x + vel, lo3), hi3)
+        x = _bounded(rule, x + vel, vel, lo3, hi3, width3, flat, r[:, k_redraw] if rule == "random" else None)
         if ok is not None and not ok.all():  # infeasible particles are re-drawn (docs/theory.md §7.2 step 6)
             bad = ~ok
             x[bad] = (lo3 + r[:, 2] * width3)[bad]
@@ -397,6 +416,35 @@ def minimize(
             verdict.stable,
         )
     return PSOResult(x_out, f_out, nit, nit * n_p, success, ~success, message, verdict.stable)
+
+
+def _bounded(
+    rule: str,
+    y: FloatArray,
+    vel: FloatArray,
+    lo3: FloatArray,
+    hi3: FloatArray,
+    width3: FloatArray,
+    flat: BoolArray,
+    u: FloatArray | None,
+) -> FloatArray:
+    """New positions ``y`` brought back into the box by ``rule``; ``vel`` is updated in place (reflect)."""
+    if rule == "clip":
+        return np.minimum(np.maximum(y, lo3), hi3)
+    if rule == "random":
+        assert u is not None
+        out = (y < lo3) | (y > hi3)
+        return np.where(out, lo3 + u * width3, y)
+    safe = np.where(flat, 1.0, width3)
+    if rule == "periodic":
+        wrapped = lo3 + np.mod(y - lo3, safe)
+    else:  # reflect: fold onto [lo, lo + 2 width) and mirror the upper half
+        t = np.mod(y - lo3, 2.0 * safe)
+        mirrored = t > safe
+        wrapped = lo3 + np.where(mirrored, 2.0 * safe - t, t)
+        out = (y < lo3) | (y > hi3)
+        np.negative(vel, out=vel, where=out)
+    return np.where(flat, lo3, np.minimum(np.maximum(wrapped, lo3), hi3))
 
 
 @dataclass(frozen=True)
