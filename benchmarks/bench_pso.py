@@ -60,7 +60,7 @@ def ours(fn: Callable[[np.ndarray], np.ndarray], half: float, rule: str, seed: i
 def theirs(fn: Callable[[np.ndarray], np.ndarray], half: float, mode: str, seed: int, iters: int) -> float:
     import pyswarms as ps
 
-    np.random.seed(seed)  # pyswarms draws from the global state; only here, in the benchmark
+    np.random.seed(seed)  # noqa: NPY002 (pyswarms draws from the global state; only here)
     bounds = (-half * np.ones(DIM), half * np.ones(DIM))
     opt = ps.single.GlobalBestPSO(
         n_particles=PARTICLES,
@@ -92,9 +92,13 @@ def main() -> None:
     for name, (fn, half) in FUNCTIONS.items():
         rows: dict[str, tuple[float, float]] = {}
         for mode in PYSWARMS_MODES:
-            rows[f"pyswarms {mode}"] = timed(lambda s, m=mode: theirs(fn, half, m, s, args.iters), args.seeds)
+            rows[f"pyswarms {mode}"] = timed(
+                lambda s, f=fn, h=half, m=mode: theirs(f, h, m, s, args.iters), args.seeds
+            )
         for rule in BOUNDARIES:
-            rows[f"minimize {rule}"] = timed(lambda s, r=rule: ours(fn, half, r, s, args.iters), args.seeds)
+            rows[f"minimize {rule}"] = timed(
+                lambda s, f=fn, h=half, r=rule: ours(f, h, r, s, args.iters), args.seeds
+            )
         anchor = min((k for k in rows if k.startswith("pyswarms")), key=lambda k: rows[k][0])
         a_val, a_time = rows[anchor]
         print(f"\n{name} (anchor: {anchor}, median {a_val:.4g}, {a_time * 1e3:.0f} ms per run)")
@@ -115,9 +119,8 @@ def main() -> None:
             res = minimize(rastrigin, lo, hi, options=opt, rng=0)
             t_ours = time.perf_counter() - t0
             med = float(np.median(np.asarray(res.fun)))
-            print(
-                f"  one batched call, {rule:<9} {t_ours:6.2f} s  ratio {t_theirs / t_ours:6.1f}x  median {med:.4g}"
-            )
+            ratio = t_theirs / t_ours
+            print(f"  one batched call, {rule:<9} {t_ours:6.2f} s  ratio {ratio:6.1f}x  median {med:.4g}")
 
 
 if __name__ == "__main__":

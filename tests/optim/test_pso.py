@@ -244,3 +244,89 @@ def test_moment_matrix_matches_monte_carlo():
         x, x_prev = (1 + w - phi) * x - w * x_prev, x
         m = M @ m
     assert np.mean(x**2) == pytest.approx(m[0], rel=0.05)
+
+
+# --- boundary rules ------------------------------------------------------------------------------------
+
+
+def _positions(rule, rng=5, lo=(-1.0, 0.5), hi=(2.0, 0.75)):
+    seen = []
+
+    def cost(x):
+        seen.append(x.copy())
+        return -x.sum(axis=-1)  # drives every particle against the upper bounds
+
+    r = minimize(cost, lo, hi, rng=rng, options=PSOOptions(max_iter=30, boundary=rule))
+    return r, np.concatenate(seen)
+
+
+@pytest.mark.parametrize("rule", ["clip", "reflect", "random", "periodic"])
+def test_every_boundary_rule_keeps_particles_in_the_box(rule):
+    r, allx = _positions(rule)
+    assert np.all(allx >= [-1.0, 0.5])
+    assert np.all(allx <= [2.0, 0.75])
+    assert r.fun <= -2.6  # the corner (2, 0.75) gives -2.75
+
+
+def test_only_clip_parks_particles_on_the_bound():
+    """Pushed outward, clipping leaves many particles exactly on the bound; the other rules do not."""
+    on_bound = {}
+    for rule in ("clip", "reflect", "random", "periodic"):
+        _, allx = _positions(rule)
+        on_bound[rule] = float(np.mean(allx[:, 0] == 2.0))
+    assert on_bound["clip"] > 0.3
+    for rule in ("reflect", "random", "periodic"):
+        assert on_bound[rule] < 0.05, (rule, on_bound)
+
+
+def test_boundary_argument_overrides_the_options_and_clip_is_the_default():
+    opt = PSOOptions(max_iter=40)
+    assert opt.boundary == "clip"
+    base = minimize(sphere, [-5, -5], [5, 5], rng=8, options=opt)
+    same = minimize(sphere, [-5, -5], [5, 5], rng=8, options=opt, boundary="clip")
+    other = minimize(sphere, [-5, -5], [5, 5], rng=8, options=PSOOptions(max_iter=40, boundary="periodic"))
+    again = minimize(sphere, [-5, -5], [5, 5], rng=8, options=opt, boundary="periodic")
+    np.testing.assert_array_equal(base.x, same.x)
+    np.testing.assert_array_equal(other.x, again.x)
+    assert not np.array_equal(base.x, other.x)
+
+
+def test_unknown_boundary_rule_raises():
+    with pytest.raises(ValueError, match="boundary = 'wrap'"):
+        PSOOptions(boundary="wrap")
+    with pytest.raises(ValueError, match="allowed clip, reflect, random, periodic"):
+        minimize(sphere, [-1], [1], boundary="bounce")
+
+
+def test_periodic_wraps_and_reflect_mirrors():
+    from formationlab.optim.pso import _bounded
+
+    lo, hi = np.zeros((1, 1, 3)), np.full((1, 1, 3), 2.0)
+    width, flat = hi - lo, np.zeros((1, 1, 3), dtype=bool)
+    y = np.array([[[2.5, -0.5, 5.5]]])
+    np.testing.assert_allclose(
+        _bounded("periodic", y, np.ones_like(y), lo, hi, width, flat, None), [[[0.5, 1.5, 1.5]]]
+    )
+    vel = np.ones_like(y)
+    np.testing.assert_allclose(_bounded("reflect", y, vel, lo, hi, width, flat, None), [[[1.5, 0.5, 1.5]]])
+    np.testing.assert_array_equal(vel, -1.0)
+    u = np.full_like(y, 0.25)
+    np.testing.assert_allclose(_bounded("random", y, vel, lo, hi, width, flat, u), [[[0.5, 0.5, 0.5]]])
+    np.testing.assert_allclose(_bounded("clip", y, vel, lo, hi, width, flat, None), [[[2.0, 0.0, 2.0]]])
+
+
+@pytest.mark.parametrize("rule", ["reflect", "random", "periodic"])
+def test_zero_width_dimension_stays_on_its_bound(rule):
+    r = minimize(sphere, [-3.0, 1.0], [3.0, 1.0], rng=2, options=PSOOptions(max_iter=30, boundary=rule))
+    assert r.x[1] == 1.0
+    assert np.isfinite(r.fun)
+
+
+@pytest.mark.parametrize("rule", ["reflect", "random", "periodic"])
+def test_batch_with_one_generator_per_swarm_equals_separate_calls(rule):
+    opt = PSOOptions(max_iter=25, boundary=rule)
+    lo, hi = np.array([[-5.0, -5.0], [-1.0, -2.0]]), np.array([[5.0, 5.0], [3.0, 2.0]])
+    batch = minimize(sphere, lo, hi, options=opt, rng=[np.random.default_rng(s) for s in (1, 2)])
+    for k, s in enumerate((1, 2)):
+        alone = minimize(sphere, lo[k], hi[k], options=opt, rng=np.random.default_rng(s))
+        np.testing.assert_array_equal(batch.x[k], alone.x)

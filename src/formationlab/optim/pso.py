@@ -28,8 +28,8 @@ from numpy.typing import ArrayLike, NDArray
 from formationlab._typing import BoolArray, FloatArray, RngLike
 
 __all__ = [
-    "CHAPTER_C_MAX",
     "BOUNDARIES",
+    "CHAPTER_C_MAX",
     "CLERC_KENNEDY",
     "PSOOptions",
     "PSOResult",
