@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from formationlab._typing import FloatArray
+from formationlab.core.neighbours import SMALL, nearest_distance
 
 __all__ = ["min_separation", "offset_point", "rectangles_overlap", "wrap_angle"]
 
@@ -63,22 +64,22 @@ def min_separation(positions: ArrayLike, max_pairs: int = 4_000_000) -> float:
     positions : array_like, shape (T, N, 2) or (T, N, 3)
         Positions (a pose's heading is ignored).
     max_pairs : int
-        Memory bound: the dense pairwise computation handles at most this many pairs at once. For large
-        ``N`` (more than ``sqrt(max_pairs)`` robots) a k-d tree gives each sample's nearest pair instead.
+        Memory bound of the small-group path: all pairs of several samples at once, at most this many
+        pair distances. From :data:`~formationlab.core.neighbours.SMALL` robots on, each sample's nearest
+        pairs come from a k-d tree (:func:`~formationlab.core.neighbours.nearest_distance`), O(N) memory.
 
     Returns
     -------
     float
-        ``inf`` when there are fewer than two robots.
+        ``inf`` when there are fewer than two robots. Either way the distance is ``hypot`` of the
+        difference of the two positions, the same value for the same pair.
     """
     p = np.asarray(positions, dtype=float)[..., :2]
     n = p.shape[1]
     if n < 2:
         return float("inf")
-    if n * n > max_pairs:
-        from scipy.spatial import cKDTree
-
-        return float(min(cKDTree(frame).query(frame, k=2)[0][:, 1].min() for frame in p))
+    if n >= SMALL:
+        return float(min(nearest_distance(frame) for frame in p))
     iu = np.triu_indices(n, k=1)
     chunk = max(1, max_pairs // (n * n))
     best = np.inf

@@ -16,8 +16,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formationlab._typing import FloatArray
+from formationlab.core.geometry import min_separation as geometry_min_separation
 from formationlab.core.shapes import footprint_corners
-from formationlab.results.summary import obstacle_steps, overlap_steps
+from formationlab.results.summary import obstacle_steps, pair_metrics
 from formationlab.results.trajectory import Trajectory
 
 __all__ = [
@@ -270,12 +271,9 @@ def min_separation(result: Trajectory, params: Mapping[str, Any], ref: Reference
     """
     mask = result.t >= result.t[-1] - params["window"]
     p = result.poses[mask, :, :2]
-    n = p.shape[1]
-    if n < 2:
+    if p.shape[1] < 2:
         return math.nan
-    i, j = np.triu_indices(n, k=1)
-    d = p[:, i] - p[:, j]
-    return float(np.hypot(d[..., 0], d[..., 1]).min())
+    return geometry_min_separation(p)
 
 
 def _decay_segments(result: Trajectory, params: Mapping[str, Any]) -> list[float]:
@@ -362,7 +360,7 @@ def turn_rate_variation(result: Trajectory, params: Mapping[str, Any], ref: Any)
 
 def overlaps(result: Trajectory, params: Mapping[str, Any], ref: Any) -> float:
     """Samples with overlapping vehicle rectangles (C5.3-3: no collisions)."""
-    return float(overlap_steps(result.poses, result.footprints))
+    return float(pair_metrics(result)[0])
 
 
 def unreleased_deadlocks(result: Trajectory, params: Mapping[str, Any], ref: Any) -> float:

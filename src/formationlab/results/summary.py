@@ -11,10 +11,12 @@ import math
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial import cKDTree
 
 from formationlab._typing import FloatArray
 from formationlab.core.geometry import min_separation, rectangles_overlap
+from formationlab.core.neighbours import SMALL, candidate_pairs
 from formationlab.core.shapes import footprint_corners, obstacle_distance, obstacle_from_dict
 from formationlab.results.bounds import swarm_lower_bound
 from formationlab.results.trajectory import Trajectory
@@ -28,6 +30,8 @@ __all__ = [
     "formation_rows",
     "lower_bound_time",
     "overlap_steps",
+    "pair_metrics",
+    "pair_pass",
     "summarize",
     "summary_rows",
 ]
@@ -153,32 +157,70 @@ def _leader_follower_metrics(result: Trajectory) -> dict[str, Any]:
     }
 
 
+def _frame_overlaps(
+    frame: FloatArray, foot: FloatArray, rho: FloatArray, solid: NDArray[np.bool_], tree: cKDTree | None
+) -> bool:
+    """Whether two solid footprints of one sample overlap (exact test on the neighbour list)."""
+    reach = 2.0 * float(rho[solid].max())
+    i, j = candidate_pairs(frame[:, :2], reach, tree)
+    keep = solid[i] & solid[j]
+    i, j = i[keep], j[keep]
+    d = frame[j, :2] - frame[i, :2]
+    near = np.hypot(d[:, 0], d[:, 1]) < rho[i] + rho[j]
+    if not near.any():
+        return False
+    a, b = i[near], j[near]
+    return bool(rectangles_overlap(frame[a], frame[b], foot[a, 0], foot[a, 1], foot[b, 0], foot[b, 1]).any())
+
+
+def pair_pass(poses: FloatArray, footprints: ArrayLike) -> tuple[int, float]:
+    """One pass over the samples for the pair metrics: ``(overlap steps, minimum separation)``.
+
+    Each sample's pairs come from one k-d tree (from :data:`~formationlab.core.neighbours.SMALL` robots
+    on): memory O(N) per sample. The overlap count is :func:`overlap_steps`; the separation is
+    :func:`~formationlab.core.geometry.min_separation`, the same values bit for bit.
+    """
+    p = np.asarray(poses, dtype=float)
+    n = p.shape[1]
+    foot = np.asarray(footprints, dtype=float)
+    if n < SMALL:
+        return overlap_steps(p, foot), min_separation(p)
+    rho = 0.5 * np.hypot(foot[:, 0], foot[:, 1])
+    solid: NDArray[np.bool_] = np.asarray((foot > 0).all(axis=1))
+    count, best = 0, math.inf
+    for frame in p:
+        tree = cKDTree(frame[:, :2])
+        if solid.sum() > 1:
+            count += _frame_overlaps(frame, foot, rho, solid, tree)
+        near = float(tree.query(frame[:, :2], k=2)[0][:, 1].min())
+        i, j = candidate_pairs(frame[:, :2], near, tree)
+        d = frame[i, :2] - frame[j, :2]
+        best = min(best, float(np.hypot(d[:, 0], d[:, 1]).min()))
+    return count, best
+
+
+def pair_metrics(result: Trajectory) -> tuple[int, float]:
+    """:func:`pair_pass` of a run, computed once per run and shared by the summary and the claims."""
+    got = result.memo.get("pairs")
+    if got is None:
+        got = result.memo["pairs"] = pair_pass(result.poses, result.footprints)
+    count, best = got
+    return int(count), float(best)
+
+
 def overlap_steps(poses: FloatArray, footprints: ArrayLike) -> int:
     """Number of samples with at least one pair of overlapping vehicle rectangles.
 
     ``footprints`` (N, 2): length and width of each vehicle; a vehicle without area (a point robot)
-    overlaps nothing.
+    overlaps nothing. Only pairs within reach of each other are tested (a neighbour list per sample).
     """
-    n = poses.shape[1]
-    if n < 2:
-        return 0
+    p = np.asarray(poses, dtype=float)
     foot = np.asarray(footprints, dtype=float)
-    i, j = np.triu_indices(n, k=1)
-    solid = (foot[i] > 0).all(axis=1) & (foot[j] > 0).all(axis=1)
-    i, j = i[solid], j[solid]
-    if i.size == 0:
+    solid: NDArray[np.bool_] = np.asarray((foot > 0).all(axis=1))
+    if p.shape[1] < 2 or solid.sum() < 2:
         return 0
     rho = 0.5 * np.hypot(foot[:, 0], foot[:, 1])
-    reach = rho[i] + rho[j]
-    count = 0
-    for frame in poses:
-        d = frame[j, :2] - frame[i, :2]
-        near = np.hypot(d[:, 0], d[:, 1]) < reach
-        if near.any():
-            a, b = i[near], j[near]
-            hit = rectangles_overlap(frame[a], frame[b], foot[a, 0], foot[a, 1], foot[b, 0], foot[b, 1])
-            count += bool(hit.any())
-    return count
+    return sum(_frame_overlaps(frame, foot, rho, solid, None) for frame in p)
 
 
 def obstacle_steps(poses: FloatArray, footprints: ArrayLike, obstacles: list[dict[str, Any]]) -> int:
@@ -254,7 +296,7 @@ def _swarm_metrics(result: Trajectory) -> dict[str, Any]:
         "establishment_ratio": None if k is None or not 0 < bound < math.inf else float(result.t[k]) / bound,
         "mean_error_last_30s": float(dist[last].mean()),
         "max_error_last_30s": float(dist[last].max()),
-        "overlaps": overlap_steps(result.poses, result.footprints),
+        "overlaps": pair_metrics(result)[0],
         "freezes": types.count("freeze"),
         "deadlocks": types.count("deadlock"),
         "releases": types.count("release"),
@@ -274,7 +316,9 @@ def summarize(result: Trajectory, claims: list[dict[str, Any]] | None = None) ->
         "n_robots": result.n_robots,
         "dt": result.dt,
         "t_final": float(result.t[-1]),
-        "min_separation": _finite(min_separation(result.poses)),
+        "min_separation": _finite(
+            pair_metrics(result)[1] if result.controller == "swarm" else min_separation(result.poses)
+        ),
         "guard_interventions": _guard_count(result.events),
         "obstacle_overlaps": obstacle_steps(
             result.poses, result.footprints, list(result.meta.get("obstacles") or [])

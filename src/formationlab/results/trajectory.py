@@ -44,6 +44,8 @@ class Trajectory:
     channels: Mapping[str, np.ndarray[Any, Any]] = field(default_factory=dict)
     events: list[dict[str, Any]] = field(default_factory=list)
     meta: dict[str, Any] = field(default_factory=dict, compare=False)
+    #: Metrics derived from the arrays, computed once and shared (the summary's and the claims').
+    memo: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __getitem__(self, name: str) -> np.ndarray[Any, Any]:
         """A channel by name; KeyError names the channels this run has."""

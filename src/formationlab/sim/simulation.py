@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 from typing import Any
 
 import numpy as np
@@ -101,7 +103,7 @@ class Simulation(Loop):
             slots = channels.get("slots")
             if slots is not None and self.done:  # the last sample's slots, as the formation has them
                 slots[-1] = ctrl.formation.at(float(res.t[-1]))[ctrl.slot_of]
-            return Trajectory(**{**res.__dict__, "channels": channels})
+            return dataclasses.replace(res, channels=channels)
         return res
 
 

@@ -242,7 +242,7 @@ def test_three_cycle_is_blocked_as_a_cycle(swarm_controller):
     # The chapter's rule finds no dead-lock: all three stay frozen.
     ctrl, recorder, prm = _controller(swarm_controller, poses, slots)
     cmd, rec = ctrl.step(0.0, poses)
-    np.testing.assert_array_equal(recorder.last.block, expected)
+    np.testing.assert_array_equal(recorder.last.block.toarray(), expected)
     assert deadlocked(recorder.last.block, cycles=prm.cycles) == []
     assert _kinds(rec, "deadlock") == []
     assert _releases(rec) == []

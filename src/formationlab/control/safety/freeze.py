@@ -21,10 +21,19 @@ from scipy.sparse.csgraph import connected_components
 
 from formationlab._typing import FloatArray
 from formationlab.control.protocol import Event
-from formationlab.control.safety.protocol import SafetyContext, SafetyOutcome
+from formationlab.control.safety.protocol import Blocking, SafetyContext, SafetyOutcome
 from formationlab.core.geometry import wrap_angle
+from formationlab.core.neighbours import candidate_pairs
 
-__all__ = ["BEARINGS", "FreezeFilter", "FreezeRules", "SafetyParams", "blocking_pairs", "deadlocked"]
+__all__ = [
+    "BEARINGS",
+    "FreezeFilter",
+    "FreezeRules",
+    "SafetyParams",
+    "blocking_graph",
+    "blocking_pairs",
+    "deadlocked",
+]
 
 Bearing = Literal["relative", "absolute"]
 BEARINGS: tuple[str, ...] = ("relative", "absolute")
@@ -71,10 +80,15 @@ class SafetyParams:
             raise ValueError("close_range >= 0 and 0 < close_cone <= pi are required")
 
 
-def blocking_pairs(
+def blocking_graph(
     poses: ArrayLike, slot_distance: ArrayLike, params: SafetyParams, lengths: ArrayLike | None = None
-) -> NDArray[np.bool_]:
-    """Blocking matrix of (4.11)-(4.14): ``B[i, j]`` is True when robot ``j`` blocks robot ``i``.
+) -> Blocking:
+    """The blocking relation of (4.11)-(4.14) as a neighbour list: which robots block each robot.
+
+    Robot ``j`` blocks robot ``i`` when ``|p_j - p_i|`` is below ``i``'s radius and ``j`` lies in ``i``'s
+    cone. Only pairs within the largest radius are examined (:func:`~formationlab.core.neighbours.
+    candidate_pairs`, a k-d tree): memory O(N + pairs), never N x N. Each pair's test is the dense one,
+    value for value.
 
     Parameters
     ----------
@@ -88,79 +102,92 @@ def blocking_pairs(
 
     Returns
     -------
-    ndarray of bool, shape (m, m)
-        Zero diagonal. For large ``m`` only pairs within the largest radius are examined (k-d tree).
+    Blocking
+        Row ``i``: the robots that block robot ``i``, sorted; a robot never blocks itself.
     """
     p = np.asarray(poses, dtype=float)
     f = np.asarray(slot_distance, dtype=float)
     m = p.shape[0]
     radius = params.s_safe * params.vehicle_length + params.k_f * f  # (m,)
-    if m < 2:
-        return np.zeros((m, m), dtype=bool)
     half = None
-    if lengths is not None:
+    if lengths is not None and m:
         ln = np.asarray(lengths, dtype=float)
         if not (ln == params.vehicle_length).all():
             half = 0.5 * params.s_safe * ln  # each vehicle's share of the pair's radius
-            radius = half + half.max() + params.k_f * f  # the largest radius of each robot (k-d tree)
-    if m <= 64:
-        # all pairs as (m, m) arrays, entry [i, j] for robot j seen from robot i
-        x, y = p[:, 0], p[:, 1]
-        dx = x[None, :] - x[:, None]
-        dy = y[None, :] - y[:, None]
-        dist = np.hypot(dx, dy)
-        bearing = np.arctan2(dy, dx)
-        if params.bearing == "relative":
-            bearing = wrap_angle(bearing - p[:, 2:3])
-        pair = radius[:, None] if half is None else (half[:, None] + half[None, :] + params.k_f * f[:, None])
-        out: NDArray[np.bool_] = (dist < pair) & (np.abs(bearing) < params.cone)
-        if params.close_range > 0:
-            out |= (dist < params.close_range) & (np.abs(bearing) < params.close_cone)
-        out.flat[:: m + 1] = False  # a robot does not block itself
-        return out
-    from scipy.spatial import cKDTree
-
-    # each robot's own radius: neighbours within it, found in O(m log m) rather than O(m^2)
-    reach = np.maximum(radius, params.close_range)
-    near = cKDTree(p[:, :2]).query_ball_point(p[:, :2], r=reach, return_sorted=False)
-    counts = np.fromiter((len(n) for n in near), dtype=np.int64, count=m)
-    i = np.repeat(np.arange(m), counts)
-    j = np.fromiter((k for n in near for k in n), dtype=np.int64, count=int(counts.sum()))
-    keep = i != j
-    i, j = i[keep], j[keep]
-    d = p[j, :2] - p[i, :2]
-    dist = np.hypot(d[:, 0], d[:, 1])
-    bearing = np.arctan2(d[:, 1], d[:, 0])
+            radius = half + half.max() + params.k_f * f  # the largest radius of each robot
+    if m < 2:
+        empty = np.zeros(0, dtype=np.int64)
+        return Blocking.from_pairs(m, empty, empty)
+    reach = float(np.maximum(radius, params.close_range).max())
+    a, b = candidate_pairs(p[:, :2], reach)
+    # each unordered pair in both directions, robot j seen from robot i; sorted by (i, j) afterwards
+    i = np.concatenate([a, b])
+    j = np.concatenate([b, a])
+    dx = p[j, 0] - p[i, 0]
+    dy = p[j, 1] - p[i, 1]
+    dist = np.hypot(dx, dy)
+    bearing = np.arctan2(dy, dx)
     if params.bearing == "relative":
         bearing = wrap_angle(bearing - p[i, 2])
     limit = radius[i] if half is None else half[i] + half[j] + params.k_f * f[i]
     hit = (dist < limit) & (np.abs(bearing) < params.cone)
     if params.close_range > 0:
         hit |= (dist < params.close_range) & (np.abs(bearing) < params.close_cone)
-    out = np.zeros((m, m), dtype=bool)
-    out[i[hit], j[hit]] = True
-    return out
+    i, j = i[hit], j[hit]
+    order = np.lexsort((j, i))
+    return Blocking.from_pairs(m, i[order], j[order])
 
 
-def deadlocked(block: ArrayLike, cycles: bool = True) -> list[list[int]]:
+def blocking_pairs(
+    poses: ArrayLike, slot_distance: ArrayLike, params: SafetyParams, lengths: ArrayLike | None = None
+) -> NDArray[np.bool_]:
+    """Blocking matrix of (4.11)-(4.14): ``B[i, j]`` is True when robot ``j`` blocks robot ``i``.
+
+    The dense form of :func:`blocking_graph` (same arguments), for small groups and for inspection;
+    the freeze filter itself works on the neighbour list.
+
+    Returns
+    -------
+    ndarray of bool, shape (m, m)
+        Zero diagonal.
+    """
+    return blocking_graph(poses, slot_distance, params, lengths).toarray()
+
+
+def deadlocked(block: Blocking | ArrayLike, cycles: bool = True) -> list[list[int]]:
     """Groups of robots that wait for each other.
 
     Mutual pairs ``(i, j)``, ``(j, i)`` are the chapter's dead-locks (4.16). With ``cycles`` (an extension),
     every strongly connected group of the wait-for graph with two or more robots counts, so longer cycles
     such as 3 -> 5 -> 4 -> 3 are found too.
 
+    Parameters
+    ----------
+    block : Blocking or array_like of bool, shape (m, m)
+        The wait-for graph (:func:`blocking_graph`, or a dense matrix ``B[i, j]``: ``j`` blocks ``i``).
+    cycles : bool
+
     Returns
     -------
     list of list of int
         Each group sorted, groups sorted by their first robot.
     """
-    B = np.asarray(block, dtype=bool)
+    g = block if isinstance(block, Blocking) else Blocking.from_dense(block)
+    n = g.n
+    i, j = g.rows(), g.indices
     if not cycles:
-        mutual = B & B.T
-        return [[int(i), int(j)] for i, j in zip(*np.nonzero(np.triu(mutual, 1)), strict=True)]
-    n_comp, labels = connected_components(csr_matrix(B), directed=True, connection="strong")
-    groups = [sorted(np.flatnonzero(labels == c).tolist()) for c in range(n_comp)]
-    return sorted((g for g in groups if len(g) > 1), key=lambda g: g[0])
+        up = i < j  # in the order of the pairs: by i, then j, as the dense upper triangle lists them
+        mutual = np.isin(j[up] * n + i[up], i * n + j)
+        return [[int(a), int(b)] for a, b in zip(i[up][mutual], j[up][mutual], strict=True)]
+    if g.nnz < 2:
+        return []
+    graph = csr_matrix((np.ones(g.nnz, dtype=bool), g.indices, g.indptr), shape=(n, n))
+    _, labels = connected_components(graph, directed=True, connection="strong")
+    size = np.bincount(labels)
+    big = np.flatnonzero(size[labels] > 1)  # robots of groups of two or more, in index order
+    order = big[np.argsort(labels[big], kind="stable")]
+    groups = np.split(order, np.cumsum(size[np.unique(labels[big])])[:-1]) if big.size else []
+    return sorted((grp.tolist() for grp in groups), key=lambda grp: grp[0])
 
 
 @dataclass(frozen=True)
@@ -223,8 +250,8 @@ class FreezeFilter:
         rules = self.rules
         f = np.zeros(m) if context.slot_distance is None else context.slot_distance
         lengths = context.footprints[:, 0] if self.per_vehicle else None
-        block = blocking_pairs(p, f, self.params, lengths)
-        frozen = block.any(axis=1)
+        block = blocking_graph(p, f, self.params, lengths)
+        frozen = block.blocked()
         release, age = self.release, self.release_age
         for r in list(release):  # a release ends when its entry has left the list
             age[r] = age.get(r, 0) + 1
@@ -232,7 +259,7 @@ class FreezeFilter:
                 del release[r]
                 del age[r]
         new: list[tuple[int, int, str]] = []
-        if block.sum() > 1:
+        if block.nnz > 1:
             for g in deadlocked(block, cycles=rules.cycles):
                 if any(r in release for r in g):
                     continue
@@ -246,7 +273,7 @@ class FreezeFilter:
             for starved in np.flatnonzero((frozen_steps > rules.starvation_steps) & frozen):
                 r = int(starved)
                 if r not in release:
-                    j = int(np.flatnonzero(block[r])[0])
+                    j = int(block.row(r)[0])
                     release[r] = j
                     age[r] = 0
                     new.append((r, j, "starvation"))
@@ -267,7 +294,7 @@ class FreezeFilter:
 
         events: list[Event] = []
         for i in np.flatnonzero(hold & ~self.was_frozen):
-            events.append(Event(t, "freeze", (int(i), *np.flatnonzero(block[i]).tolist())))
+            events.append(Event(t, "freeze", (int(i), *block.row(int(i)).tolist())))
         for i in np.flatnonzero(~hold & self.was_frozen & ~released):
             events.append(Event(t, "unfreeze", (int(i),)))
         for r, j, why in new:

@@ -41,6 +41,7 @@ from formationlab._typing import BoolArray, FloatArray, IntArray
 from formationlab.control.protocol import Event
 from formationlab.control.safety.protocol import SafetyContext, SafetyOutcome
 from formationlab.core.models import unicycle_step
+from formationlab.core.neighbours import candidate_pairs
 from formationlab.core.shapes import (
     Circle,
     Obstacle,
@@ -115,7 +116,7 @@ def start_conflicts(
     out: list[str] = []
     n = p.shape[0]
     if n > 1:
-        i, j = np.triu_indices(n, k=1)
+        i, j = candidate_pairs(p[:, :2], 2.0 * float(rho.max()))
         near = solid[i] & solid[j] & (np.hypot(*(p[i, :2] - p[j, :2]).T) <= rho[i] + rho[j])
         i, j = i[near], j[near]
         if i.size:
@@ -244,23 +245,15 @@ class Guard:
         return ok
 
     def _pairs(self, p: FloatArray, reach: FloatArray, solid: BoolArray) -> tuple[IntArray, IntArray]:
-        """Pairs ``i < j`` of solid robots whose swept discs may meet."""
-        n = p.shape[0]
-        if n < 2:
+        """Pairs ``i < j`` of solid robots whose swept discs may meet (a neighbour list, O(N) memory)."""
+        gap = reach + self.settings.margin
+        if p.shape[0] < 2:
             empty = np.zeros(0, dtype=np.int64)
             return empty, empty.copy()
-        gap = reach + self.settings.margin
-        if n <= 256:
-            i, j = np.triu_indices(n, k=1)
-            near = np.hypot(*(p[i, :2] - p[j, :2]).T) <= gap[i] + gap[j]
-        else:
-            from scipy.spatial import cKDTree
-
-            pairs = cKDTree(p[:, :2]).query_pairs(r=2.0 * float(gap.max()), output_type="ndarray")
-            i, j = pairs[:, 0], pairs[:, 1]
-            near = np.hypot(*(p[i, :2] - p[j, :2]).T) <= gap[i] + gap[j]
+        i, j = candidate_pairs(p[:, :2], 2.0 * float(gap.max()))
+        near = np.hypot(*(p[i, :2] - p[j, :2]).T) <= gap[i] + gap[j]
         keep = near & solid[i] & solid[j]
-        return i[keep].astype(np.int64), j[keep].astype(np.int64)
+        return i[keep], j[keep]
 
     def _resolve(
         self,

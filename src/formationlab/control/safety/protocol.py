@@ -19,10 +19,68 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike
 
-from formationlab._typing import BoolArray, FloatArray
+from formationlab._typing import BoolArray, FloatArray, IntArray
 from formationlab.control.protocol import Event
 
-__all__ = ["PassThrough", "SafetyContext", "SafetyFilter", "SafetyOutcome"]
+__all__ = ["Blocking", "PassThrough", "SafetyContext", "SafetyFilter", "SafetyOutcome"]
+
+
+@dataclass(frozen=True)
+class Blocking:
+    """Who blocks whom, as a neighbour list: robot ``i`` is blocked by ``indices[indptr[i]:indptr[i + 1]]``.
+
+    The compressed-row form of the blocking relation (memory O(N + pairs), never N x N); each row's
+    blockers are sorted. ``block[i, j]`` reads one entry, :meth:`toarray` gives the dense matrix for
+    small groups and tests.
+    """
+
+    n: int
+    indptr: IntArray
+    indices: IntArray
+
+    @classmethod
+    def from_pairs(cls, n: int, i: IntArray, j: IntArray) -> Blocking:
+        """From the pairs ``(i, j)``, ``j`` blocks ``i``, sorted by ``i`` and then ``j``."""
+        indptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(i, minlength=n), out=indptr[1:])
+        return cls(n, indptr, np.asarray(j, dtype=np.int64))
+
+    @classmethod
+    def from_dense(cls, block: ArrayLike) -> Blocking:
+        """From a boolean matrix ``B[i, j]`` (j blocks i)."""
+        b = np.asarray(block, dtype=bool)
+        i, j = np.nonzero(b)
+        return cls.from_pairs(b.shape[0], i.astype(np.int64), j.astype(np.int64))
+
+    @property
+    def nnz(self) -> int:
+        """Number of (blocked, blocker) pairs."""
+        return int(self.indices.size)
+
+    def row(self, i: int) -> IntArray:
+        """The blockers of robot ``i``, sorted."""
+        return self.indices[self.indptr[i] : self.indptr[i + 1]]
+
+    def rows(self) -> IntArray:
+        """The blocked robot of each pair (parallel to :attr:`indices`)."""
+        return np.repeat(np.arange(self.n, dtype=np.int64), np.diff(self.indptr))
+
+    def blocked(self) -> BoolArray:
+        """Whether each robot has a blocker, shape (n,)."""
+        out: BoolArray = np.diff(self.indptr) > 0
+        return out
+
+    def __getitem__(self, key: tuple[int, int]) -> bool:
+        i, j = key
+        r = self.row(int(i))
+        k = int(np.searchsorted(r, j))
+        return bool(k < r.size and r[k] == j)
+
+    def toarray(self) -> BoolArray:
+        """The dense matrix ``B[i, j]`` (for small groups and tests)."""
+        out = np.zeros((self.n, self.n), dtype=bool)
+        out[self.rows(), self.indices] = True
+        return out
 
 
 @dataclass(frozen=True)
@@ -52,7 +110,7 @@ class SafetyOutcome:
     frozen: BoolArray
     released: BoolArray
     events: tuple[Event, ...] = ()
-    block: BoolArray | None = field(default=None, compare=False)
+    block: Blocking | None = field(default=None, compare=False)
     changed: BoolArray | None = None
 
 

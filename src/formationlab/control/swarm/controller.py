@@ -21,7 +21,7 @@ from formationlab._typing import FloatArray
 from formationlab.control.protocol import Event, StepRecord
 from formationlab.control.safety.freeze import FreezeFilter, FreezeRules, SafetyParams
 from formationlab.control.safety.guard import Guard, GuardSettings
-from formationlab.control.safety.protocol import SafetyContext, SafetyFilter
+from formationlab.control.safety.protocol import Blocking, SafetyContext, SafetyFilter
 from formationlab.control.swarm import kernel as _swarm_kernel
 from formationlab.control.swarm.fitness import World, cost_function, step_terms, world_near
 from formationlab.core.assignment import Assignment, assign
@@ -445,7 +445,7 @@ class SwarmController:
         return np.asarray(res.x, dtype=float)
 
     def _swap_blocked(
-        self, t: float, p: FloatArray, frozen: NDArray[np.bool_], block: NDArray[np.bool_] | None
+        self, t: float, p: FloatArray, frozen: NDArray[np.bool_], block: Blocking | None
     ) -> list[Event]:
         """Swap the slots of robots frozen ``swap_steps`` steps with a blocker on their way (from ``t + dt``).
 
@@ -464,7 +464,7 @@ class SwarmController:
         for i in np.flatnonzero(self._stuck >= self.p.swap_steps).tolist():
             if i in done:
                 continue
-            for j in np.flatnonzero(block[i]).tolist():
+            for j in block.row(i).tolist():
                 if j in done:
                     continue
                 si, sj = slots[self.slot_of[i]], slots[self.slot_of[j]]
