@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
 
-from formationlab._typing import FloatArray, IntArray
+from formationlab._typing import IntArray
 
 __all__ = ["candidate_pairs", "nearest_distance", "widen"]
 
@@ -32,7 +32,9 @@ def _sorted(i: IntArray, j: IntArray) -> tuple[IntArray, IntArray]:
     return i[order], j[order]
 
 
-def candidate_pairs(points: ArrayLike, radius: float, tree: cKDTree | None = None) -> tuple[IntArray, IntArray]:
+def candidate_pairs(
+    points: ArrayLike, radius: float, tree: cKDTree | None = None
+) -> tuple[IntArray, IntArray]:
     """Pairs ``i < j`` that may lie within ``radius`` of each other; every pair that does is among them.
 
     Parameters
