@@ -179,7 +179,8 @@ def test_candidate_pairs_hold_every_pair_within_the_radius() -> None:
         within = np.hypot(*(xy[a] - xy[b]).T) <= 2.5
         got = set(zip(i.tolist(), j.tolist(), strict=True))
         assert {(int(p), int(q)) for p, q in zip(a[within], b[within], strict=True)} <= got
-        assert np.all(i < j) and np.all(np.diff(i * m + j) > 0)  # sorted as triu_indices lists them
+        assert np.all(i < j)
+        assert np.all(np.diff(i * m + j) > 0)  # sorted as triu_indices lists them
 
 
 def test_start_conflicts_and_guard_pairs_match_all_pairs() -> None:
