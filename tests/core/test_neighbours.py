@@ -224,3 +224,25 @@ def test_memory_per_step_is_linear_in_the_robots() -> None:
         tracemalloc.stop()
     assert g.nnz > 0
     assert peak < 60e6, f"peak {peak / 1e6:.0f} MB"
+
+
+def test_lower_bound_on_neighbour_lists_matches_the_dense_reference() -> None:
+    from formationlab.results.bounds import _perfect_matching, establishment_lower_bound, reachable
+
+    rng = np.random.default_rng(2)
+    m = 60  # above SMALL: the neighbour-list path
+    assert m >= SMALL
+    t = np.arange(0.0, 120.0, 0.5)
+    slots0 = 10.0 * np.column_stack([np.arange(m) % 8, np.arange(m) // 8]).astype(float)
+    slots = slots0[None] + np.outer(t, [0.4, 0.0])[:, None, :]
+    for spread, omega in ((40.0, 0.4), (120.0, 0.4), (60.0, math.inf)):
+        start = np.column_stack([rng.uniform(-spread, spread, (m, 2)) + 35.0, rng.uniform(-3, 3, m)])
+        want = math.inf
+        for k in range(t.size):
+            if _perfect_matching(reachable(start, t[k : k + 1], slots[k : k + 1], 3.0, 2.0, 0.5, omega)[0]):
+                want = float(t[k])
+                break
+        got = establishment_lower_bound(start, t, slots, 3.0, 2.0, 0.5, omega)
+        assert got == want
+        assert 0.0 < got < math.inf
+    assert establishment_lower_bound(start, t[:4], slots[:4], 3.0, 2.0, 0.5, 0.4) == math.inf

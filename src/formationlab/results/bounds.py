@@ -16,9 +16,11 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import maximum_bipartite_matching
+from scipy.spatial import cKDTree
 
 from formationlab._typing import BoolArray, FloatArray
 from formationlab.core.geometry import wrap_angle
+from formationlab.core.neighbours import SMALL
 from formationlab.results.trajectory import Trajectory
 
 __all__ = ["establishment_lower_bound", "reach_distance", "reachable", "swarm_lower_bound"]
@@ -150,12 +152,60 @@ def establishment_lower_bound(
     n = start.shape[0]
     if n == 0:
         return 0.0
+    if n >= SMALL:
+        return _sparse_lower_bound(start, t, slots, radius, v_max, v_rev, omega_max)
     chunk = max(1, _CHUNK // (n * n))
     for k0 in range(0, t.shape[0], chunk):
         r = reachable(start, t[k0 : k0 + chunk], slots[k0 : k0 + chunk], radius, v_max, v_rev, omega_max)
         for k in range(r.shape[0]):
             if _perfect_matching(r[k]):
                 return float(t[k0 + k])
+    return math.inf
+
+
+def _sparse_lower_bound(
+    start: FloatArray,
+    t: FloatArray,
+    slots: FloatArray,
+    radius: float,
+    v_max: float,
+    v_rev: float,
+    omega_max: float,
+) -> float:
+    """:func:`establishment_lower_bound` on neighbour lists: the same answer, memory O(pairs in reach).
+
+    No vehicle gets farther than ``max(v_max, v_rev) t`` within ``t``, so only the pairs (vehicle, slot)
+    within ``radius`` plus that distance (and a margin far above rounding) can be reachable; a k-d tree
+    lists them, and :func:`reachable`'s test decides each, value for value. A sample at which some
+    vehicle or some slot has no such pair cannot have a perfect matching and is skipped at once.
+    """
+    n = start.shape[0]
+    p0 = start[:, :2]
+    vehicles = cKDTree(p0)
+    fastest = max(float(v_max), float(v_rev))
+    for k in range(t.shape[0]):
+        tk = float(t[k])
+        r_max = (fastest * tk + radius) * (1.0 + 1e-6) + 1e-6
+        here = np.asarray(slots[k], dtype=float)
+        slot_tree = cKDTree(here)
+        if np.isinf(slot_tree.query(p0, distance_upper_bound=r_max)[0]).any():
+            continue
+        if np.isinf(vehicles.query(here, distance_upper_bound=r_max)[0]).any():
+            continue
+        pairs = vehicles.sparse_distance_matrix(slot_tree, r_max, output_type="ndarray")
+        i = pairs["i"].astype(np.int64)
+        j = pairs["j"].astype(np.int64)
+        d = here[j] - p0[i]
+        dist = np.hypot(d[:, 0], d[:, 1])
+        angle = np.arctan2(d[:, 1], d[:, 0]) - start[i, 2]
+        reach = reach_distance(tk, angle, v_max, v_rev, omega_max)
+        ok = reach + 1e-9 * (1.0 + dist) >= dist - radius
+        i, j = i[ok], j[ok]
+        if np.bincount(i, minlength=n).min() == 0 or np.bincount(j, minlength=n).min() == 0:
+            continue
+        graph = csr_matrix((np.ones(i.size, dtype=np.int8), (i, j)), shape=(n, n))
+        if bool((maximum_bipartite_matching(graph, perm_type="column") >= 0).all()):
+            return tk
     return math.inf
 
 

@@ -249,24 +249,31 @@ def lower_bound_time(
     change of the formation; ``inf`` when a slot moves away at least as fast as ``v_max``. The summary's
     ``lower_bound_time`` is the tighter :func:`~formationlab.results.bounds.swarm_lower_bound`.
     """
-    worst = 0.0
-    for p, s, v in zip(start[:, :2], slots0, speeds, strict=True):
+    p = np.asarray(start, dtype=float)[:, :2]
+    s = np.asarray(slots0, dtype=float)
+    v = np.asarray(speeds, dtype=float)
 
-        def gap(t: float, p: FloatArray = p, s: FloatArray = s, v: float = float(v)) -> float:
-            return float(np.hypot(p[0] - s[0] - v * t, p[1] - s[1]) - radius - v_max * t)
+    def gap(t: FloatArray) -> FloatArray:  # all vehicles at once, each at its own time
+        out: FloatArray = np.hypot(p[:, 0] - s[:, 0] - v * t, p[:, 1] - s[:, 1]) - radius - v_max * t
+        return out
 
-        if gap(0.0) <= 0:
-            continue
-        lo, hi = 0.0, 1.0
-        while gap(hi) > 0 and hi < 1e7:
-            hi *= 2
-        if gap(hi) > 0:  # the slot runs away at least as fast as the vehicle: never reached
-            return math.inf
-        for _ in range(60):
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if gap(mid) > 0 else (lo, mid)
-        worst = max(worst, hi)
-    return worst
+    active = gap(np.zeros(p.shape[0])) > 0  # the others are within radius at the start
+    if not active.any():
+        return 0.0
+    p, s, v = p[active], s[active], v[active]
+    lo, hi = np.zeros(p.shape[0]), np.ones(p.shape[0])
+    while True:
+        grow = (gap(hi) > 0) & (hi < 1e7)
+        if not grow.any():
+            break
+        hi = np.where(grow, 2.0 * hi, hi)
+    if (gap(hi) > 0).any():  # a slot runs away at least as fast as its vehicle: never reached
+        return math.inf
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        out = gap(mid) > 0
+        lo, hi = np.where(out, mid, lo), np.where(out, hi, mid)
+    return max(0.0, float(hi.max()))
 
 
 def _swarm_metrics(result: Trajectory) -> dict[str, Any]:

@@ -241,7 +241,7 @@ def swarm_initial_poses(scenario: SwarmScenario, rng: np.random.Generator) -> Fl
     Raises
     ------
     ValueError
-        When 10000 draws do not fit the vehicles in the region under these distances.
+        When ``max(10000, 20 m)`` draws do not fit the vehicles in the region under these distances.
     """
     m = scenario.n_vehicles
     if scenario.poses is not None:
@@ -254,18 +254,25 @@ def swarm_initial_poses(scenario: SwarmScenario, rng: np.random.Generator) -> Fl
     rho = 0.5 * np.hypot(foot[:, 0], foot[:, 1])  # a vehicle of any heading lies in this disc
     clear = _clearance(scenario)
     pts: list[FloatArray] = []
-    for _ in range(10_000):
+    # placed points by grid cell: a point that can reject a draw lies in the 3 x 3 cells around it
+    cell = 1.001 * max(scenario.min_start_separation, 2.0 * float(rho.max()), 1e-9)
+    cells: dict[tuple[int, int], list[int]] = {}
+    for _ in range(max(10_000, 20 * m)):
         p = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)])
         if scenario.slot_clearance > 0 and np.hypot(*(slots - p).T).min() < scenario.slot_clearance:
             continue
         k = len(pts)
-        if pts:
-            d = np.hypot(*(np.asarray(pts) - p).T)
-            if d.min() < scenario.min_start_separation or (d <= rho[:k] + rho[k]).any():
+        cx, cy = int(np.floor(p[0] / cell)), int(np.floor(p[1] / cell))
+        near = [i for a in (-1, 0, 1) for b in (-1, 0, 1) for i in cells.get((cx + a, cy + b), ())]
+        if near:
+            idx = np.asarray(near, dtype=np.int64)
+            d = np.hypot(*(np.asarray([pts[i] for i in near]) - p).T)
+            if d.min() < scenario.min_start_separation or (d <= rho[idx] + rho[k]).any():
                 continue
         if clear(p) <= rho[k]:
             continue
         pts.append(p)
+        cells.setdefault((cx, cy), []).append(k)
         if len(pts) == m:
             break
     if len(pts) < m:

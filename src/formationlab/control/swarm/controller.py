@@ -9,6 +9,8 @@ released by reversing (4.16).
 
 from __future__ import annotations
 
+import math
+
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -47,7 +49,7 @@ Backend = Literal["numpy", "numba"]
 BACKENDS: tuple[str, ...] = ("numpy", "numba")
 Objective = Literal["min", "printed"]
 OBJECTIVES: tuple[str, ...] = ("min", "printed")
-PATTERNS: tuple[str, ...] = ("line", "wedge", "column", "diamond")
+PATTERNS: tuple[str, ...] = ("line", "wedge", "column", "diamond", "grid")
 SpeedProfile = Literal["index", "lateral", "uniform"]
 SPEED_PROFILES: tuple[str, ...] = ("lateral", "index", "uniform")
 NUMBA_MISSING = "backend 'numba' needs numba, which is not installed: pip install 'formationlab[fast]'"
@@ -60,6 +62,8 @@ def pattern_slots(pattern: str, m: int, spacing: float = 10.0) -> FloatArray:
     * ``wedge``: apex at the middle slot, arms ``(-spacing |f - c|, spacing (c - f))``.
     * ``column``: ``(-spacing (f - 1), 0)``.
     * ``diamond``: four per ring around the centre, rings ``spacing`` apart (the first slot at the front).
+    * ``grid``: ``ceil(sqrt(m))`` slots a row, rows ``spacing`` apart from the top down (the last row may be
+      short), the bounding box centred on the origin.
     """
     f = np.arange(m, dtype=float)
     c = (m - 1) / 2.0
@@ -75,6 +79,11 @@ def pattern_slots(pattern: str, m: int, spacing: float = 10.0) -> FloatArray:
         out = np.column_stack([ring * spacing * np.cos(ang), ring * spacing * np.sin(ang)])
         out[0] = 0.0
         return out
+    if pattern == "grid":
+        cols = max(1, math.ceil(math.sqrt(m)))
+        col, row = np.arange(m) % cols, np.arange(m) // cols
+        out = np.column_stack([spacing * col, -spacing * row]).astype(float)
+        return out - 0.5 * (out.min(axis=0) + out.max(axis=0))
     raise ValueError(f"pattern {pattern!r}: allowed {', '.join(PATTERNS)}")
 
 

@@ -1,0 +1,119 @@
+"""Scale: the swarm step per robot at N = 1000 and 10,000, against ORCA at the same N, and whole runs.
+
+For each built-in (``swarm-1k``, ``swarm-10k``) a short run is split into its parts, timed in this
+process: building the run (start poses, assignment), the simulation loop (``Simulation.run``), and
+judging it (summary metrics and claims, ``judge``). Printed: the loop's time per step and per
+robot-step, an ORCA step (pyrvo, RVO2) over the same start positions timed in the same run as the
+anchor, the ratio of the two, the whole run over its loop, and the process's peak resident memory.
+
+    python benchmarks/bench_scale.py [--steps 20] [--sizes 1000 10000] [--orca-steps 20]
+
+Each size runs in a fresh process (``--one N``) so that the peak memory is that run's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+import formationlab as fl
+from formationlab.experiments.runner import judge
+from formationlab.sim.simulation import Simulation
+
+NAMES = {1000: "swarm-1k", 10_000: "swarm-10k"}
+
+
+def _orca_step_time(xy: np.ndarray, goal: np.ndarray, steps: int, dt: float) -> float:
+    """Seconds per ORCA step: preferred velocities towards the goals, one ``do_step``, positions read."""
+    import pyrvo
+
+    sim = pyrvo.RVOSimulator()
+    sim.set_time_step(dt)
+    radius = 0.5 * float(np.hypot(3.0, 2.0))
+    for x, y in xy:
+        sim.add_agent((float(x), float(y)), 15.0, 10, 5.0, 5.0, radius, 2.0, (0.0, 0.0))
+    n = xy.shape[0]
+    best = np.inf
+    for _ in range(steps):
+        start = time.perf_counter()
+        pos = np.array([sim.get_agent_position(i) for i in range(n)])
+        d = goal - pos
+        norm = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)
+        pref = d * (np.minimum(2.0, norm) / norm)[:, None]
+        for i in range(n):
+            sim.set_agent_pref_velocity(i, (float(pref[i, 0]), float(pref[i, 1])))
+        sim.do_step()
+        best = min(best, time.perf_counter() - start)
+    return float(best)
+
+
+def one(n: int, steps: int, orca_steps: int) -> dict[str, float]:
+    """The figures of one size, in this process."""
+    # compile the numba kernel first (a short run of the small built-in), so that no size pays for it
+    small = fl.load_scenario("swarm-1k", overrides={"vehicles.count": 50, "swarm.assignment": "given"})
+    Simulation(small, 0, t_final=2 * small.dt).run()
+    scenario = fl.load_scenario(NAMES[n])
+    t_final = steps * scenario.dt
+    t0 = time.perf_counter()
+    sim = Simulation(scenario, scenario.seed, t_final=t_final)
+    t1 = time.perf_counter()
+    result = sim.run()
+    t2 = time.perf_counter()
+    summary = judge(scenario, result, t_final=t_final)
+    t3 = time.perf_counter()
+    start = result.poses[0, :, :2]
+    goal = result["slots"][0]
+    orca = _orca_step_time(start, goal, orca_steps, scenario.dt)
+    loop = t2 - t1
+    step = loop / steps
+    return {
+        "n": n,
+        "steps": steps,
+        "build_s": t1 - t0,
+        "loop_s": loop,
+        "judge_s": t3 - t2,
+        "step_ms": 1e3 * step,
+        "us_per_robot_step": 1e6 * step / n,
+        "orca_step_ms": 1e3 * orca,
+        "step_over_orca": step / orca,
+        "whole_over_loop": (t3 - t0) / loop,
+        "run_and_judge_over_loop": (t3 - t1) / loop,
+        "overlaps": float(summary["overlaps"]),
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=20, help="simulated steps per size")
+    ap.add_argument("--orca-steps", type=int, default=20, help="ORCA steps (the best one counts)")
+    ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10_000], choices=sorted(NAMES))
+    ap.add_argument("--one", type=int, default=0, help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.one:
+        print(json.dumps(one(args.one, args.steps, args.orca_steps)))
+        return
+    rows = []
+    for n in args.sizes:
+        cmd = [sys.executable, __file__, "--one", str(n), "--steps", str(args.steps)]
+        out = subprocess.run(cmd + ["--orca-steps", str(args.orca_steps)], capture_output=True, text=True)
+        if out.returncode:
+            sys.exit(out.stderr)
+        rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    keys = list(rows[0])
+    print(" | ".join(f"{k:>12}" for k in keys))
+    for r in rows:
+        print(" | ".join(f"{r[k]:>12.4g}" for k in keys))
+    if len(rows) == 2:
+        a, b = rows
+        print(f"per robot-step, {b['n']} over {a['n']}: {b['us_per_robot_step'] / a['us_per_robot_step']:.2f}")
+
+
+if __name__ == "__main__":
+    main()
