@@ -102,7 +102,7 @@ def main() -> None:
     rows = []
     for n in args.sizes:
         cmd = [sys.executable, __file__, "--one", str(n), "--steps", str(args.steps)]
-        out = subprocess.run(cmd + ["--orca-steps", str(args.orca_steps)], capture_output=True, text=True)
+        out = subprocess.run([*cmd, "--orca-steps", str(args.orca_steps)], capture_output=True, text=True)
         if out.returncode:
             sys.exit(out.stderr)
         rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
@@ -112,7 +112,8 @@ def main() -> None:
         print(" | ".join(f"{r[k]:>12.4g}" for k in keys))
     if len(rows) == 2:
         a, b = rows
-        print(f"per robot-step, {b['n']} over {a['n']}: {b['us_per_robot_step'] / a['us_per_robot_step']:.2f}")
+        growth = b["us_per_robot_step"] / a["us_per_robot_step"]
+        print(f"per robot-step, {b['n']} over {a['n']}: {growth:.2f}")
 
 
 if __name__ == "__main__":

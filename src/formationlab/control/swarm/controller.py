@@ -9,9 +9,8 @@ released by reversing (4.16).
 
 from __future__ import annotations
 
-import math
-
 import logging
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal
@@ -82,8 +81,9 @@ def pattern_slots(pattern: str, m: int, spacing: float = 10.0) -> FloatArray:
     if pattern == "grid":
         cols = max(1, math.ceil(math.sqrt(m)))
         col, row = np.arange(m) % cols, np.arange(m) // cols
-        out = np.column_stack([spacing * col, -spacing * row]).astype(float)
-        return out - 0.5 * (out.min(axis=0) + out.max(axis=0))
+        grid: FloatArray = np.column_stack([spacing * col, -spacing * row]).astype(float)
+        centred: FloatArray = grid - 0.5 * (grid.min(axis=0) + grid.max(axis=0))
+        return centred
     raise ValueError(f"pattern {pattern!r}: allowed {', '.join(PATTERNS)}")
 
 
