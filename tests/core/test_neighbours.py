@@ -246,3 +246,33 @@ def test_lower_bound_on_neighbour_lists_matches_the_dense_reference() -> None:
         assert got == want
         assert 0.0 < got < math.inf
     assert establishment_lower_bound(start, t[:4], slots[:4], 3.0, 2.0, 0.5, 0.4) == math.inf
+
+
+def _placed_by_all_pairs(scenario, rng: np.random.Generator) -> np.ndarray:
+    """The start placement checked against every placed vehicle (the reference of the cell grid)."""
+    x0, x1, y0, y1 = scenario.region
+    rho = 0.5 * np.hypot(*scenario.vehicle_footprints.T)
+    pts: list[np.ndarray] = []
+    while len(pts) < scenario.n_vehicles:
+        p = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)])
+        k = len(pts)
+        if pts:
+            d = np.hypot(*(np.asarray(pts) - p).T)
+            if d.min() < scenario.min_start_separation or (d <= rho[:k] + rho[k]).any():
+                continue
+        if scenario.site - float(np.abs(p).max()) <= rho[k]:
+            continue
+        pts.append(p)
+    return np.column_stack([np.asarray(pts), rng.uniform(-np.pi, np.pi, scenario.n_vehicles)])
+
+
+@pytest.mark.parametrize(("name", "count"), [("swarm-1k", 120), ("mixed-sizes", 7)])
+def test_start_placement_on_cells_matches_all_pairs(name: str, count: int) -> None:
+    import formationlab as fl
+    from formationlab.sim.build import swarm_initial_poses
+
+    over = {"vehicles.count": count, "initial.x": [-80.0, 80.0], "initial.y": [-80.0, 80.0]}
+    scenario = fl.load_scenario(name, overrides=over if name == "swarm-1k" else {})
+    for seed in (0, 1):
+        got = swarm_initial_poses(scenario, np.random.default_rng(seed))
+        np.testing.assert_array_equal(got, _placed_by_all_pairs(scenario, np.random.default_rng(seed)))

@@ -234,3 +234,29 @@ def test_column_without_the_additions_never_forms() -> None:
     _, summary = run_scenario(load_scenario("fig5.8a", overrides=ov), rng=11)
     assert summary["establishment_time"] is None
     assert summary["freezes"] > 100
+
+
+@pytest.mark.parametrize("m", [1, 2, 7, 10, 1000])
+def test_grid_pattern_is_a_centred_square_grid(m: int) -> None:
+    slots = pattern_slots("grid", m, 10.0)
+    k = math.ceil(math.sqrt(m))
+    assert slots.shape == (m, 2)
+    np.testing.assert_allclose(0.5 * (slots.min(axis=0) + slots.max(axis=0)), 0.0, atol=1e-9)
+    assert len({tuple(p) for p in slots.round(9)}) == m  # distinct slots
+    assert len(np.unique(slots[:, 0])) == min(k, m)  # k columns
+    assert len(np.unique(slots[:, 1])) == math.ceil(m / k)  # rows from the top down
+    if m > 1:
+        d = np.hypot(*(slots[:, None] - slots[None]).transpose(2, 0, 1))
+        np.fill_diagonal(d, np.inf)
+        assert d.min() == pytest.approx(10.0)
+
+
+def test_large_builtins_fit_their_site() -> None:
+    import formationlab as fl
+
+    for name, n in (("swarm-1k", 1000), ("swarm-10k", 10_000)):
+        s = fl.load_scenario(name)
+        assert s.n_vehicles == n
+        slots = s.formation.at(s.t_final)
+        assert np.abs(slots).max() < s.site - 5.0  # the grid stays inside the site for the whole run
+        assert max(abs(v) for v in s.region) < s.site - 5.0
