@@ -1,9 +1,9 @@
 """Scale: the swarm step per robot at N = 1000 and 10,000, against ORCA at the same N, and whole runs.
 
 For each built-in (``swarm-1k``, ``swarm-10k``) a short run is split into its parts, timed in this
-process: building the run (start poses, assignment), the simulation loop (``Simulation.run``), and
-judging it (summary metrics and claims, ``judge``). Printed: the loop's time per step and per
-robot-step, an ORCA step (pyrvo, RVO2) over the same start positions timed in the same run as the
+process: building the run (start poses), the simulation loop (``Simulation.run``: the first assignment,
+the steps, the result), and judging it (summary metrics and claims, ``judge``). Printed: the time per
+step and per robot-step (the steps alone), an ORCA step (pyrvo, RVO2) over the same start positions timed in the same run as the
 anchor, the ratio of the two, the whole run over its loop, and the process's peak resident memory.
 
     python benchmarks/bench_scale.py [--steps 20] [--sizes 1000 10000] [--orca-steps 20]
@@ -42,7 +42,7 @@ def _orca_step_time(xy: np.ndarray, goal: np.ndarray, steps: int, dt: float) -> 
     best = np.inf
     for _ in range(steps):
         start = time.perf_counter()
-        pos = np.array([sim.get_agent_position(i) for i in range(n)])
+        pos = np.array([sim.get_agent_position(i).to_tuple() for i in range(n)])
         d = goal - pos
         norm = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)
         pref = d * (np.minimum(2.0, norm) / norm)[:, None]
@@ -63,7 +63,12 @@ def one(n: int, steps: int, orca_steps: int) -> dict[str, float]:
     t0 = time.perf_counter()
     sim = Simulation(scenario, scenario.seed, t_final=t_final)
     t1 = time.perf_counter()
-    result = sim.run()
+    sim.reset()  # the first assignment (Hungarian at 1000, nearest at 10,000)
+    t_steps = time.perf_counter()
+    while not sim.done:
+        sim.step()
+    t_end = time.perf_counter()
+    result = sim.result()
     t2 = time.perf_counter()
     summary = judge(scenario, result, t_final=t_final)
     t3 = time.perf_counter()
@@ -71,12 +76,13 @@ def one(n: int, steps: int, orca_steps: int) -> dict[str, float]:
     goal = result["slots"][0]
     orca = _orca_step_time(start, goal, orca_steps, scenario.dt)
     loop = t2 - t1
-    step = loop / steps
+    step = (t_end - t_steps) / steps
     return {
         "n": n,
         "steps": steps,
         "build_s": t1 - t0,
         "loop_s": loop,
+        "reset_s": t_steps - t1,
         "judge_s": t3 - t2,
         "step_ms": 1e3 * step,
         "us_per_robot_step": 1e6 * step / n,
