@@ -3,8 +3,9 @@
 For each built-in (``swarm-1k``, ``swarm-10k``) a short run is split into its parts, timed in this
 process: building the run (start poses), the simulation loop (``Simulation.run``: the first assignment,
 the steps, the result), and judging it (summary metrics and claims, ``judge``). Printed: the time per
-step and per robot-step (the steps alone), an ORCA step (pyrvo, RVO2) over the same start positions timed in the same run as the
-anchor, the ratio of the two, the whole run over its loop, and the process's peak resident memory.
+step and per robot-step (the steps alone), an ORCA step (pyrvo, RVO2) over the same start positions
+timed in the same run as the anchor, the ratio of the two, the whole run over its loop, and the
+process's peak resident memory.
 
     python benchmarks/bench_scale.py [--steps 20] [--sizes 1000 10000] [--orca-steps 20]
 

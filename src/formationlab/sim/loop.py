@@ -103,7 +103,12 @@ class Loop:
         return now
 
     def step(self) -> FloatArray:
-        """One control period; returns the new poses (N, 3)."""
+        """One control period; returns the new poses (N, 3), a copy."""
+        self._advance()
+        return self.poses.copy()
+
+    def _advance(self) -> None:
+        """One control period, written into the recorder's arrays (no copy)."""
         if self.k < 0:
             raise RuntimeError("reset() the simulation first")
         if self.done:
@@ -115,7 +120,7 @@ class Loop:
         if k == self.n_steps:  # the last sample: its state only
             rec.final(record)
             self.k += 1
-            return self.poses.copy()
+            return
         rec.step(k, cmd, record)
         law = None
         integrator = self.integrator
@@ -132,14 +137,13 @@ class Loop:
         if self.callback is not None and (k % self._every == 0 or k == self.n_steps - 1):
             self.callback(Progress(k + 1, self.n_steps, float(rec.t[k + 1])))
         if self.k == self.n_steps:
-            self.step()  # record the last sample's state
-        return self.poses.copy()
+            self._advance()  # record the last sample's state
 
     def run(self) -> Trajectory:
         """Reset, step until done, and return the result."""
         self.reset()
         while not self.done:
-            self.step()
+            self._advance()
         return self.result()
 
     def result(self) -> Trajectory:
