@@ -1,5 +1,6 @@
 """The live loop against in-process emulated robots (``--link local``): replay, timing, stale poses, stops."""
 
+import dataclasses
 import json
 import signal
 import subprocess
@@ -74,7 +75,7 @@ def test_replay_notices_a_different_seed_or_pose():
     """The replay check can fail: a changed pose changes the commands."""
     sc = fl.load_scenario("fig5.10c")
     res = drive(sc, LocalLink(_start(), AMIGO), seed=1, duration=1.0).result
-    tampered = fl.Trajectory(**{**res.__dict__, "poses": res.poses + np.array([0.0, 0.05, 0.0])})
+    tampered = dataclasses.replace(res, poses=res.poses + np.array([0.0, 0.05, 0.0]))
     want, skipped = replay(sc, tampered, 1)
     assert not np.array_equal(res.commands[~skipped], want[~skipped])
 

@@ -1,5 +1,7 @@
 """Section 5.4 built-ins: one Pioneer leads two AmigoBots in line, column and wedge (Figure 5.10)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -47,7 +49,7 @@ def test_apart_fails_when_two_robots_touch():
     lead = poses[100:110, 0]
     poses[100:110, 1, :2] = lead[:, :2] - 0.2 * np.stack([np.cos(lead[:, 2]), np.sin(lead[:, 2])], axis=1)
     poses[100:110, 1, 2] = lead[:, 2]
-    touched = fl.Trajectory(**{**result.__dict__, "poses": poses})
+    touched = dataclasses.replace(result, poses=poses)
     verdicts = {c["id"]: c for c in evaluate_claims(touched, list(scenario.claims))}
     assert verdicts["apart"]["passed"] is False
     assert verdicts["apart"]["value"] == 10

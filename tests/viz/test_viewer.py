@@ -1,5 +1,6 @@
 """The single-file HTML viewer (formationlab.viz.viewer): its data, its size, and the page in Chromium."""
 
+import dataclasses
 import json
 import os
 import re
@@ -99,7 +100,7 @@ def test_fifty_robots_by_a_thousand_frames_stay_small_and_fast(tmp_path: Path):
 
 def test_page_is_self_contained_and_data_cannot_close_the_script():
     r = _swarm(2, 5)
-    r = Trajectory(**{**r.__dict__, "scenario": "x</script><script>alert(1)//"})
+    r = dataclasses.replace(r, scenario="x</script><script>alert(1)//")
     from formationlab.viz.animate import FramePlan
 
     page = viewer_html(viewer_payload(r, FramePlan(np.arange(5), 20.0, 1.0)))

@@ -10,6 +10,7 @@ released by reversing (4.16).
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal
@@ -21,7 +22,7 @@ from formationlab._typing import FloatArray
 from formationlab.control.protocol import Event, StepRecord
 from formationlab.control.safety.freeze import FreezeFilter, FreezeRules, SafetyParams
 from formationlab.control.safety.guard import Guard, GuardSettings
-from formationlab.control.safety.protocol import SafetyContext, SafetyFilter
+from formationlab.control.safety.protocol import Blocking, SafetyContext, SafetyFilter
 from formationlab.control.swarm import kernel as _swarm_kernel
 from formationlab.control.swarm.fitness import World, cost_function, step_terms, world_near
 from formationlab.core.assignment import Assignment, assign
@@ -47,7 +48,7 @@ Backend = Literal["numpy", "numba"]
 BACKENDS: tuple[str, ...] = ("numpy", "numba")
 Objective = Literal["min", "printed"]
 OBJECTIVES: tuple[str, ...] = ("min", "printed")
-PATTERNS: tuple[str, ...] = ("line", "wedge", "column", "diamond")
+PATTERNS: tuple[str, ...] = ("line", "wedge", "column", "diamond", "grid")
 SpeedProfile = Literal["index", "lateral", "uniform"]
 SPEED_PROFILES: tuple[str, ...] = ("lateral", "index", "uniform")
 NUMBA_MISSING = "backend 'numba' needs numba, which is not installed: pip install 'formationlab[fast]'"
@@ -60,6 +61,8 @@ def pattern_slots(pattern: str, m: int, spacing: float = 10.0) -> FloatArray:
     * ``wedge``: apex at the middle slot, arms ``(-spacing |f - c|, spacing (c - f))``.
     * ``column``: ``(-spacing (f - 1), 0)``.
     * ``diamond``: four per ring around the centre, rings ``spacing`` apart (the first slot at the front).
+    * ``grid``: ``ceil(sqrt(m))`` slots a row, rows ``spacing`` apart from the top down (the last row may be
+      short), the bounding box centred on the origin.
     """
     f = np.arange(m, dtype=float)
     c = (m - 1) / 2.0
@@ -75,6 +78,12 @@ def pattern_slots(pattern: str, m: int, spacing: float = 10.0) -> FloatArray:
         out = np.column_stack([ring * spacing * np.cos(ang), ring * spacing * np.sin(ang)])
         out[0] = 0.0
         return out
+    if pattern == "grid":
+        cols = max(1, math.ceil(math.sqrt(m)))
+        col, row = np.arange(m) % cols, np.arange(m) // cols
+        grid: FloatArray = np.column_stack([spacing * col, -spacing * row]).astype(float)
+        centred: FloatArray = grid - 0.5 * (grid.min(axis=0) + grid.max(axis=0))
+        return centred
     raise ValueError(f"pattern {pattern!r}: allowed {', '.join(PATTERNS)}")
 
 
@@ -445,7 +454,7 @@ class SwarmController:
         return np.asarray(res.x, dtype=float)
 
     def _swap_blocked(
-        self, t: float, p: FloatArray, frozen: NDArray[np.bool_], block: NDArray[np.bool_] | None
+        self, t: float, p: FloatArray, frozen: NDArray[np.bool_], block: Blocking | None
     ) -> list[Event]:
         """Swap the slots of robots frozen ``swap_steps`` steps with a blocker on their way (from ``t + dt``).
 
@@ -464,7 +473,7 @@ class SwarmController:
         for i in np.flatnonzero(self._stuck >= self.p.swap_steps).tolist():
             if i in done:
                 continue
-            for j in np.flatnonzero(block[i]).tolist():
+            for j in block.row(i).tolist():
                 if j in done:
                     continue
                 si, sj = slots[self.slot_of[i]], slots[self.slot_of[j]]
