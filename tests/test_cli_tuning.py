@@ -507,8 +507,10 @@ def _compare_json(out: Path) -> dict[str, Any]:
 def test_compare_cli_writes_json(compare_dir: tuple[Path, str]) -> None:
     out, stdout = compare_dir
     assert {p.name for p in out.iterdir()} == {"compare.json", "compare.csv"}
-    assert "tuning.mode=fixed" in stdout
-    assert "tuning.mode=one-step" in stdout
+    # the varied field heads its column, the rows give its values
+    assert "tuning.mode" in stdout
+    assert "fixed" in stdout
+    assert "one-step" in stdout
     assert "wrote" in stdout
     data = _compare_json(out)
     runs = data["runs"]
@@ -591,8 +593,9 @@ def test_compare_cli_vary_box(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     assert all(label.startswith("tuning.box=") for label in labels), labels
     assert "0.5" in labels[1]
     assert "0.6" in labels[1]
+    assert "tuning.box" in stdout  # the varied field heads its column, the rows give its values
     for label in labels:
-        assert label in stdout
+        assert label.split("=", 1)[1] in stdout
     assert [r["variant"] for r in data["runs"]] == labels
     assert data["summary"] == aggregate(data["runs"])
 

@@ -24,7 +24,7 @@ def _replay(scenario, seed, t_final):
 @pytest.mark.parametrize("seed", [11, 2027])
 def test_controller_for_replays_every_builtin(name, seed):
     scenario = fl.load_scenario(name)
-    if scenario.n_vehicles > 200:  # swarm-1k, swarm-10k: the same file with fewer vehicles (a smaller grid)
+    if getattr(scenario, "n_vehicles", 0) > 200:  # swarm-1k, swarm-10k: the same file, fewer vehicles
         scenario = fl.load_scenario(name, overrides={"vehicles.count": 40})
     _replay(scenario, seed, min(T_REPLAY, scenario.t_final))
 
