@@ -71,6 +71,34 @@ def _missing(names: Sequence[str], topics: Sequence[str], kind: str, timeout: fl
     return f"no {kind} from {which} {shown}{more} within {timeout:g} s through the Zenoh router at {endpoint}"
 
 
+def _declare_and_wait(
+    declare: Callable[[], None],
+    receiver: _Receiver,
+    close: Callable[[], None],
+    deadline: float,
+    names: Sequence[str],
+    topics: Sequence[str],
+    kind: str,
+    timeout: float,
+    endpoint: str,
+) -> None:
+    """Declare the subscriptions, then wait for every robot's first sample; on any failure ``close`` first.
+
+    :class:`LinkError` names the robots still silent at ``deadline`` (``kind``: "odometry", "pose").
+    """
+    try:
+        declare()
+        silent = receiver.wait_all(deadline)
+    except BaseException:
+        close()
+        raise
+    if silent:
+        close()
+        raise LinkError(
+            _missing([names[i] for i in silent], [topics[i] for i in silent], kind, timeout, endpoint)
+        )
+
+
 class _Receiver:
     """The newest sample per robot on one topic each, decoded in Zenoh's callback threads."""
 
@@ -205,23 +233,17 @@ class Ros2Link:
         deadline = time.monotonic() + timeout
         self._node.acquire(timeout)
         self._open = True
-        try:
-            self._declare()
-            silent = self._odom.wait_all(deadline)
-        except BaseException:
-            self.close()
-            raise
-        if silent:
-            self.close()
-            raise LinkError(
-                _missing(
-                    [self.names[i] for i in silent],
-                    [self.odom_topics[i] for i in silent],
-                    "odometry",
-                    timeout,
-                    self.endpoint,
-                )
-            )
+        _declare_and_wait(
+            self._declare,
+            self._odom,
+            self.close,
+            deadline,
+            self.names,
+            self.odom_topics,
+            "odometry",
+            timeout,
+            self.endpoint,
+        )
 
     def _declare(self) -> None:
         node, session = self._node, self._node.session
@@ -369,7 +391,8 @@ class PoseStampedSource:
         deadline = time.monotonic() + timeout
         self._node.acquire(timeout)
         self._open = True
-        try:
+
+        def declare() -> None:
             self._poses.reset()
             for i, t in enumerate(self.topics):
                 sid = self._node.new_entity()
@@ -379,21 +402,18 @@ class PoseStampedSource:
                     )
                 )
                 self._entities.append(self._node.entity_token(sid, "MS", t, POSE_STAMPED))
-            silent = self._poses.wait_all(deadline)
-        except BaseException:
-            self.close()
-            raise
-        if silent:
-            self.close()
-            raise LinkError(
-                _missing(
-                    [self.names[i] for i in silent],
-                    [self.topics[i] for i in silent],
-                    "pose",
-                    timeout,
-                    self.endpoint,
-                )
-            )
+
+        _declare_and_wait(
+            declare,
+            self._poses,
+            self.close,
+            deadline,
+            self.names,
+            self.topics,
+            "pose",
+            timeout,
+            self.endpoint,
+        )
 
     def latest(self) -> list[PoseSample | None]:
         """The newest pose of every robot in the source's frame."""
