@@ -432,7 +432,8 @@ def _bounded(
     if rule == "clip":
         return np.minimum(np.maximum(y, lo3), hi3)
     if rule == "random":
-        assert u is not None
+        if u is None:
+            raise RuntimeError("the random boundary rule needs its uniform draws")
         out = (y < lo3) | (y > hi3)
         return np.where(out, lo3 + u * width3, y)
     safe = np.where(flat, 1.0, width3)

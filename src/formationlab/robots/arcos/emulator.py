@@ -408,8 +408,8 @@ class ArcosEmulator:
                         rc.next_sip = now + self.sip_period
 
     def _accept(self, r: _Robot) -> None:
-        assert r.listener is not None
-        assert self._sel is not None
+        if r.listener is None or self._sel is None:
+            raise RuntimeError(f"emulated robot {r.index}: accept before its port was bound")
         try:
             sock, addr = r.listener.accept()
         except OSError:

@@ -360,7 +360,8 @@ class ArcosLink:
 
     def _integrate(self, r: _Robot, sip: c.Sip, now: float) -> None:
         p = r.params
-        assert p is not None
+        if p is None:
+            raise RuntimeError(f"robot {r.name}: a status packet before the handshake gave its subtype")
         raw = (sip.x & 0x7FFF, sip.y & 0x7FFF, sip.th)
         if r.first:
             r.first = False
