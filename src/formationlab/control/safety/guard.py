@@ -148,6 +148,11 @@ class Guard:
         self._bounds = [_radius(ob) for ob in self.settings.obstacles]
         self.interventions = 0
 
+    @property
+    def obstacle_bounds(self) -> list[tuple[FloatArray, float]]:
+        """Bounding circle ``(centre, radius)`` of each obstacle, as the guard's first test uses them."""
+        return list(self._bounds)
+
     def reset(self, n_robots: int) -> None:
         """A new run: the count starts again."""
         self.interventions = 0

@@ -18,13 +18,14 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from formationlab._typing import FloatArray
+from formationlab._typing import BoolArray, FloatArray
 from formationlab.control.protocol import Event, StepRecord
 from formationlab.control.safety.freeze import FreezeFilter, FreezeRules, SafetyParams
 from formationlab.control.safety.guard import Guard, GuardSettings
 from formationlab.control.safety.protocol import Blocking, SafetyContext, SafetyFilter
 from formationlab.control.swarm import kernel as _swarm_kernel
 from formationlab.control.swarm.fitness import World, cost_function, step_terms, world_near
+from formationlab.control.swarm.fused import FusedStep
 from formationlab.core.assignment import Assignment, assign
 from formationlab.optim.pso import CLERC_KENNEDY, PSOOptions, check_stability, minimize
 
@@ -32,6 +33,7 @@ log = logging.getLogger(__name__)
 
 __all__ = [
     "BACKENDS",
+    "MATH",
     "OBJECTIVES",
     "SPEED_PROFILES",
     "STEERING",
@@ -51,7 +53,9 @@ OBJECTIVES: tuple[str, ...] = ("min", "printed")
 PATTERNS: tuple[str, ...] = ("line", "wedge", "column", "diamond", "grid")
 SpeedProfile = Literal["index", "lateral", "uniform"]
 SPEED_PROFILES: tuple[str, ...] = ("lateral", "index", "uniform")
-NUMBA_MISSING = "backend 'numba' needs numba, which is not installed: pip install 'formationlab[fast]'"
+NUMBA_MISSING = _swarm_kernel.NUMBA_MISSING
+Math = Literal["exact", "fast"]
+MATH: tuple[str, ...] = ("exact", "fast")
 
 
 def pattern_slots(pattern: str, m: int, spacing: float = 10.0) -> FloatArray:
@@ -213,6 +217,12 @@ class SwarmParams:
         ``min`` (default): the PSO minimises the fitness (4.6), a cost (erratum E11). ``printed``: it
         maximises it, as (4.7)-(4.8) are printed; the robots then drive away from their slots. numpy
         backend only.
+    math : {"exact", "fast"}
+        ``exact`` (default): the fitness as written, with ``sin``, ``cos``, ``hypot`` and a wrapped angle
+        difference. ``fast``: the same quantities with one ``sin``, two ``sqrt`` and one ``atan2`` per
+        candidate (:func:`~formationlab.control.swarm.fitness.scalar_cost_fast`); costs agree with the
+        exact form to rounding (about 1e-15 relative), so a run may pick other commands where two
+        particles' costs differ by less than that. Both backends follow the setting.
     """
 
     dt: float = 0.25
@@ -237,6 +247,7 @@ class SwarmParams:
     safety: SafetyParams = field(default_factory=SafetyParams)
     backend: Backend = "numpy"
     objective: Objective = "min"
+    math: Math = "exact"
 
     def __post_init__(self) -> None:
         if self.steering not in STEERING:
@@ -245,6 +256,8 @@ class SwarmParams:
             raise ValueError(f"backend {self.backend!r}: allowed {', '.join(BACKENDS)}")
         if self.backend == "numba" and not _swarm_kernel.available():
             raise ValueError(NUMBA_MISSING)
+        if self.math not in MATH:
+            raise ValueError(f"math {self.math!r}: allowed {', '.join(MATH)}")
         if self.objective not in OBJECTIVES:
             raise ValueError(f"objective {self.objective!r}: allowed {', '.join(OBJECTIVES)}")
         if self.objective == "printed" and self.backend == "numba":
@@ -327,6 +340,10 @@ class SwarmController:
         Vehicle length and width per robot; default ``params.safety.vehicle_length`` by 2 m.
     guard : Guard, optional
         The hard guard after the safety filter (always on); default: no obstacles, no site border.
+    compiled_step : bool
+        With the numba backend and the chapter's freeze: run the whole step in one compiled call
+        (default, :mod:`~formationlab.control.swarm.fused`), or stage by stage as the numpy backend does
+        (the same results; for checks).
     """
 
     kind = "swarm"
@@ -340,6 +357,7 @@ class SwarmController:
         safety: SafetyFilter | None = None,
         footprints: ArrayLike | None = None,
         guard: Guard | None = None,
+        compiled_step: bool = True,
     ) -> None:
         self.p = params
         self.dt = params.dt
@@ -347,6 +365,9 @@ class SwarmController:
         self.assignment_rule = assignment
         self.rng = rng
         self.safety: SafetyFilter = freeze_filter(params) if safety is None else safety
+        # the numba backend with the chapter's freeze runs the whole step in one compiled call
+        self._fusable = compiled_step and safety is None and params.backend == "numba"
+        self._fused: FusedStep | None = None
         turn = params.steering == "turn-rate"
         self.guard = Guard(params.dt, GuardSettings(turn_in_place=turn)) if guard is None else guard
         self._given_footprints = None if footprints is None else np.asarray(footprints, dtype=float)
@@ -393,6 +414,60 @@ class SwarmController:
         self.footprints = np.tile([self.p.safety.vehicle_length, 2.0], (m, 1)) if given is None else given
         g = self.guard.settings
         self.world = World.build(g.obstacles, g.site, self.footprints)  # the fitness keeps away from them
+        self._fused = self._make_fused(m) if self._fusable else None
+
+    def _make_fused(self, m: int) -> FusedStep:
+        """The compiled step for ``m`` robots with this controller's settings (fused.py)."""
+        prm, opt, sp = self.p, self.options, self.p.safety
+        g = self.guard.settings
+        world = self.world
+        consts = {
+            "dt": prm.dt,
+            "length": sp.vehicle_length,
+            "weight": prm.angle_weight,
+            "w": opt.w,
+            "c1": opt.c1_max,
+            "c2": opt.c2_max,
+            "v_clamp": opt.v_clamp,
+            "k_back": prm.k_back,
+            "k_lat": prm.k_lat,
+            "v_max": prm.v_max,
+            "gamma_max": prm.gamma_max,
+            "s_safe": sp.s_safe,
+            "k_f": sp.k_f,
+            "cone": sp.cone,
+            "close_range": sp.close_range,
+            "close_cone": sp.close_cone,
+            "v_rev": prm.v_rev,
+            "swap_tol": prm.swap_tolerance,
+            "margin": g.margin,
+            "world_site": math.inf if world is None else world.site,
+            "world_weight": 0.0 if world is None else world.weight,
+            "look": 0.0 if world is None else world.look,
+            "guard_site": math.inf if g.site is None else g.site,
+            "n_p": opt.n_particles,
+            "n_moves": opt.max_iter - 1,
+            "bicycle": prm.steering == "bicycle",
+            "fast": prm.math == "fast",
+            "relative": sp.bearing == "relative",
+            "cycles": prm.cycles,
+            "starvation": prm.starvation_steps,
+            "min_release": prm.min_release_steps,
+            "hold": prm.steering == "turn-rate" and prm.rotate_when_frozen,
+            "swap_steps": prm.swap_steps,
+            "per_vehicle": True,
+            "world": world is not None,
+        }
+        check_stability(opt)
+        empty = np.zeros(0)
+        return FusedStep(
+            consts,
+            self.footprints,
+            empty if world is None else world.circles,
+            empty if world is None else world.edges,
+            empty if world is None else world.reach,
+            np.array([[*c, r] for c, r in self.guard.obstacle_bounds]).reshape(-1, 3),
+        )
 
     @property
     def slot_speeds(self) -> FloatArray:
@@ -435,8 +510,10 @@ class SwarmController:
                 consts,
                 bicycle,
                 world,
+                prm.math == "fast",
             )
-        cost = cost_function(terms, prm.particles, prm.dt, length, prm.angle_weight, bicycle, world)
+        fast = prm.math == "fast"
+        cost = cost_function(terms, prm.particles, prm.dt, length, prm.angle_weight, bicycle, world, fast)
         if prm.objective == "printed":  # maximise the fitness as (4.7)-(4.8) are printed (erratum E11)
             fitness = cost
 
@@ -508,6 +585,8 @@ class SwarmController:
             at = len(self._pending) - 1
             chosen = self._assign(t, p)
             self._pending[at] = Event(t, "reassign", tuple(chosen.slot.tolist()))
+        if self._fused is not None:
+            return self._step_fused(t, p)
         here = self.formation.at(t)[self.slot_of]
         nxt = self.formation.at(t + prm.dt)[self.slot_of]
         d_now = np.hypot(here[:, 0] - p[:, 0], here[:, 1] - p[:, 1])  # d^fi = f^ii (4.2), (4.13)
@@ -534,3 +613,59 @@ class SwarmController:
             guarded=safe.changed,
         )
         return safe.commands, record
+
+    def _step_fused(self, t: float, p: FloatArray) -> tuple[FloatArray, StepRecord]:
+        """:meth:`step` in one compiled call (fused.py), with the same commands, record and events."""
+        fused = self._fused
+        if fused is None:
+            raise RuntimeError("the compiled step is not set up")
+        prm = self.p
+        world = self.world
+        near = world is not None and world_near(world, p, prm.v_max * prm.dt)
+        slot_of = np.array(self.slot_of, dtype=np.int64)  # the kernel swaps in place: our own copy
+        slots_t = np.ascontiguousarray(self.formation.at(t))
+        slots_n = np.ascontiguousarray(self.formation.at(t + prm.dt))
+        out = fused(p, slots_t, slots_n, slot_of, np.ascontiguousarray(self.u_prev), self.rng, near)
+        values, flags, indptr, indices, news, pairs, clear = out
+        u_star, nominal, here, d_now = values[:, 0:2], values[:, 2:4], values[:, 6:8], values[:, 8]
+        cmd = values[:, 4:6].copy()
+        hold, released = flags[0], flags[1]
+        self.u_prev = u_star
+        block = Blocking(p.shape[0], indptr, indices)
+        events: list[Event] = []
+        was_frozen, was_released = fused.was_frozen, fused.was_released
+        if (hold != was_frozen).any():
+            for i in np.flatnonzero(hold & ~was_frozen).tolist():
+                events.append(Event(t, "freeze", (i, *block.row(i).tolist())))
+            for i in np.flatnonzero(~hold & was_frozen & ~released).tolist():
+                events.append(Event(t, "unfreeze", (i,)))
+        for r, j, why in news.T.tolist():
+            events.append(Event(t, "starvation" if why else "deadlock", (r, j)))
+            events.append(Event(t, "release", (r,), {"blocker": j}))
+        if (was_released & ~released).any():
+            for i in np.flatnonzero(was_released & ~released).tolist():
+                events.append(Event(t, "release_end", (i,)))
+        fused.was_frozen, fused.was_released = hold, released
+        m = p.shape[0]
+        guarded: BoolArray | None = np.zeros(m, dtype=bool)
+        if not clear:  # the guard's first test failed: the guard decides, as in the staged step
+            safe = self.guard.filter(t, p, cmd, SafetyContext(self.footprints, d_now))
+            cmd, guarded = safe.commands, safe.changed
+            events += safe.events
+        if pairs.size:  # each robot swaps at most once a step: its new slot is the other's old one
+            for k in range(0, pairs.size, 2):
+                i, j = int(pairs[k]), int(pairs[k + 1])
+                events.append(Event(t, "swap", (i, j), {"slots": [int(slot_of[i]), int(slot_of[j])]}))
+            self.slot_of = slot_of
+        record = StepRecord(
+            t=t,
+            nominal=nominal,
+            saturated=np.zeros((m, 2), dtype=bool),
+            frozen=hold,
+            released=released,
+            events=(*self._pending, *events),
+            slots=here,
+            guarded=guarded,
+        )
+        self._pending = []
+        return cmd, record

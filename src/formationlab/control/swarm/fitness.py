@@ -25,7 +25,9 @@ __all__ = [
     "cost_function",
     "scalar_clearance",
     "scalar_cost",
+    "scalar_cost_fast",
     "scalar_world",
+    "scalar_world_fast",
     "step_terms",
     "world_clearance",
     "world_near",
@@ -142,13 +144,17 @@ def cost_function(
     weight: float,
     bicycle: bool,
     world: World | None = None,
+    fast: bool = False,
 ) -> Callable[[FloatArray], FloatArray]:
     """The fitness of one control step as a function of the candidates ``u`` (m, P, 2) = ``(v, gamma)``.
 
     ``terms`` from :func:`step_terms`. The per-robot terms are spread to (m, P) once, so that the PSO's
     G + 1 evaluations do no broadcasting (which numpy runs several times slower than same-shape
     operations on arrays this small). ``world``: the repulsion term near obstacles and the site border.
+    ``fast``: the cheaper arithmetic of :func:`scalar_cost_fast` (``swarm.math = "fast"``).
     """
+    if fast:
+        return _cost_function_fast(terms, n_particles, dt, length, weight, bicycle, world)
     px, py, th0, tx, ty, back, lat = terms[:, :, None].repeat(n_particles, axis=2)
     two_pi = 2.0 * np.pi
     reach = None if world is None else world.reach[:, None]
@@ -175,6 +181,78 @@ def cost_function(
             out = out + world_penalty(
                 world, cx + world.look * np.cos(ahead), cy + world.look * np.sin(ahead), reach
             )
+        return out
+
+    return cost
+
+
+#: Below this half turn [rad] the fast fitness takes ``sin(h) / h`` and ``cos(h)`` from their Taylor
+#: series to the ``h^10`` term (the next term is below 2e-22 there: exact to rounding); sin, cos beyond.
+FAST_HALF_TURN = 0.1
+_S3, _S5, _S7, _S9, _S11 = 1.0 / 6.0, 1.0 / 20.0, 1.0 / 42.0, 1.0 / 72.0, 1.0 / 110.0
+_C2, _C4, _C6, _C8, _C10 = 0.5, 1.0 / 12.0, 1.0 / 30.0, 1.0 / 56.0, 1.0 / 90.0
+
+
+def _sinc_cos(h: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``sin(h) / h`` and ``cos(h)`` as :func:`scalar_cost_fast` takes them, batched."""
+    h2 = h * h
+    sinc = 1.0 - h2 * _S3 * (1.0 - h2 * _S5 * (1.0 - h2 * _S7 * (1.0 - h2 * _S9 * (1.0 - h2 * _S11))))
+    cos = 1.0 - h2 * _C2 * (1.0 - h2 * _C4 * (1.0 - h2 * _C6 * (1.0 - h2 * _C8 * (1.0 - h2 * _C10))))
+    wide = np.abs(h) >= FAST_HALF_TURN
+    if wide.any():
+        hw = h[wide]
+        sinc[wide] = np.sin(hw) / hw
+        cos[wide] = np.cos(hw)
+    return sinc, cos
+
+
+def _sinc_cos_scalar(h: float) -> tuple[float, float]:
+    """``sin(h) / h`` and ``cos(h)`` of the fast fitness for one half turn (Taylor series near 0)."""
+    if abs(h) >= FAST_HALF_TURN:
+        return math.sin(h) / h, math.cos(h)
+    h2 = h * h
+    sinc = 1.0 - h2 * _S3 * (1.0 - h2 * _S5 * (1.0 - h2 * _S7 * (1.0 - h2 * _S9 * (1.0 - h2 * _S11))))
+    cos = 1.0 - h2 * _C2 * (1.0 - h2 * _C4 * (1.0 - h2 * _C6 * (1.0 - h2 * _C8 * (1.0 - h2 * _C10))))
+    return sinc, cos
+
+
+def _cost_function_fast(
+    terms: FloatArray,
+    n_particles: int,
+    dt: float,
+    length: float,
+    weight: float,
+    bicycle: bool,
+    world: World | None,
+) -> Callable[[FloatArray], FloatArray]:
+    """:func:`cost_function` with the arithmetic of :func:`scalar_cost_fast`, batched."""
+    px, py, th0, tx, ty, back, lat = terms[:, :, None].repeat(n_particles, axis=2)
+    c0, s0 = np.cos(th0), np.sin(th0)
+    reach = None if world is None else world.reach[:, None]
+
+    def cost(u: FloatArray) -> FloatArray:
+        v, gamma = u[..., 0], u[..., 1]
+        h = 0.5 * ((v * np.tan(gamma) / length if bicycle else gamma) * dt)
+        h = h + np.copysign(1e-300, h)
+        sinc, ch = _sinc_cos(h)
+        sh = h * sinc
+        chord = v * dt * sinc
+        cm = c0 * ch - s0 * sh
+        sm = s0 * ch + c0 * sh
+        cx = px + chord * cm
+        cy = py + chord * sm
+        dx = tx - cx
+        dy = ty - cy
+        d = np.sqrt(dx * dx + dy * dy)
+        ax = dx - back + length
+        ay = dy - lat * np.sign(dy)
+        c1 = cm * ch - sm * sh
+        s1 = sm * ch + cm * sh
+        theta = np.arctan2(np.abs(c1 * ay - s1 * ax), c1 * ax + s1 * ay)
+        out: FloatArray = d + weight * theta if weight != 1.0 else d + theta
+        if world is not None and reach is not None:
+            out = out + world_penalty(world, cx, cy, reach)
+            out = out + world_penalty(world, cx + world.look * c1, cy + world.look * s1, reach)
         return out
 
     return cost
@@ -209,6 +287,86 @@ def scalar_cost(
     # Python's float modulo, which numpy's mod also follows (fmod, then the divisor's sign)
     theta = abs(math.pi - a % (2.0 * math.pi))
     return dist + weight * theta if weight != 1.0 else dist + theta
+
+
+def scalar_cost_fast(
+    v: float,
+    gamma: float,
+    px: float,
+    py: float,
+    c0: float,
+    s0: float,
+    tx: float,
+    ty: float,
+    back: float,
+    lat: float,
+    dt: float,
+    length: float,
+    weight: float,
+    bicycle: bool,
+) -> float:
+    """:func:`scalar_cost` with cheaper arithmetic (``swarm.math = "fast"``; docs/swarm-control.md).
+
+    ``c0, s0``: cosine and sine of the robot's heading, computed once per step. The mid-step and final
+    headings are rotations of them by the half turn ``h``, whose ``sin(h) / h`` and ``cos(h)`` come from
+    their Taylor series while ``|h| < FAST_HALF_TURN`` (every turn-rate candidate of the chapter's
+    settings); the distance is a ``sqrt`` instead of ``hypot``, and the angle (4.5) is the unsigned angle
+    between the final heading and the direction to the offset pseudo target, ``atan2(|cross|, dot)``,
+    instead of a wrapped difference of two angles: one ``sqrt`` and one ``atan2`` per candidate, against
+    three ``sin``/``cos``, a ``hypot``, an ``atan2`` and a modulo. The two forms agree to rounding
+    (tests/control/swarm/test_fused.py states the tolerance), except where the pseudo-target direction
+    is exactly the zero vector.
+    """
+    h = 0.5 * ((v * math.tan(gamma) / length if bicycle else gamma) * dt)
+    h = h + math.copysign(1e-300, h)
+    sinc, ch = _sinc_cos_scalar(h)
+    sh = h * sinc
+    chord = v * dt * sinc
+    cm = c0 * ch - s0 * sh
+    sm = s0 * ch + c0 * sh
+    dx = tx - (px + chord * cm)
+    dy = ty - (py + chord * sm)
+    dist = math.sqrt(dx * dx + dy * dy)
+    ax = dx - back + length
+    sign = 1.0 if dy > 0.0 else (-1.0 if dy < 0.0 else 0.0)
+    ay = dy - lat * sign
+    c1 = cm * ch - sm * sh
+    s1 = sm * ch + cm * sh
+    theta = math.atan2(abs(c1 * ay - s1 * ax), c1 * ax + s1 * ay)
+    return dist + weight * theta if weight != 1.0 else dist + theta
+
+
+def scalar_world_fast(
+    v: float,
+    gamma: float,
+    px: float,
+    py: float,
+    c0: float,
+    s0: float,
+    dt: float,
+    length: float,
+    bicycle: bool,
+    site: float,
+    circles: FloatArray,
+    edges: FloatArray,
+    reach: float,
+    weight: float,
+    look: float,
+) -> float:
+    """:func:`scalar_world` with the rotations of :func:`scalar_cost_fast` (the fast kernel's form)."""
+    h = 0.5 * ((v * math.tan(gamma) / length if bicycle else gamma) * dt)
+    h = h + math.copysign(1e-300, h)
+    sinc, ch = _sinc_cos_scalar(h)
+    sh = h * sinc
+    chord = v * dt * sinc
+    cm = c0 * ch - s0 * sh
+    sm = s0 * ch + c0 * sh
+    cx = px + chord * cm
+    cy = py + chord * sm
+    c1 = cm * ch - sm * sh
+    s1 = sm * ch + cm * sh
+    near = scalar_clearance(cx, cy, site, circles, edges, reach, weight)
+    return near + scalar_clearance(cx + look * c1, cy + look * s1, site, circles, edges, reach, weight)
 
 
 def scalar_world(

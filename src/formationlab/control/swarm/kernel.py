@@ -25,7 +25,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formationlab._typing import FloatArray, RngLike
-from formationlab.control.swarm.fitness import World, scalar_clearance, scalar_cost, scalar_world
+from formationlab.control.swarm.fitness import (
+    World,
+    _sinc_cos_scalar,
+    scalar_clearance,
+    scalar_cost,
+    scalar_cost_fast,
+    scalar_world,
+    scalar_world_fast,
+)
 from formationlab.core.models import arc_chord_scalar
 from formationlab.optim.pso import _Streams, initial_swarm, moves_per_chunk
 
@@ -41,6 +49,9 @@ _compiled: dict[bool, Callable[..., None]] = {}
 #: The fitness the kernel calls: replaced by its compiled form before the kernel is compiled.
 _scalar_cost: Callable[..., float] = scalar_cost
 _scalar_world: Callable[..., float] = scalar_world
+_scalar_cost_fast: Callable[..., float] = scalar_cost_fast
+_scalar_world_fast: Callable[..., float] = scalar_world_fast
+NUMBA_MISSING = "backend 'numba' needs numba, which is not installed: pip install 'formationlab[fast]'"
 #: From this many robots on, the kernel runs its robots on all cores.
 PARALLEL_FROM = 64
 
@@ -77,6 +88,7 @@ def _pso_iterations(
     reach: FloatArray,
     repulsion: float,
     look: float,
+    fast: bool,
 ) -> None:
     """``len(block)`` PSO iterations of every robot's swarm, then, with ``final``, one more evaluation.
 
@@ -106,6 +118,7 @@ def _pso_iterations(
     for b in prange(m):  # robots are independent: any order, or several threads, gives the same output
         px, py, th0 = terms[0, b], terms[1, b], terms[2, b]
         tx, ty, back, lat = terms[3, b], terms[4, b], terms[5, b], terms[6, b]
+        cs, sn = math.cos(th0), math.sin(th0)
         for it in range(n_moves + 1):
             if it == n_moves and not final:
                 break
@@ -113,10 +126,33 @@ def _pso_iterations(
             k_raw = -1
             f_raw = np.inf
             for p in range(n_p):
-                f = _scalar_cost(
-                    x[b, p, 0], x[b, p, 1], px, py, th0, tx, ty, back, lat, dt, length, weight, bicycle
-                )
-                if world:
+                if fast:
+                    f = _scalar_cost_fast(
+                        x[b, p, 0], x[b, p, 1], px, py, cs, sn, tx, ty, back, lat, dt, length, weight, bicycle
+                    )
+                else:
+                    f = _scalar_cost(
+                        x[b, p, 0], x[b, p, 1], px, py, th0, tx, ty, back, lat, dt, length, weight, bicycle
+                    )
+                if world and fast:
+                    f = f + _scalar_world_fast(
+                        x[b, p, 0],
+                        x[b, p, 1],
+                        px,
+                        py,
+                        cs,
+                        sn,
+                        dt,
+                        length,
+                        bicycle,
+                        site,
+                        circles,
+                        edges,
+                        reach[b],
+                        repulsion,
+                        look,
+                    )
+                elif world:
                     f = f + _scalar_world(
                         x[b, p, 0],
                         x[b, p, 1],
@@ -165,7 +201,7 @@ def _pso_iterations(
 
 def _kernel(parallel: bool) -> Callable[..., None]:
     """The compiled kernel, serial or multi-threaded (cached on disk under its own name)."""
-    global _scalar_cost, _scalar_world
+    global _scalar_cost, _scalar_world, _scalar_cost_fast, _scalar_world_fast
     if parallel not in _compiled:
         import numba
 
@@ -184,6 +220,21 @@ def _kernel(parallel: bool) -> Callable[..., None]:
                 "_scalar_world",
             )
             _scalar_world = numba.njit(cache=True, inline="always")(near)
+            env = {
+                "arc_chord_scalar": arc,
+                "scalar_clearance": clear,
+                "_sinc_cos_scalar": numba.njit(cache=True, inline="always")(_sinc_cos_scalar),
+            }
+            _scalar_cost_fast = numba.njit(cache=True, inline="always")(
+                types.FunctionType(
+                    scalar_cost_fast.__code__, {**scalar_cost_fast.__globals__, **env}, "_scalar_cost_fast"
+                )
+            )
+            _scalar_world_fast = numba.njit(cache=True, inline="always")(
+                types.FunctionType(
+                    scalar_world_fast.__code__, {**scalar_world_fast.__globals__, **env}, "_scalar_world_fast"
+                )
+            )
 
         fn = _pso_iterations
         if parallel:  # a second function object, so that numba's disk cache keeps the two apart
@@ -204,12 +255,13 @@ def swarm_pso(
     consts: tuple[float, ...],
     bicycle: bool,
     world: World | None = None,
+    fast: bool = False,
 ) -> FloatArray:
     """Best command ``(m, 2)`` of every robot's swarm, drawing from ``rng`` exactly as ``minimize`` does.
 
     ``init`` (m, 2) or (1, 2): the warm start (particle 0 of each swarm, clipped to the box).
     ``n_iterations`` counts the cost evaluations (``G + 1``), as ``PSOOptions.max_iter`` does.
-    ``world``: the repulsion term near obstacles and the site border.
+    ``world``: the repulsion term near obstacles and the site border. ``fast``: the cheaper fitness.
     """
     m = lo.shape[0]
     n_p = n_particles
@@ -238,7 +290,7 @@ def swarm_pso(
         k = min(chunk, n_moves - done)
         block = streams.random_block(k, (2, n_p, 2)) if k > 0 else np.zeros((0, m, 2, n_p, 2))
         done += k
-        kernel(t, lo, hi, *state, block, c, bicycle, done == n_moves, *near)
+        kernel(t, lo, hi, *state, block, c, bicycle, done == n_moves, *near, fast)
         if done == n_moves:
             break
     pbest, g_idx, gfit, fb = state[2], state[4], state[5], state[6]

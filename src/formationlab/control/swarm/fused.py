@@ -1,0 +1,827 @@
+"""The whole section-4 control step in one compiled call for the ``numba`` backend (docs/swarm-control.md §7).
+
+:class:`FusedStep` runs, inside one numba function: the slots of the step, every robot's PSO (its random
+numbers drawn from the controller's generator in the order :func:`formationlab.optim.pso.minimize` draws
+them), the blocking relation (4.11)-(4.14) on a uniform-grid neighbour list, the freeze, dead-lock and
+starvation rules of :class:`~formationlab.control.safety.freeze.FreezeFilter`, the slot swaps of
+:meth:`~formationlab.control.swarm.controller.SwarmController._swap_blocked`, and the hard guard's
+pre-check (no swept discs meet, nothing near an obstacle or the border: the guard then provably lets every
+command through). Python only builds the step's events, and calls the guard itself in the rare steps the
+pre-check cannot clear. The controller uses it when the backend is ``numba`` and its safety filter is the
+chapter's freeze (``[safety] method = "freeze"``); the results are those of the step-by-step path, value
+for value (tests/control/swarm/test_fused.py).
+
+From :data:`PARALLEL_FROM` robots on, the PSO of the robots runs on several threads; the robots do not
+interact within it, so the output does not depend on the thread count. :class:`ThreadChoice` times one
+thread against all usable cores on a few steps, keeps the faster and checks again every
+``ThreadChoice.recheck`` steps, so that a busy machine never makes the threaded kernel the slower one.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+import types
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from formationlab._typing import BoolArray, FloatArray, IntArray
+from formationlab.control.swarm import kernel as _kernel
+from formationlab.control.swarm.fitness import (
+    _sinc_cos_scalar,
+    scalar_clearance,
+    scalar_cost,
+    scalar_cost_fast,
+    scalar_world,
+    scalar_world_fast,
+)
+from formationlab.core.models import arc_chord_scalar
+
+__all__ = ["PARALLEL_FROM", "FusedStep", "ThreadChoice"]
+
+try:
+    from numba import prange
+except ImportError:  # the step is only compiled with numba
+    prange = range  # type: ignore[misc]
+
+#: From this many robots on, the PSO may run on several threads (:class:`ThreadChoice` decides).
+PARALLEL_FROM = 64
+#: Indices of the float constants handed to the kernel.
+F_NAMES = (
+    "dt",
+    "length",
+    "weight",
+    "w",
+    "c1",
+    "c2",
+    "v_clamp",
+    "k_back",
+    "k_lat",
+    "v_max",
+    "gamma_max",
+    "s_safe",
+    "k_f",
+    "cone",
+    "close_range",
+    "close_cone",
+    "v_rev",
+    "swap_tol",
+    "margin",
+    "world_site",
+    "world_weight",
+    "look",
+    "guard_site",
+)
+I_NAMES = (
+    "n_p",
+    "n_moves",
+    "bicycle",
+    "fast",
+    "relative",
+    "cycles",
+    "starvation",
+    "min_release",
+    "hold",
+    "swap_steps",
+    "per_vehicle",
+    "world",
+)
+_compiled: dict[bool, Callable[..., Any]] = {}
+
+# -- the pieces (compiled with the step; plain Python functions otherwise) -------------------------------
+
+
+def _wrap(a: float) -> float:
+    """geometry.wrap_angle for one angle (Python's float modulo, which numpy's mod follows)."""
+    return math.pi - (math.pi - a) % (2.0 * math.pi)
+
+
+def _grid_pairs(x: FloatArray, y: FloatArray, radius: float) -> tuple[IntArray, IntArray]:
+    """Pairs ``i < j`` that may lie within ``radius`` (a uniform grid of cells ``radius`` wide).
+
+    Every pair closer than ``radius`` is among them (cells are widened by a relative 1e-9, as the k-d
+    tree's radius is in core/neighbours.py); the caller's exact test decides. Memory O(N + pairs).
+    """
+    n = x.shape[0]
+    cap = 16 * n + 16
+    pi = np.empty(cap, dtype=np.int64)
+    pj = np.empty(cap, dtype=np.int64)
+    k = 0
+    if n < 2 or not radius >= 0.0:
+        return pi[:0], pj[:0]
+    if n < 48:  # all pairs, in (i, j) order
+        for i in range(n):
+            for j in range(i + 1, n):
+                if k == pi.shape[0]:
+                    pi = np.concatenate((pi, np.empty(pi.shape[0], dtype=np.int64)))
+                    pj = np.concatenate((pj, np.empty(pj.shape[0], dtype=np.int64)))
+                pi[k] = i
+                pj[k] = j
+                k += 1
+        return pi[:k], pj[:k]
+    cell = radius * (1.0 + 1e-9) + 1e-12
+    x0, y0 = x.min(), y.min()
+    cx = np.empty(n, dtype=np.int64)
+    cy = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        cx[i] = math.floor((x[i] - x0) / cell)
+        cy[i] = math.floor((y[i] - y0) / cell)
+    ny = cy.max() + 3
+    key = cx * ny + cy
+    order = np.argsort(key, kind="mergesort")
+    skey = key[order]
+    for i in range(n):
+        for ddx in range(-1, 2):
+            for ddy in range(-1, 2):
+                kk = (cx[i] + ddx) * ny + (cy[i] + ddy)
+                a = np.searchsorted(skey, kk, side="left")
+                b = np.searchsorted(skey, kk, side="right")
+                for q in range(a, b):
+                    j = order[q]
+                    if j <= i:
+                        continue
+                    if k == pi.shape[0]:
+                        pi = np.concatenate((pi, np.empty(pi.shape[0], dtype=np.int64)))
+                        pj = np.concatenate((pj, np.empty(pj.shape[0], dtype=np.int64)))
+                    pi[k] = i
+                    pj[k] = j
+                    k += 1
+    return pi[:k], pj[:k]
+
+
+def _blocking(
+    p: FloatArray, f: FloatArray, lengths: FloatArray, fc: FloatArray, ic: NDArray[np.int64]
+) -> tuple[IntArray, IntArray]:
+    """freeze.blocking_graph as CSR ``(indptr, indices)``: the same per-pair test, value for value."""
+    n = p.shape[0]
+    s_safe, k_f, cone = fc[11], fc[12], fc[13]
+    close_range, close_cone = fc[14], fc[15]
+    radius = np.empty(n)
+    half = np.empty(n)
+    per_vehicle = ic[10] != 0
+    if per_vehicle:
+        per_vehicle = False
+        for i in range(n):
+            if lengths[i] != fc[1]:
+                per_vehicle = True
+    hmax = 0.0
+    for i in range(n):
+        half[i] = 0.5 * s_safe * lengths[i]
+        hmax = max(hmax, half[i])
+    reach = 0.0
+    for i in range(n):
+        radius[i] = (half[i] + hmax + k_f * f[i]) if per_vehicle else (s_safe * fc[1] + k_f * f[i])
+        reach = max(reach, max(radius[i], close_range))
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    if n < 2:
+        return indptr, np.zeros(0, dtype=np.int64)
+    a, b = _grid_pairs(p[:, 0], p[:, 1], reach)
+    hi = np.empty(2 * a.shape[0], dtype=np.int64)
+    hj = np.empty(2 * a.shape[0], dtype=np.int64)
+    k = 0
+    for q in range(2 * a.shape[0]):
+        i = a[q] if q < a.shape[0] else b[q - a.shape[0]]
+        j = b[q] if q < a.shape[0] else a[q - a.shape[0]]
+        dx = p[j, 0] - p[i, 0]
+        dy = p[j, 1] - p[i, 1]
+        dist = math.hypot(dx, dy)
+        bearing = math.atan2(dy, dx)
+        if ic[4] != 0:
+            bearing = _wrap(bearing - p[i, 2])
+        limit = (half[i] + half[j] + k_f * f[i]) if per_vehicle else radius[i]
+        hit = dist < limit and abs(bearing) < cone
+        if close_range > 0.0 and dist < close_range and abs(bearing) < close_cone:
+            hit = True
+        if hit:
+            hi[k] = i
+            hj[k] = j
+            k += 1
+    hi, hj = hi[:k], hj[:k]
+    order = np.argsort(hi * n + hj)
+    indices = hj[order]
+    for q in range(k):
+        indptr[hi[q] + 1] += 1
+    for i in range(n):
+        indptr[i + 1] += indptr[i]
+    return indptr, indices
+
+
+def _has(indptr: IntArray, indices: IntArray, i: int, j: int) -> bool:
+    """Whether ``j`` blocks ``i`` (a loop: numba compiles it; rows are short)."""
+    found = False
+    for q in range(indptr[i], indptr[i + 1]):
+        found = found or indices[q] == j
+    return found
+
+
+def _strong_groups(indptr: IntArray, indices: IntArray, n: int) -> tuple[IntArray, IntArray]:
+    """Strongly connected groups of two or more robots (Tarjan, iterative), as freeze.deadlocked lists them.
+
+    Returns ``(members, starts)``: group ``g`` is ``members[starts[g]:starts[g + 1]]``, each sorted,
+    groups ordered by their first robot.
+    """
+    index = np.full(n, -1, dtype=np.int64)
+    low = np.zeros(n, dtype=np.int64)
+    on = np.zeros(n, dtype=np.bool_)
+    stack = np.empty(n, dtype=np.int64)
+    label = np.full(n, -1, dtype=np.int64)
+    call_v = np.empty(n, dtype=np.int64)
+    call_e = np.empty(n, dtype=np.int64)
+    sp = 0
+    counter = 0
+    n_comp = 0
+    for root in range(n):
+        if index[root] >= 0:
+            continue
+        depth = 0
+        call_v[0] = root
+        call_e[0] = indptr[root]
+        index[root] = low[root] = counter
+        counter += 1
+        stack[sp] = root
+        sp += 1
+        on[root] = True
+        while depth >= 0:
+            v = call_v[depth]
+            e = call_e[depth]
+            if e < indptr[v + 1]:
+                call_e[depth] = e + 1
+                w = indices[e]
+                if index[w] < 0:
+                    index[w] = low[w] = counter
+                    counter += 1
+                    stack[sp] = w
+                    sp += 1
+                    on[w] = True
+                    depth += 1
+                    call_v[depth] = w
+                    call_e[depth] = indptr[w]
+                elif on[w]:
+                    low[v] = min(low[v], index[w])
+                continue
+            if low[v] == index[v]:
+                while True:
+                    sp -= 1
+                    w = stack[sp]
+                    on[w] = False
+                    label[w] = n_comp
+                    if w == v:
+                        break
+                n_comp += 1
+            depth -= 1
+            if depth >= 0:
+                u = call_v[depth]
+                low[u] = min(low[u], low[v])
+    size = np.zeros(n_comp, dtype=np.int64)
+    for i in range(n):
+        size[label[i]] += 1
+    first = np.full(n_comp, -1, dtype=np.int64)
+    n_big = 0
+    for i in range(n):  # robots in index order: each group's first robot is met first
+        c = label[i]
+        if size[c] > 1 and first[c] < 0:
+            first[c] = n_big
+            n_big += 1
+    starts = np.zeros(n_big + 1, dtype=np.int64)
+    for c in range(n_comp):
+        if first[c] >= 0:
+            starts[first[c] + 1] = size[c]
+    for g in range(n_big):
+        starts[g + 1] += starts[g]
+    members = np.empty(starts[n_big], dtype=np.int64)
+    fill = starts[:-1].copy()
+    for i in range(n):
+        c = label[i]
+        if first[c] >= 0:
+            members[fill[first[c]]] = i
+            fill[first[c]] += 1
+    return members, starts
+
+
+def _freeze(
+    p: FloatArray,
+    cmd: FloatArray,
+    indptr: IntArray,
+    indices: IntArray,
+    fc: FloatArray,
+    ic: NDArray[np.int64],
+    release_to: IntArray,
+    release_age: IntArray,
+    frozen_steps: IntArray,
+    new_r: IntArray,
+    new_j: IntArray,
+    new_why: IntArray,
+) -> tuple[int, BoolArray, BoolArray]:
+    """FreezeFilter.filter on the arrays: ends and starts releases, freezes, holds; in place on ``cmd``.
+
+    Returns the number of new releases (``new_r``, ``new_j``, ``new_why``: 0 dead-lock, 1 starvation),
+    the held robots and the released ones.
+    """
+    n = p.shape[0]
+    nnz = indices.shape[0]
+    frozen = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        frozen[i] = indptr[i + 1] > indptr[i]
+    for r in range(n):  # a release ends when its entry has left the list
+        if release_to[r] >= 0:
+            release_age[r] += 1
+            if not _has(indptr, indices, r, release_to[r]) and release_age[r] >= ic[7]:
+                release_to[r] = -1
+                release_age[r] = 0
+    k = 0
+    if nnz > 1:
+        if ic[5] != 0:
+            members, starts = _strong_groups(indptr, indices, n)
+            for g in range(starts.shape[0] - 1):
+                busy = False
+                for q in range(starts[g], starts[g + 1]):
+                    if release_to[members[q]] >= 0:
+                        busy = True
+                if busy:
+                    continue
+                r = members[starts[g]]
+                for q in range(starts[g], starts[g + 1]):
+                    if _has(indptr, indices, r, members[q]):
+                        release_to[r] = members[q]
+                        break
+                release_age[r] = 0
+                new_r[k], new_j[k], new_why[k] = r, release_to[r], 0
+                k += 1
+        else:  # mutual pairs i < j, in (i, j) order
+            for i in range(n):
+                for q in range(indptr[i], indptr[i + 1]):
+                    j = indices[q]
+                    if j <= i or not _has(indptr, indices, j, i):
+                        continue
+                    if release_to[i] >= 0 or release_to[j] >= 0:
+                        continue
+                    release_to[i] = j
+                    release_age[i] = 0
+                    new_r[k], new_j[k], new_why[k] = i, j, 0
+                    k += 1
+    for i in range(n):
+        frozen_steps[i] = frozen_steps[i] + 1 if frozen[i] else 0
+    if ic[6] > 0:
+        for r in range(n):
+            if frozen_steps[r] > ic[6] and frozen[r] and release_to[r] < 0:
+                release_to[r] = indices[indptr[r]]
+                release_age[r] = 0
+                new_r[k], new_j[k], new_why[k] = r, release_to[r], 1
+                k += 1
+                frozen_steps[r] = 0
+    released = np.zeros(n, dtype=np.bool_)
+    hold = np.zeros(n, dtype=np.bool_)
+    gamma_max, v_rev = fc[10], fc[16]
+    for r in range(n):
+        j = release_to[r]
+        if j >= 0:
+            released[r] = True
+            b = _wrap(math.atan2(p[j, 1] - p[r, 1], p[j, 0] - p[r, 0]) - p[r, 2])
+            sign = 1.0 if b > 0.0 else (-1.0 if b < 0.0 else 0.0)
+            cmd[r, 0] = -v_rev
+            if ic[2] != 0:  # car-like: the steering angle away from the blocker, at the reverse speed
+                cmd[r, 1] = -v_rev * math.tan(gamma_max * sign) / fc[1]
+            else:
+                cmd[r, 1] = -gamma_max * sign
+        elif frozen[r]:
+            hold[r] = True
+            cmd[r, 0] = 0.0
+            if ic[8] == 0:
+                cmd[r, 1] = 0.0
+    return k, hold, released
+
+
+def _swaps(
+    p: FloatArray,
+    slots_t: FloatArray,
+    slot_of: IntArray,
+    hold: BoolArray,
+    indptr: IntArray,
+    indices: IntArray,
+    stuck: IntArray,
+    fc: FloatArray,
+    ic: NDArray[np.int64],
+    swap_i: IntArray,
+) -> int:
+    """SwarmController._swap_blocked on the arrays (``slot_of``, ``stuck`` in place); pairs in ``swap_i``."""
+    n = p.shape[0]
+    for i in range(n):
+        stuck[i] = stuck[i] + 1 if hold[i] else 0
+    done = np.zeros(n, dtype=np.bool_)
+    k = 0
+    tol = fc[17]
+    for i in range(n):
+        if stuck[i] < ic[9] or done[i]:
+            continue
+        for q in range(indptr[i], indptr[i + 1]):
+            j = indices[q]
+            if done[j]:
+                continue
+            si0, si1 = slots_t[slot_of[i], 0], slots_t[slot_of[i], 1]
+            sj0, sj1 = slots_t[slot_of[j], 0], slots_t[slot_of[j], 1]
+            d_ii = math.hypot(p[i, 0] - si0, p[i, 1] - si1)
+            d_jj = math.hypot(p[j, 0] - sj0, p[j, 1] - sj1)
+            d_ij = math.hypot(p[i, 0] - sj0, p[i, 1] - sj1)
+            d_ji = math.hypot(p[j, 0] - si0, p[j, 1] - si1)
+            if d_ji < d_ii and d_ij < d_ii and d_ij + d_ji <= d_ii + d_jj + tol:
+                a = slot_of[i]
+                slot_of[i] = slot_of[j]
+                slot_of[j] = a
+                stuck[i] = 0
+                stuck[j] = 0
+                done[i] = True
+                done[j] = True
+                swap_i[2 * k] = i
+                swap_i[2 * k + 1] = j
+                k += 1
+                break
+    return k
+
+
+def _guard_clear(
+    p: FloatArray, cmd: FloatArray, rho: FloatArray, solid: BoolArray, bounds: FloatArray, fc: FloatArray
+) -> bool:
+    """Guard.filter's first test: no two swept discs may meet and every robot is far from the world.
+
+    When it holds, the guard returns the commands unchanged (guard.py); otherwise the guard runs.
+    """
+    n = p.shape[0]
+    dt, margin, site = fc[0], fc[18], fc[22]
+    gap = np.empty(n)
+    gmax = 0.0
+    for i in range(n):
+        gap[i] = rho[i] + abs(cmd[i, 0]) * dt + margin
+        gmax = max(gmax, gap[i])
+    if n > 1:
+        a, b = _grid_pairs(p[:, 0], p[:, 1], 2.0 * gmax)
+        for q in range(a.shape[0]):
+            i, j = a[q], b[q]
+            if solid[i] and solid[j] and math.hypot(p[i, 0] - p[j, 0], p[i, 1] - p[j, 1]) <= gap[i] + gap[j]:
+                return False
+    for k in range(bounds.shape[0]):
+        for i in range(n):
+            if math.hypot(p[i, 0] - bounds[k, 0], p[i, 1] - bounds[k, 1]) <= gap[i] + bounds[k, 2]:
+                return False
+    if math.isfinite(site):
+        for i in range(n):
+            if not site - max(abs(p[i, 0]), abs(p[i, 1])) > gap[i]:
+                return False
+    return True
+
+
+def _step(
+    p: FloatArray,
+    slots_t: FloatArray,
+    slots_n: FloatArray,
+    slot_of: IntArray,
+    u_prev: FloatArray,
+    rand: FloatArray,
+    fc: FloatArray,
+    ic: NDArray[np.int64],
+    robot: FloatArray,
+    circles: FloatArray,
+    edges: FloatArray,
+    reach: FloatArray,
+    bounds: FloatArray,
+    state: NDArray[np.int64],
+    work: FloatArray,
+) -> tuple[Any, ...]:
+    """One control step of every robot; see the module docstring. State arrays are updated in place.
+
+    ``rand``: the step's uniform draws, in the order ``minimize`` consumes them (the initial swarm, then
+    each move's ``(robot, c1/c2, particle, dimension)``).
+    """
+    m = p.shape[0]
+    n_p, n_moves = ic[0], ic[1]
+    bicycle, fast, world = ic[2] != 0, ic[3] != 0, ic[11] != 0
+    lengths, rho, solid = robot[0], robot[1], robot[2] > 0.5
+    release_to, release_age, frozen_steps, stuck = state[0], state[1], state[2], state[3]
+    size = m * n_p * 2
+    x = work[:size].reshape((m, n_p, 2))
+    vel = work[size : 2 * size].reshape((m, n_p, 2))
+    pbest = work[2 * size : 3 * size].reshape((m, n_p, 2))
+    pfit = work[3 * size : 3 * size + m * n_p].reshape((m, n_p))
+    draws = work[3 * size + m * n_p : 5 * size + m * n_p].reshape((m, 2, n_p, 2))
+    dt, length, weight, w, c1, c2, v_clamp = fc[0], fc[1], fc[2], fc[3], fc[4], fc[5], fc[6]
+    v_max, gamma_max = fc[9], fc[10]
+    here = np.empty((m, 2))
+    terms = np.empty((m, 9))  # px, py, th0, tx, ty, back, lat, cos th0, sin th0
+    d_now = np.empty(m)
+    for b in range(m):
+        s = slot_of[b]
+        here[b, 0] = slots_t[s, 0]
+        here[b, 1] = slots_t[s, 1]
+        d_now[b] = math.hypot(here[b, 0] - p[b, 0], here[b, 1] - p[b, 1])
+        terms[b, 0], terms[b, 1], terms[b, 2] = p[b, 0], p[b, 1], p[b, 2]
+        terms[b, 3], terms[b, 4] = slots_n[s, 0], slots_n[s, 1]
+        terms[b, 5] = fc[7] * d_now[b]
+        terms[b, 6] = fc[8] * d_now[b]
+        terms[b, 7] = math.cos(p[b, 2])
+        terms[b, 8] = math.sin(p[b, 2])
+    lo0, hi0, lo1, hi1 = 0.0, v_max, -gamma_max, gamma_max
+    # the draws of initial_swarm, then particle 0 of each swarm is the clipped warm start
+    k_rand = 0
+    for b in range(m):
+        for q in range(n_p):
+            x[b, q, 0] = lo0 + rand[k_rand] * (hi0 - lo0)
+            x[b, q, 1] = lo1 + rand[k_rand + 1] * (hi1 - lo1)
+            k_rand += 2
+        x[b, 0, 0] = min(max(u_prev[b, 0], lo0), hi0)
+        x[b, 0, 1] = min(max(u_prev[b, 1], lo1), hi1)
+        for q in range(n_p):
+            vel[b, q, 0] = 0.0
+            vel[b, q, 1] = 0.0
+            pbest[b, q, 0] = x[b, q, 0]
+            pbest[b, q, 1] = x[b, q, 1]
+            pfit[b, q] = np.inf
+    g_idx = np.zeros(m, dtype=np.int64)
+    gfit = np.full(m, np.inf)
+    fb = np.empty((m, 2))
+    fb_rank = np.full(m, np.inf)
+    for b in range(m):
+        fb[b, 0], fb[b, 1] = x[b, 0, 0], x[b, 0, 1]
+    vmax0 = v_clamp * (hi0 - lo0)
+    vmax1 = v_clamp * (hi1 - lo1)
+    for it in range(n_moves + 1):
+        if it < n_moves:  # this move's draws, in minimize's order: (robot, c1/c2, particle, dimension)
+            for b in range(m):
+                for c in range(2):
+                    for q in range(n_p):
+                        draws[b, c, q, 0] = rand[k_rand]
+                        draws[b, c, q, 1] = rand[k_rand + 1]
+                        k_rand += 2
+        for b in prange(m):  # robots are independent: any order, or several threads, gives the same output
+            px, py, th0, tx, ty = terms[b, 0], terms[b, 1], terms[b, 2], terms[b, 3], terms[b, 4]
+            back, lat, cs, sn = terms[b, 5], terms[b, 6], terms[b, 7], terms[b, 8]
+            k_best = 0
+            k_raw = -1
+            f_raw = np.inf
+            for q in range(n_p):
+                v, gm = x[b, q, 0], x[b, q, 1]
+                if fast:
+                    f = _cost_fast(v, gm, px, py, cs, sn, tx, ty, back, lat, dt, length, weight, bicycle)
+                else:
+                    f = _cost(v, gm, px, py, th0, tx, ty, back, lat, dt, length, weight, bicycle)
+                if world:
+                    if fast:
+                        f = f + _world_fast(
+                            v, gm, px, py, cs, sn, dt, length, bicycle, fc[19], circles, edges, reach[b],
+                            fc[20], fc[21],
+                        )  # fmt: skip
+                    else:
+                        f = f + _world(
+                            v, gm, px, py, th0, dt, length, bicycle, fc[19], circles, edges, reach[b],
+                            fc[20], fc[21],
+                        )  # fmt: skip
+                if f < pfit[b, q]:
+                    pfit[b, q] = f
+                    pbest[b, q, 0] = v
+                    pbest[b, q, 1] = gm
+                if pfit[b, q] < pfit[b, k_best]:
+                    k_best = q
+                if f < f_raw:  # the least cost seen, for the fallback (NaN never qualifies)
+                    f_raw = f
+                    k_raw = q
+            if pfit[b, k_best] < gfit[b]:  # strictly better only, as in minimize
+                g_idx[b] = k_best
+                gfit[b] = pfit[b, k_best]
+            if not math.isfinite(gfit[b]) and k_raw >= 0 and f_raw < fb_rank[b]:
+                fb[b, 0], fb[b, 1], fb_rank[b] = x[b, k_raw, 0], x[b, k_raw, 1], f_raw
+            if it == n_moves:
+                continue
+            for d in range(2):
+                g = pbest[b, g_idx[b], d]
+                vm = vmax0 if d == 0 else vmax1
+                lo_d = lo0 if d == 0 else lo1
+                hi_d = hi0 if d == 0 else hi1
+                for q in range(n_p):
+                    c1r = c1 * draws[b, 0, q, d]
+                    c2r = c2 * draws[b, 1, q, d]
+                    nv = vel[b, q, d] * w + c1r * (g - x[b, q, d]) + c2r * (pbest[b, q, d] - x[b, q, d])
+                    nv = min(max(nv, -vm), vm)
+                    if not math.isfinite(gfit[b]):  # no usable best yet: the swarm waits
+                        nv = 0.0
+                    vel[b, q, d] = nv
+                    x[b, q, d] = min(max(x[b, q, d] + nv, lo_d), hi_d)
+    u_star = np.empty((m, 2))
+    nominal = np.empty((m, 2))
+    for b in range(m):
+        if math.isfinite(gfit[b]):
+            u_star[b, 0], u_star[b, 1] = pbest[b, g_idx[b], 0], pbest[b, g_idx[b], 1]
+        else:
+            u_star[b, 0], u_star[b, 1] = fb[b, 0], fb[b, 1]
+        nominal[b, 0] = u_star[b, 0]
+        nominal[b, 1] = u_star[b, 0] * math.tan(u_star[b, 1]) / length if bicycle else u_star[b, 1]
+    # the chapter's freeze and release (4.11)-(4.16)
+    indptr, indices = _blocking(p, d_now, lengths, fc, ic)
+    cmd = nominal.copy()
+    new_r = np.empty(m, dtype=np.int64)
+    new_j = np.empty(m, dtype=np.int64)
+    new_why = np.empty(m, dtype=np.int64)
+    n_new, hold, released = _freeze(
+        p, cmd, indptr, indices, fc, ic, release_to, release_age, frozen_steps, new_r, new_j, new_why
+    )
+    clear = _guard_clear(p, cmd, rho, solid, bounds, fc)
+    swap_i = np.empty(2 * m, dtype=np.int64)
+    n_swaps = 0
+    if ic[9] > 0:
+        n_swaps = _swaps(p, slots_t, slot_of, hold, indptr, indices, stuck, fc, ic, swap_i)
+    out = np.empty((m, 9))  # u_star, nominal, commands, slot now (2 columns each), distance to it
+    for b in range(m):
+        out[b, 0], out[b, 1], out[b, 2], out[b, 3] = u_star[b, 0], u_star[b, 1], nominal[b, 0], nominal[b, 1]
+        out[b, 4], out[b, 5], out[b, 6], out[b, 7] = cmd[b, 0], cmd[b, 1], here[b, 0], here[b, 1]
+        out[b, 8] = d_now[b]
+    flags = np.empty((2, m), dtype=np.bool_)
+    flags[0], flags[1] = hold, released
+    news = np.empty((3, n_new), dtype=np.int64)
+    news[0], news[1], news[2] = new_r[:n_new], new_j[:n_new], new_why[:n_new]
+    return out, flags, indptr, indices, news, swap_i[: 2 * n_swaps], clear
+
+
+_cost: Callable[..., float] = scalar_cost
+_cost_fast: Callable[..., float] = scalar_cost_fast
+_world: Callable[..., float] = scalar_world
+_world_fast: Callable[..., float] = scalar_world_fast
+
+
+def _compile(parallel: bool) -> Callable[..., Any]:
+    """The compiled step, one thread or several (each cached on disk under its own name)."""
+    global _cost, _cost_fast, _world, _world_fast
+    if parallel in _compiled:
+        return _compiled[parallel]
+    import numba
+
+    jit = numba.njit(cache=True)
+    inline = numba.njit(cache=True, inline="always")
+    if _cost is scalar_cost:
+        arc = inline(arc_chord_scalar)
+        clear = inline(scalar_clearance)
+        env = {
+            "arc_chord_scalar": arc,
+            "scalar_clearance": clear,
+            "_sinc_cos_scalar": inline(_sinc_cos_scalar),
+        }
+
+        def own(fn: Callable[..., Any], name: str) -> Callable[..., Any]:
+            # a copy with the compiled helpers as its globals, so that the Python form stays as it is
+            return inline(types.FunctionType(fn.__code__, {**fn.__globals__, **env}, name))
+
+        _cost = own(scalar_cost, "_cost")
+        _cost_fast = own(scalar_cost_fast, "_cost_fast")
+        _world = own(scalar_world, "_world")
+        _world_fast = own(scalar_world_fast, "_world_fast")
+        for name in ("_wrap", "_grid_pairs", "_has", "_strong_groups"):
+            globals()[name] = jit(globals()[name])
+        for name in ("_blocking", "_freeze", "_swaps", "_guard_clear"):
+            globals()[name] = jit(globals()[name])
+    fn = _step
+    if parallel:  # a second function object, so that numba's disk cache keeps the two apart
+        fn = types.FunctionType(_step.__code__, _step.__globals__, "_step_parallel")
+        fn.__qualname__ = fn.__name__
+    _compiled[parallel] = numba.njit(cache=True, nogil=True, parallel=parallel)(fn)
+    return _compiled[parallel]
+
+
+def usable_cores() -> int:
+    """The cores this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+class ThreadChoice:
+    """One thread or all usable cores for the PSO, whichever is faster on this machine now.
+
+    Below :data:`PARALLEL_FROM` robots, or with one usable core, always one thread. Otherwise the first
+    ``2 * probes`` steps alternate the two and time them; the faster median wins, and the choice is made
+    again every ``recheck`` steps. The output does not depend on the choice.
+    """
+
+    def __init__(self, probes: int = 3, recheck: int = 400) -> None:
+        self.probes = probes
+        self.recheck = recheck
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the timings (a new run)."""
+        self._times: dict[int, list[float]] = {}
+        self._chosen: int | None = None
+        self._steps = 0
+
+    def threads(self, m: int, cores: int) -> int:
+        """The thread count for the next step of ``m`` robots on ``cores`` usable cores."""
+        if m < PARALLEL_FROM or cores < 2:
+            return 1
+        if self._chosen is not None and self._steps % self.recheck != 0:
+            return self._chosen
+        if self._chosen is not None:
+            self._times, self._chosen = {}, None
+        done = sum(len(v) for v in self._times.values())
+        return 1 if done % 2 == 0 else cores
+
+    def record(self, threads: int, seconds: float) -> None:
+        """The time of a step run with ``threads``."""
+        self._steps += 1
+        if self._chosen is not None:
+            return
+        self._times.setdefault(threads, []).append(seconds)
+        if len(self._times) == 2 and all(len(v) >= self.probes for v in self._times.values()):
+            self._chosen = min(self._times, key=lambda k: float(np.median(self._times[k])))
+
+
+class FusedStep:
+    """The compiled step of one controller: its constants, the freeze filter's state and scratch arrays.
+
+    Parameters
+    ----------
+    consts : dict
+        The float constants named in :data:`F_NAMES` and the integer ones in :data:`I_NAMES`.
+    footprints : ndarray, shape (m, 2)
+    circles, edges, reach : ndarray
+        The fitness's world term (fitness.World), or empty.
+    bounds : ndarray, shape (B, 3)
+        Bounding circles ``x, y, r`` of the guard's obstacles.
+    """
+
+    def __init__(
+        self,
+        consts: dict[str, float],
+        footprints: FloatArray,
+        circles: FloatArray,
+        edges: FloatArray,
+        reach: FloatArray,
+        bounds: FloatArray,
+    ) -> None:
+        if not _kernel.available():
+            raise ValueError(_kernel.NUMBA_MISSING)
+        self.fc = np.array([float(consts[k]) for k in F_NAMES])
+        self.ic = np.array([int(consts[k]) for k in I_NAMES], dtype=np.int64)
+        foot = np.asarray(footprints, dtype=float)
+        m = foot.shape[0]
+        rho = 0.5 * np.hypot(foot[:, 0], foot[:, 1])
+        self.robot = np.ascontiguousarray([foot[:, 0], rho, (foot > 0).all(axis=1)], dtype=float)
+        self.circles = np.ascontiguousarray(circles, dtype=float).reshape(-1, 3)
+        self.edges = np.ascontiguousarray(edges, dtype=float).reshape(-1, 4)
+        self.reach = np.ascontiguousarray(reach, dtype=float) if len(reach) else np.zeros(m)
+        self.bounds = np.ascontiguousarray(bounds, dtype=float).reshape(-1, 3)
+        n_p = int(consts["n_p"])
+        #: release_to (-1: none), release_age, frozen_steps, stuck: the freeze filter's and the swaps' memory
+        self.state = np.zeros((4, m), dtype=np.int64)
+        self.state[0] = -1
+        self.was_frozen = np.zeros(m, dtype=bool)
+        self.was_released = np.zeros(m, dtype=bool)
+        self.work = np.empty(5 * m * n_p * 2 + m * n_p)  # positions, velocities, bests, costs, draws
+        self.choice = ThreadChoice()
+        self.cores = usable_cores()
+        # every draw of a step, refilled from the generator each step (what minimize would draw)
+        self.rand = np.empty(m * n_p * 2 * (1 + 2 * int(consts["n_moves"])))
+
+    def __call__(
+        self,
+        poses: FloatArray,
+        slots_t: FloatArray,
+        slots_n: FloatArray,
+        slot_of: IntArray,
+        u_prev: FloatArray,
+        rng: np.random.Generator,
+        world: bool,
+    ) -> tuple[Any, ...]:
+        """The kernel's outputs for this step (``slot_of`` is swapped in place)."""
+        m = poses.shape[0]
+        threads = self.choice.threads(m, self.cores)
+        parallel = threads > 1
+        kernel = _compile(parallel)
+        ic = self.ic
+        if bool(ic[11]) != world:
+            ic = ic.copy()
+            ic[11] = int(world)
+        if parallel:
+            import numba
+
+            numba.set_num_threads(threads)
+        start = time.perf_counter()
+        rng.random(out=self.rand)
+        out = kernel(
+            poses,
+            slots_t,
+            slots_n,
+            slot_of,
+            u_prev,
+            self.rand,
+            self.fc,
+            ic,
+            self.robot,
+            self.circles,
+            self.edges,
+            self.reach,
+            self.bounds,
+            self.state,
+            self.work,
+        )
+        self.choice.record(threads, time.perf_counter() - start)
+        return tuple(out)

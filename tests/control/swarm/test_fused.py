@@ -1,0 +1,218 @@
+"""The compiled step (control/swarm/fused.py) against the stage-by-stage step, and the fast fitness.
+
+The compiled step must give the same commands, records, events, slot assignment and random stream as the
+stage-by-stage numba step (whose PSO is the numpy backend's, value for value) on crowds built to freeze,
+dead-lock, starve, swap slots and meet obstacles and the site border.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from formationlab.control.safety.freeze import SafetyParams
+from formationlab.control.safety.guard import Guard, GuardSettings
+from formationlab.control.swarm import fused as _fused
+from formationlab.control.swarm import kernel as _swarm_kernel
+from formationlab.control.swarm.controller import MovingFormation, SwarmController, SwarmParams
+from formationlab.control.swarm.fitness import cost_function, scalar_cost, scalar_cost_fast, step_terms
+from formationlab.core.models import unicycle_step
+from formationlab.core.shapes import Circle, Polygon
+
+needs_numba = pytest.mark.skipif(
+    not _swarm_kernel.available(), reason="numba (the 'fast' extra) is not installed"
+)
+
+
+def _crowd(m: int, seed: int, spread: float) -> tuple[np.ndarray, np.ndarray]:
+    """Start poses (m, 3) packed ``spread`` m apart on a jittered lattice, and slots across them."""
+    draw = np.random.default_rng(seed)
+    k = int(np.ceil(np.sqrt(m)))
+    grid = np.stack(np.meshgrid(np.arange(k), np.arange(k)), axis=-1).reshape(-1, 2)[:m] * spread
+    poses = np.column_stack([grid + draw.uniform(-0.2, 0.2, (m, 2)) * spread, draw.uniform(-np.pi, np.pi, m)])
+    slots = poses[draw.permutation(m), :2] + draw.uniform(-1.0, 1.0, (m, 2)) * spread
+    return poses, slots
+
+
+def _pair(params: SwarmParams, slots: np.ndarray, poses: np.ndarray, seed: int, guard: Guard | None = None):
+    out = []
+    for compiled in (True, False):
+        form = MovingFormation(slots=slots, speeds=np.full(len(slots), 0.3))
+        ctrl = SwarmController(
+            params,
+            form,
+            "hungarian",
+            np.random.default_rng(seed),
+            guard=guard,
+            compiled_step=compiled,
+            footprints=np.column_stack([np.linspace(2.0, 3.5, len(slots)), np.full(len(slots), 1.5)]),
+        )
+        ctrl.reset(poses)
+        out.append(ctrl)
+    assert out[0]._fused is not None
+    assert out[1]._fused is None
+    return out
+
+
+def _run_both(params, slots, poses, seed, steps, guard=None):
+    """Drive both controllers ``steps`` steps from ``poses``; assert equality at every step."""
+    fused, staged = _pair(params, slots, poses, seed, guard)
+    p = poses.copy()
+    counts = {"freeze": 0, "deadlock": 0, "starvation": 0, "swap": 0, "guard": 0, "release_end": 0}
+    for k in range(steps):
+        t = k * params.dt
+        cmd_a, rec_a = fused.step(t, p)
+        cmd_b, rec_b = staged.step(t, p)
+        np.testing.assert_array_equal(cmd_a, cmd_b)
+        np.testing.assert_array_equal(rec_a.nominal, rec_b.nominal)
+        np.testing.assert_array_equal(rec_a.frozen, rec_b.frozen)
+        np.testing.assert_array_equal(rec_a.released, rec_b.released)
+        np.testing.assert_array_equal(rec_a.guarded, rec_b.guarded)
+        np.testing.assert_array_equal(rec_a.slots, rec_b.slots)
+        assert rec_a.events == rec_b.events
+        np.testing.assert_array_equal(fused.slot_of, staged.slot_of)
+        for ev in rec_a.events:
+            if ev.kind in counts:
+                counts[ev.kind] += 1
+        p = unicycle_step(p, cmd_a, params.dt)
+    assert fused.rng.random() == staged.rng.random()  # the same numbers were drawn
+    assert fused.guard.interventions == staged.guard.interventions
+    return counts
+
+
+SETTINGS = [
+    # (robots, spread [m], steering, extensions)
+    (7, 6.0, "turn-rate", {}),
+    (12, 5.0, "turn-rate", {"cycles": True, "starvation_steps": 3, "min_release_steps": 2}),
+    (20, 5.0, "bicycle", {"starvation_steps": 4}),
+    (30, 6.0, "turn-rate", {"swap_steps": 2, "cycles": True}),
+    (60, 5.0, "turn-rate", {"swap_steps": 3, "starvation_steps": 5}),  # a grid neighbour list from 48 on
+    (_fused.PARALLEL_FROM + 40, 6.0, "turn-rate", {"cycles": True, "swap_steps": 2}),  # threads may run
+]
+
+
+@needs_numba
+@pytest.mark.parametrize(("m", "spread", "steering", "ext"), SETTINGS)
+def test_compiled_step_equals_the_staged_step(m, spread, steering, ext):
+    params = SwarmParams(
+        steering=steering,
+        gamma_max=0.5 if steering == "bicycle" else 0.4,
+        angle_weight=3.0 / np.tan(0.5) if steering == "bicycle" else 1.0,
+        particles=12,
+        iterations=5,
+        backend="numba",
+        safety=SafetyParams(vehicle_length=3.0, close_range=4.0 if m == 12 else 0.0),
+        **ext,
+    )
+    total = {"freeze": 0, "deadlock": 0, "starvation": 0, "swap": 0, "guard": 0, "release_end": 0}
+    for seed in range(2):
+        poses, slots = _crowd(m, 40 + seed, spread)
+        counts = _run_both(params, slots, poses, seed, steps=12)
+        total = {k: total[k] + counts[k] for k in total}
+    # the crowds exercise what they are built for (else the equality above would prove little)
+    assert total["freeze"] > 0
+    if ext.get("starvation_steps"):
+        assert total["starvation"] > 0
+    if ext.get("swap_steps"):
+        assert total["swap"] > 0
+
+
+@needs_numba
+def test_compiled_step_equals_the_staged_step_near_obstacles_and_the_border():
+    # a small freeze radius (s_safe 0.8), slots beyond a wall and a tight site: the guard must act
+    prm = SwarmParams(
+        particles=10, iterations=4, backend="numba", safety=SafetyParams(vehicle_length=3.0, s_safe=0.8)
+    )
+    poses, slots = _crowd(16, 1, 5.0)
+    wall = Polygon(((20.0, -2.0), (22.0, -2.0), (22.0, 30.0), (20.0, 30.0)))
+    guard = Guard(prm.dt, GuardSettings(obstacles=(Circle(-6.0, 8.0, 2.0), wall), site=26.0))
+    counts = _run_both(prm, slots + np.array([30.0, 0.0]), poses, 3, steps=30, guard=guard)
+    assert counts["guard"] > 0  # the guard acted, so the staged guard ran behind the compiled step
+    assert counts["deadlock"] > 0
+
+
+@needs_numba
+def test_the_fast_math_is_the_same_in_both_backends():
+    params = SwarmParams(particles=15, iterations=6, math="fast")
+    poses, slots = _crowd(9, 11, 7.0)
+    for backend in ("numba", "numpy"):
+        assert dataclasses.replace(params, backend=backend).math == "fast"
+    runs = []
+    for backend in ("numba", "numpy"):
+        form = MovingFormation(slots=slots, speeds=np.full(9, 0.3))
+        ctrl = SwarmController(
+            dataclasses.replace(params, backend=backend), form, "hungarian", np.random.default_rng(2)
+        )
+        ctrl.reset(poses)
+        p, cmds = poses.copy(), []
+        for k in range(10):
+            cmd, _ = ctrl.step(k * params.dt, p)
+            cmds.append(cmd)
+            p = unicycle_step(p, cmd, params.dt)
+        runs.append(np.array(cmds))
+    np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def _candidates(seed: int, m: int = 50, n_p: int = 40) -> tuple[np.ndarray, np.ndarray]:
+    draw = np.random.default_rng(seed)
+    poses = np.column_stack([draw.uniform(-50, 50, (m, 2)), draw.uniform(-np.pi, np.pi, m)])
+    target = draw.uniform(-50, 50, (m, 2))
+    terms = step_terms(poses, target, np.hypot(*(target - poses[:, :2]).T), 0.85, 0.05)
+    u = np.stack([draw.uniform(0, 2, (m, n_p)), draw.uniform(-0.4, 0.4, (m, n_p))], axis=-1)
+    return terms, u
+
+
+#: The stated tolerance of the fast fitness against the exact one: relative to the cost, plus an
+#: absolute term for costs near 0 (docs/swarm-control.md §7).
+FAST_RTOL, FAST_ATOL = 1e-13, 1e-13
+
+
+@pytest.mark.parametrize("bicycle", [False, True])
+def test_fast_fitness_agrees_with_the_exact_one_within_the_stated_tolerance(bicycle):
+    for seed in range(4):
+        terms, u = _candidates(seed)
+        exact = cost_function(terms, u.shape[1], 0.25, 3.0, 1.3, bicycle)(u)
+        fast = cost_function(terms, u.shape[1], 0.25, 3.0, 1.3, bicycle, fast=True)(u)
+        np.testing.assert_allclose(fast, exact, rtol=FAST_RTOL, atol=FAST_ATOL)
+        # the scalar forms, which the kernels compile, are the batched forms value for value
+        b, q = seed, 2 * seed + 1
+        args = (*u[b, q], *terms[:2, b])
+        assert scalar_cost(*args, *terms[2:, b], 0.25, 3.0, 1.3, bicycle) == exact[b, q]
+        c0, s0 = np.cos(terms[2, b]), np.sin(terms[2, b])
+        assert scalar_cost_fast(*args, c0, s0, *terms[3:, b], 0.25, 3.0, 1.3, bicycle) == fast[b, q]
+
+
+def test_the_tolerance_check_would_catch_a_wrong_fast_fitness():
+    terms, u = _candidates(0)
+    exact = cost_function(terms, u.shape[1], 0.25, 3.0, 1.0, False)(u)
+    broken = terms.copy()
+    broken[6] *= 1.001  # a slightly different lateral offset of the pseudo target (4.4)
+    fast = cost_function(broken, u.shape[1], 0.25, 3.0, 1.0, False, fast=True)(u)
+    assert not np.allclose(fast, exact, rtol=FAST_RTOL, atol=FAST_ATOL)
+
+
+def test_thread_choice_keeps_the_faster_and_asks_again():
+    choice = _fused.ThreadChoice(probes=2, recheck=10)
+    m = _fused.PARALLEL_FROM
+    assert choice.threads(m, 1) == 1  # one usable core: one thread
+    assert choice.threads(m - 1, 2) == 1  # small groups: one thread, no probing
+    seen = []
+    for _ in range(4):  # probing alternates; the two-thread steps are made slower here
+        k = choice.threads(m, 2)
+        seen.append(k)
+        choice.record(k, 1.0 if k > 1 else 0.5)
+    assert seen == [1, 2, 1, 2]
+    assert choice.threads(m, 2) == 1  # one thread was faster
+    for _ in range(6):
+        choice.record(choice.threads(m, 2), 0.5)
+    probe = [choice.threads(m, 2)]  # after `recheck` steps it probes again
+    choice.record(probe[0], 0.9)
+    probe.append(choice.threads(m, 2))
+    choice.record(probe[1], 0.1)
+    assert probe == [1, 2]
+    for _ in range(2):
+        k = choice.threads(m, 2)
+        choice.record(k, 0.9 if k == 1 else 0.1)
+    assert choice.threads(m, 2) == 2  # now the threads win
