@@ -54,12 +54,17 @@ def _orca_step_time(xy: np.ndarray, goal: np.ndarray, steps: int, dt: float) -> 
     return float(best)
 
 
-def one(n: int, steps: int, orca_steps: int) -> dict[str, float]:
-    """The figures of one size, in this process."""
+def one(n: int, steps: int, orca_steps: int, fitness_math: str = "exact") -> dict[str, float]:
+    """The figures of one size, in this process (``fitness_math``: ``swarm.math``)."""
     # compile the numba kernel first (a short run of the small built-in), so that no size pays for it
-    small = fl.load_scenario("swarm-1k", overrides={"vehicles.count": 50, "swarm.assignment": "given"})
+    over = {"swarm.math": fitness_math}
+    small = fl.load_scenario(
+        "swarm-1k", overrides={"vehicles.count": 50, "swarm.assignment": "given", **over}
+    )
     Simulation(small, 0, t_final=2 * small.dt).run()
-    scenario = fl.load_scenario(NAMES[n])
+    big = fl.load_scenario("swarm-1k", overrides={"vehicles.count": 200, "swarm.assignment": "given", **over})
+    Simulation(big, 0, t_final=2 * big.dt).run()  # and the multi-threaded step
+    scenario = fl.load_scenario(NAMES[n], overrides=over)
     t_final = steps * scenario.dt
     t0 = time.perf_counter()
     sim = Simulation(scenario, scenario.seed, t_final=t_final)
@@ -101,14 +106,15 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=20, help="simulated steps per size")
     ap.add_argument("--orca-steps", type=int, default=20, help="ORCA steps (the best one counts)")
     ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10_000], choices=sorted(NAMES))
+    ap.add_argument("--math", choices=("exact", "fast"), default="exact", help="swarm.math of the runs")
     ap.add_argument("--one", type=int, default=0, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.one:
-        print(json.dumps(one(args.one, args.steps, args.orca_steps)))
+        print(json.dumps(one(args.one, args.steps, args.orca_steps, args.math)))
         return
     rows = []
     for n in args.sizes:
-        cmd = [sys.executable, __file__, "--one", str(n), "--steps", str(args.steps)]
+        cmd = [sys.executable, __file__, "--one", str(n), "--steps", str(args.steps), "--math", args.math]
         out = subprocess.run([*cmd, "--orca-steps", str(args.orca_steps)], capture_output=True, text=True)
         if out.returncode:
             sys.exit(out.stderr)

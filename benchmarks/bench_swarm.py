@@ -2,12 +2,14 @@
 
 All solve the same problem in this process: for every robot, a swarm of P = 20 particles over (v, gamma),
 10 PSO iterations on the fitness (4.4)-(4.6), then the collision check (4.11)-(4.14).
-``SwarmController.step`` does all robots in one batched numpy PSO call (the default backend) or in one
-compiled loop (``backend="numba"``, the ``fast`` extra); the reference calls pyswarms' GlobalBestPSO once
-per robot (pyswarms is a benchmark-only dependency: ``pip install -e '.[bench]'``). Prints steps per
-second, the ratios, and the time per robot-step as the swarm grows to 1000 robots.
+``SwarmController.step`` does all robots in one batched numpy PSO call (the default backend), or, with
+``backend="numba"`` (the ``fast`` extra), the whole step in one compiled call (``numba``; ``numba fast``
+with ``swarm.math = "fast"``), or stage by stage with only the PSO compiled (``numba staged``,
+``compiled_step=False``). The reference calls pyswarms' GlobalBestPSO once per robot (pyswarms is a
+benchmark-only dependency: ``pip install -e '.[bench]'``). Prints steps per second, the time per
+robot-step as the swarm grows to 1000 robots, and the ratios to the reference.
 
-    python benchmarks/bench_swarm.py [--budget 6.0] [--rounds 5]
+    python benchmarks/bench_swarm.py [--budget 6.0] [--rounds 5] [--sizes 7 100 1000]
 """
 
 from __future__ import annotations
@@ -35,13 +37,12 @@ def _problem(m: int, seed: int = 0) -> tuple[SwarmController, np.ndarray]:
         slots = np.stack(np.meshgrid(np.arange(k) * 10.0, np.arange(k) * 10.0), axis=-1).reshape(-1, 2)[:m]
     form = MovingFormation(slots=slots, speeds=np.full(m, 0.5))
     lo, hi = slots.min(axis=0), slots.max(axis=0)
-    poses = np.column_stack(
-        [
-            rng.uniform(lo[0] - 60, hi[0] - 20, m),
-            rng.uniform(lo[1] - 30, hi[1] + 30, m),
-            rng.uniform(-3, 3, m),
-        ]
-    )
+    if m <= 10:
+        xy = np.column_stack([rng.uniform(lo[0] - 60, hi[0] - 20, m), rng.uniform(lo[1] - 30, hi[1] + 30, m)])
+    else:  # a jittered lattice 10 m apart behind the slots: no two vehicles (3 m x 2 m) overlap at the start
+        lattice = np.stack(np.meshgrid(np.arange(k) * 10.0, np.arange(k) * 10.0), axis=-1).reshape(-1, 2)[:m]
+        xy = lattice + rng.uniform(-2.5, 2.5, (m, 2)) + [lo[0] - 20.0 - 10.0 * k, 0.0]
+    poses = np.column_stack([xy, rng.uniform(-3, 3, m)])
     ctrl = SwarmController(SwarmParams(particles=20, iterations=10), form, "given", np.random.default_rng(1))
     ctrl.reset(poses)
     return ctrl, poses
@@ -94,10 +95,20 @@ def _paired(fns: list[Callable[[], object]], budget: float, rounds: int) -> tupl
     return rates, ratios
 
 
+#: The timed variants: (column, backend, swarm.math, compiled_step).
+VARIANTS = (
+    ("numpy", "numpy", "exact", True),
+    ("numba staged", "numba", "exact", False),
+    ("numba", "numba", "exact", True),
+    ("numba fast", "numba", "fast", True),
+)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--budget", type=float, default=6.0, help="seconds of timing per swarm size")
     parser.add_argument("--rounds", type=int, default=5, help="alternating rounds of the paired timing")
+    parser.add_argument("--sizes", type=int, nargs="+", default=[7, 100, 1000], help="robot counts")
     args = parser.parse_args()
     logging.getLogger("pyswarms").setLevel(logging.ERROR)
     try:
@@ -110,35 +121,31 @@ def main() -> None:
     numba_ok = _swarm_kernel.available()
     if not numba_ok:
         print("numba is not installed (pip install 'formationlab[fast]'): the numba backend is not timed")
-    print(
-        f"{'robots':>6}{'numpy steps/s':>15}{'us/robot-step':>15}{'numba steps/s':>15}{'us/robot-step':>15}"
-        f"{'pyswarms steps/s':>18}{'ratio numpy':>13}{'ratio numba':>13}"
-    )
-    for m in (7, 100, 1000):
-        ctrl, poses = _problem(m)
-        ctrls = [ctrl]
-        if numba_ok:
-            compiled = dataclasses.replace(ctrl.p, backend="numba")
-            ctrls.append(SwarmController(compiled, ctrl.formation, "given", np.random.default_rng(1)))
-            ctrls[-1].reset(poses)
-        fns: list[Callable[[], object]] = [lambda c=c, poses=poses: c.step(0.0, poses) for c in ctrls]
-        cells = ["-"] * 7
-        if pyswarms_ok and m <= 100:
-            rates, ratios = _paired(
-                [*fns, lambda ctrl=ctrl, poses=poses: _pyswarms_step(ctrl, poses)], args.budget, args.rounds
+    variants = [v for v in VARIANTS if numba_ok or v[1] == "numpy"]
+    names = [v[0] for v in variants]
+    print("steps/s (us per robot-step) and, in brackets, the ratio to the per-robot pyswarms loop")
+    print(f"{'robots':>6}  " + "  ".join(f"{n:>22}" for n in names) + f"  {'pyswarms loop':>14}")
+    for m in args.sizes:
+        base, poses = _problem(m)
+        ctrls = []
+        for _, backend, fitness_math, compiled in variants:
+            prm = dataclasses.replace(base.p, backend=backend, math=fitness_math)
+            ctrl = SwarmController(
+                prm, base.formation, "given", np.random.default_rng(1), compiled_step=compiled
             )
-            cells[4] = f"{rates[-1]:.2f}"
-            cells[5] = f"{ratios[0]:.1f}"
-            if numba_ok:
-                cells[6] = f"{ratios[1]:.1f}"
-            rates = rates[:-1]
-        else:
-            rates, _ = _paired(fns, args.budget, args.rounds)
-        for k, rate in enumerate(rates):
-            cells[2 * k] = f"{rate:.1f}"
-            cells[2 * k + 1] = f"{1e6 / (rate * m):.1f}"
-        widths = (15, 15, 15, 15, 18, 13, 13)
-        print(f"{m:>6}" + "".join(f"{c:>{w}}" for c, w in zip(cells, widths, strict=True)))
+            ctrl.reset(poses)
+            ctrls.append(ctrl)
+        fns: list[Callable[[], object]] = [lambda c=c, poses=poses: c.step(0.0, poses) for c in ctrls]
+        timed_ref = pyswarms_ok and m <= 100
+        if timed_ref:
+            fns.append(lambda base=base, poses=poses: _pyswarms_step(base, poses))
+        rates, ratios = _paired(fns, args.budget, args.rounds)
+        cells = []
+        for k in range(len(ctrls)):
+            ratio = f" [{ratios[k]:.0f}x]" if timed_ref else ""
+            cells.append(f"{rates[k]:.0f} ({1e6 / (rates[k] * m):.1f}){ratio}")
+        ref = f"{rates[-1]:.2f}" if timed_ref else "-"
+        print(f"{m:>6}  " + "  ".join(f"{c:>22}" for c in cells) + f"  {ref:>14}")
     print(
         "rates are medians over the rounds, each ratio the median of the rounds' ratios to the pyswarms loop;"
     )

@@ -27,6 +27,7 @@ from formationlab.control.safety.guard import start_conflicts
 from formationlab.control.swarm import kernel as _swarm_kernel
 from formationlab.control.swarm.controller import (
     BACKENDS,
+    MATH,
     OBJECTIVES,
     PATTERNS,
     SPEED_PROFILES,
@@ -515,6 +516,7 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
     backend = sw.string("backend", "numpy", choices=BACKENDS)
     if backend == "numba" and not _swarm_kernel.available():
         sw.fail("backend", backend, "needs numba, which is not installed: pip install 'formationlab[fast]'")
+    fitness_math = sw.string("math", "exact", choices=MATH)  # "fast": cheaper arithmetic, both backends
     objective = sw.string("objective", "min", choices=OBJECTIVES)  # "printed": maximised, erratum E11
     if objective == "printed" and backend == "numba":
         sw.fail("objective", objective, "runs on backend 'numpy' only")
@@ -548,6 +550,7 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
             safety=safety,
             backend="numba" if backend == "numba" else "numpy",
             objective="printed" if objective == "printed" else "min",
+            math="fast" if fitness_math == "fast" else "exact",
             **values,
         )
     except ValueError as exc:  # a combination the fields above cannot see alone

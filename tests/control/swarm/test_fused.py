@@ -216,3 +216,33 @@ def test_thread_choice_keeps_the_faster_and_asks_again():
         k = choice.threads(m, 2)
         choice.record(k, 0.9 if k == 1 else 0.1)
     assert choice.threads(m, 2) == 2  # now the threads win
+
+
+def _angle_error(coeffs=None) -> float:
+    """Largest |fast angle - numpy's arctan2| over a spread of magnitudes, signs and quadrants."""
+    from formationlab.control.swarm import fitness
+
+    draw = np.random.default_rng(5)
+    y = np.abs(draw.normal(size=50_000)) * 10.0 ** draw.uniform(-8, 3, 50_000)
+    x = draw.normal(size=50_000) * 10.0 ** draw.uniform(-8, 3, 50_000)
+    saved = fitness._A10
+    if coeffs is not None:
+        fitness._A10 = coeffs
+    try:
+        return float(np.abs(fitness._angle(y, x) - np.arctan2(y, x)).max())
+    finally:
+        fitness._A10 = saved
+
+
+def test_the_fast_angle_is_atan2_to_a_few_units_in_the_last_place():
+    from formationlab.control.swarm.fitness import _angle, _angle_scalar
+
+    assert _angle_error() <= 1e-15
+    # a last coefficient off by 1 % is caught
+    assert _angle_error(coeffs=-0.019127189917849566 * 1.01) > 1e-15
+    ys = np.array([0.0, 1.0, 0.0, 2.0, 0.5])
+    xs = np.array([0.0, 0.0, -1.0, -2.0, 3.0])
+    out = _angle(ys, xs)
+    assert out.tolist() == [_angle_scalar(a, b) for a, b in zip(ys, xs, strict=True)]
+    np.testing.assert_allclose(out[1:], np.arctan2(ys[1:], xs[1:]), rtol=0, atol=1e-15)
+    assert out[0] == 0.0  # both zero: 0 (the one input where it differs from arctan2's sign rules)

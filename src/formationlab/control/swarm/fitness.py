@@ -193,6 +193,70 @@ _S3, _S5, _S7, _S9, _S11 = 1.0 / 6.0, 1.0 / 20.0, 1.0 / 42.0, 1.0 / 72.0, 1.0 / 
 _C2, _C4, _C6, _C8, _C10 = 0.5, 1.0 / 12.0, 1.0 / 30.0, 1.0 / 56.0, 1.0 / 90.0
 
 
+#: ``tan(pi / 8)``: above it the fast angle reduces ``atan(z)`` to ``pi / 4 + atan((z - 1) / (z + 1))``.
+_TAN_PI_8 = math.tan(math.pi / 8)
+#: ``(atan(t) - t) / t^3`` as a polynomial in ``s = t^2`` on ``|t| <= tan(pi / 8)``: our least-squares fit
+#: (degree 10, on 600 Chebyshev points of the alternating series); ``t + t s P(s)`` is within 2.2e-16
+#: relative of ``math.atan`` there (tests/control/swarm/test_fused.py).
+_ATAN_P = (
+    -0.3333333333333336,
+    0.1999999999999518,
+    -0.1428571428463888,
+    0.11111111013248018,
+    -0.0909090449566099,
+    0.07692181198166677,
+    -0.06664482363623835,
+    0.058578896102347726,
+    -0.050840688970192095,
+    0.03919133396875659,
+    -0.019127189917849566,
+)
+_A0, _A1, _A2, _A3, _A4, _A5, _A6, _A7, _A8, _A9, _A10 = _ATAN_P
+
+
+def _angle(y: FloatArray, x: FloatArray) -> FloatArray:
+    """``atan2(y, x)`` for ``y >= 0``, in [0, pi], as :func:`_angle_scalar` computes it, batched."""
+    ax = np.abs(x)
+    swap = y > ax
+    num = np.where(swap, ax, y)
+    den = np.where(swap, y, ax)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        z = num / den
+        big = z > _TAN_PI_8
+        t = np.where(big, (z - 1.0) / (z + 1.0), z)
+    base = np.where(big, 0.25 * math.pi, 0.0)
+    s = t * t
+    poly = ((((((((((_A10 * s + _A9) * s + _A8) * s + _A7) * s + _A6) * s + _A5) * s + _A4) * s + _A3) * s
+        + _A2) * s + _A1) * s + _A0)  # fmt: skip
+    a = base + (t + t * s * poly)
+    a = np.where(swap, 0.5 * math.pi - a, a)
+    a = np.where(x < 0.0, math.pi - a, a)
+    out: FloatArray = np.where(den == 0.0, 0.0, a)
+    return out
+
+
+def _angle_scalar(y: float, x: float) -> float:
+    """``atan2(y, x)`` for ``y >= 0`` from a polynomial (about 3e-16 absolute; 0 when both are 0)."""
+    ax = abs(x)
+    swap = y > ax
+    num, den = (ax, y) if swap else (y, ax)
+    if den == 0.0:
+        return 0.0
+    z = num / den
+    big = z > _TAN_PI_8
+    t = (z - 1.0) / (z + 1.0) if big else z
+    base = 0.25 * math.pi if big else 0.0
+    s = t * t
+    poly = ((((((((((_A10 * s + _A9) * s + _A8) * s + _A7) * s + _A6) * s + _A5) * s + _A4) * s + _A3) * s
+        + _A2) * s + _A1) * s + _A0)  # fmt: skip
+    a = base + (t + t * s * poly)
+    if swap:
+        a = 0.5 * math.pi - a
+    if x < 0.0:
+        a = math.pi - a
+    return a
+
+
 def _sinc_cos(h: FloatArray) -> tuple[FloatArray, FloatArray]:
     """``sin(h) / h`` and ``cos(h)`` as :func:`scalar_cost_fast` takes them, batched."""
     h2 = h * h
@@ -248,7 +312,7 @@ def _cost_function_fast(
         ay = dy - lat * np.sign(dy)
         c1 = cm * ch - sm * sh
         s1 = sm * ch + cm * sh
-        theta = np.arctan2(np.abs(c1 * ay - s1 * ax), c1 * ax + s1 * ay)
+        theta = _angle(np.abs(c1 * ay - s1 * ax), c1 * ax + s1 * ay)
         out: FloatArray = d + weight * theta if weight != 1.0 else d + theta
         if world is not None and reach is not None:
             out = out + world_penalty(world, cx, cy, reach)
@@ -312,8 +376,9 @@ def scalar_cost_fast(
     their Taylor series while ``|h| < FAST_HALF_TURN`` (every turn-rate candidate of the chapter's
     settings); the distance is a ``sqrt`` instead of ``hypot``, and the angle (4.5) is the unsigned angle
     between the final heading and the direction to the offset pseudo target, ``atan2(|cross|, dot)``,
-    instead of a wrapped difference of two angles: one ``sqrt`` and one ``atan2`` per candidate, against
-    three ``sin``/``cos``, a ``hypot``, an ``atan2`` and a modulo. The two forms agree to rounding
+    instead of a wrapped difference of two angles, with the ``atan2`` from a polynomial
+    (:func:`_angle_scalar`): one ``sqrt`` and two divisions per candidate, against three ``sin``/``cos``,
+    a ``hypot``, an ``atan2`` and a modulo. The two forms agree to rounding
     (tests/control/swarm/test_fused.py states the tolerance), except where the pseudo-target direction
     is exactly the zero vector.
     """
@@ -332,7 +397,7 @@ def scalar_cost_fast(
     ay = dy - lat * sign
     c1 = cm * ch - sm * sh
     s1 = sm * ch + cm * sh
-    theta = math.atan2(abs(c1 * ay - s1 * ax), c1 * ax + s1 * ay)
+    theta = _angle_scalar(abs(c1 * ay - s1 * ax), c1 * ax + s1 * ay)
     return dist + weight * theta if weight != 1.0 else dist + theta
 
 

@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 from formationlab._typing import BoolArray, FloatArray, IntArray
 from formationlab.control.swarm import kernel as _kernel
 from formationlab.control.swarm.fitness import (
+    _angle_scalar,
     _sinc_cos_scalar,
     scalar_clearance,
     scalar_cost,
@@ -655,8 +656,8 @@ def _compile(parallel: bool) -> Callable[..., Any]:
         return _compiled[parallel]
     import numba
 
-    jit = numba.njit(cache=True)
-    inline = numba.njit(cache=True, inline="always")
+    jit = numba.njit(cache=True, error_model="numpy")
+    inline = numba.njit(cache=True, inline="always", error_model="numpy")
     if _cost is scalar_cost:
         arc = inline(arc_chord_scalar)
         clear = inline(scalar_clearance)
@@ -664,6 +665,7 @@ def _compile(parallel: bool) -> Callable[..., Any]:
             "arc_chord_scalar": arc,
             "scalar_clearance": clear,
             "_sinc_cos_scalar": inline(_sinc_cos_scalar),
+            "_angle_scalar": inline(_angle_scalar),
         }
 
         def own(fn: Callable[..., Any], name: str) -> Callable[..., Any]:
@@ -682,7 +684,7 @@ def _compile(parallel: bool) -> Callable[..., Any]:
     if parallel:  # a second function object, so that numba's disk cache keeps the two apart
         fn = types.FunctionType(_step.__code__, _step.__globals__, "_step_parallel")
         fn.__qualname__ = fn.__name__
-    _compiled[parallel] = numba.njit(cache=True, nogil=True, parallel=parallel)(fn)
+    _compiled[parallel] = numba.njit(cache=True, nogil=True, parallel=parallel, error_model="numpy")(fn)
     return _compiled[parallel]
 
 

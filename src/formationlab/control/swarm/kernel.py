@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 from formationlab._typing import FloatArray, RngLike
 from formationlab.control.swarm.fitness import (
     World,
+    _angle_scalar,
     _sinc_cos_scalar,
     scalar_clearance,
     scalar_cost,
@@ -224,6 +225,7 @@ def _kernel(parallel: bool) -> Callable[..., None]:
                 "arc_chord_scalar": arc,
                 "scalar_clearance": clear,
                 "_sinc_cos_scalar": numba.njit(cache=True, inline="always")(_sinc_cos_scalar),
+                "_angle_scalar": numba.njit(cache=True, inline="always")(_angle_scalar),
             }
             _scalar_cost_fast = numba.njit(cache=True, inline="always")(
                 types.FunctionType(
