@@ -3,7 +3,7 @@
 For each built-in (``swarm-1k``, ``swarm-10k``) a short run is split into its parts, timed in this
 process: building the run (start poses), the simulation loop (``Simulation.run``: the first assignment,
 the steps, the result), and judging it (summary metrics and claims, ``judge``). Printed: the time per
-step and per robot-step (the steps alone), an ORCA step (pyrvo, RVO2) over the same start positions
+step and per robot-step (the median step), the median ORCA step (pyrvo, RVO2) over the same start positions
 timed in the same run as the anchor, the ratio of the two, the whole run over its loop, and the
 process's peak resident memory.
 
@@ -31,7 +31,7 @@ NAMES = {1000: "swarm-1k", 10_000: "swarm-10k"}
 
 
 def _orca_step_time(xy: np.ndarray, goal: np.ndarray, steps: int, dt: float) -> float:
-    """Seconds per ORCA step: preferred velocities towards the goals, one ``do_step``, positions read."""
+    """Median seconds of an ORCA step: preferred velocities towards the goals, one ``do_step``, positions."""
     import pyrvo
 
     sim = pyrvo.RVOSimulator()
@@ -40,7 +40,7 @@ def _orca_step_time(xy: np.ndarray, goal: np.ndarray, steps: int, dt: float) -> 
     for x, y in xy:
         sim.add_agent((float(x), float(y)), 15.0, 10, 5.0, 5.0, radius, 2.0, (0.0, 0.0))
     n = xy.shape[0]
-    best = np.inf
+    times = []
     for _ in range(steps):
         start = time.perf_counter()
         pos = np.array([sim.get_agent_position(i).to_tuple() for i in range(n)])
@@ -50,8 +50,8 @@ def _orca_step_time(xy: np.ndarray, goal: np.ndarray, steps: int, dt: float) -> 
         for i in range(n):
             sim.set_agent_pref_velocity(i, (float(pref[i, 0]), float(pref[i, 1])))
         sim.do_step()
-        best = min(best, time.perf_counter() - start)
-    return float(best)
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
 
 
 def one(n: int, steps: int, orca_steps: int, fitness_math: str = "exact") -> dict[str, float]:
@@ -71,9 +71,11 @@ def one(n: int, steps: int, orca_steps: int, fitness_math: str = "exact") -> dic
     t1 = time.perf_counter()
     sim.reset()  # the first assignment (Hungarian at 1000, nearest at 10,000)
     t_steps = time.perf_counter()
+    times = []
     while not sim.done:
+        t_one = time.perf_counter()
         sim.step()
-    t_end = time.perf_counter()
+        times.append(time.perf_counter() - t_one)
     result = sim.result()
     t2 = time.perf_counter()
     summary = judge(scenario, result, t_final=t_final)
@@ -82,7 +84,7 @@ def one(n: int, steps: int, orca_steps: int, fitness_math: str = "exact") -> dic
     goal = result["slots"][0]
     orca = _orca_step_time(start, goal, orca_steps, scenario.dt)
     loop = t2 - t1
-    step = (t_end - t_steps) / steps
+    step = float(np.median(times))  # the median step, as for ORCA: robust to a machine that drifts
     return {
         "n": n,
         "steps": steps,

@@ -190,12 +190,15 @@ def _blocking(
         dx = p[j, 0] - p[i, 0]
         dy = p[j, 1] - p[i, 1]
         dist = math.hypot(dx, dy)
+        limit = (half[i] + half[j] + k_f * f[i]) if per_vehicle else radius[i]
+        near = close_range > 0.0 and dist < close_range
+        if not (dist < limit or near):
+            continue  # too far for either rule: the bearing cannot make it a hit
         bearing = math.atan2(dy, dx)
         if ic[4] != 0:
             bearing = _wrap(bearing - p[i, 2])
-        limit = (half[i] + half[j] + k_f * f[i]) if per_vehicle else radius[i]
         hit = dist < limit and abs(bearing) < cone
-        if close_range > 0.0 and dist < close_range and abs(bearing) < close_cone:
+        if near and abs(bearing) < close_cone:
             hit = True
         if hit:
             hi[k] = i
@@ -594,18 +597,20 @@ def _step(
                 fb[b, 0], fb[b, 1], fb_rank[b] = x[b, k_raw, 0], x[b, k_raw, 1], f_raw
             if it == n_moves:
                 continue
+            usable = math.isfinite(gfit[b])  # else no usable best yet: the swarm waits (velocity 0)
+            gi = g_idx[b]
             for d in range(2):
-                g = pbest[b, g_idx[b], d]
+                g = pbest[b, gi, d]
                 vm = vmax0 if d == 0 else vmax1
                 lo_d = lo0 if d == 0 else lo1
                 hi_d = hi0 if d == 0 else hi1
                 for q in range(n_p):
-                    c1r = c1 * draws[b, 0, q, d]
-                    c2r = c2 * draws[b, 1, q, d]
-                    nv = vel[b, q, d] * w + c1r * (g - x[b, q, d]) + c2r * (pbest[b, q, d] - x[b, q, d])
-                    nv = min(max(nv, -vm), vm)
-                    if not math.isfinite(gfit[b]):  # no usable best yet: the swarm waits
-                        nv = 0.0
+                    nv = 0.0
+                    if usable:
+                        c1r = c1 * draws[b, 0, q, d]
+                        c2r = c2 * draws[b, 1, q, d]
+                        nv = vel[b, q, d] * w + c1r * (g - x[b, q, d]) + c2r * (pbest[b, q, d] - x[b, q, d])
+                        nv = min(max(nv, -vm), vm)
                     vel[b, q, d] = nv
                     x[b, q, d] = min(max(x[b, q, d] + nv, lo_d), hi_d)
     u_star = np.empty((m, 2))
