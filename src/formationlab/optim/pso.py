@@ -31,10 +31,12 @@ __all__ = [
     "BOUNDARIES",
     "CHAPTER_C_MAX",
     "CLERC_KENNEDY",
+    "ENGINES",
     "PSOOptions",
     "PSOResult",
     "PSOStability",
     "minimize",
+    "numba_available",
     "stability",
 ]
 
@@ -53,6 +55,11 @@ CHAPTER_C_MAX = 2.0
 #: on the bound; ``reflect`` mirrors it back into the box and reverses that velocity component;
 #: ``random`` re-draws it uniformly in the box; ``periodic`` wraps it around (the box is a torus).
 BOUNDARIES: tuple[str, ...] = ("clip", "reflect", "random", "periodic")
+#: How :func:`minimize` runs the update between two cost evaluations (``PSOOptions.engine``): ``numpy``
+#: (array operations, the default), ``numba`` (one compiled loop over swarms, particles and dimensions;
+#: needs the ``fast`` extra) or ``auto`` (``numba`` when it can be imported, else ``numpy``). Both engines
+#: give the same particles bit for bit.
+ENGINES: tuple[str, ...] = ("numpy", "numba", "auto")
 
 
 @dataclass(frozen=True)
@@ -70,12 +77,14 @@ class PSOOptions:
     c1_max, c2_max : float
         Bounds of the uniform acceleration coefficients toward the group and personal best (3.1).
     v_clamp : float
-        Velocity limit per dimension as a fraction of the box width.
+        Velocity limit per dimension as a fraction of the box width; ``math.inf`` turns the clamp off.
     max_reinit : int
         How many times infeasible initial particles are re-drawn before the run starts (the chapter's
         "until all satisfy" needs a cap, docs/theory.md §7.3 item 5).
     boundary : str
         One of :data:`BOUNDARIES`. ``clip`` (the default) is what every built-in scenario uses.
+    engine : str
+        One of :data:`ENGINES`; changes the speed, not the result.
     """
 
     n_particles: int = 20
@@ -86,10 +95,13 @@ class PSOOptions:
     v_clamp: float = 0.5
     max_reinit: int = 10
     boundary: str = "clip"
+    engine: str = "numpy"
 
     def __post_init__(self) -> None:
         if self.boundary not in BOUNDARIES:
             raise ValueError(f"boundary = {self.boundary!r}: allowed {', '.join(BOUNDARIES)}")
+        if self.engine not in ENGINES:
+            raise ValueError(f"engine = {self.engine!r}: allowed {', '.join(ENGINES)}")
         if self.n_particles < 1:
             raise ValueError(f"n_particles = {self.n_particles} must be >= 1")
         if self.max_iter < 1:
@@ -316,8 +328,10 @@ def minimize(
             x = np.where(bad[..., None], spare[:, attempt], x)
 
     vel = np.zeros(x.shape)
-    vmax = opt.v_clamp * width3
+    clamp = math.isfinite(opt.v_clamp)  # an infinite clamp is none (and inf * 0 would give NaN)
+    vmax = opt.v_clamp * width3 if clamp else width3
     neg_vmax = -vmax
+    kernels = _engine_kernels(opt.engine)
     pbest = x.copy()
     pfit = np.full((n_swarms, n_p), np.inf)
     gbest = x[:, 0].copy()
@@ -339,6 +353,10 @@ def minimize(
     ahead = callback is None
     chunk = moves_per_chunk(n_swarms * n_draws * n_p * dim, n_moves)
     block_start, block = 0, np.zeros((0,))
+    if kernels is not None:
+        ok_all = np.ones((n_swarms, n_p), dtype=bool)
+        lo_c, hi_c = np.ascontiguousarray(lo), np.ascontiguousarray(hi)
+        rule_code = BOUNDARIES.index(rule)
     all_found = False
     nit = 0
     message = "maximum number of iterations reached"
@@ -349,18 +367,21 @@ def minimize(
             checked(f, "cost")  # raises with the message
         # NaN never compares smaller, so a NaN cost never becomes a best; fmin below ignores it too
         ok = None if feasible is None else call(feasible, x, "feasible").astype(bool)
-        fit = f if ok is None else np.where(ok, f, np.inf)
-        np.copyto(pbest, x, where=(fit < pfit)[..., None])
-        pfit = np.fmin(pfit, fit)
-        k_best = pfit.argmin(axis=1)
-        cand = pfit[rows, k_best]
-        # A strictly better personal best replaces the group best; on a tie the old one stays (ties between
-        # different points do occur, e.g. where a tuning cost is flat). The particle holding the group best
-        # can only change its personal best by beating it, so the group best stays the personal best of
-        # particle g_idx and is read from there.
-        g_idx = np.where(cand < gfit, k_best, g_idx)
-        gbest = pbest[rows, g_idx]
-        gfit = np.minimum(gfit, cand)
+        if kernels is not None:  # the same updates in one compiled loop, in place
+            kernels[0](np.ascontiguousarray(f), ok_all if ok is None else ok, x, pbest, pfit, g_idx, gfit)
+        else:
+            fit = f if ok is None else np.where(ok, f, np.inf)
+            np.copyto(pbest, x, where=(fit < pfit)[..., None])
+            pfit = np.fmin(pfit, fit)
+            k_best = pfit.argmin(axis=1)
+            cand = pfit[rows, k_best]
+            # A strictly better personal best replaces the group best; on a tie the old one stays (ties
+            # between different points do occur, e.g. where a tuning cost is flat). The particle holding the
+            # group best can only change its personal best by beating it, so the group best stays the
+            # personal best of particle g_idx and is read from there.
+            g_idx = np.where(cand < gfit, k_best, g_idx)
+            gbest = pbest[rows, g_idx]
+            gfit = np.minimum(gfit, cand)
         if not all_found:
             all_found = bool(np.isfinite(gfit).all())
         if not all_found:
@@ -373,11 +394,36 @@ def minimize(
             fb_x[better_raw] = x[rows, k_raw][better_raw]
             fb_f[better_raw] = f[rows, k_raw][better_raw]
             fb_rank[better_raw] = rank[rows, k_raw][better_raw]
-        if callback is not None and callback(it, gbest.copy(), gfit.copy()):
-            message = "stopped by callback"
-            break
+        if callback is not None:
+            if kernels is not None:
+                gbest = pbest[rows, g_idx]
+            if callback(it, gbest.copy(), gfit.copy()):
+                message = "stopped by callback"
+                break
         if it == n_moves:
             break
+        if kernels is not None:
+            if ahead:
+                if it - block_start >= len(block):
+                    block_start = it
+                    block = streams.random_block(min(chunk, n_moves - it), (n_draws, n_p, dim))
+                r = block[it - block_start]
+            else:
+                r = streams.random((n_draws, n_p, dim))
+            kernels[1](
+                x,
+                vel,
+                pbest,
+                g_idx,
+                gfit,
+                r,
+                ok_all if ok is None else ok,
+                lo_c,
+                hi_c,
+                (opt.w, opt.c1_max, opt.c2_max, opt.v_clamp),
+                (rule_code, k_redraw, ok is not None, clamp, all_found),
+            )
+            continue
         if ahead:
             if it - block_start >= len(block):
                 block_start = it
@@ -391,7 +437,8 @@ def minimize(
             c1r, c2r = opt.c1_max * r[:, 0], opt.c2_max * r[:, 1]
         # (3.1) with the clamp; new arrays rather than in-place updates, which numpy runs slower here
         vel = vel * opt.w + c1r * (gbest[:, None] - x) + c2r * (pbest - x)
-        vel = np.minimum(np.maximum(vel, neg_vmax), vmax)
+        if clamp:
+            vel = np.minimum(np.maximum(vel, neg_vmax), vmax)
         if not all_found:  # a swarm with no feasible particle yet waits for its re-drawn ones
             vel[~np.isfinite(gfit)] = 0.0
         x = _bounded(rule, x + vel, vel, lo3, hi3, width3, flat, r[:, k_redraw] if rule == "random" else None)
@@ -399,6 +446,8 @@ def minimize(
             bad = ~ok
             x[bad] = (lo3 + r[:, 2] * width3)[bad]
             vel[bad] = 0.0
+    if kernels is not None:
+        gbest = pbest[rows, g_idx]
     success = np.isfinite(gfit)
     x_out = np.where(success[:, None], gbest, fb_x)
     f_out = np.where(success, gfit, fb_f)
@@ -416,6 +465,148 @@ def minimize(
             verdict.stable,
         )
     return PSOResult(x_out, f_out, nit, nit * n_p, success, ~success, message, verdict.stable)
+
+
+def numba_available() -> bool:
+    """Whether numba (the ``fast`` extra) can be imported, so that ``engine = "numba"`` can run."""
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+_KernelPair = tuple[Callable[..., None], Callable[..., None]]
+_compiled_kernels: list[_KernelPair] = []
+
+
+def _engine_kernels(engine: str) -> _KernelPair | None:
+    """The compiled (best update, move) pair for ``engine``, or None for the numpy operations."""
+    if engine == "numpy" or (engine == "auto" and not numba_available()):
+        return None
+    if not _compiled_kernels:
+        try:
+            import numba
+        except ImportError:
+            raise ValueError(
+                "engine = 'numba' needs numba: pip install 'formationlab[fast]' (or use engine = 'auto')"
+            ) from None
+        jit = numba.njit(cache=True, nogil=True)
+        _compiled_kernels.append((jit(_best_kernel), jit(_move_kernel)))
+    return _compiled_kernels[0]
+
+
+def _best_kernel(
+    f: FloatArray,
+    ok: BoolArray,
+    x: FloatArray,
+    pbest: FloatArray,
+    pfit: FloatArray,
+    g_idx: NDArray[np.intp],
+    gfit: FloatArray,
+) -> None:
+    """Personal and group bests after the evaluation ``f`` (B, P), in place; the loop form of ``minimize``.
+
+    A particle's fitness is ``f`` where ``ok``, else +inf; only a strictly smaller fitness replaces a best
+    (so NaN never does), the first particle of least personal best is the candidate, and a tie keeps the
+    old group best: the numpy operations' results exactly.
+    """
+    n_swarms, n_p, dim = x.shape
+    for b in range(n_swarms):
+        for p in range(n_p):
+            fit = f[b, p] if ok[b, p] else np.inf
+            if fit < pfit[b, p]:
+                pfit[b, p] = fit
+                for d in range(dim):
+                    pbest[b, p, d] = x[b, p, d]
+        k = 0
+        best = pfit[b, 0]
+        for p in range(1, n_p):
+            if pfit[b, p] < best:
+                best = pfit[b, p]
+                k = p
+        if best < gfit[b]:
+            g_idx[b] = k
+            gfit[b] = best
+
+
+def _move_kernel(
+    x: FloatArray,
+    vel: FloatArray,
+    pbest: FloatArray,
+    g_idx: NDArray[np.intp],
+    gfit: FloatArray,
+    r: FloatArray,
+    ok: BoolArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    coef: tuple[float, float, float, float],
+    flags: tuple[int, int, bool, bool, bool],
+) -> None:
+    """One move (3.1)-(3.2) of every particle in place, with the boundary rule; the loop form of ``minimize``.
+
+    ``r`` is one iteration's draws ``(B, n_draws, P, D)``, ``coef`` is ``(w, c1_max, c2_max, v_clamp)``
+    and ``flags`` ``(index of the rule in BOUNDARIES, row of r for the random rule, re-draw the particles
+    that are not ok, clamp, every swarm has a group best)``. Every number is formed by the same operations
+    in the same order as in the numpy form, so the two agree bit for bit.
+    """
+    w, c1_max, c2_max, v_clamp = coef
+    rule, k_redraw, redraw, clamp, all_found = flags
+    n_swarms, n_p, dim = x.shape
+    for b in range(n_swarms):
+        wait = not all_found and not np.isfinite(gfit[b])
+        g = g_idx[b]
+        for p in range(n_p):
+            fresh = redraw and not ok[b, p]
+            for d in range(dim):
+                xo = x[b, p, d]
+                lo_d = lo[b, d]
+                hi_d = hi[b, d]
+                width = hi_d - lo_d
+                v = (
+                    vel[b, p, d] * w
+                    + (c1_max * r[b, 0, p, d]) * (pbest[b, g, d] - xo)
+                    + (c2_max * r[b, 1, p, d]) * (pbest[b, p, d] - xo)
+                )
+                if clamp:
+                    vm = v_clamp * width
+                    if not v >= -vm:  # np.maximum and np.minimum keep a NaN
+                        v = v if v != v else -vm
+                    if not v <= vm:
+                        v = v if v != v else vm
+                if wait:
+                    v = 0.0
+                y = xo + v
+                if rule == 2:  # random
+                    xn = lo_d + r[b, k_redraw, p, d] * width if (y < lo_d or y > hi_d) else y
+                elif rule == 0:  # clip
+                    xn = y
+                elif width <= 0:  # a flat dimension: on its bound
+                    xn = lo_d
+                    if rule == 1 and (y < lo_d or y > hi_d):
+                        v = -v
+                elif rule == 3:  # periodic
+                    t = y - lo_d
+                    if not 0.0 <= t < width:  # else t % width is t (or +0.0 for -0.0); skip the fmod
+                        t = t % width
+                    xn = lo_d + (t if t != 0.0 else 0.0)
+                else:  # reflect
+                    t = y - lo_d
+                    if not 0.0 <= t < 2.0 * width:
+                        t = t % (2.0 * width)
+                    if t == 0.0:
+                        t = 0.0
+                    xn = lo_d + (2.0 * width - t if t > width else t)
+                    if y < lo_d or y > hi_d:
+                        v = -v
+                if rule != 2:  # as np.maximum, then np.minimum: a NaN stays, a tie keeps the first
+                    xn = xn if xn >= lo_d or xn != xn else lo_d
+                    xn = xn if xn <= hi_d or xn != xn else hi_d
+                if fresh:
+                    xn = lo_d + r[b, 2, p, d] * width
+                    v = 0.0
+                vel[b, p, d] = v
+                x[b, p, d] = xn
 
 
 def _bounded(
