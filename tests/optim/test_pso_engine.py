@@ -175,3 +175,43 @@ def test_periodic_kernel_wraps_far_outside_the_box():
         np.testing.assert_allclose(xx[0, 0], want)
         if rule == 1:  # reflect reverses the velocity of every component that left the box
             np.testing.assert_array_equal(vv[0, 0], [-25.5, 0.5, 7.25])
+
+
+def _first_step(v_init, rng=3):
+    """Every evaluated position with no pulls (c = 0), inertia 0.5 and no clamp: x1 - x0 = 0.5 v0."""
+    seen = []
+
+    def cost(x):
+        seen.append(x.copy())
+        return rastrigin(x)
+
+    opt = PSOOptions(n_particles=50, max_iter=2, w=0.5, c1_max=0.0, c2_max=0.0, v_clamp=np.inf, v_init=v_init)
+    lo, hi = _box(1)
+    minimize(cost, lo, hi, options=opt, rng=rng)  # a clipped step only gets shorter
+    return np.array(seen)
+
+
+def test_v_init_draws_initial_velocities_within_its_fraction_of_the_box():
+    at_rest = _first_step(0.0)
+    moving = _first_step(0.1)
+    np.testing.assert_array_equal(at_rest[0], moving[0])  # the start positions come first, unchanged
+    np.testing.assert_array_equal(at_rest[1], at_rest[0])  # at rest and no pulls: nobody moves
+    step = (moving[1] - moving[0]) / 0.5
+    width = np.array([10.24, 10.24, 10.24, 8.0, 0.0])
+    assert np.all(np.abs(step) <= 0.1 * width + 1e-9)
+    assert np.all(np.abs(step[:, :4]).max(axis=0) > 0.08 * width[:4])  # the whole range is used
+    assert (step[:, :4] < 0).any()
+    assert (step[:, :4] > 0).any()
+    assert np.all(step[:, 4] == 0.0)  # the flat dimension
+
+
+def test_v_init_batch_equals_separate_calls_and_bad_values_raise():
+    lo, hi = _box(2)
+    opt = PSOOptions(n_particles=8, max_iter=20, v_init=0.2, boundary="reflect")
+    batch = minimize(rastrigin, lo, hi, options=opt, rng=[np.random.default_rng(s) for s in (4, 5)])
+    for k, s in enumerate((4, 5)):
+        alone = minimize(rastrigin, lo[k], hi[k], options=opt, rng=np.random.default_rng(s))
+        np.testing.assert_array_equal(batch.x[k], alone.x)
+    for bad in (-0.1, np.nan, np.inf):
+        with pytest.raises(ValueError, match=r"v_init = .* must be within \[0, 1e6\]"):
+            PSOOptions(v_init=bad)

@@ -85,6 +85,9 @@ class PSOOptions:
         One of :data:`BOUNDARIES`. ``clip`` (the default) is what every built-in scenario uses.
     engine : str
         One of :data:`ENGINES`; changes the speed, not the result.
+    v_init : float
+        Initial velocities are drawn uniformly in ``[-v_init, v_init]`` times the box width per dimension;
+        0 (the default) starts every particle at rest and draws nothing.
     """
 
     n_particles: int = 20
@@ -96,6 +99,7 @@ class PSOOptions:
     max_reinit: int = 10
     boundary: str = "clip"
     engine: str = "numpy"
+    v_init: float = 0.0
 
     def __post_init__(self) -> None:
         if self.boundary not in BOUNDARIES:
@@ -110,6 +114,8 @@ class PSOOptions:
             raise ValueError(f"c1_max = {self.c1_max}, c2_max = {self.c2_max} must be >= 0")
         if not self.v_clamp > 0:
             raise ValueError(f"v_clamp = {self.v_clamp} must be > 0")
+        if not 0.0 <= self.v_init <= 1e6:
+            raise ValueError(f"v_init = {self.v_init} must be within [0, 1e6]")
         if self.max_reinit < 0:
             raise ValueError(f"max_reinit = {self.max_reinit} must be >= 0")
         if not all(abs(x) <= 1e6 for x in (self.w, self.c1_max, self.c2_max)):
@@ -327,7 +333,10 @@ def minimize(
                 break
             x = np.where(bad[..., None], spare[:, attempt], x)
 
-    vel = np.zeros(x.shape)
+    if opt.v_init > 0:  # after the re-draw candidates, so that v_init = 0 leaves every stream as it was
+        vel = (streams.random((n_p, dim)) * 2.0 - 1.0) * (opt.v_init * width3)
+    else:
+        vel = np.zeros(x.shape)
     clamp = math.isfinite(opt.v_clamp)  # an infinite clamp is none (and inf * 0 would give NaN)
     vmax = opt.v_clamp * width3 if clamp else width3
     neg_vmax = -vmax
