@@ -2,25 +2,31 @@
 
 Four 30-D test functions (Rastrigin, Rosenbrock, Sphere, Griewank), P = 30 particles, 1000 iterations,
 the same coefficients (w = 0.7298, c1 = c2 = 1.49618, Clerc-Kennedy) in both, ``--seeds`` seeds. For each
-function it prints the median best value of every rule and of every pyswarms boundary strategy, and the
-time of each as a ratio to the pyswarms strategy with the best median (the anchor, timed in the same
-process). Then ``--batch`` swarms on Rastrigin in one batched ``minimize`` call against as many pyswarms
-runs. pyswarms (``pip install -e '.[bench]'``) draws from numpy's global random state, which is seeded
-per run here; ``minimize`` uses its own generators.
+function it prints the median best value of every rule, with our velocity clamp (``v_clamp`` 0.5 of the
+box, the default) and without one (``inf``, as pyswarms by default), starting at rest (the default) and
+with initial velocities up to 0.1 of the box (``v_init``; pyswarms draws them in [0, 1)), and of every
+pyswarms boundary strategy; and the time of each as a ratio to the pyswarms strategy with the best
+median (the anchor), for both engines (``numpy``, ``numba``; their results are the same bit for bit).
+The runs of one seed are timed one after the other, seed by seed, so that a change in the machine's load
+hits all of them alike. Then ``--batch`` swarms on Rastrigin in one batched ``minimize`` call against as
+many pyswarms runs, with the time the cost function alone takes for that batch (no engine can beat the
+ratio it leaves). pyswarms (``pip install -e '.[bench]'``) draws from numpy's global random state, which
+is seeded per run here; ``minimize`` uses its own generators.
 
-    python benchmarks/bench_pso.py [--seeds 10] [--iters 1000] [--batch 100]
+    python benchmarks/bench_pso.py [--seeds 10] [--iters 1000] [--batch 100] [--functions rastrigin ...]
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import math
 import time
 from collections.abc import Callable
 
 import numpy as np
 
-from formationlab.optim.pso import BOUNDARIES, CLERC_KENNEDY, PSOOptions, minimize
+from formationlab.optim.pso import BOUNDARIES, CLERC_KENNEDY, PSOOptions, minimize, numba_available
 
 W, C1, C2 = CLERC_KENNEDY
 DIM, PARTICLES = 30, 30
@@ -50,10 +56,32 @@ FUNCTIONS: dict[str, tuple[Callable[[np.ndarray], np.ndarray], float]] = {
     "griewank": (griewank, 600.0),
 }
 PYSWARMS_MODES = ("periodic", "reflective", "nearest", "random")
+#: Our velocity clamps: the default (half the box width per iteration) and none.
+CLAMPS = (0.5, math.inf)
+#: Our initial velocities (fractions of the box width): at rest (the default) and up to 0.1.
+V_INITS = (0.0, 0.1)
+#: (boundary rule, v_clamp, v_init)
+Config = tuple[str, float, float]
+CONFIGS: list[Config] = [(r, c, v) for r in BOUNDARIES for c in CLAMPS for v in V_INITS]
 
 
-def ours(fn: Callable[[np.ndarray], np.ndarray], half: float, rule: str, seed: int, iters: int) -> float:
-    opt = PSOOptions(n_particles=PARTICLES, max_iter=iters, max_reinit=0, boundary=rule)
+def label(cfg: Config) -> str:
+    return f"{cfg[0]} {cfg[1]:g} {cfg[2]:g}"
+
+
+def ours(
+    fn: Callable[[np.ndarray], np.ndarray], half: float, cfg: Config, engine: str, seed: int, iters: int
+) -> float:
+    rule, clamp, v_init = cfg
+    opt = PSOOptions(
+        n_particles=PARTICLES,
+        max_iter=iters,
+        max_reinit=0,
+        boundary=rule,
+        v_clamp=clamp,
+        v_init=v_init,
+        engine=engine,
+    )
     return float(minimize(fn, -half * np.ones(DIM), half * np.ones(DIM), options=opt, rng=seed).fun)
 
 
@@ -73,11 +101,16 @@ def theirs(fn: Callable[[np.ndarray], np.ndarray], half: float, mode: str, seed:
     return float(cost)
 
 
-def timed(run: Callable[[int], float], seeds: int) -> tuple[float, float]:
-    """Median best over the seeds and the mean time per run."""
-    t0 = time.perf_counter()
-    vals = [run(s) for s in range(seeds)]
-    return float(np.median(vals)), (time.perf_counter() - t0) / seeds
+def interleaved(runs: dict[str, Callable[[int], float]], seeds: int) -> dict[str, tuple[float, float]]:
+    """Median best over the seeds and mean time per run of every entry, timed seed by seed."""
+    vals: dict[str, list[float]] = {k: [] for k in runs}
+    secs = dict.fromkeys(runs, 0.0)
+    for s in range(seeds):
+        for k, run in runs.items():
+            t0 = time.perf_counter()
+            vals[k].append(run(s))
+            secs[k] += time.perf_counter() - t0
+    return {k: (float(np.median(vals[k])), secs[k] / seeds) for k in runs}
 
 
 def main() -> None:
@@ -85,42 +118,86 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--iters", type=int, default=1000)
     ap.add_argument("--batch", type=int, default=100)
+    ap.add_argument("--functions", nargs="+", choices=list(FUNCTIONS), default=list(FUNCTIONS))
     args = ap.parse_args()
     logging.getLogger("pyswarms").setLevel(logging.ERROR)
     logging.disable(logging.INFO)
-    print(f"30-D, P = {PARTICLES}, {args.iters} iterations, {args.seeds} seeds; time ratio = anchor / run")
-    for name, (fn, half) in FUNCTIONS.items():
-        rows: dict[str, tuple[float, float]] = {}
+    engines = ("numpy", "numba") if numba_available() else ("numpy",)
+    if "numba" in engines:  # compile (or load from the disk cache) outside the timings
+        ours(sphere, 1.0, ("clip", 0.5, 0.0), "numba", 0, 3)
+    print(
+        f"30-D, P = {PARTICLES}, {args.iters} iterations, {args.seeds} seeds; speed = anchor time / run time"
+    )
+    summary: dict[Config, list[tuple[str, bool, bool]]] = {cfg: [] for cfg in CONFIGS}
+    for name in args.functions:
+        fn, half = FUNCTIONS[name]
+        runs: dict[str, Callable[[int], float]] = {}
         for mode in PYSWARMS_MODES:
-            rows[f"pyswarms {mode}"] = timed(
-                lambda s, f=fn, h=half, m=mode: theirs(f, h, m, s, args.iters), args.seeds
-            )
-        for rule in BOUNDARIES:
-            rows[f"minimize {rule}"] = timed(
-                lambda s, f=fn, h=half, r=rule: ours(f, h, r, s, args.iters), args.seeds
-            )
+            runs[f"pyswarms {mode}"] = lambda s, f=fn, h=half, m=mode: theirs(f, h, m, s, args.iters)
+        for cfg in CONFIGS:
+            for engine in engines:
+                runs[f"{label(cfg)} {engine}"] = lambda s, f=fn, h=half, c=cfg, e=engine: ours(
+                    f, h, c, e, s, args.iters
+                )
+        rows = interleaved(runs, args.seeds)
         anchor = min((k for k in rows if k.startswith("pyswarms")), key=lambda k: rows[k][0])
         a_val, a_time = rows[anchor]
         print(f"\n{name} (anchor: {anchor}, median {a_val:.4g}, {a_time * 1e3:.0f} ms per run)")
-        print(f"{'run':<22}{'median best':>14}{'ms/run':>9}{'speed vs anchor':>17}")
-        for k, (val, sec) in rows.items():
-            print(f"{k:<22}{val:>14.4g}{sec * 1e3:>9.1f}{a_time / sec:>16.2f}x")
+        head = f"{'run':<22}{'v_clamp':>8}{'v_init':>7}{'median best':>13}"
+        print(head + "".join(f"{e + ' speed':>13}" for e in engines))
+        for mode in PYSWARMS_MODES:
+            val, sec = rows[f"pyswarms {mode}"]
+            print(f"{'pyswarms ' + mode:<22}{'none':>8}{'U[0,1)':>7}{val:>13.4g}{a_time / sec:>12.2f}x")
+        for cfg in CONFIGS:
+            val = rows[f"{label(cfg)} {engines[0]}"][0]
+            speed = {e: a_time / rows[f"{label(cfg)} {e}"][1] for e in engines}
+            text = "".join(f"{speed[e]:>12.2f}x" for e in engines)
+            print(f"{'minimize ' + cfg[0]:<22}{cfg[1]:>8g}{cfg[2]:>7g}{val:>13.4g}{text}")
+            summary[cfg].append((name, val <= a_val, speed[engines[-1]] >= 3.0))
+    print(f"\nmedian <= pyswarms' best (ok/worse), speed >= 3x (ok/slow), {engines[-1]} engine:")
+    for cfg, hits in summary.items():
+        text = ", ".join(f"{n} {'ok' if q else 'worse'}/{'ok' if t else 'slow'}" for n, q, t in hits)
+        print(f"  {cfg[0]:<9} v_clamp {cfg[1]:<4g} v_init {cfg[2]:<4g} {text}")
     if args.batch > 0:
-        b, half = args.batch, 5.12
-        t0 = time.perf_counter()
-        for s in range(b):
-            theirs(rastrigin, half, "periodic", s, args.iters)
-        t_theirs = time.perf_counter() - t0
-        print(f"\n{b} swarms on Rastrigin-30: {b} pyswarms runs (periodic) {t_theirs:.2f} s")
-        for rule in BOUNDARIES:
-            opt = PSOOptions(n_particles=PARTICLES, max_iter=args.iters, max_reinit=0, boundary=rule)
-            lo, hi = -half * np.ones((b, DIM)), half * np.ones((b, DIM))
+        batched(args.batch, args.iters, engines)
+
+
+def batched(b: int, iters: int, engines: tuple[str, ...]) -> None:
+    half = 5.12
+    t0 = time.perf_counter()
+    for s in range(b):
+        theirs(rastrigin, half, "periodic", s, iters)
+    t_theirs = time.perf_counter() - t0
+    lo, hi = -half * np.ones((b, DIM)), half * np.ones((b, DIM))
+    x = np.random.default_rng(0).uniform(lo[:, None], hi[:, None], (b, PARTICLES, DIM))
+    t0 = time.perf_counter()
+    for _ in range(iters):
+        rastrigin(x)
+    t_cost = time.perf_counter() - t0
+    print(f"\n{b} swarms on Rastrigin-30: {b} pyswarms runs (periodic) {t_theirs:.2f} s")
+    print(f"  the cost function alone on ({b}, {PARTICLES}, {DIM}), {iters} times: {t_cost:.2f} s")
+    print(f"  (no batched engine can be faster than {t_theirs / t_cost:.1f}x)")
+    for cfg in CONFIGS:
+        if cfg[1:] not in ((0.5, 0.0), (math.inf, 0.1)):
+            continue
+        for engine in engines:
+            rule, clamp, v_init = cfg
+            opt = PSOOptions(
+                n_particles=PARTICLES,
+                max_iter=iters,
+                max_reinit=0,
+                boundary=rule,
+                v_clamp=clamp,
+                v_init=v_init,
+                engine=engine,
+            )
             t0 = time.perf_counter()
             res = minimize(rastrigin, lo, hi, options=opt, rng=0)
             t_ours = time.perf_counter() - t0
             med = float(np.median(np.asarray(res.fun)))
+            what = f"{rule:<9} v_clamp {clamp:<4g} v_init {v_init:<4g} {engine:<6}"
             ratio = t_theirs / t_ours
-            print(f"  one batched call, {rule:<9} {t_ours:6.2f} s  ratio {ratio:6.1f}x  median {med:.4g}")
+            print(f"  one batched call, {what} {t_ours:6.2f} s  ratio {ratio:6.1f}x  median {med:.4g}")
 
 
 if __name__ == "__main__":
