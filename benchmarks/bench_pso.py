@@ -118,7 +118,7 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--iters", type=int, default=1000)
     ap.add_argument("--batch", type=int, default=100)
-    ap.add_argument("--functions", nargs="+", choices=list(FUNCTIONS), default=list(FUNCTIONS))
+    ap.add_argument("--functions", nargs="*", choices=list(FUNCTIONS), default=list(FUNCTIONS))
     args = ap.parse_args()
     logging.getLogger("pyswarms").setLevel(logging.ERROR)
     logging.disable(logging.INFO)
@@ -154,33 +154,45 @@ def main() -> None:
             text = "".join(f"{speed[e]:>12.2f}x" for e in engines)
             print(f"{'minimize ' + cfg[0]:<22}{cfg[1]:>8g}{cfg[2]:>7g}{val:>13.4g}{text}")
             summary[cfg].append((name, val <= a_val, speed[engines[-1]] >= 3.0))
-    print(f"\nmedian <= pyswarms' best (ok/worse), speed >= 3x (ok/slow), {engines[-1]} engine:")
-    for cfg, hits in summary.items():
-        text = ", ".join(f"{n} {'ok' if q else 'worse'}/{'ok' if t else 'slow'}" for n, q, t in hits)
-        print(f"  {cfg[0]:<9} v_clamp {cfg[1]:<4g} v_init {cfg[2]:<4g} {text}")
+    if args.functions:
+        print(f"\nmedian <= pyswarms' best (ok/worse), speed >= 3x (ok/slow), {engines[-1]} engine:")
+        for cfg, hits in summary.items():
+            text = ", ".join(f"{n} {'ok' if q else 'worse'}/{'ok' if t else 'slow'}" for n, q, t in hits)
+            print(f"  {cfg[0]:<9} v_clamp {cfg[1]:<4g} v_init {cfg[2]:<4g} {text}")
     if args.batch > 0:
         batched(args.batch, args.iters, engines)
 
 
+#: Settings of the batch runs: every rule with the defaults, and Rastrigin's best single-swarm setting.
+BATCH_CONFIGS: list[Config] = [(r, 0.5, 0.0) for r in BOUNDARIES] + [("periodic", math.inf, 0.1)]
+
+
 def batched(b: int, iters: int, engines: tuple[str, ...]) -> None:
+    """``b`` swarms on Rastrigin in one call against ``b`` pyswarms runs.
+
+    The machine's load drifts, so every batched call gets its own anchor: 10 pyswarms runs timed just before
+    it, scaled to ``b``. The cost function's time is measured inside the call.
+    """
     half = 5.12
-    t0 = time.perf_counter()
-    for s in range(b):
-        theirs(rastrigin, half, "periodic", s, iters)
-    t_theirs = time.perf_counter() - t0
     lo, hi = -half * np.ones((b, DIM)), half * np.ones((b, DIM))
-    x = np.random.default_rng(0).uniform(lo[:, None], hi[:, None], (b, PARTICLES, DIM))
-    t0 = time.perf_counter()
-    for _ in range(iters):
-        rastrigin(x)
-    t_cost = time.perf_counter() - t0
-    print(f"\n{b} swarms on Rastrigin-30: {b} pyswarms runs (periodic) {t_theirs:.2f} s")
-    print(f"  the cost function alone on ({b}, {PARTICLES}, {DIM}), {iters} times: {t_cost:.2f} s")
-    print(f"  (no batched engine can be faster than {t_theirs / t_cost:.1f}x)")
-    for cfg in CONFIGS:
-        if cfg[1:] not in ((0.5, 0.0), (math.inf, 0.1)):
-            continue
+    n_anchor = min(b, 10)
+    print(f"\n{b} swarms on Rastrigin-30: one batched call against {b} pyswarms runs (periodic, the best)")
+    print(f"  (the pyswarms time is {n_anchor} runs timed just before each call, times {b / n_anchor:g})")
+    print(f"  {'setting':<39}{'pyswarms':>9}{'ours':>8}{'ratio':>8}{'in cost':>9}{'ceiling':>9}{'median':>8}")
+    for cfg in BATCH_CONFIGS:
         for engine in engines:
+            t0 = time.perf_counter()
+            for s in range(n_anchor):
+                theirs(rastrigin, half, "periodic", 1000 + s, iters)
+            t_theirs = (time.perf_counter() - t0) * b / n_anchor
+            in_cost = [0.0]
+
+            def timed_cost(x: np.ndarray, acc: list[float] = in_cost) -> np.ndarray:
+                t = time.perf_counter()
+                out = rastrigin(x)
+                acc[0] += time.perf_counter() - t
+                return out
+
             rule, clamp, v_init = cfg
             opt = PSOOptions(
                 n_particles=PARTICLES,
@@ -192,12 +204,14 @@ def batched(b: int, iters: int, engines: tuple[str, ...]) -> None:
                 engine=engine,
             )
             t0 = time.perf_counter()
-            res = minimize(rastrigin, lo, hi, options=opt, rng=0)
+            res = minimize(timed_cost, lo, hi, options=opt, rng=0)
             t_ours = time.perf_counter() - t0
             med = float(np.median(np.asarray(res.fun)))
-            what = f"{rule:<9} v_clamp {clamp:<4g} v_init {v_init:<4g} {engine:<6}"
-            ratio = t_theirs / t_ours
-            print(f"  one batched call, {what} {t_ours:6.2f} s  ratio {ratio:6.1f}x  median {med:.4g}")
+            what = f"{rule} {clamp:g} {v_init:g} {engine}"
+            print(
+                f"  {what:<39}{t_theirs:>8.1f}s{t_ours:>7.2f}s{t_theirs / t_ours:>7.1f}x"
+                f"{in_cost[0] / t_ours:>9.0%}{t_theirs / in_cost[0]:>8.1f}x{med:>8.4g}"
+            )
 
 
 if __name__ == "__main__":
