@@ -8,6 +8,10 @@ every iteration:
 
     v <- w v + U[0, c1_max] (g_best - x) + U[0, c2_max] (p_best - x),   x <- clip(x + v, box).
 
+``v`` is clamped to ``v_clamp`` of the box width first (``inf``: not at all); ``PSOOptions.boundary``
+replaces the final clip by a reflection, a re-draw or a wrap-around, and ``PSOOptions.engine = "numba"``
+runs the updates in compiled loops with the same results bit for bit.
+
 Only feasible particles may become personal or group best; infeasible ones are re-drawn uniformly
 (docs/theory.md §7.2, §7.3 items 3, 5). Defaults are the Clerc-Kennedy constriction point ``w = 0.7298``,
 ``c1_max = c2_max = 1.49618``, stable in mean and in mean square (docs/theory.md §6.3); the chapter's
