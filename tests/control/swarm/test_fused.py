@@ -246,3 +246,21 @@ def test_the_fast_angle_is_atan2_to_a_few_units_in_the_last_place():
     assert out.tolist() == [_angle_scalar(a, b) for a, b in zip(ys, xs, strict=True)]
     np.testing.assert_allclose(out[1:], np.arctan2(ys[1:], xs[1:]), rtol=0, atol=1e-15)
     assert out[0] == 0.0  # both zero: 0 (the one input where it differs from arctan2's sign rules)
+
+
+def test_the_fast_half_turn_series_are_sin_and_cos_to_one_unit_in_the_last_place():
+    from formationlab.control.swarm.fitness import FAST_HALF_TURN, _sinc_cos
+
+    h = np.linspace(-1.0, 1.0, 40_001) * FAST_HALF_TURN * 0.9999
+    h = h + np.copysign(1e-300, h)
+    sinc, cos = _sinc_cos(h)
+    assert np.abs(sinc - np.sin(h) / h).max() <= 2.3e-16
+    assert np.abs(cos - np.cos(h)).max() <= 2.3e-16
+    wide = np.array([0.5, -1.2])  # beyond the series: the library's sin and cos
+    sinc, cos = _sinc_cos(wide)
+    assert sinc.tolist() == (np.sin(wide) / wide).tolist()
+    assert cos.tolist() == np.cos(wide).tolist()
+    # one term fewer would be visible: the truncation is not hidden by the tolerance
+    h2 = h * h
+    short = 1.0 - h2 / 6.0 * (1.0 - h2 / 20.0 * (1.0 - h2 / 42.0))
+    assert np.abs(short - np.sin(h) / h).max() > 1e-15

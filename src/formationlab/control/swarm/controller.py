@@ -368,6 +368,7 @@ class SwarmController:
         # the numba backend with the chapter's freeze runs the whole step in one compiled call
         self._fusable = compiled_step and safety is None and params.backend == "numba"
         self._fused: FusedStep | None = None
+        self._no_flags = (np.zeros(0, dtype=bool), np.zeros((0, 2), dtype=bool))
         turn = params.steering == "turn-rate"
         self.guard = Guard(params.dt, GuardSettings(turn_in_place=turn)) if guard is None else guard
         self._given_footprints = None if footprints is None else np.asarray(footprints, dtype=float)
@@ -415,6 +416,9 @@ class SwarmController:
         g = self.guard.settings
         self.world = World.build(g.obstacles, g.site, self.footprints)  # the fitness keeps away from them
         self._fused = self._make_fused(m) if self._fusable else None
+        none_m, none_m2 = np.zeros(m, dtype=bool), np.zeros((m, 2), dtype=bool)
+        none_m.flags.writeable = none_m2.flags.writeable = False
+        self._no_flags = (none_m, none_m2)  # the compiled step's "nothing saturated", "nothing guarded"
 
     def _make_fused(self, m: int) -> FusedStep:
         """The compiled step for ``m`` robots with this controller's settings (fused.py)."""
@@ -622,32 +626,31 @@ class SwarmController:
         prm = self.p
         world = self.world
         near = world is not None and world_near(world, p, prm.v_max * prm.dt)
-        slot_of = np.array(self.slot_of, dtype=np.int64)  # the kernel swaps in place: our own copy
+        slot_of = np.ascontiguousarray(self.slot_of, dtype=np.int64)
+        if prm.swap_steps > 0:
+            slot_of = slot_of.copy()  # the kernel swaps in place: our own copy
         slots_t = np.ascontiguousarray(self.formation.at(t))
         slots_n = np.ascontiguousarray(self.formation.at(t + prm.dt))
         out = fused(p, slots_t, slots_n, slot_of, np.ascontiguousarray(self.u_prev), self.rng, near)
-        values, flags, indptr, indices, news, pairs, clear = out
+        values, flags, n_change, indptr, indices, news, pairs, clear = out
         u_star, nominal, here, d_now = values[:, 0:2], values[:, 2:4], values[:, 6:8], values[:, 8]
         cmd = values[:, 4:6].copy()
         hold, released = flags[0], flags[1]
         self.u_prev = u_star
-        block = Blocking(p.shape[0], indptr, indices)
         events: list[Event] = []
-        was_frozen, was_released = fused.was_frozen, fused.was_released
-        if (hold != was_frozen).any():
-            for i in np.flatnonzero(hold & ~was_frozen).tolist():
+        if n_change:  # in the order FreezeFilter.filter reports them
+            block = Blocking(p.shape[0], indptr, indices)
+            for i in np.flatnonzero(flags[2]).tolist():
                 events.append(Event(t, "freeze", (i, *block.row(i).tolist())))
-            for i in np.flatnonzero(~hold & was_frozen & ~released).tolist():
+            for i in np.flatnonzero(flags[3]).tolist():
                 events.append(Event(t, "unfreeze", (i,)))
-        for r, j, why in news.T.tolist():
-            events.append(Event(t, "starvation" if why else "deadlock", (r, j)))
-            events.append(Event(t, "release", (r,), {"blocker": j}))
-        if (was_released & ~released).any():
-            for i in np.flatnonzero(was_released & ~released).tolist():
+            for r, j, why in news.T.tolist():
+                events.append(Event(t, "starvation" if why else "deadlock", (r, j)))
+                events.append(Event(t, "release", (r,), {"blocker": j}))
+            for i in np.flatnonzero(flags[4]).tolist():
                 events.append(Event(t, "release_end", (i,)))
-        fused.was_frozen, fused.was_released = hold, released
-        m = p.shape[0]
-        guarded: BoolArray | None = np.zeros(m, dtype=bool)
+        none_m, none_m2 = self._no_flags
+        guarded: BoolArray | None = none_m
         if not clear:  # the guard's first test failed: the guard decides, as in the staged step
             safe = self.guard.filter(t, p, cmd, SafetyContext(self.footprints, d_now))
             cmd, guarded = safe.commands, safe.changed
@@ -660,7 +663,7 @@ class SwarmController:
         record = StepRecord(
             t=t,
             nominal=nominal,
-            saturated=np.zeros((m, 2), dtype=bool),
+            saturated=none_m2,
             frozen=hold,
             released=released,
             events=(*self._pending, *events),

@@ -187,10 +187,10 @@ def cost_function(
 
 
 #: Below this half turn [rad] the fast fitness takes ``sin(h) / h`` and ``cos(h)`` from their Taylor
-#: series to the ``h^10`` term (the next term is below 2e-22 there: exact to rounding); sin, cos beyond.
+#: series to the ``h^8`` term (the next terms are below 3e-17 there: exact to rounding); sin, cos beyond.
 FAST_HALF_TURN = 0.1
-_S3, _S5, _S7, _S9, _S11 = 1.0 / 6.0, 1.0 / 20.0, 1.0 / 42.0, 1.0 / 72.0, 1.0 / 110.0
-_C2, _C4, _C6, _C8, _C10 = 0.5, 1.0 / 12.0, 1.0 / 30.0, 1.0 / 56.0, 1.0 / 90.0
+_S3, _S5, _S7, _S9 = 1.0 / 6.0, 1.0 / 20.0, 1.0 / 42.0, 1.0 / 72.0
+_C2, _C4, _C6, _C8 = 0.5, 1.0 / 12.0, 1.0 / 30.0, 1.0 / 56.0
 
 
 #: ``tan(pi / 8)``: above it the fast angle reduces ``atan(z)`` to ``pi / 4 + atan((z - 1) / (z + 1))``.
@@ -260,8 +260,8 @@ def _angle_scalar(y: float, x: float) -> float:
 def _sinc_cos(h: FloatArray) -> tuple[FloatArray, FloatArray]:
     """``sin(h) / h`` and ``cos(h)`` as :func:`scalar_cost_fast` takes them, batched."""
     h2 = h * h
-    sinc = 1.0 - h2 * _S3 * (1.0 - h2 * _S5 * (1.0 - h2 * _S7 * (1.0 - h2 * _S9 * (1.0 - h2 * _S11))))
-    cos = 1.0 - h2 * _C2 * (1.0 - h2 * _C4 * (1.0 - h2 * _C6 * (1.0 - h2 * _C8 * (1.0 - h2 * _C10))))
+    sinc = 1.0 - h2 * _S3 * (1.0 - h2 * _S5 * (1.0 - h2 * _S7 * (1.0 - h2 * _S9)))
+    cos = 1.0 - h2 * _C2 * (1.0 - h2 * _C4 * (1.0 - h2 * _C6 * (1.0 - h2 * _C8)))
     wide = np.abs(h) >= FAST_HALF_TURN
     if wide.any():
         hw = h[wide]
@@ -275,8 +275,8 @@ def _sinc_cos_scalar(h: float) -> tuple[float, float]:
     if abs(h) >= FAST_HALF_TURN:
         return math.sin(h) / h, math.cos(h)
     h2 = h * h
-    sinc = 1.0 - h2 * _S3 * (1.0 - h2 * _S5 * (1.0 - h2 * _S7 * (1.0 - h2 * _S9 * (1.0 - h2 * _S11))))
-    cos = 1.0 - h2 * _C2 * (1.0 - h2 * _C4 * (1.0 - h2 * _C6 * (1.0 - h2 * _C8 * (1.0 - h2 * _C10))))
+    sinc = 1.0 - h2 * _S3 * (1.0 - h2 * _S5 * (1.0 - h2 * _S7 * (1.0 - h2 * _S9)))
+    cos = 1.0 - h2 * _C2 * (1.0 - h2 * _C4 * (1.0 - h2 * _C6 * (1.0 - h2 * _C8)))
     return sinc, cos
 
 

@@ -641,11 +641,20 @@ def _step(
         out[b, 0], out[b, 1], out[b, 2], out[b, 3] = u_star[b, 0], u_star[b, 1], nominal[b, 0], nominal[b, 1]
         out[b, 4], out[b, 5], out[b, 6], out[b, 7] = cmd[b, 0], cmd[b, 1], here[b, 0], here[b, 1]
         out[b, 8] = d_now[b]
-    flags = np.empty((2, m), dtype=np.bool_)
-    flags[0], flags[1] = hold, released
+    # held, released, and the changes since the last step: newly held, no longer held, release ended
+    flags = np.zeros((5, m), dtype=np.bool_)
+    n_change = n_new
+    for b in range(m):
+        was_held, was_released = state[4, b] != 0, state[5, b] != 0
+        flags[0, b], flags[1, b] = hold[b], released[b]
+        flags[2, b] = hold[b] and not was_held
+        flags[3, b] = was_held and not hold[b] and not released[b]
+        flags[4, b] = was_released and not released[b]
+        n_change += int(flags[2, b]) + int(flags[3, b]) + int(flags[4, b])
+        state[4, b], state[5, b] = int(hold[b]), int(released[b])
     news = np.empty((3, n_new), dtype=np.int64)
     news[0], news[1], news[2] = new_r[:n_new], new_j[:n_new], new_why[:n_new]
-    return out, flags, indptr, indices, news, swap_i[: 2 * n_swaps], clear
+    return out, flags, n_change, indptr, indices, news, swap_i[: 2 * n_swaps], clear
 
 
 _cost: Callable[..., float] = scalar_cost
@@ -777,11 +786,10 @@ class FusedStep:
         self.reach = np.ascontiguousarray(reach, dtype=float) if len(reach) else np.zeros(m)
         self.bounds = np.ascontiguousarray(bounds, dtype=float).reshape(-1, 3)
         n_p = int(consts["n_p"])
-        #: release_to (-1: none), release_age, frozen_steps, stuck: the freeze filter's and the swaps' memory
-        self.state = np.zeros((4, m), dtype=np.int64)
+        #: the freeze filter's and the swaps' memory: release_to (-1: none), release_age, frozen_steps,
+        #: stuck, and whether each robot was held and released in the last step
+        self.state = np.zeros((6, m), dtype=np.int64)
         self.state[0] = -1
-        self.was_frozen = np.zeros(m, dtype=bool)
-        self.was_released = np.zeros(m, dtype=bool)
         self.work = np.empty(5 * m * n_p * 2 + m * n_p)  # positions, velocities, bests, costs, draws
         self.choice = ThreadChoice()
         self.cores = usable_cores()
