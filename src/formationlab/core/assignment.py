@@ -9,24 +9,31 @@
 
 Up to :data:`EXACT_MAX` robots every rule works on the dense ``m x m`` distance matrix and is exact. Above
 it no dense matrix is formed (10,000 robots would need 800 MB and the exact least-total assignment many
-minutes):
+minutes); both rules search a k-d tree over the slots instead:
 
-* ``hungarian`` seeds a bijection greedily (the shortest of each robot's and each slot's
-  :data:`K_NEAREST` nearest pairs first, the rest again, then exactly or along a Hilbert curve), then
-  improves it by local search: the robots are cut into tiles of about :data:`GROUP_SIZE`, by their
-  position and by their slot's in turn, and each tile's slots are re-assigned exactly among its robots.
-  The total never grows; the answer is a bijection but not always the optimum (``Assignment.exact`` is
-  False). Its gap to the exact total is measured in ``benchmarks/bench_assignment.py``.
-* ``bottleneck`` starts from that assignment and re-solves, tile by tile, the tiles that hold the longest
-  pair with the dense bottleneck rule (and the others with the least-total rule under that length), until
-  the longest pair stops shrinking; ``exact`` is False.
+* ``hungarian`` is a forward auction with eps-scaling (:func:`_auction`): a robot bids for the slot of
+  least distance + price, found exactly over all slots on the tree, and raises its price by its margin
+  over the second best plus eps. The answer is a bijection whose total exceeds the optimum by at most
+  ``m`` times the last eps, which is set to :data:`REL_EPS` (1 %) of the optimum's lower bound (the sum
+  of each robot's distance to its nearest slot); measured, it is within 0.01 % (benchmarks/README.md).
+  ``Assignment.exact`` is False.
+* ``bottleneck`` finds the least largest distance exactly (the same value as the dense rule, compared
+  float for float) by bisecting a threshold and growing a maximum matching on the pairs under it
+  (:func:`_match_within`, augmenting paths found breadth-first on the tree), then lowers the total under
+  that length with the auction if it ends soon; ``exact`` is False, since the total is not the least.
 * ``nearest`` uses a k-d tree; among slots at exactly the same distance it may pick another one than the
   dense rule.
+
+The two kernels are compiled by numba when it is installed (the ``fast`` extra); without it they run as
+plain Python, with the same answer, about 100 times slower (minutes at 10,000 robots). The first compiled
+call takes some seconds (cached on disk after). Everything is deterministic: no random numbers, ties go
+to the first found in a fixed order.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
@@ -37,7 +44,7 @@ from scipy.spatial import cKDTree
 
 from formationlab._typing import FloatArray, IntArray
 
-__all__ = ["ASSIGNMENTS", "EXACT_MAX", "Assignment", "assign"]
+__all__ = ["ASSIGNMENTS", "EXACT_MAX", "LAYOUTS", "Assignment", "assign", "layout"]
 
 AssignmentRule = Literal["nearest", "hungarian", "bottleneck", "given"]
 ASSIGNMENTS: tuple[str, ...] = ("nearest", "hungarian", "bottleneck", "given")
@@ -45,12 +52,28 @@ ASSIGNMENTS: tuple[str, ...] = ("nearest", "hungarian", "bottleneck", "given")
 #: Largest number of robots assigned on the dense distance matrix (exactly). Every built-in scenario has
 #: far fewer, so their assignments do not depend on the sparse path.
 EXACT_MAX = 1000
-#: Neighbours per robot and per slot in the sparse candidate pairs.
-K_NEAREST = 8
-#: Robots per tile of the local search.
-GROUP_SIZE = 128
-#: Most rounds of the local search.
-MAX_ROUNDS = 6
+#: Auction above EXACT_MAX: the last eps is this fraction of the mean distance from a robot to its nearest
+#: slot, which bounds the relative excess of the total over the optimum (module notes).
+REL_EPS = 1e-2
+#: Ratio of successive eps in the auction's eps-scaling.
+EPS_FACTOR = 10.0
+#: Bids per robot and per eps after which the auction under a length limit gives up (bottleneck only).
+MAX_BIDS = 20
+#: Best slots each robot keeps between its searches in the auction.
+CANDIDATES = 32
+#: Directions of the projection bounds on the slot tree (auction).
+DIRECTIONS = 16
+#: From this many robots on, the auction starts from the prices of a smaller problem (every
+#: COARSE_STEP-th robot and slot).
+COARSE_FROM = 2000
+COARSE_STEP = 4
+#: ... and the eps-scaling starts at this many times the mean distance from a slot to its nearest slot
+#: in the smaller problem.
+COARSE_EPS = 1.0
+#: Points per leaf of the slot tree.
+LEAF_SIZE = 8
+
+_compiled: list[Callable[..., int]] = []
 
 
 @dataclass(frozen=True)
@@ -86,6 +109,33 @@ class Assignment:
     def bottleneck(self) -> float:
         """Largest robot-to-slot distance."""
         return float(self.distance.max())
+
+
+#: Test and benchmark problems of :func:`layout`.
+LAYOUTS: tuple[str, ...] = ("uniform", "ring")
+
+
+def layout(m: int, kind: str, seed: int = 0) -> tuple[FloatArray, FloatArray]:
+    """Robots and slots ``(m, 2)`` of a test problem (the tests and ``benchmarks/bench_assignment.py``).
+
+    ``uniform``: both uniform in one 100 m square. ``ring``: a square grid of slots 3 m apart, with the
+    robots on a ring around it, 1.2 to 2 grid widths from its centre (robots far from their slots, as when
+    a swarm gathers from around a site).
+
+    Raises
+    ------
+    ValueError
+        Unknown kind.
+    """
+    if kind not in LAYOUTS:
+        raise ValueError(f"layout {kind!r}: allowed {', '.join(LAYOUTS)}")
+    rng = np.random.default_rng(seed)
+    if kind == "uniform":
+        return rng.uniform(0, 100, (m, 2)), rng.uniform(0, 100, (m, 2))
+    n = math.ceil(math.sqrt(m))
+    grid = np.stack(np.meshgrid(np.arange(n), np.arange(n)), -1).reshape(-1, 2)[:m] * 3.0
+    a, rad = rng.uniform(0, 2 * np.pi, m), rng.uniform(1.2, 2.0, m) * n * 3
+    return np.c_[np.cos(a) * rad, np.sin(a) * rad] + n * 1.5, np.asarray(grid, dtype=float)
 
 
 def _points(robots: ArrayLike, slots: ArrayLike) -> tuple[FloatArray, FloatArray]:
@@ -127,7 +177,10 @@ def assign(
         if rule == "nearest":
             slot = np.asarray(cKDTree(s).query(p, k=1)[1], dtype=np.int64)
         elif rule == "hungarian":
-            slot, exact = _sparse_least_total(p, s), False
+            found = _sparse_least_total(p, s)
+            if found is None:  # pragma: no cover - the unrestricted auction always ends
+                raise RuntimeError("auction did not end")
+            slot, exact = found, False
         else:
             slot, exact = _sparse_bottleneck(p, s), False
         dist = np.hypot(*(p - s[slot]).T)
@@ -168,139 +221,528 @@ def _dense(dist: FloatArray, rule: str) -> IntArray:
     return np.asarray(slot, dtype=np.int64)
 
 
-# --- local search above EXACT_MAX ------------------------------------------------------------------
+# --- above EXACT_MAX: a k-d tree over the slots and two kernels on it -----------------------------------
+#
+# Both kernels are plain Python over numpy arrays, written so that numba can compile them (the ``fast``
+# extra); without numba they run as they are, with the same results, only much slower. Distances are
+# ``np.hypot`` of the coordinate differences in both, as in the dense rules, so a threshold compares the
+# same numbers in every path.
 
 
-def _hilbert_rank(pts: FloatArray, order: int = 16) -> IntArray:
-    """Order of the points along a Hilbert curve through their bounding box (ties by index)."""
-    n = 1 << order
-    lo, span = pts.min(axis=0), np.ptp(pts, axis=0)
-    span = np.where(span > 0, span, 1.0)
-    q = np.minimum(((pts - lo) / span * n).astype(np.int64), n - 1)
-    x, y = q[:, 0].copy(), q[:, 1].copy()
-    d = np.zeros(len(pts), dtype=np.int64)
-    s = n >> 1
-    while s > 0:
-        rx = (x & s) > 0
-        ry = (y & s) > 0
-        d += s * s * ((3 * rx.astype(np.int64)) ^ ry.astype(np.int64))
-        flip = ~ry & rx
-        x = np.where(flip, n - 1 - x, x)
-        y = np.where(flip, n - 1 - y, y)
-        swap = ~ry
-        x, y = np.where(swap, y, x), np.where(swap, x, y)
-        s >>= 1
-    return np.asarray(np.argsort(d, kind="stable"), dtype=np.int64)
+@dataclass(frozen=True)
+class _Tree:
+    """Balanced k-d tree over points: node ``k`` holds ``perm[start[k]:stop[k]]``.
 
-
-def _candidate_pairs(p: FloatArray, s: FloatArray, k: int) -> IntArray:
-    """Each robot's ``k`` nearest slots and each slot's ``k`` nearest robots, as ``robot * m + slot``."""
-    m = len(p)
-    k = min(k, m)
-    near_s = cKDTree(s).query(p, k=k)[1].reshape(m, k)
-    near_p = cKDTree(p).query(s, k=k)[1].reshape(m, k)
-    rows = np.arange(m)[:, None]
-    return np.unique(np.concatenate([(rows * m + near_s).ravel(), (near_p * m + rows).ravel()]))
-
-
-def _greedy(p: FloatArray, s: FloatArray, depth: int = 0) -> IntArray:
-    """Seed assignment: the shortest candidate pairs first, then the robots and slots left over again.
-
-    After three levels, or when few are left, the rest are paired exactly (dense) or, when many, by their
-    rank along a Hilbert curve (robots far from the slots leave most of them over).
+    ``left``/``right`` are the children (-1 at a leaf), ``parent`` the parent (-1 at the root), ``box`` the
+    bounding box ``(x0, x1, y0, y1)``, ``leaf`` the leaf of each point.
     """
-    m = len(p)
-    lin = _candidate_pairs(p, s, K_NEAREST)
-    r, c = lin // m, lin % m
-    order = np.argsort(np.hypot(*(p[r] - s[c]).T), kind="stable")
-    slot = np.full(m, -1, dtype=np.int64)
-    taken = np.zeros(m, dtype=bool)
-    for i, j in zip(r[order].tolist(), c[order].tolist(), strict=True):
-        if slot[i] < 0 and not taken[j]:
-            slot[i] = j
-            taken[j] = True
-    free_r, free_s = np.flatnonzero(slot < 0), np.flatnonzero(~taken)
-    if len(free_r) == 0:
-        return slot
-    if len(free_r) <= GROUP_SIZE * 2:
-        _, col = linear_sum_assignment(_distances(p[free_r], s[free_s]))
-        slot[free_r] = free_s[col]
-    elif depth < 2 and len(free_r) < 0.8 * m:
-        slot[free_r] = free_s[_greedy(p[free_r], s[free_s], depth + 1)]
-    else:
-        slot[free_r[_hilbert_rank(p[free_r])]] = free_s[_hilbert_rank(s[free_s])]
-    return slot
+
+    perm: IntArray
+    start: IntArray
+    stop: IntArray
+    left: IntArray
+    right: IntArray
+    parent: IntArray
+    box: FloatArray
+    leaf: IntArray
+
+    def arrays(
+        self,
+    ) -> tuple[IntArray, IntArray, IntArray, IntArray, IntArray, IntArray, FloatArray, IntArray]:
+        return self.perm, self.start, self.stop, self.left, self.right, self.parent, self.box, self.leaf
 
 
-def _groups(pts: FloatArray, size: int, shift: float) -> list[IntArray]:
-    """Indices of ``pts`` in tiles of about ``size``: strips of equal count in x, cut in y.
-
-    ``shift`` (a fraction of a tile) moves the cuts, so that alternate rounds mix across the previous
-    tiles' edges.
-    """
+def _build_tree(pts: FloatArray, leaf_size: int = LEAF_SIZE) -> _Tree:
+    """Split at the median of the wider side until at most ``leaf_size`` points are left (deterministic)."""
     m = len(pts)
-    n_x = max(1, round(math.sqrt(m / size)))
-    by_x = np.roll(np.argsort(pts[:, 0], kind="stable"), -int(shift * m / n_x))
-    tiles: list[IntArray] = []
-    for strip in np.array_split(by_x, n_x):
-        n_y = max(1, round(len(strip) / size))
-        by_y = np.roll(strip[np.argsort(pts[strip, 1], kind="stable")], -int(shift * len(strip) / n_y))
-        tiles += np.array_split(by_y, n_y)
-    return tiles
+    perm = np.arange(m, dtype=np.int64)
+    start, stop, left, right, parent, box = [0], [m], [-1], [-1], [-1], []
+    k = 0
+    while k < len(start):
+        idx = perm[start[k] : stop[k]]
+        xy = pts[idx]
+        lo, hi = xy.min(axis=0), xy.max(axis=0)
+        box.append((lo[0], hi[0], lo[1], hi[1]))
+        n = len(idx)
+        if n > leaf_size:
+            axis = int(np.argmax(hi - lo))
+            order = np.argsort(xy[:, axis], kind="stable")
+            perm[start[k] : stop[k]] = idx[order]
+            half = start[k] + n // 2
+            for a, b in ((start[k], half), (half, stop[k])):
+                start.append(a)
+                stop.append(b)
+                left.append(-1)
+                right.append(-1)
+                parent.append(k)
+            left[k], right[k] = len(start) - 2, len(start) - 1
+        k += 1
+    start_a, stop_a = np.array(start, dtype=np.int64), np.array(stop, dtype=np.int64)
+    left_a = np.array(left, dtype=np.int64)
+    leaf = np.empty(m, dtype=np.int64)
+    for node in np.flatnonzero(left_a < 0):
+        leaf[perm[start_a[node] : stop_a[node]]] = node
+    return _Tree(
+        perm,
+        start_a,
+        stop_a,
+        left_a,
+        np.array(right, dtype=np.int64),
+        np.array(parent, dtype=np.int64),
+        np.array(box, dtype=float),
+        leaf,
+    )
 
 
-def _improve(p: FloatArray, s: FloatArray, slot: IntArray, limit: float = math.inf) -> IntArray:
-    """Local search: within each tile of robots, their slots are re-assigned exactly (dense Hungarian).
+def _box_distance(qx: float, qy: float, box: FloatArray, k: int) -> float:
+    """Distance from ``(qx, qy)`` to node ``k``'s box (0 inside), shrunk so as never to exceed a point's."""
+    dx = max(box[k, 0] - qx, 0.0, qx - box[k, 1])
+    dy = max(box[k, 2] - qy, 0.0, qy - box[k, 3])
+    return float(np.sqrt(dx * dx + dy * dy)) * (1.0 - 1e-12)
 
-    Tiles are taken by robot position and by assigned-slot position in turn, with shifted cuts; pairs
-    longer than ``limit`` are forbidden (the current assignment must have none). The total never grows;
-    the search stops when two rounds in a row gain less than a relative 1e-4, or after MAX_ROUNDS.
+
+def _refresh(
+    low: FloatArray,
+    k: int,
+    perm: IntArray,
+    start: IntArray,
+    stop: IntArray,
+    left: IntArray,
+    right: IntArray,
+    price: FloatArray,
+    proj: FloatArray,
+) -> None:
+    """Recompute node ``k``'s row of ``low`` (see :func:`_auction`) from its points or its children."""
+    n_dir = proj.shape[1]
+    if left[k] >= 0:
+        for a in range(n_dir + 1):
+            low[k, a] = min(low[left[k], a], low[right[k], a])
+        return
+    for a in range(n_dir + 1):
+        low[k, a] = np.inf
+    for q in range(start[k], stop[k]):
+        j = perm[q]
+        low[k, 0] = min(low[k, 0], price[j])
+        for a in range(n_dir):
+            low[k, a + 1] = min(low[k, a + 1], price[j] - proj[j, a])
+
+
+def _bound(
+    qx: float,
+    qy: float,
+    near: float,
+    box: FloatArray,
+    low: FloatArray,
+    k: int,
+    dirs: FloatArray,
+    enough: float,
+) -> float:
+    """Lower bound on distance + price from ``(qx, qy)`` over node ``k``'s slots (``near``: to its box).
+
+    The distance to the box plus the least price; when that is below ``enough``, also, for the direction
+    u_a nearest to the one from the box's centre to the point, ``u_a . q + min(price - u_a . slot)`` (a
+    distance is at least its projection on any unit vector), which is close for far robots. The larger
+    counts.
     """
-    slot = slot.copy()
-    total = float(np.hypot(*(p - s[slot]).T).sum())
-    still = 0
-    for rnd in range(MAX_ROUNDS):
-        pts = p if rnd % 2 == 0 else s[slot]
-        for idx in _groups(pts, GROUP_SIZE, 0.5 * ((rnd // 2) % 2)):
-            if len(idx) < 2:
+    first: float = near + low[k, 0]
+    if first >= enough or near < 2.0 * max(box[k, 1] - box[k, 0], box[k, 3] - box[k, 2]):
+        return first  # (the second bound is weak from near the box)
+    n_dir = dirs.shape[0]
+    dx = qx - 0.5 * (box[k, 0] + box[k, 1])
+    dy = qy - 0.5 * (box[k, 2] + box[k, 3])
+    # the "diamond angle" in [0, 4), monotone in the angle and within 0.07 rad of it: any u_a is valid
+    r = abs(dx) + abs(dy)
+    if r == 0.0:
+        return first
+    if dy >= 0.0:
+        turn = dy / r if dx >= 0.0 else 2.0 - dy / r
+    else:
+        turn = 4.0 + dy / r if dx >= 0.0 else 2.0 - dy / r
+    a = int(turn * (n_dir / 4.0) + 0.5) % n_dir
+    second: float = dirs[a, 0] * qx + dirs[a, 1] * qy + low[k, a + 1]
+    return max(first, second - 1e-9 * (abs(second) + 1.0))
+
+
+def _auction(
+    px: FloatArray,
+    py: FloatArray,
+    sx: FloatArray,
+    sy: FloatArray,
+    perm: IntArray,
+    start: IntArray,
+    stop: IntArray,
+    left: IntArray,
+    right: IntArray,
+    parent: IntArray,
+    box: FloatArray,
+    leaf: IntArray,
+    proj: FloatArray,
+    dirs: FloatArray,
+    eps: FloatArray,
+    limit: float,
+    max_bids: int,
+    price: FloatArray,
+    slot: IntArray,
+) -> int:
+    """Forward auction with eps-scaling for the least total distance (pairs longer than ``limit`` barred).
+
+    For each ``eps`` in turn every robot starts unassigned and bids, in first-in first-out order, for the
+    slot of least ``distance + price`` (found exactly over all slots on the tree, whose nodes keep the
+    least price below them), raising its price by the margin to the second best plus ``eps``. At the end
+    every pair is within ``eps[-1]`` of its robot's best, so the total exceeds the optimum by at most
+    ``m * eps[-1]``. Writes ``slot`` and ``price``; returns the number of bids, or -1 when ``max_bids``
+    was reached or a robot had no slot within ``limit``.
+    """
+    m = len(px)
+    n_nodes = len(start)
+    n_c = min(CANDIDATES, m)
+    # Per node, the least price below it and, for each direction u_a, the least price - u_a . slot: prices
+    # only rise, so these stay lower bounds.
+    low = np.empty((n_nodes, proj.shape[1] + 1))
+    for k in range(n_nodes - 1, -1, -1):
+        _refresh(low, k, perm, start, stop, left, right, price, proj)
+    # Each robot keeps its n_c best slots (by distance + price) from its last search, with their distances,
+    # and the next best value then: prices only rise, so no other slot can be better than that value.
+    cand = np.full((m, n_c), -1, dtype=np.int64)
+    cand_d = np.zeros((m, n_c))
+    beyond = np.full(m, -np.inf)
+    top_w = np.empty(n_c + 1)
+    top_j = np.empty(n_c + 1, dtype=np.int64)
+    top_d = np.empty(n_c + 1)
+    owner = np.empty(m, dtype=np.int64)
+    queue = np.empty(m, dtype=np.int64)
+    stack = np.empty(128, dtype=np.int64)
+    stack_b = np.empty(128)
+    bids = 0
+    for e in eps:
+        owner[:] = -1
+        slot[:] = -1
+        for i in range(m):
+            queue[i] = i
+        head, size = 0, m
+        while size > 0:
+            i = queue[head]
+            head = (head + 1) % m
+            size -= 1
+            j1, w1, w2 = -1, np.inf, np.inf
+            for c in range(n_c):
+                j = cand[i, c]
+                if j < 0:
+                    break
+                w = cand_d[i, c] + price[j]
+                if w < w1:
+                    j1, w1, w2 = j, w, w1
+                elif w < w2:
+                    w2 = w
+            if w2 > beyond[i] or j1 < 0:  # search all slots on the tree
+                qx, qy = px[i], py[i]
+                n_top = 0
+                stack[0] = 0
+                stack_b[0] = -np.inf
+                top = 1
+                while top > 0:
+                    top -= 1
+                    k = stack[top]
+                    full = n_top > n_c
+                    if full and stack_b[top] >= top_w[n_c]:
+                        continue
+                    if left[k] < 0:
+                        for q in range(start[k], stop[k]):
+                            j = perm[q]
+                            dx, dy = qx - sx[j], qy - sy[j]
+                            d = np.sqrt(dx * dx + dy * dy)
+                            if d > limit * (1.0 - 1e-12) and np.hypot(dx, dy) > limit:
+                                continue
+                            w = d + price[j]
+                            if n_top > n_c and w >= top_w[n_c]:
+                                continue
+                            pos = min(n_top, n_c)
+                            while pos > 0 and top_w[pos - 1] > w:
+                                top_w[pos], top_j[pos], top_d[pos] = (
+                                    top_w[pos - 1],
+                                    top_j[pos - 1],
+                                    top_d[pos - 1],
+                                )
+                                pos -= 1
+                            top_w[pos], top_j[pos], top_d[pos] = w, j, d
+                            n_top = min(n_top + 1, n_c + 1)
+                        continue
+                    worst = top_w[n_c] if full else np.inf
+                    a, b = left[k], right[k]
+                    near_a, near_b = _box_distance(qx, qy, box, a), _box_distance(qx, qy, box, b)
+                    bound_a = _bound(qx, qy, near_a, box, low, a, dirs, worst) if near_a <= limit else np.inf
+                    bound_b = _bound(qx, qy, near_b, box, low, b, dirs, worst) if near_b <= limit else np.inf
+                    if bound_a < bound_b:
+                        a, b, bound_a, bound_b = b, a, bound_b, bound_a
+                    if bound_a < worst:  # the farther child first, so that the nearer is taken next
+                        stack[top], stack_b[top] = a, bound_a
+                        top += 1
+                    if bound_b < worst:
+                        stack[top], stack_b[top] = b, bound_b
+                        top += 1
+                if n_top == 0:
+                    return -1
+                for c in range(n_c):
+                    cand[i, c] = top_j[c] if c < n_top else -1
+                    cand_d[i, c] = top_d[c] if c < n_top else 0.0
+                beyond[i] = top_w[n_c] if n_top > n_c else np.inf
+                j1, w1 = top_j[0], top_w[0]
+                w2 = top_w[1] if n_top > 1 else np.inf
+            price[j1] += (w2 - w1) + e if w2 < np.inf else e
+            k = leaf[j1]
+            while k >= 0:
+                _refresh(low, k, perm, start, stop, left, right, price, proj)
+                k = parent[k]
+            prev = owner[j1]
+            owner[j1] = i
+            slot[i] = j1
+            if prev >= 0:
+                slot[prev] = -1
+                queue[(head + size) % m] = prev
+                size += 1
+            bids += 1
+            if bids >= max_bids:
+                return -1
+    return bids
+
+
+def _match_within(
+    px: FloatArray,
+    py: FloatArray,
+    sx: FloatArray,
+    sy: FloatArray,
+    perm: IntArray,
+    start: IntArray,
+    stop: IntArray,
+    left: IntArray,
+    right: IntArray,
+    parent: IntArray,
+    box: FloatArray,
+    leaf: IntArray,
+    t: float,
+    slot: IntArray,
+    robot: IntArray,
+) -> int:
+    """Grow the matching ``slot``/``robot`` (-1: unmatched) to a maximum one on the pairs of length <= ``t``.
+
+    Each round grows a breadth-first forest from all unmatched robots at once, over the slots not yet
+    reached in that round (the tree keeps how many are left below each node, so a reached slot is never
+    looked at again), and flips one augmenting path per tree that reaches an unmatched slot. The matching
+    is maximum when a round finds none (Berge). Returns the number of matched robots.
+    """
+    m = len(px)
+    n_nodes = len(start)
+    left_n = np.empty(n_nodes, dtype=np.int64)
+    seen = np.empty(m, dtype=np.bool_)
+    root = np.empty(m, dtype=np.int64)
+    done = np.empty(m, dtype=np.int64)  # per root: the unmatched slot its tree reached, or -1
+    via = np.empty(m, dtype=np.int64)  # per slot: the robot that reached it
+    queue = np.empty(m, dtype=np.int64)
+    stack = np.empty(128, dtype=np.int64)
+    while True:
+        for k in range(n_nodes):
+            left_n[k] = stop[k] - start[k]
+        seen[:] = False
+        done[:] = -1
+        size = 0
+        for i in range(m):
+            if slot[i] < 0:
+                root[i] = i
+                queue[size] = i
+                size += 1
+        if size == 0:
+            return m
+        free = size
+        head = 0
+        while head < size:
+            u = queue[head]
+            head += 1
+            r = root[u]
+            if done[r] >= 0:
                 continue
-            mine = slot[idx]
-            d = _distances(p[idx], s[mine])
-            if math.isfinite(limit):
-                d[d > limit] = np.inf
-            _, col = linear_sum_assignment(d)
-            slot[idx] = mine[col]
-        new = float(np.hypot(*(p - s[slot]).T).sum())
-        still = still + 1 if new >= total * (1.0 - 1e-4) else 0
-        total = new
-        if still >= 2:
-            break
-    return slot
+            qx, qy = px[u], py[u]
+            stack[0] = 0
+            top = 1
+            while top > 0:
+                top -= 1
+                k = stack[top]
+                if left_n[k] == 0 or _box_distance(qx, qy, box, k) > t:
+                    continue
+                if left[k] >= 0:
+                    stack[top] = left[k]
+                    stack[top + 1] = right[k]
+                    top += 2
+                    continue
+                for q in range(start[k], stop[k]):
+                    j = perm[q]
+                    if seen[j]:
+                        continue
+                    dx, dy = qx - sx[j], qy - sy[j]
+                    d = np.sqrt(dx * dx + dy * dy)  # within a few ulp of hypot, which decides near t
+                    if d > t * (1.0 + 1e-12) or (d >= t * (1.0 - 1e-12) and np.hypot(dx, dy) > t):
+                        continue
+                    seen[j] = True
+                    n = leaf[j]
+                    while n >= 0:
+                        left_n[n] -= 1
+                        n = parent[n]
+                    via[j] = u
+                    w = robot[j]
+                    if w < 0:
+                        if done[r] < 0:
+                            done[r] = j
+                    else:
+                        root[w] = r
+                        queue[size] = w
+                        size += 1
+        grown = 0
+        for r in range(m):
+            j = done[r]
+            if j < 0:
+                continue
+            grown += 1
+            while True:
+                u = via[j]
+                nxt = slot[u]
+                slot[u] = j
+                robot[j] = u
+                if u == r:
+                    break
+                j = nxt
+        if grown == 0:
+            return m - free
 
 
-def _sparse_least_total(p: FloatArray, s: FloatArray) -> IntArray:
-    return _improve(p, s, _greedy(p, s))
+def _kernels(compiled: bool) -> tuple[Callable[..., int], Callable[..., int]]:
+    """The auction and the matching kernel: compiled by numba when asked for and available."""
+    global _box_distance, _bound, _refresh
+    if not compiled:
+        return _auction, _match_within
+    if not _compiled:
+        try:
+            import numba
+        except ImportError:
+            _compiled.extend([_auction, _match_within])
+        else:
+            _box_distance = numba.njit(cache=True, inline="always")(_box_distance)
+            _bound = numba.njit(cache=True, inline="always")(_bound)
+            _refresh = numba.njit(cache=True, inline="always")(_refresh)
+            _compiled.extend(numba.njit(cache=True, nogil=True)(f) for f in (_auction, _match_within))
+    return _compiled[0], _compiled[1]
 
 
-def _sparse_bottleneck(p: FloatArray, s: FloatArray) -> IntArray:
-    """Least-total local search, then rounds of tiles re-solved with the largest pair in mind.
+def _directions(s: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``u_a . slot`` (m, D) and the :data:`DIRECTIONS` unit vectors u_a at angles 2 pi a / D (D, 2)."""
+    ang = 2.0 * np.pi * np.arange(DIRECTIONS) / DIRECTIONS
+    dirs = np.c_[np.cos(ang), np.sin(ang)]
+    return np.ascontiguousarray(s @ dirs.T), np.ascontiguousarray(dirs)
 
-    A tile holding a pair as long as the current largest is re-solved with the dense bottleneck rule,
-    every other tile with the dense least-total rule under that length (so the largest never grows).
+
+def _eps_steps(p: FloatArray, s: FloatArray) -> FloatArray:
+    """Decreasing eps of the auction, by :data:`EPS_FACTOR`.
+
+    From an eighth of the site's diagonal down to :data:`REL_EPS` times the mean distance from a robot to
+    its nearest slot; ``m`` times that mean is at most the optimal total, which bounds the relative excess.
     """
-    slot = _sparse_least_total(p, s)
-    for rnd in range(MAX_ROUNDS):
-        lengths = np.hypot(*(p - s[slot]).T)
-        worst = float(lengths.max())
-        pts = p if rnd % 2 == 0 else s[slot]
-        for idx in _groups(pts, GROUP_SIZE, 0.5 * ((rnd // 2) % 2)):
-            mine = slot[idx]
-            d = _distances(p[idx], s[mine])
-            if lengths[idx].max() >= worst:
-                slot[idx] = mine[_dense(d, "bottleneck")]
-            else:
-                d[d > worst] = np.inf
-                slot[idx] = mine[linear_sum_assignment(d)[1]]
-        if float(np.hypot(*(p - s[slot]).T).max()) >= worst and rnd >= 1:
-            break
+    near = float(cKDTree(s).query(p, k=1)[0].mean())
+    diag = float(np.hypot(*np.ptp(np.vstack([p, s]), axis=0)))
+    final = max(REL_EPS * near, 1e-12 * diag)
+    n = max(0, math.ceil(math.log(diag / 8.0 / final, EPS_FACTOR)))
+    return np.asarray(final * EPS_FACTOR ** np.arange(n, -1, -1.0), dtype=float)
+
+
+def _auction_solve(
+    p: FloatArray,
+    s: FloatArray,
+    limit: float,
+    compiled: bool,
+    price: FloatArray | None = None,
+    eps: FloatArray | None = None,
+) -> tuple[IntArray | None, FloatArray]:
+    """Slots and slot prices from the auction (:func:`_auction`); the slots are None when it gave up.
+
+    Without starting ``price`` and from :data:`COARSE_FROM` robots on, every :data:`COARSE_STEP`-th robot
+    and slot (in the order of their k-d trees, so spread over the site) are assigned first, each slot
+    starts with the price of the nearest slot of that smaller problem, and the eps-scaling starts at
+    :data:`COARSE_EPS` times the mean distance to that slot: the smaller problem's prices already carry
+    the long-range part of the answer, which the auction would otherwise build up in many bids.
+    """
+    m = len(p)
+    auction, _ = _kernels(compiled)
+    tree = _build_tree(s)
+    steps = _eps_steps(p, s) if eps is None else eps
+    if price is None:
+        price = np.zeros(m)
+        if m >= COARSE_FROM:
+            sub_p = _build_tree(p).perm[::COARSE_STEP]
+            sub_s = tree.perm[::COARSE_STEP]
+            _, sub_price = _auction_solve(p[sub_p], s[sub_s], limit, compiled)
+            gap, near = cKDTree(s[sub_s]).query(s, k=1)
+            price = np.asarray(sub_price[near], dtype=float)
+            top = COARSE_EPS * float(gap.mean())
+            steps = steps[steps <= top] if steps[-1] <= top else steps[-1:]
+    slot = np.full(m, -1, dtype=np.int64)
+    max_bids = MAX_BIDS * m * len(steps) if math.isfinite(limit) else np.iinfo(np.int64).max
+    bids = auction(*p.T, *s.T, *tree.arrays(), *_directions(s), steps, limit, int(max_bids), price, slot)
+    return (slot if bids >= 0 else None), price
+
+
+def _degenerate(p: FloatArray, s: FloatArray) -> bool:
+    """No robots, or all robots and slots at one point (every bijection is then optimal)."""
+    return len(p) == 0 or not np.ptp(np.vstack([p, s]), axis=0).any()
+
+
+def _sparse_least_total(p: FloatArray, s: FloatArray, *, compiled: bool = True) -> IntArray:
+    """Least total distance within a relative :data:`REL_EPS` by the auction (module notes)."""
+    if _degenerate(p, s):
+        return np.arange(len(p), dtype=np.int64)
+    slot, _ = _auction_solve(p, s, math.inf, compiled)
+    if slot is None:  # pragma: no cover - without a limit the auction always ends
+        raise RuntimeError("the auction did not end")
     return slot
+
+
+def _bits(x: float) -> int:
+    return int(np.float64(x).view(np.int64))
+
+
+def _sparse_bottleneck(p: FloatArray, s: FloatArray, *, compiled: bool = True) -> IntArray:
+    """Least largest distance by thresholded matching, then the least total under it (auction).
+
+    The threshold is bisected over the floats (as 64-bit integers) between a lower bound (the farthest
+    nearest slot or robot) and the largest pair of the least-total assignment; each probe grows the best
+    matching at hand (the last feasible one without its pairs above the threshold, or the last maximum
+    one below) to a maximum matching under the threshold (:func:`_match_within`). The least largest
+    distance is exact. The total under it is improved by an auction from the least-total prices, with
+    the last eps only, if that ends within :data:`MAX_BIDS` bids per robot.
+    """
+    m = len(p)
+    if _degenerate(p, s):
+        return np.arange(m, dtype=np.int64)
+    start, price = _auction_solve(p, s, math.inf, compiled)
+    if start is None:  # pragma: no cover - without a limit the auction always ends
+        raise RuntimeError("the auction did not end")
+    _, match = _kernels(compiled)
+    tree = _build_tree(s)
+    best, lengths = start, np.hypot(*(p - s[start]).T)
+    hi = float(lengths.max())
+    bound = max(float(cKDTree(s).query(p, k=1)[0].max()), float(cKDTree(p).query(s, k=1)[0].max()))
+    lo = min(bound * (1.0 - 1e-9), float(np.nextafter(hi, -np.inf)))
+    short = np.full(m, -1, dtype=np.int64)  # the last maximum matching under lo (valid above it)
+    while _bits(hi) - _bits(lo) > 1 and hi > 0.0:
+        t = float(np.int64((_bits(lo) + _bits(hi)) // 2).view(np.float64))
+        keep = lengths <= t
+        slot = np.where(keep, best, -1) if keep.sum() >= (short >= 0).sum() else short.copy()
+        robot = np.full(m, -1, dtype=np.int64)
+        robot[slot[slot >= 0]] = np.flatnonzero(slot >= 0)
+        if match(*p.T, *s.T, *tree.arrays(), t, slot, robot) == m:
+            best, lengths = slot, np.hypot(*(p - s[slot]).T)
+            hi = float(lengths.max())
+        else:
+            lo, short = t, slot
+    under, _ = _auction_solve(p, s, hi, compiled, price=price, eps=_eps_steps(p, s)[-1:])
+    if under is not None:
+        d = np.hypot(*(p - s[under]).T)
+        if float(d.max()) <= hi and float(d.sum()) < float(lengths.sum()):
+            return under
+    return best
