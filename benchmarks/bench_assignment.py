@@ -1,10 +1,13 @@
-"""Assignment at scale: the local search above ``EXACT_MAX`` against the exact dense rules.
+"""Assignment at scale: the auction and the thresholded bottleneck matching against the exact dense rules.
 
-Two kinds of problem: robots and slots uniform in the same 100 m square, and a square grid of slots
-(3 m apart) with the robots on a ring around it (1.2 to 2 grid widths from its centre). For each size it
-times ``assign(..., exact_max=0)`` (the local search) and, up to ``--exact-up-to`` robots, the exact dense
-rule timed in the same run, and prints the ratio of the times and the gap of the total (hungarian) or of
-the largest distance (bottleneck).
+The problems are ``core.assignment.layout``'s: robots and slots uniform in one 100 m square, and a square
+grid of slots (3 m apart) with the robots on a ring around it. For each size it times
+``assign(..., exact_max=0)`` (the path above ``EXACT_MAX``) and, up to ``--exact-up-to`` robots, the exact
+dense rule in the same run, and prints the ratio of the times and the gap: of the total (hungarian) or
+of the largest distance (bottleneck). Above ``--exact-up-to`` the hungarian total is compared with the
+auction run to a last eps 100 times smaller (``REL_EPS`` / 100: within 0.01 % of the optimum by the
+auction's bound), timed too. The kernels are compiled (or loaded from numba's cache) before timing; that
+time is printed first.
 
     python benchmarks/bench_assignment.py [--sizes 1000,3000,10000] [--exact-up-to 3000]
 """
@@ -14,19 +17,14 @@ from __future__ import annotations
 import argparse
 import time
 
-import numpy as np
+from formationlab.core import assignment as A
+from formationlab.core.assignment import LAYOUTS, assign, layout
 
-from formationlab.core.assignment import assign
 
-
-def problem(m: int, kind: str, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    rng = np.random.default_rng(seed)
-    if kind == "uniform":
-        return rng.uniform(0, 100, (m, 2)), rng.uniform(0, 100, (m, 2))
-    n = int(np.ceil(np.sqrt(m)))
-    grid = np.stack(np.meshgrid(np.arange(n), np.arange(n)), -1).reshape(-1, 2)[:m] * 3.0
-    a, rad = rng.uniform(0, 2 * np.pi, m), rng.uniform(1.2, 2.0, m) * n * 3
-    return np.c_[np.cos(a) * rad, np.sin(a) * rad] + n * 1.5, grid
+def _timed(robots, slots, rule: str, exact_max: int) -> tuple[A.Assignment, float]:
+    t0 = time.perf_counter()
+    a = assign(robots, slots, rule, exact_max=exact_max)
+    return a, time.perf_counter() - t0
 
 
 def main() -> None:
@@ -34,27 +32,40 @@ def main() -> None:
     ap.add_argument("--sizes", default="1000,3000,10000")
     ap.add_argument("--exact-up-to", type=int, default=3000)
     ap.add_argument("--rules", default="hungarian,bottleneck")
+    ap.add_argument("--layouts", default=",".join(LAYOUTS))
     args = ap.parse_args()
-    print(f"{'m':>6} {'kind':<8} {'rule':<11} {'local s':>8} {'exact s':>8} {'speed':>7} {'gap':>9}")
+    t0 = time.perf_counter()
+    for rule in ("hungarian", "bottleneck"):
+        assign(*layout(50, "uniform"), rule, exact_max=0)
+    print(f"numba compile or cache load: {time.perf_counter() - t0:.2f} s (not in the times below)")
+    print(
+        f"{'m':>6} {'layout':<8} {'rule':<11} {'fast s':>7} {'exact s':>8} {'speed':>7} "
+        f"{'value':>12} {'exact':>12} {'gap':>10}"
+    )
     for m in (int(x) for x in args.sizes.split(",")):
-        for kind in ("uniform", "ring"):
-            robots, slots = problem(m, kind)
+        for kind in args.layouts.split(","):
+            robots, slots = layout(m, kind)
             for rule in args.rules.split(","):
-                t0 = time.perf_counter()
-                fast = assign(robots, slots, rule, exact_max=0)
-                t_fast = time.perf_counter() - t0
-                line = f"{m:>6} {kind:<8} {rule:<11} {t_fast:>8.2f}"
+                fast, t_fast = _timed(robots, slots, rule, 0)
+                value = fast.total if rule == "hungarian" else fast.bottleneck
+                line = f"{m:>6} {kind:<8} {rule:<11} {t_fast:>7.2f}"
                 if m <= args.exact_up_to:
-                    t0 = time.perf_counter()
-                    best = assign(robots, slots, rule, exact_max=m)
-                    t_best = time.perf_counter() - t0
-                    f, b = (
-                        (fast.total, best.total)
-                        if rule == "hungarian"
-                        else (fast.bottleneck, best.bottleneck)
-                    )
-                    line += f" {t_best:>8.2f} {t_best / t_fast:>6.1f}x {100 * (f / b - 1):>8.3f}%"
-                print(line, flush=True)
+                    best, t_best = _timed(robots, slots, rule, m)
+                    ref = best.total if rule == "hungarian" else best.bottleneck
+                    line += f" {t_best:>8.2f} {t_best / t_fast:>6.1f}x"
+                elif rule == "hungarian":
+                    rel = A.REL_EPS
+                    A.REL_EPS = rel / 100
+                    try:
+                        tight, t_best = _timed(robots, slots, rule, 0)
+                    finally:
+                        A.REL_EPS = rel
+                    ref = tight.total
+                    line += f" {t_best:>8.2f} {t_best / t_fast:>6.1f}x"
+                else:
+                    print(f"{line} {'':>8} {'':>7} {value:>12.6g}", flush=True)
+                    continue
+                print(f"{line} {value:>12.6g} {ref:>12.6g} {100 * (value / ref - 1):>9.4f}%", flush=True)
 
 
 if __name__ == "__main__":

@@ -56,7 +56,7 @@ EXACT_MAX = 1000
 #: slot, which bounds the relative excess of the total over the optimum (module notes).
 REL_EPS = 1e-2
 #: Ratio of successive eps in the auction's eps-scaling.
-EPS_FACTOR = 10.0
+EPS_FACTOR = 5.0
 #: Bids per robot and per eps after which the auction under a length limit gives up (bottleneck only).
 MAX_BIDS = 20
 #: Best slots each robot keeps between its searches in the auction.
@@ -71,7 +71,7 @@ COARSE_STEP = 4
 #: in the smaller problem.
 COARSE_EPS = 1.0
 #: Points per leaf of the slot tree.
-LEAF_SIZE = 8
+LEAF_SIZE = 32
 
 _compiled: list[Callable[..., int]] = []
 
