@@ -345,8 +345,8 @@ def _bound(
     counts.
     """
     first: float = near + low[k, 0]
-    if first >= enough or near < 2.0 * max(box[k, 1] - box[k, 0], box[k, 3] - box[k, 2]):
-        return first  # (the second bound is weak from near the box)
+    if first >= enough:
+        return first
     n_dir = dirs.shape[0]
     dx = qx - 0.5 * (box[k, 0] + box[k, 1])
     dy = qy - 0.5 * (box[k, 2] + box[k, 3])
