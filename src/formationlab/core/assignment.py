@@ -14,9 +14,9 @@ minutes); both rules search a k-d tree over the slots instead:
 * ``hungarian`` is a forward auction with eps-scaling (:func:`_auction`): a robot bids for the slot of
   least distance + price, found exactly over all slots on the tree, and raises its price by its margin
   over the second best plus eps. The answer is a bijection whose total exceeds the optimum by at most
-  ``m`` times the last eps, which is set to :data:`REL_EPS` (1 %) of the optimum's lower bound (the sum
-  of each robot's distance to its nearest slot); measured, it is within 0.01 % (benchmarks/README.md).
-  ``Assignment.exact`` is False.
+  ``m`` times the last eps, which is :data:`REL_EPS` (1 %) times the mean distance from a robot to its
+  nearest slot: ``m`` times that mean is at most the optimum, so the excess is at most 1 %; measured, it
+  is within 0.05 % (benchmarks/README.md). ``Assignment.exact`` is False.
 * ``bottleneck`` finds the least largest distance exactly (the same value as the dense rule, compared
   float for float) by bisecting a threshold and growing a maximum matching on the pairs under it
   (:func:`_match_within`, augmenting paths found breadth-first on the tree), then lowers the total under
@@ -25,9 +25,9 @@ minutes); both rules search a k-d tree over the slots instead:
   dense rule.
 
 The two kernels are compiled by numba when it is installed (the ``fast`` extra); without it they run as
-plain Python, with the same answer, about 100 times slower (minutes at 10,000 robots). The first compiled
-call takes some seconds (cached on disk after). Everything is deterministic: no random numbers, ties go
-to the first found in a fixed order.
+plain Python, with the same answer, 100 to 200 times slower (about 10 minutes at 10,000 robots). The
+first compiled call takes some seconds (cached on disk after). Everything is deterministic: no random
+numbers, ties go to the first found in a fixed order.
 """
 
 from __future__ import annotations
