@@ -90,8 +90,9 @@ class Assignment:
         Slots given to more than one robot (only ``nearest`` can produce them).
     rule : str
     exact : bool
-        The assignment is optimal for its rule. False for ``hungarian`` and ``bottleneck`` above
-        :data:`EXACT_MAX` robots (local search, see the module notes).
+        The assignment is optimal for its rule. False above :data:`EXACT_MAX` robots for ``hungarian``
+        (the auction, within ``REL_EPS`` of the optimal total) and ``bottleneck`` (its largest distance is
+        the optimal one, its total is only improved, not minimised); see the module notes.
     """
 
     slot: NDArray[np.int64]
@@ -161,7 +162,8 @@ def assign(
     robots, slots : array_like
     rule : str
     exact_max : int
-        Up to this many robots the dense exact rule is used; above it the local search (module notes).
+        Up to this many robots the dense exact rule is used; above it the auction (``hungarian``) or the
+        thresholded matching (``bottleneck``) of the module notes.
 
     Raises
     ------
