@@ -563,6 +563,10 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
     rho = 0.5 * float(np.hypot(lengths, widths).max())
     instants = np.append(np.linspace(0.0, t_final, 241), formation.change_times)
     reach = max(float(np.abs(formation.at(float(tt))).max()) for tt in instants if tt <= t_final) + rho
+    if k > 1.0 and top.raw("scale", "auto") == "auto" and reach + SITE_MARGIN > site:
+        # A scaled group whose formation is deep along x (a large diamond): k * site alone would not
+        # contain its slots by the scaled t_final; keep SITE_MARGIN of room beyond them (section 9).
+        site = reach + SITE_MARGIN
     if reach >= site:
         sw.fail(
             "site",
@@ -609,6 +613,9 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
 #: The chapter's group: 7 vehicles whose line spans 60 m (docs/swarm-control.md, larger groups).
 CHAPTER_COUNT = 7
 CHAPTER_EXTENT = 60.0
+#: With ``scale = "auto"`` and a factor above 1, the site reaches at least this far beyond the slots'
+#: farthest point by ``t_final`` [m]: three turning radii (v_max / gamma_max = 5 m) of room to swing out.
+SITE_MARGIN = 15.0
 
 
 def size_scale(m: int, slots: FloatArray) -> float:
