@@ -7,8 +7,12 @@ Every run is ``fig5.8a`` with the pattern, the number of vehicles and the start 
 region, the site and ``t_final`` scale with the group (``scale = "auto"``, section 9)::
 
     python benchmarks/establishment_sweeps.py write --out runs/est --sizes 7 12 20 --seeds 7000-7009
-    for f in runs/est/*.toml; do nice -n 19 formationlab sweep "$f" --jobs 2; done
+    (cd runs/est && for f in *.toml; do nice -n 19 formationlab sweep "$f" --jobs 2; done)
     python benchmarks/establishment_sweeps.py table runs/est
+
+``--regions`` keeps only some of the four regions, ``--set '"t_final" = 84'`` adds a line to ``[set]`` (a
+``t_final`` there is scaled with the group too). docs/swarm-control.md (section 9) lists the commands of
+its table.
 
 ``table`` reads every ``results.csv`` under the folder and prints one row per pattern and size: runs,
 established %, runs with overlaps, median and worst establishment time, guard interventions.
@@ -69,15 +73,21 @@ def _case(pattern: str, m: int, region: str, xr: list[float], yr: list[float]) -
 
 
 def write(
-    out: Path, sizes: list[int], seeds: str, random_regions: int, patterns: list[str], sets: list[str]
+    out: Path,
+    sizes: list[int],
+    seeds: str,
+    random_regions: int,
+    patterns: list[str],
+    sets: list[str],
+    regions: list[str],
 ) -> None:
     out.mkdir(parents=True, exist_ok=True)
     head = ['scenario = "fig5.8a"', "plots = false", "", "[set]", '"swarm.backend" = "numba"', *sets, ""]
     for m in sizes:
         body = [f'seeds = "{seeds}"', *head]
         for p in patterns:
-            for r, (xr, yr) in REGIONS.items():
-                body += _case(p, m, r, xr, yr)
+            for r in regions:
+                body += _case(p, m, r, *REGIONS[r])
         (out / f"est-{m}.toml").write_text("\n".join(body), encoding="utf-8")
         if random_regions:
             body = ["seeds = [1]", *head]
@@ -140,13 +150,14 @@ def main(argv: list[str] | None = None) -> int:
     w.add_argument("--sizes", nargs="+", type=int, default=[7, 12, 20])
     w.add_argument("--seeds", default="7000-7009")
     w.add_argument("--random-regions", type=int, default=5)
-    w.add_argument("--patterns", nargs="+", default=list(PATTERNS))
+    w.add_argument("--patterns", nargs="+", default=list(PATTERNS), choices=PATTERNS)
+    w.add_argument("--regions", nargs="+", default=list(REGIONS), choices=list(REGIONS))
     w.add_argument("--set", action="append", default=[], help="an extra [set] line, e.g. '\"t_final\" = 100'")
     t = sub.add_parser("table")
     t.add_argument("folder", type=Path)
     args = ap.parse_args(argv)
     if args.cmd == "write":
-        write(args.out, args.sizes, args.seeds, args.random_regions, args.patterns, args.set)
+        write(args.out, args.sizes, args.seeds, args.random_regions, args.patterns, args.set, args.regions)
     else:
         sys.stdout.write(table(args.folder) + "\n")
     return 0
