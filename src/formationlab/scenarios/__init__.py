@@ -537,7 +537,7 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
             "min_release_steps", 0, ge=0, le=10_000_000, what="shortest release [steps]"
         ),
         "swap_steps": sw.integer("swap_steps", 2, ge=0, le=100_000, what="frozen steps before a slot swap"),
-        "swap_tolerance": sw.number("swap_tolerance", 3.0, ge=0.0, what="allowed growth of a swap [m]"),
+        "swap_tolerance": sw.number("swap_tolerance", 10.0, ge=0.0, what="allowed growth of a swap [m]"),
     }
     if steering == "bicycle" and not values["gamma_max"] < math.pi / 2:
         sw.fail("gamma_max", values["gamma_max"], "a steering angle must be < pi/2 for bicycle steering")

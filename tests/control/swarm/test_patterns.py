@@ -14,9 +14,10 @@ import numpy as np
 import pytest
 
 from formationlab.control.safety.freeze import SafetyParams, blocking_pairs
+from formationlab.control.swarm import kernel as _swarm_kernel
 from formationlab.control.swarm.controller import MovingFormation, SwarmParams, pattern_slots, slot_speeds
 from formationlab.experiments.runner import run_scenario
-from formationlab.scenarios import ScenarioError, load_scenario, size_scale
+from formationlab.scenarios import SITE_MARGIN, ScenarioError, load_scenario, size_scale
 
 REGIONS = {
     "left": ([-68.0, -45.0], [-30.0, 30.0]),
@@ -188,6 +189,20 @@ def test_a_larger_group_gets_a_larger_region_site_and_time() -> None:
         load_scenario("fig5.8a", overrides={"scale": 1e6, "vehicles.count": 50})
 
 
+def test_the_auto_scaled_site_contains_a_deep_formation() -> None:
+    """A 20-vehicle diamond is 100 m deep along x: 85 m x k alone would not hold its slots by t_final."""
+    k = math.sqrt(20 / 7)
+    sc = load_scenario("fig5.8a", overrides={"vehicles.count": 20, "formation.pattern": "diamond"})
+    assert sc.t_final == pytest.approx(120 * k)
+    rho = 0.5 * math.hypot(3.0, 2.0)
+    reach = max(float(np.abs(sc.formation.at(t)).max()) for t in np.linspace(0, sc.t_final, 241)) + rho
+    assert sc.site == pytest.approx(reach + SITE_MARGIN)
+    assert sc.site > 85 * k + 5
+    # the same factor given by hand keeps the file's site, scaled, and that cannot hold the slots
+    with pytest.raises(ScenarioError, match=r"swarm\.site = .*: the slots"):
+        load_scenario("fig5.8a", overrides={"vehicles.count": 20, "formation.pattern": "diamond", "scale": k})
+
+
 # --- whole runs ---------------------------------------------------------------------------------------------
 
 
@@ -223,7 +238,50 @@ def test_pattern_establishes(pattern: str, m: int, region: str, seed: int) -> No
     # not compared with lower_bound_time: that bound assumes the first assignment, which a swap changes
     assert summary["mean_error_last_30s"] < 0.2
     assert sorted(result["assignment"].tolist()) == list(range(m))  # swaps keep one robot per slot
-    assert summary["overlaps"] <= 20  # few, without the hard guard (measured: see docs)
+    assert summary["overlaps"] == 0  # the hard guard, always on
+
+
+#: Column and diamond of 12 and 20 vehicles from the four regions, one seed each (not the seeds of the
+#: table in docs/swarm-control.md, section 9), each run cut to a t_final [s] some 25 % above the latest
+#: establishment measured for that pattern and size there (the scaled durations are 220, 157, 380 and
+#: 202.75 s), so that a run that forms late fails here too.
+FAST_RUNS = {
+    ("column", 12): (21, 160.0),
+    ("diamond", 12): (22, 140.0),
+    ("column", 20): (23, 260.0),
+    ("diamond", 20): (24, 180.0),
+}
+_NUMBA = {"swarm.backend": "numba"} if _swarm_kernel.available() else {}  # same runs, faster
+
+
+@pytest.mark.parametrize("region", list(REGIONS))
+@pytest.mark.parametrize(("pattern", "m"), list(FAST_RUNS))
+def test_column_and_diamond_of_12_and_20_establish(pattern: str, m: int, region: str) -> None:
+    seed, t_final = FAST_RUNS[(pattern, m)]
+    sc = load_scenario("fig5.8a", overrides={**_case(pattern, m, region), **_NUMBA})
+    assert t_final < sc.t_final  # the scaled duration would leave more time
+    result, summary = run_scenario(sc, rng=seed, t_final=t_final)
+    assert summary["n_robots"] == m
+    assert summary["establishment_time"] is not None
+    assert summary["overlaps"] == 0
+    assert sorted(result["assignment"].tolist()) == list(range(m))  # swaps keep one robot per slot
+
+
+def test_column_of_12_without_the_additions_does_not_establish() -> None:
+    """The setting that makes the test above fail: the chapter's slot speeds, no swaps, no close range."""
+    seed, t_final = FAST_RUNS[("column", 12)]
+    chapter = {"formation.speed_profile": "index", "swarm.swap_steps": 0, "swarm.close_range": 0.0}
+    sc = load_scenario("fig5.8a", overrides={**_case("column", 12, "left"), **_NUMBA, **chapter})
+    _, summary = run_scenario(sc, rng=seed, t_final=t_final)
+    assert summary["establishment_time"] is None
+
+
+def test_diamond_of_20_with_the_old_swap_tolerance_does_not_establish() -> None:
+    """With swaps limited to 3 m of growth the convoy on the diamond's x-arm stays stuck at its cross."""
+    seed, t_final = FAST_RUNS[("diamond", 20)]
+    ov = {**_case("diamond", 20, "top-left"), **_NUMBA, "swarm.swap_tolerance": 3.0}
+    _, summary = run_scenario(load_scenario("fig5.8a", overrides=ov), rng=seed, t_final=t_final)
+    assert summary["establishment_time"] is None
 
 
 @pytest.mark.slow
