@@ -353,6 +353,32 @@ def scalar_cost(
     return dist + weight * theta if weight != 1.0 else dist + theta
 
 
+def _fast_motion(
+    v: float,
+    gamma: float,
+    px: float,
+    py: float,
+    c0: float,
+    s0: float,
+    dt: float,
+    length: float,
+    bicycle: bool,
+) -> tuple[float, float, float, float]:
+    """Predicted centre ``(cx, cy)`` and final heading ``(cos, sin)`` of one candidate, the fast way.
+
+    The exact arc of (2.1) over ``dt``: the chord ``v dt sin(h) / h`` along the mid-step heading, which
+    is the heading ``(c0, s0)`` turned by the half turn ``h``; the final heading is turned by ``h`` again.
+    """
+    h = 0.5 * ((v * math.tan(gamma) / length if bicycle else gamma) * dt)
+    h = h + math.copysign(1e-300, h)
+    sinc, ch = _sinc_cos_scalar(h)
+    sh = h * sinc
+    chord = v * dt * sinc
+    cm = c0 * ch - s0 * sh
+    sm = s0 * ch + c0 * sh
+    return px + chord * cm, py + chord * sm, cm * ch - sm * sh, sm * ch + cm * sh
+
+
 def scalar_cost_fast(
     v: float,
     gamma: float,
@@ -382,21 +408,13 @@ def scalar_cost_fast(
     (tests/control/swarm/test_fused.py states the tolerance), except where the pseudo-target direction
     is exactly the zero vector.
     """
-    h = 0.5 * ((v * math.tan(gamma) / length if bicycle else gamma) * dt)
-    h = h + math.copysign(1e-300, h)
-    sinc, ch = _sinc_cos_scalar(h)
-    sh = h * sinc
-    chord = v * dt * sinc
-    cm = c0 * ch - s0 * sh
-    sm = s0 * ch + c0 * sh
-    dx = tx - (px + chord * cm)
-    dy = ty - (py + chord * sm)
+    cx, cy, c1, s1 = _fast_motion(v, gamma, px, py, c0, s0, dt, length, bicycle)
+    dx = tx - cx
+    dy = ty - cy
     dist = math.sqrt(dx * dx + dy * dy)
     ax = dx - back + length
     sign = 1.0 if dy > 0.0 else (-1.0 if dy < 0.0 else 0.0)
     ay = dy - lat * sign
-    c1 = cm * ch - sm * sh
-    s1 = sm * ch + cm * sh
     theta = _angle_scalar(abs(c1 * ay - s1 * ax), c1 * ax + s1 * ay)
     return dist + weight * theta if weight != 1.0 else dist + theta
 
@@ -419,17 +437,7 @@ def scalar_world_fast(
     look: float,
 ) -> float:
     """:func:`scalar_world` with the rotations of :func:`scalar_cost_fast` (the fast kernel's form)."""
-    h = 0.5 * ((v * math.tan(gamma) / length if bicycle else gamma) * dt)
-    h = h + math.copysign(1e-300, h)
-    sinc, ch = _sinc_cos_scalar(h)
-    sh = h * sinc
-    chord = v * dt * sinc
-    cm = c0 * ch - s0 * sh
-    sm = s0 * ch + c0 * sh
-    cx = px + chord * cm
-    cy = py + chord * sm
-    c1 = cm * ch - sm * sh
-    s1 = sm * ch + cm * sh
+    cx, cy, c1, s1 = _fast_motion(v, gamma, px, py, c0, s0, dt, length, bicycle)
     near = scalar_clearance(cx, cy, site, circles, edges, reach, weight)
     return near + scalar_clearance(cx + look * c1, cy + look * s1, site, circles, edges, reach, weight)
 

@@ -33,6 +33,7 @@ from formationlab._typing import BoolArray, FloatArray, IntArray
 from formationlab.control.swarm import kernel as _kernel
 from formationlab.control.swarm.fitness import (
     _angle_scalar,
+    _fast_motion,
     _sinc_cos_scalar,
     scalar_clearance,
     scalar_cost,
@@ -681,6 +682,10 @@ def _compile(parallel: bool) -> Callable[..., Any]:
             "_sinc_cos_scalar": inline(_sinc_cos_scalar),
             "_angle_scalar": inline(_angle_scalar),
         }
+
+        env["_fast_motion"] = inline(
+            types.FunctionType(_fast_motion.__code__, {**_fast_motion.__globals__, **env}, "_fast_motion")
+        )
 
         def own(fn: Callable[..., Any], name: str) -> Callable[..., Any]:
             # a copy with the compiled helpers as its globals, so that the Python form stays as it is

@@ -28,6 +28,7 @@ from formationlab._typing import FloatArray, RngLike
 from formationlab.control.swarm.fitness import (
     World,
     _angle_scalar,
+    _fast_motion,
     _sinc_cos_scalar,
     scalar_clearance,
     scalar_cost,
@@ -227,6 +228,9 @@ def _kernel(parallel: bool) -> Callable[..., None]:
                 "_sinc_cos_scalar": numba.njit(cache=True, inline="always")(_sinc_cos_scalar),
                 "_angle_scalar": numba.njit(cache=True, inline="always")(_angle_scalar),
             }
+            env["_fast_motion"] = numba.njit(cache=True, inline="always")(
+                types.FunctionType(_fast_motion.__code__, {**_fast_motion.__globals__, **env}, "_fast_motion")
+            )
             _scalar_cost_fast = numba.njit(cache=True, inline="always")(
                 types.FunctionType(
                     scalar_cost_fast.__code__, {**scalar_cost_fast.__globals__, **env}, "_scalar_cost_fast"
