@@ -205,8 +205,9 @@ def test_thread_choice_keeps_the_faster_and_asks_again():
         choice.record(k, 1.0 if k > 1 else 0.5)
     assert seen == [1, 2, 1, 2]
     assert choice.threads(m, 2) == 1  # one thread was faster
-    for _ in range(6):
-        choice.record(choice.threads(m, 2), 0.5)
+    for _ in range(10):  # `recheck` steps with the choice
+        assert choice.threads(m, 2) == 1
+        choice.record(1, 0.5)
     probe = [choice.threads(m, 2)]  # after `recheck` steps it probes again
     choice.record(probe[0], 0.9)
     probe.append(choice.threads(m, 2))
@@ -216,6 +217,29 @@ def test_thread_choice_keeps_the_faster_and_asks_again():
         k = choice.threads(m, 2)
         choice.record(k, 0.9 if k == 1 else 0.1)
     assert choice.threads(m, 2) == 2  # now the threads win
+
+
+def test_thread_choice_chooses_again_when_the_machine_gets_busy():
+    choice = _fused.ThreadChoice(probes=2, recheck=1000)
+    m = _fused.PARALLEL_FROM
+    for _ in range(4):
+        k = choice.threads(m, 2)
+        choice.record(k, 0.5 if k > 1 else 1.0)
+    assert choice.threads(m, 2) == 2  # threads won while the machine was quiet
+    choice.record(2, 0.6)
+    choice.record(2, 0.7)  # within the slack: kept
+    assert choice.threads(m, 2) == 2
+    choice.record(2, 2.0)
+    choice.record(2, 2.5)  # now much slower than when chosen: probe again at once
+    assert choice.threads(m, 2) == 1
+    # without the slack rule (an infinite one) the stale choice would be kept until `recheck`
+    stale = _fused.ThreadChoice(probes=2, recheck=1000, slack=float("inf"))
+    for _ in range(4):
+        k = stale.threads(m, 2)
+        stale.record(k, 0.5 if k > 1 else 1.0)
+    for t in (2.0, 2.5, 3.0):
+        stale.record(2, t)
+    assert stale.threads(m, 2) == 2
 
 
 def _angle_error(coeffs=None) -> float:

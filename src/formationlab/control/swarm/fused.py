@@ -718,27 +718,32 @@ def usable_cores() -> int:
 class ThreadChoice:
     """One thread or all usable cores for the PSO, whichever is faster on this machine now.
 
-    Below :data:`PARALLEL_FROM` robots, or with one usable core, always one thread. Otherwise the first
-    ``2 * probes`` steps alternate the two and time them; the faster median wins, and the choice is made
-    again every ``recheck`` steps. The output does not depend on the choice.
+    Below :data:`PARALLEL_FROM` robots, or with one usable core, always one thread. Otherwise
+    ``2 * probes`` steps alternate the two and time them, and the faster median wins. The choice is made
+    again every ``recheck`` steps, and at once when the chosen setting's last ``probes`` steps take more
+    than ``slack`` times its probing median (the machine got busier: threads that paid may now lose).
+    The output does not depend on the choice.
     """
 
-    def __init__(self, probes: int = 3, recheck: int = 400) -> None:
+    def __init__(self, probes: int = 3, recheck: int = 400, slack: float = 1.5) -> None:
         self.probes = probes
         self.recheck = recheck
+        self.slack = slack
         self.reset()
 
     def reset(self) -> None:
         """Forget the timings (a new run)."""
         self._times: dict[int, list[float]] = {}
         self._chosen: int | None = None
+        self._recent: list[float] = []
         self._steps = 0
+        self._since = 0
 
     def threads(self, m: int, cores: int) -> int:
         """The thread count for the next step of ``m`` robots on ``cores`` usable cores."""
         if m < PARALLEL_FROM or cores < 2:
             return 1
-        if self._chosen is not None and self._steps % self.recheck != 0:
+        if self._chosen is not None and self._since < self.recheck:
             return self._chosen
         if self._chosen is not None:
             self._times, self._chosen = {}, None
@@ -748,11 +753,17 @@ class ThreadChoice:
     def record(self, threads: int, seconds: float) -> None:
         """The time of a step run with ``threads``."""
         self._steps += 1
+        self._since += 1
         if self._chosen is not None:
+            self._recent = [*self._recent[1 - self.probes :], seconds]
+            usual = float(np.median(self._times[self._chosen]))
+            if len(self._recent) == self.probes and float(np.median(self._recent)) > self.slack * usual:
+                self._since = self.recheck  # slower than when it was chosen: choose again now
             return
         self._times.setdefault(threads, []).append(seconds)
         if len(self._times) == 2 and all(len(v) >= self.probes for v in self._times.values()):
             self._chosen = min(self._times, key=lambda k: float(np.median(self._times[k])))
+            self._recent, self._since = [], 0
 
 
 class FusedStep:
