@@ -115,16 +115,15 @@ def _grid_pairs(x: FloatArray, y: FloatArray, radius: float) -> tuple[IntArray, 
     k = 0
     if n < 2 or not radius >= 0.0:
         return pi[:0], pj[:0]
-    if n < 48:  # all pairs, in (i, j) order
+    if n < 48:  # all pairs, in (i, j) order: their number is known, nothing grows
+        pi = np.empty(n * (n - 1) // 2, dtype=np.int64)
+        pj = np.empty(n * (n - 1) // 2, dtype=np.int64)
         for i in range(n):
             for j in range(i + 1, n):
-                if k == pi.shape[0]:
-                    pi = np.concatenate((pi, np.empty(pi.shape[0], dtype=np.int64)))
-                    pj = np.concatenate((pj, np.empty(pj.shape[0], dtype=np.int64)))
                 pi[k] = i
                 pj[k] = j
                 k += 1
-        return pi[:k], pj[:k]
+        return pi, pj
     cell = radius * (1.0 + 1e-9) + 1e-12
     x0, y0 = x.min(), y.min()
     cx = np.empty(n, dtype=np.int64)
