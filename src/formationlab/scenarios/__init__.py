@@ -26,6 +26,7 @@ from formationlab.control.safety.freeze import BEARINGS, SafetyParams
 from formationlab.control.safety.guard import start_conflicts
 from formationlab.control.swarm import kernel as _swarm_kernel
 from formationlab.control.swarm.controller import (
+    AIMS,
     BACKENDS,
     MATH,
     OBJECTIVES,
@@ -518,6 +519,7 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
         sw.fail("backend", backend, "needs numba, which is not installed: pip install 'formationlab[fast]'")
     fitness_math = sw.string("math", "exact", choices=MATH)  # "fast": cheaper arithmetic, both backends
     objective = sw.string("objective", "min", choices=OBJECTIVES)  # "printed": maximised, erratum E11
+    aim = sw.string("aim", "behind", choices=AIMS)  # "intercept": where a straight drive meets the slot
     if objective == "printed" and backend == "numba":
         sw.fail("objective", objective, "runs on backend 'numpy' only")
     gamma_what = "steering bound (4.10): a turn rate [rad/s], or a steering angle < pi/2 for bicycle"
@@ -551,6 +553,7 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
             backend="numba" if backend == "numba" else "numpy",
             objective="printed" if objective == "printed" else "min",
             math="fast" if fitness_math == "fast" else "exact",
+            aim="intercept" if aim == "intercept" else "behind",
             **values,
         )
     except ValueError as exc:  # a combination the fields above cannot see alone

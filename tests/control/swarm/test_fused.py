@@ -36,10 +36,17 @@ def _crowd(m: int, seed: int, spread: float) -> tuple[np.ndarray, np.ndarray]:
     return poses, slots
 
 
-def _pair(params: SwarmParams, slots: np.ndarray, poses: np.ndarray, seed: int, guard: Guard | None = None):
+def _pair(
+    params: SwarmParams,
+    slots: np.ndarray,
+    poses: np.ndarray,
+    seed: int,
+    guard: Guard | None = None,
+    form: MovingFormation | None = None,
+):
     out = []
     for compiled in (True, False):
-        form = MovingFormation(slots=slots, speeds=np.full(len(slots), 0.3))
+        form = form or MovingFormation(slots=slots, speeds=np.full(len(slots), 0.3))
         ctrl = SwarmController(
             params,
             form,
@@ -56,9 +63,9 @@ def _pair(params: SwarmParams, slots: np.ndarray, poses: np.ndarray, seed: int, 
     return out
 
 
-def _run_both(params, slots, poses, seed, steps, guard=None):
+def _run_both(params, slots, poses, seed, steps, guard=None, form=None):
     """Drive both controllers ``steps`` steps from ``poses``; assert equality at every step."""
-    fused, staged = _pair(params, slots, poses, seed, guard)
+    fused, staged = _pair(params, slots, poses, seed, guard, form)
     p = poses.copy()
     counts = {"freeze": 0, "deadlock": 0, "starvation": 0, "swap": 0, "guard": 0, "release_end": 0}
     for k in range(steps):
@@ -131,6 +138,28 @@ def test_compiled_step_equals_the_staged_step_near_obstacles_and_the_border():
     counts = _run_both(prm, slots + np.array([30.0, 0.0]), poses, 3, steps=30, guard=guard)
     assert counts["guard"] > 0  # the guard acted, so the staged guard ran behind the compiled step
     assert counts["deadlock"] > 0
+
+
+@needs_numba
+@pytest.mark.parametrize("math", ["exact", "fast"])
+def test_compiled_step_equals_the_staged_step_when_aiming_at_the_intercept(math):
+    # slots at different speeds that change pattern (and speed: the mean) half-way through the steps
+    prm = SwarmParams(particles=12, iterations=5, backend="numba", aim="intercept", math=math, swap_steps=2)
+    poses, slots = _crowd(14, 5, 5.0)
+    form = MovingFormation(
+        slots=slots + np.array([25.0, 0.0]),
+        speeds=np.linspace(0.3, 1.2, 14),
+        change_time=10 * prm.dt,
+        new_slots=slots[::-1] - slots.mean(axis=0),
+    )
+    counts = _run_both(prm, slots, poses, 4, steps=20, form=form)
+    assert counts["freeze"] > 0
+    # the aim changes the commands (else the equality above could not tell the two aims apart)
+    behind, intercept = (
+        _pair(dataclasses.replace(prm, aim=aim), slots, poses, 4, form=form)[0]
+        for aim in ("behind", "intercept")
+    )
+    assert not np.array_equal(behind.step(0.0, poses)[0], intercept.step(0.0, poses)[0])
 
 
 @needs_numba

@@ -24,7 +24,13 @@ from formationlab.control.safety.freeze import FreezeFilter, FreezeRules, Safety
 from formationlab.control.safety.guard import Guard, GuardSettings
 from formationlab.control.safety.protocol import Blocking, SafetyContext, SafetyFilter
 from formationlab.control.swarm import kernel as _swarm_kernel
-from formationlab.control.swarm.fitness import World, cost_function, step_terms, world_near
+from formationlab.control.swarm.fitness import (
+    World,
+    cost_function,
+    intercept_ahead,
+    step_terms,
+    world_near,
+)
 from formationlab.control.swarm.fused import FusedStep
 from formationlab.core.assignment import Assignment, assign
 from formationlab.optim.pso import CLERC_KENNEDY, PSOOptions, check_stability, minimize
@@ -32,6 +38,7 @@ from formationlab.optim.pso import CLERC_KENNEDY, PSOOptions, check_stability, m
 log = logging.getLogger(__name__)
 
 __all__ = [
+    "AIMS",
     "BACKENDS",
     "MATH",
     "OBJECTIVES",
@@ -56,6 +63,8 @@ SPEED_PROFILES: tuple[str, ...] = ("lateral", "index", "uniform")
 NUMBA_MISSING = _swarm_kernel.NUMBA_MISSING
 Math = Literal["exact", "fast"]
 MATH: tuple[str, ...] = ("exact", "fast")
+Aim = Literal["behind", "intercept"]
+AIMS: tuple[str, ...] = ("behind", "intercept")
 
 
 def pattern_slots(pattern: str, m: int, spacing: float = 10.0) -> FloatArray:
@@ -150,6 +159,12 @@ class MovingFormation:
             return ()
         return (float(self.change_time), *(float(tk) for tk, _ in self.later))
 
+    def speed_at(self, t: float) -> FloatArray:
+        """Speed of each slot along +x at time ``t`` (m,): its own before the first change, the mean after."""
+        if t < self.change_time or self.new_slots is None:
+            return np.asarray(self.speeds, dtype=float)
+        return np.full(len(self.speeds), float(self.speeds.mean()))
+
     def at(self, t: float) -> FloatArray:
         """Slot positions at time ``t``, shape (m, 2)."""
         if t < self.change_time or self.new_slots is None:
@@ -187,6 +202,11 @@ class SwarmParams:
         starvation release (docs/theory.md §8.5).
     k_back, k_lat : float
         Pseudo-target offsets behind and beside the slot, 0.85 and 0.05 in (4.4).
+    aim : {"behind", "intercept"}
+        Where the angle term (4.5) points. ``behind`` (default): the chapter's pseudo target ``k_back d``
+        behind and ``k_lat d`` beside the slot (4.4). ``intercept`` (extension): the point where a robot
+        driving straight at ``v_max`` meets its moving slot (:func:`~formationlab.control.swarm.fitness.
+        intercept_ahead`); ``k_back`` and ``k_lat`` are not used then (docs/swarm-control.md).
     angle_weight : float
         Weight of ``|theta|`` in the fitness (4.6); 1 in the chapter [m/rad].
     v_rev : float
@@ -231,6 +251,7 @@ class SwarmParams:
     steering: Steering = "turn-rate"
     k_back: float = 0.85
     k_lat: float = 0.05
+    aim: Aim = "behind"
     angle_weight: float = 1.0
     v_rev: float = 0.5
     particles: int = 20
@@ -258,6 +279,8 @@ class SwarmParams:
             raise ValueError(NUMBA_MISSING)
         if self.math not in MATH:
             raise ValueError(f"math {self.math!r}: allowed {', '.join(MATH)}")
+        if self.aim not in AIMS:
+            raise ValueError(f"aim {self.aim!r}: allowed {', '.join(AIMS)}")
         if self.objective not in OBJECTIVES:
             raise ValueError(f"objective {self.objective!r}: allowed {', '.join(OBJECTIVES)}")
         if self.objective == "printed" and self.backend == "numba":
@@ -461,6 +484,7 @@ class SwarmController:
             "swap_steps": prm.swap_steps,
             "per_vehicle": True,
             "world": world is not None,
+            "intercept": prm.aim == "intercept",
         }
         check_stability(opt)
         empty = np.zeros(0)
@@ -490,11 +514,16 @@ class SwarmController:
             self._box_cache = (lo, hi)
         return self._box_cache
 
-    def propose(self, poses: FloatArray, target: FloatArray, d_now: FloatArray) -> FloatArray:
-        """Every robot's PSO (one batched call): the best ``(v, gamma)`` (m, 2) for the slots ``target``."""
+    def propose(
+        self, poses: FloatArray, target: FloatArray, d_now: FloatArray, ahead: FloatArray | None = None
+    ) -> FloatArray:
+        """Every robot's PSO (one batched call): the best ``(v, gamma)`` (m, 2) for the slots ``target``.
+
+        ``ahead``: the intercept offsets of ``aim = "intercept"`` (:func:`step_terms`).
+        """
         prm, opt = self.p, self.options
         lo, hi = self._box(poses.shape[0])
-        terms = step_terms(poses, target, d_now, prm.k_back, prm.k_lat)
+        terms = step_terms(poses, target, d_now, prm.k_back, prm.k_lat, ahead)
         world = self.world
         if world is not None and not world_near(world, poses, prm.v_max * prm.dt):
             world = None  # no candidate can feel it this step: the term would add exactly 0
@@ -594,7 +623,10 @@ class SwarmController:
         here = self.formation.at(t)[self.slot_of]
         nxt = self.formation.at(t + prm.dt)[self.slot_of]
         d_now = np.hypot(here[:, 0] - p[:, 0], here[:, 1] - p[:, 1])  # d^fi = f^ii (4.2), (4.13)
-        u_star = self.propose(p, nxt, d_now)
+        ahead = None
+        if prm.aim == "intercept":
+            ahead = intercept_ahead(p, nxt, self.formation.speed_at(t + prm.dt)[self.slot_of], prm.v_max)
+        u_star = self.propose(p, nxt, d_now, ahead)
         self.u_prev = u_star
         nominal = u_star.copy()
         if prm.steering != "turn-rate":
@@ -631,7 +663,8 @@ class SwarmController:
             slot_of = slot_of.copy()  # the kernel swaps in place: our own copy
         slots_t = np.ascontiguousarray(self.formation.at(t))
         slots_n = np.ascontiguousarray(self.formation.at(t + prm.dt))
-        out = fused(p, slots_t, slots_n, slot_of, np.ascontiguousarray(self.u_prev), self.rng, near)
+        speed_n = np.ascontiguousarray(self.formation.speed_at(t + prm.dt), dtype=float)
+        out = fused(p, slots_t, slots_n, speed_n, slot_of, np.ascontiguousarray(self.u_prev), self.rng, near)
         values, flags, n_change, indptr, indices, news, pairs, clear = out
         u_star, nominal, here, d_now = values[:, 0:2], values[:, 2:4], values[:, 6:8], values[:, 8]
         cmd = values[:, 4:6].copy()

@@ -124,15 +124,51 @@ def world_penalty(world: World, cx: FloatArray, cy: FloatArray, reach: FloatArra
     return out
 
 
+def intercept_ahead(poses: FloatArray, target: FloatArray, speed: FloatArray, v_max: float) -> FloatArray:
+    """How far ahead of its slot (along +x) each robot meets it when it drives straight at ``v_max`` (m,).
+
+    The slot at ``target`` moves along +x at ``speed``; the meeting time ``tau >= 0`` solves
+    ``|target - p + (speed tau, 0)| = v_max tau``, and the meeting point lies ``speed tau`` ahead of the
+    slot. A slot as fast as the robot or faster cannot be met: 0 (aim at the slot). ``swarm.aim =
+    "intercept"``; the compiled step does the same operations in the same order.
+    """
+    dx = target[:, 0] - poses[:, 0]
+    dy = target[:, 1] - poses[:, 1]
+    b = dx * speed
+    a = v_max * v_max - speed * speed
+    c = dx * dx + dy * dy
+    q = np.sqrt(b * b + a * c)
+    ok = a > 0.0
+    # the positive root in the form without cancellation: c / (q - b) when b < 0 (the slot runs towards
+    # the robot), (b + q) / a otherwise
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tau = np.where(b < 0.0, c / (q - b), (b + q) / a)
+    out: FloatArray = speed * np.where(ok, tau, 0.0)
+    return out
+
+
 def step_terms(
-    poses: FloatArray, target: FloatArray, d_now: FloatArray, k_back: float, k_lat: float
+    poses: FloatArray,
+    target: FloatArray,
+    d_now: FloatArray,
+    k_back: float,
+    k_lat: float,
+    ahead: FloatArray | None = None,
 ) -> FloatArray:
-    """Per-robot terms of a step's fitness, (7, m): pose, slot at ``t_{k+1}``, offsets of (4.4)."""
+    """Per-robot terms of a step's fitness, (7, m): pose, slot at ``t_{k+1}``, offsets of (4.4).
+
+    ``ahead``: aim at the point this far ahead of the slot instead of the chapter's pseudo target behind
+    it (``swarm.aim = "intercept"``, :func:`intercept_ahead`); no lateral offset then.
+    """
     terms = np.empty((7, len(d_now)))
     terms[0:3] = poses[:, :3].T
     terms[3:5] = target[:, :2].T
-    terms[5] = k_back * d_now  # pseudo target behind the slot (4.4)
-    terms[6] = k_lat * d_now
+    if ahead is None:
+        terms[5] = k_back * d_now  # pseudo target behind the slot (4.4)
+        terms[6] = k_lat * d_now
+    else:
+        terms[5] = -ahead
+        terms[6] = 0.0
     return terms
 
 

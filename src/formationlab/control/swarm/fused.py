@@ -91,6 +91,7 @@ I_NAMES = (
     "swap_steps",
     "per_vehicle",
     "world",
+    "intercept",
 )
 _compiled: dict[bool, Callable[..., Any]] = {}
 
@@ -481,6 +482,7 @@ def _step(
     p: FloatArray,
     slots_t: FloatArray,
     slots_n: FloatArray,
+    speed_n: FloatArray,
     slot_of: IntArray,
     u_prev: FloatArray,
     rand: FloatArray,
@@ -497,7 +499,8 @@ def _step(
     """One control step of every robot; see the module docstring. State arrays are updated in place.
 
     ``rand``: the step's uniform draws, in the order ``minimize`` consumes them (the initial swarm, then
-    each move's ``(robot, c1/c2, particle, dimension)``).
+    each move's ``(robot, c1/c2, particle, dimension)``). ``speed_n``: the slots' speeds along +x over
+    the step, for ``aim = "intercept"`` (the operations of fitness.intercept_ahead, in its order).
     """
     m = p.shape[0]
     n_p, n_moves = ic[0], ic[1]
@@ -522,8 +525,22 @@ def _step(
         d_now[b] = math.hypot(here[b, 0] - p[b, 0], here[b, 1] - p[b, 1])
         terms[b, 0], terms[b, 1], terms[b, 2] = p[b, 0], p[b, 1], p[b, 2]
         terms[b, 3], terms[b, 4] = slots_n[s, 0], slots_n[s, 1]
-        terms[b, 5] = fc[7] * d_now[b]
-        terms[b, 6] = fc[8] * d_now[b]
+        if ic[12] != 0:  # aim at where a straight drive at v_max meets the slot
+            dx = slots_n[s, 0] - p[b, 0]
+            dy = slots_n[s, 1] - p[b, 1]
+            sp = speed_n[s]
+            bb = dx * sp
+            a = v_max * v_max - sp * sp
+            c = dx * dx + dy * dy
+            q = math.sqrt(bb * bb + a * c)
+            tau = 0.0
+            if a > 0.0:
+                tau = c / (q - bb) if bb < 0.0 else (bb + q) / a
+            terms[b, 5] = -(sp * tau)
+            terms[b, 6] = 0.0
+        else:
+            terms[b, 5] = fc[7] * d_now[b]
+            terms[b, 6] = fc[8] * d_now[b]
         terms[b, 7] = math.cos(p[b, 2])
         terms[b, 8] = math.sin(p[b, 2])
     lo0, hi0, lo1, hi1 = 0.0, v_max, -gamma_max, gamma_max
@@ -816,6 +833,7 @@ class FusedStep:
         poses: FloatArray,
         slots_t: FloatArray,
         slots_n: FloatArray,
+        speed_n: FloatArray,
         slot_of: IntArray,
         u_prev: FloatArray,
         rng: np.random.Generator,
@@ -840,6 +858,7 @@ class FusedStep:
             poses,
             slots_t,
             slots_n,
+            speed_n,
             slot_of,
             u_prev,
             self.rand,
