@@ -62,6 +62,7 @@ def test_intercept_and_bottleneck_meet_the_lower_bound_targets_where_the_chapter
     seeds = range(7000, 7004)  # seeds that docs/swarm-control.md does not use
     improved, failed = _ratios(IMPROVED, seeds)
     assert failed == []  # every claim of the scenarios still holds
+    assert min(improved) >= 1.0  # the lower bound holds for the faster controller too
     assert np.median(improved) <= 1.15, improved
     assert max(improved) <= 1.4, improved
     chapter, _ = _ratios({}, seeds)

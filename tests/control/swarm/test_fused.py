@@ -222,6 +222,18 @@ def test_the_tolerance_check_would_catch_a_wrong_fast_fitness():
     assert not np.allclose(fast, exact, rtol=FAST_RTOL, atol=FAST_ATOL)
 
 
+@needs_numba
+def test_small_groups_keep_no_step_timings():
+    # below PARALLEL_FROM there is nothing to choose: no timing, and no list that grows with the run
+    prm = SwarmParams(particles=6, iterations=3, backend="numba")
+    poses, slots = _crowd(7, 2, 8.0)
+    fused, _ = _pair(prm, slots, poses, 0)
+    for k in range(30):
+        fused.step(k * prm.dt, poses)
+    assert fused._fused is not None
+    assert fused._fused.choice._times == {}
+
+
 def test_thread_choice_keeps_the_faster_and_asks_again():
     choice = _fused.ThreadChoice(probes=2, recheck=10)
     m = _fused.PARALLEL_FROM

@@ -392,6 +392,7 @@ class SwarmController:
         self._fusable = compiled_step and safety is None and params.backend == "numba"
         self._fused: FusedStep | None = None
         self._no_flags = (np.zeros(0, dtype=bool), np.zeros((0, 2), dtype=bool))
+        self._speeds = np.zeros(0)
         turn = params.steering == "turn-rate"
         self.guard = Guard(params.dt, GuardSettings(turn_in_place=turn)) if guard is None else guard
         self._given_footprints = None if footprints is None else np.asarray(footprints, dtype=float)
@@ -439,6 +440,8 @@ class SwarmController:
         g = self.guard.settings
         self.world = World.build(g.obstacles, g.site, self.footprints)  # the fitness keeps away from them
         self._fused = self._make_fused(m) if self._fusable else None
+        #: the slot speeds the compiled step reads only when aiming at the intercept
+        self._speeds = np.ascontiguousarray(self.formation.speeds, dtype=float)
         none_m, none_m2 = np.zeros(m, dtype=bool), np.zeros((m, 2), dtype=bool)
         none_m.flags.writeable = none_m2.flags.writeable = False
         self._no_flags = (none_m, none_m2)  # the compiled step's "nothing saturated", "nothing guarded"
@@ -663,7 +666,9 @@ class SwarmController:
             slot_of = slot_of.copy()  # the kernel swaps in place: our own copy
         slots_t = np.ascontiguousarray(self.formation.at(t))
         slots_n = np.ascontiguousarray(self.formation.at(t + prm.dt))
-        speed_n = np.ascontiguousarray(self.formation.speed_at(t + prm.dt), dtype=float)
+        speed_n = self._speeds
+        if prm.aim == "intercept":
+            speed_n = np.ascontiguousarray(self.formation.speed_at(t + prm.dt), dtype=float)
         out = fused(p, slots_t, slots_n, speed_n, slot_of, np.ascontiguousarray(self.u_prev), self.rng, near)
         values, flags, n_change, indptr, indices, news, pairs, clear = out
         u_star, nominal, here, d_now = values[:, 0:2], values[:, 2:4], values[:, 6:8], values[:, 8]

@@ -841,7 +841,8 @@ class FusedStep:
     ) -> tuple[Any, ...]:
         """The kernel's outputs for this step (``slot_of`` is swapped in place)."""
         m = poses.shape[0]
-        threads = self.choice.threads(m, self.cores)
+        live = m >= PARALLEL_FROM and self.cores > 1  # else always one thread: nothing to time
+        threads = self.choice.threads(m, self.cores) if live else 1
         parallel = threads > 1
         kernel = _compile(parallel)
         ic = self.ic
@@ -852,7 +853,7 @@ class FusedStep:
             import numba
 
             numba.set_num_threads(threads)
-        start = time.perf_counter()
+        start = time.perf_counter() if live else 0.0
         rng.random(out=self.rand)
         out = kernel(
             poses,
@@ -872,5 +873,6 @@ class FusedStep:
             self.state,
             self.work,
         )
-        self.choice.record(threads, time.perf_counter() - start)
+        if live:
+            self.choice.record(threads, time.perf_counter() - start)
         return tuple(out)
