@@ -4,6 +4,9 @@ Run from the repository root (the numbers of docs/swarm-control.md, section "low
 
     python benchmarks/lower_bound_ratio.py [--seeds 0-19] [--out runs/lower-bound.json] [--set FIELD=VALUE]
 
+With ``--set swarm.aim=intercept --set swarm.assignment=bottleneck --set swarm.min_release_steps=4`` it
+measures the three extensions of docs/swarm-control.md, "Aiming at the intercept".
+
 For each run it prints the ratio and, for the vehicle that entered its radius last (the one that set the
 establishment time), its own reach time against its own bound (the first sample at which it could be within
 the radius of the slot it was assigned), the angle between its start heading and the direction of that slot,

@@ -1,8 +1,8 @@
 """``swarm.aim = "intercept"``: the angle term points where a straight drive meets the moving slot.
 
-With the bottleneck assignment it brings the establishment time within the lower bound's targets of issue 9
-(median ratio <= 1.15, worst <= 1.4); the chapter's pseudo target behind the slot does not, on the same
-seeds.
+With the bottleneck assignment and releases of at least 4 steps it brings the establishment time within the
+lower bound's targets of issue 9 (median ratio <= 1.15, worst <= 1.4); the chapter's pseudo target behind
+the slot does not, on the same seeds (docs/swarm-control.md, "Aiming at the intercept").
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ def test_a_slot_that_cannot_be_met_is_aimed_at_directly():
 
 
 FAST = {"swarm.backend": "numba", "swarm.math": "fast"} if _swarm_kernel.available() else {}
-IMPROVED = {"swarm.aim": "intercept", "swarm.assignment": "bottleneck"}
+IMPROVED = {"swarm.aim": "intercept", "swarm.assignment": "bottleneck", "swarm.min_release_steps": 4}
 
 
 def _ratios(overrides: dict[str, object], seeds: range) -> tuple[list[float], list[str]]:
@@ -58,7 +58,7 @@ def _ratios(overrides: dict[str, object], seeds: range) -> tuple[list[float], li
 
 
 @pytest.mark.slow
-def test_intercept_and_bottleneck_meet_the_lower_bound_targets_where_the_chapter_does_not():
+def test_intercept_bottleneck_and_longer_releases_meet_the_lower_bound_targets_where_the_chapter_does_not():
     seeds = range(7000, 7004)  # seeds that docs/swarm-control.md does not use
     improved, failed = _ratios(IMPROVED, seeds)
     assert failed == []  # every claim of the scenarios still holds
