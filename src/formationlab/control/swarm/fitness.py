@@ -262,8 +262,12 @@ def _angle(y: FloatArray, x: FloatArray) -> FloatArray:
         t = np.where(big, (z - 1.0) / (z + 1.0), z)
     base = np.where(big, 0.25 * math.pi, 0.0)
     s = t * t
-    poly = ((((((((((_A10 * s + _A9) * s + _A8) * s + _A7) * s + _A6) * s + _A5) * s + _A4) * s + _A3) * s
-        + _A2) * s + _A1) * s + _A0)  # fmt: skip
+    # Estrin's scheme: the same polynomial as pairs and powers of s, a dependency chain of 7 operations
+    # instead of Horner's 20
+    s2 = s * s
+    s4 = s2 * s2
+    poly = (((_A0 + _A1 * s) + (_A2 + _A3 * s) * s2) + ((_A4 + _A5 * s) + (_A6 + _A7 * s) * s2) * s4) + (
+        (_A8 + _A9 * s) + _A10 * s2) * (s4 * s4)  # fmt: skip
     a = base + (t + t * s * poly)
     a = np.where(swap, 0.5 * math.pi - a, a)
     a = np.where(x < 0.0, math.pi - a, a)
@@ -283,8 +287,12 @@ def _angle_scalar(y: float, x: float) -> float:
     t = (z - 1.0) / (z + 1.0) if big else z
     base = 0.25 * math.pi if big else 0.0
     s = t * t
-    poly = ((((((((((_A10 * s + _A9) * s + _A8) * s + _A7) * s + _A6) * s + _A5) * s + _A4) * s + _A3) * s
-        + _A2) * s + _A1) * s + _A0)  # fmt: skip
+    # Estrin's scheme: the same polynomial as pairs and powers of s, a dependency chain of 7 operations
+    # instead of Horner's 20
+    s2 = s * s
+    s4 = s2 * s2
+    poly = (((_A0 + _A1 * s) + (_A2 + _A3 * s) * s2) + ((_A4 + _A5 * s) + (_A6 + _A7 * s) * s2) * s4) + (
+        (_A8 + _A9 * s) + _A10 * s2) * (s4 * s4)  # fmt: skip
     a = base + (t + t * s * poly)
     if swap:
         a = 0.5 * math.pi - a

@@ -512,7 +512,6 @@ def _step(
     vel = work[size : 2 * size].reshape((m, n_p, 2))
     pbest = work[2 * size : 3 * size].reshape((m, n_p, 2))
     pfit = work[3 * size : 3 * size + m * n_p].reshape((m, n_p))
-    draws = work[3 * size + m * n_p : 5 * size + m * n_p].reshape((m, 2, n_p, 2))
     dt, length, weight, w, c1, c2, v_clamp = fc[0], fc[1], fc[2], fc[3], fc[4], fc[5], fc[6]
     v_max, gamma_max = fc[9], fc[10]
     here = np.empty((m, 2))
@@ -568,13 +567,9 @@ def _step(
     vmax0 = v_clamp * (hi0 - lo0)
     vmax1 = v_clamp * (hi1 - lo1)
     for it in range(n_moves + 1):
-        if it < n_moves:  # this move's draws, in minimize's order: (robot, c1/c2, particle, dimension)
-            for b in range(m):
-                for c in range(2):
-                    for q in range(n_p):
-                        draws[b, c, q, 0] = rand[k_rand]
-                        draws[b, c, q, 1] = rand[k_rand + 1]
-                        k_rand += 2
+        # this move's draws follow the initial swarm's, in minimize's order: (robot, c1/c2, particle,
+        # dimension); read in place, so that no robot waits for another's copy
+        base = k_rand + it * 2 * size
         for b in prange(m):  # robots are independent: any order, or several threads, gives the same output
             px, py, th0, tx, ty = terms[b, 0], terms[b, 1], terms[b, 2], terms[b, 3], terms[b, 4]
             back, lat, cs, sn = terms[b, 5], terms[b, 6], terms[b, 7], terms[b, 8]
@@ -624,8 +619,8 @@ def _step(
                 for q in range(n_p):
                     nv = 0.0
                     if usable:
-                        c1r = c1 * draws[b, 0, q, d]
-                        c2r = c2 * draws[b, 1, q, d]
+                        c1r = c1 * rand[base + (2 * b * n_p + q) * 2 + d]
+                        c2r = c2 * rand[base + ((2 * b + 1) * n_p + q) * 2 + d]
                         nv = vel[b, q, d] * w + c1r * (g - x[b, q, d]) + c2r * (pbest[b, q, d] - x[b, q, d])
                         nv = min(max(nv, -vm), vm)
                     vel[b, q, d] = nv
@@ -822,7 +817,7 @@ class FusedStep:
         #: stuck, and whether each robot was held and released in the last step
         self.state = np.zeros((6, m), dtype=np.int64)
         self.state[0] = -1
-        self.work = np.empty(5 * m * n_p * 2 + m * n_p)  # positions, velocities, bests, costs, draws
+        self.work = np.empty(3 * m * n_p * 2 + m * n_p)  # positions, velocities, bests, costs
         self.choice = ThreadChoice()
         self.cores = usable_cores()
         # every draw of a step, refilled from the generator each step (what minimize would draw)
