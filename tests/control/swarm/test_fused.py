@@ -329,3 +329,24 @@ def test_the_fast_half_turn_series_are_sin_and_cos_to_one_unit_in_the_last_place
     h2 = h * h
     short = 1.0 - h2 / 6.0 * (1.0 - h2 / 20.0 * (1.0 - h2 / 42.0))
     assert np.abs(short - np.sin(h) / h).max() > 1e-15
+
+
+def test_the_compiled_cache_name_follows_the_inlined_modules(tmp_path):
+    # numba checks a cached kernel against its own file only: the fitness it inlines is in the name
+    import types as _types
+
+    def module(text: str) -> _types.ModuleType:
+        path = tmp_path / f"m{abs(hash(text))}.py"
+        path.write_text(text)
+        mod = _types.ModuleType(path.stem)
+        mod.__file__ = str(path)
+        return mod
+
+    a, b, a_again = module("x = 1\n"), module("x = 2\n"), module("x = 1\n")
+    name = _swarm_kernel.cache_name(_fused._step, "_step", a).__name__
+    assert name.startswith("_step_")
+    assert name == _swarm_kernel.cache_name(_fused._step, "_step", a_again).__name__
+    assert name != _swarm_kernel.cache_name(_fused._step, "_step", b).__name__
+    renamed = _swarm_kernel.cache_name(_fused._step, "_step", a)
+    assert renamed.__qualname__ == renamed.__name__  # numba names the cache file after the qualname
+    assert renamed.__code__ is _fused._step.__code__

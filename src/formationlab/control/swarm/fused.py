@@ -30,6 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formationlab._typing import BoolArray, FloatArray, IntArray
+from formationlab.control.swarm import fitness as _fitness
 from formationlab.control.swarm import kernel as _kernel
 from formationlab.control.swarm.fitness import (
     _angle_scalar,
@@ -41,6 +42,7 @@ from formationlab.control.swarm.fitness import (
     scalar_world,
     scalar_world_fast,
 )
+from formationlab.core import models as _models
 from formationlab.core.models import arc_chord_scalar
 
 __all__ = ["PARALLEL_FROM", "FusedStep", "ThreadChoice"]
@@ -710,10 +712,9 @@ def _compile(parallel: bool) -> Callable[..., Any]:
             globals()[name] = jit(globals()[name])
         for name in ("_blocking", "_freeze", "_swaps", "_guard_clear"):
             globals()[name] = jit(globals()[name])
-    fn = _step
-    if parallel:  # a second function object, so that numba's disk cache keeps the two apart
-        fn = types.FunctionType(_step.__code__, _step.__globals__, "_step_parallel")
-        fn.__qualname__ = fn.__name__
+    # one function object per form, so that numba's disk cache keeps the two apart, named with the digest
+    # of the modules whose functions it inlines (the cache itself only checks this file)
+    fn = _kernel.cache_name(_step, "_step_parallel" if parallel else "_step", _fitness, _models)
     _compiled[parallel] = numba.njit(cache=True, nogil=True, parallel=parallel, error_model="numpy")(fn)
     return _compiled[parallel]
 

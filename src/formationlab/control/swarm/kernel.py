@@ -17,14 +17,18 @@ interact within the PSO, so the output is the same.
 
 from __future__ import annotations
 
+import hashlib
 import math
 import types
 from collections.abc import Callable
+from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
 from formationlab._typing import FloatArray, RngLike
+from formationlab.control.swarm import fitness as _fitness
 from formationlab.control.swarm.fitness import (
     World,
     _angle_scalar,
@@ -36,6 +40,7 @@ from formationlab.control.swarm.fitness import (
     scalar_world,
     scalar_world_fast,
 )
+from formationlab.core import models as _models
 from formationlab.core.models import arc_chord_scalar
 from formationlab.optim.pso import _Streams, initial_swarm, moves_per_chunk
 
@@ -201,6 +206,23 @@ def _pso_iterations(
                     x[b, p, d] = min(max(x[b, p, d] + nv, lo[b, d]), hi[b, d])
 
 
+def cache_name(fn: Callable[..., Any], name: str, *sources: types.ModuleType) -> Callable[..., Any]:
+    """A copy of ``fn`` named ``name`` plus a digest of the source files of the modules ``sources``.
+
+    numba's disk cache of a function is checked against that function's own file only; a kernel that
+    inlines functions from other modules (the fitness, the arc) would run stale code after those change.
+    With their digest in its name, a changed module gives a new cache entry.
+    """
+    digest = hashlib.sha1()
+    for module in sources:
+        digest.update(Path(str(module.__file__)).read_bytes())
+    full = f"{name}_{digest.hexdigest()[:10]}"
+    py = cast(types.FunctionType, fn)
+    out = types.FunctionType(py.__code__, py.__globals__, full)
+    out.__qualname__ = full
+    return out
+
+
 def _kernel(parallel: bool) -> Callable[..., None]:
     """The compiled kernel, serial or multi-threaded (cached on disk under its own name)."""
     global _scalar_cost, _scalar_world, _scalar_cost_fast, _scalar_world_fast
@@ -242,10 +264,10 @@ def _kernel(parallel: bool) -> Callable[..., None]:
                 )
             )
 
-        fn = _pso_iterations
-        if parallel:  # a second function object, so that numba's disk cache keeps the two apart
-            fn = types.FunctionType(fn.__code__, fn.__globals__, "_pso_iterations_parallel")
-            fn.__qualname__ = fn.__name__
+        # a name of its own for each form, so that numba's disk cache keeps the two apart, and with the
+        # inlined modules' digest
+        name = "_pso_iterations_parallel" if parallel else "_pso_iterations"
+        fn = cache_name(_pso_iterations, name, _fitness, _models)
         _compiled[parallel] = numba.njit(cache=True, nogil=True, parallel=parallel)(fn)
     return _compiled[parallel]
 
