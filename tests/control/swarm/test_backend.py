@@ -12,7 +12,7 @@ import pytest
 from formationlab.cli import main
 from formationlab.control.safety.freeze import SafetyParams
 from formationlab.control.swarm import kernel as _swarm_kernel
-from formationlab.control.swarm.controller import SwarmController, SwarmParams, pattern_slots
+from formationlab.control.swarm.controller import MovingFormation, SwarmController, SwarmParams, pattern_slots
 
 needs_numba = pytest.mark.skipif(
     not _swarm_kernel.available(), reason="numba (the 'fast' extra) is not installed"
@@ -142,3 +142,29 @@ def test_unknown_backend_is_rejected(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert code == 2
     assert "swarm.backend" in err
     assert "numba" in err
+
+
+@needs_numba
+def test_backends_choose_the_same_commands_for_2000_robots():
+    # issue 11: parity up to 2000 robots; a jittered lattice 10 m apart (no start overlaps) with each slot
+    # near its robot, so that the step is the PSO and the freeze, not the guard untangling a random crowd
+    m, k = 2000, 45
+    draw = np.random.default_rng(7)
+    grid = np.stack(np.meshgrid(np.arange(k), np.arange(k)), axis=-1).reshape(-1, 2)[:m] * 10.0
+    poses = np.column_stack([grid + draw.uniform(-2.0, 2.0, (m, 2)), draw.uniform(-np.pi, np.pi, m)])
+    slots = grid + draw.uniform(-15.0, 15.0, (m, 2))
+    params = SwarmParams(particles=6, iterations=3, safety=SafetyParams(vehicle_length=3.0))
+    cmds, frozen, states = [], [], []
+    for prm in (params, dataclasses.replace(params, backend="numba")):
+        ctrl = SwarmController(
+            prm, MovingFormation(slots=slots, speeds=np.full(m, 0.4)), "given", np.random.default_rng(3)
+        )
+        ctrl.reset(poses)
+        cmd, rec = ctrl.step(0.0, poses)
+        cmds.append(cmd)
+        frozen.append(rec.frozen)
+        states.append(ctrl.rng.random())
+    assert states[0] == states[1]  # the same numbers were drawn
+    assert np.array_equal(frozen[0], frozen[1])
+    assert frozen[0].any()  # the freeze is exercised
+    assert np.all(cmds[0] == cmds[1], axis=1).mean() >= 0.98
