@@ -32,14 +32,10 @@ from typing import Any
 
 import numpy as np
 
+# the chapter's four start regions (fig5.8a-d, fig5.9a-d) for 7 vehicles, scaled with the group here
+from bench_patterns import REGIONS
+
 PATTERNS = ("line", "column", "wedge", "diamond", "grid", "ring")
-#: The chapter's four start regions (fig5.8a-d, fig5.9a-d), for 7 vehicles; scaled with the group.
-REGIONS: dict[str, tuple[list[float], list[float]]] = {
-    "left": ([-68.0, -45.0], [-30.0, 30.0]),
-    "top-left": ([-68.0, -35.0], [35.0, 68.0]),
-    "bottom-left": ([-68.0, -35.0], [-68.0, -35.0]),
-    "everywhere": ([-68.0, 68.0], [-68.0, 68.0]),
-}
 
 
 def ring_points(m: int, spacing: float = 10.0) -> list[list[float]]:
