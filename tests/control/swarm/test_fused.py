@@ -8,6 +8,9 @@ dead-lock, starve, swap slots and meet obstacles and the site border.
 from __future__ import annotations
 
 import dataclasses
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -232,6 +235,32 @@ def test_small_groups_keep_no_step_timings():
         fused.step(k * prm.dt, poses)
     assert fused._fused is not None
     assert fused._fused.choice._times == {}
+
+
+@needs_numba
+def test_a_one_thread_numba_pool_is_respected():
+    # NUMBA_NUM_THREADS=1 on a machine of several cores: the thread choice must never ask numba for more
+    # threads than its pool has (numba raises ValueError then); it did before usable_cores() took the pool
+    # into account. A subprocess, since the pool size is fixed when numba starts.
+    code = (
+        "import numpy as np\n"
+        "from formationlab.control.swarm import fused\n"
+        "from formationlab.control.swarm.controller import MovingFormation, SwarmController, SwarmParams\n"
+        "m = 2 * fused.PARALLEL_FROM\n"
+        "g = np.stack(np.meshgrid(np.arange(16), np.arange(8)), -1).reshape(-1, 2)[:m] * 12.0\n"
+        "poses = np.column_stack([g, np.zeros(m)])\n"
+        "prm = SwarmParams(particles=4, iterations=2, backend='numba')\n"
+        "form = MovingFormation(slots=g[::-1] + 3.0, speeds=np.zeros(m))\n"
+        "c = SwarmController(prm, form, 'hungarian', np.random.default_rng(0))\n"
+        "c.reset(poses)\n"
+        "for k in range(12):\n"
+        "    c.step(k * prm.dt, poses)\n"
+        "print(fused.usable_cores(), c._fused.cores)\n"
+    )
+    env = {**os.environ, "NUMBA_NUM_THREADS": "1"}
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.split() == ["1", "1"]
 
 
 def test_thread_choice_keeps_the_faster_and_asks_again():

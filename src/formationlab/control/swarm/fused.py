@@ -720,11 +720,16 @@ def _compile(parallel: bool) -> Callable[..., Any]:
 
 
 def usable_cores() -> int:
-    """The cores this process may run on."""
+    """The cores this process may run on, at most numba's thread pool (``NUMBA_NUM_THREADS``)."""
     try:
-        return max(1, len(os.sched_getaffinity(0)))
+        cores = len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux
-        return max(1, os.cpu_count() or 1)
+        cores = os.cpu_count() or 1
+    try:
+        import numba
+    except ImportError:  # without numba the step is not compiled: nothing to limit
+        return max(1, cores)
+    return max(1, min(cores, int(numba.config.NUMBA_NUM_THREADS)))  # numba refuses more than its pool
 
 
 class ThreadChoice:
