@@ -254,3 +254,141 @@ def test_the_summary_counts_the_slot_swaps():
     assert summary["swaps"] == sum(e["type"] == "swap" for e in result.events) == 2
     off = fl.load_scenario("fig5.9d", overrides={"swarm.swap_steps": 0})
     assert fl.run_scenario(off, rng=13)[1]["swaps"] == 0
+
+
+# --- the neighbour-list bound's shortcuts (bounds._sparse_lower_bound) -------------------------------
+
+
+def _random_graph(draw: np.random.Generator, n: int, density: float) -> np.ndarray:
+    return draw.random((n, n)) < density
+
+
+def _warm(draw: np.random.Generator, g: np.ndarray) -> np.ndarray:
+    """A random matching of ``g`` (vehicle -> slot, -1: none), greedy in a random order, then thinned."""
+    n = g.shape[0]
+    slot = np.full(n, -1, dtype=np.int64)
+    taken = np.zeros(n, dtype=bool)
+    for i in draw.permutation(n):
+        free = np.flatnonzero(g[i] & ~taken)
+        if free.size and draw.random() < 0.8:
+            slot[i] = draw.choice(free)
+            taken[slot[i]] = True
+    return slot
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_grown_matchings_are_maximum_and_name_a_set_with_too_few_slots(compiled):
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import maximum_bipartite_matching
+
+    from formationlab.results import bounds
+
+    grow = bounds._matcher(True) if compiled else bounds._grow_matching
+    if compiled and grow is None:
+        pytest.skip("numba (the 'fast' extra) is not installed")
+    draw = np.random.default_rng(11)
+    perfect = short = grew = 0
+    for _ in range(300):
+        n = int(draw.integers(1, 30))
+        g = _random_graph(draw, n, float(draw.uniform(0.03, 0.3)))
+        graph = csr_matrix(g.astype(np.int8))
+        best = int((maximum_bipartite_matching(graph, perm_type="column") >= 0).sum())
+        slot = _warm(draw, g)
+        before = int((slot >= 0).sum())
+        robot = np.full(n, -1, dtype=np.int64)
+        robot[slot[slot >= 0]] = np.flatnonzero(slot >= 0)
+        queue = np.empty(n, dtype=np.int64)
+        indptr, indices = graph.indptr.astype(np.int64), graph.indices.astype(np.int64)
+        matched, size = grow(indptr, indices, slot, robot, queue)
+        assert matched == best == int((slot >= 0).sum())
+        on = np.flatnonzero(slot >= 0)
+        assert g[on, slot[on]].all()  # every pair is an edge
+        assert np.unique(slot[on]).size == on.size
+        assert (robot[slot[on]] == on).all()
+        grew += matched > before
+        if matched == n:
+            perfect += 1
+            continue
+        short += 1
+        hall = queue[:size]
+        assert np.unique(hall).size == size
+        assert g[hall].any(axis=0).sum() < size  # Hall's condition fails on them: no perfect matching
+    assert perfect >= 20
+    assert short >= 20
+    assert grew >= 100
+
+
+def test_reachable_pairs_decide_every_pair_as_the_dense_test():
+    from scipy.spatial import cKDTree
+
+    from formationlab.results import bounds
+
+    draw = np.random.default_rng(5)
+    shortcut = 0
+    for v_max, v_rev, omega in ((2.0, 0.5, 0.4), (0.5, 2.0, 0.3), (1.0, 0.0, 2.0), (2.0, 0.5, math.inf)):
+        for tk in (0.5, 5.0, 20.0, 60.0):
+            start = np.column_stack([draw.uniform(-60, 60, (40, 2)), draw.uniform(-np.pi, np.pi, 40)])
+            here = draw.uniform(-60, 60, (45, 2))
+            r_max = (max(v_max, v_rev) * tk + 3.0) * (1.0 + 1e-6) + 1e-6
+            limits = (3.0, v_max, v_rev, omega)
+            i, j = bounds._reachable_pairs(np.arange(40), start, here, cKDTree(here), tk, r_max, limits)
+            dense = reachable(start, np.array([tk]), here[None], 3.0, v_max, v_rev, omega)[0]
+            got = np.zeros_like(dense)
+            got[i, j] = True
+            assert (got == dense).all()
+            turn = math.pi / omega if math.isfinite(omega) else 0.0
+            near = np.hypot(*(here[j] - start[i, :2]).T) - 3.0 <= max(v_max, v_rev) * (tk - turn)
+            shortcut += int(near.sum())
+            some = np.array([3, 17, 30])  # a subset of the vehicles: their rows, the same way
+            i2, j2 = bounds._reachable_pairs(some, start, here, cKDTree(here), tk, r_max, limits)
+            rows, cols = np.nonzero(dense[some])
+            assert sorted(zip(i2.tolist(), j2.tolist(), strict=True)) == sorted(
+                zip(some[rows].tolist(), cols.tolist(), strict=True)
+            )
+    assert shortcut > 1000  # the pairs decided without the angle test: the shortcut was taken
+
+
+def _cornered(seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """50 slots on a moving 10 x 5 grid; 44 vehicles over it and a tight cluster of 6 far to its left."""
+    draw = np.random.default_rng(seed)
+    t = np.arange(0.0, 140.0, 0.5)
+    grid = 10.0 * np.column_stack([np.arange(50) % 10, np.arange(50) // 10]).astype(float)
+    slots = grid[None] + np.outer(t, [0.4, 0.0])[:, None, :]
+    over = np.column_stack([draw.uniform(0, 90, (44, 2)) * [1, 0.45], draw.uniform(-np.pi, np.pi, 44)])
+    far = draw.uniform(-1, 1, (6, 2)) + np.array([-120.0, 20.0])
+    cluster = np.column_stack([far, draw.uniform(-0.5, 0.5, 6)])
+    return np.vstack([over, cluster]), t, slots
+
+
+# at seeds 4, 8 and 9 the Hall set of the sample before the answer has as many slots as vehicles at the
+# answer: ruling a sample out on "not more slots than vehicles" (<= for <) gives a later bound there
+@pytest.mark.parametrize("seed", [0, 4, 8, 9])
+def test_the_sparse_bound_rules_samples_out_by_hall_sets_and_gives_the_dense_answer(seed, monkeypatch):
+    from formationlab.results import bounds
+    from formationlab.results.bounds import _perfect_matching
+
+    start, t, slots = _cornered(seed)
+    n = start.shape[0]
+    want, stalled = math.inf, 0  # stalled: samples where everyone has a pair, yet no perfect matching
+    for k in range(t.size):
+        r = reachable(start, t[k : k + 1], slots[k : k + 1], 3.0, 2.0, 0.5, 0.4)[0]
+        if _perfect_matching(r):
+            want = float(t[k])
+            break
+        stalled += bool(r.any(axis=0).all() and r.any(axis=1).all())
+    assert 0.0 < want < math.inf
+    assert stalled >= 4  # the case exercises the Hall sets
+    calls: list[int] = []
+    real = bounds._reachable_pairs
+
+    def counted(which, *args):
+        calls.append(len(which))
+        return real(which, *args)
+
+    monkeypatch.setattr(bounds, "_reachable_pairs", counted)
+    for compiled in (True, False):
+        calls.clear()
+        assert bounds._sparse_lower_bound(start, t, slots, 3.0, 2.0, 0.5, 0.4, compiled=compiled) == want
+        full = sum(c == n for c in calls)
+        assert sum(c < n for c in calls) >= 1  # a Hall set was tested
+        assert full < stalled + 1  # and it ruled out samples that would otherwise need every pair

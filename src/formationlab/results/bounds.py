@@ -11,6 +11,7 @@ every vehicle can be within ``radius`` of a distinct slot: with any heading, any
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -18,7 +19,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import maximum_bipartite_matching
 from scipy.spatial import cKDTree
 
-from formationlab._typing import BoolArray, FloatArray
+from formationlab._typing import BoolArray, FloatArray, IntArray
 from formationlab.core.geometry import wrap_angle
 from formationlab.core.neighbours import SMALL
 from formationlab.results.trajectory import Trajectory
@@ -163,6 +164,128 @@ def establishment_lower_bound(
     return math.inf
 
 
+def _grow_matching(
+    indptr: IntArray, indices: IntArray, slot: IntArray, robot: IntArray, queue: IntArray
+) -> tuple[int, int]:
+    """Grow the matching ``slot``/``robot`` (-1: unmatched) to a maximum one of the graph in CSR form.
+
+    Row ``i`` of ``(indptr, indices)`` lists the slots vehicle ``i`` may take. Each round grows a
+    breadth-first forest from all unmatched vehicles at once, each slot reached at most once a round, and
+    flips one augmenting path per tree that reaches an unmatched slot; the matching is maximum when a round
+    finds none (Berge). A matching at hand (the last sample's) leaves few vehicles to grow from, where a
+    solver that starts from nothing redoes all of them.
+
+    Returns the number of matched vehicles and ``size``: when the matching is not perfect, ``queue[:size]``
+    are the vehicles that the last round reached from the unmatched ones by alternating paths. Every slot
+    they may take is matched to one of them, so they are more than their slots (Hall's condition fails).
+    """
+    m = slot.shape[0]
+    n = robot.shape[0]
+    seen = np.empty(n, dtype=np.bool_)
+    via = np.empty(n, dtype=np.int64)  # per slot: the vehicle that reached it
+    root = np.empty(m, dtype=np.int64)
+    done = np.empty(m, dtype=np.int64)  # per root: the unmatched slot its tree reached, or -1
+    while True:
+        seen[:] = False
+        done[:] = -1
+        size = 0
+        for i in range(m):
+            if slot[i] < 0:
+                root[i] = i
+                queue[size] = i
+                size += 1
+        if size == 0:
+            return m, 0
+        free = size
+        head = 0
+        while head < size:
+            u = queue[head]
+            head += 1
+            r = root[u]
+            if done[r] >= 0:
+                continue
+            for q in range(indptr[u], indptr[u + 1]):
+                j = indices[q]
+                if seen[j]:
+                    continue
+                seen[j] = True
+                via[j] = u
+                w = robot[j]
+                if w < 0:
+                    done[r] = j
+                    break
+                root[w] = r
+                queue[size] = w
+                size += 1
+        grown = 0
+        for r in range(m):
+            j = done[r]
+            if j < 0:
+                continue
+            grown += 1
+            while True:
+                u = via[j]
+                nxt = slot[u]
+                slot[u] = j
+                robot[j] = u
+                if u == r:
+                    break
+                j = nxt
+        if grown == 0:
+            return m - free, size
+
+
+_compiled: list[Callable[..., tuple[int, int]] | None] = []
+
+
+def _matcher(compiled: bool) -> Callable[..., tuple[int, int]] | None:
+    """:func:`_grow_matching` compiled by numba; None when not asked for or numba is not installed."""
+    if not compiled:
+        return None
+    if not _compiled:
+        try:
+            import numba
+        except ImportError:
+            _compiled.append(None)
+        else:
+            _compiled.append(numba.njit(cache=True, nogil=True)(_grow_matching))
+    return _compiled[0]
+
+
+def _reachable_pairs(
+    which: IntArray,
+    start: FloatArray,
+    here: FloatArray,
+    slot_tree: cKDTree,
+    tk: float,
+    r_max: float,
+    limits: tuple[float, float, float, float],
+) -> tuple[IntArray, IntArray]:
+    """The pairs (vehicle in ``which``, slot) of :func:`reachable` at time ``tk``, decided value for value.
+
+    Only pairs within ``r_max`` are listed (a k-d tree). Every vehicle can turn to any direction within
+    ``pi / omega_max`` and then drive at ``max(v_max, v_rev)``, so :func:`reach_distance` is at least that
+    speed times ``t - pi / omega_max``; pairs closer than that plus ``radius`` are reachable, and only the
+    ring beyond it takes the test.
+    """
+    radius, v_max, v_rev, omega_max = limits
+    p0 = start[which, :2]
+    pairs = cKDTree(p0).sparse_distance_matrix(slot_tree, r_max, output_type="ndarray")
+    i = which[pairs["i"]]
+    j = pairs["j"].astype(np.int64)
+    del pairs
+    d = here[j] - start[i, :2]
+    dist = np.hypot(d[:, 0], d[:, 1])
+    turn = math.pi / omega_max if math.isfinite(omega_max) else 0.0
+    sure = max(v_max, v_rev) * max(tk - turn, 0.0) * (1.0 - 1e-12)  # far above the formula's rounding
+    ring = np.flatnonzero(dist - radius > sure)
+    angle = np.arctan2(d[ring, 1], d[ring, 0]) - start[i[ring], 2]
+    reach = reach_distance(tk, angle, v_max, v_rev, omega_max)
+    ok = np.ones(i.size, dtype=bool)
+    ok[ring] = reach + 1e-9 * (1.0 + dist[ring]) >= dist[ring] - radius
+    return i[ok], j[ok]
+
+
 def _sparse_lower_bound(
     start: FloatArray,
     t: FloatArray,
@@ -171,18 +294,34 @@ def _sparse_lower_bound(
     v_max: float,
     v_rev: float,
     omega_max: float,
+    *,
+    compiled: bool = True,
 ) -> float:
     """:func:`establishment_lower_bound` on neighbour lists: the same answer, memory O(pairs in reach).
 
     No vehicle gets farther than ``max(v_max, v_rev) t`` within ``t``, so only the pairs (vehicle, slot)
-    within ``radius`` plus that distance (and a margin far above rounding) can be reachable; a k-d tree
-    lists them, and :func:`reachable`'s test decides each, value for value. A sample at which some
-    vehicle or some slot has no such pair cannot have a perfect matching and is skipped at once.
+    within ``radius`` plus that distance (and a margin far above rounding) can be reachable
+    (:func:`_reachable_pairs`). A sample is ruled out, in order of cost, when
+
+    - some vehicle or some slot has no such pair;
+    - the vehicles that ruled out an earlier sample by Hall's condition (more vehicles than slots they
+      may take, found by :func:`_grow_matching`) still may take fewer slots than they are;
+    - the matching of all reachable pairs, grown from the last sample's (the first from vehicle ``i`` on
+      slot ``i``, the run's own assignment) where its pairs are still reachable, is not perfect; its
+      vehicles reached by alternating paths are the next samples' first test.
+
+    Each rule is exact, so the first sample that none rules out is the answer of the dense reference.
     """
     n = start.shape[0]
     p0 = start[:, :2]
+    everyone = np.arange(n, dtype=np.int64)
     vehicles = cKDTree(p0)
     fastest = max(float(v_max), float(v_rev))
+    limits = (float(radius), float(v_max), float(v_rev), float(omega_max))
+    grow = _matcher(compiled)
+    warm = np.arange(n, dtype=np.int64)  # vehicle -> slot of the last maximum matching (-1: none)
+    queue = np.empty(n, dtype=np.int64)
+    hall = np.empty(0, dtype=np.int64)  # the vehicles of the last sample ruled out by a matching
     for k in range(t.shape[0]):
         tk = float(t[k])
         r_max = (fastest * tk + radius) * (1.0 + 1e-6) + 1e-6
@@ -192,20 +331,30 @@ def _sparse_lower_bound(
             continue
         if np.isinf(vehicles.query(here, distance_upper_bound=r_max)[0]).any():
             continue
-        pairs = vehicles.sparse_distance_matrix(slot_tree, r_max, output_type="ndarray")
-        i = pairs["i"].astype(np.int64)
-        j = pairs["j"].astype(np.int64)
-        d = here[j] - p0[i]
-        dist = np.hypot(d[:, 0], d[:, 1])
-        angle = np.arctan2(d[:, 1], d[:, 0]) - start[i, 2]
-        reach = reach_distance(tk, angle, v_max, v_rev, omega_max)
-        ok = reach + 1e-9 * (1.0 + dist) >= dist - radius
-        i, j = i[ok], j[ok]
+        if hall.size:
+            _, j = _reachable_pairs(hall, start, here, slot_tree, tk, r_max, limits)
+            if np.unique(j).size < hall.size:
+                continue
+        i, j = _reachable_pairs(everyone, start, here, slot_tree, tk, r_max, limits)
         if np.bincount(i, minlength=n).min() == 0 or np.bincount(j, minlength=n).min() == 0:
             continue
         graph = csr_matrix((np.ones(i.size, dtype=np.int8), (i, j)), shape=(n, n))
-        if bool((maximum_bipartite_matching(graph, perm_type="column") >= 0).all()):
+        if grow is None:  # without numba: scipy's Hopcroft-Karp, then one round as written for the set
+            slot = maximum_bipartite_matching(graph, perm_type="column").astype(np.int64)
+            if bool((slot >= 0).all()):
+                return tk
+        else:
+            kept = j == warm[i]  # the last matching's pairs that are still reachable
+            slot = np.full(n, -1, dtype=np.int64)
+            slot[i[kept]] = j[kept]
+        del i, j
+        robot = np.full(n, -1, dtype=np.int64)
+        robot[slot[slot >= 0]] = np.flatnonzero(slot >= 0)
+        indptr, indices = graph.indptr.astype(np.int64), graph.indices.astype(np.int64)
+        matched, size = (grow or _grow_matching)(indptr, indices, slot, robot, queue)
+        if matched == n:
             return tk
+        warm, hall = slot, np.sort(queue[:size])
     return math.inf
 
 

@@ -729,7 +729,8 @@ def usable_cores() -> int:
         import numba
     except ImportError:  # without numba the step is not compiled: nothing to limit
         return max(1, cores)
-    return max(1, min(cores, int(numba.config.NUMBA_NUM_THREADS)))  # numba refuses more than its pool
+    pool = int(getattr(numba.config, "NUMBA_NUM_THREADS", cores))  # numba refuses more than its pool
+    return max(1, min(cores, pool))
 
 
 class ThreadChoice:
