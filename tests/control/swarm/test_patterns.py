@@ -318,3 +318,21 @@ def test_large_builtins_fit_their_site() -> None:
         slots = s.formation.at(s.t_final)
         assert np.abs(slots).max() < s.site - 5.0  # the grid stays inside the site for the whole run
         assert max(abs(v) for v in s.region) < s.site - 5.0
+
+
+@pytest.mark.slow
+def test_swarm_1k_establishes_its_grid_near_the_lower_bound() -> None:
+    """The built-in swarm-1k as shipped: formed within 1.2 x its lower bound, no overlap, every claim passing.
+
+    With the chapter's aim, the Hungarian assignment, no minimum release and k_f = 0.05 the same file forms
+    at 1.96 x the bound (163.25 s against 83.25 s, docs/swarm-control.md section 9).
+    """
+    import formationlab as fl
+
+    scenario = fl.load_scenario("swarm-1k")
+    _, summary = fl.run_scenario(scenario)
+    assert summary["overlaps"] == 0
+    assert summary["duplicate_slots"] == 0
+    assert summary["establishment_time"] is not None
+    assert summary["establishment_ratio"] <= 1.2
+    assert all(c["passed"] for c in summary["claims"])
