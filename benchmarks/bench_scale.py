@@ -69,7 +69,7 @@ def one(n: int, steps: int, orca_steps: int, fitness_math: str = "exact") -> dic
     t0 = time.perf_counter()
     sim = Simulation(scenario, scenario.seed, t_final=t_final)
     t1 = time.perf_counter()
-    sim.reset()  # the first assignment (Hungarian at 1000, nearest at 10,000)
+    sim.reset()  # the first assignment (the files' rule: bottleneck)
     t_steps = time.perf_counter()
     times = []
     while not sim.done:
