@@ -508,6 +508,49 @@ def _auction(
     return bids
 
 
+def unmatched_roots(slot: IntArray, root: IntArray, queue: IntArray) -> int:
+    """Start a round of breadth-first matching: each unmatched robot ``i`` roots its own tree.
+
+    Writes ``root[i] = i`` and puts ``i`` in ``queue``; returns how many there are.
+    """
+    size = 0
+    for i in range(slot.shape[0]):
+        if slot[i] < 0:
+            root[i] = i
+            queue[size] = i
+            size += 1
+    return size
+
+
+def flip_paths(done: IntArray, via: IntArray, slot: IntArray, robot: IntArray) -> int:
+    """End a round: flip the augmenting path of every tree that reached an unmatched slot.
+
+    ``done[r]`` is the unmatched slot that the tree of root ``r`` reached (-1: none), ``via[j]`` the robot
+    that reached slot ``j``; the path runs back from ``done[r]`` through the robots' old slots to ``r``.
+    Returns the number of paths flipped (the matching grows by as many).
+    """
+    grown = 0
+    for r in range(done.shape[0]):
+        j = done[r]
+        if j < 0:
+            continue
+        grown += 1
+        while True:
+            u = via[j]
+            nxt = slot[u]
+            slot[u] = j
+            robot[j] = u
+            if u == r:
+                break
+            j = nxt
+    return grown
+
+
+#: The two helpers as :func:`_match_within` calls them: replaced by compiled forms before it is compiled.
+_unmatched_roots: Callable[..., int] = unmatched_roots
+_flip_paths: Callable[..., int] = flip_paths
+
+
 def _match_within(
     px: FloatArray,
     py: FloatArray,
@@ -546,12 +589,7 @@ def _match_within(
             left_n[k] = stop[k] - start[k]
         seen[:] = False
         done[:] = -1
-        size = 0
-        for i in range(m):
-            if slot[i] < 0:
-                root[i] = i
-                queue[size] = i
-                size += 1
+        size = _unmatched_roots(slot, root, queue)
         if size == 0:
             return m
         free = size
@@ -597,27 +635,13 @@ def _match_within(
                         root[w] = r
                         queue[size] = w
                         size += 1
-        grown = 0
-        for r in range(m):
-            j = done[r]
-            if j < 0:
-                continue
-            grown += 1
-            while True:
-                u = via[j]
-                nxt = slot[u]
-                slot[u] = j
-                robot[j] = u
-                if u == r:
-                    break
-                j = nxt
-        if grown == 0:
+        if _flip_paths(done, via, slot, robot) == 0:
             return m - free
 
 
 def _kernels(compiled: bool) -> tuple[Callable[..., int], Callable[..., int]]:
     """The auction and the matching kernel: compiled by numba when asked for and available."""
-    global _box_distance, _bound, _refresh
+    global _box_distance, _bound, _refresh, _unmatched_roots, _flip_paths
     if not compiled:
         return _auction, _match_within
     if not _compiled:
@@ -629,6 +653,8 @@ def _kernels(compiled: bool) -> tuple[Callable[..., int], Callable[..., int]]:
             _box_distance = numba.njit(cache=True, inline="always")(_box_distance)
             _bound = numba.njit(cache=True, inline="always")(_bound)
             _refresh = numba.njit(cache=True, inline="always")(_refresh)
+            _unmatched_roots = numba.njit(cache=True, inline="always")(unmatched_roots)
+            _flip_paths = numba.njit(cache=True, inline="always")(flip_paths)
             _compiled.extend(numba.njit(cache=True, nogil=True)(f) for f in (_auction, _match_within))
     return _compiled[0], _compiled[1]
 

@@ -11,6 +11,7 @@ every vehicle can be within ``radius`` of a distinct slot: with any heading, any
 from __future__ import annotations
 
 import math
+import types
 from collections.abc import Callable
 
 import numpy as np
@@ -20,6 +21,8 @@ from scipy.sparse.csgraph import maximum_bipartite_matching
 from scipy.spatial import cKDTree
 
 from formationlab._typing import BoolArray, FloatArray, IntArray
+from formationlab.core import assignment as _assignment
+from formationlab.core.assignment import flip_paths, unmatched_roots
 from formationlab.core.geometry import wrap_angle
 from formationlab.core.neighbours import SMALL
 from formationlab.results.trajectory import Trajectory
@@ -188,12 +191,7 @@ def _grow_matching(
     while True:
         seen[:] = False
         done[:] = -1
-        size = 0
-        for i in range(m):
-            if slot[i] < 0:
-                root[i] = i
-                queue[size] = i
-                size += 1
+        size = unmatched_roots(slot, root, queue)
         if size == 0:
             return m, 0
         free = size
@@ -217,21 +215,7 @@ def _grow_matching(
                 root[w] = r
                 queue[size] = w
                 size += 1
-        grown = 0
-        for r in range(m):
-            j = done[r]
-            if j < 0:
-                continue
-            grown += 1
-            while True:
-                u = via[j]
-                nxt = slot[u]
-                slot[u] = j
-                robot[j] = u
-                if u == r:
-                    break
-                j = nxt
-        if grown == 0:
+        if flip_paths(done, via, slot, robot) == 0:
             return m - free, size
 
 
@@ -248,7 +232,16 @@ def _matcher(compiled: bool) -> Callable[..., tuple[int, int]] | None:
         except ImportError:
             _compiled.append(None)
         else:
-            _compiled.append(numba.njit(cache=True, nogil=True)(_grow_matching))
+            from formationlab.control.swarm.kernel import cache_name
+
+            inline = numba.njit(cache=True, inline="always")
+            env = {"unmatched_roots": inline(unmatched_roots), "flip_paths": inline(flip_paths)}
+            fn = types.FunctionType(_grow_matching.__code__, {**_grow_matching.__globals__, **env})
+            # named with the digest of core/assignment.py, whose two helpers it inlines (numba's cache
+            # checks this file only)
+            _compiled.append(
+                numba.njit(cache=True, nogil=True)(cache_name(fn, "_grow_matching", _assignment))
+            )
     return _compiled[0]
 
 
