@@ -545,13 +545,20 @@ def _step(
         terms[b, 7] = math.cos(p[b, 2])
         terms[b, 8] = math.sin(p[b, 2])
     lo0, hi0, lo1, hi1 = 0.0, v_max, -gamma_max, gamma_max
-    # the draws of initial_swarm, then particle 0 of each swarm is the clipped warm start
-    k_rand = 0
-    for b in range(m):
+    g_idx = np.zeros(m, dtype=np.int64)
+    gfit = np.full(m, np.inf)
+    fb = np.empty((m, 2))
+    fb_rank = np.full(m, np.inf)
+    vmax0 = v_clamp * (hi0 - lo0)
+    vmax1 = v_clamp * (hi1 - lo1)
+    k_rand = size  # the initial swarm's draws come first; each move's follow, in minimize's order
+    # robots are independent: one robot's whole search (its 20 particles stay in cache) after another, in
+    # any order or on several threads, gives the same output; one parallel region per step
+    for b in prange(m):
+        k0 = b * n_p * 2  # the draws of initial_swarm, then particle 0 is the clipped warm start
         for q in range(n_p):
-            x[b, q, 0] = lo0 + rand[k_rand] * (hi0 - lo0)
-            x[b, q, 1] = lo1 + rand[k_rand + 1] * (hi1 - lo1)
-            k_rand += 2
+            x[b, q, 0] = lo0 + rand[k0 + 2 * q] * (hi0 - lo0)
+            x[b, q, 1] = lo1 + rand[k0 + 2 * q + 1] * (hi1 - lo1)
         x[b, 0, 0] = min(max(u_prev[b, 0], lo0), hi0)
         x[b, 0, 1] = min(max(u_prev[b, 1], lo1), hi1)
         for q in range(n_p):
@@ -560,21 +567,12 @@ def _step(
             pbest[b, q, 0] = x[b, q, 0]
             pbest[b, q, 1] = x[b, q, 1]
             pfit[b, q] = np.inf
-    g_idx = np.zeros(m, dtype=np.int64)
-    gfit = np.full(m, np.inf)
-    fb = np.empty((m, 2))
-    fb_rank = np.full(m, np.inf)
-    for b in range(m):
         fb[b, 0], fb[b, 1] = x[b, 0, 0], x[b, 0, 1]
-    vmax0 = v_clamp * (hi0 - lo0)
-    vmax1 = v_clamp * (hi1 - lo1)
-    for it in range(n_moves + 1):
-        # this move's draws follow the initial swarm's, in minimize's order: (robot, c1/c2, particle,
-        # dimension); read in place, so that no robot waits for another's copy
-        base = k_rand + it * 2 * size
-        for b in prange(m):  # robots are independent: any order, or several threads, gives the same output
-            px, py, th0, tx, ty = terms[b, 0], terms[b, 1], terms[b, 2], terms[b, 3], terms[b, 4]
-            back, lat, cs, sn = terms[b, 5], terms[b, 6], terms[b, 7], terms[b, 8]
+        px, py, th0, tx, ty = terms[b, 0], terms[b, 1], terms[b, 2], terms[b, 3], terms[b, 4]
+        back, lat, cs, sn = terms[b, 5], terms[b, 6], terms[b, 7], terms[b, 8]
+        for it in range(n_moves + 1):
+            # this move's draws: (robot, c1/c2, particle, dimension), read in place
+            base = k_rand + it * 2 * size
             k_best = 0
             k_raw = -1
             f_raw = np.inf
