@@ -114,6 +114,25 @@ def test_piped_progress_writes_nothing():
     assert buf.getvalue() == ""
 
 
+def test_a_long_piped_run_prints_a_plain_line_a_minute():
+    buf = io.StringIO()
+    bar = _ProgressBar(Console(file=buf, width=120), "swarm-10k")  # not a terminal: no bar
+    bar.start -= 130.0
+    bar.last_line -= 61.0  # a minute since the run began
+    bar(Progress(k=400, n_steps=1600, t=100.0))
+    bar(Progress(k=401, n_steps=1600, t=100.25))  # less than a minute since the last line: nothing
+    bar.last_line -= 61.0
+    bar(Progress(k=800, n_steps=1600, t=200.0))
+    bar(Progress(k=1600, n_steps=1600, t=400.0))  # the end: the summary follows, no line
+    bar.close()
+    lines = buf.getvalue().splitlines()
+    assert lines == [
+        "swarm-10k: step 400 of 1600, t = 100.0 s, 2.2 min so far",
+        "swarm-10k: step 800 of 1600, t = 200.0 s, 2.2 min so far",
+    ]
+    assert "\x1b" not in buf.getvalue()  # no terminal codes in a log
+
+
 def test_show_json_is_the_summary(tmp_path: Path, capsys):
     out_dir = tmp_path / "run"
     assert main(["run", "sl-line-2", "--t-final", "2", "--no-plots", "--out", str(out_dir)]) == 0

@@ -214,16 +214,36 @@ def _tables(summary: dict[str, Any]) -> list[Table]:
 
 
 class _ProgressBar:
-    """Callback that shows a progress bar once a run has taken more than about a second."""
+    """Callback that shows a progress bar once a run has taken more than about a second.
+
+    Where the console is not a terminal (a log file, a pipe) there is no bar; a run that takes longer
+    than :attr:`LINE_EVERY` seconds prints one plain line that often instead, so that a long run in a
+    script is not silent until its end.
+    """
+
+    #: Seconds between the plain progress lines of a console that is not a terminal.
+    LINE_EVERY = 60.0
 
     def __init__(self, console: Console, label: str) -> None:
         self.console = console
         self.label = label
         self.start = time.monotonic()
+        self.last_line = self.start
         self.bar: Progress | None = None
         self.task: Any = None
 
     def __call__(self, p: SimProgress) -> None:
+        if not self.console.is_terminal:
+            now = time.monotonic()
+            if now - self.last_line >= self.LINE_EVERY and p.k < p.n_steps:
+                self.last_line = now
+                minutes = (now - self.start) / 60.0
+                self.console.print(
+                    f"{self.label}: step {p.k} of {p.n_steps}, t = {p.t:.1f} s, {minutes:.1f} min so far",
+                    markup=False,
+                    highlight=False,
+                )
+            return
         if self.bar is None:
             if time.monotonic() - self.start < 1.0 or p.k >= p.n_steps:
                 return
@@ -234,7 +254,6 @@ class _ProgressBar:
                 TimeRemainingColumn(),
                 console=self.console,
                 transient=True,
-                disable=not self.console.is_terminal,  # piped: no bar, and no blank line where it was
             )
             self.bar.start()
             self.task = self.bar.add_task(self.label, total=p.n_steps, t=p.t)
