@@ -23,9 +23,16 @@ NOT_RUN = {
     "drive": "needs robots or an emulator (tests/robots/)",
     "robots": "serves until Ctrl-C (tests/robots/)",
 }
-#: Commands of the README that take minutes here (swarm runs of 220 s; PSO tuning at every step), that
-#: read what a command of NOT_RUN wrote, or that the next command repeats (``run fig5.8c --animate``).
-SKIPPED = {"run narrow-passage", "run fig5.3 --set tuning=literal", "show runs/sweep-sweep", "run fig5.8c"}
+#: Commands of the README that take minutes here (swarm runs of 220 s; PSO tuning at every step; 10,000
+#: vehicles for 12 minutes), that read what a command of NOT_RUN wrote, or that the next command repeats
+#: (``run fig5.8c --animate``).
+SKIPPED = {
+    "run narrow-passage",
+    "run fig5.3 --set tuning=literal",
+    "show runs/sweep-sweep",
+    "run fig5.8c",
+    "run swarm-10k --no-plots",
+}
 
 
 def _commands(page):
