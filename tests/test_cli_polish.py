@@ -90,6 +90,20 @@ def test_unknown_scheme_suggests_the_near_names(tmp_path, capsys):
     assert "did you mean wedge? " in capsys.readouterr().err
 
 
+def test_long_paths_stay_on_one_line_when_piped(tmp_path, capsys, monkeypatch):
+    """A 'wrote PATH' line and a one-line error keep a path longer than the 80 columns of a pipe whole."""
+    monkeypatch.setenv("COLUMNS", "80")
+    deep = tmp_path / ("a-folder-with-a-long-name-" * 3) / "and-a-run-named-at-length"
+    assert main(["run", "fig5.1a", "--t-final", "1", "--no-plots", "--out", str(deep)]) == 0
+    out = capsys.readouterr().out
+    assert f"wrote {deep / 'result.npz'}" in out
+    missing = deep / ("no-such-scenario-file-" * 3 + ".toml")
+    assert main(["run", str(missing)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1
+    assert str(missing) in err
+
+
 def test_bare_command_prints_usage(capsys):
     assert main([]) == 2
     err = capsys.readouterr().err

@@ -217,8 +217,10 @@ def _cmd_pso_stability(args: argparse.Namespace, out: Console) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``formationlab`` command; returns the exit code."""
-    out = Console()
-    err = Console(stderr=True)
+    # soft_wrap: a long line (a path, a one-line error) is never broken into several lines; on a pipe rich
+    # would otherwise break it at 80 columns, and a script reading "wrote PATH" or the error would see half
+    out = Console(soft_wrap=True)
+    err = Console(stderr=True, soft_wrap=True)
     argv = sys.argv[1:] if argv is None else list(argv)
     if not argv:  # a bare 'formationlab': what it can do, as argparse would print it
         print(build_parser().format_help(), end="", file=sys.stderr)
