@@ -20,7 +20,13 @@ from formationlab.control.safety.guard import Guard, GuardSettings
 from formationlab.control.swarm import fused as _fused
 from formationlab.control.swarm import kernel as _swarm_kernel
 from formationlab.control.swarm.controller import MovingFormation, SwarmController, SwarmParams
-from formationlab.control.swarm.fitness import cost_function, scalar_cost, scalar_cost_fast, step_terms
+from formationlab.control.swarm.fitness import (
+    FAST_HALF_TURN,
+    cost_function,
+    scalar_cost,
+    scalar_cost_fast,
+    step_terms,
+)
 from formationlab.core.models import unicycle_step
 from formationlab.core.shapes import Circle, Polygon
 
@@ -166,8 +172,13 @@ def test_compiled_step_equals_the_staged_step_when_aiming_at_the_intercept(math)
 
 
 @needs_numba
-def test_the_fast_math_is_the_same_in_both_backends():
-    params = SwarmParams(particles=15, iterations=6, math="fast")
+@pytest.mark.parametrize(("gamma_max", "dt"), [(0.4, 0.25), (6.0, 1.0)])
+def test_the_fast_math_is_the_same_in_both_backends(gamma_max, dt):
+    """Value for value. With 6 rad/s over 1 s most candidates turn too far for the half-turn series (up
+    to 3 rad, where it is off by 1e-2), and the compiled step recomputes them with sin and cos; without
+    that the two backends choose other commands."""
+    params = SwarmParams(particles=15, iterations=6, math="fast", gamma_max=gamma_max, dt=dt)
+    assert (gamma_max * dt / 2 >= FAST_HALF_TURN) == (gamma_max > 1.0)
     poses, slots = _crowd(9, 11, 7.0)
     for backend in ("numba", "numpy"):
         assert dataclasses.replace(params, backend=backend).math == "fast"
@@ -213,7 +224,7 @@ def test_fast_fitness_agrees_with_the_exact_one_within_the_stated_tolerance(bicy
         args = (*u[b, q], *terms[:2, b])
         assert scalar_cost(*args, *terms[2:, b], 0.25, 3.0, 1.3, bicycle) == exact[b, q]
         c0, s0 = np.cos(terms[2, b]), np.sin(terms[2, b])
-        assert scalar_cost_fast(*args, c0, s0, *terms[3:, b], 0.25, 3.0, 1.3, bicycle) == fast[b, q]
+        assert scalar_cost_fast(*args, c0, s0, *terms[3:, b], 0.25, 3.0, 1.3, bicycle, False) == fast[b, q]
 
 
 def test_the_tolerance_check_would_catch_a_wrong_fast_fitness():
@@ -379,3 +390,50 @@ def test_the_compiled_cache_name_follows_the_inlined_modules(tmp_path):
     renamed = _swarm_kernel.cache_name(_fused._step, "_step", a)
     assert renamed.__qualname__ == renamed.__name__  # numba names the cache file after the qualname
     assert renamed.__code__ is _fused._step.__code__
+
+
+@pytest.mark.parametrize(
+    ("bit_generator", "splits"),
+    [
+        (np.random.PCG64, True),
+        (np.random.PCG64DXSM, True),
+        (np.random.Philox, False),
+        (np.random.SFC64, False),
+    ],
+)
+@pytest.mark.parametrize("n", [_fused.SPLIT_FILL_FROM - 1, _fused.SPLIT_FILL_FROM, 840_001])
+def test_the_two_thread_fill_draws_what_one_call_draws(monkeypatch, bit_generator, splits, n):
+    """The split fill gives the numbers of one ``random(out=...)`` and leaves the generator in its state."""
+    started = []
+    monkeypatch.setattr(
+        _fused.threading.Thread,
+        "start",
+        lambda self, real=_fused.threading.Thread.start: (started.append(1), real(self)),
+    )
+    one, two = np.random.Generator(bit_generator(11)), np.random.Generator(bit_generator(11))
+    one.random(5)
+    two.random(5)  # a state part-way through, as in a run
+    a, b = np.empty(n), np.empty(n)
+    one.random(out=a)
+    _fused.fill_uniform(two, b, 2)
+    assert np.array_equal(a, b)
+    assert np.array_equal(one.random(7), two.random(7))  # the same state after it
+    assert one.integers(0, 2**32, 9).tolist() == two.integers(0, 2**32, 9).tolist()
+    assert bool(started) == (splits and n >= _fused.SPLIT_FILL_FROM)
+    _fused.fill_uniform(two, b, 1)  # one thread: never split
+    assert len(started) == int(splits and n >= _fused.SPLIT_FILL_FROM)
+
+
+def test_a_split_fill_off_by_one_word_would_be_caught():
+    """The check above fails if the second half starts one word late (advance by half + 1)."""
+    n = 2 * _fused.SPLIT_FILL_FROM
+    one, two = np.random.default_rng(3), np.random.default_rng(3)
+    a, b = np.empty(n), np.empty(n)
+    one.random(out=a)
+    ahead = np.random.PCG64()
+    ahead.state = two.bit_generator.state
+    ahead.advance(n // 2 + 1)
+    two.random(out=b[: n // 2])
+    np.random.Generator(ahead).random(out=b[n // 2 :])
+    assert np.array_equal(a[: n // 2], b[: n // 2])
+    assert not np.array_equal(a[n // 2 :], b[n // 2 :])

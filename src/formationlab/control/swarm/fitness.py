@@ -11,8 +11,10 @@ tests check that the two forms agree.
 from __future__ import annotations
 
 import math
+import types
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -277,12 +279,13 @@ def _angle(y: FloatArray, x: FloatArray) -> FloatArray:
 
 def _angle_scalar(y: float, x: float) -> float:
     """``atan2(y, x)`` for ``y >= 0`` from a polynomial (about 3e-16 absolute; 0 when both are 0)."""
+    # selects, not branches (each side is cheap and the data decide them at random, so a branch would be
+    # mispredicted half the time); the same operations on every path that counts
     ax = abs(x)
     swap = y > ax
-    num, den = (ax, y) if swap else (y, ax)
-    if den == 0.0:
-        return 0.0
-    z = num / den
+    num = ax if swap else y
+    den = y if swap else ax
+    z = num / den if den != 0.0 else 0.0
     big = z > _TAN_PI_8
     t = (z - 1.0) / (z + 1.0) if big else z
     base = 0.25 * math.pi if big else 0.0
@@ -294,11 +297,9 @@ def _angle_scalar(y: float, x: float) -> float:
     poly = (((_A0 + _A1 * s) + (_A2 + _A3 * s) * s2) + ((_A4 + _A5 * s) + (_A6 + _A7 * s) * s2) * s4) + (
         (_A8 + _A9 * s) + _A10 * s2) * (s4 * s4)  # fmt: skip
     a = base + (t + t * s * poly)
-    if swap:
-        a = 0.5 * math.pi - a
-    if x < 0.0:
-        a = math.pi - a
-    return a
+    a = 0.5 * math.pi - a if swap else a
+    a = math.pi - a if x < 0.0 else a
+    return a if den != 0.0 else 0.0
 
 
 def _sinc_cos(h: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -314,14 +315,25 @@ def _sinc_cos(h: FloatArray) -> tuple[FloatArray, FloatArray]:
     return sinc, cos
 
 
-def _sinc_cos_scalar(h: float) -> tuple[float, float]:
-    """``sin(h) / h`` and ``cos(h)`` of the fast fitness for one half turn (Taylor series near 0)."""
-    if abs(h) >= FAST_HALF_TURN:
-        return math.sin(h) / h, math.cos(h)
+def _sinc_cos_series(h: float) -> tuple[float, float]:
+    """The Taylor series of ``sin(h) / h`` and ``cos(h)`` that :func:`_sinc_cos_scalar` takes near 0."""
     h2 = h * h
     sinc = 1.0 - h2 * _S3 * (1.0 - h2 * _S5 * (1.0 - h2 * _S7 * (1.0 - h2 * _S9)))
     cos = 1.0 - h2 * _C2 * (1.0 - h2 * _C4 * (1.0 - h2 * _C6 * (1.0 - h2 * _C8)))
     return sinc, cos
+
+
+def _sinc_cos_scalar(h: float) -> tuple[float, float]:
+    """``sin(h) / h`` and ``cos(h)`` of the fast fitness for one half turn (Taylor series near 0)."""
+    if abs(h) >= FAST_HALF_TURN:
+        return math.sin(h) / h, math.cos(h)
+    return _sinc_cos_series(h)
+
+
+def _half_turn(v: float, gamma: float, dt: float, length: float, bicycle: bool) -> float:
+    """Half the turn of a candidate over ``dt``, never exactly 0 (the fast fitness divides by it)."""
+    h = 0.5 * ((v * math.tan(gamma) / length if bicycle else gamma) * dt)
+    return h + math.copysign(1e-300, h)
 
 
 def _cost_function_fast(
@@ -407,15 +419,17 @@ def _fast_motion(
     dt: float,
     length: float,
     bicycle: bool,
+    series: bool,
 ) -> tuple[float, float, float, float]:
     """Predicted centre ``(cx, cy)`` and final heading ``(cos, sin)`` of one candidate, the fast way.
 
     The exact arc of (2.1) over ``dt``: the chord ``v dt sin(h) / h`` along the mid-step heading, which
     is the heading ``(c0, s0)`` turned by the half turn ``h``; the final heading is turned by ``h`` again.
+    ``series``: take the Taylor series whatever ``h`` (right only while ``|h| < FAST_HALF_TURN``; the
+    compiled step then has no call in its loop over the particles, and recomputes the others).
     """
-    h = 0.5 * ((v * math.tan(gamma) / length if bicycle else gamma) * dt)
-    h = h + math.copysign(1e-300, h)
-    sinc, ch = _sinc_cos_scalar(h)
+    h = _half_turn(v, gamma, dt, length, bicycle)
+    sinc, ch = _sinc_cos_series(h) if series else _sinc_cos_scalar(h)
     sh = h * sinc
     chord = v * dt * sinc
     cm = c0 * ch - s0 * sh
@@ -438,6 +452,7 @@ def scalar_cost_fast(
     length: float,
     weight: float,
     bicycle: bool,
+    series: bool,
 ) -> float:
     """:func:`scalar_cost` with cheaper arithmetic (``swarm.math = "fast"``; docs/swarm-control.md).
 
@@ -452,7 +467,7 @@ def scalar_cost_fast(
     (tests/control/swarm/test_fused.py states the tolerance), except where the pseudo-target direction
     is exactly the zero vector.
     """
-    cx, cy, c1, s1 = _fast_motion(v, gamma, px, py, c0, s0, dt, length, bicycle)
+    cx, cy, c1, s1 = _fast_motion(v, gamma, px, py, c0, s0, dt, length, bicycle, series)
     dx = tx - cx
     dy = ty - cy
     dist = math.sqrt(dx * dx + dy * dy)
@@ -481,7 +496,7 @@ def scalar_world_fast(
     look: float,
 ) -> float:
     """:func:`scalar_world` with the rotations of :func:`scalar_cost_fast` (the fast kernel's form)."""
-    cx, cy, c1, s1 = _fast_motion(v, gamma, px, py, c0, s0, dt, length, bicycle)
+    cx, cy, c1, s1 = _fast_motion(v, gamma, px, py, c0, s0, dt, length, bicycle, False)
     near = scalar_clearance(cx, cy, site, circles, edges, reach, weight)
     return near + scalar_clearance(cx + look * c1, cy + look * s1, site, circles, edges, reach, weight)
 
@@ -531,3 +546,32 @@ def scalar_clearance(
         clear = min(clear, math.hypot(cx - (x0 + u * ex), cy - (y0 + u * ey)))
     short = max(reach - clear, 0.0)
     return weight * (short * short)
+
+
+def compile_scalars(inline: Callable[[Callable[..., Any]], Any]) -> dict[str, Callable[..., Any]]:
+    """The scalar forms as compiled kernels inline them, and the helpers they call, by name.
+
+    ``cost``, ``cost_fast``, ``world``, ``world_fast`` and each helper's own name. ``inline``: a numba
+    decorator (``numba.njit(inline="always", ...)``). Each function is compiled as a copy whose globals
+    name the compiled helpers it calls (numba resolves globals when it compiles), so the Python forms
+    stay as they are.
+    """
+    env: dict[str, Callable[..., Any]] = {}
+
+    def own(fn: Callable[..., Any]) -> Callable[..., Any]:
+        copy = types.FunctionType(fn.__code__, {**fn.__globals__, **env}, fn.__name__, fn.__defaults__)
+        env[fn.__name__] = inline(copy)
+        return env[fn.__name__]
+
+    # helpers before the functions that call them
+    for fn in (arc_chord_scalar, scalar_clearance, _sinc_cos_series, _sinc_cos_scalar, _half_turn):
+        own(fn)
+    for fn in (_angle_scalar, _fast_motion):
+        own(fn)
+    return {
+        **env,
+        "cost": own(scalar_cost),
+        "cost_fast": own(scalar_cost_fast),
+        "world": own(scalar_world),
+        "world_fast": own(scalar_world_fast),
+    }

@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 import time
-import types
 from collections.abc import Callable
 from typing import Any
 
@@ -33,19 +33,17 @@ from formationlab._typing import BoolArray, FloatArray, IntArray
 from formationlab.control.swarm import fitness as _fitness
 from formationlab.control.swarm import kernel as _kernel
 from formationlab.control.swarm.fitness import (
-    _angle_scalar,
-    _fast_motion,
-    _sinc_cos_scalar,
-    scalar_clearance,
+    FAST_HALF_TURN,
+    _half_turn,
+    compile_scalars,
     scalar_cost,
     scalar_cost_fast,
     scalar_world,
     scalar_world_fast,
 )
 from formationlab.core import models as _models
-from formationlab.core.models import arc_chord_scalar
 
-__all__ = ["PARALLEL_FROM", "FusedStep", "ThreadChoice"]
+__all__ = ["PARALLEL_FROM", "FusedStep", "ThreadChoice", "fill_uniform"]
 
 try:
     from numba import prange
@@ -480,6 +478,148 @@ def _guard_clear(
     return True
 
 
+#: Robots whose searches share one scratch in the compiled step (a block is one thread's at a time).
+SEARCH_BLOCK = 16
+
+
+def _search(
+    b: int,
+    x0: FloatArray,
+    x1: FloatArray,
+    v0: FloatArray,
+    v1: FloatArray,
+    p0: FloatArray,
+    p1: FloatArray,
+    pf: FloatArray,
+    fq: FloatArray,
+    rand: FloatArray,
+    terms: FloatArray,
+    u_prev: FloatArray,
+    fc: FloatArray,
+    ic: NDArray[np.int64],
+    box: FloatArray,
+    circles: FloatArray,
+    edges: FloatArray,
+    reach: float,
+    world: bool,
+    u_star: FloatArray,
+) -> None:
+    """Robot ``b``'s particle swarm (the operations of ``minimize``, in its order); its best in ``u_star[b]``.
+
+    ``sw`` (8, P): scratch rows for the particles' speeds and turns, their velocities, personal bests and
+    their costs, and the move's costs: one array per quantity, so that the cost loop runs on several
+    particles at once. ``rand``: the step's draws (see :func:`_step`).
+    """
+    n_p, n_moves = ic[0], ic[1]
+    bicycle, fast = ic[2] != 0, ic[3] != 0
+    dt, length, weight, w, c1, c2 = fc[0], fc[1], fc[2], fc[3], fc[4], fc[5]
+    lo0, hi0, lo1, hi1, vmax0, vmax1 = box[0], box[1], box[2], box[3], box[4], box[5]
+    m = u_prev.shape[0]
+    size = m * n_p * 2
+    k0 = b * n_p * 2  # the draws of initial_swarm, then particle 0 is the clipped warm start
+    for q in range(n_p):
+        x0[q] = lo0 + rand[k0 + 2 * q] * (hi0 - lo0)
+        x1[q] = lo1 + rand[k0 + 2 * q + 1] * (hi1 - lo1)
+    x0[0] = min(max(u_prev[b, 0], lo0), hi0)
+    x1[0] = min(max(u_prev[b, 1], lo1), hi1)
+    for q in range(n_p):
+        v0[q], v1[q] = 0.0, 0.0
+        p0[q], p1[q] = x0[q], x1[q]
+        pf[q] = np.inf
+    fb0, fb1, fb_rank = x0[0], x1[0], np.inf
+    g_idx, gfit = 0, np.inf
+    px, py, th0, tx, ty = terms[0], terms[1], terms[2], terms[3], terms[4]
+    back, lat, cs, sn = terms[5], terms[6], terms[7], terms[8]
+    for it in range(n_moves + 1):
+        if fast and not bicycle:
+            # the costs with the half-turn series whatever the turn: a loop with no call in it, which
+            # the compiler runs on several particles at once; then, if any, the few whose half turn is
+            # too wide for the series again, the way they would have been
+            n_wide = 0
+            for q in range(n_p):
+                fq[q] = _cost_fast(
+                    x0[q], x1[q], px, py, cs, sn, tx, ty, back, lat, dt, length, weight, False, True
+                )
+                n_wide += abs(_half(x0[q], x1[q], dt, length, False)) >= FAST_HALF_TURN
+            if n_wide > 0:
+                for q in range(n_p):
+                    if abs(_half(x0[q], x1[q], dt, length, False)) >= FAST_HALF_TURN:
+                        fq[q] = _cost_fast(
+                            x0[q], x1[q], px, py, cs, sn, tx, ty, back, lat, dt, length, weight, False, False
+                        )
+        k_best = 0
+        k_raw = -1
+        f_raw = np.inf
+        for q in range(n_p):
+            if fast and not bicycle:
+                f = fq[q]
+            elif fast:
+                f = _cost_fast(
+                    x0[q], x1[q], px, py, cs, sn, tx, ty, back, lat, dt, length, weight, bicycle, False
+                )
+            else:
+                f = _cost(x0[q], x1[q], px, py, th0, tx, ty, back, lat, dt, length, weight, bicycle)
+            if world:
+                if fast:
+                    f = f + _world_fast(
+                        x0[q], x1[q], px, py, cs, sn, dt, length, bicycle, fc[19], circles, edges, reach,
+                        fc[20], fc[21],
+                    )  # fmt: skip
+                else:
+                    f = f + _world(
+                        x0[q], x1[q], px, py, th0, dt, length, bicycle, fc[19], circles, edges, reach,
+                        fc[20], fc[21],
+                    )  # fmt: skip
+            if f < pf[q]:
+                pf[q] = f
+                p0[q], p1[q] = x0[q], x1[q]
+            if pf[q] < pf[k_best]:
+                k_best = q
+            if f < f_raw:  # the least cost seen, for the fallback (NaN never qualifies)
+                f_raw = f
+                k_raw = q
+        if pf[k_best] < gfit:  # strictly better only, as in minimize
+            g_idx = k_best
+            gfit = pf[k_best]
+        if not math.isfinite(gfit) and k_raw >= 0 and f_raw < fb_rank:
+            fb0, fb1, fb_rank = x0[k_raw], x1[k_raw], f_raw
+        if it == n_moves:
+            break
+        # this move's draws: (robot, c1/c2, particle, dimension), read in place; the initial swarm's
+        # draws come first
+        k1 = size + it * 2 * size + 2 * b * n_p * 2
+        k2 = k1 + n_p * 2
+        if math.isfinite(gfit):
+            g0, g1 = p0[g_idx], p1[g_idx]
+            for q in range(n_p):
+                nv = (
+                    v0[q] * w
+                    + (c1 * rand[k1 + 2 * q]) * (g0 - x0[q])
+                    + (c2 * rand[k2 + 2 * q]) * (p0[q] - x0[q])
+                )
+                nv = min(max(nv, -vmax0), vmax0)
+                v0[q] = nv
+                x0[q] = min(max(x0[q] + nv, lo0), hi0)
+            for q in range(n_p):
+                nv = (
+                    v1[q] * w
+                    + (c1 * rand[k1 + 2 * q + 1]) * (g1 - x1[q])
+                    + (c2 * rand[k2 + 2 * q + 1]) * (p1[q] - x1[q])
+                )
+                nv = min(max(nv, -vmax1), vmax1)
+                v1[q] = nv
+                x1[q] = min(max(x1[q] + nv, lo1), hi1)
+        else:  # no usable best yet: the swarm waits (velocity 0)
+            for q in range(n_p):
+                v0[q], v1[q] = 0.0, 0.0
+                x0[q] = min(max(x0[q] + 0.0, lo0), hi0)
+                x1[q] = min(max(x1[q] + 0.0, lo1), hi1)
+    if math.isfinite(gfit):
+        u_star[b, 0], u_star[b, 1] = p0[g_idx], p1[g_idx]
+    else:
+        u_star[b, 0], u_star[b, 1] = fb0, fb1
+
+
 def _step(
     p: FloatArray,
     slots_t: FloatArray,
@@ -496,7 +636,6 @@ def _step(
     reach: FloatArray,
     bounds: FloatArray,
     state: NDArray[np.int64],
-    work: FloatArray,
 ) -> tuple[Any, ...]:
     """One control step of every robot; see the module docstring. State arrays are updated in place.
 
@@ -505,16 +644,11 @@ def _step(
     the step, for ``aim = "intercept"`` (the operations of fitness.intercept_ahead, in its order).
     """
     m = p.shape[0]
-    n_p, n_moves = ic[0], ic[1]
-    bicycle, fast, world = ic[2] != 0, ic[3] != 0, ic[11] != 0
+    n_p = ic[0]
+    bicycle, world = ic[2] != 0, ic[11] != 0
     lengths, rho, solid = robot[0], robot[1], robot[2] > 0.5
     release_to, release_age, frozen_steps, stuck = state[0], state[1], state[2], state[3]
-    size = m * n_p * 2
-    x = work[:size].reshape((m, n_p, 2))
-    vel = work[size : 2 * size].reshape((m, n_p, 2))
-    pbest = work[2 * size : 3 * size].reshape((m, n_p, 2))
-    pfit = work[3 * size : 3 * size + m * n_p].reshape((m, n_p))
-    dt, length, weight, w, c1, c2, v_clamp = fc[0], fc[1], fc[2], fc[3], fc[4], fc[5], fc[6]
+    length, v_clamp = fc[1], fc[6]
     v_max, gamma_max = fc[9], fc[10]
     here = np.empty((m, 2))
     terms = np.empty((m, 9))  # px, py, th0, tx, ty, back, lat, cos th0, sin th0
@@ -545,93 +679,41 @@ def _step(
         terms[b, 7] = math.cos(p[b, 2])
         terms[b, 8] = math.sin(p[b, 2])
     lo0, hi0, lo1, hi1 = 0.0, v_max, -gamma_max, gamma_max
-    g_idx = np.zeros(m, dtype=np.int64)
-    gfit = np.full(m, np.inf)
-    fb = np.empty((m, 2))
-    fb_rank = np.full(m, np.inf)
     vmax0 = v_clamp * (hi0 - lo0)
     vmax1 = v_clamp * (hi1 - lo1)
-    k_rand = size  # the initial swarm's draws come first; each move's follow, in minimize's order
-    # robots are independent: one robot's whole search (its 20 particles stay in cache) after another, in
-    # any order or on several threads, gives the same output; one parallel region per step
-    for b in prange(m):
-        k0 = b * n_p * 2  # the draws of initial_swarm, then particle 0 is the clipped warm start
-        for q in range(n_p):
-            x[b, q, 0] = lo0 + rand[k0 + 2 * q] * (hi0 - lo0)
-            x[b, q, 1] = lo1 + rand[k0 + 2 * q + 1] * (hi1 - lo1)
-        x[b, 0, 0] = min(max(u_prev[b, 0], lo0), hi0)
-        x[b, 0, 1] = min(max(u_prev[b, 1], lo1), hi1)
-        for q in range(n_p):
-            vel[b, q, 0] = 0.0
-            vel[b, q, 1] = 0.0
-            pbest[b, q, 0] = x[b, q, 0]
-            pbest[b, q, 1] = x[b, q, 1]
-            pfit[b, q] = np.inf
-        fb[b, 0], fb[b, 1] = x[b, 0, 0], x[b, 0, 1]
-        px, py, th0, tx, ty = terms[b, 0], terms[b, 1], terms[b, 2], terms[b, 3], terms[b, 4]
-        back, lat, cs, sn = terms[b, 5], terms[b, 6], terms[b, 7], terms[b, 8]
-        for it in range(n_moves + 1):
-            # this move's draws: (robot, c1/c2, particle, dimension), read in place
-            base = k_rand + it * 2 * size
-            k_best = 0
-            k_raw = -1
-            f_raw = np.inf
-            for q in range(n_p):
-                v, gm = x[b, q, 0], x[b, q, 1]
-                if fast:
-                    f = _cost_fast(v, gm, px, py, cs, sn, tx, ty, back, lat, dt, length, weight, bicycle)
-                else:
-                    f = _cost(v, gm, px, py, th0, tx, ty, back, lat, dt, length, weight, bicycle)
-                if world:
-                    if fast:
-                        f = f + _world_fast(
-                            v, gm, px, py, cs, sn, dt, length, bicycle, fc[19], circles, edges, reach[b],
-                            fc[20], fc[21],
-                        )  # fmt: skip
-                    else:
-                        f = f + _world(
-                            v, gm, px, py, th0, dt, length, bicycle, fc[19], circles, edges, reach[b],
-                            fc[20], fc[21],
-                        )  # fmt: skip
-                if f < pfit[b, q]:
-                    pfit[b, q] = f
-                    pbest[b, q, 0] = v
-                    pbest[b, q, 1] = gm
-                if pfit[b, q] < pfit[b, k_best]:
-                    k_best = q
-                if f < f_raw:  # the least cost seen, for the fallback (NaN never qualifies)
-                    f_raw = f
-                    k_raw = q
-            if pfit[b, k_best] < gfit[b]:  # strictly better only, as in minimize
-                g_idx[b] = k_best
-                gfit[b] = pfit[b, k_best]
-            if not math.isfinite(gfit[b]) and k_raw >= 0 and f_raw < fb_rank[b]:
-                fb[b, 0], fb[b, 1], fb_rank[b] = x[b, k_raw, 0], x[b, k_raw, 1], f_raw
-            if it == n_moves:
-                continue
-            usable = math.isfinite(gfit[b])  # else no usable best yet: the swarm waits (velocity 0)
-            gi = g_idx[b]
-            for d in range(2):
-                g = pbest[b, gi, d]
-                vm = vmax0 if d == 0 else vmax1
-                lo_d = lo0 if d == 0 else lo1
-                hi_d = hi0 if d == 0 else hi1
-                for q in range(n_p):
-                    nv = 0.0
-                    if usable:
-                        c1r = c1 * rand[base + (2 * b * n_p + q) * 2 + d]
-                        c2r = c2 * rand[base + ((2 * b + 1) * n_p + q) * 2 + d]
-                        nv = vel[b, q, d] * w + c1r * (g - x[b, q, d]) + c2r * (pbest[b, q, d] - x[b, q, d])
-                        nv = min(max(nv, -vm), vm)
-                    vel[b, q, d] = nv
-                    x[b, q, d] = min(max(x[b, q, d] + nv, lo_d), hi_d)
+    box = np.array([lo0, hi0, lo1, hi1, vmax0, vmax1])
     u_star = np.empty((m, 2))
+    # robots are independent: one robot's whole search after another, in any order or on several
+    # threads, gives the same output; one parallel region per step, one scratch per block of robots
+    n_blocks = (m + SEARCH_BLOCK - 1) // SEARCH_BLOCK
+    for k in prange(n_blocks):
+        x0, x1, v0, v1 = np.empty(n_p), np.empty(n_p), np.empty(n_p), np.empty(n_p)
+        p0, p1, pf, fq = np.empty(n_p), np.empty(n_p), np.empty(n_p), np.empty(n_p)
+        for b in range(k * SEARCH_BLOCK, min(m, (k + 1) * SEARCH_BLOCK)):
+            _search(
+                b,
+                x0,
+                x1,
+                v0,
+                v1,
+                p0,
+                p1,
+                pf,
+                fq,
+                rand,
+                terms[b],
+                u_prev,
+                fc,
+                ic,
+                box,
+                circles,
+                edges,
+                reach[b],
+                world,
+                u_star,
+            )
     nominal = np.empty((m, 2))
     for b in range(m):
-        if math.isfinite(gfit[b]):
-            u_star[b, 0], u_star[b, 1] = pbest[b, g_idx[b], 0], pbest[b, g_idx[b], 1]
-        else:
-            u_star[b, 0], u_star[b, 1] = fb[b, 0], fb[b, 1]
         nominal[b, 0] = u_star[b, 0]
         nominal[b, 1] = u_star[b, 0] * math.tan(u_star[b, 1]) / length if bicycle else u_star[b, 1]
     # the chapter's freeze and release (4.11)-(4.16)
@@ -673,11 +755,12 @@ _cost: Callable[..., float] = scalar_cost
 _cost_fast: Callable[..., float] = scalar_cost_fast
 _world: Callable[..., float] = scalar_world
 _world_fast: Callable[..., float] = scalar_world_fast
+_half: Callable[..., float] = _half_turn
 
 
 def _compile(parallel: bool) -> Callable[..., Any]:
     """The compiled step, one thread or several (each cached on disk under its own name)."""
-    global _cost, _cost_fast, _world, _world_fast
+    global _cost, _cost_fast, _world, _world_fast, _half
     if parallel in _compiled:
         return _compiled[parallel]
     import numba
@@ -685,27 +768,11 @@ def _compile(parallel: bool) -> Callable[..., Any]:
     jit = numba.njit(cache=True, error_model="numpy")
     inline = numba.njit(cache=True, inline="always", error_model="numpy")
     if _cost is scalar_cost:
-        arc = inline(arc_chord_scalar)
-        clear = inline(scalar_clearance)
-        env = {
-            "arc_chord_scalar": arc,
-            "scalar_clearance": clear,
-            "_sinc_cos_scalar": inline(_sinc_cos_scalar),
-            "_angle_scalar": inline(_angle_scalar),
-        }
-
-        env["_fast_motion"] = inline(
-            types.FunctionType(_fast_motion.__code__, {**_fast_motion.__globals__, **env}, "_fast_motion")
-        )
-
-        def own(fn: Callable[..., Any], name: str) -> Callable[..., Any]:
-            # a copy with the compiled helpers as its globals, so that the Python form stays as it is
-            return inline(types.FunctionType(fn.__code__, {**fn.__globals__, **env}, name))
-
-        _cost = own(scalar_cost, "_cost")
-        _cost_fast = own(scalar_cost_fast, "_cost_fast")
-        _world = own(scalar_world, "_world")
-        _world_fast = own(scalar_world_fast, "_world_fast")
+        compiled = compile_scalars(inline)
+        _cost, _cost_fast = compiled["cost"], compiled["cost_fast"]
+        _world, _world_fast = compiled["world"], compiled["world_fast"]
+        _half = compiled["_half_turn"]
+        globals()["_search"] = inline(_search)  # inlined: the step's disk cache follows the fitness
         for name in ("_wrap", "_grid_pairs", "_has", "_strong_groups"):
             globals()[name] = jit(globals()[name])
         for name in ("_blocking", "_freeze", "_swaps", "_guard_clear"):
@@ -715,6 +782,36 @@ def _compile(parallel: bool) -> Callable[..., Any]:
     fn = _kernel.cache_name(_step, "_step_parallel" if parallel else "_step", _fitness, _models)
     _compiled[parallel] = numba.njit(cache=True, nogil=True, parallel=parallel, error_model="numpy")(fn)
     return _compiled[parallel]
+
+
+#: From this many draws on, :func:`fill_uniform` fills the two halves of the buffer on two threads.
+SPLIT_FILL_FROM = 200_000
+
+
+def fill_uniform(rng: np.random.Generator, out: FloatArray, threads: int) -> None:
+    """``rng.random(out=out)``: the same numbers and the same final state, on two threads where it pays.
+
+    numpy draws one 64-bit word per double, so the second half is the sequence of a copy of the bit
+    generator advanced by the first half's length; filling both halves at once (numpy releases the GIL
+    while it fills) and then taking the copy's state leaves ``rng`` as one call would. Only the PCG
+    generators split (one ``advance`` step is one word; Philox buffers four words a block), only with
+    ``threads > 1`` and from :data:`SPLIT_FILL_FROM` draws on; otherwise it is the one call.
+    """
+    n = out.shape[0]
+    bg = rng.bit_generator
+    if threads < 2 or n < SPLIT_FILL_FROM or not isinstance(bg, np.random.PCG64 | np.random.PCG64DXSM):
+        rng.random(out=out)
+        return
+    half = n // 2
+    ahead = type(bg)()
+    ahead.state = bg.state
+    ahead.advance(half)
+    other = np.random.Generator(ahead)
+    second = threading.Thread(target=other.random, kwargs={"out": out[half:]})
+    second.start()
+    rng.random(out=out[:half])
+    second.join()
+    bg.state = ahead.state
 
 
 def usable_cores() -> int:
@@ -822,7 +919,6 @@ class FusedStep:
         #: stuck, and whether each robot was held and released in the last step
         self.state = np.zeros((6, m), dtype=np.int64)
         self.state[0] = -1
-        self.work = np.empty(3 * m * n_p * 2 + m * n_p)  # positions, velocities, bests, costs
         self.choice = ThreadChoice()
         self.cores = usable_cores()
         # every draw of a step, refilled from the generator each step (what minimize would draw)
@@ -854,7 +950,7 @@ class FusedStep:
 
             numba.set_num_threads(threads)
         start = time.perf_counter() if live else 0.0
-        rng.random(out=self.rand)
+        fill_uniform(rng, self.rand, threads)
         out = kernel(
             poses,
             slots_t,
@@ -871,7 +967,6 @@ class FusedStep:
             self.reach,
             self.bounds,
             self.state,
-            self.work,
         )
         if live:
             self.choice.record(threads, time.perf_counter() - start)

@@ -31,17 +31,13 @@ from formationlab._typing import FloatArray, RngLike
 from formationlab.control.swarm import fitness as _fitness
 from formationlab.control.swarm.fitness import (
     World,
-    _angle_scalar,
-    _fast_motion,
-    _sinc_cos_scalar,
-    scalar_clearance,
+    compile_scalars,
     scalar_cost,
     scalar_cost_fast,
     scalar_world,
     scalar_world_fast,
 )
 from formationlab.core import models as _models
-from formationlab.core.models import arc_chord_scalar
 from formationlab.optim.pso import _Streams, initial_swarm, moves_per_chunk
 
 __all__ = ["available", "swarm_pso"]
@@ -135,7 +131,21 @@ def _pso_iterations(
             for p in range(n_p):
                 if fast:
                     f = _scalar_cost_fast(
-                        x[b, p, 0], x[b, p, 1], px, py, cs, sn, tx, ty, back, lat, dt, length, weight, bicycle
+                        x[b, p, 0],
+                        x[b, p, 1],
+                        px,
+                        py,
+                        cs,
+                        sn,
+                        tx,
+                        ty,
+                        back,
+                        lat,
+                        dt,
+                        length,
+                        weight,
+                        bicycle,
+                        False,
                     )
                 else:
                     f = _scalar_cost(
@@ -230,39 +240,9 @@ def _kernel(parallel: bool) -> Callable[..., None]:
         import numba
 
         if _scalar_cost is scalar_cost:
-            # the fitness, with the arc it calls compiled too (numba resolves globals at compile time);
-            # copies of the functions with their own globals, so the Python forms stay as they are
-            arc = numba.njit(cache=True, inline="always")(arc_chord_scalar)
-            cost = types.FunctionType(
-                scalar_cost.__code__, {**scalar_cost.__globals__, "arc_chord_scalar": arc}, "_scalar_cost"
-            )
-            _scalar_cost = numba.njit(cache=True, inline="always")(cost)
-            clear = numba.njit(cache=True, inline="always")(scalar_clearance)
-            near = types.FunctionType(
-                scalar_world.__code__,
-                {**scalar_world.__globals__, "arc_chord_scalar": arc, "scalar_clearance": clear},
-                "_scalar_world",
-            )
-            _scalar_world = numba.njit(cache=True, inline="always")(near)
-            env = {
-                "arc_chord_scalar": arc,
-                "scalar_clearance": clear,
-                "_sinc_cos_scalar": numba.njit(cache=True, inline="always")(_sinc_cos_scalar),
-                "_angle_scalar": numba.njit(cache=True, inline="always")(_angle_scalar),
-            }
-            env["_fast_motion"] = numba.njit(cache=True, inline="always")(
-                types.FunctionType(_fast_motion.__code__, {**_fast_motion.__globals__, **env}, "_fast_motion")
-            )
-            _scalar_cost_fast = numba.njit(cache=True, inline="always")(
-                types.FunctionType(
-                    scalar_cost_fast.__code__, {**scalar_cost_fast.__globals__, **env}, "_scalar_cost_fast"
-                )
-            )
-            _scalar_world_fast = numba.njit(cache=True, inline="always")(
-                types.FunctionType(
-                    scalar_world_fast.__code__, {**scalar_world_fast.__globals__, **env}, "_scalar_world_fast"
-                )
-            )
+            compiled = compile_scalars(numba.njit(cache=True, inline="always"))
+            _scalar_cost, _scalar_world = compiled["cost"], compiled["world"]
+            _scalar_cost_fast, _scalar_world_fast = compiled["cost_fast"], compiled["world_fast"]
 
         # a name of its own for each form, so that numba's disk cache keeps the two apart, and with the
         # inlined modules' digest
