@@ -4,8 +4,10 @@ For each built-in (``swarm-1k``, ``swarm-10k``) a short run is split into its pa
 process: building the run (start poses), the simulation loop (``Simulation.run``: the first assignment,
 the steps, the result), and judging it (summary metrics and claims, ``judge``). Printed: the time per
 step and per robot-step (the median step), the median ORCA step (pyrvo, RVO2) over the same start positions
-timed in the same run as the anchor, the ratio of the two, the whole run over its loop, and the
-process's peak resident memory.
+and first slots as the anchor, one ORCA step timed just before each of ours (a machine whose speed drifts
+then slows both alike), the ratio of the two, the same ratio against ORCA steps run one after another
+at the end (ORCA's data then stay in the caches between its steps: a faster anchor), the whole run over
+its loop, and the process's peak resident memory.
 
     python benchmarks/bench_scale.py [--steps 20] [--sizes 1000 10000] [--orca-steps 20]
 
@@ -24,34 +26,39 @@ import time
 import numpy as np
 
 import formationlab as fl
+from formationlab.control.swarm.controller import SwarmController
 from formationlab.experiments.runner import judge
 from formationlab.sim.simulation import Simulation
 
 NAMES = {1000: "swarm-1k", 10_000: "swarm-10k"}
 
 
-def _orca_step_time(xy: np.ndarray, goal: np.ndarray, steps: int, dt: float) -> float:
-    """Median seconds of an ORCA step: preferred velocities towards the goals, one ``do_step``, positions."""
-    import pyrvo
+class _Orca:
+    """ORCA (pyrvo, RVO2) over the same start positions, driving each agent to its first slot at 2 m/s."""
 
-    sim = pyrvo.RVOSimulator()
-    sim.set_time_step(dt)
-    radius = 0.5 * float(np.hypot(3.0, 2.0))
-    for x, y in xy:
-        sim.add_agent((float(x), float(y)), 15.0, 10, 5.0, 5.0, radius, 2.0, (0.0, 0.0))
-    n = xy.shape[0]
-    times = []
-    for _ in range(steps):
+    def __init__(self, xy: np.ndarray, goal: np.ndarray, dt: float) -> None:
+        import pyrvo
+
+        self.sim = pyrvo.RVOSimulator()
+        self.sim.set_time_step(dt)
+        radius = 0.5 * float(np.hypot(3.0, 2.0))
+        for x, y in xy:
+            self.sim.add_agent((float(x), float(y)), 15.0, 10, 5.0, 5.0, radius, 2.0, (0.0, 0.0))
+        self.goal = goal
+        self.n = xy.shape[0]
+
+    def step(self) -> float:
+        """Seconds of one ORCA step: preferred velocities towards the goals, ``do_step``, positions."""
         start = time.perf_counter()
-        pos = np.array([sim.get_agent_position(i).to_tuple() for i in range(n)])
-        d = goal - pos
+        sim = self.sim
+        pos = np.array([sim.get_agent_position(i).to_tuple() for i in range(self.n)])
+        d = self.goal - pos
         norm = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)
         pref = d * (np.minimum(2.0, norm) / norm)[:, None]
-        for i in range(n):
+        for i in range(self.n):
             sim.set_agent_pref_velocity(i, (float(pref[i, 0]), float(pref[i, 1])))
         sim.do_step()
-        times.append(time.perf_counter() - start)
-    return float(np.median(times))
+        return time.perf_counter() - start
 
 
 def one(n: int, steps: int, orca_steps: int, fitness_math: str = "exact") -> dict[str, float]:
@@ -71,8 +78,17 @@ def one(n: int, steps: int, orca_steps: int, fitness_math: str = "exact") -> dic
     t1 = time.perf_counter()
     sim.reset()  # the first assignment (the files' rule: bottleneck)
     t_steps = time.perf_counter()
-    times = []
+    ctrl = sim.controller
+    assert isinstance(ctrl, SwarmController)
+    goal = ctrl.formation.at(0.0)[ctrl.slot_of]
+    t_orca = time.perf_counter()
+    anchor = _Orca(sim.poses[:, :2], goal, scenario.dt)  # built outside the timed loop
+    t_orca = time.perf_counter() - t_orca
+    times: list[float] = []
+    orca_times: list[float] = []
     while not sim.done:
+        if len(orca_times) < orca_steps:  # one ORCA step before each of ours: the same machine state
+            orca_times.append(anchor.step())
         t_one = time.perf_counter()
         sim.step()
         times.append(time.perf_counter() - t_one)
@@ -80,11 +96,13 @@ def one(n: int, steps: int, orca_steps: int, fitness_math: str = "exact") -> dic
     t2 = time.perf_counter()
     summary = judge(scenario, result, t_final=t_final)
     t3 = time.perf_counter()
-    start = result.poses[0, :, :2]
-    goal = result["slots"][0]
-    orca = _orca_step_time(start, goal, orca_steps, scenario.dt)
-    loop = t2 - t1
+    aside = t_orca + sum(orca_times)  # the anchor's time, not the run's
+    loop = t2 - t1 - aside
+    # and ORCA steps in a row, after the run: its data stay in the caches between its steps, which the
+    # interleaved steps do not allow it (both figures are printed)
+    alone = float(np.median([anchor.step() for _ in range(orca_steps)]))
     step = float(np.median(times))  # the median step, as for ORCA: robust to a machine that drifts
+    orca = float(np.median(orca_times))
     return {
         "n": n,
         "steps": steps,
@@ -96,8 +114,10 @@ def one(n: int, steps: int, orca_steps: int, fitness_math: str = "exact") -> dic
         "us_per_robot_step": 1e6 * step / n,
         "orca_step_ms": 1e3 * orca,
         "step_over_orca": step / orca,
-        "whole_over_loop": (t3 - t0) / loop,
-        "run_and_judge_over_loop": (t3 - t1) / loop,
+        "orca_alone_ms": 1e3 * alone,
+        "step_over_orca_alone": step / alone,
+        "whole_over_loop": (t3 - t0 - aside) / loop,
+        "run_and_judge_over_loop": (t3 - t1 - aside) / loop,
         "overlaps": float(summary["overlaps"]),
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
     }
@@ -106,7 +126,9 @@ def one(n: int, steps: int, orca_steps: int, fitness_math: str = "exact") -> dic
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=20, help="simulated steps per size")
-    ap.add_argument("--orca-steps", type=int, default=20, help="ORCA steps (the best one counts)")
+    ap.add_argument(
+        "--orca-steps", type=int, default=20, help="ORCA steps, one before each of the first steps (median)"
+    )
     ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10_000], choices=sorted(NAMES))
     ap.add_argument("--math", choices=("exact", "fast"), default="exact", help="swarm.math of the runs")
     ap.add_argument("--one", type=int, default=0, help=argparse.SUPPRESS)
