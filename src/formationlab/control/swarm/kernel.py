@@ -129,32 +129,17 @@ def _pso_iterations(
             k_raw = -1
             f_raw = np.inf
             for p in range(n_p):
+                v, gm = x[b, p, 0], x[b, p, 1]
                 if fast:
                     f = _scalar_cost_fast(
-                        x[b, p, 0],
-                        x[b, p, 1],
-                        px,
-                        py,
-                        cs,
-                        sn,
-                        tx,
-                        ty,
-                        back,
-                        lat,
-                        dt,
-                        length,
-                        weight,
-                        bicycle,
-                        False,
+                        v, gm, px, py, cs, sn, tx, ty, back, lat, dt, length, weight, bicycle, False
                     )
                 else:
-                    f = _scalar_cost(
-                        x[b, p, 0], x[b, p, 1], px, py, th0, tx, ty, back, lat, dt, length, weight, bicycle
-                    )
+                    f = _scalar_cost(v, gm, px, py, th0, tx, ty, back, lat, dt, length, weight, bicycle)
                 if world and fast:
                     f = f + _scalar_world_fast(
-                        x[b, p, 0],
-                        x[b, p, 1],
+                        v,
+                        gm,
                         px,
                         py,
                         cs,
@@ -171,8 +156,8 @@ def _pso_iterations(
                     )
                 elif world:
                     f = f + _scalar_world(
-                        x[b, p, 0],
-                        x[b, p, 1],
+                        v,
+                        gm,
                         px,
                         py,
                         th0,
