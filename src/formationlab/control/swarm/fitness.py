@@ -564,9 +564,16 @@ def compile_scalars(inline: Callable[[Callable[..., Any]], Any]) -> dict[str, Ca
         return env[fn.__name__]
 
     # helpers before the functions that call them
-    for fn in (arc_chord_scalar, scalar_clearance, _sinc_cos_series, _sinc_cos_scalar, _half_turn):
-        own(fn)
-    for fn in (_angle_scalar, _fast_motion):
+    helpers: tuple[Callable[..., Any], ...] = (
+        arc_chord_scalar,
+        scalar_clearance,
+        _sinc_cos_series,
+        _sinc_cos_scalar,
+        _half_turn,
+        _angle_scalar,
+        _fast_motion,
+    )
+    for fn in helpers:
         own(fn)
     return {
         **env,
