@@ -506,9 +506,9 @@ def _search(
 ) -> None:
     """Robot ``b``'s particle swarm (the operations of ``minimize``, in its order); its best in ``u_star[b]``.
 
-    ``sw`` (8, P): scratch rows for the particles' speeds and turns, their velocities, personal bests and
-    their costs, and the move's costs: one array per quantity, so that the cost loop runs on several
-    particles at once. ``rand``: the step's draws (see :func:`_step`).
+    ``x0 x1 v0 v1 p0 p1 pf fq`` (P,): scratch for the particles' speeds and turns, their velocities,
+    personal bests and the bests' costs, and the move's costs: one array per quantity, so that the cost
+    loop runs on several particles at once. ``rand``: the step's draws (see :func:`_step`).
     """
     n_p, n_moves = ic[0], ic[1]
     bicycle, fast = ic[2] != 0, ic[3] != 0
