@@ -482,6 +482,33 @@ def _guard_clear(
 SEARCH_BLOCK = 16
 
 
+def _move(
+    x: FloatArray,
+    v: FloatArray,
+    pbest: FloatArray,
+    g: float,
+    rand: FloatArray,
+    k1: int,
+    k2: int,
+    w: float,
+    c1: float,
+    c2: float,
+    vmax: float,
+    lo: float,
+    hi: float,
+) -> None:
+    """One dimension of a move (3.1)-(3.2) of every particle of a swarm, in place.
+
+    Its c1 and c2 draws are every other number from ``rand[k1]`` and ``rand[k2]`` (a move's draws lie
+    as (particle, dimension) in a row).
+    """
+    for q in range(x.shape[0]):
+        nv = v[q] * w + (c1 * rand[k1 + 2 * q]) * (g - x[q]) + (c2 * rand[k2 + 2 * q]) * (pbest[q] - x[q])
+        nv = min(max(nv, -vmax), vmax)
+        v[q] = nv
+        x[q] = min(max(x[q] + nv, lo), hi)
+
+
 def _search(
     b: int,
     x0: FloatArray,
@@ -590,25 +617,8 @@ def _search(
         k1 = size + it * 2 * size + 2 * b * n_p * 2
         k2 = k1 + n_p * 2
         if math.isfinite(gfit):
-            g0, g1 = p0[g_idx], p1[g_idx]
-            for q in range(n_p):
-                nv = (
-                    v0[q] * w
-                    + (c1 * rand[k1 + 2 * q]) * (g0 - x0[q])
-                    + (c2 * rand[k2 + 2 * q]) * (p0[q] - x0[q])
-                )
-                nv = min(max(nv, -vmax0), vmax0)
-                v0[q] = nv
-                x0[q] = min(max(x0[q] + nv, lo0), hi0)
-            for q in range(n_p):
-                nv = (
-                    v1[q] * w
-                    + (c1 * rand[k1 + 2 * q + 1]) * (g1 - x1[q])
-                    + (c2 * rand[k2 + 2 * q + 1]) * (p1[q] - x1[q])
-                )
-                nv = min(max(nv, -vmax1), vmax1)
-                v1[q] = nv
-                x1[q] = min(max(x1[q] + nv, lo1), hi1)
+            _move(x0, v0, p0, p0[g_idx], rand, k1, k2, w, c1, c2, vmax0, lo0, hi0)
+            _move(x1, v1, p1, p1[g_idx], rand, k1 + 1, k2 + 1, w, c1, c2, vmax1, lo1, hi1)
         else:  # no usable best yet: the swarm waits (velocity 0)
             for q in range(n_p):
                 v0[q], v1[q] = 0.0, 0.0
@@ -772,6 +782,7 @@ def _compile(parallel: bool) -> Callable[..., Any]:
         _cost, _cost_fast = compiled["cost"], compiled["cost_fast"]
         _world, _world_fast = compiled["world"], compiled["world_fast"]
         _half = compiled["_half_turn"]
+        globals()["_move"] = inline(_move)
         globals()["_search"] = inline(_search)  # inlined: the step's disk cache follows the fitness
         for name in ("_wrap", "_grid_pairs", "_has", "_strong_groups"):
             globals()[name] = jit(globals()[name])
