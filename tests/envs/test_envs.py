@@ -66,3 +66,36 @@ def test_overlaps_and_guard_are_counted():
 def test_robot_must_be_driven_by_the_controller():
     with pytest.raises(ValueError, match="robot = 0"):
         FormationEnv("fig5.1a", robot=0)  # the leader-follower leader follows its path
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_registered_env_is_made_by_id_and_passes_the_checker():
+    import formationlab.envs
+
+    env = gymnasium.make(formationlab.envs.ENV_ID, scenario="fig5.1a", t_final=2.0)
+    assert env.spec is not None and env.spec.id == "formationlab/Formation-v0"
+    assert isinstance(env.unwrapped, FormationEnv) and env.unwrapped.robot == 1
+    assert env.unwrapped.core.scenario.name == "fig5.1a"
+    check_env(env, skip_render_check=True)  # through gymnasium's wrappers
+    check_env(env.unwrapped, skip_render_check=True)
+    obs, _ = env.reset(seed=3)
+    direct = FormationEnv("fig5.1a", t_final=2.0)
+    np.testing.assert_array_equal(obs, direct.reset(seed=3)[0])  # the same env as the class gives
+    assert formationlab.envs.register()  # a second registration is harmless
+
+
+def test_gymnasium_make_imports_the_package_itself():
+    """Without importing formationlab first, ``module:id`` registers and makes the env (a fresh process)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, gymnasium\n"
+        "assert 'formationlab' not in sys.modules\n"
+        "env = gymnasium.make('formationlab.envs:formationlab/Formation-v0', scenario='fig5.8a', t_final=1.0)\n"
+        "obs, _ = env.reset(seed=1)\n"
+        "print(type(env.unwrapped).__name__, obs.shape)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "FormationEnv (12,)"

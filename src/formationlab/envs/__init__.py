@@ -11,11 +11,30 @@ its slot in its own frame ``(dx, dy, dtheta)``, then ``(dx, dy, dtheta)`` of its
 (zeros where there are fewer). Action: ``(v, omega)`` within the scenario's bounds. Reward:
 ``-(formation_error + overlap_weight * overlaps + guard_weight * guard)``, each term named in
 ``info["reward_terms"]``.
+
+Importing this package registers :class:`FormationEnv` with Gymnasium (when it is installed) as
+:data:`ENV_ID`, so ``gymnasium.make("formationlab/Formation-v0", scenario="fig5.1a")`` works after
+``import formationlab.envs``; ``gymnasium.make("formationlab.envs:formationlab/Formation-v0")`` imports
+it first. (Gymnasium 1.x loads no plugin entry points, so there is no registration without an import.)
 """
 
 from formationlab.envs.core import FormationCore, RewardWeights
 
-__all__ = ["FormationCore", "FormationEnv", "FormationParallelEnv", "RewardWeights"]
+__all__ = ["ENV_ID", "FormationCore", "FormationEnv", "FormationParallelEnv", "RewardWeights", "register"]
+
+#: The Gymnasium id of :class:`FormationEnv`; its keyword arguments are ``gymnasium.make``'s.
+ENV_ID = "formationlab/Formation-v0"
+
+
+def register() -> bool:
+    """Register :data:`ENV_ID` with Gymnasium once; False when gymnasium is not installed."""
+    try:
+        import gymnasium
+    except ImportError:
+        return False
+    if ENV_ID not in gymnasium.registry:
+        gymnasium.register(id=ENV_ID, entry_point="formationlab.envs.gym:FormationEnv")
+    return True
 
 
 def __getattr__(name: str) -> object:
@@ -29,3 +48,6 @@ def __getattr__(name: str) -> object:
 
         return FormationParallelEnv
     raise AttributeError(name)
+
+
+register()
