@@ -11,7 +11,7 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, ProgressColumn, TextColumn
 from rich.text import Text
 
-from formationlab.cli._common import _arg, _folder, _positive_int
+from formationlab.cli._common import _arg, _folder, _positive_int, _user_input
 from formationlab.experiments.rundir import check_folder
 
 
@@ -91,10 +91,11 @@ def _show_sweep(run_dir: FsPath, out: Console, *, as_json: bool = False) -> bool
         return False
     from formationlab.experiments.sweep import format_sweep, read_sweep
 
-    if as_json:
+    with _user_input():  # a tampered sweep.json or row: one line naming the file
         record, rows = read_sweep(run_dir)
+    if as_json:
         print(json.dumps({"sweep": record, "rows": rows}, indent=2, default=str))
         return True
-    for line in format_sweep(*read_sweep(run_dir), width=min(out.width, 120)):
+    for line in format_sweep(record, rows, width=min(out.width, 120)):
         out.print(line, markup=False, highlight=False, overflow="ignore", crop=False)
     return True

@@ -34,7 +34,7 @@ import numpy as np
 from formationlab.experiments.provenance import MAX_SEED, canonical, default_folder, run_key
 from formationlab.experiments.rundir import write_run
 from formationlab.experiments.runner import run_scenario
-from formationlab.results.io import atomic_write, write_json
+from formationlab.results.io import RunFileError, atomic_write, write_json
 from formationlab.results.trajectory import Trajectory
 from formationlab.scenarios import (
     AnyScenario,
@@ -531,7 +531,33 @@ def _prepare(out_dir: FsPath, record: dict[str, Any], spec_text: str | None, for
             atomic_write(out_dir / "sweep.toml", lambda tmp: _write_text(tmp, saved))
 
 
-def _finished(out_dir: FsPath, keys: Sequence[str]) -> dict[str, dict[str, Any]]:
+def _row_problem(row: Any) -> str | None:
+    """What is wrong with a row read back from ``rows/KEY.json`` (None: nothing)."""
+    if not isinstance(row, dict):
+        return f"{_short(row)}: expected a JSON object (one row of the table)"
+    if not isinstance(row.get("folder"), str):
+        return f"folder = {_short(row.get('folder'))}: expected the run folder's path (text)"
+    for k, v in row.items():
+        if not (isinstance(v, str | int | float | bool) or v is None):
+            return f"{k} = {_short(v)}: expected a number, text, true/false or null"
+    for k in ("claims_passed", "claims_total"):
+        v = row.get(k, 0)
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            return f"{k} = {_short(v)}: expected an integer >= 0"
+    return None
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _finished(out_dir: FsPath, keys: Sequence[str], *, strict: bool = False) -> dict[str, dict[str, Any]]:
+    """The rows of the finished runs among ``keys``, by key.
+
+    A row that cannot be read, or is not a row, is a run to redo; with ``strict`` (reading a sweep
+    folder to show it) it is a RunFileError naming the file instead.
+    """
     rows: dict[str, dict[str, Any]] = {}
     wanted = set(keys)
     for entry in (out_dir / ROWS).glob("*.json"):
@@ -539,11 +565,42 @@ def _finished(out_dir: FsPath, keys: Sequence[str]) -> dict[str, dict[str, Any]]
             continue
         try:
             row = json.loads(entry.read_text(encoding="utf-8"))
-        except (OSError, ValueError):
+        except (OSError, ValueError, RecursionError) as exc:
+            if strict:
+                raise RunFileError(f"{entry}: not a row written by 'formationlab sweep' ({exc})") from None
             continue  # redone
-        if isinstance(row, dict) and (out_dir / str(row.get("folder", "")) / "summary.json").is_file():
+        problem = _row_problem(row)
+        if problem is not None:
+            if strict:
+                raise RunFileError(f"{entry}: {problem}")
+            continue  # redone
+        if (out_dir / str(row["folder"]) / "summary.json").is_file():
             rows[entry.stem] = row
     return rows
+
+
+def _check_record(path: FsPath, record: Any) -> dict[str, Any]:
+    """``sweep.json`` as read back: RunFileError naming the file and field unless it is one."""
+    if not isinstance(record, dict):
+        raise RunFileError(
+            f"{path}: {_short(record)}: expected a JSON object written by 'formationlab sweep'"
+        )
+    runs = record.get("runs")
+    if not isinstance(runs, list):
+        raise RunFileError(f"{path}: runs = {_short(runs)}: expected a list of runs (run_key, folder, seed)")
+    for i, run in enumerate(runs):
+        if not isinstance(run, dict):
+            raise RunFileError(f"{path}: runs[{i}] = {_short(run)}: expected a run (run_key, folder, seed)")
+        for k in ("run_key", "folder"):
+            if not isinstance(run.get(k), str):
+                raise RunFileError(f"{path}: runs[{i}].{k} = {_short(run.get(k))}: expected text")
+    varied = record.get("varied", [])
+    if not isinstance(varied, list) or not all(isinstance(v, str) for v in varied):
+        raise RunFileError(f"{path}: varied = {_short(varied)}: expected a list of field names")
+    spec = record.get("spec", {})
+    if not isinstance(spec, dict) or not isinstance(spec.get("scenario", ""), str):
+        raise RunFileError(f"{path}: spec = {_short(spec)}: expected an object with the scenario (text)")
+    return record
 
 
 def run_sweep(
@@ -621,12 +678,23 @@ def write_table(out_dir: FsPath, rows: Sequence[Mapping[str, Any]]) -> list[FsPa
 
 
 def read_sweep(out_dir: FsPath) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """``(sweep.json, rows of the finished runs in spec order)`` of a sweep folder."""
-    record = json.loads(read_text_file(out_dir / SPEC_FILE, 64 << 20))
-    if not isinstance(record, dict) or "runs" not in record:
-        raise ScenarioError(f"{out_dir / SPEC_FILE}: not a sweep record written by 'formationlab sweep'")
+    """``(sweep.json, rows of the finished runs in spec order)`` of a sweep folder.
+
+    Raises
+    ------
+    ScenarioError
+        When ``sweep.json`` cannot be read (missing, too large, not UTF-8).
+    RunFileError
+        When ``sweep.json`` or a row is not what ``formationlab sweep`` writes (one line naming the file).
+    """
+    path = out_dir / SPEC_FILE
+    try:
+        loaded = json.loads(read_text_file(path, 64 << 20))
+    except (json.JSONDecodeError, RecursionError) as exc:
+        raise RunFileError(f"{path}: not valid JSON ({exc})") from None
+    record = _check_record(path, loaded)
     keys = [r["run_key"] for r in record["runs"]]
-    done = _finished(out_dir, keys)
+    done = _finished(out_dir, keys, strict=True)
     return record, [done[k] for k in keys if k in done]
 
 
