@@ -80,7 +80,7 @@ def test_export(capsys: pytest.CaptureFixture[str], name: str) -> None:
     assert code == 0
     assert err == ""
     assert out == builtin_text(name)
-    assert parse_scenario(out).name == name
+    assert parse_scenario(out, default_name="mine").name == "mine"  # a copy is named after its file
 
 
 # --- run -------------------------------------------------------------------------------------------
@@ -208,7 +208,7 @@ def test_run_user_toml(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> No
     code, exported, _ = _main(capsys, "export", "sl-line-2")
     assert code == 0
     edited = (
-        exported.replace('name = "sl-line-2"', 'name = "my-line"')
+        exported.replace('# name = "sl-line-2"', 'name = "my-line"')
         .replace("n_followers = 4", "n_followers = 2")
         .replace("seed = 1", "seed = 7")
     )
@@ -637,7 +637,7 @@ def test_every_command_as_a_subprocess(tmp_path: Path) -> None:
     assert ran.returncode == 0, ran.stderr
     shown = _subprocess(tmp_path, "show", "r")
     assert shown.returncode == 0
-    assert "ml-line" in shown.stdout
+    assert "mine" in shown.stdout  # the copy is named after its file
     (tmp_path / "r" / "errors.png").unlink()
     plotted = _subprocess(tmp_path, "plot", "r")
     assert plotted.returncode == 0

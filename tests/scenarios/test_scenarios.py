@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import tomllib
 from collections.abc import Callable
 from pathlib import Path
@@ -136,8 +137,9 @@ def test_builtin_loads(name: str) -> None:
 def test_builtin_text_round_trips(name: str) -> None:
     text = builtin_text(name)
     assert isinstance(tomllib.loads(text), dict)
-    parsed = parse_scenario(text, source="x.toml", default_name="ignored")
-    _same_scenario(parsed, load_scenario(name))
+    parsed = parse_scenario(text, source="x.toml", default_name="copy")
+    assert parsed.name == "copy"  # a copy of a built-in is named after its own file
+    _same_scenario(dataclasses.replace(parsed, name=name), load_scenario(name))
     assert parsed.source == "x.toml"
 
 
@@ -167,7 +169,7 @@ def _r(old: str, new: str) -> Callable[[str], str]:
 BAD_CASES: list[object] = [
     pytest.param(
         SL_LINE_2,
-        _r('name = "sl-line-2"', 'name = "../../escape"'),
+        _r('# name = "sl-line-2"', 'name = "../../escape"'),
         "name",
         '"../../escape"',
         ("run folder",),
@@ -209,7 +211,7 @@ BAD_CASES: list[object] = [
         id="pose-out-of-range",
     ),
     pytest.param(
-        SL_LINE_2, _r("dt = 0.02", "dt = = 0.02"), None, None, ("invalid TOML", "line 5"), id="toml-syntax"
+        SL_LINE_2, _r("dt = 0.02", "dt = = 0.02"), None, None, ("invalid TOML", "line 7"), id="toml-syntax"
     ),
     pytest.param(
         SL_LINE_2,
@@ -702,8 +704,8 @@ def test_scenario_error_is_value_error() -> None:
 
 def test_byte_order_mark_is_accepted(tmp_path: Path) -> None:
     path = tmp_path / "bom.toml"
-    path.write_text("\ufeff" + SL_LINE_2, encoding="utf-8")
-    assert load_scenario(path).name == "sl-line-2"
+    path.write_text('\ufeffname = "with-mark"\n' + SL_LINE_2, encoding="utf-8")  # the mark, then a key
+    assert load_scenario(path).name == "with-mark"
 
 
 def test_deeply_nested_toml_is_an_error_not_a_crash(tmp_path: Path) -> None:
