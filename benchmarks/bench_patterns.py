@@ -24,6 +24,8 @@ from typing import Any
 import numpy as np
 
 import formationlab as fl
+from formationlab.control.swarm.controller import pattern_slots
+from formationlab.scenarios import size_scale
 
 PATTERNS = ("line", "column", "wedge", "diamond", "grid")
 #: The chapter's four start regions (fig5.8a-d, fig5.9a-d), for 7 vehicles.
@@ -59,7 +61,14 @@ def overrides(pattern: str, m: int, region: str, seed: int) -> dict[str, Any]:
         xr, yr = random_region(np.random.default_rng([seed, m, PATTERNS.index(pattern)]))
     else:
         xr, yr = REGIONS[region]
-    out: dict[str, Any] = {"vehicles.count": m, "initial.x": xr, "initial.y": yr}
+    # a region given for 7 vehicles, scaled here as scale = "auto" scales the file's (an override is not)
+    slots = np.asarray(grid_points(m)) if pattern == "grid" else pattern_slots(pattern, m, 10.0)
+    k = size_scale(m, slots)
+    out: dict[str, Any] = {
+        "vehicles.count": m,
+        "initial.x": [k * v for v in xr],
+        "initial.y": [k * v for v in yr],
+    }
     if pattern == "grid":
         out.update({"formation.pattern": "custom", "formation.points": grid_points(m)})
     else:

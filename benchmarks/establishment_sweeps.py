@@ -11,8 +11,8 @@ region, the site and ``t_final`` scale with the group (``scale = "auto"``, secti
     python benchmarks/establishment_sweeps.py table runs/est
 
 ``--regions`` keeps only some of the four regions, ``--set '"t_final" = 84'`` adds a line to ``[set]`` (a
-``t_final`` there is scaled with the group too). docs/swarm-control.md (section 9) lists the commands of
-its table.
+``t_final`` there is used as given: an override is never scaled). docs/swarm-control.md (section 9) lists
+the commands of its table.
 
 ``table`` reads every ``results.csv`` under the folder and prints one row per pattern and size: runs,
 established %, runs with overlaps, median and worst establishment time, guard interventions.
@@ -34,6 +34,8 @@ import numpy as np
 
 # the chapter's four start regions (fig5.8a-d, fig5.9a-d) for 7 vehicles, scaled with the group here
 from bench_patterns import REGIONS
+from formationlab.control.swarm.controller import pattern_slots
+from formationlab.scenarios import size_scale
 
 PATTERNS = ("line", "column", "wedge", "diamond", "grid", "ring")
 
@@ -59,6 +61,9 @@ def _toml(v: Any) -> str:
 
 
 def _case(pattern: str, m: int, region: str, xr: list[float], yr: list[float]) -> list[str]:
+    # a region given for 7 vehicles, scaled here as scale = "auto" scales the file's (an override is not)
+    k = size_scale(m, np.asarray(ring_points(m)) if pattern == "ring" else pattern_slots(pattern, m, 10.0))
+    xr, yr = [k * v for v in xr], [k * v for v in yr]
     lines = ["[[cases]]", f"# {pattern}-{m}-{region}", f'"vehicles.count" = {m}']
     lines += [f'"initial.x" = {_toml(xr)}', f'"initial.y" = {_toml(yr)}']
     if pattern == "ring":
@@ -94,6 +99,11 @@ def write(
             (out / f"est-{m}-random.toml").write_text("\n".join(body), encoding="utf-8")
 
 
+def _scaled_from(region: list[float], chapter: list[float]) -> bool:
+    """Whether ``region`` is ``chapter`` times one factor (the start region scaled with the group)."""
+    return bool(np.allclose(region, np.asarray(chapter) * (region[0] / chapter[0]), rtol=1e-12, atol=0.0))
+
+
 def table(folder: Path) -> str:
     groups: dict[tuple[int, str], list[dict[str, str]]] = defaultdict(list)
     for f in sorted(folder.rglob("results.csv")):
@@ -104,7 +114,7 @@ def table(folder: Path) -> str:
                     (
                         k
                         for k, (xr, yr) in REGIONS.items()
-                        if json.loads(row["initial.x"]) == xr and json.loads(row["initial.y"]) == yr
+                        if _scaled_from(json.loads(row["initial.x"]) + json.loads(row["initial.y"]), xr + yr)
                     ),
                     "random",
                 )

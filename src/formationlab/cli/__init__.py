@@ -12,14 +12,14 @@ import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path as FsPath
-
-from rich.console import Console
+from typing import TYPE_CHECKING
 
 from formationlab import __version__
 from formationlab.cli._common import (
     InputError,
     _arg,
     _named_input,
+    _overrides,
     _Parser,
     _positive_int,
     _ProgressBar,
@@ -28,20 +28,16 @@ from formationlab.cli._common import (
     _tables,
     _user_input,
 )
-from formationlab.cli.compare import _add_compare, _cmd_compare
-from formationlab.cli.robots import _add_drive, _add_robots, _cmd_drive, _cmd_robots
-from formationlab.cli.seeing import _add_animate, _animate, _cmd_animate, _cmd_export
-from formationlab.cli.sweep import _add_sweep, _cmd_sweep, _show_sweep
-from formationlab.experiments.overrides import (
-    duration_value,
-    number_value,
-    parse_overrides,
-    seed_value,
-)
-from formationlab.experiments.rundir import check_output_file, titled, write_run
-from formationlab.optim.pso import CLERC_KENNEDY
-from formationlab.results.io import SUMMARY_FILE, load_result, read_summary
-from formationlab.scenarios import ScenarioError, builtin_names, load_scenario
+from formationlab.cli.compare import _add_compare
+from formationlab.cli.robots import _add_drive, _add_robots
+from formationlab.cli.seeing import _add_animate
+from formationlab.cli.sweep import _add_sweep
+
+# Only what parsing needs is imported here (the command modules above import nothing heavy at their
+# top): each command imports rich's console, numpy and the library itself when it runs, so that
+# 'formationlab --version' and 'formationlab list' start quickly.
+if TYPE_CHECKING:
+    from rich.console import Console
 
 __all__ = ["InputError", "build_parser", "entry", "main"]
 
@@ -59,12 +55,14 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="run a scenario, write results and plots, check its claims")
     run.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help="built-in name or FILE.toml")
     run.add_argument(
-        "--seed", type=_arg(seed_value), help="seed for the random initial poses (default: the file's)"
+        "--seed",
+        type=_arg(_overrides("seed_value")),
+        help="seed for the random initial poses (default: the file's)",
     )
     run.add_argument(
         "--out", type=FsPath, help="output folder (default: runs/NAME-sSEED[-HASH of overrides])"
     )
-    run.add_argument("--t-final", type=_arg(duration_value), help="override the duration [s]")
+    run.add_argument("--t-final", type=_arg(_overrides("duration_value")), help="override the duration [s]")
     run.add_argument("--no-plots", action="store_true", help="write result.npz and summary.json only")
     run.add_argument("--check", action="store_true", help="exit with code 1 if a claim fails")
     run.add_argument("--force", action="store_true", help="replace a folder that holds another run")
@@ -84,13 +82,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
 
     stab = sub.add_parser("pso-stability", help="order-1 and order-2 stability of PSO settings (3.7)-(3.10)")
-    stab.add_argument("--w", type=_arg(number_value("--w")), default=CLERC_KENNEDY[0], help="inertia weight")
-    stab.add_argument(
-        "--c1", type=_arg(number_value("--c1")), default=CLERC_KENNEDY[1], help="c1_max (group best)"
-    )
-    stab.add_argument(
-        "--c2", type=_arg(number_value("--c2")), default=CLERC_KENNEDY[2], help="c2_max (personal best)"
-    )
+    # default None: Clerc and Kennedy's settings (optim.pso.CLERC_KENNEDY), filled in when the command runs
+    stab.add_argument("--w", type=_arg(_overrides("number_value", "--w")), help="inertia weight")
+    stab.add_argument("--c1", type=_arg(_overrides("number_value", "--c1")), help="c1_max (group best)")
+    stab.add_argument("--c2", type=_arg(_overrides("number_value", "--c2")), help="c2_max (personal best)")
     stab.add_argument("--plot", type=FsPath, help="draw both regions with the point marked into this PNG")
     _add_compare(sub)
 
@@ -120,19 +115,20 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _cmd_list(out: Console) -> int:
-    rows = [(n, (s := load_scenario(n)).figure, s.description) for n in builtin_names()]
-    out.print(_table("built-in scenarios", ("name", "figure", "description"), rows))
-    return 0
-
-
 def _cmd_run(args: argparse.Namespace, out: Console, err: Console) -> int:
+    from formationlab.cli.seeing import _animate
+    from formationlab.experiments.overrides import parse_overrides
+    from formationlab.experiments.rundir import write_run
     from formationlab.experiments.runner import run_scenario
+    from formationlab.scenarios import load_scenario
 
     with _named_input():
         scenario = load_scenario(args.scenario, overrides=parse_overrides(args.set))
         seed = scenario.seed if args.seed is None else args.seed
         out_dir = _run_folder(args, scenario, seed)
+    if getattr(scenario, "scaled", ""):  # a swarm file's sizes multiplied for its group (scale = "auto")
+        length = "" if args.t_final is None else f"; this run lasts --t-final {args.t_final:g} s"
+        err.print(scenario.scaled + length, markup=False, highlight=False)
     if args.animate is not None:
         from formationlab.viz.animate import require_extra
 
@@ -158,6 +154,9 @@ def _cmd_run(args: argparse.Namespace, out: Console, err: Console) -> int:
 
 
 def _cmd_show(args: argparse.Namespace, out: Console) -> int:
+    from formationlab.cli.sweep import _show_sweep
+    from formationlab.results.io import SUMMARY_FILE, read_summary
+
     if _show_sweep(args.run_dir, out, as_json=args.json):
         return 0
     with _user_input():
@@ -178,6 +177,8 @@ def _cmd_show(args: argparse.Namespace, out: Console) -> int:
 
 
 def _cmd_plot(args: argparse.Namespace, out: Console) -> int:
+    from formationlab.experiments.rundir import titled
+    from formationlab.results.io import load_result
     from formationlab.viz.plots import save_plots
 
     try:
@@ -198,8 +199,12 @@ def _cmd_plot(args: argparse.Namespace, out: Console) -> int:
 
 
 def _cmd_pso_stability(args: argparse.Namespace, out: Console) -> int:
-    from formationlab.optim.pso import stability
+    from formationlab.experiments.rundir import check_output_file
+    from formationlab.optim.pso import CLERC_KENNEDY, stability
 
+    for i, key in enumerate(("w", "c1", "c2")):
+        if getattr(args, key) is None:
+            setattr(args, key, CLERC_KENNEDY[i])
     if args.plot is not None:
         with _user_input():
             check_output_file(args.plot, "--plot")
@@ -215,40 +220,64 @@ def _cmd_pso_stability(args: argparse.Namespace, out: Console) -> int:
     return 0
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``formationlab`` command; returns the exit code."""
+def _scenario_error() -> type[Exception]:
+    """The library's ScenarioError, when loaded (none can have been raised before), else InputError."""
+    reader = sys.modules.get("formationlab.scenarios._reader")
+    return InputError if reader is None else reader.ScenarioError
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    """Run the parsed command; its module and the library are imported only for it."""
+    if args.command == "list":  # plain text: no rich, no numpy, nothing but the built-ins' text
+        from formationlab.cli.listing import _cmd_list
+
+        return _cmd_list()
+    from rich.console import Console
+
     # soft_wrap: a long line (a path, a one-line error) is never broken into several lines; on a pipe rich
     # would otherwise break it at 80 columns, and a script reading "wrote PATH" or the error would see half
     out = Console(soft_wrap=True)
     err = Console(stderr=True, soft_wrap=True)
+    command = args.command
+    if command == "run":
+        return _cmd_run(args, out, err)
+    if command == "show":
+        return _cmd_show(args, out)
+    if command == "pso-stability":
+        return _cmd_pso_stability(args, out)
+    if command == "plot":
+        return _cmd_plot(args, out)
+    if command in ("export", "animate"):
+        from formationlab.cli import seeing
+
+        return seeing._cmd_export(args, out) if command == "export" else seeing._cmd_animate(args, out, err)
+    if command == "compare":
+        from formationlab.cli.compare import _cmd_compare
+
+        return _cmd_compare(args, out, err)
+    if command in ("drive", "robots"):
+        from formationlab.cli import robots
+
+        return robots._cmd_drive(args, out, err) if command == "drive" else robots._cmd_robots(args, out)
+    from formationlab.cli.sweep import _cmd_sweep
+
+    return _cmd_sweep(args, out, err)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``formationlab`` command; returns the exit code."""
     argv = sys.argv[1:] if argv is None else list(argv)
     if not argv:  # a bare 'formationlab': what it can do, as argparse would print it
         print(build_parser().format_help(), end="", file=sys.stderr)
         return 2
     try:
-        args = build_parser().parse_args(argv)
-        if args.command == "list":
-            return _cmd_list(out)
-        if args.command == "run":
-            return _cmd_run(args, out, err)
-        if args.command == "export":
-            return _cmd_export(args, out)
-        if args.command == "animate":
-            return _cmd_animate(args, out, err)
-        if args.command == "show":
-            return _cmd_show(args, out)
-        if args.command == "pso-stability":
-            return _cmd_pso_stability(args, out)
-        if args.command == "compare":
-            return _cmd_compare(args, out, err)
-        if args.command == "drive":
-            return _cmd_drive(args, out, err)
-        if args.command == "robots":
-            return _cmd_robots(args, out)
-        if args.command == "sweep":
-            return _cmd_sweep(args, out, err)
-        return _cmd_plot(args, out)
-    except (InputError, ScenarioError) as exc:
+        return _dispatch(build_parser().parse_args(argv))
+    except InputError as exc:
+        print(f"formationlab: error: {exc}", file=sys.stderr)
+        return 2
+    except ValueError as exc:
+        if not isinstance(exc, _scenario_error()):  # any other ValueError is a bug: its traceback
+            raise
         print(f"formationlab: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:  # a folder that cannot be created, a file that cannot be read or written

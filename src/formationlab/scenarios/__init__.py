@@ -155,7 +155,12 @@ class Scenario:
 
 @dataclass(frozen=True)
 class SwarmScenario:
-    """A validated section-4 (swarm controller) scenario: ``controller = "swarm"`` in the file."""
+    """A validated section-4 (swarm controller) scenario: ``controller = "swarm"`` in the file.
+
+    ``scale`` is the factor of the file's ``scale`` field (:func:`size_scale` for ``"auto"``) and
+    ``scaled`` one line saying which of ``t_final``, the start region and the site it multiplied, ``""``
+    when none (a factor of 1, or every one of them given by an override, which is never scaled).
+    """
 
     name: str
     params: SwarmParams
@@ -180,6 +185,8 @@ class SwarmScenario:
     source_sha256: str = ""
     footprints: FloatArray | None = None
     obstacles: tuple[Obstacle, ...] = ()
+    scale: float = 1.0
+    scaled: str = ""
 
     @property
     def dt(self) -> float:
@@ -464,7 +471,8 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
     new_slots = pattern_slots(patterns[0], m, spacing) if patterns else None
     later = tuple((tk, pattern_slots(pk, m, spacing)) for tk, pk in zip(times[1:], patterns[1:], strict=True))
     k = _size_scale(top, m, slots0 if new_slots is None else np.vstack([slots0, new_slots]))
-    if k != 1.0:
+    t_file = t_final
+    if k != 1.0 and not _given(overrides, "t_final"):
         t_final *= k
         try:
             check_run_size(m, t_final, dt)
@@ -480,8 +488,10 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
 
     init = top.table("initial")
     mode = init.string("mode", "region", choices=("region", "poses"))
-    xr = [k * v for v in init.numbers("x", 2, [-68.0, -45.0], what="[x_min, x_max] [m]")]
-    yr = [k * v for v in init.numbers("y", 2, [-30.0, 30.0], what="[y_min, y_max] [m]")]
+    x_file = init.numbers("x", 2, [-68.0, -45.0], what="[x_min, x_max] [m]")
+    y_file = init.numbers("y", 2, [-30.0, 30.0], what="[y_min, y_max] [m]")
+    xr = x_file if _given(overrides, "initial.x") else [k * v for v in x_file]
+    yr = y_file if _given(overrides, "initial.y") else [k * v for v in y_file]
     if not xr[0] <= xr[1]:
         init.fail("x", xr, "need x_min <= x_max")
     if not yr[0] <= yr[1]:
@@ -562,14 +572,16 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
         veh.fail("length", veh.data.get("length"), "bicycle steering needs one length (the wheelbase L_v)")
     assignment = sw.string("assignment", "hungarian", choices=ASSIGNMENTS)
     radius = sw.number("radius", 3.0, gt=0.0, what="reach radius for the establishment time [m]")
-    site = k * sw.number("site", 70.0, gt=0.0, what="site half-width [m]")
+    site_file = sw.number("site", 70.0, gt=0.0, what="site half-width [m]")
+    site = site_file if _given(overrides, "swarm.site") else k * site_file
     for key in ("rotate_when_frozen", "cycles"):
         if not isinstance(sw.data.get(key, True), bool):
             sw.fail(key, sw.data[key], "expected true or false")
     rho = 0.5 * float(np.hypot(lengths, widths).max())
     instants = np.append(np.linspace(0.0, t_final, 241), formation.change_times)
     reach = max(float(np.abs(formation.at(float(tt))).max()) for tt in instants if tt <= t_final) + rho
-    if k > 1.0 and top.raw("scale", "auto") == "auto" and reach + SITE_MARGIN > site:
+    auto = top.raw("scale", "auto") == "auto"
+    if k > 1.0 and auto and not _given(overrides, "swarm.site") and reach + SITE_MARGIN > site:
         # A scaled group whose formation is deep along x (a large diamond): k * site alone would not
         # contain its slots by the scaled t_final; keep SITE_MARGIN of room beyond them (section 9).
         site = reach + SITE_MARGIN
@@ -590,6 +602,19 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
     footprints = np.column_stack([lengths, widths])
     if poses is not None:
         check_start(source, start_conflicts(poses, footprints, obstacles, site))
+    moved = [(c, a, b) for c, a, b in (("x", x_file, xr), ("y", y_file, yr)) if a != b]
+    changes = [f"t_final {_shown(t_file)} -> {_shown(t_final)} s"] if t_final != t_file else []
+    if moved:
+        changes.append("start region " + ", ".join(f"{c} {_shown(a)} -> {_shown(b)} m" for c, a, b in moved))
+    if site != site_file:
+        changes.append(f"site {_shown(site_file)} -> {_shown(site)} m")
+    scaled = ""
+    if changes:
+        how = 'scale = "auto"' if auto else f"scale = {k:g}"
+        scaled = (
+            f"{name}: scaled by {k:.3g} for {m} vehicles ({how}): {', '.join(changes)}; "
+            "set scale = 1 to keep the file's sizes (a value given by --set is never scaled)"
+        )
     return SwarmScenario(
         name=name,
         params=params,
@@ -613,7 +638,21 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
         safety=safety_spec,
         footprints=footprints,
         obstacles=obstacles,
+        scale=k,
+        scaled=scaled,
     )
+
+
+def _given(overrides: Mapping[str, Any], dotted: str) -> bool:
+    """Whether an override sets the field ``dotted`` (or a table above it): its value is never scaled."""
+    return any(dotted == key or dotted.startswith(key + ".") for key in overrides)
+
+
+def _shown(value: float | list[float]) -> str:
+    """A size for the ``scaled`` line: ``120`` or ``[-68, -45]``, four significant digits."""
+    if isinstance(value, list):
+        return "[" + ", ".join(f"{v:.4g}" for v in value) + "]"
+    return f"{value:.4g}"
 
 
 #: The chapter's group: 7 vehicles whose line spans 60 m (docs/swarm-control.md, larger groups).
@@ -773,7 +812,20 @@ def _formation(tab: TableReader) -> Formation:
     if n_given != len(robots):
         tab.fail("n_followers", n_given, f"must equal the number of robots tables ({len(robots)})")
     tab.finish()
-    return Formation(parent=np.asarray(parent, dtype=np.int64), offsets=np.asarray(offsets), name="custom")
+    form = Formation(parent=np.asarray(parent, dtype=np.int64), offsets=np.asarray(offsets), name="custom")
+    slots = form.slots()
+    pair = _coincident(slots)
+    if pair is not None:
+        i, j = pair
+        who = f"the leader (robot 0) and follower {j}" if i == 0 else f"followers {i} and {j}"
+        x, y = slots[j]
+        robots[j - 1].fail_at(
+            robots[j - 1].path,
+            robots[j - 1].data,
+            f"{who} get the same slot ({x:.4g}, {y:.4g}) m in the leader's frame "
+            "(a slot adds (H - L, K - R) to its parent's); every robot needs a slot of its own",
+        )
+    return form
 
 
 def _leader(tab: TableReader) -> tuple[Path, tuple[float, float, float]]:

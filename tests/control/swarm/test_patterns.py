@@ -212,8 +212,14 @@ def _grid(m: int) -> list[list[float]]:
 
 
 def _case(pattern: str, m: int, region: str) -> dict[str, Any]:
+    """``fig5.8a`` with ``m`` vehicles from a region given for 7, scaled here (an override is not)."""
     xr, yr = REGIONS[region]
-    ov: dict[str, Any] = {"vehicles.count": m, "initial.x": xr, "initial.y": yr}
+    k = size_scale(m, np.asarray(_grid(m)) if pattern == "grid" else pattern_slots(pattern, m, 10.0))
+    ov: dict[str, Any] = {
+        "vehicles.count": m,
+        "initial.x": [k * v for v in xr],
+        "initial.y": [k * v for v in yr],
+    }
     if pattern == "grid":
         ov.update({"formation.pattern": "custom", "formation.points": _grid(m)})
     else:
