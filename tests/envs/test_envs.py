@@ -73,8 +73,10 @@ def test_registered_env_is_made_by_id_and_passes_the_checker():
     import formationlab.envs
 
     env = gymnasium.make(formationlab.envs.ENV_ID, scenario="fig5.1a", t_final=2.0)
-    assert env.spec is not None and env.spec.id == "formationlab/Formation-v0"
-    assert isinstance(env.unwrapped, FormationEnv) and env.unwrapped.robot == 1
+    assert env.spec is not None
+    assert env.spec.id == "formationlab/Formation-v0"
+    assert isinstance(env.unwrapped, FormationEnv)
+    assert env.unwrapped.robot == 1
     assert env.unwrapped.core.scenario.name == "fig5.1a"
     check_env(env, skip_render_check=True)  # through gymnasium's wrappers
     check_env(env.unwrapped, skip_render_check=True)
@@ -92,7 +94,8 @@ def test_gymnasium_make_imports_the_package_itself():
     code = (
         "import sys, gymnasium\n"
         "assert 'formationlab' not in sys.modules\n"
-        "env = gymnasium.make('formationlab.envs:formationlab/Formation-v0', scenario='fig5.8a', t_final=1.0)\n"
+        "env_id = 'formationlab.envs:formationlab/Formation-v0'\n"
+        "env = gymnasium.make(env_id, scenario='fig5.8a', t_final=1.0)\n"
         "obs, _ = env.reset(seed=1)\n"
         "print(type(env.unwrapped).__name__, obs.shape)\n"
     )
