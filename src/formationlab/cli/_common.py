@@ -3,23 +3,22 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import math
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path as FsPath
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
-from rich import box
-from rich.console import Console
-from rich.markup import escape
-from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
-from rich.table import Table
+# rich's tables and the library are imported where they are used: 'formationlab --version' and
+# 'formationlab list' start without numpy, scipy or matplotlib
+if TYPE_CHECKING:
+    from rich.console import Console
+    from rich.progress import Progress
+    from rich.table import Table
 
-from formationlab.experiments.rundir import check_duration, check_folder, check_reuse
-from formationlab.results.summary import formation_rows, live_rows, summary_rows
-from formationlab.scenarios import ScenarioError
-from formationlab.sim.loop import Progress as SimProgress
+    from formationlab.sim.loop import Progress as SimProgress
 
 
 class InputError(Exception):
@@ -38,6 +37,8 @@ def _user_input() -> Iterator[None]:
 @contextmanager
 def _named_input() -> Iterator[None]:
     """Only the package's named input error (ScenarioError) becomes exit 2; any other error is a bug."""
+    from formationlab.scenarios import ScenarioError
+
     try:
         yield
     except ScenarioError as exc:
@@ -54,6 +55,7 @@ def _folder(text: str) -> FsPath:
 def _run_folder(args: argparse.Namespace, scenario: Any, seed: int) -> FsPath:
     """``--out`` or the default folder of the run, checked: never another run's folder without --force."""
     from formationlab.experiments.provenance import default_folder, run_key
+    from formationlab.experiments.rundir import check_duration, check_folder, check_reuse
 
     out_dir: FsPath = default_folder(scenario, seed, args.t_final) if args.out is None else args.out
     check_folder(out_dir)
@@ -82,6 +84,20 @@ def _arg(parse: Any) -> Any:
     return wrapped
 
 
+def _overrides(name: str, *args: Any) -> Any:
+    """The parser ``name`` of :mod:`formationlab.experiments.overrides` (``name(*args)`` with ``args``).
+
+    Imported on its first call: the parser of every command is built for every command line, and this
+    module imports the scenario machinery, which an option's parser needs only when the option is given.
+    """
+
+    def parse(text: str) -> Any:
+        found = getattr(importlib.import_module("formationlab.experiments.overrides"), name)
+        return (found(*args) if args else found)(text)
+
+    return parse
+
+
 def _positive_int(flag: str, low: int = 1) -> Any:
     def parse(text: str) -> int:
         try:
@@ -96,6 +112,8 @@ def _positive_int(flag: str, low: int = 1) -> Any:
 
 
 def _table(title: str, columns: Sequence[str], rows: Sequence[Sequence[str]], **kw: Any) -> Table:
+    from rich.table import Table
+
     justify = kw.pop("justify", "left")
     table = Table(title=title, **kw)
     for col in columns:
@@ -170,6 +188,10 @@ def _fitted_table(title: str, headers: Sequence[str], rows: Sequence[Sequence[st
     The variants' common ``FIELD=`` goes into the first header; when the full headers do not fit
     ``width``, short ones replace them, explained in a legend below the table.
     """
+    from rich import box
+    from rich.markup import escape
+    from rich.table import Table
+
     headers, rows = list(headers), [list(r) for r in rows]
     labels = [r[0] for r in rows]
     prefix = labels[0] if labels else ""
@@ -199,6 +221,8 @@ def _fitted_table(title: str, headers: Sequence[str], rows: Sequence[Sequence[st
 
 def _tables(summary: dict[str, Any]) -> list[Table]:
     """The summary, the formation (leader-follower runs) and the claims of a run, as tables."""
+    from formationlab.results.summary import formation_rows, live_rows, summary_rows
+
     tables = [_table("summary", ("field", "value"), summary_rows(summary), show_header=False)]
     rows = formation_rows(summary)
     if rows is not None:
@@ -247,6 +271,8 @@ class _ProgressBar:
         if self.bar is None:
             if time.monotonic() - self.start < 1.0 or p.k >= p.n_steps:
                 return
+            from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
             self.bar = Progress(
                 TextColumn(self.label),
                 BarColumn(),

@@ -4,10 +4,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path as FsPath
-from typing import Any
-
-from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+from typing import TYPE_CHECKING, Any
 
 from formationlab.cli._common import (
     InputError,
@@ -18,9 +15,9 @@ from formationlab.cli._common import (
     _positive_int,
     _user_input,
 )
-from formationlab.experiments.overrides import parse_overrides, parse_variants, tuning_variants
-from formationlab.experiments.rundir import check_folder
-from formationlab.scenarios import load_scenario
+
+if TYPE_CHECKING:
+    from rich.console import Console
 
 
 def _add_compare(sub: Any) -> None:
@@ -48,6 +45,8 @@ def _add_compare(sub: Any) -> None:
 
 
 def _cmd_compare(args: argparse.Namespace, out: Console, err: Console) -> int:
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
     from formationlab.experiments.compare import (
         aggregate,
         compare,
@@ -55,6 +54,9 @@ def _cmd_compare(args: argparse.Namespace, out: Console, err: Console) -> int:
         parse_seeds,
         write_compare,
     )
+    from formationlab.experiments.overrides import parse_overrides, parse_variants, tuning_variants
+    from formationlab.experiments.rundir import check_folder
+    from formationlab.scenarios import load_scenario
 
     try:
         seeds = parse_seeds(args.seeds)

@@ -4,26 +4,19 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path as FsPath
-from typing import Any
-
-from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+from typing import TYPE_CHECKING, Any
 
 from formationlab.cli._common import (
     InputError,
     _arg,
+    _overrides,
     _positive_int,
     _tables,
     _user_input,
 )
-from formationlab.experiments.overrides import (
-    duration_value,
-    number_value,
-    parse_overrides,
-    seed_value,
-)
-from formationlab.experiments.rundir import check_duration, check_folder, check_output_file, check_reuse
-from formationlab.scenarios import load_scenario
+
+if TYPE_CHECKING:
+    from rich.console import Console
 
 
 def _add_drive(sub: Any) -> None:
@@ -50,13 +43,22 @@ def _add_drive(sub: Any) -> None:
     drv.add_argument(
         "--pose-topic", help="take poses from PoseStamped on this topic ('{ns}' = namespace; ros2)"
     )
-    drv.add_argument("--seed", type=_arg(seed_value), help="seed of the controller (default: the file's)")
+    drv.add_argument(
+        "--seed", type=_arg(_overrides("seed_value")), help="seed of the controller (default: the file's)"
+    )
     drv.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", help="override a field")
-    drv.add_argument("--duration", type=_arg(duration_value), help="seconds to drive (default: t_final)")
-    drv.add_argument("--stale", type=_arg(number_value("--stale")), default=0.5, help="max pose age [s]")
+    drv.add_argument(
+        "--duration", type=_arg(_overrides("duration_value")), help="seconds to drive (default: t_final)"
+    )
+    drv.add_argument(
+        "--stale", type=_arg(_overrides("number_value", "--stale")), default=0.5, help="max pose age [s]"
+    )
     drv.add_argument("--initial", help="FILE (.json/.toml poses) or SCENARIO: where each robot starts")
     drv.add_argument(
-        "--connect-timeout", type=_arg(number_value("--connect-timeout")), default=5.0, help="handshake [s]"
+        "--connect-timeout",
+        type=_arg(_overrides("number_value", "--connect-timeout")),
+        default=5.0,
+        help="handshake [s]",
     )
     drv.add_argument("--out", type=FsPath, help="output folder (default: runs/NAME-live-sSEED-DATE-TIME)")
     drv.add_argument("--mcap", type=FsPath, help="also write the run as an MCAP file (ROS 2 types)")
@@ -75,18 +77,33 @@ def _add_robots(sub: Any) -> None:
         "--port", type=_arg(_positive_int("--port", 1)), default=8101, help="arcos: robot k on PORT+k"
     )
     emu.add_argument("--zenoh", default="tcp/127.0.0.1:7447", help="ros2: endpoint the router listens on")
-    emu.add_argument("--latency", type=_arg(number_value("--latency")), default=0.0, help="added delay [ms]")
-    emu.add_argument("--loss", type=_arg(number_value("--loss")), default=0.0, help="packet loss probability")
     emu.add_argument(
-        "--noise", type=_arg(number_value("--noise")), default=0.0, help="pose noise sigma [m, rad]"
+        "--latency", type=_arg(_overrides("number_value", "--latency")), default=0.0, help="added delay [ms]"
+    )
+    emu.add_argument(
+        "--loss", type=_arg(_overrides("number_value", "--loss")), default=0.0, help="packet loss probability"
+    )
+    emu.add_argument(
+        "--noise",
+        type=_arg(_overrides("number_value", "--noise")),
+        default=0.0,
+        help="pose noise sigma [m, rad]",
     )
     emu.add_argument("--start", help="FILE (.json/.toml poses) or SCENARIO: where the robots stand")
-    emu.add_argument("--seed", type=_arg(seed_value), help="seed of the start draw and the noise")
-    emu.add_argument("--watchdog", type=_arg(number_value("--watchdog")), default=0.5, help="stop after [s]")
+    emu.add_argument(
+        "--seed", type=_arg(_overrides("seed_value")), help="seed of the start draw and the noise"
+    )
+    emu.add_argument(
+        "--watchdog", type=_arg(_overrides("number_value", "--watchdog")), default=0.5, help="stop after [s]"
+    )
     emu.add_argument("--subtypes", default="p3dx", help="arcos: robot subtypes, e.g. p3dx,amigo,amigo")
 
 
 def _cmd_drive(args: argparse.Namespace, out: Console, err: Console) -> int:
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from formationlab.experiments.overrides import parse_overrides
+    from formationlab.experiments.rundir import check_duration, check_folder, check_output_file, check_reuse
     from formationlab.robots.session import (
         drive_to_folder,
         live_folder,
@@ -96,6 +113,7 @@ def _cmd_drive(args: argparse.Namespace, out: Console, err: Console) -> int:
         parse_robots,
         read_poses,
     )
+    from formationlab.scenarios import load_scenario
     from formationlab.sim.build import start_poses, streams
 
     with _user_input():

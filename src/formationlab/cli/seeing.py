@@ -5,31 +5,32 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path as FsPath
-from typing import Any
-
-from rich.console import Console
+from typing import TYPE_CHECKING, Any
 
 from formationlab.cli._common import (
     InputError,
     _arg,
+    _overrides,
     _positive_int,
     _ProgressBar,
     _user_input,
 )
-from formationlab.experiments.overrides import (
-    number_value,
-)
-from formationlab.scenarios import builtin_names, builtin_text
-from formationlab.sim.loop import Progress as SimProgress
+
+if TYPE_CHECKING:
+    from rich.console import Console
 
 
 def _add_animate(sub: Any) -> None:
     ani = sub.add_parser("animate", help="animate a run folder: GIF, MP4 or a single-file HTML viewer")
     ani.add_argument("run_dir", type=FsPath, help="a run folder written by 'formationlab run'")
     ani.add_argument("--format", choices=("gif", "mp4", "html"), help="default: the --out suffix, else gif")
-    ani.add_argument("--fps", type=_arg(number_value("--fps")), default=20.0, help="frames per second")
     ani.add_argument(
-        "--speed", type=_arg(number_value("--speed")), help="simulated s per s (default: at most ~15 s long)"
+        "--fps", type=_arg(_overrides("number_value", "--fps")), default=20.0, help="frames per second"
+    )
+    ani.add_argument(
+        "--speed",
+        type=_arg(_overrides("number_value", "--speed")),
+        help="simulated s per s (default: at most ~15 s long)",
     )
     ani.add_argument("--window", metavar="T0:T1", help="only this time span [s], e.g. 10:40")
     ani.add_argument(
@@ -43,6 +44,8 @@ def _add_animate(sub: Any) -> None:
 
 def _animate(err: Console, label: str, run: Any, **kw: Any) -> Any:
     """``run(**kw)`` (an animation writer) with a progress bar on stderr; its AnimationInfo."""
+    from formationlab.sim.loop import Progress as SimProgress
+
     bar = _ProgressBar(err, f"animate {label}")
     try:
         with _user_input():
@@ -62,6 +65,7 @@ def _cmd_animate(args: argparse.Namespace, out: Console, err: Console) -> int:
 
 def _cmd_export(args: argparse.Namespace, out: Console) -> int:
     from formationlab.results.export import export_run, is_run_folder
+    from formationlab.scenarios import builtin_names, builtin_text
 
     if args.format is None and (args.name in builtin_names() or not is_run_folder(args.name)):
         if args.out is not None:

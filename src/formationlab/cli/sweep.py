@@ -5,14 +5,13 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path as FsPath
-from typing import Any
-
-from rich.console import Console
-from rich.progress import BarColumn, Progress, ProgressColumn, TextColumn
-from rich.text import Text
+from typing import TYPE_CHECKING, Any
 
 from formationlab.cli._common import _arg, _folder, _positive_int, _user_input
-from formationlab.experiments.rundir import check_folder
+
+if TYPE_CHECKING:
+    from rich.console import Console
+    from rich.progress import ProgressColumn
 
 
 def _add_sweep(sub: Any) -> None:
@@ -32,6 +31,9 @@ def _add_sweep(sub: Any) -> None:
 def _cmd_sweep(args: argparse.Namespace, out: Console, err: Console) -> int:
     import os
 
+    from rich.progress import BarColumn, Progress, TextColumn
+
+    from formationlab.experiments.rundir import check_folder
     from formationlab.experiments.sweep import format_sweep, load_sweep, run_sweep
 
     spec = load_sweep(args.spec)
@@ -42,7 +44,7 @@ def _cmd_sweep(args: argparse.Namespace, out: Console, err: Console) -> int:
         TextColumn(f"sweep {spec.scenario_name}"),
         BarColumn(),
         TextColumn("{task.completed}/{task.total} runs"),
-        _SteadyEta(),
+        _steady_eta(),
         console=err,
         transient=True,
         disable=not err.is_terminal,  # piped: no bar, and no blank line where it was
@@ -71,15 +73,23 @@ def _cmd_sweep(args: argparse.Namespace, out: Console, err: Console) -> int:
     return 0
 
 
-class _SteadyEta(ProgressColumn):
-    """Time left from the mean time per run of this session: it moves smoothly, runs finishing in bursts."""
+def _steady_eta() -> ProgressColumn:
+    """A progress column: the time left from the mean time per run of this session.
 
-    def render(self, task: Any) -> Text:
-        done = task.completed - task.fields.get("start_done", 0)
-        if task.total is None or done <= 0 or task.elapsed is None:
-            return Text("eta -:--:--")
-        left = task.elapsed / done * (task.total - task.completed)
-        return Text(f"eta {int(left) // 3600}:{int(left) // 60 % 60:02d}:{int(left) % 60:02d}")
+    It moves smoothly, runs finishing in bursts. (A class made here: rich is imported when a sweep runs.)
+    """
+    from rich.progress import ProgressColumn
+    from rich.text import Text
+
+    class _SteadyEta(ProgressColumn):
+        def render(self, task: Any) -> Text:
+            done = task.completed - task.fields.get("start_done", 0)
+            if task.total is None or done <= 0 or task.elapsed is None:
+                return Text("eta -:--:--")
+            left = task.elapsed / done * (task.total - task.completed)
+            return Text(f"eta {int(left) // 3600}:{int(left) // 60 % 60:02d}:{int(left) % 60:02d}")
+
+    return _SteadyEta()
 
 
 def _show_sweep(run_dir: FsPath, out: Console, *, as_json: bool = False) -> bool:
