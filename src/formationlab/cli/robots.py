@@ -123,7 +123,10 @@ def _cmd_drive(args: argparse.Namespace, out: Console, err: Console) -> int:
         check_folder(out_dir)
         check_reuse(out_dir, "a new live run", force=args.force)
         if args.mcap is not None:
+            from formationlab.results.mcap import require_packages
+
             check_output_file(args.mcap, "--mcap", ".mcap")
+            require_packages("--mcap")  # before driving, not after
         if args.duration is not None:
             check_duration(scenario, args.duration)
         start = start_poses(scenario, streams(seed, scenario.seed)[1].initial)  # where the robots should be

@@ -29,7 +29,7 @@ import numpy as np
 from formationlab.results.io import atomic_write
 from formationlab.results.trajectory import Trajectory
 
-__all__ = ["TOPIC_TYPES", "write_mcap"]
+__all__ = ["TOPIC_TYPES", "require_packages", "write_mcap"]
 
 #: ROS 2 type of each topic kind.
 TOPIC_TYPES = {
@@ -48,6 +48,16 @@ def _need(module: str, dist: str, flag: str = "--mcap") -> Any:
         raise ValueError(
             f"{flag} needs the Python package {dist!r}: pip install 'formationlab[robots]'"
         ) from None
+
+
+def require_packages(flag: str = "--mcap") -> None:
+    """ValueError (one line naming ``formationlab[robots]``) unless the packages MCAP writing needs import.
+
+    For commands to say so before they start (``drive --mcap`` before driving), not after.
+    """
+    _need("mcap_ros2.writer", "mcap-ros2-support", flag)
+    _need("mcap", "mcap", flag)
+    _need("rosbags.typesys", "rosbags", flag)
 
 
 def _stamp(ns: int) -> dict[str, int]:

@@ -219,7 +219,8 @@ class ArcosLink:
         ]
         if failed:
             self._release()
-            raise LinkError("; ".join(failed))
+            # each message once: a missing package is one message, not one a robot
+            raise LinkError("; ".join(dict.fromkeys(failed)))
         self._open = True
         self._thread = threading.Thread(target=self._read_loop, name="arcos-link-reader", daemon=True)
         self._thread.start()
