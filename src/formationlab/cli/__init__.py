@@ -39,6 +39,8 @@ from formationlab.cli.sweep import _add_sweep
 if TYPE_CHECKING:
     from rich.console import Console
 
+    from formationlab.sim.loop import Progress as SimProgress
+
 __all__ = ["InputError", "build_parser", "entry", "main"]
 
 DEFAULT_SCENARIO = "fig5.1a"
@@ -126,18 +128,26 @@ def _cmd_run(args: argparse.Namespace, out: Console, err: Console) -> int:
         scenario = load_scenario(args.scenario, overrides=parse_overrides(args.set))
         seed = scenario.seed if args.seed is None else args.seed
         out_dir = _run_folder(args, scenario, seed)
-    if getattr(scenario, "scaled", ""):  # a swarm file's sizes multiplied for its group (scale = "auto")
-        length = "" if args.t_final is None else f"; this run lasts --t-final {args.t_final:g} s"
-        err.print(scenario.scaled + length, markup=False, highlight=False)
+    scaled = getattr(scenario, "scaled", "")  # a swarm file's sizes multiplied for its group (scale)
+    if scaled and args.t_final is not None:
+        scaled += f"; this run lasts --t-final {args.t_final:g} s"
     if args.animate is not None:
         from formationlab.viz.animate import require_extra
 
         with _user_input():
             require_extra(args.animate)
     bar = _ProgressBar(err, scenario.name)
+
+    def progress(p: SimProgress) -> None:  # the scaled line once the start is placed (a refused one: why)
+        nonlocal scaled
+        if scaled:
+            err.print(scaled, markup=False, highlight=False)
+            scaled = ""
+        bar(p)
+
     try:
         with _named_input():  # a start region too small for the vehicles, found while drawing
-            result, summary = run_scenario(scenario, rng=seed, t_final=args.t_final, callback=bar)
+            result, summary = run_scenario(scenario, rng=seed, t_final=args.t_final, callback=progress)
     finally:
         bar.close()
     written = write_run(result, summary, out_dir, plots=not args.no_plots)

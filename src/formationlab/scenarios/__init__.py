@@ -346,6 +346,7 @@ def _parse(text: str, source: str, default_name: str, overrides: Mapping[str, An
         )
     safety = _safety(top.table("safety"), "none", leader_follower=True)
     footprints = None
+    top.used.add("vehicles")  # optional: listed among the allowed fields even when absent
     if top.has("vehicles"):
         veh = top.table("vehicles")
         n = formation.n_robots
