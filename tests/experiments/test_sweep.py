@@ -243,3 +243,65 @@ def test_an_existing_dask_cluster_by_its_scheduler_address(tmp_path: Path) -> No
     )
     assert proc.returncode == 2, proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def _grid(n_fields: int, n_values: int) -> str:
+    fields = ["gains.lambda_x", "gains.lambda_y", "formation.spacing", "tolerance", "bounds.v_max"]
+    rows = [
+        f'"{f}" = [{", ".join(f"{1.0 + 0.01 * i:.2f}" for i in range(n_values))}]' for f in fields[:n_fields]
+    ]
+    return "[grid]\n" + "\n".join(rows) + "\n"
+
+
+def test_a_huge_sweep_is_refused_by_its_count_before_anything_is_expanded(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def expanded(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the sweep was expanded before its size was checked")
+
+    monkeypatch.setattr("formationlab.experiments.sweep.sweep_spec", expanded)
+    path = _spec_file(tmp_path, 'scenario = "fig5.1a"\nseeds = "0-99"\n' + _grid(5, 10))
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1
+    assert "s.toml: 10000000 runs (grid 10 x 10 x 10 x 10 x 10 (5 fields) x 100 seeds)" in err, err
+    assert "at most 10000 allowed (max_runs = N" in err
+    assert "Traceback" not in err
+    assert not (tmp_path / "out").exists()
+    # the count of a seed table and of [[cases]] too; and a seed range far beyond any list
+    text = 'scenario = "fig5.1a"\nseeds = {count = 100000}\n[[cases]]\ndt = 0.01\n[[cases]]\ndt = 0.02\n'
+    with pytest.raises(ScenarioError, match=r"200000 runs \(2 cases x 100000 seeds\)"):
+        load_sweep(_spec_file(tmp_path, text))
+    with pytest.raises(ScenarioError, match=r"1000000000000 runs \(1000000000000 seeds\)"):
+        load_sweep(_spec_file(tmp_path, 'scenario = "fig5.1a"\nseeds = "0-999999999999"\n'))
+
+
+def test_max_runs_in_the_sweep_file_moves_the_limit(tmp_path: Path) -> None:
+    with pytest.raises(ScenarioError, match=r"6 runs \(grid 2 \(1 field\) x 3 seeds\); at most 5 allowed"):
+        load_sweep(_spec_file(tmp_path, "max_runs = 5\n" + SPEC))
+    assert len(load_sweep(_spec_file(tmp_path, "max_runs = 6\n" + SPEC)).tasks) == 6
+    for bad, shown in (("0", "0"), ("100001", "100001"), ("true", "True"), ('"many"', "'many'")):
+        with pytest.raises(ScenarioError, match=rf"max_runs = {shown}: expected an integer in 1\.\.100000"):
+            load_sweep(_spec_file(tmp_path, f"max_runs = {bad}\n" + SPEC))
+    # the Python API has the same limit
+    with pytest.raises(ScenarioError, match=r"3 runs \(1 case x 3 seeds\); at most 2 allowed"):
+        sweep_spec("fig5.1a", [{}], [0, 1, 2], max_runs=2)
+
+
+@pytest.mark.slow
+def test_dask_starts_no_more_workers_than_runs(monkeypatch: pytest.MonkeyPatch) -> None:
+    distributed = pytest.importorskip("distributed")
+    started: list[int] = []
+
+    class Counted(distributed.LocalCluster):  # type: ignore[misc, name-defined]
+        def __init__(self, *args: object, **kwargs: object) -> None:
+            super().__init__(*args, **kwargs)
+            started.append(len(self.workers))
+
+    monkeypatch.setattr(distributed, "LocalCluster", Counted)
+    spec = sweep_spec("fig5.1a", [{}], [0, 1], base={"t_final": 1})
+    done = sorted(t.index for t, _ in execute(spec.tasks, jobs=8, executor="dask"))
+    assert done == [0, 1]
+    assert started == [2]  # --jobs 8, two runs: two workers
+    assert list(execute([], jobs=8, executor="dask")) == []
+    assert started == [2]  # nothing to run: no cluster at all

@@ -46,7 +46,9 @@ from formationlab.scenarios import (
 from formationlab.scenarios._reader import read_text_file
 
 __all__ = [
+    "DEFAULT_MAX_RUNS",
     "EXECUTORS",
+    "MAX_RUNS",
     "RunTask",
     "SweepSpec",
     "execute",
@@ -60,7 +62,9 @@ __all__ = [
 
 #: Where the runs of a sweep execute.
 EXECUTORS = ("local", "dask")
-#: Most runs one sweep may hold.
+#: Most runs one sweep may hold unless its file raises the limit (``max_runs = N``).
+DEFAULT_MAX_RUNS = 10_000
+#: Most runs one sweep may hold at all (and most seeds of one case); ``max_runs`` may not exceed it.
 MAX_RUNS = 100_000
 SPEC_FILE = "sweep.json"
 ROWS = "rows"
@@ -248,12 +252,14 @@ def sweep_spec(
     base: Mapping[str, Any] | None = None,
     plots: bool = False,
     source: str = "<sweep>",
+    max_runs: int = DEFAULT_MAX_RUNS,
 ) -> SweepSpec:
     """Resolve and validate a sweep: every case is loaded (so a bad value fails before the first run).
 
     ``seeds`` is a list, or ``{"count": N, "key": K, "per_case": false}`` for seeds drawn from
     ``SeedSequence(K)`` keyed by the replicate's index (and the case, with ``per_case``): the same
-    replicate gets the same seed in every case unless ``per_case`` is true.
+    replicate gets the same seed in every case unless ``per_case`` is true. More than ``max_runs`` runs
+    (at most :data:`MAX_RUNS`) are refused.
     """
     base = dict(base or {})
     ref = str(scenario)
@@ -287,8 +293,12 @@ def sweep_spec(
     else:
         shared = list(seeds)
         total = len(cases) * len(shared)
-    if total > MAX_RUNS:
-        raise ScenarioError(f"{source}: {total} runs: at most {MAX_RUNS} in one sweep")
+    limit = min(max_runs, MAX_RUNS)
+    if total > limit:
+        raise ScenarioError(
+            f"{source}: {total} runs ({_count(len(cases), 'case')} x {_count(total // len(cases), 'seed')}); "
+            f"{_allowed(limit)}"
+        )
     seen: set[str] = set()
     for index, case in enumerate(cases):
         overrides = {**base, **case}
@@ -338,7 +348,7 @@ def load_sweep(path: FsPath) -> SweepSpec:
         raise ScenarioError(f"{src}: invalid TOML: {exc}") from None
     except RecursionError:
         raise ScenarioError(f"{src}: invalid TOML: nested too deeply") from None
-    allowed = ("scenario", "seeds", "plots", "set", "grid", "cases")
+    allowed = ("scenario", "seeds", "plots", "set", "grid", "cases", "max_runs")
     unknown = [k for k in data if k not in allowed]
     if unknown:
         raise ScenarioError(f"{src}: {unknown[0]}: unknown field; allowed: {', '.join(allowed)}")
@@ -368,6 +378,10 @@ def load_sweep(path: FsPath) -> SweepSpec:
     cases_raw = data.get("cases", [])
     if not isinstance(cases_raw, list) or not all(isinstance(c, dict) for c in cases_raw):
         raise ScenarioError(f"{src}: cases: expected an array of tables ([[cases]])")
+    max_runs = data.get("max_runs", DEFAULT_MAX_RUNS)
+    if isinstance(max_runs, bool) or not isinstance(max_runs, int) or not 1 <= max_runs <= MAX_RUNS:
+        raise ScenarioError(f"{src}: max_runs = {max_runs!r}: expected an integer in 1..{MAX_RUNS}")
+    _check_count(src, grid, len(cases_raw), data.get("seeds"), max_runs)  # before anything is expanded
     listed = [_flatten(c, "", False) for c in cases_raw] or [{}]
     points = [dict(zip(grid, combo, strict=True)) for combo in itertools.product(*grid.values())]
     for c in listed:
@@ -378,8 +392,58 @@ def load_sweep(path: FsPath) -> SweepSpec:
     if "seeds" not in data:
         raise ScenarioError(f'{src}: seeds = (missing): give seeds, e.g. seeds = "0-9" or {{count = 10}}')
     seeds = _seeds(data["seeds"], src)
-    spec = sweep_spec(scenario, cases, seeds, base=_flatten(base, "", False), plots=plots, source=src)
+    spec = sweep_spec(
+        scenario, cases, seeds, base=_flatten(base, "", False), plots=plots, source=src, max_runs=max_runs
+    )
     return dataclasses.replace(spec, sweep_text=text)
+
+
+def _count(n: int, what: str) -> str:
+    return f"{n} {what}{'s' * (n != 1)}"
+
+
+def _allowed(limit: int) -> str:
+    if limit < MAX_RUNS:
+        return f"at most {limit} allowed (max_runs = N in the sweep file allows up to {MAX_RUNS})"
+    return f"at most {MAX_RUNS} allowed in one sweep"
+
+
+def _seed_count(raw: Any) -> int | None:
+    """How many seeds ``seeds`` gives, without making them; None when it is malformed (reported later)."""
+    if isinstance(raw, list):
+        return len(raw)
+    if isinstance(raw, dict):
+        count = raw.get("count")
+        return count if isinstance(count, int) and not isinstance(count, bool) and count >= 1 else None
+    if not isinstance(raw, str):
+        return None
+    total = 0
+    for part in raw.split(","):
+        lo, sep, hi = part.strip().partition("-")
+        if not (lo.isascii() and lo.isdigit()) or (sep and not (hi.isascii() and hi.isdigit())):
+            return None
+        if len(lo) > 30 or len(hi) > 30:
+            return None
+        total += max(0, int(hi) - int(lo) + 1) if sep else 1
+    return total
+
+
+def _check_count(src: str, grid: Mapping[str, Any], n_cases: int, seeds: Any, max_runs: int) -> None:
+    """ScenarioError when the sweep asks for more than ``max_runs`` runs: counted, never expanded."""
+    n_seeds = _seed_count(seeds)
+    if n_seeds is None:
+        return
+    sizes = [len(v) for v in grid.values()]
+    total = math.prod(sizes) * max(1, n_cases) * n_seeds
+    if total <= max_runs:
+        return
+    parts = []
+    if sizes:
+        parts.append(f"grid {' x '.join(map(str, sizes))} ({_count(len(sizes), 'field')})")
+    if n_cases:
+        parts.append(_count(n_cases, "case"))
+    parts.append(_count(n_seeds, "seed"))
+    raise ScenarioError(f"{src}: {total} runs ({' x '.join(parts)}); {_allowed(max_runs)}")
 
 
 # --- executors ---------------------------------------------------------------------------------------
@@ -425,10 +489,12 @@ def _dask(
         ) from None
     import logging
 
+    if not tasks:  # everything finished already: no cluster to start
+        return
     cluster = None
     if scheduler is None:
         cluster = dist.LocalCluster(
-            n_workers=max(1, jobs),
+            n_workers=max(1, min(jobs, len(tasks))),  # never more workers than runs
             threads_per_worker=1,
             processes=True,
             host="127.0.0.1",
