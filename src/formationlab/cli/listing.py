@@ -13,7 +13,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path as FsPath
 
-__all__ = ["EXTRA_FIELDS", "builtin_rows", "list_lines"]
+__all__ = ["EXTRA_FIELDS", "builtin_rows", "list_lines", "needs_of"]
 
 #: What a built-in may ask for that the base install lacks: (table, field, value) -> (extra, modules).
 #: The same conditions that make loading the scenario refuse it without the extra (scenarios' reader).
@@ -41,23 +41,34 @@ def _listed_part(text: str) -> str:
     return "\n".join(keep)
 
 
+def _read(text: str) -> tuple[dict[str, object], dict[str, tuple[str, ...]]]:
+    """The listed part of a scenario's text, parsed, and the extras it needs (with their modules)."""
+    import tomllib
+
+    data = tomllib.loads(_listed_part(text))
+    needs: dict[str, tuple[str, ...]] = {}
+    for (table, key, value), (extra, modules) in EXTRA_FIELDS.items():
+        section = data.get(table)
+        if isinstance(section, dict) and section.get(key) == value:
+            needs[extra] = needs.get(extra, ()) + modules
+    return data, needs
+
+
+def needs_of(text: str) -> dict[str, tuple[str, ...]]:
+    """The optional extras a scenario's TOML text needs, each with the modules it must import."""
+    return _read(text)[1]
+
+
 def builtin_rows() -> list[tuple[str, str, str, dict[str, tuple[str, ...]]]]:
     """Name, figure, description and needed extras (with their modules) of every built-in scenario.
 
     Read from each built-in's TOML text alone, without building the scenario (no numpy), so that
     ``formationlab list`` is quick and works without the extras some built-ins need.
     """
-    import tomllib
-
     folder = FsPath(__file__).resolve().parent.parent / "scenarios" / "builtin"
     rows = []
-    for path in sorted(folder.glob("*.toml")):
-        data = tomllib.loads(_listed_part(path.read_text(encoding="utf-8")))
-        needs: dict[str, tuple[str, ...]] = {}
-        for (table, key, value), (extra, modules) in EXTRA_FIELDS.items():
-            section = data.get(table)
-            if isinstance(section, dict) and section.get(key) == value:
-                needs[extra] = needs.get(extra, ()) + modules
+    for path in sorted(folder.glob("*.toml"), key=lambda p: p.stem):  # as builtin_names sorts
+        data, needs = _read(path.read_text(encoding="utf-8"))
         rows.append((path.stem, str(data.get("figure", "")), str(data.get("description", "")), needs))
     return rows
 
@@ -94,7 +105,7 @@ def list_lines(width: int) -> list[str]:
         min(16, max(len(r[1]) for r in rows)),
         max(len("extra"), *(len(",".join(r[3])) for r in rows)),
     ]
-    widths.append(max(12, width - sum(widths) - 2 * len(widths) + 2))
+    widths.append(max(12, width - sum(widths) - 2 * len(widths)))  # two spaces between columns
 
     def line(cells: Sequence[str]) -> str:
         return "  ".join(_cut(c, w).ljust(w) for c, w in zip(cells, widths, strict=True)).rstrip()
