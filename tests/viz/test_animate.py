@@ -1,5 +1,6 @@
 """Animations of a run (formationlab.viz.animate) and `formationlab animate` / `run --animate`."""
 
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -19,6 +20,7 @@ from formationlab.viz.animate import (
     plan_frames,
     render_frames,
     robot_colors,
+    run_colors,
     write_animation,
 )
 
@@ -174,11 +176,34 @@ def test_mp4_is_written_and_decodes_to_its_frames(swarm_run: Path, tmp_path: Pat
         reader.close()
 
 
+def _text_rows(frame: np.ndarray, top: int, bottom: int) -> list[tuple[int, int]]:
+    """Runs of image rows in ``top:bottom`` that hold dark (text) pixels, as (first, height)."""
+    dark = (frame[top:bottom].max(axis=2) < 110).any(axis=1)
+    runs, start = [], None
+    for i, d in enumerate([*dark.tolist(), False]):
+        if d and start is None:
+            start = i
+        elif not d and start is not None:
+            runs.append((top + start, i - start))
+            start = None
+    return runs
+
+
+def test_the_title_is_readable_and_shows_the_name_verbatim(swarm_run: Path):
+    r = dataclasses.replace(load_result(swarm_run), scenario="fig5.8c seed$_$")  # as mathtext: an error
+    frame = next(iter(render_frames(r, plan_frames(r.t, max_frames=2))))
+    runs = _text_rows(frame, 0, 60)  # the header above the axes: the name, then the key to the marks
+    assert len(runs) >= 2, runs
+    (_, name_h), (_, key_h) = runs[0], runs[1]
+    assert name_h >= 12, f"the name is {name_h} px high"  # 6-8 px before: unreadable in a GIF
+    assert key_h >= 8, f"the key is {key_h} px high"
+
+
 def test_point_robots_are_drawn_too(lf_run: Path, tmp_path: Path):
     r = load_result(lf_run)
     assert not r.footprints.any()  # point robots
     frame = next(iter(render_frames(r, plan_frames(r.t, max_frames=2))))
-    for c in robot_colors(r.n_robots):
+    for c in run_colors(r):  # the leader black, as in the plots and the viewer
         assert len(_colour_pixels(frame, c)) >= 10
 
 

@@ -40,6 +40,7 @@ from formationlab.viz.frames import (
     parse_window,
     plan_frames,
     robot_colors,
+    run_colors,
 )
 
 __all__ = [
@@ -71,6 +72,9 @@ _MARKS = {
     "deadlock": ("*", "red", "red", 8.0),
     "guard": ("s", "k", "k", 3.5),
 }
+#: Font sizes [pt] of a frame's header: the run's name (14 px high at the default 80 dpi), and the key to
+#: the marks below it (10 px).
+TITLE_PT, KEY_PT = 13.0, 9.0
 #: Callback of a long render: frame ``k`` (1-based, done) of ``n``, at simulated time ``t``.
 RenderCallback = Callable[[int, int, float], None]
 
@@ -172,7 +176,7 @@ def render_frames(
     else:
         span = max(x1 - x0, y1 - y0)
     point_size = 0.018 * span
-    colors = robot_colors(n)
+    colors = run_colors(result)
     edge: list[Any] = [tuple(0.6 * c for c in col) for col in colors]
     slots = result.world_slots() if "slots" in result else None
     states = frame_states(result, idx)
@@ -182,7 +186,10 @@ def render_frames(
 
     fig = Figure(figsize=(size[0] / dpi, size[1] / dpi), dpi=dpi)
     canvas: Any = FigureCanvasAgg(fig)  # its blitting methods are untyped
-    ax = fig.add_axes((0.09, 0.08, 0.89, 0.84))
+    # the header: the run's name as a title, the key to the marks below it (both verbatim, no mathtext)
+    title_px, key_px = TITLE_PT * dpi / 72.0, KEY_PT * dpi / 72.0
+    head = (1.25 * title_px + 1.3 * key_px + 8.0) / size[1]
+    ax = fig.add_axes((0.09, 0.08, 0.89, 0.92 - head))
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.grid(True, alpha=0.3)
@@ -191,12 +198,22 @@ def render_frames(
     _set_limits(ax, (x0 + x1) / 2, (y0 + y1) / 2, max(x1 - x0, (y1 - y0) / ratio), ratio)
     fig.text(
         0.5,
-        0.965,
-        f"{result.scenario}: x freeze, red o release, red * dead-lock, square guard;"
-        " black/red edge frozen/releasing",
+        1.0 - 3.0 / size[1],
+        result.scenario,
         ha="center",
-        va="center",
-        fontsize=7.5,
+        va="top",
+        fontsize=TITLE_PT,
+        fontweight="bold",
+        parse_math=False,
+    )
+    fig.text(
+        0.5,
+        1.0 - (4.0 + 1.25 * title_px) / size[1],
+        "x freeze, red o release, red * dead-lock, square guard; black/red edge frozen/releasing",
+        ha="center",
+        va="top",
+        fontsize=KEY_PT,
+        parse_math=False,
     )
     for ob in result.meta.get("obstacles") or []:
         if ob.get("shape") == "circle":

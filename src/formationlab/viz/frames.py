@@ -1,8 +1,8 @@
 """Which samples of a run become frames, and what each frame shows besides the poses.
 
 Shared by the animations (:mod:`formationlab.viz.animate`) and the HTML viewer
-(:mod:`formationlab.viz.viewer`): the frame plan, one colour per robot, the robots' states at each frame,
-and the event marks.
+(:mod:`formationlab.viz.viewer`): the frame plan, one colour per robot (:mod:`formationlab.viz.palette`,
+the same as the plots'), the robots' states at each frame, and the event marks.
 """
 
 from __future__ import annotations
@@ -12,11 +12,10 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from matplotlib import colormaps
-from matplotlib.colors import to_hex, to_rgb
 
 from formationlab._typing import FloatArray, IntArray
 from formationlab.results.trajectory import Trajectory
+from formationlab.viz.palette import colors_hex, robot_colors, run_colors
 
 __all__ = [
     "DEFAULT_FPS",
@@ -36,6 +35,7 @@ __all__ = [
     "plan_frames",
     "robot_colors",
     "robot_labels",
+    "run_colors",
 ]
 
 DEFAULT_FPS = 20.0
@@ -137,17 +137,6 @@ def _w(window: tuple[float | None, float | None]) -> str:
     return ":".join("" if v is None else f"{v:g}" for v in window)
 
 
-def robot_colors(n: int) -> list[tuple[float, float, float]]:
-    """One colour per robot that does not repeat: the tab10 cycle up to 10 robots, else a spread colormap."""
-    if n <= 10:
-        return [to_rgb(f"C{i}") for i in range(n)]
-    cmap = colormaps["turbo"]
-    # spread over the map, then interleave so that neighbours in number differ in colour
-    base = [tuple(float(c) for c in cmap(0.05 + 0.9 * k / (n - 1))[:3]) for k in range(n)]
-    order = [*range(0, n, 2), *range(1, n, 2)]
-    return [(base[order[i]][0], base[order[i]][1], base[order[i]][2]) for i in range(n)]
-
-
 def robot_labels(result: Trajectory) -> list[str]:
     """``leader``/``follower j`` for leader-follower runs, ``vehicle r`` for swarms."""
     if result.controller == "leader-follower":
@@ -231,11 +220,6 @@ def event_text(e: dict[str, Any]) -> str:
     if kind == "freeze" and robots:
         return f"freeze {robots[0]}" + (f" (by {', '.join(map(str, robots[1:]))})" if robots[1:] else "")
     return f"{kind} {', '.join(map(str, robots))}".rstrip()
-
-
-def colors_hex(n: int) -> list[str]:
-    """:func:`robot_colors` as ``#rrggbb`` strings."""
-    return [to_hex(c) for c in robot_colors(n)]
 
 
 def event_log(result: Trajectory, first: float, last: float, cap: int = 5000) -> list[list[Any]]:

@@ -1,63 +1,57 @@
 """Figures as in the chapter: trajectories with robot triangles, and tracking errors against time.
 
-The only module that imports matplotlib. Files are drawn on figures that belong to no pyplot window, so
-saving works with any backend and this module never selects one. Each ``plot_*``
-function takes an optional ``ax`` and returns it, so figures can be composed.
+Files are drawn on figures that belong to no pyplot window, so saving works with any backend and this
+module never selects one. Each ``plot_*`` function takes an optional ``ax`` and returns it, so figures can
+be composed; :func:`trajectory_figure` is the plan view as ``save_plots`` writes it, its size fitted to
+the scene's shape (with a zoomed panel for a long, thin scene). Colours come from
+:mod:`formationlab.viz.palette` (the same as the animations' and the viewer's). A run's name is written
+as it is: titles are not read as mathtext, so a ``$`` in a name is a dollar sign.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path as FsPath
 from typing import Any
 
 import matplotlib.pyplot as plt
 import numpy as np
-from matplotlib import colormaps
 from matplotlib.axes import Axes
-from matplotlib.colors import hsv_to_rgb
 from matplotlib.figure import Figure
-from matplotlib.patches import Circle, Polygon
+from matplotlib.patches import Circle, Patch, Polygon, Rectangle
 
 from formationlab.results.io import atomic_write
 from formationlab.results.trajectory import Trajectory
+from formationlab.viz.palette import Color, robot_colors, run_colors
 
 __all__ = [
+    "distance_figure",
     "parse_zoom",
+    "plan_view_box",
     "plot_errors",
+    "plot_events",
     "plot_lambda",
     "plot_pso_stability",
+    "plot_slot_distance",
+    "plot_swarm_trajectories",
     "plot_trajectories",
     "robot_colors",
+    "run_colors",
     "save_plots",
     "save_pso_stability",
+    "trajectory_figure",
 ]
 
-Color = tuple[float, float, float]
 Window = tuple[float | None, float | None]
 #: ``--zoom``: a factor around the motion's centre, or a box ``(x0, x1, y0, y1)`` [m].
 Zoom = float | tuple[float, float, float, float] | None
 #: More robots than this get their numbers written at the ends of their paths.
 _LABEL_ENDS = 10
-
-
-def robot_colors(n: int, *, leader: bool = False) -> list[Color]:
-    """``n`` colours that never repeat: tab10 up to 10, tab20 up to 20, then a golden-ratio hue spread.
-
-    Beyond tab20 the hues step by the golden ratio (neighbours differ most) at three saturation and
-    value levels in turn. With ``leader``, robot 0 is black and the followers take the palette.
-    """
-    m = n - 1 if leader else n
-    if m <= 10:
-        base = [tuple(c[:3]) for c in colormaps["tab10"].colors[:m]]  # type: ignore[attr-defined]
-    else:
-        base = [tuple(c[:3]) for c in colormaps["tab20"].colors[: min(m, 20)]]  # type: ignore[attr-defined]
-        levels = ((0.95, 0.85), (0.55, 0.65), (1.0, 0.5))
-        for i in range(m - 20):
-            sat, val = levels[i % 3]
-            base.append(tuple(hsv_to_rgb(((0.13 + i * 0.6180339887) % 1.0, sat, val))))
-    out = [(0.0, 0.0, 0.0)] if leader and n > 0 else []
-    return out + [(float(c[0]), float(c[1]), float(c[2])) for c in base]
+#: The shading of the leader's turns in ``errors.png``, and its legend entry.
+TURN_SHADE, TURN_LABEL = "0.9", "shaded: leader turning"
+#: The event raster labels every vehicle's row up to this many vehicles.
+RASTER_LABEL_ALL = 100
 
 
 def parse_zoom(text: str) -> Zoom:
@@ -91,33 +85,48 @@ def _span(t: np.ndarray[Any, Any], window: Window) -> slice:
     return slice(first, last)
 
 
-def _fit(ax: Axes, points: np.ndarray[Any, Any], pad: float, zoom: Zoom) -> None:
-    """Axes limits around the motion (``points``, shape (..., 2)) with a margin, then the zoom."""
+Box = tuple[float, float, float, float]
+
+
+def _limits(points: np.ndarray[Any, Any], pad: float, zoom: Zoom) -> Box:
+    """The view ``(x0, x1, y0, y1)`` around the motion (``points``, shape (..., 2)) with a margin, zoomed."""
+    if isinstance(zoom, tuple):
+        return zoom
     xy = points.reshape(-1, 2)
     xy = xy[np.isfinite(xy).all(axis=1)]
-    if isinstance(zoom, tuple):
-        ax.set_xlim(zoom[0], zoom[1])
-        ax.set_ylim(zoom[2], zoom[3])
-        return
     lo, hi = xy.min(axis=0), xy.max(axis=0)
     centre, half = (lo + hi) / 2, np.maximum((hi - lo) / 2 * 1.05 + pad, 1.0)
     if zoom is not None:  # around where the robots were most, not the (maybe empty) middle of the box
         centre, half = np.median(xy, axis=0), half / zoom
-    ax.set_xlim(centre[0] - half[0], centre[0] + half[0])
-    ax.set_ylim(centre[1] - half[1], centre[1] + half[1])
+    return (
+        float(centre[0] - half[0]),
+        float(centre[0] + half[0]),
+        float(centre[1] - half[1]),
+        float(centre[1] + half[1]),
+    )
+
+
+def _fit(ax: Axes, box: Box) -> None:
+    ax.set_xlim(box[0], box[1])
+    ax.set_ylim(box[2], box[3])
+
+
+def _legend_kw(n: int) -> dict[str, Any]:
+    """A legend of ``n`` entries outside the data, to the right, in columns of at most 25 entries."""
+    return {
+        "loc": "upper left",
+        "bbox_to_anchor": (1.01, 1.0),
+        "borderaxespad": 0.0,
+        "fontsize": "small" if n <= 10 else "x-small",
+        "ncol": max(1, math.ceil(n / 25)),
+        "handlelength": 1.2,
+        "columnspacing": 0.8,
+    }
 
 
 def _legend(ax: Axes, n: int) -> None:
     """The legend outside the data, to the right, in columns of at most 25 entries."""
-    ax.legend(
-        loc="upper left",
-        bbox_to_anchor=(1.01, 1.0),
-        borderaxespad=0.0,
-        fontsize="small" if n <= 10 else "x-small",
-        ncol=max(1, math.ceil(n / 25)),
-        handlelength=1.2,
-        columnspacing=0.8,
-    )
+    ax.legend(**_legend_kw(n))
 
 
 def _label_ends(ax: Axes, pos: np.ndarray[Any, Any], colors: list[Color]) -> None:
@@ -147,14 +156,33 @@ def _triangle(pose: np.ndarray[Any, Any], size: float) -> np.ndarray[Any, Any]:
     return np.column_stack([x + local[:, 0] * c - local[:, 1] * s, y + local[:, 0] * s + local[:, 1] * c])
 
 
-def _finish_plan_view(ax: Axes, title: str, n: int) -> None:
+def _finish_plan_view(ax: Axes, title: str, n: int, legend: bool = True) -> None:
     """Equal axes in metres, title, grid and legend (outside the data) of a trajectory plot."""
     ax.set_aspect("equal", adjustable="box")  # the fitted limits stay as set
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.set_title(title, fontsize="medium")
+    ax.set_title(title, fontsize="medium", parse_math=False)
     ax.grid(True, alpha=0.3)
-    _legend(ax, n)
+    if legend:
+        _legend(ax, n)
+
+
+def _plan_motion(result: Trajectory, window: Window) -> tuple[np.ndarray[Any, Any], float]:
+    """What a plan view is fitted to (the poses, and a swarm's slots; shape (T, M, 2)) and its margin."""
+    ks = _span(result.t, window)
+    pos = result.poses[ks, :, :2]
+    if result.controller == "swarm" and "slots" in result:
+        foot = result.footprints
+        pts = np.concatenate([pos, result["slots"][ks][..., :2]], axis=1)
+        return pts, float(np.max(foot)) if foot.size else 1.0
+    span = float(np.ptp(pos.reshape(-1, 2), axis=0).max()) or 1.0
+    return pos, 2 * 0.012 * span
+
+
+def plan_view_box(result: Trajectory, *, window: Window = (None, None), zoom: Zoom = None) -> Box:
+    """The view ``(x0, x1, y0, y1)`` [m] that the plan view of ``result`` is fitted to."""
+    points, pad = _plan_motion(result, window)
+    return _limits(points, pad, zoom)
 
 
 def plot_trajectories(
@@ -164,8 +192,14 @@ def plot_trajectories(
     n_marks: int = 8,
     window: Window = (None, None),
     zoom: Zoom = None,
+    marks: Sequence[int] | None = None,
+    legend: bool = True,
+    title: str | None = None,
 ) -> Axes:
     """Robot paths with triangles at regular intervals; start poses hollow, the others filled.
+
+    A robot whose footprint is larger than the triangle at the view's scale is drawn as its footprint
+    (a rectangle with a nose toward its heading) instead.
 
     Parameters
     ----------
@@ -177,23 +211,33 @@ def plot_trajectories(
         Only this time span [s] (either end None: the run's).
     zoom : float or (x0, x1, y0, y1), optional
         A factor around the motion's centre, or the box to show [m]; default: the motion, fitted.
+    marks : sequence of int, optional
+        The samples (in the window, 0 its first) to draw the robots at, instead of ``n_marks``.
+    legend, title : optional
+        Leave the legend out; another title (default: the run's name and what the marks mean).
     """
     if ax is None:
-        _, ax = plt.subplots(figsize=(7, 6))
+        _, ax = plt.subplots(figsize=_plan_figsize(result, plan_view_box(result, window=window, zoom=zoom)))
     pos = result.poses[_span(result.t, window)]
+    box = plan_view_box(result, window=window, zoom=zoom)
     span = float(np.ptp(pos[..., :2].reshape(-1, 2), axis=0).max()) or 1.0
+    if zoom is not None:  # the marks keep their size on the page
+        span = max(box[1] - box[0], box[3] - box[2])
     size = 0.012 * span
-    marks = np.linspace(0, pos.shape[0] - 1, n_marks + 1).round().astype(int)
-    colors = robot_colors(result.n_robots, leader=True)
+    ks = _marks(pos.shape[0], n_marks, marks)
+    colors = run_colors(result)
+    foot = result.footprints
     for j in range(result.n_robots):
         color = colors[j]
         label = "leader" if j == 0 else f"follower {j}"
         ax.plot(pos[:, j, 0], pos[:, j, 1], color=color, lw=1.6 if j == 0 else 1.0, label=label)
-        for k in marks:
+        body = foot[j, 0] > 1.6 * size and foot[j, 1] > 0
+        for k in ks:
             filled = k != 0
+            outline = _rectangle(pos[k, j], foot[j, 0], foot[j, 1]) if body else _triangle(pos[k, j], size)
             ax.add_patch(
                 Polygon(
-                    _triangle(pos[k, j], size),
+                    outline,
                     closed=True,
                     facecolor=color if filled else "none",
                     edgecolor=color,
@@ -202,9 +246,18 @@ def plot_trajectories(
             )
     plot_obstacles(result, ax, window=window)
     _label_ends(ax, pos, colors)
-    _fit(ax, pos[..., :2], 2 * size, zoom)
-    _finish_plan_view(ax, f"{result.scenario}: trajectories (hollow: start)", result.n_robots)
+    _fit(ax, box)
+    _finish_plan_view(
+        ax, title or f"{result.scenario}: trajectories (hollow: start)", result.n_robots, legend
+    )
     return ax
+
+
+def _marks(n_samples: int, n_marks: int, marks: Sequence[int] | None) -> list[int]:
+    """The samples at which a plan view draws the robots: ``marks``, or ``n_marks + 1`` evenly spread."""
+    if marks is not None:
+        return sorted({int(k) for k in marks if 0 <= int(k) < n_samples})
+    return [int(k) for k in np.linspace(0, n_samples - 1, n_marks + 1).round().astype(int)]
 
 
 def plot_errors(
@@ -212,7 +265,8 @@ def plot_errors(
 ) -> np.ndarray[Any, Any]:
     """Tracking errors ``e_x, e_y`` [m] and ``e_theta`` [rad] of every follower against time.
 
-    The leader's turn segments are shaded.
+    The leader's turn segments (of its path's segments, those with a turn rate other than 0) are shaded,
+    and the legend says so.
 
     Returns
     -------
@@ -223,23 +277,29 @@ def plot_errors(
     labels = ("$e_x$ [m]", "$e_y$ [m]", r"$e_\theta$ [rad]")
     ks = _span(result.t, window)
     t = result.t[ks]
-    colors = robot_colors(result.n_robots, leader=True)
+    colors = run_colors(result)
     bounds = np.concatenate([[0.0], np.cumsum(result["segments"][:, 0])])
     turns = [
         (bounds[s], bounds[s + 1]) for s in range(len(result["segments"])) if result["segments"][s, 2] != 0
     ]
+    shaded = False
     for c in range(3):
         ax = axes[c]
         for start, end in turns:  # the leader's turns, shaded
             if start < t[-1] and end > t[0]:
-                ax.axvspan(max(start, t[0]), min(end, t[-1]), color="0.9", zorder=0)
+                ax.axvspan(max(start, t[0]), min(end, t[-1]), color=TURN_SHADE, zorder=0)
+                shaded = True
         for j in range(1, result.n_robots):
             ax.plot(t, result["errors"][ks, j, c], color=colors[j], lw=1.0, label=f"follower {j}")
         ax.set_ylabel(labels[c])
         ax.set_xlim(t[0], t[-1])
         ax.grid(True, alpha=0.3)
-    axes[0].set_title(f"{result.scenario}: tracking errors (2.6)")
-    _legend(axes[0], result.n_robots - 1)
+    axes[0].set_title(f"{result.scenario}: tracking errors (2.6)", parse_math=False)
+    handles, names = axes[0].get_legend_handles_labels()
+    if shaded:
+        handles.append(Patch(facecolor=TURN_SHADE, edgecolor="0.75", label=TURN_LABEL))
+        names.append(TURN_LABEL)
+    axes[0].legend(handles, names, **_legend_kw(result.n_robots - 1 + shaded))
     axes[-1].set_xlabel("t [s]")
     return axes
 
@@ -257,7 +317,7 @@ def plot_lambda(
         _, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
     ks = _span(result.t[:-1], window)
     t = result.t[:-1][ks]
-    colors = robot_colors(result.n_robots, leader=True)
+    colors = run_colors(result)
     for c, label in enumerate((r"$\lambda_x$ [1/s]", r"$\lambda_y$ [1/s]")):
         ax = axes[c]
         for j in range(1, result.n_robots):
@@ -265,7 +325,7 @@ def plot_lambda(
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
     mode = result.meta.get("tuning", "fixed")
-    axes[0].set_title(f"{result.scenario}: attenuation rates ({mode} tuning)")
+    axes[0].set_title(f"{result.scenario}: attenuation rates ({mode} tuning)", parse_math=False)
     _legend(axes[0], result.n_robots - 1)
     axes[-1].set_xlabel("t [s]")
     return axes
@@ -329,6 +389,135 @@ def _figure(nrows: int = 1, figsize: tuple[float, float] = (7, 6), **kw: Any) ->
     return fig, fig.subplots(nrows, 1, **kw)
 
 
+#: A plan view whose fitted box is less tall than this fraction of its width gets a zoomed panel below.
+ELONGATED = 0.15
+#: The plan view's axes: width [in] of a scene that is not tall, and the height range [in].
+_PLAN_W, _PLAN_H = 7.0, (1.6, 6.2)
+#: Margins [in] around a plan view's axes: left (tick labels, y label), bottom (x label), a title line.
+_LEFT, _BOTTOM, _TITLE_LINE = 0.85, 0.6, 0.24
+
+
+def _plan_axes(result: Trajectory, box: Box) -> tuple[float, float]:
+    """Width and height [in] of one plan view's axes: the box's shape within limits."""
+    aspect = (box[3] - box[2]) / max(box[1] - box[0], 1e-9)
+    low = max(_PLAN_H[0], 0.19 * min(_legend_rows(result), 25) + 0.2)  # the legend fits beside it
+    width = _PLAN_W
+    height = float(np.clip(width * aspect, low, _PLAN_H[1]))
+    if width * aspect > _PLAN_H[1]:  # a tall scene: narrower axes, not a taller page
+        width = max(3.5, _PLAN_H[1] / aspect)
+    return width, height
+
+
+def _legend_rows(result: Trajectory) -> int:
+    return result.n_robots + (1 if result.controller == "swarm" else 0)
+
+
+def _title_h(result: Trajectory) -> float:
+    return (2 if result.controller == "swarm" else 1) * _TITLE_LINE + 0.15
+
+
+def _plan_figsize(result: Trajectory, box: Box) -> tuple[float, float]:
+    """A figure for one plan view of ``box``: its axes (:func:`_plan_axes`), the legend, the titles."""
+    width, height = _plan_axes(result, box)
+    return _LEFT + width + 0.25 + _legend_width(_legend_rows(result)), _BOTTOM + height + _title_h(result)
+
+
+def _zoom_spot(result: Trajectory, box: Box, window: Window) -> tuple[float, float]:
+    """Where a long scene's zoomed panel looks: the obstacles in the view, else where the robots were most."""
+    ks = _span(result.t, window)
+    pts = []
+    for ob in result.meta.get("obstacles") or []:
+        if ob.get("shape") == "circle":
+            c, rad = np.asarray(ob["center"], dtype=float), float(ob["radius"])
+            v = np.array([c - rad, c + rad])
+        else:
+            v = np.asarray(ob["vertices"], dtype=float)
+        lo, hi = v.min(axis=0), v.max(axis=0)
+        if hi[0] >= box[0] and lo[0] <= box[1] and hi[1] >= box[2] and lo[1] <= box[3]:
+            pts.append(v)
+    if pts:
+        v = np.concatenate(pts)
+        lo = np.maximum(v.min(axis=0), [box[0], box[2]])
+        hi = np.minimum(v.max(axis=0), [box[1], box[3]])
+        x, y = (lo + hi) / 2
+    else:
+        x, y = np.median(result.poses[ks, :, :2].reshape(-1, 2), axis=0)
+    return float(x), float(y)
+
+
+def trajectory_figure(result: Trajectory, *, window: Window = (None, None), zoom: Zoom = None) -> Figure:
+    """The plan view of ``result`` as ``save_plots`` writes it (``trajectories.png``).
+
+    The axes take the shape of the fitted scene within limits (7 in wide, 1.6 to 6.2 in tall and tall
+    enough for the legend) and the figure is sized around them, so that a long or a tall scene does not
+    float in white space; the view is widened in one direction to fill its axes with square metres. A
+    scene less tall than :data:`ELONGATED` times its width (a 40 m x 2 m passage) gets a zoomed panel
+    below the overview: as tall as the scene, around its obstacles (else where the robots were most),
+    with the robots drawn at the instant when they were closest to that spot; the overview outlines the
+    zoomed box.
+    """
+    swarm = result.controller == "swarm"
+    plot = plot_swarm_trajectories if swarm else plot_trajectories
+    box = plan_view_box(result, window=window, zoom=zoom)
+    bw, bh = box[1] - box[0], box[3] - box[2]
+    right = 0.25 + _legend_width(_legend_rows(result))
+    title = _title_h(result)
+    if bh >= ELONGATED * bw:
+        width, height = _plan_axes(result, box)
+        fw, fh = _LEFT + width + right, _BOTTOM + height + title
+        fig = Figure(figsize=(fw, fh))
+        ax = fig.add_axes((_LEFT / fw, _BOTTOM / fh, width / fw, height / fh))
+        plot(result, ax, window=window, zoom=zoom)
+        _fill(ax, height / width)
+        return fig
+    # a long, thin scene: the whole of it in a strip, and a readable part of it below
+    width = _PLAN_W
+    strip = max(1.0, width * bh / bw)
+    panel = float(np.clip(0.19 * min(_legend_rows(result), 25) + 0.4, 2.6, 4.0))
+    low_title = _TITLE_LINE + 0.15
+    fw, fh = _LEFT + width + right, _BOTTOM + panel + low_title + _BOTTOM + strip + title
+    fig = Figure(figsize=(fw, fh))
+    top = fig.add_axes((_LEFT / fw, (fh - title - strip) / fh, width / fw, strip / fh))
+    low = fig.add_axes((_LEFT / fw, _BOTTOM / fh, width / fw, panel / fh))
+    plot(result, top, window=window, zoom=zoom, legend=False)
+    _fill(top, strip / width)
+    cx, cy = _zoom_spot(result, box, window)
+    half_w = 0.5 * bh * width / panel  # the panel's shape, as tall as the scene
+    cx = float(np.clip(cx, box[0] + half_w, box[1] - half_w))
+    inner = (cx - half_w, cx + half_w, box[2], box[3])
+    ks = _span(result.t, window)
+    pos = result.poses[ks, :, :2]
+    near = int(np.argmin(np.hypot(pos[..., 0].mean(axis=1) - cx, pos[..., 1].mean(axis=1) - cy)))
+    plot(
+        result,
+        low,
+        window=window,
+        zoom=inner,
+        marks=[near],
+        title=f"the outlined box, closer: robots at t = {result.t[ks][near]:.4g} s",
+    )
+    low.title.set_fontsize("small")
+    _fill(low, panel / width)
+    (x0, x1), (y0, y1) = low.get_xlim(), low.get_ylim()
+    top.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, edgecolor="0.2", lw=1.0, zorder=5))
+    return fig
+
+
+def _fill(ax: Axes, shape: float) -> None:
+    """Widen a plan view's limits in one direction to its axes' ``shape`` (height over width).
+
+    With equal metres the axes would otherwise shrink to the fitted view's shape and leave white space;
+    the fitted view stays in the middle of the widened one.
+    """
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    if (y1 - y0) < shape * (x1 - x0):
+        half = 0.5 * shape * (x1 - x0)
+        ax.set_ylim((y0 + y1) / 2 - half, (y0 + y1) / 2 + half)
+    else:
+        half = 0.5 * (y1 - y0) / shape
+        ax.set_xlim((x0 + x1) / 2 - half, (x0 + x1) / 2 + half)
+
+
 #: The formats ``save_plots`` writes.
 FORMATS = ("png", "svg", "pdf")
 
@@ -362,9 +551,7 @@ def save_plots(
     extra = _legend_width(result.n_robots)
     if result.controller == "swarm":
         return _save_swarm_plots(result, out, window=window, zoom=zoom, dpi=dpi, fmt=fmt)
-    fig, ax = _figure(figsize=(7 + extra, 6))
-    plot_trajectories(result, ax, window=window, zoom=zoom)
-    _save(fig, out / f"trajectories.{fmt}", dpi)
+    _save(trajectory_figure(result, window=window, zoom=zoom), out / f"trajectories.{fmt}", dpi)
     fig, axes = _figure(3, figsize=(7 + extra, 7), sharex=True)
     plot_errors(result, axes, window=window)
     _save(fig, out / f"errors.{fmt}", dpi)
@@ -414,28 +601,32 @@ def plot_swarm_trajectories(
     n_marks: int = 6,
     window: Window = (None, None),
     zoom: Zoom = None,
+    marks: Sequence[int] | None = None,
+    legend: bool = True,
+    title: str | None = None,
 ) -> Axes:
     """Vehicle paths with their rectangles at regular intervals (hollow at the start), fitted to the motion.
 
     The virtual vehicles' tracks are dashed; freezes (x) and dead-lock releases (red circles) are marked,
-    smaller and translucent when crowded so that they do not merge. ``window`` and ``zoom`` as in
-    :func:`plot_trajectories`.
+    smaller and translucent when crowded so that they do not merge. ``window``, ``zoom``, ``marks``,
+    ``legend`` and ``title`` as in :func:`plot_trajectories`.
     """
+    box = plan_view_box(result, window=window, zoom=zoom)
     if ax is None:
-        _, ax = plt.subplots(figsize=(7, 6))
+        _, ax = plt.subplots(figsize=_plan_figsize(result, box))
     ks = _span(result.t, window)
     foot = result.footprints
     pos, slots = result.poses[ks], result["slots"][ks]
     frozen, released = result["frozen"][ks], result["released"][ks]
     n = pos.shape[1]
     crowded = n > _LABEL_ENDS
-    colors = robot_colors(n)
-    marks = np.linspace(0, pos.shape[0] - 1, n_marks + 1).round().astype(int)
+    colors = run_colors(result)
+    at = _marks(pos.shape[0], n_marks, marks)
     for r in range(n):
         color = colors[r]
         ax.plot(pos[:, r, 0], pos[:, r, 1], color=color, lw=0.8 if crowded else 1.0, label=f"vehicle {r}")
         ax.plot(slots[:, r, 0], slots[:, r, 1], color=color, lw=0.6, ls="--", alpha=0.6)
-        for k in marks:
+        for k in at:
             ax.add_patch(
                 Polygon(
                     _rectangle(pos[k, r], foot[r, 0], foot[r, 1]),
@@ -453,13 +644,14 @@ def plot_swarm_trajectories(
     ax.plot([-site, site, site, -site, -site], [-site, -site, site, site, -site], color="0.6", lw=0.8)
     plot_obstacles(result, ax, window=window)
     _label_ends(ax, pos, colors)
-    pad = float(np.max(foot)) if foot.size else 1.0
-    _fit(ax, np.concatenate([pos[..., :2], slots[..., :2]], axis=1), pad, zoom)
+    _fit(ax, box)
     _finish_plan_view(
         ax,
-        f"{result.scenario}: trajectories\n(hollow: start; dashed: slots; x freeze; red o release; "
+        title
+        or f"{result.scenario}: trajectories\n(hollow: start; dashed: slots; x freeze; red o release; "
         "square guard)",
         n,
+        legend,
     )
     return ax
 
@@ -470,7 +662,7 @@ def plot_slot_distance(result: Trajectory, ax: Axes | None = None, *, window: Wi
         _, ax = plt.subplots(figsize=(7, 4))
     ks = _span(result.t, window)
     d, t = result.slot_distance[ks], result.t[ks]
-    colors = robot_colors(d.shape[1])
+    colors = run_colors(result)
     for r in range(d.shape[1]):
         ax.plot(t, d[:, r], color=colors[r], lw=1.0, label=f"vehicle {r}")
     radius = float(result.meta["radius"])
@@ -479,7 +671,7 @@ def plot_slot_distance(result: Trajectory, ax: Axes | None = None, *, window: Wi
     ax.set_ylim(bottom=0.0)
     ax.set_xlim(t[0], t[-1])
     ax.set_ylabel("distance to slot [m]")
-    ax.set_title(f"{result.scenario}: distance to slot", fontsize="medium")
+    ax.set_title(f"{result.scenario}: distance to slot", fontsize="medium", parse_math=False)
     ax.grid(True, alpha=0.3)
     _legend(ax, d.shape[1] + 1)
     return ax
@@ -488,15 +680,18 @@ def plot_slot_distance(result: Trajectory, ax: Axes | None = None, *, window: Wi
 def plot_events(result: Trajectory, ax: Axes | None = None, *, window: Window = (None, None)) -> Axes:
     """One row per vehicle against time: frozen spans as bars in its colour, releasing spans red below.
 
-    Readable however crowded the run: every vehicle's events have a row of their own.
+    Readable however crowded the run: every vehicle's events have a row of their own, labelled with the
+    vehicle's number (every row up to :data:`RASTER_LABEL_ALL` vehicles; beyond, every k-th row so that
+    the labels do not overlap).
     """
     if ax is None:
         _, ax = plt.subplots(figsize=(7, 3))
     ks = _span(result.t, window)
     t = result.t[ks]
     dt = float(np.median(np.diff(result.t))) if result.t.size > 1 else 1.0
-    colors = robot_colors(result.poses.shape[1])
-    for r in range(result.poses.shape[1]):
+    colors = run_colors(result)
+    n = result.poses.shape[1]
+    for r in range(n):
         for flags, color, y0, h in (
             (result["frozen"][ks, r], colors[r], r - 0.4, 0.55),
             (result["released"][ks, r], "red", r + 0.2, 0.25),
@@ -507,7 +702,14 @@ def plot_events(result: Trajectory, ax: Axes | None = None, *, window: Window = 
                 ax.broken_barh(
                     [(t[a], t[b] - t[a] + dt) for a, b in zip(on, off, strict=True)], (y0, h), color=color
                 )
-    ax.set_ylim(result.poses.shape[1] - 0.5, -0.5)
+    ax.set_ylim(n - 0.5, -0.5)
+    step = 1 if n <= RASTER_LABEL_ALL else math.ceil(n / RASTER_LABEL_ALL)
+    rows = list(range(0, n, step))
+    # the labels as large as the rows allow (the layout takes about a sixth of the axes' first height)
+    fig = ax.get_figure(root=True)
+    height = ax.get_position().height * (fig.get_figheight() if isinstance(fig, Figure) else 3.0)
+    row_pt = 0.85 * height * 72.0 / len(rows)
+    ax.set_yticks(rows, [str(r) for r in rows], fontsize=float(np.clip(0.75 * row_pt, 4.0, 9.0)))
     ax.set_xlim(t[0], t[-1])
     ax.set_xlabel("t [s]")
     ax.set_ylabel("vehicle")
@@ -516,18 +718,24 @@ def plot_events(result: Trajectory, ax: Axes | None = None, *, window: Window = 
     return ax
 
 
+def distance_figure(result: Trajectory, *, window: Window = (None, None)) -> Figure:
+    """``distance.png`` of a swarm run: the distances to the slots, and the event raster below.
+
+    The raster gets about 0.12 in a vehicle (1.3 to 9 in), so that every row's label fits.
+    """
+    n = result.poses.shape[1]
+    raster = float(np.clip(0.12 * min(n, RASTER_LABEL_ALL), 1.3, 9.0))
+    fig = Figure(figsize=(7.5 + _legend_width(n + 1), 3.6 + raster + 0.9), layout="constrained")
+    axes = fig.subplots(2, 1, sharex=True, height_ratios=[3.6, raster])
+    plot_slot_distance(result, axes[0], window=window)
+    plot_events(result, axes[1], window=window)
+    return fig
+
+
 def _save_swarm_plots(
     result: Trajectory, out: FsPath, *, window: Window, zoom: Zoom, dpi: int, fmt: str
 ) -> list[FsPath]:
     """Write ``trajectories`` and ``distance`` (with the event raster below) of a swarm run (atomically)."""
-    n = result.poses.shape[1]
-    extra = _legend_width(n + 1)
-    fig, ax = _figure(figsize=(7.5 + extra, 7))
-    plot_swarm_trajectories(result, ax, window=window, zoom=zoom)
-    _save(fig, out / f"trajectories.{fmt}", dpi)
-    fig = Figure(figsize=(7.5 + extra, 4.5 + min(4.0, 0.08 * n)), layout="constrained")
-    axes = fig.subplots(2, 1, sharex=True, height_ratios=[3, 1 + min(3.0, n / 15)])
-    plot_slot_distance(result, axes[0], window=window)
-    plot_events(result, axes[1], window=window)
-    _save(fig, out / f"distance.{fmt}", dpi)
+    _save(trajectory_figure(result, window=window, zoom=zoom), out / f"trajectories.{fmt}", dpi)
+    _save(distance_figure(result, window=window), out / f"distance.{fmt}", dpi)
     return [out / f"trajectories.{fmt}", out / f"distance.{fmt}"]

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import html
 import json
+import re
 from pathlib import Path as FsPath
 from typing import Any
 
@@ -33,7 +34,7 @@ from formationlab.viz.frames import (
     robot_labels,
 )
 
-__all__ = ["viewer_html", "viewer_payload", "write_viewer"]
+__all__ = ["embed_json", "viewer_html", "viewer_payload", "write_viewer"]
 
 POS_SCALE = 100  # centimetres
 ANG_SCALE = 1000  # milliradians
@@ -87,7 +88,7 @@ def viewer_payload(result: Trajectory, plan: FramePlan, *, follow: int | None = 
         "cw": _delta(cmd[:, :, 1], ANG_SCALE),
         "st": frame_states(result, idx).T.reshape(-1).tolist(),
         "foot": np.round(result.footprints, 3).tolist(),
-        "colors": colors_hex(n),
+        "colors": colors_hex(result),
         "labels": robot_labels(result),
         "obstacles": result.meta.get("obstacles") or [],
         "site": float(result.meta["site"])
@@ -131,11 +132,33 @@ def _plot_series(result: Trajectory, idx: np.ndarray[Any, Any]) -> dict[str, Any
     return {"label": label, "robots": robots, "log": log, "scale": 1000, "y": _delta(y, 1000)}
 
 
+#: Characters that could end or change the data's ``<script>`` element (``</script``, ``<!--``, ``-->``)
+#: or be read as markup, written as JSON escapes: ``JSON.parse`` gives the same strings back.
+_JSON_HTML_SAFE = str.maketrans(
+    {"<": "\\u003c", ">": "\\u003e", "&": "\\u0026", "\u2028": "\\u2028", "\u2029": "\\u2029"}
+)
+
+
+def embed_json(payload: Any) -> str:
+    r"""``payload`` as JSON that is safe inside ``<script type="application/json">``.
+
+    ``<``, ``>`` and ``&`` occur in JSON only inside strings, where escapes such as ``\u003c`` mean the
+    same, so no value (a run name such as ``<!--<script>``) can close the element or switch the HTML
+    parser into a state that swallows the rest of the page.
+    """
+    return json.dumps(payload, separators=(",", ":"), allow_nan=False).translate(_JSON_HTML_SAFE)
+
+
 def viewer_html(payload: dict[str, Any]) -> str:
-    """The HTML page of a payload: data, style and script in one file."""
-    data = json.dumps(payload, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
+    """The HTML page of a payload: data, style and script in one file.
+
+    The run's name goes into ``<title>`` HTML-escaped and into the data JSON-escaped
+    (:func:`embed_json`); the page shows it with ``textContent``, so any name is shown verbatim.
+    """
     title = html.escape(f"formationlab: {payload['name']}")
-    return _PAGE.replace("%TITLE%", title).replace("%DATA%", data).replace("%SCRIPT%", _SCRIPT)
+    # one pass over the template: a name that contains "%DATA%" or "%SCRIPT%" stays as it is
+    parts = {"%TITLE%": title, "%DATA%": embed_json(payload), "%SCRIPT%": _SCRIPT}
+    return re.sub("%(?:TITLE|DATA|SCRIPT)%", lambda m: parts[m[0]], _PAGE)
 
 
 def write_viewer(
@@ -184,6 +207,7 @@ window.addEventListener('error', function (ev) {
 });
 </script>
 <div id="bar">
+<strong id="name"></strong>
 <button id="play" title="space">play</button>
 <input id="scrub" type="range" min="0" max="0" value="0" step="1">
 <span id="clock"></span>
@@ -512,14 +536,19 @@ function readHash() {
   if (h.has('t')) setFrame(frameAt(parseFloat(h.get('t')) || 0));
   if (h.get('play') === '1') setPlaying(true);
 }
+function speedText(v) {
+  // at most 3 significant digits: 14.666666666666666 shows as 14.7×
+  return +v.toPrecision(3) + '×';
+}
 function init() {
+  $('name').textContent = D.name;
   const size = /(?:^#|&)canvas=(\d+)x(\d+)/.exec(location.hash);
   if (size) { main.style.width = size[1] + 'px'; main.style.height = size[2] + 'px'; }
   $('scrub').max = F - 1;
   const sel = $('speed');
   const speeds = [0.5, 1, 2, 5, 10, 20, 50, 100, speed].filter((v, i, a) => a.indexOf(v) === i);
   for (const v of speeds.sort((a, b) => a - b)) {
-    const o = document.createElement('option'); o.value = v; o.textContent = v + '×'; sel.appendChild(o);
+    const o = document.createElement('option'); o.value = v; o.textContent = speedText(v); sel.appendChild(o);
   }
   sel.value = speed;
   sel.onchange = () => { speed = parseFloat(sel.value); };
