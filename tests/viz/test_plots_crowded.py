@@ -1,5 +1,7 @@
 """Plots that hold at 50 robots: colours that never repeat, legends outside, fitted axes, plot options."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from matplotlib.colors import to_rgb
@@ -68,6 +70,32 @@ def test_event_raster_has_a_row_per_vehicle(crowd):
     assert frozen.sum() >= 2  # the start is crowded: several vehicles freeze
     rows = {round(c.get_paths()[0].vertices[:, 1].min() + 0.4) for c in ax.collections}
     assert set(np.flatnonzero(frozen)) <= rows
+
+
+@pytest.mark.parametrize("count", [7, 30])
+def test_event_raster_labels_every_vehicle_without_overlap(crowd, count):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from formationlab.viz.plots import distance_figure
+
+    result = titled(load_result(crowd))
+    if count < result.n_robots:  # the first vehicles only
+        keep = slice(0, count)
+        result = dataclasses.replace(
+            result,
+            poses=result.poses[:, keep],
+            commands=result.commands[:, keep],
+            footprints=result.footprints[keep],
+            channels={k: result[k][:, keep] for k in ("frozen", "released", "slots")},
+        )
+    fig = distance_figure(result)
+    FigureCanvasAgg(fig).draw()
+    raster = fig.axes[1]
+    labels = [t for t in raster.get_yticklabels() if t.get_visible() and t.get_text()]
+    assert [t.get_text() for t in labels] == [str(i) for i in range(count)]  # every vehicle, in order
+    boxes = sorted((t.get_window_extent() for t in labels), key=lambda b: b.y0)
+    assert all(a.y1 <= b.y0 + 0.5 for a, b in zip(boxes, boxes[1:], strict=False))  # none overlap
+    assert min(t.get_fontsize() for t in labels) >= 4.0
 
 
 def test_plot_options_window_zoom_dpi_format(crowd, capsys):

@@ -1,6 +1,7 @@
 """The single-file HTML viewer (formationlab.viz.viewer): its data, its size, and the page in Chromium."""
 
 import dataclasses
+import html
 import json
 import os
 import re
@@ -207,3 +208,46 @@ def test_a_script_error_is_caught_and_shown(swarm_run: Path, tmp_path: Path):
     st = _status(_browse(broken, "t=1", tmp_path / "profile"))
     assert st["data-fl"] == "error"
     assert "null" in st["errors"] or "boom" in st["errors"]
+
+
+# --- hostile names and the speed box -----------------------------------------------------------------
+
+HOSTILE = "<!--<script>x</script><b>&amp; $x$ \\ \u2028 '\""
+
+
+def _data(page: str) -> dict:
+    blocks = re.findall(r'<script id="fl-data" type="application/json">(.*?)</script>', page, re.S)
+    assert len(blocks) == 1
+    return json.loads(blocks[0])
+
+
+@pytest.mark.parametrize("name", ["<!--<script>", HOSTILE, "a</SCRIPT ><!-- -->", "%DATA% %SCRIPT%"])
+def test_a_hostile_name_is_escaped_in_the_title_and_in_the_data(name: str):
+    from formationlab.viz.animate import FramePlan
+
+    r = dataclasses.replace(_swarm(2, 5), scenario=name)
+    page = viewer_html(viewer_payload(r, FramePlan(np.arange(5), 20.0, 1.0)))
+    assert _data(page)["name"] == name  # JSON.parse (json.loads) gives the name back verbatim
+    assert page.lower().count("<script") == 3  # the error trap, the data and the script: no more
+    assert page.lower().count("</script") == 3
+    head, body = page.split('<script id="fl-data"', 1)
+    assert "<!--" not in body  # nothing in the data can open an HTML comment (or a double-escaped script)
+    title = re.search(r"<title>(.*?)</title>", head, re.S)[1]
+    assert html.unescape(title) == f"formationlab: {name}"
+    assert "<" not in title
+    assert "%TITLE%" not in page
+
+
+def test_a_hostile_name_leaves_the_viewer_working_in_chromium(swarm_run: Path, tmp_path: Path):
+    _chromium()
+    r = dataclasses.replace(load_result(swarm_run), scenario="<!--<script>")
+    page = write_animation(r, tmp_path / "v.html", speed=44.0 / 3.0).path  # 14.666666666666666x
+    dom = _browse(page, "t=5&canvas=800x400", tmp_path / "profile")
+    st = _status(dom)
+    assert st["data-fl"] == "ready", st  # the script ran: before, the name swallowed the page
+    assert st["errors"] == ""
+    assert st["text"] == "ready: 7 robots, 121 frames"  # the data loaded
+    assert re.search(r'<strong id="name">&lt;!--&lt;script&gt;</strong>', dom), "shown verbatim"
+    options = re.findall(r"<option[^>]*>([^<]*)</option>", dom)
+    assert "14.7×" in options
+    assert not any("14.666" in o for o in options)
