@@ -12,7 +12,11 @@ command, so a validator that refuses everything fails here too.
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import subprocess
+import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -411,3 +415,88 @@ def test_a_genuine_bug_keeps_its_traceback(
     monkeypatch.setattr("formationlab.results.export.write_csv", broken)
     with pytest.raises(TypeError, match="a bug in the writer"):
         main(["export", str(run), "--format", "csv"])
+
+
+# --- temporary files of killed writers ---------------------------------------------------------------
+
+
+def _dead_pid() -> int:
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    return proc.pid
+
+
+def _leave_temp(folder: Path, name: str, pid: int, age_s: float = 0.0, tag: str = "k1ll3d") -> Path:
+    """A temporary file as a writer of ``name`` with ``pid`` leaves it when killed."""
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f".{name}.tmp-{pid}-{tag}{Path(name).suffix}"
+    path.write_bytes(b"half a file")
+    if age_s:
+        old = time.time() - age_s
+        os.utime(path, (old, old))
+    return path
+
+
+def test_the_next_write_removes_the_temp_files_of_killed_writers(
+    folders: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    dead = _dead_pid()
+    run = _copy(folders, "swarm", tmp_path / "run")
+    sweep = _copy(folders, "sweep", tmp_path / "sweep")
+    cases: list[tuple[Path, str, list[str]]] = [
+        (run, "animation.gif", ["animate", str(run), "--max-frames", "2"]),
+        (run, "animation.html", ["animate", str(run), "--format", "html", "--max-frames", "2"]),
+        (run, "result.mcap", ["export", str(run), "--format", "mcap"]),
+        (run, "result.csv", ["export", str(run), "--format", "csv"]),
+        (run, "trajectories.png", ["plot", str(run)]),
+        # a sweep run again: its table is rewritten
+        (sweep, "results.csv", ["sweep", str(tmp_path / "s.toml"), "--jobs", "1", "--out", str(sweep)]),
+    ]
+    shutil.copy(folders["sweep"] / "sweep.toml", tmp_path / "s.toml")
+    for folder, name, argv in cases:
+        stale = _leave_temp(folder, name, dead)
+        other = _leave_temp(folder, "notes.txt", dead)  # any writer's, not only this file's
+        busy = _leave_temp(folder, name, os.getppid())  # a writer still at work
+        forgotten = _leave_temp(
+            folder, name, os.getppid(), age_s=2 * 86400, tag="0ld"
+        )  # its pid reused since
+        unrelated = folder / ".notes.txt.tmp-backup"  # not the pattern: not ours
+        unrelated.write_text("keep", encoding="utf-8")
+        assert main(argv) == 0, (argv, capsys.readouterr().err)
+        left = {p.name for p in folder.iterdir() if p.name.startswith(".")}
+        assert stale.name not in left, argv
+        assert other.name not in left, argv
+        assert forgotten.name not in left, argv
+        assert {busy.name, unrelated.name} <= left, argv
+        busy.unlink()
+        unrelated.unlink()
+    capsys.readouterr()
+    # the run writers: summary, result and events go through the same helper
+    from formationlab.results.io import save_result
+
+    stale = _leave_temp(run, "summary.json", dead)
+    save_result(load_result(run), read_summary(run), run)
+    assert not stale.exists()
+
+
+def test_an_animation_killed_while_writing_leaves_a_temp_file_the_next_write_removes(
+    folders: dict[str, Path], tmp_path: Path
+) -> None:
+    run = _copy(folders, "swarm", tmp_path / "run")
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2] / "src")}
+    argv = [sys.executable, "-m", "formationlab", "animate", str(run), "--max-frames", "400", "--fps", "100"]
+    proc = subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    temps: list[Path] = []
+    while proc.poll() is None and not temps and time.monotonic() < deadline:
+        temps = list(run.glob(".animation.gif.tmp-*"))
+        time.sleep(0.005)
+    proc.kill()
+    proc.wait()
+    if not temps:
+        pytest.skip("the writer finished before it could be killed")
+    assert all(t.exists() for t in temps)  # kill -9: nothing of the writer ran to clean up
+    assert f".tmp-{proc.pid}-" in temps[0].name
+    assert main(["export", str(run), "--format", "csv"]) == 0
+    assert not [t for t in temps if t.exists()]
+    assert not (run / "animation.gif").exists()

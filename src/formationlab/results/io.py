@@ -426,52 +426,60 @@ def load_result(run_dir: FsPath | str) -> Trajectory:
 _CLAIM_FIELDS = "id, text, value, threshold, compare, passed"
 
 
+def _not_summary(path: FsPath, text: str) -> NoReturn:
+    _fail(path, f"not a summary written by 'formationlab run': {text}")
+
+
 def _check_summary(path: FsPath, data: Any) -> dict[str, Any]:
     """Validate what ``formationlab show`` reads of a summary; the summary."""
     if not isinstance(data, dict):
-        _fail(path, f"{_short(data)}: expected a JSON object (a run's summary)")
+        _not_summary(path, f"{_short(data)}: expected a JSON object (a run's summary)")
     if "controller" in data and not isinstance(data["controller"], str):
-        _fail(path, f"controller = {_short(data['controller'])}: expected text")
+        _not_summary(path, f"controller = {_short(data['controller'])}: expected text")
     claims = data.get("claims")
     if claims is not None and not isinstance(claims, list):
-        _fail(path, f"claims = {_short(claims)}: expected a list of claims ({_CLAIM_FIELDS})")
+        _not_summary(path, f"claims = {_short(claims)}: expected a list of claims ({_CLAIM_FIELDS})")
     for i, c in enumerate(claims or []):
         where = f"claims[{i}]"
         if not isinstance(c, dict):
-            _fail(path, f"{where} = {_short(c)}: expected a claim ({_CLAIM_FIELDS})")
+            _not_summary(path, f"{where} = {_short(c)}: expected a claim ({_CLAIM_FIELDS})")
         if not isinstance(c.get("id"), str | int) or isinstance(c.get("id"), bool):
-            _fail(path, f"{where}.id = {_field(c, 'id')}: expected text")
+            _not_summary(path, f"{where}.id = {_field(c, 'id')}: expected text")
         if not isinstance(c.get("text", ""), str):
-            _fail(path, f"{where}.text = {_short(c['text'])}: expected text")
+            _not_summary(path, f"{where}.text = {_short(c['text'])}: expected text")
         if c.get("value") is not None and not _number(c["value"]):
-            _fail(path, f"{where}.value = {_short(c['value'])}: expected a finite number or null")
+            _not_summary(path, f"{where}.value = {_short(c['value'])}: expected a finite number or null")
         if not _number(c.get("threshold")):
-            _fail(path, f"{where}.threshold = {_field(c, 'threshold')}: expected a number")
+            _not_summary(path, f"{where}.threshold = {_field(c, 'threshold')}: expected a number")
         if c.get("compare", "<") not in ("<", ">"):
-            _fail(path, f"{where}.compare = {_short(c['compare'])}: allowed '<', '>'")
+            _not_summary(path, f"{where}.compare = {_short(c['compare'])}: allowed '<', '>'")
         if not isinstance(c.get("passed"), bool):
-            _fail(path, f"{where}.passed = {_field(c, 'passed')}: expected true or false")
+            _not_summary(path, f"{where}.passed = {_field(c, 'passed')}: expected true or false")
         c.setdefault("text", "")
     parents, slots, offsets = data.get("parent"), data.get("slots"), data.get("offsets")
     if isinstance(parents, list) and isinstance(slots, list):  # the formation table
         if not all(isinstance(p, int) and not isinstance(p, bool) for p in parents):
-            _fail(path, f"parent = {_short(parents)}: expected a list of integers (-1 for the leader)")
+            _not_summary(path, f"parent = {_short(parents)}: expected a list of integers (-1 for the leader)")
         if not all(_point(s) for s in slots):
-            _fail(path, f"slots = {_short(slots)}: expected a list of [x, y] pairs of finite numbers")
+            _not_summary(path, f"slots = {_short(slots)}: expected a list of [x, y] pairs of finite numbers")
         if offsets is not None and not (
             isinstance(offsets, list)
             and all(o is None or (isinstance(o, list) and all(_number(x) for x in o)) for o in offsets)
         ):
-            _fail(path, f"offsets = {_short(offsets)}: expected a list of [H, K, L, R] (null for the leader)")
+            _not_summary(
+                path, f"offsets = {_short(offsets)}: expected a list of [H, K, L, R] (null for the leader)"
+            )
     live = data.get("live")
     if isinstance(live, dict):
         for key in ("period_ms", "lateness_ms", "pose_age_ms"):
             q = live.get(key)
             if isinstance(q, dict) and not all(_number(q.get(p, 0)) for p in ("p50", "p99", "max")):
-                _fail(path, f"live.{key} = {_short(q)}: expected {{p50, p99, max}}, finite numbers [ms]")
+                _not_summary(
+                    path, f"live.{key} = {_short(q)}: expected {{p50, p99, max}}, finite numbers [ms]"
+                )
         link = live.get("link")
         if link is not None and not isinstance(link, dict):
-            _fail(path, f"live.link = {_short(link)}: expected a JSON object")
+            _not_summary(path, f"live.link = {_short(link)}: expected a JSON object")
     return data
 
 
