@@ -1,4 +1,4 @@
-"""A fixed set of short reference runs: stored values compared at a stated tolerance, and hashes for refactors.
+"""Short reference runs: stored values compared at a stated tolerance, and hashes for refactors.
 
 Two different questions, two tools:
 

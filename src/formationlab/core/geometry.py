@@ -29,7 +29,8 @@ def wrap_angle(angle: ArrayLike) -> FloatArray:
         Same shape, wrapped; ``pi`` stays ``pi`` and ``-pi`` becomes ``pi``.
     """
     a = np.asarray(angle, dtype=float)
-    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+    out: FloatArray = np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+    return out
 
 
 def offset_point(pose: ArrayLike, forward: ArrayLike, lateral: ArrayLike) -> FloatArray:

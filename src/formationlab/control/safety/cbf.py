@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from formationlab._typing import FloatArray
+from formationlab._typing import FloatArray, IntArray
 from formationlab.control.protocol import Event
 from formationlab.control.safety._unicycle import PointAhead, circumscribed_radius, importable, missing
 from formationlab.control.safety.protocol import SafetyContext, SafetyOutcome
@@ -101,7 +101,7 @@ class CbfFilter:
         """A new run: nobody adjusted."""
         self.was_adjusted = np.zeros(n_robots, dtype=bool)
 
-    def pairs(self, q: FloatArray, half: FloatArray) -> tuple[FloatArray, FloatArray]:
+    def pairs(self, q: FloatArray, half: FloatArray) -> tuple[IntArray, IntArray]:
         """Index pairs ``(i, j)``, ``i < j``, whose constraint some commands in the box could break.
 
         ``half`` (N,): each robot's share of ``D_ij``.
