@@ -227,3 +227,17 @@ def test_compiling_is_said_only_when_the_cache_lacks_the_kernel(
     assert caplog.messages == [kernel.COMPILING]
     monkeypatch.undo()
     assert kernel.is_cached(Cold) is False
+
+
+def test_is_cached_reads_numbas_own_cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Against real numba: False before a cached function's first compile, True once it is on disk."""
+    pytest.importorskip("numba", reason="the compiled backend's extra (formationlab[fast]) is missing")
+    (tmp_path / "tiny_kernel.py").write_text(
+        "import numba\n\n@numba.njit(cache=True)\ndef twice(x):\n    return 2.0 * x\n", encoding="utf-8"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import tiny_kernel  # type: ignore[import-not-found]
+
+    assert kernel.is_cached(tiny_kernel.twice) is False
+    assert tiny_kernel.twice(1.5) == 3.0
+    assert kernel.is_cached(tiny_kernel.twice) is True

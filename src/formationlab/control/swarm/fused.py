@@ -792,6 +792,7 @@ def _compile(parallel: bool) -> Callable[..., Any]:
     # of the modules whose functions it inlines (the cache itself only checks this file)
     fn = _kernel.cache_name(_step, "_step_parallel" if parallel else "_step", _fitness, _models)
     _compiled[parallel] = numba.njit(cache=True, nogil=True, parallel=parallel, error_model="numpy")(fn)
+    _kernel.announce_compile(_compiled[parallel])
     return _compiled[parallel]
 
 
@@ -950,13 +951,14 @@ class FusedStep:
         m = poses.shape[0]
         live = m >= PARALLEL_FROM and self.cores > 1  # else always one thread: nothing to time
         threads = self.choice.threads(m, self.cores) if live else 1
-        parallel = threads > 1
-        kernel = _compile(parallel)
+        # one compiled form a run: the threaded one for all of a large group's steps, one thread or many
+        # (the output does not depend on the thread count), so that its first run compiles once, not twice
+        kernel = _compile(live)
         ic = self.ic
         if bool(ic[11]) != world:
             ic = ic.copy()
             ic[11] = int(world)
-        if parallel:
+        if live:
             import numba
 
             numba.set_num_threads(threads)

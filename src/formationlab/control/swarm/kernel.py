@@ -10,7 +10,7 @@ last-bit difference between numpy's and the C library's ``sin``, ``cos``, ``tan`
 ``hypot`` changes which particle is best, and the generator is left in the same state.
 
 numba is an optional dependency (``pip install 'formationlab[fast]'``); :func:`available` says whether it
-can be imported. The kernel is compiled on first use (a few seconds) and cached on disk. From
+can be imported. The kernel is compiled on first use (about a minute) and cached on disk. From
 ``PARALLEL_FROM`` robots on, a multi-threaded variant spreads the robots over all cores; the robots do not
 interact within the PSO, so the output is the same.
 """
@@ -18,6 +18,7 @@ interact within the PSO, so the output is the same.
 from __future__ import annotations
 
 import hashlib
+import logging
 import math
 import types
 from collections.abc import Callable
@@ -54,6 +55,13 @@ _scalar_cost: Callable[..., float] = scalar_cost
 _scalar_world: Callable[..., float] = scalar_world
 _scalar_cost_fast: Callable[..., float] = scalar_cost_fast
 _scalar_world_fast: Callable[..., float] = scalar_world_fast
+#: What the first compiled run prints while numba compiles (once; nothing when the cache is warm).
+COMPILING = (
+    "formationlab: compiling the swarm step with numba, once: 1 to 3 minutes (later runs load it from"
+    " numba's disk cache)"
+)
+_announced = False
+log = logging.getLogger(__name__)
 NUMBA_MISSING = "backend 'numba' needs numba, which is not installed: pip install 'formationlab[fast]'"
 #: From this many robots on, the kernel runs its robots on all cores.
 PARALLEL_FROM = 64
@@ -218,6 +226,30 @@ def cache_name(fn: Callable[..., Any], name: str, *sources: types.ModuleType) ->
     return out
 
 
+def is_cached(dispatcher: Any) -> bool:
+    """Whether numba's disk cache holds ``dispatcher`` compiled for this machine, numba and source.
+
+    Read from the cache's index the way numba checks it (the source file's stamp, then the code's hash and
+    the machine), without loading or compiling anything; False when it cannot tell.
+    """
+    try:
+        cache = dispatcher._cache
+        index = cache._cache_file._load_index()  # empty when the source file changed since
+        probe = cache._index_key(None, dispatcher.targetctx.codegen())
+        return any(key[1:] == probe[1:] for key in index)
+    except Exception:  # another numba's internals: say it compiles rather than wait in silence
+        return False
+
+
+def announce_compile(dispatcher: Any) -> None:
+    """Say, once a process, that the compiled swarm step compiles (nothing when numba's cache has it)."""
+    global _announced
+    if _announced or is_cached(dispatcher):
+        return
+    _announced = True
+    log.warning(COMPILING)  # shown on stderr where logging is not configured (the command line)
+
+
 def _kernel(parallel: bool) -> Callable[..., None]:
     """The compiled kernel, serial or multi-threaded (cached on disk under its own name)."""
     global _scalar_cost, _scalar_world, _scalar_cost_fast, _scalar_world_fast
@@ -234,6 +266,7 @@ def _kernel(parallel: bool) -> Callable[..., None]:
         name = "_pso_iterations_parallel" if parallel else "_pso_iterations"
         fn = cache_name(_pso_iterations, name, _fitness, _models)
         _compiled[parallel] = numba.njit(cache=True, nogil=True, parallel=parallel)(fn)
+        announce_compile(_compiled[parallel])
     return _compiled[parallel]
 
 
