@@ -199,6 +199,7 @@ NPZ_CASES: list[tuple[str, str, str, Callable[[Path], None]]] = [
     ("meta dt as text", "lf", "result.npz", _meta(lambda m: _key(m, "dt", "0.02"))),
     ("meta dt negative", "swarm", "result.npz", _meta(lambda m: _key(m, "dt", -0.25))),
     ("meta controller unknown", "lf", "result.npz", _meta(lambda m: _key(m, "controller", "flock"))),
+    ("meta controller a list", "swarm", "result.npz", _meta(lambda m: _key(m, "controller", ["swarm"]))),
     ("meta scenario a number", "lf", "result.npz", _meta(lambda m: _key(m, "scenario", 51))),
     ("meta seed as text", "swarm", "result.npz", _meta(lambda m: _key(m, "seed", "one"))),
     ("meta radius as text", "swarm", "result.npz", _meta(lambda m: _key(m, "radius", "3 m"))),

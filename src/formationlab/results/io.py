@@ -263,7 +263,7 @@ def _check_meta(path: FsPath, meta: Any) -> str:
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
         _fail(path, f"meta.seed = {_short(seed)}: expected an integer >= 0 or null")
     kind = meta.setdefault("controller", "leader-follower")
-    if kind not in _REQUIRED:
+    if not isinstance(kind, str) or kind not in _REQUIRED:
         _fail(path, f"meta.controller = {_short(kind)}: allowed {', '.join(map(repr, _REQUIRED))}")
     # what the summary, the plots and the exports read: present where the controller needs it
     needed = {"leader-follower": ("tolerance",), "swarm": ("radius", "site", "v_max")}[kind]
