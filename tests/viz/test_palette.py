@@ -1,4 +1,4 @@
-"""One colour per robot across the PNG plots, the animations and the HTML viewer (formationlab.viz.palette)."""
+"""One colour per robot in the PNG plots, the animations and the HTML viewer (formationlab.viz.palette)."""
 
 from pathlib import Path
 

@@ -30,7 +30,7 @@ def test_plots_are_written(tmp_path, toy_trajectory):
 
 
 def _column(length: float = 40.0, n: int = 5, T: int = 201, name: str = "passage"):
-    """A leader-follower column of ``n`` robots 0.4 m x 0.3 m driving ``length`` m along x through a 1 m gap."""
+    """A leader-follower column of ``n`` robots (0.4 m x 0.3 m) driving ``length`` m through a 1 m gap."""
     from formationlab.results.trajectory import Trajectory
 
     x = np.linspace(0.0, length, T)[:, None] - np.arange(n)[None, :] * 1.0
@@ -83,12 +83,13 @@ def test_a_40_by_2_m_scene_fills_its_canvas_and_gets_a_readable_zoom():
     r = _column()
     fig = trajectory_figure(r)
     assert _axes_share(fig) >= 0.45  # 4:3 with equal axes: about 7 % before
-    w, h = fig.get_size_inches()
+    w = fig.get_size_inches()[0]
     overview, zoom = fig.axes[:2]
     assert overview.get_window_extent().width >= 0.6 * w * fig.dpi
     # the zoomed panel shows the gap: the wall's two parts and a robot's footprint large enough to see
     (zx0, zx1), (zy0, zy1) = zoom.get_xlim(), zoom.get_ylim()
-    assert zx0 < 15.0 and zx1 > 16.0
+    assert zx0 < 15.0
+    assert zx1 > 16.0
     assert zy1 - zy0 <= 6.0  # metres: the 1 m gap is a sixth of the panel's height or more
     px_per_m = zoom.get_window_extent().width / (zx1 - zx0)
     assert 0.4 * px_per_m >= 20  # a robot is at least 20 px long there
@@ -122,8 +123,10 @@ def test_the_view_keeps_equal_metres_and_contains_the_motion():
         assert (box.width / (x1 - x0)) == pytest.approx(box.height / (y1 - y0), rel=0.02)  # square metres
     (x0, x1), (y0, y1) = fig.axes[0].get_xlim(), fig.axes[0].get_ylim()
     pts = r.poses[..., :2].reshape(-1, 2)
-    assert x0 <= pts[:, 0].min() and x1 >= pts[:, 0].max()
-    assert y0 <= pts[:, 1].min() and y1 >= pts[:, 1].max()
+    assert x0 <= pts[:, 0].min()
+    assert x1 >= pts[:, 0].max()
+    assert y0 <= pts[:, 1].min()
+    assert y1 >= pts[:, 1].max()
     assert _data_share(fig.axes[0], pts)[0] >= 0.85  # the overview spans the run
 
 

@@ -1,6 +1,7 @@
 """Plots that hold at 50 robots: colours that never repeat, legends outside, fitted axes, plot options."""
 
 import dataclasses
+import itertools
 
 import numpy as np
 import pytest
@@ -94,7 +95,7 @@ def test_event_raster_labels_every_vehicle_without_overlap(crowd, count):
     labels = [t for t in raster.get_yticklabels() if t.get_visible() and t.get_text()]
     assert [t.get_text() for t in labels] == [str(i) for i in range(count)]  # every vehicle, in order
     boxes = sorted((t.get_window_extent() for t in labels), key=lambda b: b.y0)
-    assert all(a.y1 <= b.y0 + 0.5 for a, b in zip(boxes, boxes[1:], strict=False))  # none overlap
+    assert all(a.y1 <= b.y0 + 0.5 for a, b in itertools.pairwise(boxes))  # none overlap
     assert min(t.get_fontsize() for t in labels) >= 4.0
 
 
