@@ -1,7 +1,17 @@
-"""What the robot tests share: the command line as a subprocess, free ports, and fig5.10c's start poses."""
+"""What the robot tests share: the command line as a subprocess, free ports, fig5.10c's start poses, and the
+timing this machine gives right now.
+
+The robot tests are real-time: a loop runs at 10 Hz against emulated robots. Their bounds on time are the
+nominal ones plus what the machine measurably added during the test (:class:`Lateness`: how late a thread
+woke; :func:`python_start`: how long a Python process takes to start), so that they hold on a busy machine
+without being loose on an idle one.
+"""
 
 import socket
+import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import formationlab as fl
@@ -33,4 +43,40 @@ def fig510c_start(seed=1):
     return fl.Simulation(fl.load_scenario("fig5.10c"), seed).start
 
 
-__all__ = ["Path", "cli", "fig510c_start", "free_port", "free_port_range"]
+class Lateness:
+    """How late a thread of this process wakes up now: a probe thread sleeps ``period`` again and again and
+    keeps the worst oversleep. Use as a context manager around the timed part of a test; :meth:`worst` [s]."""
+
+    def __init__(self, period=0.005):
+        self.period = period
+        self._worst = 0.0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._probe, daemon=True)
+
+    def _probe(self):
+        while not self._stop.is_set():
+            t0 = time.monotonic()
+            time.sleep(self.period)
+            self._worst = max(self._worst, time.monotonic() - t0 - self.period)
+
+    def worst(self):
+        """The worst oversleep seen so far [s]."""
+        return self._worst
+
+    def __enter__(self):
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join(1.0)
+
+
+def python_start(module="formationlab.cli"):
+    """Seconds for a Python process that imports ``module`` to start and exit, measured now."""
+    t0 = time.monotonic()
+    subprocess.run([sys.executable, "-c", f"import {module}"], check=True, timeout=120)
+    return time.monotonic() - t0
+
+
+__all__ = ["Lateness", "Path", "cli", "fig510c_start", "free_port", "free_port_range", "python_start"]

@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 import pytest
-from robot_helpers import cli
+from robot_helpers import Lateness, cli
 
 import formationlab as fl
 from formationlab.cli import main
@@ -19,6 +19,10 @@ from formationlab.robots.drive import command_bounds, drive
 from formationlab.robots.link import PoseSample, RobotLimits, compose, relative
 from formationlab.robots.local import LocalLink
 from formationlab.robots.session import drive_to_folder, read_poses
+
+#: real time against emulated robots: on one test worker at a time, and run again under load in CI
+pytestmark = [pytest.mark.realtime, pytest.mark.xdist_group("realtime")]
+
 
 AMIGO = RobotLimits(0.75, 5.2, 0.5, 2.0)
 
@@ -53,7 +57,8 @@ def test_frame_helpers_invert_each_other():
 def test_drive_records_what_the_controller_computes_for_the_recorded_poses():
     sc = fl.load_scenario("fig5.10c")
     link = LocalLink(_start(), AMIGO)
-    run = drive(sc, link, seed=1, duration=4.0)
+    with Lateness() as late:
+        run = drive(sc, link, seed=1, duration=4.0)
     res = run.result
     assert run.status == "done"
     assert res.poses.shape == (41, 3, 3)
@@ -67,7 +72,7 @@ def test_drive_records_what_the_controller_computes_for_the_recorded_poses():
     assert 0.8 < res.poses[-1, 0, 0] - res.poses[0, 0, 0] < 1.05
     live = res.meta["live"]
     assert live["cycles"] == 41
-    assert abs(live["period_ms"]["p50"] - 100.0) < 5.0
+    assert abs(live["period_ms"]["p50"] - 100.0) < 5.0 + 1000 * late.worst()
     assert {"cycle_lateness", "cycle_period", "pose_age", "cycle_skipped"} <= set(res.channels)
 
 

@@ -8,13 +8,17 @@ import time
 
 import numpy as np
 import pytest
-from robot_helpers import cli, fig510c_start, free_port_range
+from robot_helpers import Lateness, cli, fig510c_start, free_port_range, python_start
 
 import formationlab as fl
 from formationlab.results.io import load_result
 from formationlab.robots.arcos import ArcosEmulator, ArcosLink
 from formationlab.robots.drive import drive
 from formationlab.robots.session import drive_to_folder
+
+#: real time against emulated robots: on one test worker at a time, and run again under load in CI
+pytestmark = [pytest.mark.realtime, pytest.mark.xdist_group("realtime")]
+
 
 SUBTYPES = ("p3dx", "amigo", "amigo")
 
@@ -31,7 +35,10 @@ def _replay(scenario, result, seed):
 
 def test_fig510c_over_arcos_forms_the_wedge_and_records_what_the_controller_computed(tmp_path):
     scenario = fl.load_scenario("fig5.10c")
-    with ArcosEmulator(3, port=0, subtypes=SUBTYPES, starts=fig510c_start(), seed=3) as emu:
+    with (
+        ArcosEmulator(3, port=0, subtypes=SUBTYPES, starts=fig510c_start(), seed=3) as emu,
+        Lateness() as late,
+    ):
         out = drive_to_folder(
             scenario, ArcosLink(emu.addresses), tmp_path / "run", seed=1, duration=20.0, plots=False
         )
@@ -49,11 +56,14 @@ def test_fig510c_over_arcos_forms_the_wedge_and_records_what_the_controller_comp
     live = summary["live"]
     assert live["cycles"] == 201
     assert live["link"]["bad_packets"] == 0
-    assert live["pose_age_ms"]["max"] < 250  # status packets every 100 ms
+    # status packets every 100 ms, plus what a busy machine delays the emulator's and the loop's threads
+    assert live["pose_age_ms"]["max"] < 250 + 2000 * late.worst()
     assert load_result(tmp_path / "run")["pose_age"].shape == (200, 3)
 
 
 def test_killing_the_robots_mid_drive_stops_everything_and_exits_3(tmp_path):
+    start = python_start()
+    late = Lateness().__enter__()
     emu = ArcosEmulator(3, port=0, subtypes=SUBTYPES, starts=fig510c_start()).start()
     cmd = cli("drive fig5.10c --link arcos --no-plots")
     cmd += ["--robots", ",".join(emu.addresses), "--out", str(tmp_path / "run"), "--stale", "0.4"]
@@ -72,16 +82,20 @@ def test_killing_the_robots_mid_drive_stops_everything_and_exits_3(tmp_path):
     assert "pose of robot" in err
     assert "--stale 0.4" in err
     assert "Traceback" not in err
-    assert took < 10.0  # the process exits (after writing its folder): no hang
+    late.__exit__()
+    assert took < 10.0 + 3 * start  # the process exits (after writing its folder): no hang
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["live"]["status"] == "stale"
     # the stop was sent when the newest pose was at most --stale plus a period old (the 100 ms SIP period
     # adds up to one more period of age before the check notices)
-    assert 0.4 < summary["live"]["stale_age_s"] <= 0.4 + 0.1 + 0.02
+    assert 0.4 < summary["live"]["stale_age_s"] <= 0.4 + 0.1 + 0.02 + 2 * late.worst()
 
 
 def test_sigkill_of_drive_lets_the_robots_watchdogs_stop_them(tmp_path):
-    with ArcosEmulator(3, port=0, subtypes=SUBTYPES, starts=fig510c_start(), watchdog=0.5) as emu:
+    with (
+        ArcosEmulator(3, port=0, subtypes=SUBTYPES, starts=fig510c_start(), watchdog=0.5) as emu,
+        Lateness() as late,
+    ):
         cmd = cli("drive fig5.10c --link arcos --no-plots")
         cmd += ["--robots", ",".join(emu.addresses), "--out", str(tmp_path / "run")]
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -95,17 +109,22 @@ def test_sigkill_of_drive_lets_the_robots_watchdogs_stop_them(tmp_path):
         killed = time.monotonic()
         # the socket closes with the process: the emulator stops at once; the watchdog covers a hung one
         time.sleep(0.5 + 0.3)
-        with emu.lock:
-            for r in emu.robots:
-                r.advance(time.monotonic())
-            speeds = [abs(r.v) for r in emu.robots]
+        deadline = killed + 2.0 + 2 * late.worst()
+        while True:
+            with emu.lock:
+                for r in emu.robots:
+                    r.advance(time.monotonic())
+                speeds = [abs(r.v) for r in emu.robots]
+            if max(speeds) == 0.0 or time.monotonic() > deadline:
+                break
+            time.sleep(0.02)
         assert max(speeds) == 0.0, speeds
-        assert time.monotonic() - killed < 2.0
+        assert time.monotonic() - killed < 2.0 + 2 * late.worst()
 
 
 def test_a_hung_client_is_stopped_by_the_watchdog_alone():
     """A client that keeps its sockets open but stops sending: only the watchdog can stop the robots."""
-    with ArcosEmulator(2, port=0, starts=[[0, 0, 0], [0, 2, 0]], watchdog=0.5) as emu:
+    with ArcosEmulator(2, port=0, starts=[[0, 0, 0], [0, 2, 0]], watchdog=0.5) as emu, Lateness() as late:
         link = ArcosLink(emu.addresses)
         link.open(3.0)
         try:
@@ -114,12 +133,18 @@ def test_a_hung_client_is_stopped_by_the_watchdog_alone():
                 time.sleep(0.05)
             last = time.monotonic()
             time.sleep(0.5 + 1.0)  # watchdog, then braking from 0.3 m/s
-            with emu.lock:
-                for r in emu.robots:
-                    r.advance(time.monotonic())
-                assert all(r.v == 0.0 for r in emu.robots)
-                assert all(r.watchdog_stops >= 1 for r in emu.robots)
-            assert time.monotonic() - last < 2.5
+            while True:
+                with emu.lock:
+                    for r in emu.robots:
+                        r.advance(time.monotonic())
+                    stopped = all(r.v == 0.0 for r in emu.robots)
+                    stops = [r.watchdog_stops for r in emu.robots]
+                if stopped or time.monotonic() > last + 2.5 + 2 * late.worst():
+                    break
+                time.sleep(0.02)
+            assert stopped
+            assert min(stops) >= 1
+            assert time.monotonic() - last < 2.5 + 2 * late.worst()
         finally:
             link.close()
 
@@ -127,18 +152,28 @@ def test_a_hung_client_is_stopped_by_the_watchdog_alone():
 @pytest.mark.parametrize(("latency", "loss", "noise"), [(0.03, 0.0, 0.0), (0.0, 0.1, 0.0), (0.0, 0.0, 0.02)])
 def test_injected_faults_keep_the_period_and_the_claims_report_honestly(latency, loss, noise):
     scenario = fl.load_scenario("fig5.10c")
-    with ArcosEmulator(
-        3, port=0, subtypes=SUBTYPES, starts=fig510c_start(), latency=latency, loss=loss, noise=noise, seed=5
-    ) as emu:
+    with (
+        ArcosEmulator(
+            3,
+            port=0,
+            subtypes=SUBTYPES,
+            starts=fig510c_start(),
+            latency=latency,
+            loss=loss,
+            noise=noise,
+            seed=5,
+        ) as emu,
+        Lateness() as late,
+    ):
         run = drive(scenario, ArcosLink(emu.addresses), seed=1, duration=6.0, stale=1.0, connect_timeout=8.0)
     live = run.live
     assert run.status == "done", run.reason
     # the loop keeps its period: the median cycle is the scenario's 100 ms, and the 61 cycles all ran or
     # were skipped on schedule (a loop that waited on the link would run late and fewer cycles)
-    assert abs(live["period_ms"]["p50"] - 100.0) < 5.0
+    assert abs(live["period_ms"]["p50"] - 100.0) < 5.0 + 1000 * late.worst()
     assert live["cycles"] + live["skipped_cycles"] == 61
     if latency:  # the link's delay does not hold the loop: sending never waits for the robot
-        assert live["lateness_ms"]["p50"] < 5.0
+        assert live["lateness_ms"]["p50"] < 5.0 + 1000 * late.worst()
     if loss:
         assert live["pose_age_ms"]["max"] >= 200.0  # a lost status packet doubles a pose's age
     if noise:
@@ -271,6 +306,7 @@ def test_a_robot_that_does_not_answer_the_handshake_is_exit_2_naming_it(tmp_path
     silent.bind(("127.0.0.1", 0))
     silent.listen()
     port = silent.getsockname()[1]
+    start = python_start()
     with ArcosEmulator(2, port=0, subtypes=SUBTYPES[:2], starts=fig510c_start()[:2]) as emu:
         robots = ",".join([*emu.addresses, f"127.0.0.1:{port}"])
         t0 = time.monotonic()
@@ -290,7 +326,7 @@ def test_a_robot_that_does_not_answer_the_handshake_is_exit_2_naming_it(tmp_path
     assert f"127.0.0.1:{port}" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
     assert "Traceback" not in proc.stderr
-    assert took < 1.5 + 10.0  # the timeout, plus starting Python (slow on a busy machine): not a hang
+    assert took < 1.5 + 5.0 + 3 * start  # the timeout, plus starting Python as measured now: not a hang
     assert not (tmp_path / "run").exists()
 
 

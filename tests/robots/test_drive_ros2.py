@@ -11,19 +11,25 @@ import formationlab as fl
 pytest.importorskip("zenoh", reason="the [robots] extra (eclipse-zenoh) is not installed")
 pytest.importorskip("rosbags", reason="the [robots] extra (rosbags) is not installed")
 
-from robot_helpers import cli, fig510c_start, free_port
+from robot_helpers import Lateness, cli, fig510c_start, free_port, python_start
 
 from formationlab.results.io import load_result, read_summary
 from formationlab.robots.drive import drive
 from formationlab.robots.ros2 import Ros2Emulator, Ros2Link
 from formationlab.robots.session import drive_to_folder
 
+#: real time against emulated robots: on one test worker at a time, and run again under load in CI
+pytestmark = [pytest.mark.realtime, pytest.mark.xdist_group("realtime")]
+
 
 def test_fig510c_over_ros2_forms_the_wedge_and_records_what_the_controller_computed(tmp_path):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     scenario = fl.load_scenario("fig5.10c")
     names = ["pioneer", "amigo1", "amigo2"]
-    with Ros2Emulator(3, endpoint=endpoint, namespaces=names, starts=fig510c_start(), seed=2) as emu:
+    with (
+        Ros2Emulator(3, endpoint=endpoint, namespaces=names, starts=fig510c_start(), seed=2) as emu,
+        Lateness() as late,
+    ):
         out = drive_to_folder(
             scenario,
             Ros2Link(names, endpoint=endpoint),
@@ -48,7 +54,7 @@ def test_fig510c_over_ros2_forms_the_wedge_and_records_what_the_controller_compu
     assert np.abs(res.poses[-1, :, :2] - truth[:, :2]).max() < 0.05
     live = read_summary(tmp_path / "run")["live"]
     assert live["link"]["bad_packets"] == 0
-    assert live["pose_age_ms"]["max"] < 100
+    assert live["pose_age_ms"]["max"] < 100 + 2000 * late.worst()  # as fresh as the machine lets it be
     assert (tmp_path / "run.mcap").stat().st_size > 10_000
     assert load_result(tmp_path / "run").poses.shape == (201, 3, 3)
 
@@ -91,6 +97,8 @@ def test_drive_and_robots_commands_over_ros2(tmp_path):
 
 def test_killing_the_ros2_robots_mid_drive_exits_3(tmp_path):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
+    start = python_start()
+    late = Lateness().__enter__()
     emu = Ros2Emulator(3, endpoint=endpoint, starts=fig510c_start()).start()
     cmd = cli("drive fig5.10c --link ros2 --zenoh", endpoint)
     cmd += [
@@ -115,10 +123,11 @@ def test_killing_the_ros2_robots_mid_drive_exits_3(tmp_path):
     assert proc.returncode == 3, err
     assert "pose of robot" in err
     assert "Traceback" not in err
-    assert time.monotonic() - gone < 10.0  # no hang
+    late.__exit__()
+    assert time.monotonic() - gone < 10.0 + 3 * start  # no hang
     live = read_summary(tmp_path / "run")["live"]
     assert live["status"] == "stale"
-    assert 0.3 < live["stale_age_s"] <= 0.3 + 0.1 + 0.02  # --stale plus a period
+    assert 0.3 < live["stale_age_s"] <= 0.3 + 0.1 + 0.02 + 2 * late.worst()  # --stale plus a period
 
 
 def test_a_namespace_with_no_robot_is_exit_2_naming_it(tmp_path):

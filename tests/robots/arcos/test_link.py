@@ -7,12 +7,16 @@ import time
 
 import numpy as np
 import pytest
+from robot_helpers import Lateness
 
 from formationlab.robots.arcos import codec as c
 from formationlab.robots.arcos.emulator import ArcosEmulator
 from formationlab.robots.arcos.link import ArcosLink, parse_address
 from formationlab.robots.kinematics import arc
 from formationlab.robots.link import Link, LinkError, relative
+
+#: real time against emulated robots: on one test worker at a time, and run again under load in CI
+pytestmark = [pytest.mark.realtime, pytest.mark.xdist_group("realtime")]
 
 
 def _drive(link, cmd, seconds, period=0.05):
@@ -42,7 +46,7 @@ def _next_sample(link, k=0, timeout=1.0):
     [("p3dx", "Pioneer"), ("amigo", "AmigoBot"), ("p3dx-sh", "Pioneer"), ("amigo-sh", "AmigoBot")],
 )
 def test_handshake_names_subtype_and_config_limits(subtype, rtype):
-    with ArcosEmulator(1, port=0, subtypes=(subtype,)) as emu:
+    with ArcosEmulator(1, port=0, subtypes=(subtype,)) as emu, Lateness() as late:
         with emu.lock:
             emu.robots[0].v_max = 0.5  # reported in the config packet as the current maximum
         link = ArcosLink(emu.addresses)
@@ -51,7 +55,7 @@ def test_handshake_names_subtype_and_config_limits(subtype, rtype):
         link.open(3.0)
         took = time.monotonic() - t0
         try:
-            assert took < 1.0
+            assert took < 1.0 + 2 * late.worst()
             assert link.robot_info() == [("emu0", rtype, subtype)]
             assert link.limits()[0].v_max == pytest.approx(0.5)
             assert link.latest()[0].pose == (0.0, 0.0, 0.0)
@@ -192,10 +196,11 @@ def test_handshake_timeout_against_a_silent_server():
     srv.listen(1)  # accepts the TCP connection in the backlog, never answers
     addr = f"127.0.0.1:{srv.getsockname()[1]}"
     try:
-        t0 = time.monotonic()
-        with pytest.raises(LinkError, match=rf"robot {addr}: no answer to SYNC0 .*silent"):
-            ArcosLink([addr]).open(0.8)
-        assert time.monotonic() - t0 < 1.5
+        with Lateness() as late:
+            t0 = time.monotonic()
+            with pytest.raises(LinkError, match=rf"robot {addr}: no answer to SYNC0 .*silent"):
+                ArcosLink([addr]).open(0.8)
+            assert time.monotonic() - t0 < 1.5 + 2 * late.worst()
     finally:
         srv.close()
 
@@ -205,13 +210,13 @@ def test_refused_port_names_the_address():
     s.bind(("127.0.0.1", 0))
     port = s.getsockname()[1]
     s.close()
-    with ArcosEmulator(1, port=0) as emu:
+    with ArcosEmulator(1, port=0) as emu, Lateness() as late:
         good = emu.addresses[0]
         t0 = time.monotonic()
         with pytest.raises(LinkError, match=rf"robot 127\.0\.0\.1:{port}: connection refused") as e:
             ArcosLink([good, f"127.0.0.1:{port}"]).open(2.0)
         assert good not in str(e.value)
-        assert time.monotonic() - t0 < 2.0
+        assert time.monotonic() - t0 < 2.0 + 2 * late.worst()
         assert _wait(lambda: emu.stats["connected"] == 0)  # the good robot's connection was released
 
 
@@ -286,7 +291,7 @@ def test_noise_perturbs_reported_poses_of_a_robot_at_rest():
 
 def test_fifty_robots_at_20_hz():
     n = 50
-    with ArcosEmulator(n, port=0, seed=1) as emu, ArcosLink(emu.addresses) as link:
+    with ArcosEmulator(n, port=0, seed=1) as emu, ArcosLink(emu.addresses) as link, Lateness() as late:
         t0 = time.monotonic()
         link.open(10.0)
         took = time.monotonic() - t0
@@ -294,7 +299,7 @@ def test_fifty_robots_at_20_hz():
         sips = link.stats()["sips"]
         _drive(link, [[0.2, 0.1]] * n, 1.0)
         after = link.latest()
-        assert took < 3.0
+        assert took < 3.0 + 2 * late.worst()
         assert all(a.received > b for a, b in zip(after, before, strict=True))
         assert link.stats()["sips"] - sips >= n * 8  # SIPs kept their 10 Hz
         assert np.all(emu.truth()[:, 3] > 0.15)

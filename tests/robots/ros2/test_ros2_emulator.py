@@ -11,6 +11,9 @@ pytest.importorskip("rosbags", reason="the ROS 2 emulator needs the [robots] ext
 from formationlab.robots.link import LinkError
 from formationlab.robots.ros2 import Ros2Emulator
 
+#: real time against emulated robots: on one test worker at a time, and run again under load in CI
+pytestmark = [pytest.mark.realtime, pytest.mark.xdist_group("realtime")]
+
 
 def test_a_port_in_use_names_the_endpoint(endpoint: str) -> None:
     with (

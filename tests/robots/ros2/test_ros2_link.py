@@ -7,6 +7,7 @@ from collections.abc import Callable, Iterator
 
 import numpy as np
 import pytest
+from robot_helpers import Lateness
 
 pytest.importorskip("zenoh", reason="the ROS 2 link needs the [robots] extra (eclipse-zenoh)")
 pytest.importorskip("rosbags", reason="the ROS 2 link needs the [robots] extra (rosbags)")
@@ -17,6 +18,9 @@ from formationlab.robots.kinematics import SUBSTEP, arc
 from formationlab.robots.link import Link, LinkError, PoseSource, RobotLimits
 from formationlab.robots.ros2 import PoseStampedSource, Ros2Emulator, Ros2Link
 from formationlab.robots.ros2 import messages as m
+
+#: real time against emulated robots: on one test worker at a time, and run again under load in CI
+pytestmark = [pytest.mark.realtime, pytest.mark.xdist_group("realtime")]
 
 
 def wait_for(cond: Callable[[], bool], timeout: float = 3.0) -> bool:
@@ -156,23 +160,24 @@ def test_watchdog(endpoint: str, watchdog: float) -> None:
 def test_no_router_names_the_endpoint_within_the_timeout(endpoint: str) -> None:
     ep = endpoint  # nothing listens there
     link = Ros2Link(["robot0"], endpoint=ep)
-    t = time.monotonic()
-    with pytest.raises(LinkError, match=f"no Zenoh router answered at {ep} within 0.5 s"):
-        link.open(0.5)
-    assert time.monotonic() - t < 1.5
+    with Lateness() as late:
+        t = time.monotonic()
+        with pytest.raises(LinkError, match=f"no Zenoh router answered at {ep} within 0.5 s"):
+            link.open(0.5)
+        assert time.monotonic() - t < 1.5 + 2 * late.worst()
     link.close()  # closing a link that never opened is fine
     link.stop()
 
 
 def test_a_silent_namespace_is_named(endpoint: str) -> None:
-    with Ros2Emulator(1, endpoint=endpoint):
+    with Ros2Emulator(1, endpoint=endpoint), Lateness() as late:
         link = Ros2Link(["robot0", "ghost"], endpoint=endpoint)
         t = time.monotonic()
         with pytest.raises(
             LinkError, match=r"no odometry from robot 'ghost' \(/ghost/odom\) within 0.8 s"
         ) as err:
             link.open(0.8)
-        assert time.monotonic() - t < 1.5
+        assert time.monotonic() - t < 1.5 + 2 * late.worst()
         assert "robot0" not in str(err.value)
         # the failed open closed the link: opening again works the same way
         with pytest.raises(LinkError, match="'ghost'"):
