@@ -623,6 +623,7 @@ def test_no_plots_run_removes_stale_plots_and_leaves_no_staging(
     assert [p.name for p in tmp_path.iterdir()] == ["out"]  # no staging folder left behind
 
 
+@pytest.mark.slow  # one process per command, about 11 s
 def test_every_command_as_a_subprocess(tmp_path: Path) -> None:
     listed = _subprocess(tmp_path, "list")
     assert listed.returncode == 0

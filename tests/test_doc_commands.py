@@ -91,6 +91,7 @@ def _run(line, argv, redirect, capsys):
     return out
 
 
+@pytest.mark.slow  # every README command in order, about 30 s
 def test_the_readme_commands_run_in_order(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("COLUMNS", "80")

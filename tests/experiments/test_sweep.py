@@ -55,6 +55,7 @@ def _spec_file(tmp_path: Path, text: str = SPEC, name: str = "s.toml") -> Path:
     return path
 
 
+@pytest.mark.slow  # three executors, about 13 s
 def test_jobs_1_jobs_2_and_dask_give_the_same_table(tmp_path: Path) -> None:
     pytest.importorskip("distributed")
     _spec_file(tmp_path)
@@ -125,6 +126,7 @@ def _rows(folder: Path) -> int:
     return len(list((folder / "rows").glob("*.json"))) if (folder / "rows").is_dir() else 0
 
 
+@pytest.mark.slow  # several killed sweeps, about 14 s
 def test_kill_9_at_random_moments_then_resume_equals_an_uninterrupted_sweep(tmp_path: Path) -> None:
     text = SPEC.replace('"0-2"', '"0-5"')  # 12 runs
     _spec_file(tmp_path, text)
@@ -221,6 +223,7 @@ def test_bad_sweep_files_are_exit_2_naming_the_field(
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow  # starts a scheduler and workers, about 25 s
 def test_an_existing_dask_cluster_by_its_scheduler_address(tmp_path: Path) -> None:
     """``--scheduler tcp://HOST:PORT``: a cluster that was running before the sweep (here on loopback)."""
     distributed = pytest.importorskip("distributed")

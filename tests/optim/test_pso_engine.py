@@ -9,6 +9,9 @@ import pytest
 from formationlab.optim import pso
 from formationlab.optim.pso import BOUNDARIES, PSOOptions, minimize
 
+# one worker compiles numba's kernels once (cold, about a minute each), not every worker at once
+pytestmark = pytest.mark.xdist_group("numba")
+
 RULES = list(BOUNDARIES)
 
 

@@ -248,6 +248,7 @@ def test_recorded_runs_beat_invalid_variants(scenario_run):
     assert early >= 1
 
 
+@pytest.mark.slow  # a 50-vehicle run, about 6 s
 def test_the_summary_counts_the_slot_swaps():
     """fig5.9d seed 13 swaps slots twice (docs/swarm-control.md): the summary says so; seed 1 has none."""
     result, summary = fl.run_scenario(fl.load_scenario("fig5.9d"), rng=13)

@@ -189,7 +189,9 @@ def test_a_stop_request_ends_the_run_stops_the_robots_and_writes_the_folder(tmp_
     assert load_result(tmp_path / "run").poses.shape[0] == summary["live"]["cycles"]
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize(
+    "sig", [signal.SIGINT, pytest.param(signal.SIGTERM, marks=pytest.mark.slow)]
+)  # 7 s each
 def test_ctrl_c_and_sigterm_stop_the_robots_and_write_the_run_folder(tmp_path, sig):
     cmd = cli("drive fig5.10c --link local --out", tmp_path)
     proc = subprocess.Popen([*cmd, "--no-plots"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

@@ -33,6 +33,7 @@ def _replay(scenario, result, seed):
     return out, ok
 
 
+@pytest.mark.slow  # 20 s of driving in real time
 def test_fig510c_over_arcos_forms_the_wedge_and_records_what_the_controller_computed(tmp_path):
     scenario = fl.load_scenario("fig5.10c")
     with (
@@ -149,7 +150,14 @@ def test_a_hung_client_is_stopped_by_the_watchdog_alone():
             link.close()
 
 
-@pytest.mark.parametrize(("latency", "loss", "noise"), [(0.03, 0.0, 0.0), (0.0, 0.1, 0.0), (0.0, 0.0, 0.02)])
+@pytest.mark.parametrize(
+    ("latency", "loss", "noise"),
+    [
+        (0.03, 0.0, 0.0),
+        pytest.param(0.0, 0.1, 0.0, marks=pytest.mark.slow),  # about 7 s each in real time
+        pytest.param(0.0, 0.0, 0.02, marks=pytest.mark.slow),
+    ],
+)
 def test_injected_faults_keep_the_period_and_the_claims_report_honestly(latency, loss, noise):
     scenario = fl.load_scenario("fig5.10c")
     with (

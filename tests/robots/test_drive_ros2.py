@@ -22,6 +22,7 @@ from formationlab.robots.session import drive_to_folder
 pytestmark = [pytest.mark.realtime, pytest.mark.xdist_group("realtime")]
 
 
+@pytest.mark.slow  # 20 s of driving in real time
 def test_fig510c_over_ros2_forms_the_wedge_and_records_what_the_controller_computed(tmp_path):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     scenario = fl.load_scenario("fig5.10c")

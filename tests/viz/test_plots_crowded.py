@@ -99,6 +99,7 @@ def test_event_raster_labels_every_vehicle_without_overlap(crowd, count):
     assert min(t.get_fontsize() for t in labels) >= 4.0
 
 
+@pytest.mark.slow  # four redraws of a 50-robot run, about 12 s
 def test_plot_options_window_zoom_dpi_format(crowd, capsys):
     assert main(["plot", str(crowd), "--format", "svg", "--window", "2:8", "--zoom", "2"]) == 0
     assert (crowd / "trajectories.svg").read_text(encoding="utf-8").lstrip().startswith("<?xml")

@@ -14,6 +14,9 @@ from formationlab.control.safety.freeze import SafetyParams
 from formationlab.control.swarm import kernel as _swarm_kernel
 from formationlab.control.swarm.controller import MovingFormation, SwarmController, SwarmParams, pattern_slots
 
+# one worker compiles numba's kernels once (cold, about a minute each), not every worker at once
+pytestmark = pytest.mark.xdist_group("numba")
+
 needs_numba = pytest.mark.skipif(
     not _swarm_kernel.available(), reason="numba (the 'fast' extra) is not installed"
 )

@@ -30,6 +30,9 @@ from formationlab.control.swarm.fitness import (
 from formationlab.core.models import unicycle_step
 from formationlab.core.shapes import Circle, Polygon
 
+# one worker compiles numba's kernels once (cold, about a minute each), not every worker at once
+pytestmark = pytest.mark.xdist_group("numba")
+
 needs_numba = pytest.mark.skipif(
     not _swarm_kernel.available(), reason="numba (the 'fast' extra) is not installed"
 )
