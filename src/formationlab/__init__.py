@@ -30,6 +30,7 @@ if TYPE_CHECKING:
         zero_dynamics,
     )
     from formationlab.control.protocol import Controller, Event, StepRecord
+    from formationlab.control.safety.check import check_safety_filter
     from formationlab.control.safety.freeze import FreezeFilter, SafetyParams, blocking_pairs, deadlocked
     from formationlab.control.safety.guard import Guard, GuardSettings, start_conflicts
     from formationlab.control.safety.protocol import PassThrough, SafetyContext, SafetyFilter, SafetyOutcome
@@ -83,6 +84,7 @@ _LAZY: dict[str, tuple[str, ...]] = {
         "zero_dynamics",
     ),
     "formationlab.control.protocol": ("Controller", "Event", "StepRecord"),
+    "formationlab.control.safety.check": ("check_safety_filter",),
     "formationlab.control.safety.freeze": ("FreezeFilter", "SafetyParams", "blocking_pairs", "deadlocked"),
     "formationlab.control.safety.guard": ("Guard", "GuardSettings", "start_conflicts"),
     "formationlab.control.safety.protocol": ("PassThrough", "SafetyContext", "SafetyFilter", "SafetyOutcome"),
@@ -164,6 +166,7 @@ __all__ = [
     "build_scheme",
     "builtin_names",
     "builtin_path",
+    "check_safety_filter",
     "controller_for",
     "deadlocked",
     "drive_command",

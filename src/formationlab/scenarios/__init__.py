@@ -22,6 +22,7 @@ from typing import Any, Literal
 import numpy as np
 
 from formationlab._typing import FloatArray
+from formationlab.control.safety import methods as _safety_methods
 from formationlab.control.safety.freeze import BEARINGS, SafetyParams
 from formationlab.control.safety.guard import start_conflicts
 from formationlab.control.swarm import kernel as _swarm_kernel
@@ -88,15 +89,10 @@ class InitialSpec:
     poses: FloatArray | None = None
 
 
-#: Safety filters a scenario may choose in ``[safety] method``.
-SAFETY_METHODS: tuple[str, ...] = ("none", "freeze", "orca", "cbf")
+#: Safety filters a scenario may choose in ``[safety] method``: the table of control/safety/methods.py.
+SAFETY_METHODS: tuple[str, ...] = tuple(m.name for m in _safety_methods.METHODS)
 #: Optional ``[safety]`` fields of the baselines (``orca``, ``cbf``) and the methods each applies to.
-BASELINE_FIELDS: dict[str, tuple[str, ...]] = {
-    "projection": ("orca", "cbf"),
-    "margin": ("orca", "cbf"),
-    "time_horizon": ("orca",),
-    "gamma": ("cbf",),
-}
+BASELINE_FIELDS: dict[str, tuple[str, ...]] = {k: v[1] for k, v in _safety_methods.method_fields().items()}
 
 
 @dataclass(frozen=True)
@@ -383,28 +379,21 @@ def _parse(text: str, source: str, default_name: str, overrides: Mapping[str, An
 
 
 def _baseline_options(tab: TableReader, method: str) -> dict[str, float]:
-    """The optional fields of ``[safety] method = "orca"`` / ``"cbf"``; others name the method they need."""
-    from formationlab.control.safety import cbf, orca
-
-    what = {
-        "projection": "distance [m] of the controlled point ahead of the pose",
-        "margin": "extra clearance [m] between two robots' circles",
-        "time_horizon": "ORCA's look-ahead time [s]",
-        "gamma": "barrier gain [1/s], with gamma * dt <= 1",
-    }
+    """The optional fields of the method's table entry (control/safety/methods.py); others name theirs."""
     out: dict[str, float] = {}
-    for key, methods in BASELINE_FIELDS.items():
+    for key, (spec, methods) in _safety_methods.method_fields().items():
         if not tab.has(key):
             continue
         if method not in methods:
             tab.fail(key, tab.raw(key), f"applies only to method = {' or '.join(map(repr, methods))}")
-        if key == "margin":
-            out[key] = tab.number(key, ge=0.0, what=what[key])
+        if spec.inclusive:
+            out[key] = tab.number(key, ge=spec.low, what=spec.what)
         else:
-            out[key] = tab.number(key, gt=0.0, what=what[key])
-    if method in ("orca", "cbf") and not (orca.available() if method == "orca" else cbf.available()):
-        need = "pyrvo" if method == "orca" else "qpsolvers and clarabel"
-        tab.fail("method", method, f"needs {need}: pip install 'formationlab[safety]'")
+            out[key] = tab.number(key, gt=spec.low, what=spec.what)
+    entry = _safety_methods.safety_method(method)
+    if not entry.available():
+        need = " and ".join(entry.packages)
+        tab.fail("method", method, f"needs {need}: pip install 'formationlab[{entry.extra}]'")
     return out
 
 

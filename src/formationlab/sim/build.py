@@ -15,16 +15,24 @@ import numpy as np
 from formationlab._typing import FloatArray
 from formationlab.control.leader_follower import LeaderFollowerController
 from formationlab.control.protocol import Controller
-from formationlab.control.safety.freeze import FreezeFilter, FreezeRules
 from formationlab.control.safety.guard import Guard, GuardSettings, start_conflicts
-from formationlab.control.safety.protocol import PassThrough, SafetyFilter
+from formationlab.control.safety.methods import SafetySettings, SafetySettingsError, safety_method
+from formationlab.control.safety.protocol import SafetyFilter
 from formationlab.control.swarm.controller import SwarmController
 from formationlab.control.tuning import OnlineTuner
 from formationlab.core.geometry import wrap_angle
-from formationlab.scenarios import AnyScenario, SafetySpec, Scenario, ScenarioError, SwarmScenario
+from formationlab.scenarios import AnyScenario, Scenario, ScenarioError, SwarmScenario
 from formationlab.sim.offline import tune_offline
 
-__all__ = ["Streams", "controller_for", "guard_for", "initial_poses", "streams", "swarm_initial_poses"]
+__all__ = [
+    "Streams",
+    "controller_for",
+    "guard_for",
+    "initial_poses",
+    "safety_for",
+    "streams",
+    "swarm_initial_poses",
+]
 
 
 class Streams(NamedTuple):
@@ -93,13 +101,12 @@ def build(
     start = start_poses(scenario, s.initial)
     info: dict[str, Any] = {}
     if isinstance(scenario, SwarmScenario):
-        safety = _swarm_safety(scenario)  # None: the chapter's freeze
         ctrl: Controller = SwarmController(
             scenario.params,
             scenario.formation,
             scenario.assignment,
             s.controller,
-            safety=safety,
+            safety=safety_for(scenario),  # None: the chapter's freeze
             footprints=scenario.vehicle_footprints,
             guard=guard_for(scenario),
         )
@@ -134,59 +141,43 @@ def build(
         path=scenario.path,
         dt=scenario.dt,
         rng=s.tuner,
-        safety=_leader_follower_safety(scenario),
+        safety=safety_for(scenario),
         footprints=scenario.vehicle_footprints,
         guard=guard_for(scenario),
     )
     return seed, start, ctrl, info
 
 
-def _leader_follower_safety(scenario: Scenario) -> SafetyFilter:
-    """``[safety] method`` of a leader-follower scenario: pass-through, or freeze and release."""
-    spec = scenario.safety
-    if spec.method == "none":
-        return PassThrough()
-    if spec.method in ("orca", "cbf"):
-        b = scenario.bounds
-        rev = max(0.0, min(spec.v_rev, -b.v_min))
-        return baseline_filter(spec, scenario.dt, b.v_max, b.omega_max, rev, spec.params.vehicle_length)
-    omega = scenario.bounds.omega_max if np.isfinite(scenario.bounds.omega_max) else 1.0
-    rules = FreezeRules(v_rev=spec.v_rev, release_turn=lambda sign: -omega * sign, hold_turn=None)
-    return FreezeFilter(spec.params, rules)
+def safety_for(scenario: AnyScenario) -> SafetyFilter | None:
+    """The filter of a scenario's ``[safety] method``, built by its entry of ``control/safety/methods.py``.
 
-
-def _swarm_safety(scenario: SwarmScenario) -> SafetyFilter | None:
-    """``[safety] method`` of a swarm scenario; None: the chapter's freeze (built by the controller)."""
-    spec, prm = scenario.safety, scenario.params
-    if spec.method == "none":
-        return PassThrough()
-    if spec.method in ("orca", "cbf"):
-        if prm.steering != "turn-rate":
-            raise ScenarioError(f'safety.method = {spec.method!r} supports steering = "turn-rate" only')
-        return baseline_filter(spec, prm.dt, prm.v_max, prm.omega_max, prm.v_rev, prm.safety.vehicle_length)
-    return None
-
-
-def baseline_filter(
-    spec: SafetySpec, dt: float, v_max: float, omega_max: float, v_rev: float, length: float
-) -> SafetyFilter:
-    """The ORCA or barrier-certificate filter of ``spec``.
-
-    Defaults of the optional fields: the point ahead at a third of the vehicle length, a margin of a
-    tenth of it; ORCA looks 4 s ahead, the barrier gain is ``min(1, 1 / dt)`` per second.
+    None: a swarm's freeze, which the controller builds itself from ``[swarm]``.
     """
-    from formationlab.control.safety._unicycle import PointAhead
-    from formationlab.control.safety.cbf import CbfFilter, CbfParams
-    from formationlab.control.safety.orca import OrcaFilter, OrcaParams
+    try:
+        return safety_method(scenario.safety.method).build(_safety_settings(scenario))
+    except SafetySettingsError as exc:
+        raise ScenarioError(str(exc)) from None
 
-    opt = spec.options
-    if not (np.isfinite(v_max) and np.isfinite(omega_max)):
-        raise ScenarioError(f"safety.method = {spec.method!r} needs finite bounds v_max and omega_max")
-    box = PointAhead(v_max, omega_max, v_rev, opt.get("projection", length / 3.0))
-    margin = opt.get("margin", 0.1 * length)
-    if spec.method == "orca":
-        return OrcaFilter(OrcaParams(dt, box, opt.get("time_horizon", 4.0), margin))
-    return CbfFilter(CbfParams(dt, box, opt.get("gamma", min(1.0, 1.0 / dt)), margin))
+
+def _safety_settings(scenario: AnyScenario) -> SafetySettings:
+    """What the filter reads: a swarm's step, bounds and steering, a leader-follower's ``[bounds]``."""
+    spec = scenario.safety
+    if isinstance(scenario, SwarmScenario):
+        p = scenario.params
+        turn_rate = p.steering == "turn-rate"
+        args = (p.dt, p.v_max, p.omega_max, p.v_rev, p.safety.vehicle_length)
+        return SafetySettings(spec.method, "swarm", *args, turn_rate=turn_rate, options=spec.options)
+    b = scenario.bounds
+    rev = max(0.0, min(spec.v_rev, -b.v_min))  # the reverse speed within [bounds]
+    args = (scenario.dt, b.v_max, b.omega_max, rev, spec.params.vehicle_length)
+    return SafetySettings(
+        spec.method,
+        "leader-follower",
+        *args,
+        options=spec.options,
+        freeze=spec.params,
+        release_speed=spec.v_rev,
+    )
 
 
 def controller_for(

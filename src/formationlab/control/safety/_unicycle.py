@@ -17,8 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from formationlab._typing import FloatArray
+from formationlab.control.safety.methods import SafetySettings, SafetySettingsError
 
-__all__ = ["SAFETY_EXTRA", "PointAhead", "circumscribed_radius", "missing"]
+__all__ = ["SAFETY_EXTRA", "PointAhead", "circumscribed_radius", "missing", "point_ahead"]
 
 #: The install hint of a missing optional dependency.
 SAFETY_EXTRA = "pip install 'formationlab[safety]'"
@@ -117,3 +118,19 @@ class PointAhead:
         w = np.linspace(-self.omega_max, self.omega_max, k)
         vv, ww = np.meshgrid(v, w, indexing="ij")
         return np.stack([vv.ravel(), ww.ravel()], axis=1)
+
+
+def point_ahead(settings: SafetySettings) -> tuple[PointAhead, float]:
+    """The command box and the margin [m] of a baseline (ORCA, barrier certificates) built from settings.
+
+    Defaults of the optional fields: the point ahead at a third of the vehicle length, a margin of a tenth
+    of it. :class:`SafetySettingsError` for car-like steering or unbounded commands.
+    """
+    m = settings.method
+    if not settings.turn_rate:
+        raise SafetySettingsError(f'safety.method = {m!r} supports steering = "turn-rate" only')
+    if not (np.isfinite(settings.v_max) and np.isfinite(settings.omega_max)):
+        raise SafetySettingsError(f"safety.method = {m!r} needs finite bounds v_max and omega_max")
+    opt, length = settings.options, settings.vehicle_length
+    box = PointAhead(settings.v_max, settings.omega_max, settings.v_rev, opt.get("projection", length / 3.0))
+    return box, opt.get("margin", 0.1 * length)

@@ -30,17 +30,26 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from formationlab._typing import FloatArray, IntArray
 from formationlab.control.protocol import Event
-from formationlab.control.safety._unicycle import PointAhead, circumscribed_radius, importable, missing
+from formationlab.control.safety._unicycle import (
+    PointAhead,
+    circumscribed_radius,
+    importable,
+    missing,
+    point_ahead,
+)
 from formationlab.control.safety.protocol import SafetyContext, SafetyOutcome
 
-__all__ = ["CbfFilter", "CbfParams", "available"]
+if TYPE_CHECKING:
+    from formationlab.control.safety.methods import SafetySettings
+
+__all__ = ["CbfFilter", "CbfParams", "available", "build"]
 
 _TOL = 1e-7
 
@@ -194,3 +203,14 @@ class CbfFilter:
             if x is not None and np.all(np.isfinite(x)):
                 return np.clip(np.asarray(x, dtype=float).reshape(n, 2), box.lower, box.upper), stage
         return None, "stop"
+
+
+def build(settings: SafetySettings) -> CbfFilter:
+    """``[safety] method = "cbf"`` (:mod:`~formationlab.control.safety.methods`).
+
+    The box and margin of :func:`~formationlab.control.safety._unicycle.point_ahead`; the barrier
+    gain ``gamma`` is ``min(1, 1 / dt)`` per second unless given.
+    """
+    box, margin = point_ahead(settings)
+    gamma = settings.options.get("gamma", min(1.0, 1.0 / settings.dt))
+    return CbfFilter(CbfParams(settings.dt, box, gamma, margin))

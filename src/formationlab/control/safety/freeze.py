@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -25,6 +25,9 @@ from formationlab.control.safety.protocol import Blocking, SafetyContext, Safety
 from formationlab.core.geometry import wrap_angle
 from formationlab.core.neighbours import candidate_pairs
 
+if TYPE_CHECKING:
+    from formationlab.control.safety.methods import SafetySettings
+
 __all__ = [
     "BEARINGS",
     "FreezeFilter",
@@ -32,6 +35,7 @@ __all__ = [
     "SafetyParams",
     "blocking_graph",
     "blocking_pairs",
+    "build",
     "deadlocked",
 ]
 
@@ -304,3 +308,18 @@ class FreezeFilter:
             events.append(Event(t, "release_end", (int(i),)))
         self.was_frozen, self.was_released = hold, released
         return SafetyOutcome(commands=cmd, frozen=hold, released=released, events=tuple(events), block=block)
+
+
+def build(settings: SafetySettings) -> FreezeFilter | None:
+    """``[safety] method = "freeze"`` (:mod:`~formationlab.control.safety.methods`).
+
+    A leader-follower scenario's freeze blocks with ``settings.freeze`` (its radius and cone); a release
+    reverses at ``release_speed`` and turns the nose away at ``omega_max`` (1 rad/s when unbounded), and a
+    frozen robot does not turn. A swarm's is None: the controller builds its own freeze from ``[swarm]``
+    (:func:`~formationlab.control.swarm.controller.freeze_filter`), which it may compile into its step.
+    """
+    if settings.controller == "swarm" or settings.freeze is None:
+        return None
+    omega = settings.omega_max if np.isfinite(settings.omega_max) else 1.0
+    rules = FreezeRules(v_rev=settings.release_speed, release_turn=lambda sign: -omega * sign, hold_turn=None)
+    return FreezeFilter(settings.freeze, rules)

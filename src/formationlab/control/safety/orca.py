@@ -15,17 +15,26 @@ Not the chapter's method: a baseline to compare the freeze of (4.11)-(4.16) with
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from formationlab._typing import FloatArray
 from formationlab.control.protocol import Event
-from formationlab.control.safety._unicycle import PointAhead, circumscribed_radius, importable, missing
+from formationlab.control.safety._unicycle import (
+    PointAhead,
+    circumscribed_radius,
+    importable,
+    missing,
+    point_ahead,
+)
 from formationlab.control.safety.protocol import SafetyContext, SafetyOutcome
 
-__all__ = ["OrcaFilter", "OrcaParams", "available"]
+if TYPE_CHECKING:
+    from formationlab.control.safety.methods import SafetySettings
+
+__all__ = ["OrcaFilter", "OrcaParams", "available", "build"]
 
 _TOL = 1e-6
 
@@ -168,3 +177,13 @@ def _violation(lines: FloatArray, velocity: FloatArray) -> FloatArray:
     rel = pt - velocity[None, :, :]
     det = d[..., 0] * rel[..., 1] - d[..., 1] * rel[..., 0]
     return np.asarray(det.max(axis=0), dtype=float)
+
+
+def build(settings: SafetySettings) -> OrcaFilter:
+    """``[safety] method = "orca"`` (:mod:`~formationlab.control.safety.methods`).
+
+    The box and margin of :func:`~formationlab.control.safety._unicycle.point_ahead`; ORCA looks
+    ``time_horizon`` seconds ahead, 4 unless given.
+    """
+    box, margin = point_ahead(settings)
+    return OrcaFilter(OrcaParams(settings.dt, box, settings.options.get("time_horizon", 4.0), margin))

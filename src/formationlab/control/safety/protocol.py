@@ -14,7 +14,7 @@ barrier functions, a hard guard) is one more class with these two methods.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -22,7 +22,10 @@ from numpy.typing import ArrayLike
 from formationlab._typing import BoolArray, FloatArray, IntArray
 from formationlab.control.protocol import Event
 
-__all__ = ["Blocking", "PassThrough", "SafetyContext", "SafetyFilter", "SafetyOutcome"]
+if TYPE_CHECKING:
+    from formationlab.control.safety.methods import SafetySettings
+
+__all__ = ["Blocking", "PassThrough", "SafetyContext", "SafetyFilter", "SafetyOutcome", "build"]
 
 
 @dataclass(frozen=True)
@@ -138,3 +141,8 @@ class PassThrough:
         cmd = np.array(nominal, dtype=float)
         none = np.zeros(cmd.shape[0], dtype=bool)
         return SafetyOutcome(commands=cmd, frozen=none, released=none.copy())
+
+
+def build(settings: SafetySettings) -> PassThrough:
+    """``[safety] method = "none"`` (:mod:`~formationlab.control.safety.methods`): :class:`PassThrough`."""
+    return PassThrough()
