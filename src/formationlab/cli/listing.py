@@ -13,14 +13,16 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path as FsPath
 
+from formationlab.control.safety.methods import METHODS
+
 __all__ = ["EXTRA_FIELDS", "builtin_rows", "list_lines", "needs_of"]
 
 #: What a built-in may ask for that the base install lacks: (table, field, value) -> (extra, modules).
-#: The same conditions that make loading the scenario refuse it without the extra (scenarios' reader).
+#: The same conditions that make loading the scenario refuse it without the extra (scenarios' reader);
+#: the safety methods' from their table (control/safety/methods.py, which imports no numpy).
 EXTRA_FIELDS: dict[tuple[str, str, str], tuple[str, tuple[str, ...]]] = {
     ("swarm", "backend", "numba"): ("fast", ("numba",)),
-    ("safety", "method", "orca"): ("safety", ("pyrvo",)),
-    ("safety", "method", "cbf"): ("safety", ("qpsolvers", "clarabel")),
+    **{("safety", "method", m.name): (m.extra, m.packages) for m in METHODS if m.extra is not None},
 }
 _HEADER = re.compile(r"\s*\[\[?\s*([A-Za-z0-9_.-]+)\s*\]\]?\s*(#.*)?")
 

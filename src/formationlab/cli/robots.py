@@ -14,16 +14,25 @@ from formationlab.cli._common import (
     _tables,
     _user_input,
 )
+from formationlab.robots.links import DEFAULT_ZENOH, LINKS, emulated, link_kind, with_option
 
 if TYPE_CHECKING:
     from rich.console import Console
+
+
+def _of(option: str, emulator: bool = False) -> str:
+    """The links that read an option, for its help (``"ros2, local"``), from the table of links."""
+    return ", ".join(with_option(option, emulator=emulator))
 
 
 def _add_drive(sub: Any) -> None:
     drv = sub.add_parser("drive", help="drive real (or emulated) robots with a scenario's controller, live")
     drv.add_argument("scenario", help="built-in name or FILE.toml")
     drv.add_argument(
-        "--link", required=True, choices=("arcos", "ros2", "local"), help="how to reach the robots"
+        "--link",
+        required=True,
+        choices=[k.name for k in LINKS],
+        help="how to reach the robots: " + "; ".join(f"{k.name}: {k.summary}" for k in LINKS),
     )
     drv.add_argument(
         "--robots",
@@ -31,17 +40,23 @@ def _add_drive(sub: Any) -> None:
         " (ros2)",
     )
     drv.add_argument(
-        "--baud", type=_arg(_positive_int("--baud")), default=9600, help="serial baud rate (arcos)"
+        "--baud", type=_arg(_positive_int("--baud")), default=9600, help=f"serial baud rate ({_of('--baud')})"
     )
-    drv.add_argument("--zenoh", default="tcp/127.0.0.1:7447", help="Zenoh router endpoint (ros2)")
-    drv.add_argument("--domain", type=_arg(_positive_int("--domain", 0)), default=0, help="ROS 2 domain id")
+    drv.add_argument("--zenoh", default=DEFAULT_ZENOH, help=f"Zenoh router endpoint ({_of('--zenoh')})")
+    drv.add_argument(
+        "--domain",
+        type=_arg(_positive_int("--domain", 0)),
+        default=0,
+        help=f"ROS 2 domain id ({_of('--domain')})",
+    )
     drv.add_argument(
         "--robot-limits",
         metavar="V,OMEGA",
-        help="ros2, local: the robots' own speed limits [m/s, rad/s] (ARCOS robots report theirs)",
+        help=f"{_of('--robot-limits')}: the robots' own speed limits [m/s, rad/s] (others report theirs)",
     )
     drv.add_argument(
-        "--pose-topic", help="take poses from PoseStamped on this topic ('{ns}' = namespace; ros2)"
+        "--pose-topic",
+        help=f"take poses from PoseStamped on this topic ('{{ns}}' = namespace; {_of('--pose-topic')})",
     )
     drv.add_argument(
         "--seed", type=_arg(_overrides("seed_value")), help="seed of the controller (default: the file's)"
@@ -69,14 +84,19 @@ def _add_drive(sub: Any) -> None:
 
 def _add_robots(sub: Any) -> None:
     emu = sub.add_parser("robots", help="emulate robots that speak ARCOS or ROS 2 over Zenoh, until Ctrl-C")
-    emu.add_argument("--link", required=True, choices=("arcos", "ros2"), help="the protocol to speak")
+    emu.add_argument("--link", required=True, choices=emulated(), help="the protocol to speak")
     emu.add_argument(
         "--count", type=_arg(_positive_int("--count", 1)), required=True, help="number of robots"
     )
     emu.add_argument(
-        "--port", type=_arg(_positive_int("--port", 1)), default=8101, help="arcos: robot k on PORT+k"
+        "--port",
+        type=_arg(_positive_int("--port", 1)),
+        default=8101,
+        help=f"{_of('--port', True)}: robot k on PORT+k",
     )
-    emu.add_argument("--zenoh", default="tcp/127.0.0.1:7447", help="ros2: endpoint the router listens on")
+    emu.add_argument(
+        "--zenoh", default=DEFAULT_ZENOH, help=f"{_of('--zenoh', True)}: endpoint the router listens on"
+    )
     emu.add_argument(
         "--latency", type=_arg(_overrides("number_value", "--latency")), default=0.0, help="added delay [ms]"
     )
@@ -96,7 +116,9 @@ def _add_robots(sub: Any) -> None:
     emu.add_argument(
         "--watchdog", type=_arg(_overrides("number_value", "--watchdog")), default=0.5, help="stop after [s]"
     )
-    emu.add_argument("--subtypes", default="p3dx", help="arcos: robot subtypes, e.g. p3dx,amigo,amigo")
+    emu.add_argument(
+        "--subtypes", default="p3dx", help=f"{_of('--subtypes', True)}: robot subtypes, e.g. p3dx,amigo,amigo"
+    )
 
 
 def _cmd_drive(args: argparse.Namespace, out: Console, err: Console) -> int:
@@ -132,8 +154,8 @@ def _cmd_drive(args: argparse.Namespace, out: Console, err: Console) -> int:
         start = start_poses(scenario, streams(seed, scenario.seed)[1].initial)  # where the robots should be
         n = start.shape[0]
         initial = None if args.initial is None else read_poses(args.initial, n, seed=seed)
-        if args.link == "local":
-            robots = [f"local{i}" for i in range(n)]
+        if not link_kind(args.link).names_robots:  # the link names its robots itself
+            robots = [f"{args.link}{i}" for i in range(n)]
         elif args.robots is None:
             raise InputError(f"--link {args.link} needs --robots (one per vehicle, {n} for {scenario.name})")
         else:
@@ -217,11 +239,8 @@ def _cmd_robots(args: argparse.Namespace, out: Console) -> int:
             seed=args.seed,
             subtypes=[s.strip() for s in args.subtypes.split(",")],
         )
-    where = (
-        f"127.0.0.1:{args.port}..{args.port + args.count - 1}"
-        if args.link == "arcos"
-        else f"router {args.zenoh}"
-    )
+    last = args.port + args.count - 1
+    where = link_kind(args.link).where.format(port=args.port, last=last, zenoh=args.zenoh)
 
     def ready() -> None:
         out.print(f"emulating {args.count} {args.link} robot(s) on {where}; Ctrl-C to stop")

@@ -11,6 +11,7 @@ import math
 import threading
 import time
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -18,6 +19,9 @@ from numpy.typing import ArrayLike
 from formationlab._typing import FloatArray
 from formationlab.robots.kinematics import EmulatedRobot
 from formationlab.robots.link import PoseSample, RobotLimits, relative
+
+if TYPE_CHECKING:
+    from formationlab.robots.links import LinkOptions
 
 __all__ = ["DEFAULT_LIMITS", "LocalLink"]
 
@@ -39,6 +43,13 @@ class LocalLink:
     """
 
     kind = "local"
+
+    @classmethod
+    def from_options(cls, options: LinkOptions) -> LocalLink:
+        """``--link local``: robots at ``options.starts`` with ``--robot-limits`` (or the defaults)."""
+        if options.starts is None:
+            raise ValueError("--link local: the robots' start poses are needed")
+        return cls(options.starts, options.limits or DEFAULT_LIMITS)
 
     def __init__(
         self,

@@ -25,6 +25,15 @@ from formationlab.experiments.rundir import write_run
 from formationlab.experiments.runner import judge
 from formationlab.robots.drive import DriveResult, drive
 from formationlab.robots.link import Link, PoseSource, RobotLimits
+from formationlab.robots.links import (
+    DEFAULT_ZENOH,
+    EmulatorOptions,
+    LinkOptions,
+    emulated,
+    link_kind,
+    with_option,
+)
+from formationlab.robots.links import LINKS as LINK_KINDS
 from formationlab.scenarios import AnyScenario, load_scenario
 
 __all__ = [
@@ -42,8 +51,8 @@ __all__ = [
     "serve",
 ]
 
-#: The ``--link`` kinds.
-LINKS = ("arcos", "ros2", "local")
+#: The ``--link`` kinds: the names of the table in :mod:`formationlab.robots.links`.
+LINKS = tuple(k.name for k in LINK_KINDS)
 #: Largest number of robots one link or emulator serves.
 MAX_ROBOTS = 1000
 
@@ -80,36 +89,26 @@ def make_link(
     robots: Sequence[str],
     *,
     baud: int = 9600,
-    zenoh: str = "tcp/127.0.0.1:7447",
+    zenoh: str = DEFAULT_ZENOH,
     domain: int = 0,
     limits: RobotLimits | None = None,
     starts: FloatArray | None = None,
 ) -> Link:
-    """The link of ``--link KIND --robots ...``; ``local`` emulates the robots at ``starts`` in-process."""
-    if kind == "arcos":
-        from formationlab.robots.arcos.link import ArcosLink
+    """The link of ``--link KIND --robots ...``; ``local`` emulates the robots at ``starts`` in-process.
 
-        return ArcosLink(list(robots), baud=baud)
-    if kind == "ros2":
-        from formationlab.robots.ros2.link import Ros2Link
-
-        ros_limits = None if limits is None else [limits] * len(robots)
-        return Ros2Link(list(robots), endpoint=zenoh, domain_id=domain, limits=ros_limits)
-    if kind == "local":
-        from formationlab.robots.local import DEFAULT_LIMITS, LocalLink
-
-        if starts is None:
-            raise ValueError("--link local: the robots' start poses are needed")
-        return LocalLink(starts, limits or DEFAULT_LIMITS)
-    raise ValueError(f"--link = {kind!r}: allowed {', '.join(LINKS)}")
+    The entry of :mod:`formationlab.robots.links` builds it (``from_options`` of its link class).
+    """
+    options = LinkOptions(tuple(robots), baud=baud, zenoh=zenoh, domain=domain, limits=limits, starts=starts)
+    return link_kind(kind).make(options)
 
 
 def make_pose_source(link: Link, topic: str | None) -> PoseSource | None:
     """The external pose source of ``--pose-topic`` (ROS 2 ``PoseStamped`` in the scenario frame)."""
     if topic is None:
         return None
-    if link.kind != "ros2":
-        raise ValueError(f"--pose-topic = {topic!r}: only with --link ros2")
+    kinds = with_option("--pose-topic")
+    if link.kind not in kinds:
+        raise ValueError(f"--pose-topic = {topic!r}: only with --link {' or '.join(kinds)}")
     source: PoseSource = link.pose_source(topic)  # type: ignore[attr-defined]
     return source
 
@@ -270,7 +269,7 @@ def make_emulator(
     count: int,
     *,
     port: int = 8101,
-    zenoh: str = "tcp/127.0.0.1:7447",
+    zenoh: str = DEFAULT_ZENOH,
     latency: float = 0.0,
     loss: float = 0.0,
     noise: float = 0.0,
@@ -292,33 +291,9 @@ def make_emulator(
         raise ValueError(f"--watchdog = {watchdog:g}: must be in (0, 60] s")
     if starts is not None and starts.shape[0] != count:
         raise ValueError(f"--start: {starts.shape[0]} poses for --count {count}")
-    common: dict[str, Any] = {
-        "starts": starts,
-        "latency": latency,
-        "loss": loss,
-        "noise": noise,
-        "watchdog": watchdog,
-        "seed": seed,
-    }
-    if kind == "arcos":
-        from formationlab.robots.arcos.emulator import ArcosEmulator
-
-        if not 1 <= port <= 65535 - count:
-            raise ValueError(
-                f"--port = {port}: robots use ports {port}..{port + count - 1}, must be <= 65535"
-            )
-        subs = (
-            list(subtypes)
-            if len(subtypes) == count
-            else [subtypes[0]] * count
-            if len(subtypes) == 1
-            else None
-        )
-        if subs is None:
-            raise ValueError(f"--subtypes: give one subtype or {count}, got {len(subtypes)}")
-        return ArcosEmulator(count, port=port, subtypes=tuple(subs), **common)
-    if kind == "ros2":
-        from formationlab.robots.ros2.emulator import Ros2Emulator
-
-        return Ros2Emulator(count, endpoint=zenoh, **common)
-    raise ValueError(f"--link = {kind!r}: the emulator speaks arcos or ros2")
+    entry = next((k for k in LINK_KINDS if k.name == kind and k.emulator is not None), None)
+    if entry is None:
+        raise ValueError(f"--link = {kind!r}: the emulator speaks {' or '.join(emulated())}")
+    options = EmulatorOptions(port, zenoh, tuple(subtypes), starts, latency, loss, noise, watchdog, seed)
+    emulator: Emulator = entry.emulate(count, options)
+    return emulator

@@ -12,7 +12,7 @@ at the first failure. The library's own methods pass it (tests/control/safety/te
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
@@ -135,8 +135,8 @@ def _call(
     return out
 
 
-def _failer(where: str) -> Callable[[str], None]:
-    def fail(what: str) -> None:
+def _failer(where: str) -> Callable[[str], NoReturn]:
+    def fail(what: str) -> NoReturn:
         raise SafetyCheckError(f"{where}: {what}")
 
     return fail

@@ -28,6 +28,7 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from types import TracebackType
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -36,6 +37,9 @@ from formationlab.robots.arcos import codec as c
 from formationlab.robots.arcos.params import PARAMS, RobotParams
 from formationlab.robots.kinematics import EmulatedRobot
 from formationlab.robots.link import relative
+
+if TYPE_CHECKING:
+    from formationlab.robots.links import EmulatorOptions
 
 __all__ = ["ArcosEmulator", "free_port_range"]
 
@@ -125,6 +129,22 @@ class ArcosEmulator:
     seed : int, optional
         Seed of the per-robot random generators (loss and noise).
     """
+
+    @classmethod
+    def from_options(cls, count: int, options: EmulatorOptions) -> ArcosEmulator:
+        """``formationlab robots --link arcos``: ``count`` robots on ``--port`` and up.
+
+        ``--subtypes`` gives one subtype for all or one each; ValueError names the option that does not fit.
+        """
+        port, subtypes = options.port, list(options.subtypes)
+        if not 1 <= port <= 65535 - count:
+            raise ValueError(
+                f"--port = {port}: robots use ports {port}..{port + count - 1}, must be <= 65535"
+            )
+        subs = subtypes if len(subtypes) == count else [subtypes[0]] * count if len(subtypes) == 1 else None
+        if subs is None:
+            raise ValueError(f"--subtypes: give one subtype or {count}, got {len(subtypes)}")
+        return cls(count, port=port, subtypes=tuple(subs), **options.common)
 
     def __init__(
         self,

@@ -24,7 +24,7 @@ import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -32,6 +32,9 @@ from formationlab._typing import FloatArray
 from formationlab.robots.arcos import codec as c
 from formationlab.robots.arcos.params import RobotParams, params_for
 from formationlab.robots.link import LinkError, PoseSample, RobotLimits, require_extra
+
+if TYPE_CHECKING:
+    from formationlab.robots.links import LinkOptions
 
 __all__ = ["ArcosLink", "parse_address"]
 
@@ -169,6 +172,11 @@ class ArcosLink:
     """
 
     kind = "arcos"
+
+    @classmethod
+    def from_options(cls, options: LinkOptions) -> ArcosLink:
+        """``--link arcos``: the robots of ``--robots`` at ``--baud`` (:mod:`formationlab.robots.links`)."""
+        return cls(list(options.robots), baud=options.baud)
 
     def __init__(self, addresses: Sequence[str], *, baud: int = 9600, connect_timeout: float = 5.0) -> None:
         if isinstance(addresses, str):

@@ -24,7 +24,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -51,6 +51,9 @@ from formationlab.robots.ros2.messages import (
 )
 from formationlab.robots.ros2.messages import pose_topic as _pose_topic
 from formationlab.robots.ros2.session import DEFAULT_ENDPOINT, make_config, undeclare
+
+if TYPE_CHECKING:
+    from formationlab.robots.links import EmulatorOptions
 
 __all__ = ["Ros2Emulator"]
 
@@ -92,6 +95,11 @@ class Ros2Emulator:
     seed : int, optional
         Seed of the loss and noise streams.
     """
+
+    @classmethod
+    def from_options(cls, count: int, options: EmulatorOptions) -> Ros2Emulator:
+        """``formationlab robots --link ros2``: ``count`` robots behind the router at ``--zenoh``."""
+        return cls(count, endpoint=options.zenoh, **options.common)
 
     def __init__(
         self,

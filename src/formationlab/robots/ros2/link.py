@@ -17,7 +17,7 @@ import math
 import threading
 import time
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -41,6 +41,9 @@ from formationlab.robots.ros2.messages import (
     typestore,
 )
 from formationlab.robots.ros2.session import DEFAULT_ENDPOINT, Node, undeclare
+
+if TYPE_CHECKING:
+    from formationlab.robots.links import LinkOptions
 
 __all__ = ["DEFAULT_LIMITS", "PoseStampedSource", "Ros2Link"]
 
@@ -176,6 +179,15 @@ class Ros2Link:
     """
 
     kind = "ros2"
+
+    @classmethod
+    def from_options(cls, options: LinkOptions) -> Ros2Link:
+        """``--link ros2``: the namespaces of ``--robots`` through ``--zenoh`` in ``--domain``.
+
+        Every robot gets the ``--robot-limits`` (:mod:`formationlab.robots.links`).
+        """
+        limits = None if options.limits is None else [options.limits] * len(options.robots)
+        return cls(list(options.robots), endpoint=options.zenoh, domain_id=options.domain, limits=limits)
 
     def __init__(
         self,
