@@ -2,9 +2,10 @@
 
 A safety filter is anything with ``reset(n_robots)`` and ``filter(t, poses, nominal, context) ->
 SafetyOutcome`` (``formationlab.SafetyFilter``, src/formationlab/control/safety/protocol.py). A scenario's
-``[safety] method`` picks one of the library's (sim/build.py); one's own goes in through the controller's
-``safety=`` argument, and the controller then runs in ``fl.Loop``, the loop ``fl.Simulation`` uses. After
-any filter the controller's hard guard still checks every command.
+``[safety] method`` picks one of the library's (the table of control/safety/methods.py); one's own goes in
+through the controller's ``safety=`` argument, and the controller then runs in ``fl.Loop``, the loop
+``fl.Simulation`` uses. After any filter the controller's hard guard still checks every command, and
+``fl.check_safety_filter`` checks a filter against the contract before it drives anything.
 
 The script first builds the controller exactly as ``formationlab run fig5.8a --set safety.method=none``
 does (and checks that it gives that run bit for bit), then swaps in ``BrakeBehind``: a vehicle slows down
@@ -87,6 +88,8 @@ if __name__ == "__main__":
     report("no filter", again)
     mine = BrakeBehind()
     assert isinstance(mine, fl.SafetyFilter)
+    fl.check_safety_filter(mine)  # shapes, reset, determinism, commands unchanged with nobody near
+    print("BrakeBehind keeps the SafetyFilter contract (fl.check_safety_filter): yes")
     braked = loop(mine)
     report("own filter BrakeBehind", braked)
     print(f"BrakeBehind slowed {mine.braked} vehicle-steps")
