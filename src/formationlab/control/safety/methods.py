@@ -17,8 +17,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal
 
-if TYPE_CHECKING:
-    from formationlab.control.safety.freeze import SafetyParams
+if TYPE_CHECKING:  # the filter modules import this one: nothing of theirs is imported here but the seam
     from formationlab.control.safety.protocol import SafetyFilter
 
 __all__ = [
@@ -87,7 +86,8 @@ class SafetySettings:
     options : mapping of str to float
         The optional fields of the method (:attr:`SafetyMethod.fields`) that the scenario gives.
     freeze : SafetyParams or None
-        A leader-follower scenario's freeze radius and cone; None for a swarm (its ``[swarm]`` holds them).
+        A leader-follower scenario's freeze radius and cone (``SafetyParams`` of ``freeze.py``); None for
+        a swarm (its ``[swarm]`` holds them).
     release_speed : float
         A leader-follower freeze's reverse speed of a release [m/s] (the scenario's ``v_rev`` as given).
     """
@@ -101,7 +101,7 @@ class SafetySettings:
     vehicle_length: float
     turn_rate: bool = True
     options: Mapping[str, float] = field(default_factory=dict)
-    freeze: SafetyParams | None = None
+    freeze: Any = None  # SafetyParams, typed loosely so that this table imports no filter module
     release_speed: float = 0.0
 
 

@@ -14,16 +14,13 @@ barrier functions, a hard guard) is one more class with these two methods.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from formationlab._typing import BoolArray, FloatArray, IntArray
 from formationlab.control.protocol import Event
-
-if TYPE_CHECKING:
-    from formationlab.control.safety.methods import SafetySettings
 
 __all__ = ["Blocking", "PassThrough", "SafetyContext", "SafetyFilter", "SafetyOutcome", "build"]
 
@@ -143,6 +140,6 @@ class PassThrough:
         return SafetyOutcome(commands=cmd, frozen=none, released=none.copy())
 
 
-def build(settings: SafetySettings) -> PassThrough:
+def build(settings: object) -> PassThrough:
     """``[safety] method = "none"`` (:mod:`~formationlab.control.safety.methods`): :class:`PassThrough`."""
     return PassThrough()
