@@ -104,3 +104,21 @@ def test_the_table_is_read_without_numpy():
     code = "import sys\nfrom formationlab.robots.links import LINKS\nprint('numpy' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_only_the_table_and_the_links_name_a_link():
+    import ast
+    from pathlib import Path
+
+    import formationlab.robots.links as links
+
+    src = Path(links.__file__).resolve().parents[1]
+    own = {src / "robots" / "links.py", src / "robots" / "local.py"}
+    named = [
+        f"{path.relative_to(src)}:{node.lineno}"
+        for path in sorted(src.rglob("*.py"))
+        if path not in own and not {"arcos", "ros2"} & set(path.relative_to(src).parts)
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8")))
+        if isinstance(node, ast.Constant) and node.value in ("arcos", "ros2")
+    ]
+    assert named == []

@@ -146,3 +146,25 @@ def test_a_method_added_to_the_table_runs_from_a_scenario_file(tmp_path, monkeyp
     plain = fl.Simulation(fl.load_scenario("diamond"), 0, t_final=20.0).run()
     assert run.poses.shape == plain.poses.shape
     assert not (run.commands == plain.commands).all()  # the new filter did slow someone
+
+
+def test_only_the_table_and_its_modules_name_a_method_and_sim_build_asks_it_once():
+    import ast
+    import inspect
+    from pathlib import Path
+
+    from formationlab.sim import build
+
+    src = Path(build.__file__).resolve().parents[1]
+    own = {src / "control" / "safety" / f for f in ("methods.py", "orca.py", "cbf.py")}
+    named = [
+        f"{path.relative_to(src)}:{node.lineno}"
+        for path in sorted(src.rglob("*.py"))
+        if path not in own
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8")))
+        if isinstance(node, ast.Constant) and node.value in ("orca", "cbf")
+    ]
+    assert named == []
+    lines, _ = inspect.getsourcelines(build.safety_for)
+    assert len(lines) <= 15
+    assert "safety_method(" in "".join(lines)
