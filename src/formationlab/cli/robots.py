@@ -52,7 +52,8 @@ def _add_drive(sub: Any) -> None:
     drv.add_argument(
         "--robot-limits",
         metavar="V,OMEGA",
-        help=f"{_of('--robot-limits')}: the robots' own speed limits [m/s, rad/s] (others report theirs)",
+        help=f"{_of('--robot-limits')}: the robots' own speed limits [m/s, rad/s]"
+        " (ARCOS robots report theirs)",
     )
     drv.add_argument(
         "--pose-topic",
