@@ -22,7 +22,7 @@ from numpy.typing import ArrayLike
 from formationlab._typing import BoolArray, FloatArray, IntArray
 from formationlab.control.protocol import Event
 
-__all__ = ["Blocking", "PassThrough", "SafetyContext", "SafetyFilter", "SafetyOutcome"]
+__all__ = ["Blocking", "PassThrough", "SafetyContext", "SafetyFilter", "SafetyOutcome", "build"]
 
 
 @dataclass(frozen=True)
@@ -138,3 +138,8 @@ class PassThrough:
         cmd = np.array(nominal, dtype=float)
         none = np.zeros(cmd.shape[0], dtype=bool)
         return SafetyOutcome(commands=cmd, frozen=none, released=none.copy())
+
+
+def build(settings: object) -> PassThrough:
+    """``[safety] method = "none"`` (:mod:`~formationlab.control.safety.methods`): :class:`PassThrough`."""
+    return PassThrough()
