@@ -22,30 +22,25 @@ from typing import Any, Literal
 import numpy as np
 
 from formationlab._typing import FloatArray
-from formationlab.control.safety.freeze import BEARINGS, SafetyParams
+from formationlab.control.safety.freeze import SafetyParams
 from formationlab.control.safety.guard import start_conflicts
-from formationlab.control.swarm import kernel as _swarm_kernel
 from formationlab.control.swarm.controller import (
-    AIMS,
-    BACKENDS,
-    MATH,
-    OBJECTIVES,
     PATTERNS,
     SPEED_PROFILES,
-    STEERING,
     MovingFormation,
     SwarmParams,
     pattern_slots,
     slot_speeds,
 )
-from formationlab.control.tuning import TUNING_MODES, TuningSpec
-from formationlab.core.assignment import ASSIGNMENTS
+from formationlab.control.swarm.settings import SWARM
+from formationlab.control.tuning import TuningSpec
 from formationlab.core.budget import check_run_size
 from formationlab.core.formations import SCHEMES, SIDED_SCHEMES, Formation, build_scheme
 from formationlab.core.models import Bounds
 from formationlab.core.paths import BUILTIN_PATHS, Path, builtin_path
+from formationlab.core.settings import MAX_SPACING, MAX_SPEED, MAX_TURN_RATE
 from formationlab.core.shapes import Obstacle
-from formationlab.optim.pso import CLERC_KENNEDY, PSOOptions
+from formationlab.optim.pso import PSOOptions
 from formationlab.results.claims import ClaimSpec, kinds_for
 from formationlab.scenarios._reader import (
     MAX_NUMBER,
@@ -57,6 +52,7 @@ from formationlab.scenarios._reader import (
 )
 from formationlab.scenarios._reader import MISSING as _Missing
 from formationlab.scenarios._world import check_start, read_obstacles, read_sizes
+from formationlab.scenarios.schema import GAINS, TUNING, read_table
 
 __all__ = [
     "SAFETY_METHODS",
@@ -209,13 +205,8 @@ _NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,63}")
 MAX_FOLLOWERS = 100_000
 #: Largest coordinate [m] (and heading [rad]) accepted in a scenario file.
 MAX_COORDINATE = 1e6
-#: Largest speed [m/s] and turn rate [rad/s] a scenario may give (mobile robots, with a wide margin).
-MAX_SPEED = 100.0
-MAX_TURN_RATE = 100.0
 #: Real stability limit of classical RK4 on e' = -lambda e: |1 - z + z^2/2 - z^3/6 + z^4/24| <= 1 up to it.
 RK4_LIMIT = 2.785
-#: Largest formation spacing [m].
-MAX_SPACING = 1e4
 
 
 def builtin_names() -> list[str]:
@@ -307,9 +298,21 @@ def _parse(text: str, source: str, default_name: str, overrides: Mapping[str, An
     controller = top.string("controller", "leader-follower", choices=("leader-follower", "swarm"))
     if controller == "swarm":
         return _swarm_scenario(top, name, source, dict(overrides or {}))
+    return _leader_follower_scenario(top, name, source, dict(overrides or {}))
+
+
+def _about(top: TableReader) -> tuple[str, str, int]:
+    """``figure``, ``description`` and ``seed``: the top-level fields both schemas share."""
     figure = top.string("figure", "")
     description = top.string("description", "")
-    seed = top.integer("seed", 0, ge=0, what="a seed, integer >= 0")
+    return figure, description, top.integer("seed", 0, ge=0, what="a seed, integer >= 0")
+
+
+def _leader_follower_scenario(
+    top: TableReader, name: str, source: str, overrides: dict[str, Any]
+) -> Scenario:
+    """The section 2-3 schema: [formation] tree, [leader] path, [gains], [bounds], [initial], [tuning]."""
+    figure, description, seed = _about(top)
     dt = top.number("dt", 0.02, gt=0.0, what="time step [s]")
     integrator = top.string("integrator", "zoh", choices=("zoh", "rk4"))
     law = top.string("law", "corrected", choices=("corrected", "printed"))
@@ -329,31 +332,9 @@ def _parse(text: str, source: str, default_name: str, overrides: Mapping[str, An
     initial = _initial(top.table("initial"), formation.n_robots)
     claims = tuple(_claim(c, None, "leader-follower", formation.n_robots - 1) for c in top.tables("claims"))
     tuning = _tuning(top.table("tuning"))
-    if integrator == "zoh" and max(lam) * dt >= 2.0:
-        top.fail(
-            "dt",
-            dt,
-            f"lambda * dt = {max(lam) * dt:g} >= 2: the sampled loop e(k+1) ~ (1 - lambda dt) e(k) diverges; "
-            "use a smaller dt or smaller gains",
-        )
-    lam_top = max(*lam, tuning.box[1] if tuning.mode != "fixed" else 0.0)
-    if integrator == "rk4" and lam_top * dt > RK4_LIMIT:
-        top.fail(
-            "dt",
-            dt,
-            f"lambda * dt = {lam_top * dt:g} > {RK4_LIMIT}: rk4 is unstable on e' = -lambda e beyond it "
-            "(the largest lambda of the gains or of the tuning box); use a smaller dt or smaller gains",
-        )
+    _check_sampling(top, dt, integrator, lam, tuning)
     safety = _safety(top.table("safety"), "none", leader_follower=True)
-    footprints = None
-    top.used.add("vehicles")  # optional: listed among the allowed fields even when absent
-    if top.has("vehicles"):
-        veh = top.table("vehicles")
-        n = formation.n_robots
-        lengths = read_sizes(veh, "length", n, 0.3, ge=0.0, what="robot length [m], leader first")
-        widths = read_sizes(veh, "width", n, 0.2, ge=0.0, what="robot width [m], leader first")
-        veh.finish()
-        footprints = np.column_stack([lengths, widths])
+    footprints = _robot_sizes(top, formation.n_robots)
     obstacles = read_obstacles(top.tables("obstacles"))
     top.finish()
     return Scenario(
@@ -372,7 +353,7 @@ def _parse(text: str, source: str, default_name: str, overrides: Mapping[str, An
         tolerance=tolerance,
         claims=claims,
         tuning=tuning,
-        overrides=dict(overrides or {}),
+        overrides=overrides,
         figure=figure,
         description=description,
         source=source,
@@ -380,6 +361,39 @@ def _parse(text: str, source: str, default_name: str, overrides: Mapping[str, An
         footprints=footprints,
         obstacles=obstacles,
     )
+
+
+def _check_sampling(
+    top: TableReader, dt: float, integrator: str, lam: tuple[float, float], tuning: TuningSpec
+) -> None:
+    """The leader-follower ``dt`` against the gains: the sampled loop (zoh) and rk4 must be stable."""
+    if integrator == "zoh" and max(lam) * dt >= 2.0:
+        top.fail(
+            "dt",
+            dt,
+            f"lambda * dt = {max(lam) * dt:g} >= 2: the sampled loop e(k+1) ~ (1 - lambda dt) e(k) diverges; "
+            "use a smaller dt or smaller gains",
+        )
+    lam_top = max(*lam, tuning.box[1] if tuning.mode != "fixed" else 0.0)
+    if integrator == "rk4" and lam_top * dt > RK4_LIMIT:
+        top.fail(
+            "dt",
+            dt,
+            f"lambda * dt = {lam_top * dt:g} > {RK4_LIMIT}: rk4 is unstable on e' = -lambda e beyond it "
+            "(the largest lambda of the gains or of the tuning box); use a smaller dt or smaller gains",
+        )
+
+
+def _robot_sizes(top: TableReader, n: int) -> FloatArray | None:
+    """The leader-follower ``[vehicles]`` table: robot lengths and widths (n, 2), ``None`` without it."""
+    top.used.add("vehicles")  # optional: listed among the allowed fields even when absent
+    if not top.has("vehicles"):
+        return None
+    veh = top.table("vehicles")
+    lengths = read_sizes(veh, "length", n, 0.3, ge=0.0, what="robot length [m], leader first")
+    widths = read_sizes(veh, "width", n, 0.2, ge=0.0, what="robot width [m], leader first")
+    veh.finish()
+    return np.column_stack([lengths, widths])
 
 
 def _baseline_options(tab: TableReader, method: str) -> dict[str, float]:
@@ -427,26 +441,87 @@ def _safety(tab: TableReader, default: str, *, leader_follower: bool) -> SafetyS
 
 def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[str, Any]) -> SwarmScenario:
     """The section-4 schema: [vehicles], [formation] (moving slots), [initial] region, [swarm], [[claims]]."""
-    figure = top.string("figure", "")
-    description = top.string("description", "")
-    seed = top.integer("seed", 0, ge=0, what="a seed, integer >= 0")
-    dt = top.number("dt", 0.25, gt=0.0, what="control step [s]")
-    t_final = top.number("t_final", 120.0, gt=0.0, what="duration [s]")
-    if t_final < dt:
-        top.fail("t_final", t_final, f"must be >= dt = {dt:g}")
+    figure, description, seed = _about(top)
+    dt = top.number("dt", SwarmParams.dt, gt=0.0, what="control step [s]")
+    t_file = top.number("t_final", 120.0, gt=0.0, what="duration [s]")
+    if t_file < dt:
+        top.fail("t_final", t_file, f"must be >= dt = {dt:g}")
+    veh, lengths, widths = _swarm_vehicles(top, t_file, dt)
+    m = len(lengths)
+    formation = _moving_formation(top.table("formation", required=True), m)
+    slots = (
+        formation.slots if formation.new_slots is None else np.vstack([formation.slots, formation.new_slots])
+    )
+    k = _size_scale(top, m, slots)
+    t_final = t_file
+    if k != 1.0 and not _given(overrides, "t_final"):
+        t_final *= k
+        try:
+            check_run_size(m, t_final, dt)
+        except ValueError as exc:
+            top.fail("scale", k, str(exc))
+    start = _swarm_start(top.table("initial"), m, k, overrides)
+    obstacles = read_obstacles(top.tables("obstacles"))
+    sw = top.table("swarm")
+    values = read_table(sw, SWARM, {"vehicles.length": veh.data.get("length"), "lengths": lengths})
+    params = _swarm_params(sw, values, dt, lengths)
+    auto = top.raw("scale", "auto") == "auto"
+    site = _site(sw, values["site"], formation, t_final, np.hypot(lengths, widths), (k, auto), overrides)
+    sw.finish()
+    start.check_inside(site)
+    claims = tuple(_claim(c, kinds_for("swarm"), "swarm", m) for c in top.tables("claims"))
+    safety_spec = _safety(top.table("safety"), "freeze", leader_follower=False)
+    top.finish()
+    footprints = np.column_stack([lengths, widths])
+    if start.poses is not None:
+        check_start(source, start_conflicts(start.poses, footprints, obstacles, site))
+    scaled = _scaled_line(name, k, m, auto, (t_file, t_final), start, (values["site"], site))
+    return SwarmScenario(
+        name=name,
+        params=params,
+        formation=formation,
+        t_final=t_final,
+        n_vehicles=m,
+        vehicle_width=float(widths.max()),
+        radius=values["radius"],
+        site=site,
+        assignment=values["assignment"],
+        region=(start.x[0], start.x[1], start.y[0], start.y[1]),
+        min_start_separation=start.separation,
+        slot_clearance=start.clearance,
+        poses=start.poses,
+        seed=seed,
+        claims=claims,
+        overrides=overrides,
+        figure=figure,
+        description=description,
+        source=source,
+        safety=safety_spec,
+        footprints=footprints,
+        obstacles=obstacles,
+        scale=k,
+        scaled=scaled,
+    )
 
+
+def _swarm_vehicles(
+    top: TableReader, t_final: float, dt: float
+) -> tuple[TableReader, FloatArray, FloatArray]:
+    """The swarm's ``[vehicles]``: the table, and every vehicle's length and width (count,)."""
     veh = top.table("vehicles")
     m = veh.integer("count", 7, ge=1, le=100_000, what="number of vehicles")
     lengths = read_sizes(veh, "length", m, 3.0, ge=0.0, what="vehicle length L_v [m]")
     widths = read_sizes(veh, "width", m, 2.0, ge=0.0, what="vehicle width [m]")
-    length, width = float(lengths.max()), float(widths.max())
     veh.finish()
     try:
         check_run_size(m, t_final, dt)
     except ValueError as exc:
         top.fail("dt", dt, str(exc))
+    return veh, lengths, widths
 
-    form = top.table("formation", required=True)
+
+def _moving_formation(form: TableReader, m: int) -> MovingFormation:
+    """The swarm's ``[formation]``: a pattern (or custom points), the slots' speeds and pattern changes."""
     pattern = form.string("pattern", "line", choices=(*PATTERNS, "custom"))
     spacing = form.number("spacing", 10.0, gt=0.0, le=MAX_SPACING, what="slot spacing [m]")
     points = form.raw("points", None)
@@ -467,27 +542,40 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
     )
     profile = form.string("speed_profile", "lateral", choices=SPEED_PROFILES)
     times, patterns = _changes(form)
-    change_time = times[0] if times else math.inf
     form.finish()
-    new_slots = pattern_slots(patterns[0], m, spacing) if patterns else None
-    later = tuple((tk, pattern_slots(pk, m, spacing)) for tk, pk in zip(times[1:], patterns[1:], strict=True))
-    k = _size_scale(top, m, slots0 if new_slots is None else np.vstack([slots0, new_slots]))
-    t_file = t_final
-    if k != 1.0 and not _given(overrides, "t_final"):
-        t_final *= k
-        try:
-            check_run_size(m, t_final, dt)
-        except ValueError as exc:
-            top.fail("scale", k, str(exc))
-    formation = MovingFormation(
+    return MovingFormation(
         slots=slots0,
         speeds=slot_speeds(slots0, v_first, v_last, profile),
-        change_time=change_time,
-        new_slots=new_slots,
-        later=later,
+        change_time=times[0] if times else math.inf,
+        new_slots=pattern_slots(patterns[0], m, spacing) if patterns else None,
+        later=tuple(
+            (tk, pattern_slots(pk, m, spacing)) for tk, pk in zip(times[1:], patterns[1:], strict=True)
+        ),
     )
 
-    init = top.table("initial")
+
+@dataclass(frozen=True)
+class _Start:
+    """The swarm's ``[initial]`` as read: the region as in the file and as scaled, and the start poses."""
+
+    table: TableReader
+    x_file: list[float]
+    y_file: list[float]
+    x: list[float]
+    y: list[float]
+    separation: float
+    clearance: float
+    poses: FloatArray | None
+
+    def check_inside(self, site: float) -> None:
+        """The start region must lie inside the site (half-width ``site``)."""
+        for key, rng_ in (("x", self.x), ("y", self.y)):
+            if max(abs(v) for v in rng_) > site:
+                self.table.fail(key, rng_, f"the start region must lie inside the site, within +-{site:g} m")
+
+
+def _swarm_start(init: TableReader, m: int, k: float, overrides: Mapping[str, Any]) -> _Start:
+    """The swarm's ``[initial]``: a random region (scaled by ``k`` unless overridden) or given poses."""
     mode = init.string("mode", "region", choices=("region", "poses"))
     x_file = init.numbers("x", 2, [-68.0, -45.0], what="[x_min, x_max] [m]")
     y_file = init.numbers("y", 2, [-30.0, 30.0], what="[y_min, y_max] [m]")
@@ -506,83 +594,48 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
     elif raw is not None:
         init.fail("poses", raw, 'only with mode = "poses"')
     init.finish()
-    obstacles = read_obstacles(top.tables("obstacles"))
+    return _Start(init, x_file, y_file, xr, yr, sep, clear, poses)
 
-    sw = top.table("swarm")
-    cone = sw.number(
-        "cone", math.pi / 3, gt=0.0, le=math.pi, what="half-angle of the blocking cone [rad] (4.14)"
-    )
+
+#: The ``[swarm]`` fields that are :class:`SwarmParams`'s and :class:`SafetyParams`'s (the rest, the
+#: assignment, the reach radius and the site, are the scenario's).
+_PARAMS_FIELDS = frozenset(f.name for f in dataclasses.fields(SwarmParams))
+_SAFETY_FIELDS = frozenset(f.name for f in dataclasses.fields(SafetyParams))
+
+
+def _swarm_params(sw: TableReader, values: Mapping[str, Any], dt: float, lengths: FloatArray) -> SwarmParams:
+    """The controller's parameters from the read ``[swarm]`` values, the step and the vehicles' lengths."""
     safety = SafetyParams(
-        vehicle_length=length,
-        s_safe=sw.number("s_safe", 2.5, ge=0.0, le=1e3, what="safety radius in vehicle lengths (4.14)"),
-        k_f=sw.number("k_f", 0.05, ge=0.0, le=1e3, what="growth of the radius with the slot distance (4.14)"),
-        cone=cone,
-        bearing="absolute"
-        if sw.string("bearing", "relative", choices=BEARINGS) == "absolute"
-        else "relative",
-        close_range=sw.number(
-            "close_range", 5.0, ge=0.0, le=MAX_SPACING, what="close-range half-plane block [m]"
-        ),
+        vehicle_length=float(lengths.max()), **{k: v for k, v in values.items() if k in _SAFETY_FIELDS}
     )
-    steering = sw.string("steering", "turn-rate", choices=STEERING)
-    backend = sw.string("backend", "numpy", choices=BACKENDS)
-    if backend == "numba" and not _swarm_kernel.available():
-        sw.fail("backend", backend, "needs numba, which is not installed: pip install 'formationlab[fast]'")
-    fitness_math = sw.string("math", "exact", choices=MATH)  # "fast": cheaper arithmetic, both backends
-    objective = sw.string("objective", "min", choices=OBJECTIVES)  # "printed": maximised, erratum E11
-    aim = sw.string("aim", "behind", choices=AIMS)  # "intercept": where a straight drive meets the slot
-    if objective == "printed" and backend == "numba":
-        sw.fail("objective", objective, "runs on backend 'numpy' only")
-    gamma_what = "steering bound (4.10): a turn rate [rad/s], or a steering angle < pi/2 for bicycle"
-    values: dict[str, Any] = {
-        "v_max": sw.number("v_max", 2.0, gt=0.0, le=MAX_SPEED, what="speed bound (4.9) [m/s]"),
-        "gamma_max": sw.number("gamma_max", 0.4, gt=0.0, le=MAX_TURN_RATE, what=gamma_what),
-        "k_back": sw.number("k_back", 0.85, what="pseudo-target offset behind the slot (4.4)"),
-        "k_lat": sw.number("k_lat", 0.05, what="pseudo-target lateral offset (4.4)"),
-        "angle_weight": sw.number("angle_weight", 1.0, ge=0.0, what="weight of |theta| in (4.6) [m/rad]"),
-        "v_rev": sw.number("v_rev", 0.5, ge=0.0, le=MAX_SPEED, what="reverse speed of the release [m/s]"),
-        "particles": sw.integer("particles", 20, ge=1, le=10_000, what="particles per robot"),
-        "iterations": sw.integer("iterations", 10, ge=1, le=10_000, what="PSO iterations per step"),
-        "rotate_when_frozen": bool(sw.raw("rotate_when_frozen", True)),
-        "cycles": bool(sw.raw("cycles", False)),
-        "starvation_steps": sw.integer(
-            "starvation_steps", 0, ge=0, le=10_000_000, what="frozen steps before a release"
-        ),
-        "min_release_steps": sw.integer(
-            "min_release_steps", 0, ge=0, le=10_000_000, what="shortest release [steps]"
-        ),
-        "swap_steps": sw.integer("swap_steps", 2, ge=0, le=100_000, what="frozen steps before a slot swap"),
-        "swap_tolerance": sw.number("swap_tolerance", 10.0, ge=0.0, what="allowed growth of a swap [m]"),
-    }
-    if steering == "bicycle" and not values["gamma_max"] < math.pi / 2:
-        sw.fail("gamma_max", values["gamma_max"], "a steering angle must be < pi/2 for bicycle steering")
     try:
-        params = SwarmParams(
-            dt=dt,
-            steering="bicycle" if steering == "bicycle" else "turn-rate",
-            safety=safety,
-            backend="numba" if backend == "numba" else "numpy",
-            objective="printed" if objective == "printed" else "min",
-            math="fast" if fitness_math == "fast" else "exact",
-            aim="intercept" if aim == "intercept" else "behind",
-            **values,
-        )
+        params = SwarmParams(dt=dt, safety=safety, **{k: v for k, v in values.items() if k in _PARAMS_FIELDS})
     except ValueError as exc:  # a combination the fields above cannot see alone
-        sw.fail("steering", steering, str(exc))
-    if steering == "bicycle" and not (lengths == length).all():
-        veh.fail("length", veh.data.get("length"), "bicycle steering needs one length (the wheelbase L_v)")
-    assignment = sw.string("assignment", "hungarian", choices=ASSIGNMENTS)
-    radius = sw.number("radius", 3.0, gt=0.0, what="reach radius for the establishment time [m]")
-    site_file = sw.number("site", 70.0, gt=0.0, what="site half-width [m]")
-    site = site_file if _given(overrides, "swarm.site") else k * site_file
-    for key in ("rotate_when_frozen", "cycles"):
-        if not isinstance(sw.data.get(key, True), bool):
-            sw.fail(key, sw.data[key], "expected true or false")
-    rho = 0.5 * float(np.hypot(lengths, widths).max())
+        sw.fail("steering", values["steering"], str(exc))
+    return params
+
+
+def _site(
+    sw: TableReader,
+    site_file: float,
+    formation: MovingFormation,
+    t_final: float,
+    diagonals: FloatArray,
+    scale: tuple[float, bool],
+    overrides: Mapping[str, Any],
+) -> float:
+    """The site half-width: the file's, scaled; with ``scale = "auto"`` widened to contain the slots.
+
+    ``scale`` is the factor and whether it is ``"auto"``; ``diagonals`` are the vehicles' footprint
+    diagonals, half of the largest one is a vehicle's reach beyond its slot.
+    """
+    k, auto = scale
+    given = _given(overrides, "swarm.site")
+    site = site_file if given else k * site_file
     instants = np.append(np.linspace(0.0, t_final, 241), formation.change_times)
-    reach = max(float(np.abs(formation.at(float(tt))).max()) for tt in instants if tt <= t_final) + rho
-    auto = top.raw("scale", "auto") == "auto"
-    if k > 1.0 and auto and not _given(overrides, "swarm.site") and reach + SITE_MARGIN > site:
+    reach = max(float(np.abs(formation.at(float(tt))).max()) for tt in instants if tt <= t_final)
+    reach += 0.5 * float(diagonals.max())
+    if k > 1.0 and auto and not given and reach + SITE_MARGIN > site:
         # A scaled group whose formation is deep along x (a large diamond): k * site alone would not
         # contain its slots by the scaled t_final; keep SITE_MARGIN of room beyond them (section 9).
         site = reach + SITE_MARGIN
@@ -593,54 +646,25 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
             f"the slots (with a vehicle on them) reach {reach:.4g} m from the centre by t_final = "
             f"{t_final:g} s; the site, which the guard enforces, must contain them",
         )
-    sw.finish()
-    for key, rng_ in (("x", xr), ("y", yr)):
-        if max(abs(v) for v in rng_) > site:
-            init.fail(key, rng_, f"the start region must lie inside the site, within +-{site:g} m")
-    claims = tuple(_claim(c, kinds_for("swarm"), "swarm", m) for c in top.tables("claims"))
-    safety_spec = _safety(top.table("safety"), "freeze", leader_follower=False)
-    top.finish()
-    footprints = np.column_stack([lengths, widths])
-    if poses is not None:
-        check_start(source, start_conflicts(poses, footprints, obstacles, site))
-    moved = [(c, a, b) for c, a, b in (("x", x_file, xr), ("y", y_file, yr)) if a != b]
-    changes = [f"t_final {_shown(t_file)} -> {_shown(t_final)} s"] if t_final != t_file else []
+    return site
+
+
+def _scaled_line(
+    name: str, k: float, m: int, auto: bool, t: tuple[float, float], start: _Start, site: tuple[float, float]
+) -> str:
+    """The line saying what ``scale`` multiplied (``t``, ``site``: as in the file, as run), or ``""``."""
+    moved = [(c, a, b) for c, a, b in (("x", start.x_file, start.x), ("y", start.y_file, start.y)) if a != b]
+    changes = [f"t_final {_shown(t[0])} -> {_shown(t[1])} s"] if t[1] != t[0] else []
     if moved:
         changes.append("start region " + ", ".join(f"{c} {_shown(a)} -> {_shown(b)} m" for c, a, b in moved))
-    if site != site_file:
-        changes.append(f"site {_shown(site_file)} -> {_shown(site)} m")
-    scaled = ""
-    if changes:
-        how = 'scale = "auto"' if auto else f"scale = {k:g}"
-        scaled = (
-            f"{name}: scaled by {k:.3g} for {m} vehicles ({how}): {', '.join(changes)}; "
-            "set scale = 1 to keep the file's sizes (a value given by --set is never scaled)"
-        )
-    return SwarmScenario(
-        name=name,
-        params=params,
-        formation=formation,
-        t_final=t_final,
-        n_vehicles=m,
-        vehicle_width=width,
-        radius=radius,
-        site=site,
-        assignment=assignment,
-        region=(xr[0], xr[1], yr[0], yr[1]),
-        min_start_separation=sep,
-        slot_clearance=clear,
-        poses=poses,
-        seed=seed,
-        claims=claims,
-        overrides=overrides,
-        figure=figure,
-        description=description,
-        source=source,
-        safety=safety_spec,
-        footprints=footprints,
-        obstacles=obstacles,
-        scale=k,
-        scaled=scaled,
+    if site[1] != site[0]:
+        changes.append(f"site {_shown(site[0])} -> {_shown(site[1])} m")
+    if not changes:
+        return ""
+    how = 'scale = "auto"' if auto else f"scale = {k:g}"
+    return (
+        f"{name}: scaled by {k:.3g} for {m} vehicles ({how}): {', '.join(changes)}; "
+        "set scale = 1 to keep the file's sizes (a value given by --set is never scaled)"
     )
 
 
@@ -745,24 +769,17 @@ def _set_dotted(data: dict[str, Any], dotted: str, value: Any, source: str) -> N
 
 
 def _tuning(tab: TableReader) -> TuningSpec:
-    mode = tab.string("mode", "fixed", choices=TUNING_MODES)
-    box = tab.numbers("box", 2, [0.1, 2.0], what="[lambda_min, lambda_max]")
-    if not 0 < box[0] <= box[1]:
-        tab.fail("box", box, "need 0 < lambda_min <= lambda_max")
-    n_p = tab.integer("particles", 10, ge=1, le=10_000, what="particles per swarm")
-    n_it = tab.integer("iterations", 10, ge=1, le=10_000, what="PSO iterations per step")
-    w = tab.number("w", CLERC_KENNEDY[0], what="inertia weight")
-    if abs(w) > 10:
-        tab.fail("w", w, "must be within +-10 (stable PSO needs -1 < w < 1, docs/theory.md §6.3)")
-    c1 = tab.number("c1_max", CLERC_KENNEDY[1], ge=0.0, what="acceleration toward the group best")
-    c2 = tab.number("c2_max", CLERC_KENNEDY[2], ge=0.0, what="acceleration toward the personal best")
-    for key, value in (("c1_max", c1), ("c2_max", c2)):
-        if value > 10:
-            tab.fail(key, value, "must be <= 10 (stable PSO needs c < 2 (1 + w), docs/theory.md §6.3)")
-    reinit = tab.integer("max_reinit", 10, ge=0, le=1000, what="re-draws of infeasible initial particles")
+    v = read_table(tab, TUNING)
     tab.finish()
-    options = PSOOptions(n_particles=n_p, max_iter=n_it, w=w, c1_max=c1, c2_max=c2, max_reinit=reinit)
-    return TuningSpec(mode="fixed" if mode == "fixed" else mode, box=(box[0], box[1]), options=options)  # type: ignore[arg-type]
+    options = PSOOptions(
+        n_particles=v["particles"],
+        max_iter=v["iterations"],
+        w=v["w"],
+        c1_max=v["c1_max"],
+        c2_max=v["c2_max"],
+        max_reinit=v["max_reinit"],
+    )
+    return TuningSpec(mode=v["mode"], box=(v["box"][0], v["box"][1]), options=options)
 
 
 def _formation(tab: TableReader) -> Formation:
@@ -867,10 +884,9 @@ def _leader(tab: TableReader) -> tuple[Path, tuple[float, float, float]]:
 
 
 def _gains(tab: TableReader) -> tuple[float, float]:
-    lx = tab.number("lambda_x", 0.5, gt=0.0, what="error attenuation rate [1/s]")
-    ly = tab.number("lambda_y", 0.5, gt=0.0, what="error attenuation rate [1/s]")
+    v = read_table(tab, GAINS)
     tab.finish()
-    return lx, ly
+    return v["lambda_x"], v["lambda_y"]
 
 
 def _bounds(tab: TableReader) -> Bounds:

@@ -32,7 +32,9 @@ from formationlab.control.swarm.fitness import (
     world_near,
 )
 from formationlab.control.swarm.fused import FusedStep
+from formationlab.control.swarm.settings import SWARM, Aim, Backend, Math, Objective, Steering
 from formationlab.core.assignment import Assignment, assign
+from formationlab.core.settings import literal_values
 from formationlab.optim.pso import CLERC_KENNEDY, PSOOptions, check_stability, minimize
 
 log = logging.getLogger(__name__)
@@ -51,20 +53,18 @@ __all__ = [
     "slot_speeds",
 ]
 
-Steering = Literal["turn-rate", "bicycle"]
-STEERING: tuple[str, ...] = ("turn-rate", "bicycle")
-Backend = Literal["numpy", "numba"]
-BACKENDS: tuple[str, ...] = ("numpy", "numba")
-Objective = Literal["min", "printed"]
-OBJECTIVES: tuple[str, ...] = ("min", "printed")
+STEERING: tuple[str, ...] = literal_values(Steering)
+BACKENDS: tuple[str, ...] = literal_values(Backend)
+OBJECTIVES: tuple[str, ...] = literal_values(Objective)
 PATTERNS: tuple[str, ...] = ("line", "wedge", "column", "diamond", "grid")
-SpeedProfile = Literal["index", "lateral", "uniform"]
-SPEED_PROFILES: tuple[str, ...] = ("lateral", "index", "uniform")
+SpeedProfile = Literal["lateral", "index", "uniform"]
+SPEED_PROFILES: tuple[str, ...] = literal_values(SpeedProfile)
 NUMBA_MISSING = _swarm_kernel.NUMBA_MISSING
-Math = Literal["exact", "fast"]
-MATH: tuple[str, ...] = ("exact", "fast")
-Aim = Literal["behind", "intercept"]
-AIMS: tuple[str, ...] = ("behind", "intercept")
+MATH: tuple[str, ...] = literal_values(Math)
+AIMS: tuple[str, ...] = literal_values(Aim)
+#: The defaults of :class:`SwarmParams`: those of the ``[swarm]`` declaration (the chapter's where it keeps
+#: another value for code that builds the parameters directly, ``swap_steps`` and ``swap_tolerance``).
+_DEFAULT = SWARM.defaults(library=True)
 
 
 def pattern_slots(pattern: str, m: int, spacing: float = 10.0) -> FloatArray:
@@ -246,51 +246,41 @@ class SwarmParams:
     """
 
     dt: float = 0.25
-    v_max: float = 2.0
-    gamma_max: float = 0.4
-    steering: Steering = "turn-rate"
-    k_back: float = 0.85
-    k_lat: float = 0.05
-    aim: Aim = "behind"
-    angle_weight: float = 1.0
-    v_rev: float = 0.5
-    particles: int = 20
-    iterations: int = 10
+    v_max: float = _DEFAULT["v_max"]
+    gamma_max: float = _DEFAULT["gamma_max"]
+    steering: Steering = _DEFAULT["steering"]
+    k_back: float = _DEFAULT["k_back"]
+    k_lat: float = _DEFAULT["k_lat"]
+    aim: Aim = _DEFAULT["aim"]
+    angle_weight: float = _DEFAULT["angle_weight"]
+    v_rev: float = _DEFAULT["v_rev"]
+    particles: int = _DEFAULT["particles"]
+    iterations: int = _DEFAULT["iterations"]
     w: float = CLERC_KENNEDY[0]
     c1_max: float = CLERC_KENNEDY[1]
     c2_max: float = CLERC_KENNEDY[2]
-    rotate_when_frozen: bool = True
-    cycles: bool = False
-    starvation_steps: int = 0
-    min_release_steps: int = 0
-    swap_steps: int = 0
-    swap_tolerance: float = 3.0
+    rotate_when_frozen: bool = _DEFAULT["rotate_when_frozen"]
+    cycles: bool = _DEFAULT["cycles"]
+    starvation_steps: int = _DEFAULT["starvation_steps"]
+    min_release_steps: int = _DEFAULT["min_release_steps"]
+    swap_steps: int = _DEFAULT["swap_steps"]
+    swap_tolerance: float = _DEFAULT["swap_tolerance"]
     safety: SafetyParams = field(default_factory=SafetyParams)
-    backend: Backend = "numpy"
-    objective: Objective = "min"
-    math: Math = "exact"
+    backend: Backend = _DEFAULT["backend"]
+    objective: Objective = _DEFAULT["objective"]
+    math: Math = _DEFAULT["math"]
 
     def __post_init__(self) -> None:
-        if self.steering not in STEERING:
-            raise ValueError(f"steering {self.steering!r}: allowed {', '.join(STEERING)}")
-        if self.backend not in BACKENDS:
-            raise ValueError(f"backend {self.backend!r}: allowed {', '.join(BACKENDS)}")
-        if self.backend == "numba" and not _swarm_kernel.available():
-            raise ValueError(NUMBA_MISSING)
-        if self.math not in MATH:
-            raise ValueError(f"math {self.math!r}: allowed {', '.join(MATH)}")
-        if self.aim not in AIMS:
-            raise ValueError(f"aim {self.aim!r}: allowed {', '.join(AIMS)}")
-        if self.objective not in OBJECTIVES:
-            raise ValueError(f"objective {self.objective!r}: allowed {', '.join(OBJECTIVES)}")
-        if self.objective == "printed" and self.backend == "numba":
-            raise ValueError("objective 'printed' (erratum E11) runs on backend 'numpy' only, not 'numba'")
+        values = {s.name: getattr(self, s.name) for s in SWARM.settings if hasattr(self, s.name)}
+        for name in ("steering", "backend", "math", "aim", "objective"):
+            allowed = SWARM[name].allowed or ()
+            if values[name] not in allowed:
+                raise ValueError(f"{name} {values[name]!r}: allowed {', '.join(allowed)}")
+        SWARM.check(values)  # the [swarm] table's rules: numba installed, printed on numpy, bicycle angle
         if not (self.dt > 0 and self.v_max > 0 and self.gamma_max > 0 and self.v_rev >= 0):
             raise ValueError("dt, v_max and gamma_max must be > 0 and v_rev >= 0")
         if not (self.swap_steps >= 0 and self.swap_tolerance >= 0):
             raise ValueError("swap_steps and swap_tolerance must be >= 0")
-        if self.steering == "bicycle" and not self.gamma_max < np.pi / 2:
-            raise ValueError(f"gamma_max = {self.gamma_max}: a steering angle must be < pi/2")
         if self.steering == "bicycle":
             r_min = self.safety.vehicle_length / np.tan(self.gamma_max)
             if self.angle_weight < r_min:

@@ -1,0 +1,193 @@
+"""Declared settings: a table's fields (name, type, default, range, doc) and its cross-field rules as data.
+
+A :class:`Table` is the one declaration of a group of settings (a scenario file's ``[swarm]`` table, for
+example): the scenario reader reads a file's table from it, the parameter dataclass takes its defaults
+from it (:meth:`Table.defaults`), and docs/scenarios.md's field table is rendered from it. Its entries are
+read in order: a :class:`Setting` reads one field, a :class:`Rule` checks the fields read before it, so
+a message always names the first problem in the table's order.
+"""
+
+from __future__ import annotations
+
+import typing
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any, Literal
+
+__all__ = [
+    "MAX_SPACING",
+    "MAX_SPEED",
+    "MAX_TURN_RATE",
+    "REQUIRED",
+    "Rule",
+    "Setting",
+    "Table",
+    "choices_of",
+    "literal_values",
+]
+
+#: Largest speed [m/s] and turn rate [rad/s] a scenario may give (mobile robots, with a wide margin).
+MAX_SPEED = 100.0
+MAX_TURN_RATE = 100.0
+#: Largest formation spacing [m].
+MAX_SPACING = 1e4
+
+
+class _Required:
+    """The default of a field that must be given."""
+
+    def __repr__(self) -> str:
+        return "REQUIRED"
+
+
+#: Default of a setting without one: the field is required.
+REQUIRED: Any = _Required()
+
+
+def choices_of(kind: Any) -> tuple[str, ...] | None:
+    """The values of a ``Literal[...]`` type, in their written order; ``None`` for any other type."""
+    if typing.get_origin(kind) is Literal:
+        return tuple(str(c) for c in typing.get_args(kind))
+    return None
+
+
+def literal_values(kind: Any) -> tuple[str, ...]:
+    """The values of a ``Literal[...]`` type, in their written order.
+
+    >>> literal_values(Literal["turn-rate", "bicycle"])
+    ('turn-rate', 'bicycle')
+    """
+    values = choices_of(kind)
+    if values is None:
+        raise TypeError(f"{kind!r} is not a Literal type")
+    return values
+
+
+@dataclass(frozen=True)
+class Setting:
+    """One field of a table.
+
+    Attributes
+    ----------
+    name : str
+        The key in the file and the attribute of the parameter dataclass.
+    kind : type
+        ``float``, ``int``, ``bool``, ``str``, a ``Literal[...]`` (the allowed strings, in the order the
+        messages list them) or ``list`` (``length`` numbers).
+    default : object
+        The value when the field is absent (:data:`REQUIRED`: it must be given).
+    doc : str
+        One line saying what it is, with its unit; a number's messages quote it, ``must be > 0 (doc)``.
+    gt, ge, le : float, optional
+        Bounds of a number (``le`` also of an integer); every number is also within +-1e9.
+    allow_inf : bool
+        A number may be ``inf`` (or ``-inf``).
+    length : int
+        The number of entries of a ``list``.
+    choices : tuple of str, optional
+        The allowed strings of a ``str`` setting whose choices are a run-time table (assignment rules),
+        not a ``Literal``.
+    note : str
+        Markdown for the docs table only (links, where it applies).
+    shown : str
+        The default as the docs table shows it (``pi/3`` as a formula), when not its plain value.
+    library : object
+        The default of the parameter dataclass where it keeps another (the chapter's) value; the file's
+        default is ``default``. ``REQUIRED`` (not given): the same as ``default``.
+    """
+
+    name: str
+    kind: Any
+    default: Any = REQUIRED
+    doc: str = ""
+    gt: float | None = None
+    ge: float | None = None
+    le: float | None = None
+    allow_inf: bool = False
+    length: int = 0
+    choices: tuple[str, ...] | None = None
+    note: str = ""
+    shown: str = ""
+    library: Any = REQUIRED
+
+    @property
+    def allowed(self) -> tuple[str, ...] | None:
+        """The allowed strings (from the ``Literal`` type or ``choices``), ``None`` for other kinds."""
+        return choices_of(self.kind) if self.choices is None else self.choices
+
+    @property
+    def library_default(self) -> Any:
+        """The parameter dataclass's default."""
+        return self.default if self.library is REQUIRED else self.library
+
+
+@dataclass(frozen=True)
+class Rule:
+    """A condition on several fields of a table, checked once the fields before it have been read.
+
+    Attributes
+    ----------
+    name : str
+        A short name that says what it keeps (``"bicycle-steering-angle"``).
+    field : str
+        The field the message names (its value is shown).
+    broken : callable
+        ``broken(values) -> bool``: whether the values read so far (a mapping by field name) break it.
+    allowed : str
+        What is allowed, the end of the message ``FILE: TABLE.FIELD = VALUE: ALLOWED``; ``{name}`` parts
+        are filled from the values (``"must be >= dt = {dt:g}"``).
+    uses : tuple of str
+        The fields it reads (besides ``field``): a parameter dataclass checks it only when it has them all.
+    doc : str
+        The rule in one line for the docs (default: ``allowed``).
+    """
+
+    name: str
+    field: str
+    broken: Callable[[Mapping[str, Any]], bool]
+    allowed: str
+    uses: tuple[str, ...] = ()
+    doc: str = ""
+
+    def message(self, values: Mapping[str, Any]) -> str:
+        """``allowed`` with the values filled in."""
+        return self.allowed.format(**values)
+
+    def check(self, values: Mapping[str, Any]) -> None:
+        """Raise ``ValueError("field = value: allowed")`` when the values break the rule (for dataclasses)."""
+        if self.broken(values):
+            raise ValueError(f"{self.field} = {values[self.field]!r}: {self.message(values)}")
+
+
+@dataclass(frozen=True)
+class Table:
+    """The declaration of one table: its settings and rules, in the order they are read and checked."""
+
+    name: str
+    entries: tuple[Setting | Rule, ...]
+
+    @property
+    def settings(self) -> tuple[Setting, ...]:
+        """The fields, in order."""
+        return tuple(e for e in self.entries if isinstance(e, Setting))
+
+    @property
+    def rules(self) -> tuple[Rule, ...]:
+        """The cross-field rules, in order."""
+        return tuple(e for e in self.entries if isinstance(e, Rule))
+
+    def __getitem__(self, name: str) -> Setting:
+        for s in self.settings:
+            if s.name == name:
+                return s
+        raise KeyError(name)
+
+    def defaults(self, *, library: bool = False) -> dict[str, Any]:
+        """Each field's default by name; ``library``: the parameter dataclass's (:attr:`Setting.library`)."""
+        return {s.name: s.library_default if library else s.default for s in self.settings}
+
+    def check(self, values: Mapping[str, Any]) -> None:
+        """Check every rule whose fields ``values`` holds, raising ``ValueError`` for the first broken one."""
+        for rule in self.rules:
+            if all(k in values for k in (rule.field, *rule.uses)):
+                rule.check(values)

@@ -1,0 +1,231 @@
+"""The scenario tables declared as data, the generic reader of a declared table, and their docs tables.
+
+Each declared table is a :class:`~formationlab.core.settings.Table` in :data:`TABLES`: ``[swarm]`` lives
+beside the controller it configures (:data:`formationlab.control.swarm.settings.SWARM`, the source of
+``SwarmParams``'s defaults), ``[gains]`` and ``[tuning]`` here. :func:`read_table` reads a file's table
+from its declaration through :class:`~formationlab.scenarios._reader.TableReader`, so every message keeps
+the form ``FILE: TABLE.FIELD = VALUE: ALLOWED``. :func:`markdown_table` renders the field table of
+docs/scenarios.md; ``python -m formationlab.scenarios.schema docs/scenarios.md`` writes every declared
+table into the page between its ``<!-- schema: NAME -->`` and ``<!-- /schema -->`` lines.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import sys
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from formationlab.control.swarm.settings import SWARM
+from formationlab.control.tuning import TuningMode
+from formationlab.core.settings import REQUIRED, Rule, Setting, Table
+from formationlab.optim.pso import CLERC_KENNEDY
+from formationlab.scenarios._reader import TableReader
+
+__all__ = ["GAINS", "TABLES", "TUNING", "markdown_table", "read_table", "render_docs"]
+
+_RATE = "error attenuation rate [1/s]"
+#: ``[gains]`` of a leader-follower scenario: the rates of (2.10)-(2.11).
+GAINS = Table(
+    "gains",
+    (
+        Setting("lambda_x", float, 0.5, _RATE, gt=0.0),
+        Setting("lambda_y", float, 0.5, _RATE, gt=0.0),
+    ),
+)
+
+_STABLE = "stable PSO needs {}, docs/theory.md §6.3"
+#: ``[tuning]`` of a leader-follower scenario: how the rates are chosen (docs/pso-and-tuning.md).
+TUNING = Table(
+    "tuning",
+    (
+        Setting(
+            "mode",
+            TuningMode,
+            "fixed",
+            "how the rates are chosen",
+            note='`"fixed"` (the `[gains]`), `"literal"` (reading A, the chapter\'s steps), `"one-step"` '
+            '(reading C), `"offline"` (reading B)',
+        ),
+        Setting(
+            "box",
+            list,
+            [0.1, 2.0],
+            "[lambda_min, lambda_max]",
+            length=2,
+            note="the search box of both rates",
+        ),
+        Rule(
+            "box-ordered",
+            "box",
+            lambda v: not 0 < v["box"][0] <= v["box"][1],
+            "need 0 < lambda_min <= lambda_max",
+        ),
+        Setting("particles", int, 10, "particles per swarm", ge=1, le=10_000),
+        Setting(
+            "iterations",
+            int,
+            10,
+            "PSO iterations per step",
+            ge=1,
+            le=10_000,
+            note="per control step (per run for `offline`)",
+        ),
+        Setting("w", float, CLERC_KENNEDY[0], "inertia weight"),
+        Rule(
+            "w-bounded",
+            "w",
+            lambda v: abs(v["w"]) > 10,
+            f"must be within +-10 ({_STABLE.format('-1 < w < 1')})",
+        ),
+        Setting("c1_max", float, CLERC_KENNEDY[1], "acceleration toward the group best", ge=0.0),
+        Setting("c2_max", float, CLERC_KENNEDY[2], "acceleration toward the personal best", ge=0.0),
+        Rule(
+            "c1-bounded",
+            "c1_max",
+            lambda v: v["c1_max"] > 10,
+            f"must be <= 10 ({_STABLE.format('c < 2 (1 + w)')})",
+        ),
+        Rule(
+            "c2-bounded",
+            "c2_max",
+            lambda v: v["c2_max"] > 10,
+            f"must be <= 10 ({_STABLE.format('c < 2 (1 + w)')})",
+        ),
+        Setting("max_reinit", int, 10, "re-draws of infeasible initial particles", ge=0, le=1000),
+    ),
+)
+
+#: Every declared table by the name its docs block carries.
+TABLES: dict[str, Table] = {t.name: t for t in (SWARM, GAINS, TUNING)}
+
+
+def read_setting(tab: TableReader, s: Setting) -> Any:
+    """The value of one declared field, checked as its kind and bounds say (the reader's messages)."""
+    what = {"what": s.doc} if s.doc else {}
+    if s.kind is bool:
+        value = tab.raw(s.name, s.default)
+        if not isinstance(value, bool):
+            tab.fail(s.name, value, "expected true or false")
+        return value
+    if s.kind is int:
+        ge = None if s.ge is None else int(s.ge)
+        le = None if s.le is None else int(s.le)
+        return tab.integer(s.name, s.default, ge=ge, le=le, **what)
+    if s.kind is float:
+        return tab.number(s.name, s.default, gt=s.gt, ge=s.ge, le=s.le, allow_inf=s.allow_inf, **what)
+    if s.kind is list:
+        return tab.numbers(s.name, s.length, s.default, what=s.doc)
+    return tab.string(s.name, s.default, choices=s.allowed)
+
+
+def read_table(tab: TableReader, table: Table, context: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """Every field of ``table`` from ``tab``, by name; fields and rules in the declaration's order.
+
+    The first field out of its range, or the first rule the fields read so far break, raises the
+    :class:`~formationlab.scenarios._reader.ScenarioError` that names it. ``context`` holds the values of
+    other tables that a rule reads (a dotted key such as ``vehicles.length`` is a field its message can
+    name); they are returned too. The caller checks what only it can see and then calls ``tab.finish()``.
+    """
+    values: dict[str, Any] = dict(context or {})
+    for entry in table.entries:
+        if isinstance(entry, Rule):
+            if entry.broken(values):
+                fail = tab.fail_at if "." in entry.field else tab.fail  # a field of another table
+                fail(entry.field, values[entry.field], entry.message(values))
+        else:
+            values[entry.name] = read_setting(tab, entry)
+    return values
+
+
+# --- the docs tables --------------------------------------------------------------------------------------
+
+_KIND = {float: "number", int: "integer", bool: "boolean", str: "string"}
+_PI = {math.pi: r"\pi", math.pi / 2: r"\pi/2", math.pi / 3: r"\pi/3"}
+
+
+def _number(x: float) -> str:
+    return _PI.get(x, f"{x:g}")
+
+
+def _kind(s: Setting) -> str:
+    if s.kind is list:
+        return f"list of {s.length} numbers"
+    return "string" if s.allowed is not None else _KIND[s.kind]
+
+
+def _default(s: Setting) -> str:
+    if s.shown:
+        return s.shown
+    if s.default is REQUIRED:
+        return "required"
+    if isinstance(s.default, bool):
+        return f"`{str(s.default).lower()}`"
+    if isinstance(s.default, str):
+        return f'`"{s.default}"`'
+    if isinstance(s.default, list):
+        return "`[" + ", ".join(map(repr, s.default)) + "]`"
+    return f"`{s.default!r}`"
+
+
+def _allowed(s: Setting) -> str:
+    if s.allowed is not None:
+        return ", ".join(f'`"{c}"`' for c in s.allowed)
+    if s.kind is bool:
+        return "`true`, `false`"
+    bounds = ((">", s.gt), (r"\ge", s.ge), (r"\le", s.le))
+    parts = [f"${op} {_number(x)}$" for op, x in bounds if x is not None]
+    if s.kind is list:
+        parts.insert(0, "finite")
+    if s.allow_inf:
+        parts.append("`inf` allowed")
+    return ", ".join(parts) or "finite"
+
+
+def _cell(text: str) -> str:
+    return text.replace("|", r"\|")
+
+
+def markdown_table(name: str) -> str:
+    """The docs/scenarios.md field table of the declared table ``name``, and its rules below it.
+
+    >>> print(markdown_table("gains"))  # doctest: +NORMALIZE_WHITESPACE
+    | field | type | default | allowed | meaning |
+    |---|---|---|---|---|
+    | `lambda_x` | number | `0.5` | $> 0$ | error attenuation rate [1/s] |
+    | `lambda_y` | number | `0.5` | $> 0$ | error attenuation rate [1/s] |
+    """
+    table = TABLES[name]
+    lines = ["| field | type | default | allowed | meaning |", "|---|---|---|---|---|"]
+    for s in table.settings:
+        meaning = f"{s.doc}; {s.note}" if s.note else s.doc
+        row = (f"`{s.name}`", _kind(s), _default(s), _allowed(s), meaning)
+        lines.append("| " + " | ".join(_cell(c) for c in row) + " |")
+    if table.rules:
+        lines += ["", "Checked with the fields, in this order:", ""]
+        for r in table.rules:
+            doc = r.doc or f"`{r.field}`: " + re.sub(r"\{(\w+)(:[^}]*)?\}", r"`\1`", r.allowed)
+            lines.append(f"* `{r.name}`: {doc}")
+    return "\n".join(lines)
+
+
+_BLOCK = re.compile(r"(<!-- schema: (\S+) -->\n)(.*?)(<!-- /schema -->)", re.DOTALL)
+
+
+def render_docs(text: str) -> str:
+    """``text`` with every ``<!-- schema: NAME -->`` ... ``<!-- /schema -->`` block rendered anew."""
+    return _BLOCK.sub(lambda m: f"{m.group(1)}{markdown_table(m.group(2))}\n{m.group(4)}", text)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Write the declared tables into the given Markdown pages (``docs/scenarios.md``)."""
+    for page in argv if argv is not None else sys.argv[1:]:
+        path = Path(page)
+        path.write_text(render_docs(path.read_text(encoding="utf-8")), encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
