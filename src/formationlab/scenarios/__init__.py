@@ -1,7 +1,17 @@
 """Scenarios: the TOML schema, the loader with field-level validation, and the built-in scenarios.
 
-A scenario is a TOML file; the built-in ones ship in ``formationlab/scenarios/builtin`` and are loaded by
-name (``load_scenario("fig5.1a")``). ``docs/scenarios.md`` documents every field.
+A scenario is a TOML file; the built-in ones ship in ``builtin/`` and are loaded by name
+(``load_scenario("fig5.1a")``). Here: ``parse_scenario`` and one short function per table
+(``_leader_follower_scenario``, ``_swarm_scenario`` and their sections); ``_reader.py``
+(``TableReader``: typed fields, one-line messages naming file, field and value); ``_world.py``
+(``[vehicles]``, ``[[obstacles]]``); ``schema.py`` (the tables declared as data, ``read_table``,
+``markdown_table``). ``docs/scenarios.md`` documents every field.
+
+To add a field to a declared table (``[swarm]``: ``control/swarm/settings.py``; ``[gains]``,
+``[tuning]``: ``schema.py``), add one ``Setting`` (name, type, default, range, doc) and, when it
+depends on another field, a named ``Rule``; then use the value, write the docs table with
+``schema.write_docs()`` and add its check to ``tests/scenarios/test_schema.py``. Fields of the other
+tables are read in this file's section functions; ``tests/test_docs.py`` checks they are documented.
 """
 
 from __future__ import annotations
@@ -453,13 +463,7 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
         formation.slots if formation.new_slots is None else np.vstack([formation.slots, formation.new_slots])
     )
     k = _size_scale(top, m, slots)
-    t_final = t_file
-    if k != 1.0 and not _given(overrides, "t_final"):
-        t_final *= k
-        try:
-            check_run_size(m, t_final, dt)
-        except ValueError as exc:
-            top.fail("scale", k, str(exc))
+    t_final = t_file if k == 1.0 or _given(overrides, "t_final") else _scaled_t_final(top, t_file, k, m, dt)
     start = _swarm_start(top.table("initial"), m, k, overrides)
     obstacles = read_obstacles(top.tables("obstacles"))
     sw = top.table("swarm")
@@ -502,6 +506,16 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
         scale=k,
         scaled=scaled,
     )
+
+
+def _scaled_t_final(top: TableReader, t_final: float, k: float, m: int, dt: float) -> float:
+    """``k * t_final``, within the run-size limit (else the message names ``scale``)."""
+    t_final *= k
+    try:
+        check_run_size(m, t_final, dt)
+    except ValueError as exc:
+        top.fail("scale", k, str(exc))
+    return t_final
 
 
 def _swarm_vehicles(

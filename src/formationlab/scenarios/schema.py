@@ -5,15 +5,15 @@ beside the controller it configures (:data:`formationlab.control.swarm.settings.
 ``SwarmParams``'s defaults), ``[gains]`` and ``[tuning]`` here. :func:`read_table` reads a file's table
 from its declaration through :class:`~formationlab.scenarios._reader.TableReader`, so every message keeps
 the form ``FILE: TABLE.FIELD = VALUE: ALLOWED``. :func:`markdown_table` renders the field table of
-docs/scenarios.md; ``python -m formationlab.scenarios.schema docs/scenarios.md`` writes every declared
-table into the page between its ``<!-- schema: NAME -->`` and ``<!-- /schema -->`` lines.
+docs/scenarios.md, and :func:`write_docs` writes every declared table into the page between its
+``<!-- schema: NAME -->`` and ``<!-- /schema -->`` lines (tests/scenarios/test_schema.py fails until it
+has: ``python -c "from formationlab.scenarios.schema import write_docs; write_docs()"``).
 """
 
 from __future__ import annotations
 
 import math
 import re
-import sys
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -24,7 +24,7 @@ from formationlab.core.settings import REQUIRED, Rule, Setting, Table
 from formationlab.optim.pso import CLERC_KENNEDY
 from formationlab.scenarios._reader import TableReader
 
-__all__ = ["GAINS", "TABLES", "TUNING", "markdown_table", "read_table", "render_docs"]
+__all__ = ["GAINS", "TABLES", "TUNING", "markdown_table", "read_table", "render_docs", "write_docs"]
 
 _RATE = "error attenuation rate [1/s]"
 #: ``[gains]`` of a leader-follower scenario: the rates of (2.10)-(2.11).
@@ -147,6 +147,9 @@ _PI = {math.pi: r"\pi", math.pi / 2: r"\pi/2", math.pi / 3: r"\pi/3"}
 
 
 def _number(x: float) -> str:
+    r"""A bound as the docs write it: ``\pi/3``, ``10000``, ``0.5``."""
+    if isinstance(x, int):
+        return str(x)
     return _PI.get(x, f"{x:g}")
 
 
@@ -204,7 +207,7 @@ def markdown_table(name: str) -> str:
         row = (f"`{s.name}`", _kind(s), _default(s), _allowed(s), meaning)
         lines.append("| " + " | ".join(_cell(c) for c in row) + " |")
     if table.rules:
-        lines += ["", "Checked with the fields, in this order:", ""]
+        lines += ["", "Rules, each checked once the fields before it are read:", ""]
         for r in table.rules:
             doc = r.doc or f"`{r.field}`: " + re.sub(r"\{(\w+)(:[^}]*)?\}", r"`\1`", r.allowed)
             lines.append(f"* `{r.name}`: {doc}")
@@ -219,13 +222,11 @@ def render_docs(text: str) -> str:
     return _BLOCK.sub(lambda m: f"{m.group(1)}{markdown_table(m.group(2))}\n{m.group(4)}", text)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Write the declared tables into the given Markdown pages (``docs/scenarios.md``)."""
-    for page in argv if argv is not None else sys.argv[1:]:
-        path = Path(page)
-        path.write_text(render_docs(path.read_text(encoding="utf-8")), encoding="utf-8")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+def write_docs(page: str | Path = "docs/scenarios.md") -> bool:
+    """Render the declared tables into ``page`` (run from the repository root); whether it changed."""
+    path = Path(page)
+    old = path.read_text(encoding="utf-8")
+    new = render_docs(old)
+    if new != old:
+        path.write_text(new, encoding="utf-8")
+    return new != old

@@ -80,7 +80,7 @@ SWARM = Table(
             "objective",
             Objective,
             "min",
-            "whether the PSO minimises the fitness",
+            "what the PSO does with the fitness",
             note='`"min"`: the PSO minimises the fitness, a cost (erratum E11); `"printed"`: it maximises it '
             "as (4.7)-(4.8) are printed (numpy backend only; the claims fail)",
         ),

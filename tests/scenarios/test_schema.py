@@ -1,0 +1,225 @@
+"""The declared tables: one declaration gives the reader, SwarmParams's defaults and rules, and the docs."""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import math
+import re
+from pathlib import Path
+from typing import Literal
+
+import pytest
+
+import formationlab.scenarios as scenarios
+from formationlab.control.swarm import kernel as _swarm_kernel
+from formationlab.control.swarm.controller import AIMS, BACKENDS, MATH, OBJECTIVES, STEERING, SwarmParams
+from formationlab.control.swarm.settings import SWARM
+from formationlab.core.assignment import ASSIGNMENTS
+from formationlab.core.settings import Rule, Setting, Table, choices_of, literal_values
+from formationlab.scenarios import ScenarioError, SwarmScenario, builtin_text, parse_scenario
+from formationlab.scenarios._reader import TableReader
+from formationlab.scenarios.schema import TABLES, markdown_table, read_table, render_docs
+
+ROOT = Path(__file__).resolve().parents[2]
+PAGE = ROOT / "docs" / "scenarios.md"
+#: A swarm file with no [swarm] table: every [swarm] field takes its declared default.
+BARE_SWARM = 'controller = "swarm"\n[formation]\npattern = "line"\n'
+PARAM_FIELDS = {f.name for f in dataclasses.fields(SwarmParams)}
+
+
+# --- docs/scenarios.md is rendered from the declarations ---------------------------------------------------
+
+
+def test_docs_tables_are_the_declarations() -> None:
+    page = PAGE.read_text(encoding="utf-8")
+    for name in TABLES:
+        assert f"<!-- schema: {name} -->" in page, f"docs/scenarios.md has no block for [{name}]"
+    assert render_docs(page) == page, (
+        "docs/scenarios.md differs from the declared tables; write them with "
+        'python -c "from formationlab.scenarios.schema import write_docs; write_docs()"'
+    )
+
+
+def test_a_changed_declaration_changes_the_docs(monkeypatch: pytest.MonkeyPatch) -> None:
+    page = PAGE.read_text(encoding="utf-8")
+    gains = TABLES["gains"]
+    changed = Table("gains", (dataclasses.replace(gains["lambda_x"], default=0.75), gains["lambda_y"]))
+    monkeypatch.setitem(TABLES, "gains", changed)
+    rendered = render_docs(page)
+    assert rendered != page
+    assert "| `lambda_x` | number | `0.75` |" in rendered
+
+
+def test_every_swarm_field_has_a_row_and_every_rule_a_line() -> None:
+    table = markdown_table("swarm")
+    for s in SWARM.settings:
+        assert f"| `{s.name}` |" in table
+    for r in SWARM.rules:
+        assert f"* `{r.name}`:" in table
+    assert r"$\pi/3$" in table  # a default shown as a formula
+    assert r"\|theta\|" in table  # a '|' in a doc does not split the row
+
+
+# --- SwarmParams takes its defaults and rules from the declaration ------------------------------------------
+
+
+def test_swarm_params_defaults_are_the_declared_ones() -> None:
+    params = SwarmParams()
+    shared = [s for s in SWARM.settings if s.name in PARAM_FIELDS]
+    # the step is the top level's; the PSO constants are optim's; the safety parameters are a table's fields
+    assert PARAM_FIELDS - {s.name for s in shared} == {"dt", "w", "c1_max", "c2_max", "safety"}
+    for s in shared:
+        assert getattr(params, s.name) == s.library_default, s.name
+
+
+def test_a_file_without_swarm_table_gets_the_file_defaults() -> None:
+    sc = parse_scenario(BARE_SWARM)
+    assert isinstance(sc, SwarmScenario)
+    for s in SWARM.settings:
+        if s.name in PARAM_FIELDS:
+            assert getattr(sc.params, s.name) == s.default, s.name
+        elif hasattr(sc.params.safety, s.name):
+            assert getattr(sc.params.safety, s.name) == s.default, s.name
+    assert (sc.assignment, sc.radius) == (SWARM["assignment"].default, SWARM["radius"].default)
+    # the two the controller keeps at the chapter's value (slot swaps off) for code that builds it
+    assert (sc.params.swap_steps, sc.params.swap_tolerance) == (2, 10.0)
+    assert (SwarmParams().swap_steps, SwarmParams().swap_tolerance) == (0, 3.0)
+
+
+def test_literal_choices_come_from_the_types() -> None:
+    assert (SWARM["steering"].allowed, SWARM["backend"].allowed) == (STEERING, BACKENDS)
+    assert (SWARM["math"].allowed, SWARM["aim"].allowed, SWARM["objective"].allowed) == (
+        MATH,
+        AIMS,
+        OBJECTIVES,
+    )
+    assert SWARM["assignment"].allowed == ASSIGNMENTS
+    assert literal_values(Literal["b", "a"]) == ("b", "a")  # the written order, which messages keep
+    assert choices_of(float) is None
+    with pytest.raises(TypeError, match="not a Literal"):
+        literal_values(str)
+    with pytest.raises(ScenarioError, match=r'swarm.aim = "ahead": allowed: "behind", "intercept"'):
+        parse_scenario(BARE_SWARM, overrides={"swarm.aim": "ahead"})
+
+
+#: (overrides of a bicycle-free bare file, the SwarmParams keywords that break the same rule).
+RULE_CASES = {
+    "printed-on-numpy": ({"swarm.objective": "printed", "swarm.backend": "numba"}, {"objective": "printed"}),
+    "bicycle-steering-angle": ({"swarm.steering": "bicycle", "swarm.gamma_max": 1.6}, {"gamma_max": 1.6}),
+    "bicycle-one-length": (
+        {"swarm.steering": "bicycle", "vehicles.length": [3.0, 3.0, 3.0, 3.0, 3.0, 3.0, 4.0]},
+        None,
+    ),
+    "numba-installed": ({"swarm.backend": "numba"}, {}),
+}
+
+
+@pytest.mark.parametrize("rule", SWARM.rules, ids=lambda r: r.name)
+def test_each_rule_is_checked_once_for_files_and_params(rule: Rule, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(_swarm_kernel, "available", lambda: rule.name != "numba-installed")
+    overrides, keywords = RULE_CASES[rule.name]
+    field = rule.field if "." in rule.field else f"swarm.{rule.field}"
+    with pytest.raises(
+        ScenarioError, match=f"^<string>: {re.escape(field)} = .*: {re.escape(rule.allowed)}$"
+    ) as e:
+        parse_scenario(BARE_SWARM, overrides=overrides)
+    assert "\n" not in str(e.value)
+    if keywords is None:  # a rule between two tables: not one of the controller's
+        assert not all(k in PARAM_FIELDS for k in (rule.field, *rule.uses))
+        return
+    backend = {"backend": "numba"} if rule.name in ("printed-on-numpy", "numba-installed") else {}
+    steering = {"steering": "bicycle"} if rule.name.startswith("bicycle") else {}
+    with pytest.raises(ValueError, match=re.escape(rule.allowed)):
+        SwarmParams(**{**backend, **steering, **keywords})
+
+
+# --- the generic reader -------------------------------------------------------------------------------------
+
+
+def _outside(s: Setting) -> list[object]:
+    """Values just outside a numeric setting's declared range."""
+    out: list[object] = []
+    if s.gt is not None:
+        out.append(s.gt)
+    if s.ge is not None:
+        out.append(s.ge - 1 if s.kind is int else s.ge - 1e-9)
+    if s.le is not None:
+        out.append(s.le + 1 if s.kind is int else s.le * (1 + 1e-9))
+    return out
+
+
+NUMERIC = [(s, v) for s in SWARM.settings if s.kind in (int, float) for v in _outside(s)]
+
+
+@pytest.mark.parametrize(("setting", "value"), NUMERIC, ids=lambda x: getattr(x, "name", repr(x)))
+def test_a_value_outside_the_declared_range_names_field_and_doc(setting: Setting, value: object) -> None:
+    with pytest.raises(ScenarioError) as e:
+        parse_scenario(BARE_SWARM, overrides={f"swarm.{setting.name}": value})
+    assert str(e.value).startswith(f"<string>: swarm.{setting.name} = ")
+    assert str(e.value).endswith(f"({setting.doc})")
+
+
+def test_wrong_kinds_give_the_readers_messages() -> None:
+    with pytest.raises(ScenarioError, match=r"swarm.cycles = 1: expected true or false$"):
+        parse_scenario(BARE_SWARM, overrides={"swarm.cycles": 1})
+    with pytest.raises(ScenarioError, match=r"swarm.particles = 2.5: expected particles per robot$"):
+        parse_scenario(BARE_SWARM, overrides={"swarm.particles": 2.5})
+    with pytest.raises(ScenarioError, match=r"tuning.box = \[1\]: expected a list of 2 numbers"):
+        scenarios.load_scenario("fig5.3", overrides={"tuning.box": [1]})
+
+
+def test_a_new_field_is_one_declaration() -> None:
+    """The recipe: a Setting (and a Rule) in a table; the reader, the messages and the docs follow."""
+    table = Table(
+        "demo",
+        (
+            Setting("low", float, 1.0, "lower bound [m]", ge=0.0),
+            Setting("high", float, 2.0, "upper bound [m]", le=10.0),
+            Rule("ordered", "high", lambda v: not v["low"] < v["high"], "must be > low = {low:g}"),
+        ),
+    )
+    assert read_table(TableReader({"high": 5}, "demo", "f.toml"), table) == {"low": 1.0, "high": 5.0}
+    with pytest.raises(ScenarioError, match=r"^f.toml: demo.high = 0.5: must be > low = 1$"):
+        read_table(TableReader({"high": 0.5}, "demo", "f.toml"), table)
+    with pytest.raises(ScenarioError, match=r"^f.toml: demo.low = -1: must be >= 0 \(lower bound \[m\]\)$"):
+        read_table(
+            TableReader({"low": -1, "high": -5}, "demo", "f.toml"), table
+        )  # the first problem in order
+    tab = TableReader({"hgih": 3}, "demo", "f.toml")
+    read_table(tab, table)
+    with pytest.raises(ScenarioError, match="unknown field; allowed here: high, low"):
+        tab.finish()
+    with pytest.raises(ValueError, match=r"^high = 0.5: must be > low = 1$"):
+        table.check({"low": 1.0, "high": 0.5})
+
+
+def test_read_order_keeps_the_first_problem() -> None:
+    """Fields and rules are read in the declaration's order: the message names the first one broken."""
+    both = {"swarm.steering": "bicycle", "swarm.gamma_max": 1.6, "swarm.radius": -1.0, "swarm.cycles": 3}
+    with pytest.raises(ScenarioError, match=re.escape("swarm.gamma_max = 1.6")):
+        parse_scenario(BARE_SWARM, overrides=both)
+    with pytest.raises(ScenarioError, match=re.escape("swarm.radius = -1")):
+        parse_scenario(BARE_SWARM, overrides={**both, "swarm.gamma_max": 0.4})
+    with pytest.raises(
+        ScenarioError, match=re.escape("swarm.site = -1")
+    ):  # the booleans come last, after the site
+        parse_scenario(BARE_SWARM, overrides={"swarm.cycles": 3, "swarm.site": -1})
+    with pytest.raises(ScenarioError, match=re.escape("swarm.cycles = 3")):
+        parse_scenario(BARE_SWARM, overrides={"swarm.cycles": 3, "swarm.site": 80})
+
+
+# --- the section functions stay short -----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("name", "limit"), [("_parse", 40), ("_swarm_scenario", 60)])
+def test_the_reader_is_short_section_calls(name: str, limit: int) -> None:
+    lines = len(inspect.getsource(getattr(scenarios, name)).splitlines())
+    assert lines <= limit, f"{name} has {lines} lines, more than {limit}"
+
+
+def test_builtins_still_load_with_the_declared_defaults() -> None:
+    sc = parse_scenario(builtin_text("fig5.8a"))
+    assert isinstance(sc, SwarmScenario)
+    assert sc.params.safety.cone == pytest.approx(math.pi / 3)
+    assert sc.params.backend in BACKENDS
