@@ -70,7 +70,7 @@ def test_swarm_params_defaults_are_the_declared_ones() -> None:
     # the step is the top level's; the PSO constants are optim's; the safety parameters are a table's fields
     assert PARAM_FIELDS - {s.name for s in shared} == {"dt", "w", "c1_max", "c2_max", "safety"}
     for s in shared:
-        assert getattr(params, s.name) == s.library_default, s.name
+        assert getattr(params, s.name) == s.default_for_class, s.name
 
 
 def test_a_file_without_swarm_table_gets_the_file_defaults() -> None:
@@ -223,3 +223,12 @@ def test_builtins_still_load_with_the_declared_defaults() -> None:
     assert isinstance(sc, SwarmScenario)
     assert sc.params.safety.cone == pytest.approx(math.pi / 3)
     assert sc.params.backend in BACKENDS
+
+
+def test_a_default_computed_from_an_earlier_field() -> None:
+    """``[bounds] v_min`` defaults to ``-v_max``: the declaration's default is a function of the values."""
+    sc = scenarios.load_scenario("fig5.1a", overrides={"bounds": {"v_max": 2.0}})
+    assert (sc.bounds.v_min, sc.bounds.v_max) == (-2.0, 2.0)
+    with pytest.raises(ScenarioError, match=r"bounds.v_min = 3.0: must be < v_max = 2$"):
+        scenarios.load_scenario("fig5.1a", overrides={"bounds": {"v_max": 2.0, "v_min": 3}})
+    assert "| `v_min` | number | `-v_max` |" in markdown_table("bounds")

@@ -75,7 +75,8 @@ class Setting:
         ``float``, ``int``, ``bool``, ``str``, a ``Literal[...]`` (the allowed strings, in the order the
         messages list them) or ``list`` (``length`` numbers).
     default : object
-        The value when the field is absent (:data:`REQUIRED`: it must be given).
+        The value when the field is absent (:data:`REQUIRED`: it must be given); a callable is called
+        with the values read before it (``[bounds] v_min``: ``-v_max``).
     doc : str
         One line saying what it is, with its unit; a number's messages quote it, ``must be > 0 (doc)``.
     gt, ge, le : float, optional
@@ -84,14 +85,11 @@ class Setting:
         A number may be ``inf`` (or ``-inf``).
     length : int
         The number of entries of a ``list``.
-    choices : tuple of str, optional
-        The allowed strings of a ``str`` setting whose choices are a run-time table (assignment rules),
-        not a ``Literal``.
     note : str
         Markdown for the docs table only (links, where it applies).
     shown : str
         The default as the docs table shows it (``pi/3`` as a formula), when not its plain value.
-    library : object
+    class_default : object
         The default of the parameter dataclass where it keeps another (the chapter's) value; the file's
         default is ``default``. ``REQUIRED`` (not given): the same as ``default``.
     """
@@ -105,20 +103,19 @@ class Setting:
     le: float | None = None
     allow_inf: bool = False
     length: int = 0
-    choices: tuple[str, ...] | None = None
     note: str = ""
     shown: str = ""
-    library: Any = REQUIRED
+    class_default: Any = REQUIRED
 
     @property
     def allowed(self) -> tuple[str, ...] | None:
-        """The allowed strings (from the ``Literal`` type or ``choices``), ``None`` for other kinds."""
-        return choices_of(self.kind) if self.choices is None else self.choices
+        """The allowed strings (the values of the ``Literal`` type), ``None`` for other kinds."""
+        return choices_of(self.kind)
 
     @property
-    def library_default(self) -> Any:
+    def default_for_class(self) -> Any:
         """The parameter dataclass's default."""
-        return self.default if self.library is REQUIRED else self.library
+        return self.default if self.class_default is REQUIRED else self.class_default
 
 
 @dataclass(frozen=True)
@@ -182,9 +179,9 @@ class Table:
                 return s
         raise KeyError(name)
 
-    def defaults(self, *, library: bool = False) -> dict[str, Any]:
-        """Each field's default by name; ``library``: the parameter dataclass's (:attr:`Setting.library`)."""
-        return {s.name: s.library_default if library else s.default for s in self.settings}
+    def defaults(self, *, for_class: bool = False) -> dict[str, Any]:
+        """Each field's default by name; ``for_class``: the dataclass's (:attr:`Setting.class_default`)."""
+        return {s.name: s.default_for_class if for_class else s.default for s in self.settings}
 
     def check(self, values: Mapping[str, Any]) -> None:
         """Check every rule whose fields ``values`` holds, raising ``ValueError`` for the first broken one."""

@@ -8,7 +8,7 @@ A scenario is a TOML file; the built-in ones ship in ``builtin/`` and are loaded
 ``markdown_table``). ``docs/scenarios.md`` documents every field.
 
 To add a field to a declared table (``[swarm]``: ``control/swarm/settings.py``; ``[gains]``,
-``[tuning]``: ``schema.py``), add one ``Setting`` (name, type, default, range, doc) and, when it
+``[bounds]``, ``[tuning]``: ``schema.py``), add one ``Setting`` (name, type, default, range, doc) and, when it
 depends on another field, a named ``Rule``; then use the value, write the docs table with
 ``schema.write_docs()`` and add its check to ``tests/scenarios/test_schema.py``. Fields of the other
 tables are read in this file's section functions; ``tests/test_docs.py`` checks they are documented.
@@ -62,7 +62,7 @@ from formationlab.scenarios._reader import (
 )
 from formationlab.scenarios._reader import MISSING as _Missing
 from formationlab.scenarios._world import check_start, read_obstacles, read_sizes
-from formationlab.scenarios.schema import GAINS, TUNING, read_table
+from formationlab.scenarios.schema import BOUNDS, GAINS, TUNING, read_table
 
 __all__ = [
     "SAFETY_METHODS",
@@ -904,19 +904,9 @@ def _gains(tab: TableReader) -> tuple[float, float]:
 
 
 def _bounds(tab: TableReader) -> Bounds:
-    v_max = tab.number(
-        "v_max", math.inf, gt=0.0, allow_inf=True, what=f"speed limit [m/s], > 0, <= {MAX_SPEED:g} or inf"
-    )
-    if math.isfinite(v_max) and v_max > MAX_SPEED:
-        tab.fail("v_max", v_max, f"must be <= {MAX_SPEED:g} m/s, or inf (no limit)")
-    omega_max = tab.number("omega_max", math.inf, gt=0.0, allow_inf=True, what="turn-rate limit [rad/s], > 0")
-    if math.isfinite(omega_max) and omega_max > MAX_TURN_RATE:
-        tab.fail("omega_max", omega_max, f"must be <= {MAX_TURN_RATE:g} rad/s, or inf (no limit)")
-    v_min = tab.number("v_min", -v_max, allow_inf=True, what="lowest speed [m/s]")
-    if not v_min < v_max:
-        tab.fail("v_min", v_min, f"must be < v_max = {v_max:g}")
+    v = read_table(tab, BOUNDS)
     tab.finish()
-    return Bounds(v_min=v_min, v_max=v_max, omega_max=omega_max)
+    return Bounds(v_min=v["v_min"], v_max=v["v_max"], omega_max=v["omega_max"])
 
 
 def _initial(tab: TableReader, n: int) -> InitialSpec:

@@ -1,10 +1,11 @@
 """The scenario tables declared as data, the generic reader of a declared table, and their docs tables.
 
-Each declared table is a :class:`~formationlab.core.settings.Table` in :data:`TABLES`: ``[swarm]`` lives
-beside the controller it configures (:data:`formationlab.control.swarm.settings.SWARM`, the source of
-``SwarmParams``'s defaults), ``[gains]`` and ``[tuning]`` here. :func:`read_table` reads a file's table
-from its declaration through :class:`~formationlab.scenarios._reader.TableReader`, so every message keeps
-the form ``FILE: TABLE.FIELD = VALUE: ALLOWED``. :func:`markdown_table` renders the field table of
+Each declared table is a :class:`~formationlab.core.settings.Table` in :data:`TABLES`: ``[swarm]``
+lives beside the controller it configures (:data:`formationlab.control.swarm.settings.SWARM`, the
+source of ``SwarmParams``'s defaults); ``[gains]``, ``[bounds]`` and ``[tuning]`` live here.
+:func:`read_table` reads a file's table from its declaration through
+:class:`~formationlab.scenarios._reader.TableReader`, so every message keeps the form
+``FILE: TABLE.FIELD = VALUE: ALLOWED``. :func:`markdown_table` renders the field table of
 docs/scenarios.md, and :func:`write_docs` writes every declared table into the page between its
 ``<!-- schema: NAME -->`` and ``<!-- /schema -->`` lines (tests/scenarios/test_schema.py fails until it
 has: ``python -c "from formationlab.scenarios.schema import write_docs; write_docs()"``).
@@ -20,11 +21,11 @@ from typing import Any
 
 from formationlab.control.swarm.settings import SWARM
 from formationlab.control.tuning import TuningMode
-from formationlab.core.settings import REQUIRED, Rule, Setting, Table
+from formationlab.core.settings import MAX_SPEED, MAX_TURN_RATE, REQUIRED, Rule, Setting, Table
 from formationlab.optim.pso import CLERC_KENNEDY
 from formationlab.scenarios._reader import TableReader
 
-__all__ = ["GAINS", "TABLES", "TUNING", "markdown_table", "read_table", "render_docs", "write_docs"]
+__all__ = ["BOUNDS", "GAINS", "TABLES", "TUNING", "markdown_table", "read_table", "render_docs", "write_docs"]
 
 _RATE = "error attenuation rate [1/s]"
 #: ``[gains]`` of a leader-follower scenario: the rates of (2.10)-(2.11).
@@ -33,6 +34,50 @@ GAINS = Table(
     (
         Setting("lambda_x", float, 0.5, _RATE, gt=0.0),
         Setting("lambda_y", float, 0.5, _RATE, gt=0.0),
+    ),
+)
+
+#: ``[bounds]`` of a leader-follower scenario: the actuator limits every robot's commands are clipped to.
+BOUNDS = Table(
+    "bounds",
+    (
+        Setting(
+            "v_max",
+            float,
+            math.inf,
+            f"speed limit [m/s], > 0, <= {MAX_SPEED:g} or inf",
+            gt=0.0,
+            allow_inf=True,
+        ),
+        Rule(
+            "v_max-bounded",
+            "v_max",
+            lambda v: math.isfinite(v["v_max"]) and v["v_max"] > MAX_SPEED,
+            f"must be <= {MAX_SPEED:g} m/s, or inf (no limit)",
+        ),
+        Setting("omega_max", float, math.inf, "turn-rate limit [rad/s], > 0", gt=0.0, allow_inf=True),
+        Rule(
+            "omega_max-bounded",
+            "omega_max",
+            lambda v: math.isfinite(v["omega_max"]) and v["omega_max"] > MAX_TURN_RATE,
+            f"must be <= {MAX_TURN_RATE:g} rad/s, or inf (no limit)",
+        ),
+        Setting(
+            "v_min",
+            float,
+            lambda v: -v["v_max"],
+            "lowest speed [m/s]",
+            allow_inf=True,
+            shown="`-v_max`",
+            note="`0` forbids reversing",
+        ),
+        Rule(
+            "v_min-below-v_max",
+            "v_min",
+            lambda v: not v["v_min"] < v["v_max"],
+            "must be < v_max = {v_max:g}",
+            doc="`v_min` $<$ `v_max`",
+        ),
     ),
 )
 
@@ -99,26 +144,30 @@ TUNING = Table(
 )
 
 #: Every declared table by the name its docs block carries.
-TABLES: dict[str, Table] = {t.name: t for t in (SWARM, GAINS, TUNING)}
+TABLES: dict[str, Table] = {t.name: t for t in (SWARM, GAINS, BOUNDS, TUNING)}
 
 
-def read_setting(tab: TableReader, s: Setting) -> Any:
-    """The value of one declared field, checked as its kind and bounds say (the reader's messages)."""
+def read_setting(tab: TableReader, s: Setting, values: Mapping[str, Any] | None = None) -> Any:
+    """The value of one declared field, checked as its kind and bounds say (the reader's messages).
+
+    A callable default is computed from the ``values`` read before it (``v_min`` defaults to ``-v_max``).
+    """
+    default = s.default(values or {}) if callable(s.default) else s.default
     what = {"what": s.doc} if s.doc else {}
     if s.kind is bool:
-        value = tab.raw(s.name, s.default)
+        value = tab.raw(s.name, default)
         if not isinstance(value, bool):
             tab.fail(s.name, value, "expected true or false")
         return value
     if s.kind is int:
         ge = None if s.ge is None else int(s.ge)
         le = None if s.le is None else int(s.le)
-        return tab.integer(s.name, s.default, ge=ge, le=le, **what)
+        return tab.integer(s.name, default, ge=ge, le=le, **what)
     if s.kind is float:
-        return tab.number(s.name, s.default, gt=s.gt, ge=s.ge, le=s.le, allow_inf=s.allow_inf, **what)
+        return tab.number(s.name, default, gt=s.gt, ge=s.ge, le=s.le, allow_inf=s.allow_inf, **what)
     if s.kind is list:
-        return tab.numbers(s.name, s.length, s.default, what=s.doc)
-    return tab.string(s.name, s.default, choices=s.allowed)
+        return tab.numbers(s.name, s.length, default, what=s.doc)
+    return tab.string(s.name, default, choices=s.allowed)
 
 
 def read_table(tab: TableReader, table: Table, context: Mapping[str, Any] | None = None) -> dict[str, Any]:
@@ -136,7 +185,7 @@ def read_table(tab: TableReader, table: Table, context: Mapping[str, Any] | None
                 fail = tab.fail_at if "." in entry.field else tab.fail  # a field of another table
                 fail(entry.field, values[entry.field], entry.message(values))
         else:
-            values[entry.name] = read_setting(tab, entry)
+            values[entry.name] = read_setting(tab, entry, values)
     return values
 
 
@@ -183,7 +232,7 @@ def _allowed(s: Setting) -> str:
     if s.kind is list:
         parts.insert(0, "finite")
     if s.allow_inf:
-        parts.append("`inf` allowed")
+        parts.append("`inf` allowed" if s.gt is not None or s.ge is not None else "`inf`, `-inf` allowed")
     return ", ".join(parts) or "finite"
 
 

@@ -64,7 +64,7 @@ MATH: tuple[str, ...] = literal_values(Math)
 AIMS: tuple[str, ...] = literal_values(Aim)
 #: The defaults of :class:`SwarmParams`: those of the ``[swarm]`` declaration (the chapter's where it keeps
 #: another value for code that builds the parameters directly, ``swap_steps`` and ``swap_tolerance``).
-_DEFAULT = SWARM.defaults(library=True)
+_DEFAULT = SWARM.defaults(for_class=True)
 
 
 def pattern_slots(pattern: str, m: int, spacing: float = 10.0) -> FloatArray:
@@ -187,6 +187,10 @@ class MovingFormation:
 @dataclass(frozen=True)
 class SwarmParams:
     """Settings of the section-4 controller (docs/theory.md §8.8); the chapter's constants are named fields.
+
+    The defaults, ranges and cross-field rules are those of the ``[swarm]`` table declared in
+    :data:`formationlab.control.swarm.settings.SWARM` (``swap_steps`` and ``swap_tolerance`` keep the
+    chapter's values here, slot swaps off; scenario files default to 2 and 10 m).
 
     Attributes
     ----------

@@ -128,7 +128,7 @@ SWARM = Table(
             ge=0,
             le=100_000,
             note=f"extension (0: off; `SwarmParams` keeps 0, the chapter's); {_S9}",
-            library=0,
+            class_default=0,
         ),
         Setting(
             "swap_tolerance",
@@ -137,7 +137,7 @@ SWARM = Table(
             "allowed growth of a swap [m]",
             ge=0.0,
             note=f"extension: of the two distances (`SwarmParams` keeps 3.0); {_S9}",
-            library=3.0,
+            class_default=3.0,
         ),
         Rule(
             "bicycle-steering-angle",
