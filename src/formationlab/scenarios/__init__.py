@@ -1,17 +1,17 @@
 """Scenarios: the TOML schema, the loader with field-level validation, and the built-in scenarios.
 
 A scenario is a TOML file; the built-in ones ship in ``builtin/`` and are loaded by name
-(``load_scenario("fig5.1a")``). Here: ``parse_scenario`` and one short function per table
-(``_leader_follower_scenario``, ``_swarm_scenario`` and their sections); ``_reader.py``
-(``TableReader``: typed fields, one-line messages naming file, field and value); ``_world.py``
-(``[vehicles]``, ``[[obstacles]]``); ``schema.py`` (the tables declared as data, ``read_table``,
-``markdown_table``). ``docs/scenarios.md`` documents every field.
+(``load_scenario("fig5.1a")``). Here: ``parse_scenario``, the two schemas
+(``_leader_follower_scenario``, ``_swarm_scenario``) as calls of one short function per table;
+``_reader.py`` (``TableReader``: typed fields, one-line messages naming file, field and value);
+``_world.py`` (``[vehicles]``, ``[[obstacles]]``); ``schema.py`` (the tables declared as data, their
+reader ``read_table`` and docs tables). ``docs/scenarios.md`` documents every field.
 
 To add a field to a declared table (``[swarm]``: ``control/swarm/settings.py``; ``[gains]``,
-``[bounds]``, ``[tuning]``: ``schema.py``), add one ``Setting`` (name, type, default, range, doc) and, when it
-depends on another field, a named ``Rule``; then use the value, write the docs table with
-``schema.write_docs()`` and add its check to ``tests/scenarios/test_schema.py``. Fields of the other
-tables are read in this file's section functions; ``tests/test_docs.py`` checks they are documented.
+``[bounds]``, ``[tuning]``: ``schema.py``), add one ``Setting`` (name, type, default, range, doc),
+and a named ``Rule`` when it depends on another field; use the value, write the docs table with
+``schema.write_docs()`` and test it in ``tests/scenarios/test_schema.py``. A field of another table is
+read in its section function here; ``tests/test_docs.py`` checks that docs/scenarios.md lists it.
 """
 
 from __future__ import annotations
