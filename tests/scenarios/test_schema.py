@@ -6,6 +6,7 @@ import dataclasses
 import inspect
 import math
 import re
+import typing
 from pathlib import Path
 from typing import Literal
 
@@ -71,6 +72,21 @@ def test_swarm_params_defaults_are_the_declared_ones() -> None:
     assert PARAM_FIELDS - {s.name for s in shared} == {"dt", "w", "c1_max", "c2_max", "safety"}
     for s in shared:
         assert getattr(params, s.name) == s.default_for_class, s.name
+
+
+def test_swarm_params_types_are_the_declared_kinds() -> None:
+    hints = typing.get_type_hints(SwarmParams)
+    for s in SWARM.settings:
+        if s.name in PARAM_FIELDS:
+            assert hints[s.name] == s.kind, s.name
+
+
+@pytest.mark.parametrize("name", ["steering", "backend", "math", "aim", "objective"])
+def test_swarm_params_checks_the_declared_choices(name: str) -> None:
+    allowed = SWARM[name].allowed
+    assert allowed is not None
+    with pytest.raises(ValueError, match=f"^{name} 'bogus': allowed {re.escape(', '.join(allowed))}$"):
+        SwarmParams(**{name: "bogus"})
 
 
 def test_a_file_without_swarm_table_gets_the_file_defaults() -> None:

@@ -276,10 +276,9 @@ class SwarmParams:
 
     def __post_init__(self) -> None:
         values = {s.name: getattr(self, s.name) for s in SWARM.settings if hasattr(self, s.name)}
-        for name in ("steering", "backend", "math", "aim", "objective"):
-            allowed = SWARM[name].allowed or ()
-            if values[name] not in allowed:
-                raise ValueError(f"{name} {values[name]!r}: allowed {', '.join(allowed)}")
+        for s in SWARM.settings:  # steering, backend, math, aim, objective: one of their Literal's values
+            if s.allowed is not None and s.name in values and values[s.name] not in s.allowed:
+                raise ValueError(f"{s.name} {values[s.name]!r}: allowed {', '.join(s.allowed)}")
         SWARM.check(values)  # the [swarm] table's rules: numba installed, printed on numpy, bicycle angle
         if not (self.dt > 0 and self.v_max > 0 and self.gamma_max > 0 and self.v_rev >= 0):
             raise ValueError("dt, v_max and gamma_max must be > 0 and v_rev >= 0")
