@@ -248,3 +248,23 @@ def test_a_default_computed_from_an_earlier_field() -> None:
     with pytest.raises(ScenarioError, match=r"bounds.v_min = 3.0: must be < v_max = 2$"):
         scenarios.load_scenario("fig5.1a", overrides={"bounds": {"v_max": 2.0, "v_min": 3}})
     assert "| `v_min` | number | `-v_max` |" in markdown_table("bounds")
+
+
+def test_a_required_field_and_a_rule_with_the_readers_context() -> None:
+    robots = [
+        {"parent": 0, "H": 1.0, "K": 1.0, "L": 1.0, "R": 0.0},
+        {"H": 1.0, "K": 2.0, "L": 1.0, "R": 0.0},
+    ]
+    custom = {"formation": {"scheme": "custom", "robots": robots}}
+    with pytest.raises(
+        ScenarioError, match=r"formation.robots\[1\].parent = \(missing\): this field is required$"
+    ):
+        scenarios.load_scenario("fig5.1a", overrides=custom)
+    robots[1]["parent"] = 2  # robot 2 may follow robots 0 and 1 only
+    with pytest.raises(
+        ScenarioError, match=re.escape("robots[1].parent = 2: must be an earlier robot (0..1)")
+    ):
+        scenarios.load_scenario("fig5.1a", overrides=custom)
+    robots[1]["parent"] = 1
+    assert scenarios.load_scenario("fig5.1a", overrides=custom).formation.parent.tolist() == [-1, 0, 1]
+    assert "| `parent` | integer | required |" in markdown_table("formation.robots")

@@ -7,11 +7,12 @@ A scenario is a TOML file; the built-in ones ship in ``builtin/`` and are loaded
 ``_world.py`` (``[vehicles]``, ``[[obstacles]]``); ``schema.py`` (the tables declared as data, their
 reader ``read_table`` and docs tables). ``docs/scenarios.md`` documents every field.
 
-To add a field to a declared table (``[swarm]``: ``control/swarm/settings.py``; ``[gains]``,
-``[bounds]``, ``[tuning]``: ``schema.py``), add one ``Setting`` (name, type, default, range, doc),
-and a named ``Rule`` when it depends on another field; use the value, write the docs table with
-``schema.write_docs()`` and test it in ``tests/scenarios/test_schema.py``. A field of another table is
-read in its section function here; ``tests/test_docs.py`` checks that docs/scenarios.md lists it.
+To add a field to a declared table (``[swarm]``: ``control/swarm/settings.py``;
+``[[formation.robots]]``, ``[gains]``, ``[bounds]``, ``[tuning]``: ``schema.py``), add one ``Setting``
+(name, type, default, range, doc), and a named ``Rule`` when it depends on another field; use the
+value, write the docs table with ``schema.write_docs()`` and test it in ``tests/scenarios/test_schema.py``.
+A field of another table is read in its section function here; ``tests/test_docs.py`` checks that
+docs/scenarios.md lists it.
 """
 
 from __future__ import annotations
@@ -62,7 +63,7 @@ from formationlab.scenarios._reader import (
 )
 from formationlab.scenarios._reader import MISSING as _Missing
 from formationlab.scenarios._world import check_start, read_obstacles, read_sizes
-from formationlab.scenarios.schema import BOUNDS, GAINS, TUNING, read_table
+from formationlab.scenarios.schema import BOUNDS, GAINS, ROBOT, TUNING, read_table
 
 __all__ = [
     "SAFETY_METHODS",
@@ -823,24 +824,10 @@ def _formation(tab: TableReader) -> Formation:
     parent = [-1]
     offsets = [[math.nan] * 4]
     for j, r in enumerate(robots, start=1):
-        p = r.integer("parent", ge=0, what="index of an earlier robot")
-        if p >= j:
-            r.fail("parent", p, f"must be an earlier robot (0..{j - 1}); robot 0 is the leader")
-        H = r.number("H", what="offset H [m]")
-        K = r.number("K", what="offset K [m]")
-        L = r.number("L", what="offset L [m]")
-        if L == 0:
-            r.fail(
-                "L",
-                L,
-                "L = 0 makes eq. (2.11) singular (det A = L); for a line use H = L != 0 (docs/theory.md §4.2)",  # noqa: E501
-            )
-        if L < 0:
-            r.fail("L", L, "must be > 0: with L < 0 the stable branch drives reversed (docs/theory.md §5.2)")
-        R = r.number("R", what="offset R [m]")
+        v = read_table(r, ROBOT, {"robot": j, "earlier": j - 1})
         r.finish()
-        parent.append(p)
-        offsets.append([x * spacing for x in (H, K, L, R)])
+        parent.append(v["parent"])
+        offsets.append([x * spacing for x in (v["H"], v["K"], v["L"], v["R"])])
     if n_given != len(robots):
         tab.fail("n_followers", n_given, f"must equal the number of robots tables ({len(robots)})")
     tab.finish()

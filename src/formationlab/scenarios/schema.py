@@ -2,7 +2,8 @@
 
 Each declared table is a :class:`~formationlab.core.settings.Table` in :data:`TABLES`: ``[swarm]``
 lives beside the controller it configures (:data:`formationlab.control.swarm.settings.SWARM`, the
-source of ``SwarmParams``'s defaults); ``[gains]``, ``[bounds]`` and ``[tuning]`` live here.
+source of ``SwarmParams``'s defaults); ``[[formation.robots]]``, ``[gains]``, ``[bounds]`` and
+``[tuning]`` live here.
 :func:`read_table` reads a file's table from its declaration through
 :class:`~formationlab.scenarios._reader.TableReader`, so every message keeps the form
 ``FILE: TABLE.FIELD = VALUE: ALLOWED``. :func:`markdown_table` renders the field table of
@@ -23,9 +24,19 @@ from formationlab.control.swarm.settings import SWARM
 from formationlab.control.tuning import TuningMode
 from formationlab.core.settings import MAX_SPEED, MAX_TURN_RATE, REQUIRED, Rule, Setting, Table
 from formationlab.optim.pso import CLERC_KENNEDY
-from formationlab.scenarios._reader import TableReader
+from formationlab.scenarios._reader import MISSING, TableReader
 
-__all__ = ["BOUNDS", "GAINS", "TABLES", "TUNING", "markdown_table", "read_table", "render_docs", "write_docs"]
+__all__ = [
+    "BOUNDS",
+    "GAINS",
+    "ROBOT",
+    "TABLES",
+    "TUNING",
+    "markdown_table",
+    "read_table",
+    "render_docs",
+    "write_docs",
+]
 
 _RATE = "error attenuation rate [1/s]"
 #: ``[gains]`` of a leader-follower scenario: the rates of (2.10)-(2.11).
@@ -78,6 +89,40 @@ BOUNDS = Table(
             "must be < v_max = {v_max:g}",
             doc="`v_min` $<$ `v_max`",
         ),
+    ),
+)
+
+_SPACED = "times `spacing`"
+#: One ``[[formation.robots]]`` table of a custom tree: robot ``robot`` (from 1), its parent and offsets.
+#: The reader passes ``robot`` and ``earlier`` (``robot - 1``, the last robot it may follow).
+ROBOT = Table(
+    "formation.robots",
+    (
+        Setting("parent", int, REQUIRED, "index of an earlier robot", ge=0, note="robot 0 is the leader"),
+        Rule(
+            "parent-earlier",
+            "parent",
+            lambda v: v["parent"] >= v["robot"],
+            "must be an earlier robot (0..{earlier}); robot 0 is the leader",
+            uses=("robot",),
+            doc="`parent` $<$ the robot's own index $k$ (its table's place, from 1)",
+        ),
+        Setting("H", float, REQUIRED, "offset H [m]", note=_SPACED),
+        Setting("K", float, REQUIRED, "offset K [m]", note=_SPACED),
+        Setting("L", float, REQUIRED, "offset L [m]", note=_SPACED),
+        Rule(
+            "L-nonzero",
+            "L",
+            lambda v: v["L"] == 0,
+            "L = 0 makes eq. (2.11) singular (det A = L); for a line use H = L != 0 (docs/theory.md §4.2)",
+        ),
+        Rule(
+            "L-positive",
+            "L",
+            lambda v: v["L"] < 0,
+            "must be > 0: with L < 0 the stable branch drives reversed (docs/theory.md §5.2)",
+        ),
+        Setting("R", float, REQUIRED, "offset R [m]", note=_SPACED),
     ),
 )
 
@@ -144,7 +189,7 @@ TUNING = Table(
 )
 
 #: Every declared table by the name its docs block carries.
-TABLES: dict[str, Table] = {t.name: t for t in (SWARM, GAINS, BOUNDS, TUNING)}
+TABLES: dict[str, Table] = {t.name: t for t in (SWARM, ROBOT, GAINS, BOUNDS, TUNING)}
 
 
 def read_setting(tab: TableReader, s: Setting, values: Mapping[str, Any] | None = None) -> Any:
@@ -152,7 +197,10 @@ def read_setting(tab: TableReader, s: Setting, values: Mapping[str, Any] | None 
 
     A callable default is computed from the ``values`` read before it (``v_min`` defaults to ``-v_max``).
     """
-    default = s.default(values or {}) if callable(s.default) else s.default
+    if s.default is REQUIRED:
+        default = MISSING  # the reader's "this field is required"
+    else:
+        default = s.default(values or {}) if callable(s.default) else s.default
     what = {"what": s.doc} if s.doc else {}
     if s.kind is bool:
         value = tab.raw(s.name, default)
