@@ -268,3 +268,18 @@ def test_a_required_field_and_a_rule_with_the_readers_context() -> None:
     robots[1]["parent"] = 1
     assert scenarios.load_scenario("fig5.1a", overrides=custom).formation.parent.tolist() == [-1, 0, 1]
     assert "| `parent` | integer | required |" in markdown_table("formation.robots")
+
+
+def test_a_field_with_its_own_reader() -> None:
+    """``[initial] poses`` depends on the mode and the formation's size: the declaration names its reader."""
+    poses = [[-1.0, 1.0, 0.0], [-2.0, 2.0, 0.0], [-3.0, 3.0, 0.0], [-4.0, 4.0, 0.0]]
+    sc = scenarios.load_scenario("fig5.1a", overrides={"initial": {"mode": "poses", "poses": poses}})
+    assert sc.initial.poses is not None
+    assert sc.initial.poses.tolist() == poses
+    with pytest.raises(
+        ScenarioError, match=re.escape('initial.poses = [[0, 0, 0]]: only with mode = "poses"')
+    ):
+        scenarios.load_scenario("fig5.1a", overrides={"initial.poses": [[0, 0, 0]]})
+    with pytest.raises(ScenarioError, match=r"initial.poses = \(missing\): expected 4 follower poses"):
+        scenarios.load_scenario("fig5.1a", overrides={"initial.mode": "poses"})
+    assert "| `poses` | list of N-1 `[x, y, theta]` | none |" in markdown_table("initial")

@@ -31,6 +31,8 @@ MAX_SPEED = 100.0
 MAX_TURN_RATE = 100.0
 #: Largest formation spacing [m].
 MAX_SPACING = 1e4
+#: Largest coordinate [m] (and heading [rad]) accepted in a scenario file.
+MAX_COORDINATE = 1e6
 
 
 class _Required:
@@ -92,6 +94,12 @@ class Setting:
     class_default : object
         The default of the parameter dataclass where it keeps another (the chapter's) value; the file's
         default is ``default``. ``REQUIRED`` (not given): the same as ``default``.
+    read : callable, optional
+        For a field whose shape depends on other fields or tables (``N - 1`` follower poses): reads and
+        checks it, ``read(table_reader, values) -> value``, instead of ``kind``; ``shape`` then names its
+        type in the docs.
+    shape : str
+        The docs' type of a field with ``read``.
     """
 
     name: str
@@ -106,6 +114,8 @@ class Setting:
     note: str = ""
     shown: str = ""
     class_default: Any = REQUIRED
+    read: Callable[..., Any] | None = None
+    shape: str = ""
 
     @property
     def allowed(self) -> tuple[str, ...] | None:

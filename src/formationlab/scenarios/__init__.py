@@ -7,12 +7,12 @@ A scenario is a TOML file; the built-in ones ship in ``builtin/`` and are loaded
 ``_world.py`` (``[vehicles]``, ``[[obstacles]]``); ``schema.py`` (the tables declared as data, their
 reader ``read_table`` and docs tables). ``docs/scenarios.md`` documents every field.
 
-To add a field to a declared table (``[swarm]``: ``control/swarm/settings.py``;
-``[[formation.robots]]``, ``[gains]``, ``[bounds]``, ``[tuning]``: ``schema.py``), add one ``Setting``
-(name, type, default, range, doc), and a named ``Rule`` when it depends on another field; use the
-value, write the docs table with ``schema.write_docs()`` and test it in ``tests/scenarios/test_schema.py``.
-A field of another table is read in its section function here; ``tests/test_docs.py`` checks that
-docs/scenarios.md lists it.
+To add a field to a declared table (``[swarm]``: ``control/swarm/settings.py``; the leader-follower
+``[[formation.robots]]``, ``[gains]``, ``[bounds]``, ``[initial]``, ``[tuning]``: ``schema.py``), add a
+``Setting`` (name, type, default, range, doc), and a named ``Rule`` when it depends on another field;
+use the value, write the docs table with ``schema.write_docs()``, test it in
+``tests/scenarios/test_schema.py``. A field of another table is read in its section function here;
+``tests/test_docs.py`` checks that docs/scenarios.md lists it.
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ from formationlab.core.budget import check_run_size
 from formationlab.core.formations import SCHEMES, SIDED_SCHEMES, Formation, build_scheme
 from formationlab.core.models import Bounds
 from formationlab.core.paths import BUILTIN_PATHS, Path, builtin_path
-from formationlab.core.settings import MAX_SPACING, MAX_SPEED, MAX_TURN_RATE
+from formationlab.core.settings import MAX_COORDINATE, MAX_SPACING, MAX_SPEED, MAX_TURN_RATE
 from formationlab.core.shapes import Obstacle
 from formationlab.optim.pso import PSOOptions
 from formationlab.results.claims import ClaimSpec, kinds_for
@@ -62,8 +62,8 @@ from formationlab.scenarios._reader import (
     read_text_file,
 )
 from formationlab.scenarios._reader import MISSING as _Missing
-from formationlab.scenarios._world import check_start, read_obstacles, read_sizes
-from formationlab.scenarios.schema import BOUNDS, GAINS, ROBOT, TUNING, read_table
+from formationlab.scenarios._world import check_start, coincident, read_obstacles, read_sizes
+from formationlab.scenarios.schema import BOUNDS, GAINS, INITIAL, ROBOT, TUNING, InitialMode, read_table
 
 __all__ = [
     "SAFETY_METHODS",
@@ -79,8 +79,6 @@ __all__ = [
     "parse_scenario",
     "size_scale",
 ]
-
-InitialMode = Literal["slots", "random", "poses"]
 
 
 @dataclass(frozen=True)
@@ -214,8 +212,6 @@ _BUILTIN = "builtin"
 _NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,63}")
 #: Largest number of followers a scenario may have.
 MAX_FOLLOWERS = 100_000
-#: Largest coordinate [m] (and heading [rad]) accepted in a scenario file.
-MAX_COORDINATE = 1e6
 #: Real stability limit of classical RK4 on e' = -lambda e: |1 - z + z^2/2 - z^3/6 + z^4/24| <= 1 up to it.
 RK4_LIMIT = 2.785
 
@@ -542,7 +538,7 @@ def _moving_formation(form: TableReader, m: int) -> MovingFormation:
     points = form.raw("points", None)
     if pattern == "custom":
         slots0 = _points(form, "points", points, m)
-        pair = _coincident(slots0)
+        pair = coincident(slots0)
         if pair is not None:
             form.fail(
                 "points", points, f"slots {pair[0]} and {pair[1]} are the same point; every slot must differ"
@@ -761,16 +757,6 @@ def _points(tab: TableReader, key: str, raw: Any, m: int, width: int = 2) -> Flo
     return arr
 
 
-def _coincident(points: FloatArray) -> tuple[int, int] | None:
-    """The first pair of rows closer than 1 mm, or None."""
-    pts = np.asarray(points, dtype=float)
-    for i in range(pts.shape[0] - 1):
-        near = np.flatnonzero(np.hypot(*(pts[i + 1 :] - pts[i]).T) < 1e-3)
-        if near.size:
-            return i, i + 1 + int(near[0])
-    return None
-
-
 def _set_dotted(data: dict[str, Any], dotted: str, value: Any, source: str) -> None:
     """Set ``a.b.c = value`` in parsed TOML, creating tables on the way."""
     keys = dotted.split(".")
@@ -833,7 +819,7 @@ def _formation(tab: TableReader) -> Formation:
     tab.finish()
     form = Formation(parent=np.asarray(parent, dtype=np.int64), offsets=np.asarray(offsets), name="custom")
     slots = form.slots()
-    pair = _coincident(slots)
+    pair = coincident(slots)
     if pair is not None:
         i, j = pair
         who = f"the leader (robot 0) and follower {j}" if i == 0 else f"followers {i} and {j}"
@@ -897,43 +883,15 @@ def _bounds(tab: TableReader) -> Bounds:
 
 
 def _initial(tab: TableReader, n: int) -> InitialSpec:
-    mode = tab.string("mode", "slots", choices=("slots", "random", "poses"))
-    pj = tab.number("position_jitter", 0.0, ge=0.0, what="uniform half-width [m]")
-    hj = tab.number("heading_jitter", 0.0, ge=0.0, what="uniform half-width [rad]")
-    dist = tab.numbers("distance", 2, [8.0, 20.0], what="[d_min, d_max] from the leader [m]")
-    if not 0 <= dist[0] <= dist[1]:
-        tab.fail("distance", dist, "need 0 <= d_min <= d_max")
-    head = tab.numbers("heading", 2, [-math.pi, math.pi], what="[lo, hi] [rad]")
-    if not head[0] <= head[1]:
-        tab.fail("heading", head, "need lo <= hi")
-    poses_raw = tab.raw("poses", None)
-    poses = None
-    if mode == "poses":
-        ok = isinstance(poses_raw, list) and len(poses_raw) == n - 1
-        ok = ok and all(
-            isinstance(p, list) and len(p) == 3 and all(finite_number(x) for x in p) for p in poses_raw
-        )
-        if not ok:
-            shown = _Missing if poses_raw is None else poses_raw
-            tab.fail("poses", shown, f"expected {n - 1} follower poses [x, y, theta]")
-        poses = np.asarray(poses_raw, dtype=float)
-        if np.abs(poses).max() > MAX_COORDINATE:
-            tab.fail("poses", poses_raw, f"coordinates and headings must be within +-{MAX_COORDINATE:g}")
-        pair = _coincident(poses[:, :2])
-        if pair is not None:
-            tab.fail(
-                "poses", poses_raw, f"followers {pair[0] + 1} and {pair[1] + 1} start at the same position"
-            )
-    elif poses_raw is not None:
-        tab.fail("poses", poses_raw, 'only with mode = "poses"')
+    v = read_table(tab, INITIAL, {"n": n})
     tab.finish()
     return InitialSpec(
-        mode="poses" if mode == "poses" else ("random" if mode == "random" else "slots"),
-        position_jitter=pj,
-        heading_jitter=hj,
-        distance=(dist[0], dist[1]),
-        heading=(head[0], head[1]),
-        poses=poses,
+        mode=v["mode"],
+        position_jitter=v["position_jitter"],
+        heading_jitter=v["heading_jitter"],
+        distance=(v["distance"][0], v["distance"][1]),
+        heading=(v["heading"][0], v["heading"][1]),
+        poses=v["poses"],
     )
 
 

@@ -11,11 +11,21 @@ from formationlab._typing import FloatArray
 from formationlab.core.shapes import Circle, Obstacle, Polygon, polygon_distance, rectangle
 from formationlab.scenarios._reader import ScenarioError, TableReader
 
-__all__ = ["OBSTACLE_SHAPES", "read_obstacles", "read_sizes"]
+__all__ = ["OBSTACLE_SHAPES", "coincident", "read_obstacles", "read_sizes"]
 
 #: Shapes an ``[[obstacles]]`` table may have.
 OBSTACLE_SHAPES: tuple[str, ...] = ("rectangle", "circle", "polygon")
 _MAX = 1e6
+
+
+def coincident(points: FloatArray) -> tuple[int, int] | None:
+    """The first pair of rows closer than 1 mm (start positions, slots), or None."""
+    pts = np.asarray(points, dtype=float)
+    for i in range(pts.shape[0] - 1):
+        near = np.flatnonzero(np.hypot(*(pts[i + 1 :] - pts[i]).T) < 1e-3)
+        if near.size:
+            return i, i + 1 + int(near[0])
+    return None
 
 
 def read_sizes(tab: TableReader, key: str, m: int, default: float, *, ge: float, what: str) -> FloatArray:

@@ -2,8 +2,8 @@
 
 Each declared table is a :class:`~formationlab.core.settings.Table` in :data:`TABLES`: ``[swarm]``
 lives beside the controller it configures (:data:`formationlab.control.swarm.settings.SWARM`, the
-source of ``SwarmParams``'s defaults); ``[[formation.robots]]``, ``[gains]``, ``[bounds]`` and
-``[tuning]`` live here.
+source of ``SwarmParams``'s defaults); the leader-follower ``[[formation.robots]]``, ``[gains]``,
+``[bounds]``, ``[initial]`` and ``[tuning]`` live here.
 :func:`read_table` reads a file's table from its declaration through
 :class:`~formationlab.scenarios._reader.TableReader`, so every message keeps the form
 ``FILE: TABLE.FIELD = VALUE: ALLOWED``. :func:`markdown_table` renders the field table of
@@ -18,13 +18,25 @@ import math
 import re
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
+import numpy as np
+
+from formationlab._typing import FloatArray
 from formationlab.control.swarm.settings import SWARM
 from formationlab.control.tuning import TuningMode
-from formationlab.core.settings import MAX_SPEED, MAX_TURN_RATE, REQUIRED, Rule, Setting, Table
+from formationlab.core.settings import (
+    MAX_COORDINATE,
+    MAX_SPEED,
+    MAX_TURN_RATE,
+    REQUIRED,
+    Rule,
+    Setting,
+    Table,
+)
 from formationlab.optim.pso import CLERC_KENNEDY
-from formationlab.scenarios._reader import MISSING, TableReader
+from formationlab.scenarios._reader import MISSING, TableReader, finite_number
+from formationlab.scenarios._world import coincident
 
 __all__ = [
     "BOUNDS",
@@ -126,6 +138,69 @@ ROBOT = Table(
     ),
 )
 
+InitialMode = Literal["slots", "random", "poses"]
+
+
+def _follower_poses(tab: TableReader, values: Mapping[str, Any]) -> FloatArray | None:
+    """``[initial] poses``: ``n - 1`` follower poses ``[x, y, theta]`` with ``mode = "poses"``, else none."""
+    raw = tab.raw("poses", None)
+    n = values["n"]
+    if values["mode"] != "poses":
+        if raw is not None:
+            tab.fail("poses", raw, 'only with mode = "poses"')
+        return None
+    ok = isinstance(raw, list) and len(raw) == n - 1
+    ok = ok and all(isinstance(p, list) and len(p) == 3 and all(finite_number(x) for x in p) for p in raw)
+    if not ok:
+        tab.fail("poses", MISSING if raw is None else raw, f"expected {n - 1} follower poses [x, y, theta]")
+    poses = np.asarray(raw, dtype=float)
+    if np.abs(poses).max() > MAX_COORDINATE:
+        tab.fail("poses", raw, f"coordinates and headings must be within +-{MAX_COORDINATE:g}")
+    pair = coincident(poses[:, :2])
+    if pair is not None:
+        tab.fail("poses", raw, f"followers {pair[0] + 1} and {pair[1] + 1} start at the same position")
+    return poses
+
+
+_SLOTS, _RANDOM = "mode `slots`", "mode `random`"
+#: ``[initial]`` of a leader-follower scenario: how the followers start (``n`` robots, the leader first).
+INITIAL = Table(
+    "initial",
+    (
+        Setting("mode", InitialMode, "slots", "how the followers start"),
+        Setting("position_jitter", float, 0.0, "uniform half-width [m]", ge=0.0, note=_SLOTS),
+        Setting("heading_jitter", float, 0.0, "uniform half-width [rad]", ge=0.0, note=_SLOTS),
+        Setting("distance", list, [8.0, 20.0], "[d_min, d_max] from the leader [m]", length=2, note=_RANDOM),
+        Rule(
+            "distance-ordered",
+            "distance",
+            lambda v: not 0 <= v["distance"][0] <= v["distance"][1],
+            "need 0 <= d_min <= d_max",
+        ),
+        Setting(
+            "heading",
+            list,
+            [-math.pi, math.pi],
+            "[lo, hi] [rad]",
+            length=2,
+            shown="`[-pi, pi]`",
+            note=_RANDOM,
+        ),
+        Rule("heading-ordered", "heading", lambda v: not v["heading"][0] <= v["heading"][1], "need lo <= hi"),
+        Setting(
+            "poses",
+            object,
+            None,
+            "follower poses",
+            read=_follower_poses,
+            shape="list of N-1 `[x, y, theta]`",
+            shown="none",
+            note='N-1 rows of finite numbers, required with `mode = "poses"` and rejected otherwise; no two '
+            "followers at one position",
+        ),
+    ),
+)
+
 _STABLE = "stable PSO needs {}, docs/theory.md §6.3"
 #: ``[tuning]`` of a leader-follower scenario: how the rates are chosen (docs/pso-and-tuning.md).
 TUNING = Table(
@@ -189,7 +264,7 @@ TUNING = Table(
 )
 
 #: Every declared table by the name its docs block carries.
-TABLES: dict[str, Table] = {t.name: t for t in (SWARM, ROBOT, GAINS, BOUNDS, TUNING)}
+TABLES: dict[str, Table] = {t.name: t for t in (SWARM, ROBOT, GAINS, BOUNDS, INITIAL, TUNING)}
 
 
 def read_setting(tab: TableReader, s: Setting, values: Mapping[str, Any] | None = None) -> Any:
@@ -197,6 +272,8 @@ def read_setting(tab: TableReader, s: Setting, values: Mapping[str, Any] | None 
 
     A callable default is computed from the ``values`` read before it (``v_min`` defaults to ``-v_max``).
     """
+    if s.read is not None:
+        return s.read(tab, values or {})
     if s.default is REQUIRED:
         default = MISSING  # the reader's "this field is required"
     else:
@@ -251,6 +328,8 @@ def _number(x: float) -> str:
 
 
 def _kind(s: Setting) -> str:
+    if s.shape:
+        return s.shape
     if s.kind is list:
         return f"list of {s.length} numbers"
     return "string" if s.allowed is not None else _KIND[s.kind]
@@ -271,6 +350,8 @@ def _default(s: Setting) -> str:
 
 
 def _allowed(s: Setting) -> str:
+    if s.read is not None:  # its reader checks it; the note says what is allowed
+        return s.note
     if s.allowed is not None:
         return ", ".join(f'`"{c}"`' for c in s.allowed)
     if s.kind is bool:
@@ -300,7 +381,7 @@ def markdown_table(name: str) -> str:
     table = TABLES[name]
     lines = ["| field | type | default | allowed | meaning |", "|---|---|---|---|---|"]
     for s in table.settings:
-        meaning = f"{s.doc}; {s.note}" if s.note else s.doc
+        meaning = f"{s.doc}; {s.note}" if s.note and s.read is None else s.doc
         row = (f"`{s.name}`", _kind(s), _default(s), _allowed(s), meaning)
         lines.append("| " + " | ".join(_cell(c) for c in row) + " |")
     if table.rules:
