@@ -96,8 +96,8 @@ class Setting:
         default is ``default``. ``REQUIRED`` (not given): the same as ``default``.
     read : callable, optional
         For a field whose shape depends on other fields or tables (``N - 1`` follower poses): reads and
-        checks it, ``read(table_reader, values) -> value``, instead of ``kind``; ``shape`` then names its
-        type in the docs.
+        checks it, ``read(table_reader, setting, values) -> value``, instead of ``kind``; ``shape`` then
+        names its type in the docs.
     shape : str
         The docs' type of a field with ``read``.
     """

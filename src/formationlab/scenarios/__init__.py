@@ -4,15 +4,14 @@ A scenario is a TOML file; the built-in ones ship in ``builtin/`` and are loaded
 (``load_scenario("fig5.1a")``). Here: ``parse_scenario``, the two schemas
 (``_leader_follower_scenario``, ``_swarm_scenario``) as calls of one short function per table;
 ``_reader.py`` (``TableReader``: typed fields, one-line messages naming file, field and value);
-``_world.py`` (``[vehicles]``, ``[[obstacles]]``); ``schema.py`` (the tables declared as data, their
-reader ``read_table`` and docs tables). ``docs/scenarios.md`` documents every field.
+``_world.py`` (sizes, ``[[obstacles]]``); ``schema.py`` (the tables declared as data, their reader
+``read_table`` and docs tables). ``docs/scenarios.md`` documents every field.
 
-To add a field to a declared table (``[swarm]``: ``control/swarm/settings.py``; the leader-follower
-``[[formation.robots]]``, ``[gains]``, ``[bounds]``, ``[initial]``, ``[tuning]``: ``schema.py``), add a
-``Setting`` (name, type, default, range, doc), and a named ``Rule`` when it depends on another field;
-use the value, write the docs table with ``schema.write_docs()``, test it in
-``tests/scenarios/test_schema.py``. A field of another table is read in its section function here;
-``tests/test_docs.py`` checks that docs/scenarios.md lists it.
+To add a field to a declared table (``[swarm]``: ``control/swarm/settings.py``; the others in
+``schema.TABLES``: ``schema.py``), add a ``Setting`` (name, type, default, range, doc), and a named
+``Rule`` when it depends on another field; use the value, write the docs table with
+``schema.write_docs()``, test it in ``tests/scenarios/test_schema.py``. A field of a table not declared
+is read in its section function here; ``tests/test_docs.py`` checks that docs/scenarios.md lists it.
 """
 
 from __future__ import annotations
@@ -63,7 +62,16 @@ from formationlab.scenarios._reader import (
 )
 from formationlab.scenarios._reader import MISSING as _Missing
 from formationlab.scenarios._world import check_start, coincident, read_obstacles, read_sizes
-from formationlab.scenarios.schema import BOUNDS, GAINS, INITIAL, ROBOT, TUNING, InitialMode, read_table
+from formationlab.scenarios.schema import (
+    BOUNDS,
+    GAINS,
+    INITIAL,
+    ROBOT,
+    SWARM_VEHICLES,
+    TUNING,
+    InitialMode,
+    read_table,
+)
 
 __all__ = [
     "SAFETY_METHODS",
@@ -520,10 +528,9 @@ def _swarm_vehicles(
 ) -> tuple[TableReader, FloatArray, FloatArray]:
     """The swarm's ``[vehicles]``: the table, and every vehicle's length and width (count,)."""
     veh = top.table("vehicles")
-    m = veh.integer("count", 7, ge=1, le=100_000, what="number of vehicles")
-    lengths = read_sizes(veh, "length", m, 3.0, ge=0.0, what="vehicle length L_v [m]")
-    widths = read_sizes(veh, "width", m, 2.0, ge=0.0, what="vehicle width [m]")
+    v = read_table(veh, SWARM_VEHICLES)
     veh.finish()
+    m, lengths, widths = v["count"], v["length"], v["width"]
     try:
         check_run_size(m, t_final, dt)
     except ValueError as exc:

@@ -36,7 +36,7 @@ from formationlab.core.settings import (
 )
 from formationlab.optim.pso import CLERC_KENNEDY
 from formationlab.scenarios._reader import MISSING, TableReader, finite_number
-from formationlab.scenarios._world import coincident
+from formationlab.scenarios._world import coincident, read_sizes
 
 __all__ = [
     "BOUNDS",
@@ -138,10 +138,47 @@ ROBOT = Table(
     ),
 )
 
+
+def _sizes(tab: TableReader, s: Setting, values: Mapping[str, Any]) -> FloatArray:
+    """A vehicle size: one number for all ``count`` vehicles or a list of ``count`` numbers."""
+    return read_sizes(tab, s.name, values["count"], s.default, ge=s.ge or 0.0, what=s.doc)
+
+
+_SIZES = "one number or a list of `count` numbers, each $> 0$, $\\le 10^6$"
+_VEHICLES = "[`[vehicles]` and `[[obstacles]]`](#vehicles-and-obstacles-both-controllers)"
+#: ``[vehicles]`` of a swarm scenario: how many vehicles, and their footprints.
+SWARM_VEHICLES = Table(
+    "swarm.vehicles",
+    (
+        Setting("count", int, 7, "number of vehicles", ge=1, le=100_000),
+        Setting(
+            "length",
+            float,
+            3.0,
+            "vehicle length L_v [m]",
+            ge=0.0,
+            read=_sizes,
+            shape="number or list",
+            note=f"{_SIZES}; $L_v$ of (4.5), (4.14) (per pair: $s_{{safe}}(L_i + L_j)/2$) and the bicycle's "
+            f"wheelbase (one length only); see {_VEHICLES}",
+        ),
+        Setting(
+            "width",
+            float,
+            2.0,
+            "vehicle width [m]",
+            ge=0.0,
+            read=_sizes,
+            shape="number or list",
+            note=f"{_SIZES}; used by the guard, the overlap test and the plots",
+        ),
+    ),
+)
+
 InitialMode = Literal["slots", "random", "poses"]
 
 
-def _follower_poses(tab: TableReader, values: Mapping[str, Any]) -> FloatArray | None:
+def _follower_poses(tab: TableReader, _: Setting, values: Mapping[str, Any]) -> FloatArray | None:
     """``[initial] poses``: ``n - 1`` follower poses ``[x, y, theta]`` with ``mode = "poses"``, else none."""
     raw = tab.raw("poses", None)
     n = values["n"]
@@ -264,7 +301,7 @@ TUNING = Table(
 )
 
 #: Every declared table by the name its docs block carries.
-TABLES: dict[str, Table] = {t.name: t for t in (SWARM, ROBOT, GAINS, BOUNDS, INITIAL, TUNING)}
+TABLES: dict[str, Table] = {t.name: t for t in (SWARM, SWARM_VEHICLES, ROBOT, GAINS, BOUNDS, INITIAL, TUNING)}
 
 
 def read_setting(tab: TableReader, s: Setting, values: Mapping[str, Any] | None = None) -> Any:
@@ -273,7 +310,7 @@ def read_setting(tab: TableReader, s: Setting, values: Mapping[str, Any] | None 
     A callable default is computed from the ``values`` read before it (``v_min`` defaults to ``-v_max``).
     """
     if s.read is not None:
-        return s.read(tab, values or {})
+        return s.read(tab, s, values or {})
     if s.default is REQUIRED:
         default = MISSING  # the reader's "this field is required"
     else:
