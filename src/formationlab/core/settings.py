@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 __all__ = [
+    "MAX_COORDINATE",
     "MAX_SPACING",
     "MAX_SPEED",
     "MAX_TURN_RATE",
@@ -130,7 +131,9 @@ class Setting:
 
 @dataclass(frozen=True)
 class Rule:
-    """A condition on several fields of a table, checked once the fields before it have been read.
+    """A condition on a table's fields that their ranges cannot say, checked when the reader reaches it.
+
+    A relation between fields (``v_min < v_max``) or a bound with its own message (``|w| <= 10``).
 
     Attributes
     ----------
