@@ -1,0 +1,447 @@
+"""The scenario tables declared as data, the generic reader of a declared table, and their docs tables.
+
+Each declared table is a :class:`~formationlab.core.settings.Table` in :data:`TABLES`: ``[swarm]``
+lives beside the controller it configures (:data:`formationlab.control.swarm.settings.SWARM`, the
+source of ``SwarmParams``'s defaults); the leader-follower ``[[formation.robots]]``, ``[gains]``,
+``[bounds]``, ``[initial]`` and ``[tuning]`` live here.
+:func:`read_table` reads a file's table from its declaration through
+:class:`~formationlab.scenarios._reader.TableReader`, so every message keeps the form
+``FILE: TABLE.FIELD = VALUE: ALLOWED``. :func:`markdown_table` renders the field table of
+docs/scenarios.md, and :func:`write_docs` writes every declared table into the page between its
+``<!-- schema: NAME -->`` and ``<!-- /schema -->`` lines (tests/scenarios/test_schema.py fails until it
+has: ``python -c "from formationlab.scenarios.schema import write_docs; write_docs()"``).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from formationlab._typing import FloatArray
+from formationlab.control.swarm.settings import SWARM
+from formationlab.control.tuning import TuningMode
+from formationlab.core.settings import (
+    MAX_COORDINATE,
+    MAX_SPEED,
+    MAX_TURN_RATE,
+    REQUIRED,
+    Rule,
+    Setting,
+    Table,
+)
+from formationlab.optim.pso import CLERC_KENNEDY
+from formationlab.scenarios._reader import MISSING, TableReader, finite_number
+from formationlab.scenarios._world import coincident, read_sizes
+
+__all__ = [
+    "BOUNDS",
+    "GAINS",
+    "ROBOT",
+    "TABLES",
+    "TUNING",
+    "markdown_table",
+    "read_table",
+    "render_docs",
+    "write_docs",
+]
+
+_RATE = "error attenuation rate [1/s]"
+#: ``[gains]`` of a leader-follower scenario: the rates of (2.10)-(2.11).
+GAINS = Table(
+    "gains",
+    (
+        Setting("lambda_x", float, 0.5, _RATE, gt=0.0),
+        Setting("lambda_y", float, 0.5, _RATE, gt=0.0),
+    ),
+)
+
+#: ``[bounds]`` of a leader-follower scenario: the actuator limits every robot's commands are clipped to.
+BOUNDS = Table(
+    "bounds",
+    (
+        Setting(
+            "v_max",
+            float,
+            math.inf,
+            f"speed limit [m/s], > 0, <= {MAX_SPEED:g} or inf",
+            gt=0.0,
+            allow_inf=True,
+        ),
+        Rule(
+            "v_max-bounded",
+            "v_max",
+            lambda v: math.isfinite(v["v_max"]) and v["v_max"] > MAX_SPEED,
+            f"must be <= {MAX_SPEED:g} m/s, or inf (no limit)",
+        ),
+        Setting("omega_max", float, math.inf, "turn-rate limit [rad/s], > 0", gt=0.0, allow_inf=True),
+        Rule(
+            "omega_max-bounded",
+            "omega_max",
+            lambda v: math.isfinite(v["omega_max"]) and v["omega_max"] > MAX_TURN_RATE,
+            f"must be <= {MAX_TURN_RATE:g} rad/s, or inf (no limit)",
+        ),
+        Setting(
+            "v_min",
+            float,
+            lambda v: -v["v_max"],
+            "lowest speed [m/s]",
+            allow_inf=True,
+            shown="`-v_max`",
+            note="`0` forbids reversing",
+        ),
+        Rule(
+            "v_min-below-v_max",
+            "v_min",
+            lambda v: not v["v_min"] < v["v_max"],
+            "must be < v_max = {v_max:g}",
+            doc="`v_min` $<$ `v_max`",
+        ),
+    ),
+)
+
+_SPACED = "times `spacing`"
+#: One ``[[formation.robots]]`` table of a custom tree: robot ``robot`` (from 1), its parent and offsets.
+#: The reader passes ``robot`` and ``earlier`` (``robot - 1``, the last robot it may follow).
+ROBOT = Table(
+    "formation.robots",
+    (
+        Setting("parent", int, REQUIRED, "index of an earlier robot", ge=0, note="robot 0 is the leader"),
+        Rule(
+            "parent-earlier",
+            "parent",
+            lambda v: v["parent"] >= v["robot"],
+            "must be an earlier robot (0..{earlier}); robot 0 is the leader",
+            uses=("robot",),
+            doc="`parent` $<$ the robot's own index $k$ (its table's place, from 1)",
+        ),
+        Setting("H", float, REQUIRED, "offset H [m]", note=_SPACED),
+        Setting("K", float, REQUIRED, "offset K [m]", note=_SPACED),
+        Setting("L", float, REQUIRED, "offset L [m]", note=_SPACED),
+        Rule(
+            "L-nonzero",
+            "L",
+            lambda v: v["L"] == 0,
+            "L = 0 makes eq. (2.11) singular (det A = L); for a line use H = L != 0 (docs/theory.md §4.2)",
+        ),
+        Rule(
+            "L-positive",
+            "L",
+            lambda v: v["L"] < 0,
+            "must be > 0: with L < 0 the stable branch drives reversed (docs/theory.md §5.2)",
+        ),
+        Setting("R", float, REQUIRED, "offset R [m]", note=_SPACED),
+    ),
+)
+
+
+def _sizes(tab: TableReader, s: Setting, values: Mapping[str, Any]) -> FloatArray:
+    """A vehicle size: one number for all ``count`` vehicles or a list of ``count`` numbers."""
+    return read_sizes(tab, s.name, values["count"], s.default, ge=s.ge or 0.0, what=s.doc)
+
+
+_SIZES = "one number or a list of `count` numbers, each $> 0$, $\\le 10^6$"
+_VEHICLES = "[`[vehicles]` and `[[obstacles]]`](#vehicles-and-obstacles-both-controllers)"
+#: ``[vehicles]`` of a swarm scenario: how many vehicles, and their footprints.
+SWARM_VEHICLES = Table(
+    "swarm.vehicles",
+    (
+        Setting("count", int, 7, "number of vehicles", ge=1, le=100_000),
+        Setting(
+            "length",
+            float,
+            3.0,
+            "vehicle length L_v [m]",
+            ge=0.0,
+            read=_sizes,
+            shape="number or list",
+            note=f"{_SIZES}; $L_v$ of (4.5), (4.14) (per pair: $s_{{safe}}(L_i + L_j)/2$) and the bicycle's "
+            f"wheelbase (one length only); see {_VEHICLES}",
+        ),
+        Setting(
+            "width",
+            float,
+            2.0,
+            "vehicle width [m]",
+            ge=0.0,
+            read=_sizes,
+            shape="number or list",
+            note=f"{_SIZES}; used by the guard, the overlap test and the plots",
+        ),
+    ),
+)
+
+InitialMode = Literal["slots", "random", "poses"]
+
+
+def _follower_poses(tab: TableReader, _: Setting, values: Mapping[str, Any]) -> FloatArray | None:
+    """``[initial] poses``: ``n - 1`` follower poses ``[x, y, theta]`` with ``mode = "poses"``, else none."""
+    raw = tab.raw("poses", None)
+    n = values["n"]
+    if values["mode"] != "poses":
+        if raw is not None:
+            tab.fail("poses", raw, 'only with mode = "poses"')
+        return None
+    ok = isinstance(raw, list) and len(raw) == n - 1
+    ok = ok and all(isinstance(p, list) and len(p) == 3 and all(finite_number(x) for x in p) for p in raw)
+    if not ok:
+        tab.fail("poses", MISSING if raw is None else raw, f"expected {n - 1} follower poses [x, y, theta]")
+    poses = np.asarray(raw, dtype=float)
+    if np.abs(poses).max() > MAX_COORDINATE:
+        tab.fail("poses", raw, f"coordinates and headings must be within +-{MAX_COORDINATE:g}")
+    pair = coincident(poses[:, :2])
+    if pair is not None:
+        tab.fail("poses", raw, f"followers {pair[0] + 1} and {pair[1] + 1} start at the same position")
+    return poses
+
+
+_SLOTS, _RANDOM = "mode `slots`", "mode `random`"
+#: ``[initial]`` of a leader-follower scenario: how the followers start (``n`` robots, the leader first).
+INITIAL = Table(
+    "initial",
+    (
+        Setting("mode", InitialMode, "slots", "how the followers start"),
+        Setting("position_jitter", float, 0.0, "uniform half-width [m]", ge=0.0, note=_SLOTS),
+        Setting("heading_jitter", float, 0.0, "uniform half-width [rad]", ge=0.0, note=_SLOTS),
+        Setting("distance", list, [8.0, 20.0], "[d_min, d_max] from the leader [m]", length=2, note=_RANDOM),
+        Rule(
+            "distance-ordered",
+            "distance",
+            lambda v: not 0 <= v["distance"][0] <= v["distance"][1],
+            "need 0 <= d_min <= d_max",
+        ),
+        Setting(
+            "heading",
+            list,
+            [-math.pi, math.pi],
+            "[lo, hi] [rad]",
+            length=2,
+            shown="`[-pi, pi]`",
+            note=_RANDOM,
+        ),
+        Rule("heading-ordered", "heading", lambda v: not v["heading"][0] <= v["heading"][1], "need lo <= hi"),
+        Setting(
+            "poses",
+            object,
+            None,
+            "follower poses",
+            read=_follower_poses,
+            shape="list of N-1 `[x, y, theta]`",
+            shown="none",
+            note='N-1 rows of finite numbers, required with `mode = "poses"` and rejected otherwise; no two '
+            "followers at one position",
+        ),
+    ),
+)
+
+_STABLE = "stable PSO needs {}, docs/theory.md §6.3"
+#: ``[tuning]`` of a leader-follower scenario: how the rates are chosen (docs/pso-and-tuning.md).
+TUNING = Table(
+    "tuning",
+    (
+        Setting(
+            "mode",
+            TuningMode,
+            "fixed",
+            "how the rates are chosen",
+            note='`"fixed"` (the `[gains]`), `"literal"` (reading A, the chapter\'s steps), `"one-step"` '
+            '(reading C), `"offline"` (reading B)',
+        ),
+        Setting(
+            "box",
+            list,
+            [0.1, 2.0],
+            "[lambda_min, lambda_max]",
+            length=2,
+            note="the search box of both rates",
+        ),
+        Rule(
+            "box-ordered",
+            "box",
+            lambda v: not 0 < v["box"][0] <= v["box"][1],
+            "need 0 < lambda_min <= lambda_max",
+        ),
+        Setting("particles", int, 10, "particles per swarm", ge=1, le=10_000),
+        Setting(
+            "iterations",
+            int,
+            10,
+            "PSO iterations per step",
+            ge=1,
+            le=10_000,
+            note="per control step (per run for `offline`)",
+        ),
+        Setting("w", float, CLERC_KENNEDY[0], "inertia weight"),
+        Rule(
+            "w-bounded",
+            "w",
+            lambda v: abs(v["w"]) > 10,
+            f"must be within +-10 ({_STABLE.format('-1 < w < 1')})",
+        ),
+        Setting("c1_max", float, CLERC_KENNEDY[1], "acceleration toward the group best", ge=0.0),
+        Setting("c2_max", float, CLERC_KENNEDY[2], "acceleration toward the personal best", ge=0.0),
+        Rule(
+            "c1-bounded",
+            "c1_max",
+            lambda v: v["c1_max"] > 10,
+            f"must be <= 10 ({_STABLE.format('c < 2 (1 + w)')})",
+        ),
+        Rule(
+            "c2-bounded",
+            "c2_max",
+            lambda v: v["c2_max"] > 10,
+            f"must be <= 10 ({_STABLE.format('c < 2 (1 + w)')})",
+        ),
+        Setting("max_reinit", int, 10, "re-draws of infeasible initial particles", ge=0, le=1000),
+    ),
+)
+
+#: Every declared table by the name its docs block carries.
+TABLES: dict[str, Table] = {t.name: t for t in (SWARM, SWARM_VEHICLES, ROBOT, GAINS, BOUNDS, INITIAL, TUNING)}
+
+
+def read_setting(tab: TableReader, s: Setting, values: Mapping[str, Any] | None = None) -> Any:
+    """The value of one declared field, checked as its kind and bounds say (the reader's messages).
+
+    A callable default is computed from the ``values`` read before it (``v_min`` defaults to ``-v_max``).
+    """
+    if s.read is not None:
+        return s.read(tab, s, values or {})
+    if s.default is REQUIRED:
+        default = MISSING  # the reader's "this field is required"
+    else:
+        default = s.default(values or {}) if callable(s.default) else s.default
+    what = {"what": s.doc} if s.doc else {}
+    if s.kind is bool:
+        value = tab.raw(s.name, default)
+        if not isinstance(value, bool):
+            tab.fail(s.name, value, "expected true or false")
+        return value
+    if s.kind is int:
+        ge = None if s.ge is None else int(s.ge)
+        le = None if s.le is None else int(s.le)
+        return tab.integer(s.name, default, ge=ge, le=le, **what)
+    if s.kind is float:
+        return tab.number(s.name, default, gt=s.gt, ge=s.ge, le=s.le, allow_inf=s.allow_inf, **what)
+    if s.kind is list:
+        return tab.numbers(s.name, s.length, default, what=s.doc)
+    return tab.string(s.name, default, choices=s.allowed)
+
+
+def read_table(tab: TableReader, table: Table, context: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """Every field of ``table`` from ``tab``, by name; fields and rules in the declaration's order.
+
+    The first field out of its range, or the first rule the fields read so far break, raises the
+    :class:`~formationlab.scenarios._reader.ScenarioError` that names it. ``context`` holds the values of
+    other tables that a rule reads (a dotted key such as ``vehicles.length`` is a field its message can
+    name); they are returned too. The caller checks what only it can see and then calls ``tab.finish()``.
+    """
+    values: dict[str, Any] = dict(context or {})
+    for entry in table.entries:
+        if isinstance(entry, Rule):
+            if entry.broken(values):
+                fail = tab.fail_at if "." in entry.field else tab.fail  # a field of another table
+                fail(entry.field, values[entry.field], entry.message(values))
+        else:
+            values[entry.name] = read_setting(tab, entry, values)
+    return values
+
+
+# --- the docs tables --------------------------------------------------------------------------------------
+
+_KIND = {float: "number", int: "integer", bool: "boolean", str: "string"}
+_PI = {math.pi: r"\pi", math.pi / 2: r"\pi/2", math.pi / 3: r"\pi/3"}
+
+
+def _number(x: float) -> str:
+    r"""A bound as the docs write it: ``\pi/3``, ``10000``, ``0.5``."""
+    if isinstance(x, int):
+        return str(x)
+    return _PI.get(x, f"{x:g}")
+
+
+def _kind(s: Setting) -> str:
+    if s.shape:
+        return s.shape
+    if s.kind is list:
+        return f"list of {s.length} numbers"
+    return "string" if s.allowed is not None else _KIND[s.kind]
+
+
+def _default(s: Setting) -> str:
+    if s.shown:
+        return s.shown
+    if s.default is REQUIRED:
+        return "required"
+    if isinstance(s.default, bool):
+        return f"`{str(s.default).lower()}`"
+    if isinstance(s.default, str):
+        return f'`"{s.default}"`'
+    if isinstance(s.default, list):
+        return "`[" + ", ".join(map(repr, s.default)) + "]`"
+    return f"`{s.default!r}`"
+
+
+def _allowed(s: Setting) -> str:
+    if s.read is not None:  # its reader checks it; the note says what is allowed
+        return s.note
+    if s.allowed is not None:
+        return ", ".join(f'`"{c}"`' for c in s.allowed)
+    if s.kind is bool:
+        return "`true`, `false`"
+    bounds = ((">", s.gt), (r"\ge", s.ge), (r"\le", s.le))
+    parts = [f"${op} {_number(x)}$" for op, x in bounds if x is not None]
+    if s.kind is list:
+        parts.insert(0, "finite")
+    if s.allow_inf:
+        parts.append("`inf` allowed" if s.gt is not None or s.ge is not None else "`inf`, `-inf` allowed")
+    return ", ".join(parts) or "finite"
+
+
+def _cell(text: str) -> str:
+    return text.replace("|", r"\|")
+
+
+def markdown_table(name: str) -> str:
+    """The docs/scenarios.md field table of the declared table ``name``, and its rules below it.
+
+    >>> print(markdown_table("gains"))  # doctest: +NORMALIZE_WHITESPACE
+    | field | type | default | allowed | meaning |
+    |---|---|---|---|---|
+    | `lambda_x` | number | `0.5` | $> 0$ | error attenuation rate [1/s] |
+    | `lambda_y` | number | `0.5` | $> 0$ | error attenuation rate [1/s] |
+    """
+    table = TABLES[name]
+    lines = ["| field | type | default | allowed | meaning |", "|---|---|---|---|---|"]
+    for s in table.settings:
+        meaning = f"{s.doc}; {s.note}" if s.note and s.read is None else s.doc
+        row = (f"`{s.name}`", _kind(s), _default(s), _allowed(s), meaning)
+        lines.append("| " + " | ".join(_cell(c) for c in row) + " |")
+    if table.rules:
+        lines += ["", "Rules, each checked once the fields before it are read:", ""]
+        for r in table.rules:
+            doc = r.doc or f"`{r.field}`: " + re.sub(r"\{(\w+)(:[^}]*)?\}", r"`\1`", r.allowed)
+            lines.append(f"* `{r.name}`: {doc}")
+    return "\n".join(lines)
+
+
+_BLOCK = re.compile(r"(<!-- schema: (\S+) -->\n)(.*?)(<!-- /schema -->)", re.DOTALL)
+
+
+def render_docs(text: str) -> str:
+    """``text`` with every ``<!-- schema: NAME -->`` ... ``<!-- /schema -->`` block rendered anew."""
+    return _BLOCK.sub(lambda m: f"{m.group(1)}{markdown_table(m.group(2))}\n{m.group(4)}", text)
+
+
+def write_docs(page: str | Path = "docs/scenarios.md") -> bool:
+    """Render the declared tables into ``page`` (run from the repository root); whether it changed."""
+    path = Path(page)
+    old = path.read_text(encoding="utf-8")
+    new = render_docs(old)
+    if new != old:
+        path.write_text(new, encoding="utf-8")
+    return new != old
