@@ -1,8 +1,8 @@
 """A controller of one's own, run in formationlab's simulation loop.
 
 A controller is anything with ``dt``, ``kind``, ``reset(poses)`` and ``step(t, poses) -> (commands,
-StepRecord)`` (``formationlab.Controller``, src/formationlab/control/protocol.py). ``fl.Simulation`` always
-builds the scenario's own controller; ``fl.Loop``, the one time loop under it, takes any controller. Here
+StepRecord)`` (``formationlab.Controller``, src/formationlab/control/protocol.py); ``fl.Simulation(scenario,
+controller=mine)`` runs it instead of the scenario's own, from the same start poses. Here
 each vehicle of ``fig5.8a`` pursues its moving slot (assigned once, Hungarian), and the library's hard
 guard (``fl.guard_for``, itself a SafetyFilter) keeps the footprints apart. The script compares it with the
 chapter's swarm controller from the same start poses.
@@ -76,8 +76,8 @@ if __name__ == "__main__":
     chapter = sim.run()
     mine = PursuitController(scenario)
     assert isinstance(mine, fl.Controller)  # the protocol is structural: no base class needed
-    loop = fl.Loop(mine, sim.start, sim.n_steps, footprints=sim.footprints, meta={"scenario": "pursuit"})
-    run = loop.run()  # a Trajectory like any other: poses, commands, channels, events
+    run = fl.Simulation(scenario, seed=1, t_final=T_FINAL, controller=mine).run()  # a Trajectory, as any run
+    assert np.array_equal(run.poses[0], chapter.poses[0])  # the same start poses
     for name, res in (("chapter's swarm controller", chapter), ("own pursuit controller", run)):
         err = res.slot_error()[-1]
         t_est = established(res, scenario.radius)

@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from formationlab.control.leader_follower import Law, LeaderFollowerController
+from formationlab.control.protocol import Controller
 from formationlab.control.swarm.controller import SwarmController
 from formationlab.core.budget import check_run_size
 from formationlab.core.formations import Formation
@@ -43,6 +44,11 @@ class Simulation(Loop):
         Override of the scenario's duration.
     callback : callable, optional
         Progress callback (about 200 calls).
+    controller : Controller, optional
+        A controller of one's own (the :class:`~formationlab.control.protocol.Controller` protocol) run
+        instead of the scenario's, from the same start poses, with the same plant, footprints and run
+        information. Its ``dt`` must be the scenario's and its ``kind`` names what the run is
+        (``"leader-follower"`` or ``"swarm"``).
     """
 
     def __init__(
@@ -52,11 +58,14 @@ class Simulation(Loop):
         *,
         t_final: float | None = None,
         callback: ProgressCallback | None = None,
+        controller: Controller | None = None,
     ) -> None:
         horizon = scenario.t_final if t_final is None else float(t_final)
         if not horizon > 0:
             raise ValueError(f"t_final = {horizon} must be > 0")
         used_seed, start, ctrl, info = build(scenario, seed, horizon)
+        if controller is not None:
+            ctrl = _own(controller, scenario.dt)
         self.scenario = scenario
         meta: dict[str, Any] = {"scenario": scenario.name, "seed": used_seed, "controller": ctrl.kind}
         static: dict[str, Any] = {}
@@ -104,6 +113,20 @@ class Simulation(Loop):
                 slots[-1] = ctrl.formation.at(float(res.t[-1]))[ctrl.slot_of]
             return dataclasses.replace(res, channels=channels)
         return res
+
+
+def _own(controller: Controller, dt: float) -> Controller:
+    """A user's controller, checked against the protocol and the scenario's control period."""
+    if not isinstance(controller, Controller):
+        raise TypeError(
+            f"controller = {type(controller).__name__}: expected the Controller protocol"
+            " (dt, kind, reset(poses), step(t, poses) -> (commands, StepRecord))"
+        )
+    if controller.kind not in ("leader-follower", "swarm"):
+        raise ValueError(f"controller.kind = {controller.kind!r}: allowed 'leader-follower', 'swarm'")
+    if controller.dt != dt:
+        raise ValueError(f"controller.dt = {controller.dt!r}: must be the scenario's dt = {dt!r}")
+    return controller
 
 
 def simulate_formation(
