@@ -23,8 +23,9 @@ from __future__ import annotations
 import functools
 import logging
 import math
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -306,178 +307,311 @@ def minimize(
     if rule not in BOUNDARIES:
         raise ValueError(f"boundary = {rule!r}: allowed {', '.join(BOUNDARIES)}")
     lo, hi, single = _as_batch(lower, upper)
-    n_swarms, dim = lo.shape
-    n_p = opt.n_particles
-    streams = _Streams(rng, n_swarms)
+    problem = _Problem(cost, feasible, violation, single, (lo.shape[0], opt.n_particles))
+    streams = _Streams(rng, lo.shape[0])
     verdict = check_stability(opt)
+    swarm = _Swarm.start(problem, lo, hi, opt, streams, init)
+    engine = _choose_engine(opt, rule, swarm, redraw=feasible is not None)
+    # Without a callback every iteration runs, so the draws of several iterations are made at once. Hence a
+    # cost must not draw from ``rng`` itself.
+    draws = _draws(streams, engine.draw_shape, opt.max_iter - 1, callback is None, engine.prepare)
+    message = "maximum number of iterations reached"
+    for it in range(opt.max_iter):
+        f = problem.costs(swarm.x)  # NaN never compares smaller, so a NaN cost never becomes a best
+        ok = problem.feasibility(swarm.x)
+        engine.update_bests(swarm, f, ok)
+        swarm.track_fallback(problem, f)
+        if callback is not None and callback(it, swarm.group_best(), swarm.gfit.copy()):
+            message = "stopped by callback"
+            break
+        if it < opt.max_iter - 1:
+            engine.move(swarm, next(draws), ok)
+    return swarm.result(single, it + 1, message, verdict.stable)
 
-    def checked(out: NDArray[np.generic], what: str) -> NDArray[np.generic]:
-        if out.shape != (n_swarms, n_p):
-            want = f"({n_p},)" if single else f"({n_swarms}, {n_p})"
+
+@dataclass(frozen=True)
+class _Problem:
+    """What :func:`minimize` evaluates, with each answer checked against the swarm's shape ``(B, P)``."""
+
+    cost: Cost
+    feasible: Feasible | None
+    violation: Cost | None
+    single: bool
+    shape: tuple[int, int]
+
+    def checked(self, out: NDArray[np.generic], what: str) -> NDArray[np.generic]:
+        """``out`` if it has the swarm's shape, else a ValueError naming ``what``."""
+        if out.shape != self.shape:
+            n_swarms, n_p = self.shape
+            want = f"({n_p},)" if self.single else f"({n_swarms}, {n_p})"
             raise ValueError(
-                f"{what} returned shape {out.shape[1:] if single else out.shape}, expected {want}"
+                f"{what} returned shape {out.shape[1:] if self.single else out.shape}, expected {want}"
             )
         return out
 
     def call(
-        fn: Callable[[FloatArray], NDArray[np.generic]], x: FloatArray, what: str
+        self, fn: Callable[[FloatArray], NDArray[np.generic]], x: FloatArray, what: str
     ) -> NDArray[np.generic]:
-        out = np.asarray(fn(x[0]) if single else fn(x))
-        return checked(out[None] if single else out, what)
+        """``fn`` of the particles ``x`` (B, P, D) as a (B, P) array (a single problem sees (P, D))."""
+        out = np.asarray(fn(x[0]) if self.single else fn(x))
+        return self.checked(out[None] if self.single else out, what)
 
-    x, lo3, hi3, width3 = initial_swarm(lo, hi, n_p, streams, init)
-    width = hi - lo
-    if feasible is not None and opt.max_reinit > 0:
+    def costs(self, x: FloatArray) -> FloatArray:
+        """The cost of every particle, (B, P)."""
+        f = np.asarray(self.cost(x) if not self.single else self.call(self.cost, x, "cost"), dtype=float)
+        if f.shape != self.shape:
+            self.checked(f, "cost")  # raises with the message
+        return f
+
+    def feasibility(self, x: FloatArray) -> BoolArray | None:
+        """Which particles are feasible (B, P), or None without a feasibility test."""
+        return None if self.feasible is None else self.call(self.feasible, x, "feasible").astype(bool)
+
+    def redraw_infeasible(
+        self, x: FloatArray, lo: FloatArray, hi: FloatArray, streams: _Streams, max_reinit: int
+    ) -> FloatArray:
+        """The initial particles ``x``, infeasible ones re-drawn in the box up to ``max_reinit`` times."""
+        if self.feasible is None or max_reinit <= 0:
+            return x
         # Candidates for every re-draw come in one block, so that each swarm's stream is consumed the same
         # way whatever the other swarms do (a batch then equals separate calls).
-        spare = lo[:, None, None] + streams.random((opt.max_reinit, n_p, dim)) * width[:, None, None]
-        for attempt in range(opt.max_reinit):
-            bad = ~call(feasible, x, "feasible").astype(bool)
+        spare = lo[:, None, None] + streams.random((max_reinit, *x.shape[1:])) * (hi - lo)[:, None, None]
+        for attempt in range(max_reinit):
+            bad = ~self.call(self.feasible, x, "feasible").astype(bool)
             if not bad.any():
                 break
             x = np.where(bad[..., None], spare[:, attempt], x)
+        return x
 
-    if opt.v_init > 0:  # after the re-draw candidates, so that v_init = 0 leaves every stream as it was
-        vel = (streams.random((n_p, dim)) * 2.0 - 1.0) * (opt.v_init * width3)
-    else:
-        vel = np.zeros(x.shape)
-    clamp = math.isfinite(opt.v_clamp)  # an infinite clamp is none (and inf * 0 would give NaN)
-    vmax = opt.v_clamp * width3 if clamp else width3
-    neg_vmax = -vmax
-    kernels = _engine_kernels(opt.engine)
-    pbest = x.copy()
-    pfit = np.full((n_swarms, n_p), np.inf)
-    gbest = x[:, 0].copy()
-    g_idx = np.zeros(n_swarms, dtype=np.intp)  # gbest is always pbest[rows, g_idx]
-    gfit = np.full(n_swarms, np.inf)
-    fb_x = x[:, 0].copy()
-    fb_f = np.full(n_swarms, np.inf)
-    fb_rank = np.full(n_swarms, np.inf)
-    rows = np.arange(n_swarms)
-    n_draws = 2 if feasible is None else 3  # r1, r2 of (3.1), and fresh draws for infeasible particles
-    k_redraw = n_draws  # draws for components leaving the box under the ``random`` rule
-    n_draws += rule == "random"
-    flat = width3 <= 0  # a zero-width box dimension: every rule puts the particle on the bound
-    n_moves = opt.max_iter - 1
-    # Without a callback every iteration runs, so the draws of several iterations can be made at once, in
-    # chunks of at most CHUNK_DOUBLES numbers: the same numbers in the same order as one draw per iteration
-    # (the generators end in the same state), and the coefficient products of (3.1) are formed once per
-    # chunk instead of twice per iteration. Hence a cost must not draw from ``rng`` itself.
-    ahead = callback is None
-    chunk = moves_per_chunk(n_swarms * n_draws * n_p * dim, n_moves)
-    block_start, block = 0, np.zeros((0,))
-    if kernels is not None:
-        ok_all = np.ones((n_swarms, n_p), dtype=bool)
-        lo_c, hi_c = np.ascontiguousarray(lo), np.ascontiguousarray(hi)
-        rule_code = BOUNDARIES.index(rule)
-    all_found = False
-    nit = 0
-    message = "maximum number of iterations reached"
-    for it in range(opt.max_iter):
-        nit = it + 1
-        f = np.asarray(cost(x) if not single else call(cost, x, "cost"), dtype=float)
-        if f.shape != (n_swarms, n_p):
-            checked(f, "cost")  # raises with the message
-        # NaN never compares smaller, so a NaN cost never becomes a best; fmin below ignores it too
-        ok = None if feasible is None else call(feasible, x, "feasible").astype(bool)
-        if kernels is not None:  # the same updates in one compiled loop, in place
-            kernels[0](np.ascontiguousarray(f), ok_all if ok is None else ok, x, pbest, pfit, g_idx, gfit)
+    def ranks(self, x: FloatArray, f: FloatArray) -> FloatArray:
+        """What orders the fallback candidates: the violation where one is given, else the cost ``f``."""
+        return (
+            f
+            if self.violation is None
+            else np.asarray(self.call(self.violation, x, "violation"), dtype=float)
+        )
+
+
+@dataclass(slots=True)
+class _Swarm:
+    """The particles of one :func:`minimize` call, their bests and the fallback, all per swarm.
+
+    The group best is always the personal best of particle ``g_idx``; ``lo3``, ``hi3`` and ``width3`` are
+    the box spread to (B, P, D) (see :func:`initial_swarm`).
+    """
+
+    x: FloatArray
+    vel: FloatArray
+    lo3: FloatArray
+    hi3: FloatArray
+    width3: FloatArray
+    pbest: FloatArray = field(init=False)
+    pfit: FloatArray = field(init=False)
+    g_idx: NDArray[np.intp] = field(init=False)
+    gfit: FloatArray = field(init=False)
+    fb_x: FloatArray = field(init=False)
+    fb_f: FloatArray = field(init=False)
+    fb_rank: FloatArray = field(init=False)
+    all_found: bool = False
+
+    def __post_init__(self) -> None:
+        n_swarms, n_p = self.x.shape[:2]
+        self.pbest, self.pfit = self.x.copy(), np.full((n_swarms, n_p), np.inf)
+        self.g_idx, self.gfit = np.zeros(n_swarms, dtype=np.intp), np.full(n_swarms, np.inf)
+        self.fb_x, self.fb_f, self.fb_rank = (
+            self.x[:, 0].copy(),
+            np.full(n_swarms, np.inf),
+            np.full(n_swarms, np.inf),
+        )
+
+    @classmethod
+    def start(
+        cls,
+        problem: _Problem,
+        lo: FloatArray,
+        hi: FloatArray,
+        opt: PSOOptions,
+        streams: _Streams,
+        init: ArrayLike | None,
+    ) -> _Swarm:
+        """The initial swarm: uniform (or ``init``) particles, infeasible ones re-drawn, at rest or not."""
+        x, lo3, hi3, width3 = initial_swarm(lo, hi, problem.shape[1], streams, init)
+        x = problem.redraw_infeasible(x, lo, hi, streams, opt.max_reinit)
+        if opt.v_init > 0:  # after the re-draw candidates, so that v_init = 0 leaves every stream as it was
+            vel = (streams.random(x.shape[1:]) * 2.0 - 1.0) * (opt.v_init * width3)
         else:
-            fit = f if ok is None else np.where(ok, f, np.inf)
-            np.copyto(pbest, x, where=(fit < pfit)[..., None])
-            pfit = np.fmin(pfit, fit)
-            k_best = pfit.argmin(axis=1)
-            cand = pfit[rows, k_best]
-            # A strictly better personal best replaces the group best; on a tie the old one stays (ties
-            # between different points do occur, e.g. where a tuning cost is flat). The particle holding the
-            # group best can only change its personal best by beating it, so the group best stays the
-            # personal best of particle g_idx and is read from there.
-            g_idx = np.where(cand < gfit, k_best, g_idx)
-            gbest = pbest[rows, g_idx]
-            gfit = np.minimum(gfit, cand)
-        if not all_found:
-            all_found = bool(np.isfinite(gfit).all())
-        if not all_found:
-            # Track the fallback while some swarm has no feasible best. Only those swarms use it, and they
-            # have had none at every iteration so far, so skipping the iterations after every swarm has
-            # found one changes nothing.
-            rank = f if violation is None else np.asarray(call(violation, x, "violation"), dtype=float)
-            k_raw = np.argmin(np.where(np.isnan(rank), np.inf, rank), axis=1)
-            better_raw = rank[rows, k_raw] < fb_rank
-            fb_x[better_raw] = x[rows, k_raw][better_raw]
-            fb_f[better_raw] = f[rows, k_raw][better_raw]
-            fb_rank[better_raw] = rank[rows, k_raw][better_raw]
-        if callback is not None:
-            if kernels is not None:
-                gbest = pbest[rows, g_idx]
-            if callback(it, gbest.copy(), gfit.copy()):
-                message = "stopped by callback"
-                break
-        if it == n_moves:
-            break
-        if kernels is not None:
-            if ahead:
-                if it - block_start >= len(block):
-                    block_start = it
-                    block = streams.random_block(min(chunk, n_moves - it), (n_draws, n_p, dim))
-                r = block[it - block_start]
-            else:
-                r = streams.random((n_draws, n_p, dim))
-            kernels[1](
-                x,
-                vel,
-                pbest,
-                g_idx,
-                gfit,
-                r,
-                ok_all if ok is None else ok,
-                lo_c,
-                hi_c,
-                (opt.w, opt.c1_max, opt.c2_max, opt.v_clamp),
-                (rule_code, k_redraw, ok is not None, clamp, all_found),
+            vel = np.zeros(x.shape)
+        return cls(x, vel, lo3, hi3, width3)
+
+    def group_best(self) -> FloatArray:
+        """The group best of every swarm, (B, D), a new array."""
+        return self.pbest[np.arange(len(self.g_idx)), self.g_idx]
+
+    def track_fallback(self, problem: _Problem, f: FloatArray) -> None:
+        """After the bests of one evaluation ``f``: the lowest-ranked particle seen while a swarm has no best.
+
+        Only the swarms without a feasible best use the fallback, and they have had none at every iteration
+        so far, so nothing is tracked once every swarm has found one.
+        """
+        if not self.all_found:
+            self.all_found = bool(np.isfinite(self.gfit).all())
+        if self.all_found:
+            return
+        rank = problem.ranks(self.x, f)
+        rows = np.arange(len(rank))
+        k_raw = np.argmin(np.where(np.isnan(rank), np.inf, rank), axis=1)
+        better = rank[rows, k_raw] < self.fb_rank
+        self.fb_x[better] = self.x[rows, k_raw][better]
+        self.fb_f[better] = f[rows, k_raw][better]
+        self.fb_rank[better] = rank[rows, k_raw][better]
+
+    def result(self, single: bool, nit: int, message: str, stable: bool) -> PSOResult:
+        """The outcome after ``nit`` iterations: the group best, or the fallback where there is none."""
+        success = np.isfinite(self.gfit)
+        x_out = np.where(success[:, None], self.group_best(), self.fb_x)
+        f_out = np.where(success, self.gfit, self.fb_f)
+        if not success.all():
+            message += (
+                f"; no feasible point in {int((~success).sum())} of {len(success)} swarm(s): fallback used"
             )
-            continue
-        if ahead:
-            if it - block_start >= len(block):
-                block_start = it
-                block = streams.random_block(min(chunk, n_moves - it), (n_draws, n_p, dim))
-                c1r_all = opt.c1_max * block[:, :, 0]
-                c2r_all = opt.c2_max * block[:, :, 1]
-            r = block[it - block_start]
-            c1r, c2r = c1r_all[it - block_start], c2r_all[it - block_start]
-        else:
-            r = streams.random((n_draws, n_p, dim))
-            c1r, c2r = opt.c1_max * r[:, 0], opt.c2_max * r[:, 1]
+        nfev = nit * self.x.shape[1]
+        if single:
+            ok = bool(success[0])
+            return PSOResult(x_out[0], float(f_out[0]), nit, nfev, ok, not ok, message, stable)
+        return PSOResult(x_out, f_out, nit, nfev, success, ~success, message, stable)
+
+
+def _draws(
+    streams: _Streams,
+    shape: tuple[int, ...],
+    n_moves: int,
+    ahead: bool,
+    prepare: Callable[[FloatArray], tuple[FloatArray, ...]],
+) -> Iterator[tuple[FloatArray, ...]]:
+    """Each move's uniform draws ``(B, *shape)``, with what ``prepare`` forms from them, ``n_moves`` in all.
+
+    ``ahead``: the draws of several moves are made at once, in chunks of at most CHUNK_DOUBLES numbers: the
+    same numbers in the same order as one draw per move (the generators end in the same state), and
+    ``prepare`` runs once per chunk instead of once per move. Otherwise each move draws when it is asked for
+    (a callback may stop the run before). ``prepare`` maps a block ``(n, B, *shape)`` to arrays whose first
+    axis is the move.
+    """
+    chunk = moves_per_chunk(streams.n_swarms * math.prod(shape), n_moves) if ahead else 1
+    done = 0
+    while done < n_moves:
+        n = min(chunk, n_moves - done)
+        yield from zip(*prepare(streams.random_block(n, shape)), strict=True)
+        done += n
+
+
+class _Engine(Protocol):
+    """How :func:`minimize` updates the bests after an evaluation and moves the particles (3.1)-(3.2)."""
+
+    #: One move's draws per swarm: (r1, r2 of (3.1)[, fresh draws for infeasible particles][, draws for
+    #: components leaving the box under the ``random`` rule], P, D).
+    draw_shape: tuple[int, int, int]
+
+    def prepare(self, block: FloatArray) -> tuple[FloatArray, ...]:
+        """What a move needs from a block of draws ``(n, B, *draw_shape)``, each with the move first."""
+
+    def update_bests(self, s: _Swarm, f: FloatArray, ok: BoolArray | None) -> None:
+        """Personal and group bests after the evaluation ``f`` (B, P); ``ok``: the feasible particles."""
+
+    def move(self, s: _Swarm, draw: tuple[FloatArray, ...], ok: BoolArray | None) -> None:
+        """One move of every particle, with one element of :func:`_draws`."""
+
+
+def _choose_engine(opt: PSOOptions, rule: str, s: _Swarm, *, redraw: bool) -> _Engine:
+    """The engine ``opt.engine`` asks for; ``redraw``: infeasible particles are re-drawn at every move."""
+    n_draws = 2 + redraw + (rule == "random")
+    shape = (n_draws, s.x.shape[1], s.x.shape[2])
+    kernels = _engine_kernels(opt.engine)
+    if kernels is None:
+        return _NumpyEngine(opt, rule, s, shape)
+    return _CompiledEngine(opt, rule, s, shape, kernels, redraw)
+
+
+class _NumpyEngine:
+    """The updates as numpy array operations."""
+
+    def __init__(self, opt: PSOOptions, rule: str, s: _Swarm, shape: tuple[int, int, int]) -> None:
+        self.rule, self.draw_shape, self.random = rule, shape, rule == "random"
+        self.w, self.c1_max, self.c2_max = opt.w, opt.c1_max, opt.c2_max
+        self.clamp = math.isfinite(opt.v_clamp)  # an infinite clamp is none (and inf * 0 would give NaN)
+        self.vmax = opt.v_clamp * s.width3 if self.clamp else s.width3
+        self.neg_vmax = -self.vmax
+        self.flat = s.width3 <= 0  # a zero-width box dimension: every rule puts the particle on the bound
+        self.rows = np.arange(s.x.shape[0])
+
+    def prepare(self, block: FloatArray) -> tuple[FloatArray, ...]:
+        # the coefficient products of (3.1) once per chunk rather than twice per move
+        return block, self.c1_max * block[:, :, 0], self.c2_max * block[:, :, 1]
+
+    def update_bests(self, s: _Swarm, f: FloatArray, ok: BoolArray | None) -> None:
+        fit = f if ok is None else np.where(ok, f, np.inf)
+        np.copyto(s.pbest, s.x, where=(fit < s.pfit)[..., None])
+        s.pfit = np.fmin(s.pfit, fit)  # fmin ignores a NaN cost
+        k_best = s.pfit.argmin(axis=1)
+        cand = s.pfit[self.rows, k_best]
+        # A strictly better personal best replaces the group best; on a tie the old one stays (ties between
+        # different points do occur, e.g. where a tuning cost is flat). The particle holding the group best
+        # can only change its personal best by beating it, so the group best stays the personal best of
+        # particle g_idx and is read from there.
+        s.g_idx = np.where(cand < s.gfit, k_best, s.g_idx)
+        s.gfit = np.minimum(s.gfit, cand)
+
+    def move(self, s: _Swarm, draw: tuple[FloatArray, ...], ok: BoolArray | None) -> None:
+        r, c1r, c2r = draw
+        x, pbest = s.x, s.pbest
         # (3.1) with the clamp; new arrays rather than in-place updates, which numpy runs slower here
-        vel = vel * opt.w + c1r * (gbest[:, None] - x) + c2r * (pbest - x)
-        if clamp:
-            vel = np.minimum(np.maximum(vel, neg_vmax), vmax)
-        if not all_found:  # a swarm with no feasible particle yet waits for its re-drawn ones
-            vel[~np.isfinite(gfit)] = 0.0
-        x = _bounded(rule, x + vel, vel, lo3, hi3, width3, flat, r[:, k_redraw] if rule == "random" else None)
+        vel = s.vel * self.w + c1r * (pbest[self.rows, s.g_idx][:, None] - x) + c2r * (pbest - x)
+        if self.clamp:
+            vel = np.minimum(np.maximum(vel, self.neg_vmax), self.vmax)
+        if not s.all_found:  # a swarm with no feasible particle yet waits for its re-drawn ones
+            vel[~np.isfinite(s.gfit)] = 0.0
+        u = r[:, -1] if self.random else None
+        x = _bounded(self.rule, x + vel, vel, s.lo3, s.hi3, s.width3, self.flat, u)
         if ok is not None and not ok.all():  # infeasible particles are re-drawn (docs/theory.md §7.2 step 6)
             bad = ~ok
-            x[bad] = (lo3 + r[:, 2] * width3)[bad]
+            x[bad] = (s.lo3 + r[:, 2] * s.width3)[bad]
             vel[bad] = 0.0
-    if kernels is not None:
-        gbest = pbest[rows, g_idx]
-    success = np.isfinite(gfit)
-    x_out = np.where(success[:, None], gbest, fb_x)
-    f_out = np.where(success, gfit, fb_f)
-    if not success.all():
-        message += f"; no feasible point in {int((~success).sum())} of {n_swarms} swarm(s): fallback used"
-    if single:
-        return PSOResult(
-            x_out[0],
-            float(f_out[0]),
-            nit,
-            nit * n_p,
-            bool(success[0]),
-            bool(not success[0]),
-            message,
-            verdict.stable,
+        s.x, s.vel = x, vel
+
+
+class _CompiledEngine:
+    """The same updates in compiled loops, in place (:func:`_best_kernel`, :func:`_move_kernel`)."""
+
+    def __init__(
+        self,
+        opt: PSOOptions,
+        rule: str,
+        s: _Swarm,
+        shape: tuple[int, int, int],
+        kernels: _KernelPair,
+        redraw: bool,
+    ) -> None:
+        self.draw_shape = shape
+        self.best_kernel, self.move_kernel = kernels
+        self.ok_all = np.ones(s.x.shape[:2], dtype=bool)
+        self.lo, self.hi = np.ascontiguousarray(s.lo3[:, 0]), np.ascontiguousarray(s.hi3[:, 0])
+        self.coef = (opt.w, opt.c1_max, opt.c2_max, opt.v_clamp)
+        rule_code, k_redraw, clamp = BOUNDARIES.index(rule), shape[0] - 1, math.isfinite(opt.v_clamp)
+        # the kernel's flags for swarms still waiting for a feasible best, and for none waiting
+        self.flags = [(rule_code, k_redraw, redraw, clamp, found) for found in (False, True)]
+
+    def prepare(self, block: FloatArray) -> tuple[FloatArray, ...]:
+        return (block,)
+
+    def update_bests(self, s: _Swarm, f: FloatArray, ok: BoolArray | None) -> None:
+        ok_c = self.ok_all if ok is None else ok
+        self.best_kernel(np.ascontiguousarray(f), ok_c, s.x, s.pbest, s.pfit, s.g_idx, s.gfit)
+
+    def move(self, s: _Swarm, draw: tuple[FloatArray, ...], ok: BoolArray | None) -> None:
+        ok_c = self.ok_all if ok is None else ok
+        flags = self.flags[s.all_found]
+        self.move_kernel(
+            s.x, s.vel, s.pbest, s.g_idx, s.gfit, draw[0], ok_c, self.lo, self.hi, self.coef, flags
         )
-    return PSOResult(x_out, f_out, nit, nit * n_p, success, ~success, message, verdict.stable)
 
 
 def numba_available() -> bool:
