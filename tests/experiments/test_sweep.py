@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 from formationlab.cli import main
+from formationlab.cli.sweep import format_sweep
 from formationlab.experiments.sweep import (
     execute,
-    format_sweep,
     load_sweep,
     read_sweep,
     run_sweep,
@@ -259,7 +259,7 @@ def test_a_huge_sweep_is_refused_by_its_count_before_anything_is_expanded(
     def expanded(*args: object, **kwargs: object) -> None:
         raise AssertionError("the sweep was expanded before its size was checked")
 
-    monkeypatch.setattr("formationlab.experiments.sweep.sweep_spec", expanded)
+    monkeypatch.setattr("formationlab.experiments.sweepfile.sweep_spec", expanded)
     path = _spec_file(tmp_path, 'scenario = "fig5.1a"\nseeds = "0-99"\n' + _grid(5, 10))
     assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+from collections.abc import Mapping, Sequence
 from pathlib import Path as FsPath
 from typing import TYPE_CHECKING, Any
 
@@ -34,7 +36,7 @@ def _cmd_sweep(args: argparse.Namespace, out: Console, err: Console) -> int:
     from rich.progress import BarColumn, Progress, TextColumn
 
     from formationlab.experiments.rundir import check_folder
-    from formationlab.experiments.sweep import format_sweep, load_sweep, run_sweep
+    from formationlab.experiments.sweep import load_sweep, run_sweep
 
     spec = load_sweep(args.spec)
     out_dir: FsPath = args.out or FsPath("runs") / f"sweep-{args.spec.stem}"
@@ -99,7 +101,7 @@ def _show_sweep(run_dir: FsPath, out: Console, *, as_json: bool = False) -> bool
     """
     if not (run_dir / "sweep.json").is_file():
         return False
-    from formationlab.experiments.sweep import format_sweep, read_sweep
+    from formationlab.experiments.sweep import read_sweep
 
     with _user_input():  # a tampered sweep.json or row: one line naming the file
         record, rows = read_sweep(run_dir)
@@ -109,3 +111,86 @@ def _show_sweep(run_dir: FsPath, out: Console, *, as_json: bool = False) -> bool
     for line in format_sweep(record, rows, width=min(out.width, 120)):
         out.print(line, markup=False, highlight=False, overflow="ignore", crop=False)
     return True
+
+
+#: (column, header) shown by ``formationlab show SWEEP_DIR`` for each controller, most useful first.
+SHOWN = {
+    "leader-follower": (
+        ("settle_time", "settle s"),
+        ("iae", "IAE"),
+        ("final_max_error", "final m"),
+        ("max_error_after_settle", "max err m"),
+        ("zero_dynamics_violations", "(2.18)"),
+        ("tuning_fallbacks", "fallback"),
+    ),
+    "swarm": (
+        ("establishment_time", "estab s"),
+        ("lower_bound_time", "bound s"),
+        ("mean_error_last_30s", "err30 m"),
+        ("min_separation", "min sep"),
+        ("overlaps", "overlap"),
+        ("deadlocks", "deadlock"),
+    ),
+}
+
+
+def _fmt(v: Any) -> str:
+    if v is None or v == "":
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.4g}" if math.isfinite(v) else str(v)
+    return str(v)
+
+
+def format_sweep(record: Mapping[str, Any], rows: Sequence[Mapping[str, Any]], width: int = 80) -> list[str]:
+    """The rows as text lines no wider than ``width``: one block per case, its runs, then medians."""
+    import numpy as np
+
+    from formationlab.experiments.sweepdir import TABLE_CSV
+
+    varied = list(record.get("varied", []))
+    total = len(record.get("runs", []))
+    spec = record.get("spec", {})
+    lines = [f"sweep of {spec.get('scenario', '?')}: {len(rows)}/{total} runs finished"[:width]]
+    kind = "swarm" if any("establishment_time" in r for r in rows) else "leader-follower"
+    shown = [(c, h) for c, h in SHOWN[kind] if any(c in r for r in rows)]
+    cols = [("seed", "seed"), *shown, ("claims", "claims")]
+
+    def cell(r: Mapping[str, Any], c: str) -> str:
+        if c == "claims":
+            return f"{r.get('claims_passed', 0)}/{r.get('claims_total', 0)}"
+        return _fmt(r.get(c))
+
+    groups: dict[str, list[Mapping[str, Any]]] = {}
+    for r in rows:
+        label = ", ".join(f"{f}={_fmt(r.get(f))}" for f in varied) or "as given"
+        groups.setdefault(label, []).append(r)
+    cells = {lab: [[cell(r, c) for c, _ in cols] for r in g] for lab, g in groups.items()}
+    medians: dict[str, list[str]] = {}
+    for lab, g in groups.items():
+        med = ["median"]
+        for c, _ in shown:
+            vals = [
+                float(r[c]) for r in g if isinstance(r.get(c), int | float) and math.isfinite(float(r[c]))
+            ]
+            med.append(_fmt(float(np.median(vals))) if vals else "-")
+        passed = sum(int(r.get("claims_passed", 0)) for r in g)
+        med.append(f"{passed}/{sum(int(r.get('claims_total', 0)) for r in g)}")
+        medians[lab] = med
+    every = [row for rows_ in cells.values() for row in rows_] + list(medians.values())
+    widths = [max([len(h), *(len(r[i]) for r in every)]) for i, (_, h) in enumerate(cols)]
+    keep = list(range(len(cols)))  # drop metrics from the right until the line fits; seed, claims stay
+    while len(keep) > 2 and sum(widths[i] for i in keep) + 2 * (len(keep) - 1) > width:
+        keep.pop(-2)
+    if len(keep) < len(cols):
+        lines.append(f"({len(cols) - len(keep)} more column(s) in {TABLE_CSV})"[:width])
+
+    def line(values: Sequence[str]) -> str:
+        return "  ".join(values[i].rjust(widths[i]) for i in keep)[:width]
+
+    for lab, block in cells.items():
+        lines += ["", lab[:width], line([h for _, h in cols]), line(["-" * w for w in widths])]
+        lines += [line(r) for r in block]
+        if len(block) > 1:
+            lines.append(line(medians[lab]))
+    return lines
