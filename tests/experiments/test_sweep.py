@@ -168,7 +168,10 @@ def test_a_sweep_folder_refuses_another_spec_unless_force(tmp_path: Path) -> Non
     again = run_sweep(spec, tmp_path / "sw")
     assert (again.ran, again.skipped) == (0, 2)
     other = sweep_spec("fig5.1a", [{}], [0, 2], base={"t_final": 1})
-    with pytest.raises(ScenarioError, match=r"holds another sweep.*--force"):
+    with pytest.raises(
+        ScenarioError,
+        match=r"out_dir = .*: holds another sweep.*give force=True to start it over, or another out_dir",
+    ):
         run_sweep(other, tmp_path / "sw")
     forced = run_sweep(other, tmp_path / "sw", force=True)
     assert (forced.ran, forced.skipped) == (2, 0)

@@ -58,13 +58,13 @@ def test_window_selects_its_samples_and_bad_settings_name_the_flag():
     assert np.all(np.diff(plan.indices) > 0)
     assert parse_window(":5") == (None, 5.0)
     for text in ("5", "a:3", "9:2", "nan:3"):
-        with pytest.raises(ValueError, match="--window"):
+        with pytest.raises(ValueError, match=r"^window = "):
             parse_window(text)
-    with pytest.raises(ValueError, match="--window = 20:40"):
+    with pytest.raises(ValueError, match=r"^window = 20:40"):
         plan_frames(t, window=(20.0, 40.0))
-    with pytest.raises(ValueError, match="--fps"):
+    with pytest.raises(ValueError, match=r"^fps = "):
         plan_frames(t, fps=0.0)
-    with pytest.raises(ValueError, match="--speed"):
+    with pytest.raises(ValueError, match=r"^speed = "):
         plan_frames(t, speed=-1.0)
 
 

@@ -139,5 +139,5 @@ def test_parse_zoom(text, expected):
 
 @pytest.mark.parametrize("text", ["0", "-1", "inf", "a", "1:2", "2:1,0:1", "0:1,0:1,0:1"])
 def test_parse_zoom_rejects(text):
-    with pytest.raises(ValueError, match="--zoom"):
+    with pytest.raises(ValueError, match=r"^zoom = "):
         parse_zoom(text)

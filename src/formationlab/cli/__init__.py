@@ -27,6 +27,7 @@ from formationlab.cli._common import (
     _table,
     _tables,
     _user_input,
+    flagged,
 )
 from formationlab.cli.compare import _add_compare
 from formationlab.cli.robots import _add_drive, _add_robots
@@ -288,7 +289,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as exc:
         if not isinstance(exc, _scenario_error()):  # any other ValueError is a bug: its traceback
             raise
-        print(f"formationlab: error: {exc}", file=sys.stderr)
+        print(f"formationlab: error: {flagged(exc)}", file=sys.stderr)
         return 2
     except OSError as exc:  # a folder that cannot be created, a file that cannot be read or written
         print(f"formationlab: error: {exc}", file=sys.stderr)

@@ -25,13 +25,59 @@ class InputError(Exception):
     """Bad input from the user: printed as one line, exit code 2."""
 
 
+#: The flag that sets each library parameter a library error names (formationlab._errors.Param).
+FLAGS = {
+    "executor": "--executor",
+    "scheduler": "--scheduler",
+    "out_dir": "--out",
+    "out": "--out",
+    "path": "--out",
+    "force": "--force",
+    "t_final": "--t-final",
+    "fmt": "--format",
+    "format": "--format",
+    "follow": "--follow",
+    "zoom": "--zoom",
+    "window": "--window",
+    "dpi": "--dpi",
+    "fps": "--fps",
+    "speed": "--speed",
+    "stale": "--stale",
+    "link.names": "--robots",
+    "initial": "--initial",
+}
+
+
+def flagged(exc: BaseException) -> str:
+    """``exc``'s message as the command line says it: each parameter it names as the flag that sets it.
+
+    ``out_dir`` reads ``--out``, ``executor="dask"`` reads ``--executor dask`` and ``force=True`` reads
+    ``--force``; any other error's message is unchanged.
+    """
+    from formationlab._errors import Param, message_parts
+
+    parts = message_parts(exc)
+    if parts is None:
+        return str(exc)
+    out = []
+    for part in parts:
+        flag = FLAGS.get(part.name) if isinstance(part, Param) else None
+        if not isinstance(part, Param) or flag is None:
+            out.append(str(part))
+        elif part.value is None or part.value is True:
+            out.append(flag)
+        else:
+            out.append(f"{flag} {part.value}")
+    return "".join(out)
+
+
 @contextmanager
 def _user_input() -> Iterator[None]:
     """The library's ValueError about what the user gave (a flag, a file) becomes an InputError."""
     try:
         yield
     except ValueError as exc:
-        raise InputError(str(exc)) from None
+        raise InputError(flagged(exc)) from None
 
 
 @contextmanager
@@ -42,7 +88,7 @@ def _named_input() -> Iterator[None]:
     try:
         yield
     except ScenarioError as exc:
-        raise InputError(str(exc)) from None
+        raise InputError(flagged(exc)) from None
 
 
 def _folder(text: str) -> FsPath:
@@ -79,7 +125,7 @@ def _arg(parse: Any) -> Any:
         try:
             return parse(text)
         except ValueError as exc:
-            raise argparse.ArgumentTypeError(str(exc)) from None
+            raise argparse.ArgumentTypeError(flagged(exc)) from None
 
     return wrapped
 

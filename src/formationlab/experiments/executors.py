@@ -14,6 +14,7 @@ from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from formationlab._errors import Param, naming
 from formationlab.experiments.runner import run_scenario
 from formationlab.results.trajectory import Trajectory
 from formationlab.scenarios import AnyScenario, ScenarioError, load_scenario, parse_scenario
@@ -92,8 +93,10 @@ def _dask(
     try:
         dist: Any = importlib.import_module("distributed")
     except ImportError:
-        raise ScenarioError(
-            "--executor dask: needs dask.distributed: pip install 'formationlab[dask]'"
+        raise naming(
+            ScenarioError,
+            Param("executor", "dask"),
+            ": needs dask.distributed: pip install 'formationlab[dask]'",
         ) from None
     import logging
 
@@ -114,8 +117,8 @@ def _dask(
         try:
             client = dist.Client(scheduler, timeout="10s")
         except (OSError, TimeoutError, ValueError) as exc:
-            raise ScenarioError(
-                f"--scheduler = {scheduler}: cannot reach the Dask scheduler ({exc})"
+            raise naming(
+                ScenarioError, Param("scheduler"), f" = {scheduler}: cannot reach the Dask scheduler ({exc})"
             ) from None
     try:
         futures = {
@@ -137,5 +140,7 @@ def execute(
     if executor == "dask":
         return _dask(tasks, jobs, scheduler)
     if scheduler is not None:
-        raise ScenarioError(f"--scheduler = {scheduler}: only with --executor dask")
+        raise naming(
+            ScenarioError, Param("scheduler"), f" = {scheduler}: only with ", Param("executor", "dask")
+        )
     return _local(tasks, jobs)

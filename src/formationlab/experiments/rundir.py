@@ -16,6 +16,7 @@ import tempfile
 from pathlib import Path as FsPath
 from typing import Any
 
+from formationlab._errors import Param, naming
 from formationlab.core.budget import check_run_size
 from formationlab.experiments.provenance import overrides_label
 from formationlab.results.io import RESULT_FILE, SUMMARY_FILE, read_summary, save_result
@@ -34,28 +35,33 @@ __all__ = [
 
 
 def check_duration(scenario: AnyScenario, t_final: float) -> None:
-    """ValueError (naming ``--t-final``) unless a run of ``t_final`` seconds is possible for the scenario."""
+    """ScenarioError (naming ``t_final``) unless a run of ``t_final`` seconds is possible for the scenario."""
     if t_final < scenario.dt:
-        raise ScenarioError(f"--t-final = {t_final:g}: must be >= the scenario's dt = {scenario.dt:g}")
+        raise naming(
+            ScenarioError, Param("t_final"), f" = {t_final:g}: must be >= the scenario's dt = {scenario.dt:g}"
+        )
     robots = scenario.n_vehicles if isinstance(scenario, SwarmScenario) else scenario.formation.n_robots
     try:
         check_run_size(robots, t_final, scenario.dt)
     except ValueError as exc:
-        raise ScenarioError(f"--t-final = {t_final:g}: {exc}") from None
+        raise naming(ScenarioError, Param("t_final"), f" = {t_final:g}: {exc}") from None
 
 
-def check_folder(out_dir: FsPath, flag: str = "--out") -> None:
+def check_folder(out_dir: FsPath) -> None:
     """ScenarioError when ``out_dir`` is empty, or it or a folder above it exists and is not a folder."""
+    name = Param("out_dir")
     if not str(out_dir) or str(out_dir) == ".":
-        raise ScenarioError(f"{flag} = {str(out_dir)!r}: expected a folder name (not empty, not '.')")
+        raise naming(ScenarioError, name, f" = {str(out_dir)!r}: expected a folder name (not empty, not '.')")
     if len(FsPath(out_dir).name) > 200:
-        raise ScenarioError(f"{flag} = {str(out_dir)[:40]}...: the folder name is longer than 200 characters")
+        raise naming(
+            ScenarioError, name, f" = {str(out_dir)[:40]}...: the folder name is longer than 200 characters"
+        )
     for folder in (out_dir, *out_dir.parents):
         if folder.exists() and not folder.is_dir():
-            raise ScenarioError(f"{flag} = {out_dir}: {folder} exists and is not a folder")
+            raise naming(ScenarioError, name, f" = {out_dir}: {folder} exists and is not a folder")
 
 
-def check_reuse(out_dir: FsPath, key: str, *, force: bool, flag: str = "--out") -> None:
+def check_reuse(out_dir: FsPath, key: str, *, force: bool) -> None:
     """ScenarioError unless ``out_dir`` may receive the run with this key.
 
     A new or empty folder, or one holding the same run (same ``provenance.run_key``), may; one holding
@@ -65,18 +71,24 @@ def check_reuse(out_dir: FsPath, key: str, *, force: bool, flag: str = "--out") 
     if not out_dir.is_dir() or not any(out_dir.iterdir()):
         return
     if not (out_dir / SUMMARY_FILE).is_file() or not (out_dir / RESULT_FILE).is_file():
-        raise ScenarioError(
-            f"{flag} = {out_dir}: exists and is not a run folder (no {SUMMARY_FILE} and {RESULT_FILE}); "
-            "a run replaces its folder whole: give a new or empty folder"
+        raise naming(
+            ScenarioError,
+            Param("out_dir"),
+            f" = {out_dir}: exists and is not a run folder (no {SUMMARY_FILE} and {RESULT_FILE}); "
+            "a run replaces its folder whole: give a new or empty folder",
         )
     try:
         held = read_summary(out_dir).get("provenance", {}).get("run_key")
     except (ValueError, AttributeError):
         held = None
     if held != key and not force:
-        raise ScenarioError(
-            f"{flag} = {out_dir}: holds another run (run key {held or 'unknown'}, this one {key}); "
-            "give --force to replace it, or another --out"
+        raise naming(
+            ScenarioError,
+            Param("out_dir"),
+            f" = {out_dir}: holds another run (run key {held or 'unknown'}, this one {key}); give ",
+            Param("force", True),
+            " to replace it, or another ",
+            Param("out_dir"),
         )
 
 

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path as FsPath
 from typing import Any
 
+from formationlab._errors import Param, naming
 from formationlab.experiments.executors import RunTask
 from formationlab.experiments.provenance import canonical
 from formationlab.experiments.sweepspec import RUNS
@@ -79,16 +80,25 @@ def _prepare(out_dir: FsPath, record: dict[str, Any], spec_text: str | None, for
             held = None
         if held != record["fingerprint"]:
             if not force:
-                raise ScenarioError(
-                    f"--out = {out_dir}: holds another sweep (fingerprint {held}, this one "
-                    f"{record['fingerprint']}); give --force to start it over, or another --out"
+                raise naming(
+                    ScenarioError,
+                    Param("out_dir"),
+                    f" = {out_dir}: holds another sweep (fingerprint {held}, this one "
+                    f"{record['fingerprint']}); give ",
+                    Param("force", True),
+                    " to start it over, or another ",
+                    Param("out_dir"),
                 )
             for name in (ROWS, RUNS):
                 shutil.rmtree(out_dir / name, ignore_errors=True)
             for name in (TABLE_CSV, TABLE_PARQUET, SPEC_FILE, "sweep.toml"):
                 (out_dir / name).unlink(missing_ok=True)
     elif out_dir.is_dir() and any(out_dir.iterdir()):
-        raise ScenarioError(f"--out = {out_dir}: exists and is not a sweep folder (no {SPEC_FILE})")
+        raise naming(
+            ScenarioError,
+            Param("out_dir"),
+            f" = {out_dir}: exists and is not a sweep folder (no {SPEC_FILE})",
+        )
     (out_dir / ROWS).mkdir(parents=True, exist_ok=True)
     if not path.is_file():
         write_json(path, record)

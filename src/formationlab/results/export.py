@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from formationlab._errors import Param, naming
 from formationlab.results.io import RESULT_FILE, atomic_write, load_result
 from formationlab.results.trajectory import Trajectory
 
@@ -89,10 +90,10 @@ def export_run(run_dir: FsPath | str, fmt: str, out: FsPath | str | None = None)
     run, a wrong file name, a missing package) is a ValueError with one line.
     """
     if fmt not in EXPORT_FORMATS:
-        raise ValueError(f"--format = {fmt!r}: allowed {', '.join(EXPORT_FORMATS)}")
+        raise naming(ValueError, Param("fmt"), f" = {fmt!r}: allowed {', '.join(EXPORT_FORMATS)}")
     path = FsPath(out) if out is not None else FsPath(run_dir) / f"result.{fmt}"
     if path.suffix.lower() != f".{fmt}" or path.is_dir():
-        raise ValueError(f"--out = {path}: expected a .{fmt} file name")
+        raise naming(ValueError, Param("out"), f" = {path}: expected a .{fmt} file name")
     try:
         result = load_result(run_dir)
     except FileNotFoundError as exc:

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from formationlab._errors import Param, naming
 from formationlab._typing import FloatArray
 from formationlab.control.protocol import STATE_CHANNELS
 from formationlab.control.safety.guard import start_conflicts
@@ -195,19 +196,25 @@ def drive(
         Called with ``(k, n_steps)`` after each cycle (progress).
     """
     if stale <= 0 or not math.isfinite(stale):
-        raise ValueError(f"--stale = {stale}: must be a positive number of seconds")
+        raise naming(ValueError, Param("stale"), f" = {stale}: must be a positive number of seconds")
     horizon = scenario.t_final if duration is None else float(duration)
     sim = Simulation(scenario, seed, t_final=horizon)
     n = sim.start.shape[0]
     if len(link.names) != n:
-        raise ValueError(
-            f"--robots: {len(link.names)} robot(s) given, scenario {scenario.name!r} has {n} vehicles"
+        raise naming(
+            ValueError,
+            Param("link.names"),
+            f": {len(link.names)} robot(s) given, scenario {scenario.name!r} has {n} vehicles",
         )
     if poses is not None and len(poses.names) != n:
         raise ValueError(f"pose source: {len(poses.names)} robot(s), scenario {scenario.name!r} has {n}")
     placement = sim.start if initial is None else np.asarray(initial, dtype=float)
     if placement.shape != (n, 3) or not np.isfinite(placement).all():
-        raise ValueError(f"--initial: expected {n} finite poses (x, y, theta), got shape {placement.shape}")
+        raise naming(
+            ValueError,
+            Param("initial"),
+            f": expected {n} finite poses (x, y, theta), got shape {placement.shape}",
+        )
     dt, n_steps = sim.dt, sim.n_steps
     rec = sim.recorder
     timing = {
@@ -238,9 +245,11 @@ def drive(
                 start = frames(first)
                 conflicts = start_conflicts(start, scenario.vehicle_footprints, scenario.obstacles, None)
                 if conflicts:
-                    raise ValueError(
+                    raise naming(
+                        ValueError,
                         f"the measured start overlaps: {'; '.join(conflicts[:3])}; place the robots apart,"
-                        " clear of the obstacles, or correct --initial"
+                        " clear of the obstacles, or correct ",
+                        Param("initial"),
                     )
                 rec.poses[0] = start
                 sim.controller.reset(start)

@@ -24,6 +24,7 @@ from matplotlib.collections import PolyCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Polygon
 
+from formationlab._errors import Param, naming
 from formationlab._typing import FloatArray
 from formationlab.results.io import atomic_write, load_result
 from formationlab.results.trajectory import Trajectory
@@ -99,15 +100,17 @@ class AnimationInfo:
 def require_extra(fmt: str) -> None:
     """ValueError (one line naming ``formationlab[viz]``) when ``fmt`` needs a package that is missing."""
     if fmt not in FORMATS:
-        raise ValueError(f"--format = {fmt!r}: allowed {', '.join(FORMATS)}")
+        raise naming(ValueError, Param("fmt"), f" = {fmt!r}: allowed {', '.join(FORMATS)}")
     needed = {"gif": ("PIL",), "mp4": ("imageio", "imageio_ffmpeg"), "html": ()}[fmt]
     for module in needed:
         try:
             importlib.import_module(module)
         except ImportError:
             dist = {"PIL": "pillow"}.get(module, module.replace("_", "-"))
-            raise ValueError(
-                f"--format {fmt} needs the Python package {dist!r}: pip install 'formationlab[viz]'"
+            raise naming(
+                ValueError,
+                Param("fmt", fmt),
+                f" needs the Python package {dist!r}: pip install 'formationlab[viz]'",
             ) from None
 
 
@@ -165,7 +168,7 @@ def render_frames(
         raise ValueError(f"layers: {', '.join(sorted(unknown))}: allowed {', '.join(LAYERS)}")
     n = result.n_robots
     if follow is not None and not 0 <= follow < n:
-        raise ValueError(f"--follow = {follow}: this run has robots 0..{n - 1}")
+        raise naming(ValueError, Param("follow"), f" = {follow}: this run has robots 0..{n - 1}")
     idx = plan.indices
     first, last = int(idx[0]), int(idx[-1])
     x0, x1, y0, y1 = _extent(result, first, last)
@@ -327,7 +330,9 @@ def write_animation(
     fmt = fmt or out.suffix.lower().lstrip(".")
     require_extra(fmt)
     if out.suffix.lower() != f".{fmt}":
-        raise ValueError(f"--out = {out}: expected a .{fmt} file name for --format {fmt}")
+        raise naming(
+            ValueError, Param("path"), f" = {out}: expected a .{fmt} file name for ", Param("fmt", fmt)
+        )
     if fmt == "html":
         from formationlab.viz.viewer import write_viewer
 
@@ -388,7 +393,9 @@ def animate_run(
     require_extra(fmt)
     path = FsPath(out) if out is not None else FsPath(run_dir) / f"animation.{fmt}"
     if path.suffix.lower() != f".{fmt}" or path.is_dir():
-        raise ValueError(f"--out = {path}: expected a .{fmt} file name for --format {fmt}")
+        raise naming(
+            ValueError, Param("out"), f" = {path}: expected a .{fmt} file name for ", Param("format", fmt)
+        )
     span = parse_window(window) if window is not None else (None, None)
     try:
         result = load_result(run_dir)

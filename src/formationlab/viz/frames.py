@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from formationlab._errors import Param, naming
 from formationlab._typing import FloatArray, IntArray
 from formationlab.results.trajectory import Trajectory
 from formationlab.viz.palette import colors_hex, robot_colors, run_colors
@@ -71,7 +72,9 @@ def parse_window(text: str) -> tuple[float | None, float | None]:
     """``"T0:T1"`` (either side may be empty) as ``(t0, t1)``; ValueError naming ``--window``."""
     parts = text.split(":")
     if len(parts) != 2:
-        raise ValueError(f"--window = {text!r}: expected T0:T1 in seconds, e.g. 10:40, 10: or :40")
+        raise naming(
+            ValueError, Param("window"), f" = {text!r}: expected T0:T1 in seconds, e.g. 10:40, 10: or :40"
+        )
     out: list[float | None] = []
     for part in parts:
         if not part.strip():
@@ -80,12 +83,16 @@ def parse_window(text: str) -> tuple[float | None, float | None]:
         try:
             value = float(part)
         except ValueError:
-            raise ValueError(f"--window = {text!r}: {part!r} is not a number of seconds") from None
+            raise naming(
+                ValueError, Param("window"), f" = {text!r}: {part!r} is not a number of seconds"
+            ) from None
         if not math.isfinite(value):
-            raise ValueError(f"--window = {text!r}: {part!r} is not a finite number of seconds")
+            raise naming(
+                ValueError, Param("window"), f" = {text!r}: {part!r} is not a finite number of seconds"
+            )
         out.append(value)
     if out[0] is not None and out[1] is not None and out[0] >= out[1]:
-        raise ValueError(f"--window = {text!r}: T0 must be less than T1")
+        raise naming(ValueError, Param("window"), f" = {text!r}: T0 must be less than T1")
     return out[0], out[1]
 
 
@@ -106,21 +113,23 @@ def plan_frames(
     """
     t = np.asarray(t, dtype=float)
     if not (math.isfinite(fps) and fps > 0):
-        raise ValueError(f"--fps = {fps:g}: expected a number > 0")
+        raise naming(ValueError, Param("fps"), f" = {fps:g}: expected a number > 0")
     if speed is not None and not (math.isfinite(speed) and speed > 0):
-        raise ValueError(f"--speed = {speed:g}: expected a number > 0")
+        raise naming(ValueError, Param("speed"), f" = {speed:g}: expected a number > 0")
     if max_frames < 2:
         raise ValueError(f"max_frames = {max_frames}: expected at least 2")
     lo = float(t[0]) if window[0] is None else window[0]
     hi = float(t[-1]) if window[1] is None else window[1]
     if lo < t[0] - 1e-9 or hi > t[-1] + 1e-9 or lo >= hi:
-        raise ValueError(
-            f"--window = {_w(window)}: must lie inside the run's {t[0]:g}..{t[-1]:g} s with T0 < T1"
+        raise naming(
+            ValueError,
+            Param("window"),
+            f" = {_w(window)}: must lie inside the run's {t[0]:g}..{t[-1]:g} s with T0 < T1",
         )
     first = int(np.searchsorted(t, lo - 1e-9))
     last = int(np.searchsorted(t, hi + 1e-9)) - 1
     if last <= first:
-        raise ValueError(f"--window = {_w(window)}: holds fewer than two samples of the run")
+        raise naming(ValueError, Param("window"), f" = {_w(window)}: holds fewer than two samples of the run")
     span = float(t[last] - t[first])
     if speed is None:
         speed = max(MIN_DEFAULT_SPEED, span / DEFAULT_PLAYBACK)

@@ -21,6 +21,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Patch, Polygon, Rectangle
 
+from formationlab._errors import Param, naming
 from formationlab.results.io import atomic_write
 from formationlab.results.trajectory import Trajectory
 from formationlab.viz.palette import Color, robot_colors, run_colors
@@ -68,8 +69,10 @@ def parse_zoom(text: str) -> Zoom:
             return (box[0], box[1], box[2], box[3])
     except ValueError:
         pass
-    raise ValueError(
-        f"--zoom = {text!r}: expected a factor > 0 (e.g. 2) or X0:X1,Y0:Y1 in metres (e.g. -20:20,-5:5)"
+    raise naming(
+        ValueError,
+        Param("zoom"),
+        f" = {text!r}: expected a factor > 0 (e.g. 2) or X0:X1,Y0:Y1 in metres (e.g. -20:20,-5:5)",
     )
 
 
@@ -79,8 +82,10 @@ def _span(t: np.ndarray[Any, Any], window: Window) -> slice:
     hi = float(t[-1]) if window[1] is None else float(window[1])
     first, last = int(np.searchsorted(t, lo - 1e-9)), int(np.searchsorted(t, hi + 1e-9))
     if last - first < 2 or lo >= hi:
-        raise ValueError(
-            f"--window = {lo:g}:{hi:g}: holds fewer than two samples of the run's {t[0]:g}..{t[-1]:g} s"
+        raise naming(
+            ValueError,
+            Param("window"),
+            f" = {lo:g}:{hi:g}: holds fewer than two samples of the run's {t[0]:g}..{t[-1]:g} s",
         )
     return slice(first, last)
 
@@ -543,9 +548,9 @@ def save_plots(
         For a format, dpi or window that cannot be drawn.
     """
     if fmt not in FORMATS:
-        raise ValueError(f"--format = {fmt!r}: allowed: {', '.join(FORMATS)}")
+        raise naming(ValueError, Param("fmt"), f" = {fmt!r}: allowed: {', '.join(FORMATS)}")
     if not 10 <= dpi <= 1200:
-        raise ValueError(f"--dpi = {dpi}: expected 10..1200")
+        raise naming(ValueError, Param("dpi"), f" = {dpi}: expected 10..1200")
     _span(result.t, window)  # a window outside the run fails before anything is drawn
     out = FsPath(out_dir)
     extra = _legend_width(result.n_robots)

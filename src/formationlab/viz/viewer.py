@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from formationlab._errors import Param, naming
 from formationlab.results.io import atomic_write
 from formationlab.results.trajectory import Trajectory
 from formationlab.viz.frames import (
@@ -66,7 +67,7 @@ def viewer_payload(result: Trajectory, plan: FramePlan, *, follow: int | None = 
     idx = np.asarray(plan.indices, dtype=np.int64)
     n = result.n_robots
     if follow is not None and not 0 <= follow < n:
-        raise ValueError(f"--follow = {follow}: this run has robots 0..{n - 1}")
+        raise naming(ValueError, Param("follow"), f" = {follow}: this run has robots 0..{n - 1}")
     poses = result.poses[idx]
     steps = result.commands.shape[0]
     cmd = result.commands[np.clip(idx, 0, max(steps - 1, 0))] if steps else np.zeros((idx.size, n, 2))
