@@ -199,6 +199,40 @@ def drive(
         raise naming(ValueError, Param("stale"), f" = {stale}: must be a positive number of seconds")
     horizon = scenario.t_final if duration is None else float(duration)
     sim = Simulation(scenario, seed, t_final=horizon)
+    placement = _placement(sim, scenario, link, poses, initial)
+    run = _LiveRun(sim, link, link if poses is None else poses, stale, clock, reason=f"drove {horizon:g} s")
+    opened: list[PoseSource] = []
+    try:
+        with _signals_raise():
+            try:
+                for src in (link, poses):
+                    if src is not None:
+                        src.open(connect_timeout)
+                        opened.append(src)
+                bounds = command_bounds(scenario, link.limits())
+                first = _wait_first(run.source, connect_timeout, clock)
+                frames = run.place(first, None if poses is not None else placement, scenario)
+                run.loop(frames, bounds, stop, on_cycle)
+            except Interrupted as exc:
+                run.status, run.reason = "interrupted", f"stopped by {exc}"
+            finally:
+                _stop_all(link)
+    finally:
+        for src in reversed(opened):
+            src.close()
+        if link not in opened:
+            link.close()
+    live = run.summary()
+    return DriveResult(_truncated(sim, run.k_done, run.timing, live), run.status, run.reason, live)
+
+
+def _placement(
+    sim: Simulation, scenario: AnyScenario, link: Link, poses: PoseSource | None, initial: ArrayLike | None
+) -> FloatArray:
+    """Where the robots' odometry origins lie: ``initial``, or the run's start poses.
+
+    Checked against the number of robots of the link, of the pose source and of the scenario.
+    """
     n = sim.start.shape[0]
     if len(link.names) != n:
         raise naming(
@@ -215,136 +249,173 @@ def drive(
             Param("initial"),
             f": expected {n} finite poses (x, y, theta), got shape {placement.shape}",
         )
-    dt, n_steps = sim.dt, sim.n_steps
-    rec = sim.recorder
-    timing = {
-        "cycle_lateness": np.zeros(n_steps),
-        "cycle_period": np.zeros(n_steps),
-        "cycle_compute": np.zeros(n_steps),
-        "cycle_skipped": np.zeros(n_steps, dtype=bool),
-        "pose_age": np.zeros((n_steps, n)),
-    }
-    status, reason = "done", f"drove {horizon:g} s"
-    stale_age: float | None = None  # how old the stale pose was when the loop stopped the robots
-    k_done = 0  # rows of poses recorded
-    clipped = late = skipped = 0
-    source: PoseSource = link if poses is None else poses
-    wall0 = time.time()
-    opened: list[PoseSource] = []
-    try:
-        with _signals_raise():
-            try:
-                link.open(connect_timeout)
-                opened.append(link)
-                if poses is not None:
-                    poses.open(connect_timeout)
-                    opened.append(poses)
-                bounds = command_bounds(scenario, link.limits())
-                first = _wait_first(source, connect_timeout, clock)
-                frames = _Frames(first, None if poses is not None else placement)
-                start = frames(first)
-                conflicts = start_conflicts(start, scenario.vehicle_footprints, scenario.obstacles, None)
-                if conflicts:
-                    raise naming(
-                        ValueError,
-                        f"the measured start overlaps: {'; '.join(conflicts[:3])}; place the robots apart,"
-                        " clear of the obstacles, or correct ",
-                        Param("initial"),
-                    )
-                rec.poses[0] = start
-                sim.controller.reset(start)
-                sim.k = 0
-                t0 = clock()
-                wall0 = time.time()
-                prev_start = t0
-                k = 0
-                samples: list[PoseSample | None] = list(first)
-                while k <= n_steps:
-                    deadline = t0 + k * dt
-                    now = clock()
-                    if deadline > now:
-                        time.sleep(deadline - now)
-                    begin = clock()
-                    if stop is not None and stop.is_set():
-                        raise Interrupted(signal.SIGINT)
-                    samples = source.latest()
-                    ages = np.array(
-                        [math.inf if s is None else max(0.0, begin - s.received) for s in samples]
-                    )
-                    if not (ages <= stale).all():
-                        i = int(np.argmax(ages))
-                        what = "never reported" if not math.isfinite(ages[i]) else f"is {ages[i]:.2f} s old"
-                        stale_age = float(ages[i])
-                        status, reason = (
-                            "stale",
-                            f"pose of robot {i} ({source.names[i]}) {what} at t = {k * dt:.2f} s"
-                            f" (--stale {stale:g} s)",
-                        )
-                        break
-                    now_poses = frames([s for s in samples if s is not None])
-                    t = k * dt
-                    cmd, record = sim.controller.step(t, now_poses)
-                    if k == n_steps:  # the last sample: its state only
-                        rec.poses[k] = now_poses
-                        rec.final(record)
-                        k_done = k + 1
-                        sim.k = k + 1
-                        break
-                    sent = np.empty_like(cmd)
-                    sent[:, 0] = np.clip(cmd[:, 0], bounds[:, 0], bounds[:, 1])
-                    sent[:, 1] = np.clip(cmd[:, 1], -bounds[:, 2], bounds[:, 2])
-                    clipped += int((sent != cmd).any(axis=1).sum())
-                    link.send(sent)
-                    done = clock()
-                    rec.poses[k] = now_poses
-                    rec.step(k, sent, record)
-                    timing["cycle_lateness"][k] = begin - deadline
-                    timing["cycle_period"][k] = begin - prev_start
-                    timing["cycle_compute"][k] = done - begin
-                    timing["pose_age"][k] = ages
-                    late += int(begin - deadline > 0.5e-3 + 0.1 * dt)
-                    prev_start = begin
-                    k_done = k + 1
-                    sim.k = k + 1
-                    if on_cycle is not None:
-                        on_cycle(k, n_steps)
-                    nxt = k + 1
-                    behind = int((clock() - t0) // dt)
-                    while nxt < behind and nxt < n_steps:  # a whole period behind: skip, never queue
-                        rec.poses[nxt] = now_poses
-                        rec.step(nxt, sent, record)
-                        timing["cycle_skipped"][nxt] = True
-                        timing["pose_age"][nxt] = ages + (nxt - k) * dt
-                        skipped += 1
-                        nxt += 1
-                        k_done = nxt
-                        sim.k = nxt
-                    k = nxt
-            except Interrupted as exc:
-                status, reason = "interrupted", f"stopped by {exc}"
-            finally:
-                _stop_all(link)
-    finally:
-        for src in reversed(opened):
-            src.close()
-        if link not in opened:
-            link.close()
-    live = {
-        "status": status,
-        "reason": reason,
-        "stale_age_s": stale_age,
-        "cycles": int(k_done) - skipped,  # cycles that ran (the record has cycles + skipped samples)
-        "late_cycles": late,
-        "skipped_cycles": skipped,
-        "clipped_commands": clipped,
-        "period_ms": _percentiles(timing["cycle_period"][1 : max(1, k_done - 1)]),
-        "lateness_ms": _percentiles(timing["cycle_lateness"][: max(0, k_done - 1)]),
-        "compute_ms": _percentiles(timing["cycle_compute"][: max(0, k_done - 1)]),
-        "pose_age_ms": _percentiles(timing["pose_age"][: max(0, k_done - 1)].ravel()),
-        "link": link.stats(),
-        "wall_start": wall0,
-    }
-    return DriveResult(_truncated(sim, k_done, timing, live), status, reason, live)
+    return placement
+
+
+class _LiveRun:
+    """One live run as it goes: the simulation that records it, its timing, its counters and its end.
+
+    Everything the loop has recorded is kept here as it happens, so that a run ended by Ctrl-C, a stale
+    pose or an error is written up to its last complete sample.
+    """
+
+    def __init__(
+        self,
+        sim: Simulation,
+        link: Link,
+        source: PoseSource,
+        stale: float,
+        clock: Callable[[], float],
+        *,
+        reason: str,
+    ) -> None:
+        self.sim, self.link, self.source, self.stale, self.clock = sim, link, source, stale, clock
+        n_steps, n = sim.n_steps, sim.start.shape[0]
+        self.timing = {
+            "cycle_lateness": np.zeros(n_steps),
+            "cycle_period": np.zeros(n_steps),
+            "cycle_compute": np.zeros(n_steps),
+            "cycle_skipped": np.zeros(n_steps, dtype=bool),
+            "pose_age": np.zeros((n_steps, n)),
+        }
+        self.status, self.reason = "done", reason
+        self.stale_age: float | None = None  # how old the stale pose was when the loop stopped the robots
+        self.k_done = 0  # rows of poses recorded
+        self.clipped = self.late = self.skipped = 0
+        self.wall0 = time.time()
+
+    def place(self, first: list[PoseSample], placement: FloatArray | None, scenario: AnyScenario) -> _Frames:
+        """The frames of the first reports: the measured start, checked for overlaps, starts the run."""
+        frames = _Frames(first, placement)
+        start = frames(first)
+        conflicts = start_conflicts(start, scenario.vehicle_footprints, scenario.obstacles, None)
+        if conflicts:
+            raise naming(
+                ValueError,
+                f"the measured start overlaps: {'; '.join(conflicts[:3])}; place the robots apart,"
+                " clear of the obstacles, or correct ",
+                Param("initial"),
+            )
+        self.sim.recorder.poses[0] = start
+        self.sim.controller.reset(start)
+        self.sim.k = 0
+        return frames
+
+    def loop(
+        self,
+        frames: _Frames,
+        bounds: FloatArray,
+        stop: threading.Event | None,
+        on_cycle: Callable[[int, int], None] | None,
+    ) -> None:
+        """The cycles, each at its deadline, until the last sample, a stale pose or ``stop``."""
+        sim, clock, dt, n_steps = self.sim, self.clock, self.sim.dt, self.sim.n_steps
+        t0 = clock()
+        self.wall0 = time.time()
+        prev_start = t0
+        k = 0
+        while k <= n_steps:
+            deadline = t0 + k * dt
+            now = clock()
+            if deadline > now:
+                time.sleep(deadline - now)
+            begin = clock()
+            if stop is not None and stop.is_set():
+                raise Interrupted(signal.SIGINT)
+            samples = self.source.latest()
+            ages = np.array([math.inf if s is None else max(0.0, begin - s.received) for s in samples])
+            if self._went_stale(ages, k * dt):
+                break
+            now_poses = frames([s for s in samples if s is not None])
+            cmd, record = sim.controller.step(k * dt, now_poses)
+            if k == n_steps:  # the last sample: its state only
+                sim.recorder.poses[k] = now_poses
+                sim.recorder.final(record)
+                self.k_done = sim.k = k + 1
+                break
+            sent = np.empty_like(cmd)
+            sent[:, 0] = np.clip(cmd[:, 0], bounds[:, 0], bounds[:, 1])
+            sent[:, 1] = np.clip(cmd[:, 1], -bounds[:, 2], bounds[:, 2])
+            self.clipped += int((sent != cmd).any(axis=1).sum())
+            self.link.send(sent)
+            self._record(k, now_poses, sent, record, ages, (deadline, begin, prev_start, clock()))
+            prev_start = begin
+            if on_cycle is not None:
+                on_cycle(k, n_steps)
+            k = self._skip_missed(k, t0, now_poses, sent, record, ages)
+
+    def _went_stale(self, ages: FloatArray, t: float) -> bool:
+        """Whether a pose is older than ``stale`` (the run then ends, its reason says whose and when)."""
+        if (ages <= self.stale).all():
+            return False
+        i = int(np.argmax(ages))
+        what = "never reported" if not math.isfinite(ages[i]) else f"is {ages[i]:.2f} s old"
+        self.stale_age = float(ages[i])
+        self.status = "stale"
+        self.reason = (
+            f"pose of robot {i} ({self.source.names[i]}) {what} at t = {t:.2f} s (--stale {self.stale:g} s)"
+        )
+        return True
+
+    def _record(
+        self,
+        k: int,
+        now_poses: FloatArray,
+        sent: FloatArray,
+        record: Any,
+        ages: FloatArray,
+        times: tuple[float, float, float, float],
+    ) -> None:
+        """Cycle ``k``'s sample, and its timing: ``times`` is (deadline, start, previous start, sent)."""
+        deadline, begin, prev_start, done = times
+        self.sim.recorder.poses[k] = now_poses
+        self.sim.recorder.step(k, sent, record)
+        self.timing["cycle_lateness"][k] = begin - deadline
+        self.timing["cycle_period"][k] = begin - prev_start
+        self.timing["cycle_compute"][k] = done - begin
+        self.timing["pose_age"][k] = ages
+        self.late += int(begin - deadline > 0.5e-3 + 0.1 * self.sim.dt)
+        self.k_done = self.sim.k = k + 1
+
+    def _skip_missed(
+        self, k: int, t0: float, now_poses: FloatArray, sent: FloatArray, record: Any, ages: FloatArray
+    ) -> int:
+        """The next cycle to run after ``k``.
+
+        A whole period behind, the missed cycles are skipped (recorded as repeats of cycle ``k``), never
+        queued.
+        """
+        dt, n_steps, rec = self.sim.dt, self.sim.n_steps, self.sim.recorder
+        nxt = k + 1
+        behind = int((self.clock() - t0) // dt)
+        while nxt < behind and nxt < n_steps:
+            rec.poses[nxt] = now_poses
+            rec.step(nxt, sent, record)
+            self.timing["cycle_skipped"][nxt] = True
+            self.timing["pose_age"][nxt] = ages + (nxt - k) * dt
+            self.skipped += 1
+            nxt += 1
+            self.k_done = self.sim.k = nxt
+        return nxt
+
+    def summary(self) -> dict[str, Any]:
+        """The run's timing summary (``DriveResult.live``)."""
+        timing, k_done = self.timing, self.k_done
+        return {
+            "status": self.status,
+            "reason": self.reason,
+            "stale_age_s": self.stale_age,
+            "cycles": int(k_done) - self.skipped,  # cycles that ran (the record has cycles + skipped samples)
+            "late_cycles": self.late,
+            "skipped_cycles": self.skipped,
+            "clipped_commands": self.clipped,
+            "period_ms": _percentiles(timing["cycle_period"][1 : max(1, k_done - 1)]),
+            "lateness_ms": _percentiles(timing["cycle_lateness"][: max(0, k_done - 1)]),
+            "compute_ms": _percentiles(timing["cycle_compute"][: max(0, k_done - 1)]),
+            "pose_age_ms": _percentiles(timing["pose_age"][: max(0, k_done - 1)].ravel()),
+            "link": self.link.stats(),
+            "wall_start": self.wall0,
+        }
 
 
 def _stop_all(link: Link) -> None:
