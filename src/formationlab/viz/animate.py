@@ -25,7 +25,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Polygon
 
 from formationlab._errors import Param, naming
-from formationlab._typing import FloatArray
+from formationlab._typing import FloatArray, IntArray
 from formationlab.results.io import atomic_write, load_result
 from formationlab.results.trajectory import Trajectory
 from formationlab.viz.frames import (
@@ -170,23 +170,45 @@ def render_frames(
     if follow is not None and not 0 <= follow < n:
         raise naming(ValueError, Param("follow"), f" = {follow}: this run has robots 0..{n - 1}")
     idx = plan.indices
-    first, last = int(idx[0]), int(idx[-1])
-    x0, x1, y0, y1 = _extent(result, first, last)
+    extent = _extent(result, int(idx[0]), int(idx[-1]))
+    x0, x1, y0, y1 = extent
     foot = np.asarray(result.footprints, dtype=float)
     if follow is not None:
         half = max(12.0, 8.0 * float(foot.max(initial=0.0)), 0.15 * max(x1 - x0, y1 - y0))
         span = 2.0 * half
     else:
         span = max(x1 - x0, y1 - y0)
-    point_size = 0.018 * span
-    colors = run_colors(result)
-    edge: list[Any] = [tuple(0.6 * c for c in col) for col in colors]
-    slots = result.world_slots() if "slots" in result else None
-    states = frame_states(result, idx)
-    marks = event_marks(result)
-    events = sorted(result.events, key=lambda e: float(e.get("t", 0.0)))
-    ev_t = np.array([float(e.get("t", 0.0)) for e in events])
+    fig, canvas, ax, ratio = _figure(result, extent, size, dpi)
+    scene = _Scene(result, ax, idx, foot, 0.018 * span, layers)
+    background = None
+    if follow is None:
+        canvas.draw()
+        background = canvas.copy_from_bbox(fig.bbox)
+    for f, k in enumerate(idx.tolist()):
+        if follow is not None:
+            cx, cy = (float(c) for c in result.poses[k, follow, :2])
+            _set_limits(ax, cx, cy, span, ratio)
+        scene.show(f, k, plan.speed)
+        if background is None:
+            canvas.draw()
+        else:
+            canvas.restore_region(background)
+        for art in scene.dynamic:
+            ax.draw_artist(art)
+        frame = np.asarray(canvas.buffer_rgba())[..., :3].copy()
+        if callback is not None:
+            callback(f + 1, idx.size, float(result.t[k]))
+        yield frame
 
+
+def _figure(
+    result: Trajectory, extent: tuple[float, float, float, float], size: tuple[int, int], dpi: float
+) -> tuple[Figure, Any, Any, float]:
+    """The figure of an animation: its canvas, the axes fitted to ``extent``, the header, the obstacles.
+
+    Returns the figure, its canvas, the axes and their height over their width in pixels.
+    """
+    x0, x1, y0, y1 = extent
     fig = Figure(figsize=(size[0] / dpi, size[1] / dpi), dpi=dpi)
     canvas: Any = FigureCanvasAgg(fig)  # its blitting methods are untyped
     # the header: the run's name as a title, the key to the marks below it (both verbatim, no mathtext)
@@ -226,87 +248,97 @@ def render_frames(
     if result.controller == "swarm" and "site" in result.meta:
         site = float(result.meta["site"])
         ax.plot([-site, site, site, -site, -site], [-site, -site, site, site, -site], color="0.6", lw=0.8)
-    trails = [ax.plot([], [], color=colors[r], lw=0.9, alpha=0.55, animated=True)[0] for r in range(n)]
-    slot_art = ax.scatter(
-        np.zeros(n), np.zeros(n), s=28, facecolors="none", edgecolors=colors, lw=1.0, animated=True
-    )
-    bodies = PolyCollection(
-        list(_shapes(result.poses[first], foot, point_size)),
-        facecolors=colors,
-        edgecolors=edge,
-        lw=0.8,
-        animated=True,
-    )
-    ax.add_collection(bodies)
-    mark_art = {
-        kind: ax.plot([], [], m, mfc=face, mec=ec, ms=ms, ls="none", animated=True)[0]
-        for kind, (m, face, ec, ms) in _MARKS.items()
-    }
-    mark_k = np.array([m[0] for m in marks], dtype=np.int64)
-    mark_kind = np.array([m[1] for m in marks], dtype=object)
-    mark_xy = np.array([[m[3], m[4]] for m in marks], dtype=float).reshape(-1, 2)
-    clock = ax.text(
-        0.015, 0.985, "", transform=ax.transAxes, va="top", ha="left", fontsize=10, family="monospace",
-        bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "0.7"}, animated=True,
-    )  # fmt: skip
-    log = ax.text(
-        0.985, 0.015, "", transform=ax.transAxes, va="bottom", ha="right", fontsize=7.5, family="monospace",
-        bbox={"facecolor": "white", "alpha": 0.75, "edgecolor": "0.8"}, animated=True,
-    )  # fmt: skip
-    if "footprints" not in layers:
-        bodies.set_visible(False)
-    dots = ax.scatter(
-        np.zeros(n), np.zeros(n), s=12, c=colors, animated=True, visible="footprints" not in layers
-    )
-    dynamic: list[Any] = [
-        *(trails if "trails" in layers else []),
-        *([slot_art] if "slots" in layers else []),
-        bodies,
-        dots,
-        *(mark_art.values() if "events" in layers else []),
-        clock,
-        *([log] if "events" in layers else []),
-    ]
+    return fig, canvas, ax, ratio
 
-    background = None
-    if follow is None:
-        canvas.draw()
-        background = canvas.copy_from_bbox(fig.bbox)
-    t = result.t
-    for f, k in enumerate(idx.tolist()):
-        if follow is not None:
-            cx, cy = (float(c) for c in result.poses[k, follow, :2])
-            _set_limits(ax, cx, cy, span, ratio)
-        for r in range(n):
-            trails[r].set_data(result.poses[first : k + 1, r, 0], result.poses[first : k + 1, r, 1])
-        if slots is not None:
-            sl = slots[k]
-            slot_art.set_offsets(np.where(np.isfinite(sl), sl, np.nan))
-        bodies.set_verts(list(_shapes(result.poses[k], foot, point_size)))
-        dots.set_offsets(result.poses[k, :, :2])
-        st = states[f]
-        bodies.set_edgecolor(
-            ["k" if s & FROZEN else "red" if s & RELEASING else edge[r] for r, s in enumerate(st.tolist())]
+
+class _Scene:
+    """The moving artists of an animation (trails, slots, vehicles, event marks, clock, event log)."""
+
+    def __init__(
+        self,
+        result: Trajectory,
+        ax: Any,
+        idx: IntArray,
+        foot: FloatArray,
+        point_size: float,
+        layers: Collection[str],
+    ) -> None:
+        n, first = result.n_robots, int(idx[0])
+        self.result, self.foot, self.point_size, self.first = result, foot, point_size, first
+        colors = run_colors(result)
+        self.edge: list[Any] = [tuple(0.6 * c for c in col) for col in colors]
+        self.slots = result.world_slots() if "slots" in result else None
+        self.states = frame_states(result, idx)
+        marks = event_marks(result)
+        self.events = sorted(result.events, key=lambda e: float(e.get("t", 0.0)))
+        self.ev_t = np.array([float(e.get("t", 0.0)) for e in self.events])
+        self.trails = [
+            ax.plot([], [], color=colors[r], lw=0.9, alpha=0.55, animated=True)[0] for r in range(n)
+        ]
+        self.slot_art = ax.scatter(
+            np.zeros(n), np.zeros(n), s=28, facecolors="none", edgecolors=colors, lw=1.0, animated=True
         )
-        bodies.set_linewidth([2.0 if s & (FROZEN | RELEASING) else 0.8 for s in st.tolist()])
-        shown = (mark_k >= first) & (mark_k <= k)
-        for kind, art in mark_art.items():
-            sel = shown & (mark_kind == kind)
-            art.set_data(mark_xy[sel, 0], mark_xy[sel, 1])
-        clock.set_text(f"t = {t[k]:7.2f} s  x{plan.speed:.3g}")
-        recent = np.flatnonzero((ev_t <= t[k] + 1e-9) & (ev_t >= t[k] - 4.0 * plan.speed))[-5:]
-        log.set_text("\n".join(f"{ev_t[j]:6.2f} {event_text(events[j])}" for j in recent))
-        log.set_visible(recent.size > 0)
-        if background is None:
-            canvas.draw()
-        else:
-            canvas.restore_region(background)
-        for art in dynamic:
-            ax.draw_artist(art)
-        frame = np.asarray(canvas.buffer_rgba())[..., :3].copy()
-        if callback is not None:
-            callback(f + 1, idx.size, float(t[k]))
-        yield frame
+        self.bodies = PolyCollection(
+            list(_shapes(result.poses[first], foot, point_size)),
+            facecolors=colors,
+            edgecolors=self.edge,
+            lw=0.8,
+            animated=True,
+        )
+        ax.add_collection(self.bodies)
+        self.mark_art = {
+            kind: ax.plot([], [], m, mfc=face, mec=ec, ms=ms, ls="none", animated=True)[0]
+            for kind, (m, face, ec, ms) in _MARKS.items()
+        }
+        self.mark_k = np.array([m[0] for m in marks], dtype=np.int64)
+        self.mark_kind = np.array([m[1] for m in marks], dtype=object)
+        self.mark_xy = np.array([[m[3], m[4]] for m in marks], dtype=float).reshape(-1, 2)
+        self.clock = ax.text(
+            0.015, 0.985, "", transform=ax.transAxes, va="top", ha="left", fontsize=10, family="monospace",
+            bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "0.7"}, animated=True,
+        )  # fmt: skip
+        self.log = ax.text(
+            0.985, 0.015, "", transform=ax.transAxes, va="bottom", ha="right", fontsize=7.5,
+            family="monospace", bbox={"facecolor": "white", "alpha": 0.75, "edgecolor": "0.8"}, animated=True,
+        )  # fmt: skip
+        if "footprints" not in layers:
+            self.bodies.set_visible(False)
+        self.dots = ax.scatter(
+            np.zeros(n), np.zeros(n), s=12, c=colors, animated=True, visible="footprints" not in layers
+        )
+        self.dynamic: list[Any] = [
+            *(self.trails if "trails" in layers else []),
+            *([self.slot_art] if "slots" in layers else []),
+            self.bodies,
+            self.dots,
+            *(self.mark_art.values() if "events" in layers else []),
+            self.clock,
+            *([self.log] if "events" in layers else []),
+        ]
+
+    def show(self, f: int, k: int, speed: float) -> None:
+        """Move every artist to sample ``k``, the ``f``-th frame (played at ``speed``)."""
+        poses, t, first = self.result.poses, self.result.t, self.first
+        for r, trail in enumerate(self.trails):
+            trail.set_data(poses[first : k + 1, r, 0], poses[first : k + 1, r, 1])
+        if self.slots is not None:
+            sl = self.slots[k]
+            self.slot_art.set_offsets(np.where(np.isfinite(sl), sl, np.nan))
+        self.bodies.set_verts(list(_shapes(poses[k], self.foot, self.point_size)))
+        self.dots.set_offsets(poses[k, :, :2])
+        st = self.states[f].tolist()
+        self.bodies.set_edgecolor(
+            ["k" if s & FROZEN else "red" if s & RELEASING else self.edge[r] for r, s in enumerate(st)]
+        )
+        self.bodies.set_linewidth([2.0 if s & (FROZEN | RELEASING) else 0.8 for s in st])
+        shown = (self.mark_k >= first) & (self.mark_k <= k)
+        for kind, art in self.mark_art.items():
+            sel = shown & (self.mark_kind == kind)
+            art.set_data(self.mark_xy[sel, 0], self.mark_xy[sel, 1])
+        self.clock.set_text(f"t = {t[k]:7.2f} s  x{speed:.3g}")
+        recent = np.flatnonzero((self.ev_t <= t[k] + 1e-9) & (self.ev_t >= t[k] - 4.0 * speed))[-5:]
+        self.log.set_text("\n".join(f"{self.ev_t[j]:6.2f} {event_text(self.events[j])}" for j in recent))
+        self.log.set_visible(recent.size > 0)
 
 
 def write_animation(
