@@ -95,6 +95,77 @@ def free_port_range(count: int, host: str = "127.0.0.1", tries: int = 200) -> in
     raise OSError(f"no {count} free consecutive ports on {host} after {tries} tries")
 
 
+def _settings_checked(
+    count: int,
+    subtypes: Sequence[str],
+    port: int,
+    starts: FloatArray | Sequence[Sequence[float]] | None,
+    numbers: tuple[float, float, float, float, float],
+) -> tuple[Sequence[str], FloatArray]:
+    """:class:`ArcosEmulator`'s settings, checked: its subtypes and its robots' start poses.
+
+    One subtype given as text becomes a tuple; the start poses default to 1 m apart on the x axis.
+    ``numbers`` is ``(latency, loss, noise, watchdog, sip_period)``.
+    """
+    latency, loss, noise, watchdog, sip_period = numbers
+    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+        raise ValueError(f"ArcosEmulator count = {count!r}: must be an integer >= 1")
+    if isinstance(subtypes, str):
+        subtypes = (subtypes,)
+    if len(subtypes) not in (1, count):
+        raise ValueError(
+            f"ArcosEmulator subtypes: {len(subtypes)} given for {count} robots; give 1 or {count}"
+        )
+    for s in subtypes:
+        if s.lower() not in PARAMS:
+            raise ValueError(f"ArcosEmulator subtype {s!r} is unknown; known subtypes: {', '.join(PARAMS)}")
+    if not 0 <= port <= 65535 or (port and port + count - 1 > 65535):
+        raise ValueError(
+            f"ArcosEmulator port = {port}: ports {port}..{port + count - 1} must lie in 1..65535"
+        )
+    for name, value, ok, allowed in (
+        ("latency", latency, latency >= 0, ">= 0"),
+        ("loss", loss, 0 <= loss < 1, "in [0, 1)"),
+        ("noise", noise, noise >= 0, ">= 0"),
+        ("watchdog", watchdog, watchdog >= 0, ">= 0"),
+        ("sip_period", sip_period, sip_period > 0, "> 0"),
+    ):
+        if not (math.isfinite(value) and ok):
+            raise ValueError(f"ArcosEmulator {name} = {value!r}: must be {allowed}")
+    if starts is None:
+        poses = np.column_stack([np.arange(count, dtype=float), np.zeros(count), np.zeros(count)])
+    else:
+        poses = np.asarray(starts, dtype=float)
+        if poses.shape != (count, 3) or not np.all(np.isfinite(poses)):
+            raise ValueError(f"ArcosEmulator starts: shape {poses.shape}, must be ({count}, 3) finite poses")
+    return subtypes, poses
+
+
+def _robots(subtypes: Sequence[str], poses: FloatArray, seed: int | None, watchdog: float) -> list[_Robot]:
+    """The emulated robots at ``poses``, disabled until a client enables them, each with its own stream."""
+    count = poses.shape[0]
+    rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(count)]
+    now = time.monotonic()
+    robots: list[_Robot] = []
+    for k in range(count):
+        p = PARAMS[(subtypes[k] if len(subtypes) == count else subtypes[0]).lower()]
+        lim = p.limits()
+        body = EmulatedRobot(
+            x=float(poses[k, 0]),
+            y=float(poses[k, 1]),
+            theta=float(poses[k, 2]),
+            v_max=lim.v_max,
+            omega_max=lim.omega_max,
+            accel=float(lim.accel or 0.3),
+            rot_accel=float(lim.rot_accel or 1.7),
+            watchdog=watchdog,
+            now=now,
+            enabled=False,
+        )
+        robots.append(_Robot(k, p, body, rngs[k], name=f"emu{k}"))
+    return robots
+
+
 class ArcosEmulator:
     """``count`` emulated ARCOS robots, robot ``k`` on TCP ``host:port + k``.
 
@@ -141,40 +212,9 @@ class ArcosEmulator:
         sip_period: float = 0.1,
         seed: int | None = None,
     ) -> None:
-        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
-            raise ValueError(f"ArcosEmulator count = {count!r}: must be an integer >= 1")
-        if isinstance(subtypes, str):
-            subtypes = (subtypes,)
-        if len(subtypes) not in (1, count):
-            raise ValueError(
-                f"ArcosEmulator subtypes: {len(subtypes)} given for {count} robots; give 1 or {count}"
-            )
-        for s in subtypes:
-            if s.lower() not in PARAMS:
-                raise ValueError(
-                    f"ArcosEmulator subtype {s!r} is unknown; known subtypes: {', '.join(PARAMS)}"
-                )
-        if not 0 <= port <= 65535 or (port and port + count - 1 > 65535):
-            raise ValueError(
-                f"ArcosEmulator port = {port}: ports {port}..{port + count - 1} must lie in 1..65535"
-            )
-        for name, value, ok, allowed in (
-            ("latency", latency, latency >= 0, ">= 0"),
-            ("loss", loss, 0 <= loss < 1, "in [0, 1)"),
-            ("noise", noise, noise >= 0, ">= 0"),
-            ("watchdog", watchdog, watchdog >= 0, ">= 0"),
-            ("sip_period", sip_period, sip_period > 0, "> 0"),
-        ):
-            if not (math.isfinite(value) and ok):
-                raise ValueError(f"ArcosEmulator {name} = {value!r}: must be {allowed}")
-        if starts is None:
-            poses = np.column_stack([np.arange(count, dtype=float), np.zeros(count), np.zeros(count)])
-        else:
-            poses = np.asarray(starts, dtype=float)
-            if poses.shape != (count, 3) or not np.all(np.isfinite(poses)):
-                raise ValueError(
-                    f"ArcosEmulator starts: shape {poses.shape}, must be ({count}, 3) finite poses"
-                )
+        subtypes, poses = _settings_checked(
+            count, subtypes, port, starts, (latency, loss, noise, watchdog, sip_period)
+        )
         self.host = host
         self.base_port = port
         self.latency = float(latency)
@@ -182,25 +222,7 @@ class ArcosEmulator:
         self.noise = float(noise)
         self.watchdog = float(watchdog)
         self.sip_period = float(sip_period)
-        rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(count)]
-        now = time.monotonic()
-        self._robots: list[_Robot] = []
-        for k in range(count):
-            p = PARAMS[(subtypes[k] if len(subtypes) == count else subtypes[0]).lower()]
-            lim = p.limits()
-            body = EmulatedRobot(
-                x=float(poses[k, 0]),
-                y=float(poses[k, 1]),
-                theta=float(poses[k, 2]),
-                v_max=lim.v_max,
-                omega_max=lim.omega_max,
-                accel=float(lim.accel or 0.3),
-                rot_accel=float(lim.rot_accel or 1.7),
-                watchdog=self.watchdog,
-                now=now,
-                enabled=False,
-            )
-            self._robots.append(_Robot(k, p, body, rngs[k], name=f"emu{k}"))
+        self._robots = _robots(subtypes, poses, seed, self.watchdog)
         self._lock = threading.RLock()
         self._sel: selectors.DefaultSelector | None = None
         self._events: list[tuple[float, int, str, _Conn, bytes | c.Packet]] = []

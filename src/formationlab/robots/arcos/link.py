@@ -248,93 +248,13 @@ class ArcosLink:
         return _Tcp(sock)
 
     def _handshake(self, k: int, deadline: float) -> None:
+        """Connect to robot ``k`` and open it (SYNC0-2, then OPEN, CONFIG, ENABLE) before ``deadline``."""
         r = self._robots[k]
-        addr = self.names[k]
         tr = self._connect(k, deadline)
         r.transport = tr
-        what = "connected but silent"
-
-        def wait_packet(until: float) -> c.Packet | None:
-            while True:
-                left = min(until, deadline) - time.monotonic()
-                if left <= 0:
-                    return None
-                try:
-                    data = tr.recv(left)
-                except (EOFError, OSError):
-                    raise LinkError(
-                        f"robot {addr}: closed the connection during the handshake ({what})"
-                    ) from None
-                pkts = r.reader.feed(data, time.monotonic()) if data else []
-                if pkts:
-                    for extra in pkts[1:]:
-                        self._early(r, extra)
-                    return pkts[0]
-
-        def fail(step: str) -> LinkError:
-            return LinkError(f"robot {addr}: {step} within the {deadline - start:.1f} s timeout ({what})")
-
-        start = time.monotonic()
-        state = silent = 0
-        while state < 3:
-            if time.monotonic() >= deadline:
-                raise fail(f"no answer to SYNC{state}")
-            tr.write(c.encode(state))
-            until = time.monotonic() + min(1.0, SYNC_RETRY * 2**silent)
-            pkt = wait_packet(until)
-            while pkt is not None and pkt.id < state:  # a late duplicate of an earlier reply
-                pkt = wait_packet(until)
-            if pkt is None:  # ask again; after three silent tries start over, as ARIA does
-                silent += 1
-                if silent >= 3:
-                    state = silent = 0
-                continue
-            silent = 0
-            if pkt.id == state:
-                if state == 2:
-                    r.name, r.robot_type, subtype = c.decode_sync2(pkt.data)
-                    try:
-                        r.params = params_for(subtype, addr)
-                    except LinkError:
-                        tr.write(c.encode(c.CLOSE, 1))
-                        raise
-                state += 1
-                what = f"answered SYNC{state - 1}"
-            elif pkt.id in (c.SIP_STOPPED, c.SIP_MOVING):
-                tr.write(c.encode(c.CLOSE, 1))  # a previous connection is still open: close it, start over
-                what = "sent SIPs before OPEN"
-                state = 0
-            else:
-                what = f"wrong reply: packet id 0x{pkt.id:02X} to SYNC{state}"
-                state = 0
-        # OPEN until the first SIP; CONFIG until its packet or the window closes; ENABLE until confirmed
-        opened_at = time.monotonic()
-        next_open = next_config = next_enable = 0.0
-        while True:
-            now = time.monotonic()
-            if now >= deadline:
-                if r.sips == 0:
-                    raise fail("no SIP after OPEN")
-                raise fail("motors not enabled (e-stop or motor switch?)")
-            out = b""
-            if r.sips == 0 and now >= next_open:
-                out += c.encode(c.OPEN, 1)
-                next_open = now + SYNC_RETRY
-            if r.config is None and now - opened_at < CONFIG_WINDOW and now >= next_config:
-                out += c.encode(c.CONFIG, 1)
-                next_config = now + 0.2
-            if r.sips and not r.enabled_seen and now >= next_enable:
-                out += c.encode(c.ENABLE, 1)
-                next_enable = now + SYNC_RETRY
-            if out:
-                tr.write(out)
-            if r.sips and r.enabled_seen and (r.config is not None or now - opened_at >= CONFIG_WINDOW):
-                return
-            pkt = wait_packet(time.monotonic() + 0.05)
-            if pkt is not None:
-                self._early(r, pkt)
-                if r.sips:
-                    what = "sends SIPs"
+        handshake = _Handshake(self, r, self.names[k], tr, deadline)
+        handshake.sync()
+        handshake.open()
 
     def _early(self, r: _Robot, pkt: c.Packet) -> None:
         """A packet that arrived during the handshake."""
@@ -554,3 +474,101 @@ class ArcosLink:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+class _Handshake:
+    """One robot's handshake: what it has answered so far (for the errors), its packets in order."""
+
+    def __init__(self, link: ArcosLink, r: _Robot, addr: str, tr: _Transport, deadline: float) -> None:
+        self.link, self.r, self.addr, self.tr, self.deadline = link, r, addr, tr, deadline
+        self.what = "connected but silent"
+        self.start = time.monotonic()
+
+    def wait_packet(self, until: float) -> c.Packet | None:
+        """The robot's next packet before ``until`` (and the deadline), others of the same read kept."""
+        while True:
+            left = min(until, self.deadline) - time.monotonic()
+            if left <= 0:
+                return None
+            try:
+                data = self.tr.recv(left)
+            except (EOFError, OSError):
+                raise LinkError(
+                    f"robot {self.addr}: closed the connection during the handshake ({self.what})"
+                ) from None
+            pkts = self.r.reader.feed(data, time.monotonic()) if data else []
+            if pkts:
+                for extra in pkts[1:]:
+                    self.link._early(self.r, extra)
+                return pkts[0]
+
+    def fail(self, step: str) -> LinkError:
+        """The error for a ``step`` not done in time, with what the robot did answer."""
+        timeout = self.deadline - self.start
+        return LinkError(f"robot {self.addr}: {step} within the {timeout:.1f} s timeout ({self.what})")
+
+    def sync(self) -> None:
+        """SYNC0, SYNC1, SYNC2, each until answered; SYNC2's reply names the robot and its subtype."""
+        r, tr, state, silent = self.r, self.tr, 0, 0
+        while state < 3:
+            if time.monotonic() >= self.deadline:
+                raise self.fail(f"no answer to SYNC{state}")
+            tr.write(c.encode(state))
+            until = time.monotonic() + min(1.0, SYNC_RETRY * 2**silent)
+            pkt = self.wait_packet(until)
+            while pkt is not None and pkt.id < state:  # a late duplicate of an earlier reply
+                pkt = self.wait_packet(until)
+            if pkt is None:  # ask again; after three silent tries start over, as ARIA does
+                silent += 1
+                if silent >= 3:
+                    state = silent = 0
+                continue
+            silent = 0
+            if pkt.id == state:
+                if state == 2:
+                    r.name, r.robot_type, subtype = c.decode_sync2(pkt.data)
+                    try:
+                        r.params = params_for(subtype, self.addr)
+                    except LinkError:
+                        tr.write(c.encode(c.CLOSE, 1))
+                        raise
+                state += 1
+                self.what = f"answered SYNC{state - 1}"
+            elif pkt.id in (c.SIP_STOPPED, c.SIP_MOVING):
+                tr.write(c.encode(c.CLOSE, 1))  # a previous connection is still open: close it, start over
+                self.what = "sent SIPs before OPEN"
+                state = 0
+            else:
+                self.what = f"wrong reply: packet id 0x{pkt.id:02X} to SYNC{state}"
+                state = 0
+
+    def open(self) -> None:
+        """OPEN until the first SIP; CONFIG until its packet or the window closes; ENABLE until confirmed."""
+        r = self.r
+        opened_at = time.monotonic()
+        next_open = next_config = next_enable = 0.0
+        while True:
+            now = time.monotonic()
+            if now >= self.deadline:
+                if r.sips == 0:
+                    raise self.fail("no SIP after OPEN")
+                raise self.fail("motors not enabled (e-stop or motor switch?)")
+            out = b""
+            if r.sips == 0 and now >= next_open:
+                out += c.encode(c.OPEN, 1)
+                next_open = now + SYNC_RETRY
+            if r.config is None and now - opened_at < CONFIG_WINDOW and now >= next_config:
+                out += c.encode(c.CONFIG, 1)
+                next_config = now + 0.2
+            if r.sips and not r.enabled_seen and now >= next_enable:
+                out += c.encode(c.ENABLE, 1)
+                next_enable = now + SYNC_RETRY
+            if out:
+                self.tr.write(out)
+            if r.sips and r.enabled_seen and (r.config is not None or now - opened_at >= CONFIG_WINDOW):
+                return
+            pkt = self.wait_packet(time.monotonic() + 0.05)
+            if pkt is not None:
+                self.link._early(r, pkt)
+                if r.sips:
+                    self.what = "sends SIPs"

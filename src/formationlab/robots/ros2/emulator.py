@@ -59,6 +59,30 @@ _WHAT = "formationlab robots --link ros2"
 _Put = tuple[Any, bytes, bytes]
 
 
+def _robots_given(
+    count: int, namespaces: Sequence[str] | None, starts: FloatArray | Sequence[Sequence[float]] | None
+) -> tuple[int, list[str], FloatArray]:
+    """The emulator's robot count, namespaces and start poses, checked.
+
+    The namespaces default to ``robot0``, ``robot1``, ...; the start poses to a column at x = 0, one metre
+    apart.
+    """
+    if int(count) < 1:
+        raise ValueError(f"count {count!r}: the emulator needs at least one robot")
+    n = int(count)
+    ns = [f"robot{i}" for i in range(n)] if namespaces is None else list(namespaces)
+    if len(ns) != n:
+        raise ValueError(f"{len(ns)} namespaces given for count {n}")
+    norm = [check_name(s, "robot namespace", allow_root=True) for s in ns]
+    if len(set(norm)) != n:
+        raise ValueError(f"namespaces {ns!r} repeat one: each robot needs its own")
+    st = np.column_stack([np.zeros(n), np.arange(n, dtype=float), np.zeros(n)]) if starts is None else starts
+    start = np.asarray(st, dtype=float)
+    if start.shape != (n, 3) or not np.all(np.isfinite(start)):
+        raise ValueError(f"starts of shape {start.shape}: ({n}, 3) finite world poses expected")
+    return n, ns, start
+
+
 class Ros2Emulator:
     """``count`` emulated ROS 2 robots behind an emulated ``rmw_zenohd``.
 
@@ -113,23 +137,7 @@ class Ros2Emulator:
         domain_id: int = 0,
         seed: int | None = None,
     ) -> None:
-        if int(count) < 1:
-            raise ValueError(f"count {count!r}: the emulator needs at least one robot")
-        n = int(count)
-        ns = [f"robot{i}" for i in range(n)] if namespaces is None else list(namespaces)
-        if len(ns) != n:
-            raise ValueError(f"{len(ns)} namespaces given for count {n}")
-        norm = [check_name(s, "robot namespace", allow_root=True) for s in ns]
-        if len(set(norm)) != n:
-            raise ValueError(f"namespaces {ns!r} repeat one: each robot needs its own")
-        st = (
-            np.column_stack([np.zeros(n), np.arange(n, dtype=float), np.zeros(n)])
-            if starts is None
-            else starts
-        )
-        start = np.asarray(st, dtype=float)
-        if start.shape != (n, 3) or not np.all(np.isfinite(start)):
-            raise ValueError(f"starts of shape {start.shape}: ({n}, 3) finite world poses expected")
+        n, ns, start = _robots_given(count, namespaces, starts)
         for name, val, ok, allowed in (
             ("odom_rate", odom_rate, odom_rate > 0, "> 0 Hz"),
             ("latency", latency, latency >= 0, ">= 0 s"),
@@ -171,6 +179,10 @@ class Ros2Emulator:
             )
             for i in range(n)
         ]
+        self._init_state(n, seed)
+
+    def _init_state(self, n: int, seed: int | None) -> None:
+        """The random streams, the event queue, the counters and the (not yet opened) session."""
         # two streams per robot: commands (loss) and odometry (loss, noise), each drawn in one thread's order
         streams = [s.spawn(2) for s in np.random.SeedSequence(seed).spawn(n)]
         self._cmd_rng = [np.random.default_rng(c) for c, _ in streams]
