@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from formationlab._typing import FloatArray
 from formationlab.results.io import atomic_write
 from formationlab.results.trajectory import Trajectory
 
@@ -131,11 +132,6 @@ def write_mcap(
     if start_time is None:
         start_time = float(result.meta.get("live", {}).get("wall_start", 0.0))
     t0 = round(start_time * 1e9)
-    times = [t0 + round(float(t) * 1e9) for t in result.t]
-    poses = np.asarray(result.poses, dtype=float)
-    slots = result.world_slots() if "slots" in result else None
-    lead_heading = poses[:, 0, 2]
-    n = result.n_robots
 
     def write(tmp: FsPath) -> None:
         with open(tmp, "wb") as fh:
@@ -145,56 +141,7 @@ def write_mcap(
                 for kind, name in TOPIC_TYPES.items()
                 if markers or kind != "footprints"
             }
-            colours = [_colour(i, n) for i in range(n)]
-            for k, ns in enumerate(times):
-                for i in range(n):
-                    x, y, th = (float(c) for c in poses[k, i])
-                    if k + 1 < len(times):
-                        dx, dy = poses[k + 1, i, :2] - poses[k, i, :2]
-                        dth = math.remainder(float(poses[k + 1, i, 2]) - th, 2 * math.pi)
-                        v = float(dx * math.cos(th) + dy * math.sin(th)) / result.dt
-                        w_ = dth / result.dt
-                    else:
-                        v = w_ = 0.0
-                    header = {"stamp": _stamp(ns), "frame_id": "map"}
-                    odom = {
-                        "header": header,
-                        "child_frame_id": f"robot{i}/base_link",
-                        "pose": {
-                            "pose": {"position": _vec(x, y), "orientation": _quat(th)},
-                            "covariance": [0.0] * 36,
-                        },
-                        "twist": {
-                            "twist": {"linear": _vec(v), "angular": _vec(z=w_)},
-                            "covariance": [0.0] * 36,
-                        },
-                    }
-                    w.write_message(f"/robot{i}/odom", schema["odom"], odom, log_time=ns, publish_time=ns)
-                    if k < result.commands.shape[0]:
-                        cv, cw = (float(c) for c in result.commands[k, i])
-                        twist = {"linear": _vec(cv), "angular": _vec(z=cw)}
-                        w.write_message(
-                            f"/robot{i}/cmd_vel", schema["cmd_vel"], twist, log_time=ns, publish_time=ns
-                        )
-                    if slots is not None and np.isfinite(slots[k, i]).all():
-                        sx, sy = (float(c) for c in slots[k, i])
-                        yaw = float(lead_heading[k]) if result.controller == "leader-follower" else 0.0
-                        slot = {
-                            "header": header,
-                            "pose": {"position": _vec(sx, sy), "orientation": _quat(yaw)},
-                        }
-                        w.write_message(f"/robot{i}/slot", schema["slot"], slot, log_time=ns, publish_time=ns)
-                if markers:
-                    header = {"stamp": _stamp(ns), "frame_id": "map"}
-                    array = {
-                        "markers": [
-                            _marker(header, i, poses[k, i], result.footprints[i], colours[i])
-                            for i in range(n)
-                        ]
-                    }
-                    w.write_message(
-                        "/formationlab/footprints", schema["footprints"], array, log_time=ns, publish_time=ns
-                    )
+            _write_samples(w, schema, result, t0, markers)
             for e in result.events:
                 ns = t0 + round(float(e["t"]) * 1e9)
                 w.write_message(
@@ -207,4 +154,62 @@ def write_mcap(
             w.finish()
 
     atomic_write(out, write)
+    return out
+
+
+def _write_samples(w: Any, schema: dict[str, Any], result: Trajectory, t0: int, markers: bool) -> None:
+    """Every sample's messages, in time order: per robot odometry, command and slot, then the markers."""
+    times = [t0 + round(float(t) * 1e9) for t in result.t]
+    poses = np.asarray(result.poses, dtype=float)
+    slots = result.world_slots() if "slots" in result else None
+    n = result.n_robots
+    colours = [_colour(i, n) for i in range(n)]
+    for k, ns in enumerate(times):
+        for i in range(n):
+            for topic, kind, message in _robot_messages(result, poses, slots, k, i, ns):
+                w.write_message(topic, schema[kind], message, log_time=ns, publish_time=ns)
+        if markers:
+            header = {"stamp": _stamp(ns), "frame_id": "map"}
+            array = {
+                "markers": [
+                    _marker(header, i, poses[k, i], result.footprints[i], colours[i]) for i in range(n)
+                ]
+            }
+            w.write_message(
+                "/formationlab/footprints", schema["footprints"], array, log_time=ns, publish_time=ns
+            )
+
+
+def _robot_messages(
+    result: Trajectory, poses: FloatArray, slots: FloatArray | None, k: int, i: int, ns: int
+) -> list[tuple[str, str, dict[str, Any]]]:
+    """Robot ``i``'s messages of sample ``k`` (time stamp ``ns``): ``(topic, kind, message)`` each.
+
+    The odometry's twist is the motion to the next sample (zero at the last); the command exists for every
+    sample but the last; the slot where the run has one.
+    """
+    x, y, th = (float(c) for c in poses[k, i])
+    if k + 1 < len(result.t):
+        dx, dy = poses[k + 1, i, :2] - poses[k, i, :2]
+        dth = math.remainder(float(poses[k + 1, i, 2]) - th, 2 * math.pi)
+        v = float(dx * math.cos(th) + dy * math.sin(th)) / result.dt
+        w_ = dth / result.dt
+    else:
+        v = w_ = 0.0
+    header = {"stamp": _stamp(ns), "frame_id": "map"}
+    odom = {
+        "header": header,
+        "child_frame_id": f"robot{i}/base_link",
+        "pose": {"pose": {"position": _vec(x, y), "orientation": _quat(th)}, "covariance": [0.0] * 36},
+        "twist": {"twist": {"linear": _vec(v), "angular": _vec(z=w_)}, "covariance": [0.0] * 36},
+    }
+    out: list[tuple[str, str, dict[str, Any]]] = [(f"/robot{i}/odom", "odom", odom)]
+    if k < result.commands.shape[0]:
+        cv, cw = (float(c) for c in result.commands[k, i])
+        out.append((f"/robot{i}/cmd_vel", "cmd_vel", {"linear": _vec(cv), "angular": _vec(z=cw)}))
+    if slots is not None and np.isfinite(slots[k, i]).all():
+        sx, sy = (float(c) for c in slots[k, i])
+        yaw = float(poses[k, 0, 2]) if result.controller == "leader-follower" else 0.0
+        slot = {"header": header, "pose": {"position": _vec(sx, sy), "orientation": _quat(yaw)}}
+        out.append((f"/robot{i}/slot", "slot", slot))
     return out
