@@ -456,6 +456,12 @@ class LeaderFollowerController:
         cmd, _ = self.drive(t, poses, record.leader_command, info=False, lam=record.lam)
         return cmd
 
+    def _choice(self, state: LevelState, rng: np.random.Generator | None) -> TuneChoice:
+        """The tuner's rates for the followers of one level (``rng``: its swarms' stream, required)."""
+        if self.tuner is None or rng is None:
+            raise ValueError("a tuned controller needs rng")
+        return self.tuner.choose(state, rng)
+
     def drive(
         self,
         t: float,
@@ -494,20 +500,17 @@ class LeaderFollowerController:
         n = self.formation.n_robots
         x, y = p[:, 0], p[:, 1]
         c, s = np.cos(p[:, 2]), np.sin(p[:, 2])
-        v = np.empty(n)
-        w = np.empty(n)
+        v, w = np.empty(n), np.empty(n)
         lead = np.asarray(leader_command, dtype=float)
         b = self.bounds
         v[0] = min(max(lead[0], b.v_min), b.v_max)
         w[0] = min(max(lead[1], -b.omega_max), b.omega_max)
         sat = np.zeros((n, 2), dtype=bool)
         sat[0] = (v[0] != lead[0], w[0] != lead[1])
-        err = np.full((n, 3), np.nan) if info else None
-        margin = np.full(n, np.nan) if info else None
+        err, margin = (np.full((n, 3), np.nan), np.full(n, np.nan)) if info else (None, None)
         printed = self.law == "printed"
         used = np.full((n, 2), np.nan)
-        fallback = np.zeros(n, dtype=bool)
-        fitness = np.full(n, np.nan)
+        fallback, fitness = np.zeros(n, dtype=bool), np.full(n, np.nan)
         given = None if lam is None else np.asarray(lam, dtype=float)
         for idx, par, off, lx, ly in self._levels:
             # parents' and followers' states, gathered once for the tuner and the drive command
@@ -515,23 +518,16 @@ class LeaderFollowerController:
             if given is not None:
                 lx, ly = given[idx, 0], given[idx, 1]
             elif self.tuner is not None:
-                if rng is None:
-                    raise ValueError("a tuned controller needs rng")
-                state = LevelState(*gathered, off, wrap_angle(p[idx, 2] - p[par, 2]))
-                choice = self.tuner.choose(state, rng)
+                choice = self._choice(LevelState(*gathered, off, wrap_angle(p[idx, 2] - p[par, 2])), rng)
                 lx, ly = choice.lam[:, 0], choice.lam[:, 1]
-                fallback[idx] = choice.fallback
-                fitness[idx] = choice.fitness
-            used[idx, 0] = lx
-            used[idx, 1] = ly
+                fallback[idx], fitness[idx] = choice.fallback, choice.fitness
+            used[idx, 0], used[idx, 1] = lx, ly
             vj, wj, ex, ey, qx, qy = _drive_kernel(*gathered, off, lx, ly, printed)
             v[idx] = np.minimum(np.maximum(vj, b.v_min), b.v_max)
             w[idx] = np.minimum(np.maximum(wj, -b.omega_max), b.omega_max)
             if err is not None and margin is not None:
-                sat[idx, 0] = v[idx] != vj
-                sat[idx, 1] = w[idx] != wj
-                err[idx, 0] = ex
-                err[idx, 1] = ey
+                sat[idx, 0], sat[idx, 1] = v[idx] != vj, w[idx] != wj
+                err[idx, 0], err[idx, 1] = ex, ey
                 # J = |q| (docs/theory.md §5.1); margin of (2.18) uses the parent's applied turn rate.
                 margin[idx] = np.hypot(qx, qy) - np.abs(w[par] * off[2])
         cmd = np.stack([v, w], axis=-1)
