@@ -2,6 +2,7 @@
 every entry names classes that build themselves from the options, and the session builds what it names."""
 
 import importlib
+import re
 import subprocess
 import sys
 
@@ -96,8 +97,14 @@ def test_make_link_builds_what_the_entry_names():
     ids=["unknown", "local-without-starts", "no-emulator", "port", "subtypes", "pose-topic"],
 )
 def test_wrong_choices_keep_their_one_line(call, message):
-    with pytest.raises(ValueError, match=message):
+    """The command line's line, with its flags; a Python caller reads the parameter's name instead."""
+    from formationlab.cli._common import flagged
+
+    with pytest.raises(ValueError, match=r"\S") as info:
         call()
+    assert re.match(message, flagged(info.value))
+    if "pose-topic" not in message and "emulator speaks" not in message:  # not robots/session.py's own
+        assert not str(info.value).startswith("--")  # the library names the parameter (link, port, ...)
 
 
 def test_the_table_is_read_without_numpy():

@@ -122,13 +122,11 @@ def _add_robots(sub: Any) -> None:
     )
 
 
-def _cmd_drive(args: argparse.Namespace, out: Console, err: Console) -> int:
-    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
-
+def _drive_setup(args: argparse.Namespace) -> tuple[Any, int, FsPath, Any, Any, Any]:
+    """What ``drive`` reads and checks before a robot moves: scenario, seed, folder, link, poses, initial."""
     from formationlab.experiments.overrides import parse_overrides
     from formationlab.experiments.rundir import check_duration, check_folder, check_output_file, check_reuse
     from formationlab.robots.session import (
-        drive_to_folder,
         live_folder,
         make_link,
         make_pose_source,
@@ -163,7 +161,6 @@ def _cmd_drive(args: argparse.Namespace, out: Console, err: Console) -> int:
             robots = parse_robots(args.robots)
         if len(robots) != n:
             raise InputError(f"--robots: {len(robots)} robot(s) given, {scenario.name} has {n} vehicles")
-        starts = initial if initial is not None else start
         limits = None if args.robot_limits is None else parse_limits(args.robot_limits)
         link = make_link(
             args.link,
@@ -172,9 +169,18 @@ def _cmd_drive(args: argparse.Namespace, out: Console, err: Console) -> int:
             zenoh=args.zenoh,
             domain=args.domain,
             limits=limits,
-            starts=starts,
+            starts=initial if initial is not None else start,
         )
         pose_source = make_pose_source(link, args.pose_topic)
+    return scenario, seed, out_dir, link, pose_source, initial
+
+
+def _cmd_drive(args: argparse.Namespace, out: Console, err: Console) -> int:
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from formationlab.robots.session import drive_to_folder
+
+    scenario, seed, out_dir, link, pose_source, initial = _drive_setup(args)
     progress = Progress(
         TextColumn(f"drive {scenario.name}"),
         BarColumn(),
@@ -189,7 +195,9 @@ def _cmd_drive(args: argparse.Namespace, out: Console, err: Console) -> int:
 
         def on_cycle(k: int, n_steps: int) -> None:
             if k == 0:
-                err.print(f"driving {n} robot(s) over {args.link}: Ctrl-C stops them", highlight=False)
+                err.print(
+                    f"driving {len(link.names)} robot(s) over {args.link}: Ctrl-C stops them", highlight=False
+                )
             if k % 10 == 0:
                 progress.update(task, completed=k + 1, total=n_steps)
 

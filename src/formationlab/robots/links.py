@@ -15,6 +15,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from formationlab._errors import Param, naming
+
 if TYPE_CHECKING:
     from formationlab._typing import FloatArray
     from formationlab.robots.link import Link, RobotLimits
@@ -133,7 +135,8 @@ class LinkKind:
     def emulate(self, count: int, options: EmulatorOptions) -> Any:
         """The emulator of ``count`` robots, not yet started (ValueError: no emulator for this link)."""
         if self.emulator is None:
-            raise ValueError(f"--link = {self.name!r}: the emulator speaks {' or '.join(emulated())}")
+            speaks = " or ".join(emulated())
+            raise naming(ValueError, Param("link"), f" = {self.name!r}: the emulator speaks {speaks}")
         return _load(self.emulator).from_options(count, options)
 
 
@@ -181,7 +184,7 @@ def link_kind(name: str) -> LinkKind:
     for entry in LINKS:
         if entry.name == name:
             return entry
-    raise ValueError(f"--link = {name!r}: allowed {', '.join(k.name for k in LINKS)}")
+    raise naming(ValueError, Param("link"), f" = {name!r}: allowed {', '.join(k.name for k in LINKS)}")
 
 
 def emulated() -> tuple[str, ...]:

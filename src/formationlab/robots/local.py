@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike
 
+from formationlab._errors import Param, naming
 from formationlab._typing import FloatArray
 from formationlab.robots.kinematics import EmulatedRobot
 from formationlab.robots.link import PoseSample, RobotLimits, relative
@@ -48,7 +49,7 @@ class LocalLink:
     def from_options(cls, options: LinkOptions) -> LocalLink:
         """``--link local``: robots at ``options.starts`` with ``--robot-limits`` (or the defaults)."""
         if options.starts is None:
-            raise ValueError("--link local: the robots' start poses are needed")
+            raise naming(ValueError, Param("link", "local"), ": the robots' start poses are needed")
         return cls(options.starts, options.limits or DEFAULT_LIMITS)
 
     def __init__(
