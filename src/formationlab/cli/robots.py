@@ -67,7 +67,10 @@ def _add_drive(sub: Any) -> None:
         "--duration", type=_arg(_overrides("duration_value")), help="seconds to drive (default: t_final)"
     )
     drv.add_argument(
-        "--stale", type=_arg(_overrides("number_value", "--stale")), default=0.5, help="max pose age [s]"
+        "--stale",
+        type=_arg(_overrides("number_value", "--stale")),
+        default=1.0,
+        help="max pose age [s] (default 1)",
     )
     drv.add_argument("--initial", help="FILE (.json/.toml poses) or SCENARIO: where each robot starts")
     drv.add_argument(

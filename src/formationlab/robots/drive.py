@@ -161,7 +161,7 @@ def drive(
     *,
     seed: int | None = None,
     duration: float | None = None,
-    stale: float = 0.5,
+    stale: float = 1.0,
     initial: ArrayLike | None = None,
     poses: PoseSource | None = None,
     connect_timeout: float = 5.0,
@@ -182,7 +182,9 @@ def drive(
     duration : float, optional
         Seconds to drive (default: the scenario's ``t_final``).
     stale : float
-        A robot whose newest pose is older than this [s] stops the run (every robot is stopped).
+        A robot whose newest pose is older than this [s] stops the run (every robot is stopped). The
+        default, 1 s, is ten ARCOS status cycles: a busy computer can hold one pose back by half a second,
+        and a robot's own watchdog (AMRISim's robots report 2 s) still acts after this.
     initial : array_like, shape (N, 3), optional
         Where each robot's odometry origin (its first report) lies in the scenario frame. Default: the
         scenario's start poses for ``seed``, where the robots are meant to be placed.

@@ -192,7 +192,7 @@ def drive_to_folder(
     *,
     seed: int | None = None,
     duration: float | None = None,
-    stale: float = 0.5,
+    stale: float = 1.0,
     initial: FloatArray | None = None,
     poses: PoseSource | None = None,
     connect_timeout: float = 5.0,
