@@ -16,7 +16,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from formationlab import Bounds, LeaderFollowerController, drive_command, formation_from_rows, saturate
+from formationlab import Bounds, LeaderFollowerController, formation_from_rows
+from formationlab.control import drive_command
+from formationlab.core import saturate
 
 
 def _formation(n: int, chain: bool):

@@ -319,7 +319,7 @@ def report_s52():
 
 def cmd_schemes():
     """schemes.md: check-path runs (default seed 1), the printed column, the 0.33 rad/s turn."""
-    from formationlab import steady_turn
+    from formationlab.control import steady_turn
 
     def min_sep(p):  # smallest distance between two followers, per sample
         d = p[:, 1:, None, :2] - p[:, None, 1:, :2]

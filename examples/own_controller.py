@@ -13,6 +13,7 @@ Run from the repository root: ``python examples/own_controller.py`` (a few secon
 import numpy as np
 
 import formationlab as fl
+from formationlab.core import assign, min_separation, wrap_angle
 
 T_FINAL = 80.0
 
@@ -33,7 +34,7 @@ class PursuitController:
 
     def reset(self, poses):
         poses = np.asarray(poses, dtype=float)
-        self.slot_of = fl.assign(poses, self.formation.at(0.0), "hungarian").slot
+        self.slot_of = assign(poses, self.formation.at(0.0), "hungarian").slot
         self.guard.reset(len(poses))
 
     def step(self, t, poses):
@@ -42,7 +43,7 @@ class PursuitController:
         ahead = self.formation.at(t + self.dt)[self.slot_of]  # where the slot will be after this step
         aim = ahead + np.array([self.lookahead, 0.0])  # ahead of the slot, on the line it moves along
         d = aim - poses[:, :2]
-        turn = fl.wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - poses[:, 2])
+        turn = wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - poses[:, 2])
         c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
         behind = (ahead[:, 0] - poses[:, 0]) * c + (ahead[:, 1] - poses[:, 1]) * s  # slot ahead along heading
         speed = np.linalg.norm(ahead - slots, axis=1) / self.dt
@@ -84,7 +85,7 @@ if __name__ == "__main__":
         guard = sum(len(e["robots"]) for e in res.events if e["type"] == "guard")
         print(
             f"{name:27s} established at {t_est} s, final mean slot error {err.mean():.3f} m, "
-            f"min separation {fl.min_separation(res.poses):.2f} m, guard interventions {guard}"
+            f"min separation {min_separation(res.poses):.2f} m, guard interventions {guard}"
         )
     assert run.poses.shape == chapter.poses.shape
     assert run.slot_error()[-1].max() < scenario.radius, "the pursuit law should reach its slots"

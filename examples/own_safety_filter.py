@@ -17,6 +17,7 @@ Run from the repository root: ``python examples/own_safety_filter.py`` (about te
 import numpy as np
 
 import formationlab as fl
+from formationlab.core import min_separation, wrap_angle
 from formationlab.sim.build import streams
 
 T_FINAL = 60.0
@@ -39,7 +40,7 @@ class BrakeBehind:
         cmd = np.array(nominal, dtype=float)
         d = p[None, :, :2] - p[:, None, :2]  # d[i, j]: from i to j
         dist = np.hypot(d[..., 0], d[..., 1])
-        bearing = fl.wrap_angle(np.arctan2(d[..., 1], d[..., 0]) - p[:, None, 2])
+        bearing = wrap_angle(np.arctan2(d[..., 1], d[..., 0]) - p[:, None, 2])
         ahead = (np.abs(bearing) < np.pi / 3) & (dist > 0)
         nearest = np.where(ahead, dist, np.inf).min(axis=1)
         scale = np.clip((nearest - self.stop) / (self.slow - self.stop), 0.0, 1.0)
@@ -68,7 +69,7 @@ def controller(scenario: fl.SwarmScenario, safety) -> fl.SwarmController:
 def report(name: str, run: fl.Trajectory) -> int:
     guard = sum(len(e["robots"]) for e in run.events if e["type"] == "guard")
     print(
-        f"{name:22s} min separation {fl.min_separation(run.poses):5.2f} m, guard interventions {guard:3d}, "
+        f"{name:22s} min separation {min_separation(run.poses):5.2f} m, guard interventions {guard:3d}, "
         f"final mean slot error {run.slot_error()[-1].mean():.3f} m"
     )
     return guard

@@ -15,6 +15,7 @@ SRC = ROOT / "src" / "formationlab"
 #: Packages from the bottom up: each may import only from those before it.
 LAYERS = [
     "_typing",
+    "_lazy",
     "core",
     "optim",
     "control",

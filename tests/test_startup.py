@@ -58,7 +58,8 @@ def test_every_public_name_resolves_to_its_module_object() -> None:
     for module, names in formationlab._LAZY.items():
         for name in names:
             assert getattr(formationlab, name) is getattr(importlib.import_module(module), name), name
-    assert set(formationlab.__all__) == set(formationlab._WHERE) | {"__version__"}
+    lazy = {name for names in formationlab._LAZY.values() for name in names}
+    assert set(formationlab.__all__) == lazy | {"__version__"}
     assert set(formationlab.__all__) <= set(dir(formationlab))
     with pytest.raises(AttributeError, match="no_such_name"):
         formationlab.no_such_name  # noqa: B018

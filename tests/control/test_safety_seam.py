@@ -3,7 +3,7 @@
 import numpy as np
 
 import formationlab as fl
-from formationlab.control.safety.freeze import FreezeFilter, FreezeRules
+from formationlab.control.safety.freeze import FreezeFilter, FreezeRules, SafetyParams
 from formationlab.control.safety.protocol import PassThrough, SafetyContext, SafetyOutcome
 from formationlab.control.swarm.controller import freeze_filter
 
@@ -23,7 +23,7 @@ def test_pass_through_changes_nothing():
 def test_freeze_stops_the_robot_with_a_blocker_ahead():
     # robot 0 at the origin facing +x, robot 1 5 m ahead facing away: only robot 0 is blocked (4.11)-(4.14)
     poses = np.array([[0.0, 0.0, 0.0], [5.0, 0.0, 0.0]])
-    filt = FreezeFilter(fl.SafetyParams(vehicle_length=3.0), FreezeRules(v_rev=0.5))
+    filt = FreezeFilter(SafetyParams(vehicle_length=3.0), FreezeRules(v_rev=0.5))
     filt.reset(2)
     out = filt.filter(0.0, poses, np.array([[2.0, 0.3], [2.0, 0.0]]), _ctx(2, [0.0, 0.0]))
     np.testing.assert_array_equal(out.frozen, [True, False])

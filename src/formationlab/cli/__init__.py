@@ -1,8 +1,18 @@
 """Command-line interface: a thin layer that parses, calls the library and prints; nothing else.
 
+Here: the parser (``build_parser``), ``list``, ``run``, ``pso-stability``, ``show``, ``plot`` and
+``main``; one module per other group of commands: ``compare.py``, ``sweep.py`` (with the sweep's text
+table), ``robots.py`` (``drive``, ``robots``: the ``--link`` choices and options come from
+``robots/links.py``), ``seeing.py`` (``animate``, ``export``), ``listing.py`` (``list``, from the
+built-ins' text alone); ``_common.py`` what they share (``InputError``, argument types, tables, the
+progress bar). A command imports rich, numpy and the library when it runs, so that ``--version`` and
+``list`` start quickly (tests/test_startup.py).
+
 Exit codes: 0 success; 1 with ``run --check`` or ``drive --check`` when a claim fails; 2 bad input (one
 line, no traceback); 3 when ``drive`` stopped the robots because a pose went stale; 130 when interrupted
-(``drive`` still stops the robots and writes its run folder).
+(``drive`` still stops the robots and writes its run folder). A new command is an ``_add_NAME(sub)`` in
+its module, called from ``build_parser``; tests/test_architecture.py keeps each module under 350 lines,
+tests/test_doc_commands.py runs the commands the docs show.
 """
 
 from __future__ import annotations
@@ -41,7 +51,7 @@ if TYPE_CHECKING:
 
     from formationlab.sim.loop import Progress as SimProgress
 
-__all__ = ["InputError", "build_parser", "entry", "main"]
+__all__ = ["DEFAULT_SCENARIO", "InputError", "build_parser", "entry", "main"]
 
 DEFAULT_SCENARIO = "fig5.1a"
 

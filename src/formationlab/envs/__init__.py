@@ -1,24 +1,27 @@
 """Learning environments on formationlab's scenarios (the ``[gym]`` extra: gymnasium, pettingzoo).
 
-* :class:`FormationEnv`: a Gymnasium environment in which one robot is driven by the agent and the others
-  by the scenario's own controller (``fl.controller_for``).
-* :class:`FormationParallelEnv`: a PettingZoo ParallelEnv in which every robot that the scenario's
-  controller would drive (a leader-follower run's followers, a swarm run's vehicles) is an agent.
+``gym.py`` holds :class:`FormationEnv`, a Gymnasium environment in which one robot is driven by the agent
+and the others by the scenario's own controller (``fl.controller_for``); ``parallel.py``
+:class:`FormationParallelEnv`, a PettingZoo ParallelEnv whose agents are the robots that controller would
+drive (a leader-follower run's followers, a swarm run's vehicles); ``core.py`` what both share
+(``FormationCore``: the start poses of ``fl.Simulation``, the stepping, observations and rewards, with
+``RewardWeights``). Observation of robot ``i`` (float32): its pose relative to its slot in its own frame
+``(dx, dy, dtheta)``, then that of its nearest neighbours; action ``(v, omega)`` within the scenario's
+bounds; reward ``-(formation_error + overlap_weight * overlaps + guard_weight * guard)``, each term named
+in ``info["reward_terms"]`` (docs/envs.md). A reward term or an observation entry is added in ``core.py``;
+tests/envs/test_envs.py runs both environments through their libraries' checkers.
 
-Both step the scenario's controller by hand, as the README's "Architecture" shows, starting from the
-poses that ``fl.Simulation`` would start from. Observation of robot ``i`` (float32): its pose relative to
-its slot in its own frame ``(dx, dy, dtheta)``, then ``(dx, dy, dtheta)`` of its nearest neighbours
-(zeros where there are fewer). Action: ``(v, omega)`` within the scenario's bounds. Reward:
-``-(formation_error + overlap_weight * overlaps + guard_weight * guard)``, each term named in
-``info["reward_terms"]``.
-
-Importing this package registers :class:`FormationEnv` with Gymnasium (when it is installed) as
-:data:`ENV_ID`, so ``gymnasium.make("formationlab/Formation-v0", scenario="fig5.1a")`` works after
-``import formationlab.envs``; ``gymnasium.make("formationlab.envs:formationlab/Formation-v0")`` imports
-it first. (Gymnasium 1.x loads no plugin entry points, so there is no registration without an import.)
+Importing this package registers :class:`FormationEnv` with Gymnasium as :data:`ENV_ID` (Gymnasium 1.x
+loads no plugin entry points): ``gymnasium.make("formationlab.envs:formationlab/Formation-v0")`` imports it.
 """
 
+from typing import TYPE_CHECKING
+
 from formationlab.envs.core import FormationCore, RewardWeights
+
+if TYPE_CHECKING:
+    from formationlab.envs.gym import FormationEnv
+    from formationlab.envs.parallel import FormationParallelEnv
 
 __all__ = ["ENV_ID", "FormationCore", "FormationEnv", "FormationParallelEnv", "RewardWeights", "register"]
 

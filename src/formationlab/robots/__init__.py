@@ -15,8 +15,9 @@ line. The links need the ``[robots]`` extra; they are imported only when asked f
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from formationlab import _lazy
 
 if TYPE_CHECKING:
     from formationlab.robots.link import Link, LinkError, PoseSample, PoseSource, RobotLimits
@@ -27,20 +28,7 @@ _LAZY: dict[str, tuple[str, ...]] = {
     "formationlab.robots.link": ("Link", "LinkError", "PoseSample", "PoseSource", "RobotLimits"),
     "formationlab.robots.links": ("LINKS", "LinkKind", "LinkOptions"),
 }
-_WHERE = {name: module for module, names in _LAZY.items() for name in names}
 
 __all__ = ["LINKS", "Link", "LinkError", "LinkKind", "LinkOptions", "PoseSample", "PoseSource", "RobotLimits"]
 
-
-def __getattr__(name: str) -> Any:
-    """A public name, imported from its module on first use and then kept in this package."""
-    module = _WHERE.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = _lazy.attach(__name__, _LAZY)

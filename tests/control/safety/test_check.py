@@ -5,7 +5,14 @@ import numpy as np
 import pytest
 
 import formationlab as fl
-from formationlab.control.safety import METHODS, SafetyCheckError, SafetySettings, check_safety_filter
+from formationlab.control.safety import (
+    METHODS,
+    Guard,
+    GuardSettings,
+    SafetyCheckError,
+    SafetySettings,
+    check_safety_filter,
+)
 from formationlab.control.safety.freeze import SafetyParams
 from formationlab.control.swarm.controller import SwarmParams, freeze_filter
 from formationlab.core.shapes import Circle
@@ -52,8 +59,8 @@ def test_every_method_passes_with_its_own_fields_set(entry):
     [
         freeze_filter(SwarmParams()),
         freeze_filter(SwarmParams(rotate_when_frozen=True, steering="bicycle", gamma_max=0.5)),
-        fl.Guard(0.1),
-        fl.Guard(0.1, fl.GuardSettings(obstacles=(Circle(0.0, 40.0, 3.0),), site=70.0, reverse=0.2)),
+        Guard(0.1),
+        Guard(0.1, GuardSettings(obstacles=(Circle(0.0, 40.0, 3.0),), site=70.0, reverse=0.2)),
     ],
     ids=["swarm-freeze", "swarm-freeze-bicycle", "guard", "guard-with-world"],
 )

@@ -16,11 +16,14 @@ works in any scenario; document it in docs/scenarios.md (``[safety]``).
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from formationlab import _lazy
 
 if TYPE_CHECKING:
     from formationlab.control.safety.check import SafetyCheckError, check_safety_filter
+    from formationlab.control.safety.freeze import FreezeFilter, SafetyParams, blocking_pairs, deadlocked
+    from formationlab.control.safety.guard import Guard, GuardSettings, start_conflicts
     from formationlab.control.safety.methods import (
         METHODS,
         SafetyField,
@@ -34,6 +37,8 @@ if TYPE_CHECKING:
 #: Where each public name lives, imported on first use (so that the table is read without numpy).
 _LAZY: dict[str, tuple[str, ...]] = {
     "formationlab.control.safety.check": ("SafetyCheckError", "check_safety_filter"),
+    "formationlab.control.safety.freeze": ("FreezeFilter", "SafetyParams", "blocking_pairs", "deadlocked"),
+    "formationlab.control.safety.guard": ("Guard", "GuardSettings", "start_conflicts"),
     "formationlab.control.safety.methods": (
         "METHODS",
         "SafetyField",
@@ -44,10 +49,12 @@ _LAZY: dict[str, tuple[str, ...]] = {
     ),
     "formationlab.control.safety.protocol": ("PassThrough", "SafetyContext", "SafetyFilter", "SafetyOutcome"),
 }
-_WHERE = {name: module for module, names in _LAZY.items() for name in names}
 
 __all__ = [
     "METHODS",
+    "FreezeFilter",
+    "Guard",
+    "GuardSettings",
     "PassThrough",
     "SafetyCheckError",
     "SafetyContext",
@@ -55,22 +62,14 @@ __all__ = [
     "SafetyFilter",
     "SafetyMethod",
     "SafetyOutcome",
+    "SafetyParams",
     "SafetySettings",
     "SafetySettingsError",
+    "blocking_pairs",
     "check_safety_filter",
+    "deadlocked",
     "safety_method",
+    "start_conflicts",
 ]
 
-
-def __getattr__(name: str) -> Any:
-    """A public name, imported from its module on first use and then kept in this package."""
-    module = _WHERE.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = _lazy.attach(__name__, _LAZY)
