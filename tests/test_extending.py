@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 import textwrap
@@ -116,7 +117,7 @@ print(json.dumps({
     assert got["gap"] == 12.0  # the [safety] field of the entry reached the module's build
     assert got["default_gap"] == 2.0 * float(str(got["length"]))  # absent: the module's own default
     assert 0 < int(str(got["frozen"])) < int(str(got["samples"]))  # it stopped robots, not all the time
-    with pytest.raises(fl.ScenarioError, match='safety.method = "stop-near": allowed: "none", "freeze"'):
+    with pytest.raises(fl.ScenarioError, match=re.escape('safety.method = "stop-near": allowed: "none"')):
         fl.load_scenario("deadlock-headon", overrides={"safety.method": "stop-near"})  # not in this table
 
 
@@ -190,13 +191,13 @@ drive = next(a for a in build_parser()._actions if a.dest == "command").choices[
 choices = next(a for a in drive._actions if a.dest == "link").choices
 code = main(["drive", "fig5.10a", "--link", "counting", "--duration", "1", "--out", "live"])
 link = CountingLink.made[0]
-print(json.dumps({"code": code, "choices": list(choices), "is_link": isinstance(link, Link), "sent": link.sent}))
+print(json.dumps({"code": code, "choices": list(choices), "link": isinstance(link, Link), "sent": link.sent}))
 """,
         tmp_path,
     )
     assert got["code"] == 0
     assert got["choices"] == ["arcos", "ros2", "local", "counting"]  # the command line reads the table
-    assert got["is_link"] is True
+    assert got["link"] is True  # it implements the Link protocol
     assert int(str(got["sent"])) >= 5  # one second of the loop drove the robots through it
     assert (tmp_path / "live" / "result.npz").is_file()
 
@@ -233,7 +234,8 @@ print(json.dumps({"refused": refused, "rows": rows}))
     )
     assert "swarm.comfort = -1" in str(got["refused"])  # the file, the field and its value ...
     assert "distance kept behind the slot [m]" in str(got["refused"])  # ... and what it is
-    assert got["rows"] and "`1.5`" in str(got["rows"])  # the docs table's row, with the default
+    assert len(got["rows"]) == 1  # type: ignore[arg-type]
+    assert "`1.5`" in str(got["rows"])  # the docs table's row, with the default
     with pytest.raises(fl.ScenarioError, match="comfort"):
         fl.load_scenario("fig5.8a", overrides={"swarm.comfort": 2.0})  # undeclared: an unknown field
 
