@@ -1,23 +1,18 @@
 """formationlab: cooperative control of groups of mobile robots.
 
-Reproduces and extends the chapter "Swarm-Based Cooperative Control for a Group of Mobile Robots":
-unicycle robots, the generic leader-follower controller with its (H, K, L, R) configuration parameters,
-formation schemes, PSO tuning of the attenuation rates, the direct swarm-based controller, and the
-chapter's simulations. The names here are the entry points: load a scenario, run it, read its result,
-and the protocols and controllers a user implements or drives; everything else is in its package
-(``formationlab.core``, ``.control``, ``.sim``, ...), each of which says what it holds and exports.
+Reproduces and extends the chapter "Swarm-Based Cooperative Control for a Group of Mobile Robots": the
+generic leader-follower controller with its (H, K, L, R) parameters, formation schemes, PSO tuning of the
+attenuation rates, the direct swarm-based controller, and the chapter's simulations. The names here are
+the entry points (load a scenario, run it, read its result; the protocols and controllers one implements
+or drives); every other name is in its package, which says what it holds: ``core`` (geometry, robot
+model, paths, formations), ``optim`` (PSO), ``control`` (controllers, safety filters), ``results``,
+``scenarios``, ``sim`` (the one time loop), ``viz``, ``experiments``, ``robots``, ``envs``, ``cli``, each
+importing only from those before it. Extending it (docs/extending.md): a safety method is a module and an
+entry of ``METHODS`` (control/safety/methods.py), a robot link one of ``LINKS`` (robots/links.py), a
+claim kind one of ``CLAIM_KINDS`` (results/claims.py), a scenario field a ``Setting`` in its table's
+declaration (``formationlab.scenarios`` says where).
 
-The layout (each package imports only from those before it): ``core`` (geometry, robot model, paths,
-formations, assignment), ``optim`` (PSO), ``control`` (the Controller protocol, the leader-follower and
-swarm controllers, the safety filters), ``results`` (one Trajectory, its summary, claims and files),
-``scenarios``, ``sim`` (the one time loop), ``viz``, ``experiments`` (run, compare, sweep), ``robots``,
-``envs``, then the CLI. To extend it (docs/extending.md): a safety method is a module plus an entry of
-``METHODS`` in control/safety/methods.py; a robot link a module plus an entry of ``LINKS`` in
-robots/links.py; a scenario field a ``Setting`` in its table's declaration (formationlab.scenarios says
-which); a claim kind a function plus an entry of ``CLAIM_KINDS`` in results/claims.py.
-
-``import formationlab`` is quick: it imports none of the package's modules (nor numpy, scipy or
-matplotlib); each name below is imported from its module when it is first used (PEP 562).
+``import formationlab`` imports none of these modules (nor numpy): a name is imported on first use.
 """
 
 from __future__ import annotations
