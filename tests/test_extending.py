@@ -206,9 +206,6 @@ print(json.dumps({"code": code, "choices": list(choices), "link": isinstance(lin
 
 
 def test_a_scenario_field_is_one_declaration(tmp_path: Path) -> None:
-    pytest.importorskip(
-        "formationlab.control.swarm.settings", reason="the declared scenario tables (core/settings.py)"
-    )
     got = _fresh(
         """
 import dataclasses, json

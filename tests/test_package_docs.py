@@ -12,8 +12,6 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "src" / "formationlab"
 INITS = sorted(SRC.rglob("__init__.py"))
-#: Package docstrings that another branch is rewriting: while theirs is still the short one, they wait.
-PENDING = {"formationlab.scenarios"}
 #: (package, file, table, test) of the four recipes.
 RECIPES = [
     ("formationlab.control.safety", "methods.py", "METHODS", "tests/control/safety/test_check.py"),
@@ -35,8 +33,6 @@ def _doc(package: str) -> str:
 @pytest.mark.parametrize("package", [_name(p) for p in INITS])
 def test_every_package_docstring_has_5_to_15_lines(package: str) -> None:
     lines = len(_doc(package).splitlines())
-    if package in PENDING and lines < 5:
-        pytest.xfail(f"{package}: its docstring is being rewritten on another branch")
     assert 5 <= lines <= 15, f"{package}: {lines} lines"
 
 
@@ -59,6 +55,4 @@ def test_the_top_level_names_where_each_recipe_starts() -> None:
 def test_the_tests_a_docstring_names_exist() -> None:
     named = {t for p in INITS for t in re.findall(r"tests/[\w/]+\.py", _doc(_name(p)))}
     assert "tests/robots/test_links.py" in named
-    if not (SRC / "control" / "swarm" / "settings.py").exists():  # the declared tables, with their tests
-        named.discard("tests/scenarios/test_schema.py")
     assert sorted(t for t in named if not (ROOT / t).is_file()) == []

@@ -25,7 +25,7 @@ PACKAGES = sorted(
 #: Packages whose ``__all__`` another branch rewrites: each must fail today (strict), so that the mark goes
 #: once the package is fixed.
 PENDING = {
-    "formationlab.scenarios": "defines constants (MAX_FOLLOWERS, SITE_MARGIN, ...) that __all__ leaves out",
+    "formationlab.scenarios": "__all__ leaves out its constants (MAX_FOLLOWERS, ...) and schema.py's tables",
 }
 
 

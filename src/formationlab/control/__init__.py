@@ -8,10 +8,10 @@ the filters between a nominal command and the robots, and their table of ``[safe
 (:mod:`.safety`). Controllers import ``core`` and ``optim`` only; ``sim/build.py`` builds them from a
 scenario (``controller_for``).
 
-A controller of one's own implements ``Controller`` and runs under ``formationlab.Loop`` (see
-examples/own_controller.py and docs/tutorial.md §5). A safety method is added in :mod:`.safety`
-(``METHODS`` in ``safety/methods.py``), a ``[swarm]`` field in :mod:`.swarm` (``swarm/settings.py``);
-docs/extending.md has both recipes.
+A controller of one's own implements ``Controller`` and runs in ``formationlab.Simulation(scenario,
+controller=mine)`` (examples/own_controller.py, docs/tutorial.md §5). A safety method is added in
+:mod:`.safety` (``METHODS`` in ``safety/methods.py``), a ``[swarm]`` field in :mod:`.swarm`
+(``swarm/settings.py``); docs/extending.md has both recipes.
 """
 
 from __future__ import annotations

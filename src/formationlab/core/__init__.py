@@ -32,6 +32,7 @@ if TYPE_CHECKING:
     from formationlab.core.geometry import min_separation, offset_point, wrap_angle
     from formationlab.core.models import Bounds, saturate, unicycle_rates, unicycle_step
     from formationlab.core.paths import BUILTIN_PATHS, Path, builtin_path
+    from formationlab.core.settings import REQUIRED, Rule, Setting, Table
     from formationlab.core.shapes import Circle, Obstacle, Polygon, rectangle
 
 _LAZY: dict[str, tuple[str, ...]] = {
@@ -46,12 +47,14 @@ _LAZY: dict[str, tuple[str, ...]] = {
     "formationlab.core.geometry": ("min_separation", "offset_point", "wrap_angle"),
     "formationlab.core.models": ("Bounds", "saturate", "unicycle_rates", "unicycle_step"),
     "formationlab.core.paths": ("BUILTIN_PATHS", "Path", "builtin_path"),
+    "formationlab.core.settings": ("REQUIRED", "Rule", "Setting", "Table"),
     "formationlab.core.shapes": ("Circle", "Obstacle", "Polygon", "rectangle"),
 }
 
 __all__ = [
     "ASSIGNMENTS",
     "BUILTIN_PATHS",
+    "REQUIRED",
     "SCHEMES",
     "SIDED_SCHEMES",
     "Assignment",
@@ -61,6 +64,9 @@ __all__ = [
     "Obstacle",
     "Path",
     "Polygon",
+    "Rule",
+    "Setting",
+    "Table",
     "assign",
     "build_scheme",
     "builtin_path",

@@ -30,6 +30,7 @@ if TYPE_CHECKING:
         pattern_slots,
         slot_speeds,
     )
+    from formationlab.control.swarm.settings import SWARM
 
 _LAZY: dict[str, tuple[str, ...]] = {
     "formationlab.control.swarm.controller": (
@@ -40,8 +41,17 @@ _LAZY: dict[str, tuple[str, ...]] = {
         "pattern_slots",
         "slot_speeds",
     ),
+    "formationlab.control.swarm.settings": ("SWARM",),
 }
 
-__all__ = ["PATTERNS", "MovingFormation", "SwarmController", "SwarmParams", "pattern_slots", "slot_speeds"]
+__all__ = [
+    "PATTERNS",
+    "SWARM",
+    "MovingFormation",
+    "SwarmController",
+    "SwarmParams",
+    "pattern_slots",
+    "slot_speeds",
+]
 
 __getattr__, __dir__ = _lazy.attach(__name__, _LAZY)
