@@ -9,8 +9,8 @@ drawing reads a ``Trajectory`` only (never a controller), and no module chooses 
 
 A new plot is a function in ``plots.py`` and, for the run folder's set, a case of ``save_plots``; a new
 event mark is read in ``frames.py`` (``event_marks``) and then appears in the animations and the
-viewer alike. tests/viz/ checks them (test_plots.py, test_animate.py, test_viewer.py); docs/seeing-
-results.md describes them.
+viewer alike. tests/viz/ checks them (test_plots.py, test_animate.py, test_viewer.py), and
+docs/seeing-results.md describes them.
 """
 
 from __future__ import annotations
