@@ -16,6 +16,7 @@ SRC = ROOT / "src" / "formationlab"
 LAYERS = [
     "_typing",
     "_errors",
+    "_lazy",
     "core",
     "optim",
     "control",
