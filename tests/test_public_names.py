@@ -24,9 +24,7 @@ PACKAGES = sorted(
 )
 #: Packages whose ``__all__`` another branch rewrites: each must fail today (strict), so that the mark goes
 #: once the package is fixed.
-PENDING = {
-    "formationlab.scenarios": "__all__ leaves out its constants (MAX_FOLLOWERS, ...) and schema.py's tables",
-}
+PENDING: dict[str, str] = {}
 
 
 def _bindings(body: list[ast.stmt]) -> tuple[set[str], dict[str, str], list[str] | None]:

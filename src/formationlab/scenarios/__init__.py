@@ -53,6 +53,7 @@ from formationlab.core.settings import MAX_COORDINATE, MAX_SPACING, MAX_SPEED, M
 from formationlab.core.shapes import Obstacle
 from formationlab.optim.pso import PSOOptions
 from formationlab.results.claims import ClaimSpec, kinds_for
+from formationlab.scenarios import schema as _schema
 from formationlab.scenarios._reader import (
     MAX_NUMBER,
     ScenarioError,
@@ -63,20 +64,18 @@ from formationlab.scenarios._reader import (
 )
 from formationlab.scenarios._reader import MISSING as _Missing
 from formationlab.scenarios._world import check_start, coincident, read_obstacles, read_sizes
-from formationlab.scenarios.schema import (
-    BOUNDS,
-    GAINS,
-    INITIAL,
-    ROBOT,
-    SWARM_VEHICLES,
-    TUNING,
-    InitialMode,
-    read_table,
-)
+from formationlab.scenarios.schema import InitialMode
 
 __all__ = [
+    "BASELINE_FIELDS",
+    "CHAPTER_COUNT",
+    "CHAPTER_EXTENT",
+    "MAX_FOLLOWERS",
+    "RK4_LIMIT",
     "SAFETY_METHODS",
+    "SITE_MARGIN",
     "AnyScenario",
+    "InitialMode",
     "InitialSpec",
     "SafetySpec",
     "Scenario",
@@ -461,7 +460,7 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
     start = _swarm_start(top.table("initial"), m, k, overrides)
     obstacles = read_obstacles(top.tables("obstacles"))
     sw = top.table("swarm")
-    values = read_table(sw, SWARM, {"vehicles.length": veh.data.get("length"), "lengths": lengths})
+    values = _schema.read_table(sw, SWARM, {"vehicles.length": veh.data.get("length"), "lengths": lengths})
     params = _swarm_params(sw, values, dt, lengths)
     auto = top.raw("scale", "auto") == "auto"
     site = _site(sw, values["site"], formation, t_final, np.hypot(lengths, widths), (k, auto), overrides)
@@ -517,7 +516,7 @@ def _swarm_vehicles(
 ) -> tuple[TableReader, FloatArray, FloatArray]:
     """The swarm's ``[vehicles]``: the table, and every vehicle's length and width (count,)."""
     veh = top.table("vehicles")
-    v = read_table(veh, SWARM_VEHICLES)
+    v = _schema.read_table(veh, _schema.SWARM_VEHICLES)
     veh.finish()
     m, lengths, widths = v["count"], v["length"], v["width"]
     try:
@@ -766,7 +765,7 @@ def _set_dotted(data: dict[str, Any], dotted: str, value: Any, source: str) -> N
 
 
 def _tuning(tab: TableReader) -> TuningSpec:
-    v = read_table(tab, TUNING)
+    v = _schema.read_table(tab, _schema.TUNING)
     tab.finish()
     options = PSOOptions(
         n_particles=v["particles"],
@@ -806,7 +805,7 @@ def _formation(tab: TableReader) -> Formation:
     parent = [-1]
     offsets = [[math.nan] * 4]
     for j, r in enumerate(robots, start=1):
-        v = read_table(r, ROBOT, {"robot": j, "earlier": j - 1})
+        v = _schema.read_table(r, _schema.ROBOT, {"robot": j, "earlier": j - 1})
         r.finish()
         parent.append(v["parent"])
         offsets.append([x * spacing for x in (v["H"], v["K"], v["L"], v["R"])])
@@ -867,19 +866,19 @@ def _leader(tab: TableReader) -> tuple[Path, tuple[float, float, float]]:
 
 
 def _gains(tab: TableReader) -> tuple[float, float]:
-    v = read_table(tab, GAINS)
+    v = _schema.read_table(tab, _schema.GAINS)
     tab.finish()
     return v["lambda_x"], v["lambda_y"]
 
 
 def _bounds(tab: TableReader) -> Bounds:
-    v = read_table(tab, BOUNDS)
+    v = _schema.read_table(tab, _schema.BOUNDS)
     tab.finish()
     return Bounds(v_min=v["v_min"], v_max=v["v_max"], omega_max=v["omega_max"])
 
 
 def _initial(tab: TableReader, n: int) -> InitialSpec:
-    v = read_table(tab, INITIAL, {"n": n})
+    v = _schema.read_table(tab, _schema.INITIAL, {"n": n})
     tab.finish()
     return InitialSpec(
         mode=v["mode"],
