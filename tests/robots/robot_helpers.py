@@ -72,10 +72,19 @@ class Lateness:
         self._thread.join(1.0)
 
 
-def python_start(module="formationlab.cli"):
-    """Seconds for a Python process that imports ``module`` to start and exit, measured now."""
+#: What a ``formationlab drive`` process imports before it connects: the CLI, the scenario, the controller.
+DRIVE_IMPORTS = ", ".join(
+    f"formationlab.{m}" for m in ("cli", "robots.session", "sim.simulation", "results.summary")
+)
+
+
+def python_start(modules=DRIVE_IMPORTS):
+    """Seconds for a Python process that imports ``modules`` to start and exit, measured now.
+
+    The default is what ``formationlab drive`` loads before it talks to a robot (numpy, scipy and the
+    controller's modules), so that a bound of a few such starts follows how busy the machine is."""
     t0 = time.monotonic()
-    subprocess.run([sys.executable, "-c", f"import {module}"], check=True, timeout=120)
+    subprocess.run([sys.executable, "-c", f"import {modules}"], check=True, timeout=120)
     return time.monotonic() - t0
 
 

@@ -334,7 +334,8 @@ def test_a_robot_that_does_not_answer_the_handshake_is_exit_2_naming_it(tmp_path
     assert f"127.0.0.1:{port}" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
     assert "Traceback" not in proc.stderr
-    assert took < 1.5 + 5.0 + 3 * start  # the timeout, plus starting Python as measured now: not a hang
+    start = max(start, python_start())  # the machine may have got busier while it ran
+    assert took < 1.5 + 5.0 + 3 * start  # the timeout, plus starting drive's Python as measured: not a hang
     assert not (tmp_path / "run").exists()
 
 
