@@ -25,6 +25,7 @@ __all__ = [
     "Table",
     "choices_of",
     "literal_values",
+    "one_of",
 ]
 
 #: Largest speed [m/s] and turn rate [rad/s] a scenario may give (mobile robots, with a wide margin).
@@ -64,6 +65,15 @@ def literal_values(kind: Any) -> tuple[str, ...]:
     if values is None:
         raise TypeError(f"{kind!r} is not a Literal type")
     return values
+
+
+def one_of(values: tuple[str, ...]) -> Any:
+    """The ``Literal[...]`` type of ``values``: a :class:`Setting`'s kind for choices listed elsewhere.
+
+    >>> literal_values(one_of(("line", "custom")))
+    ('line', 'custom')
+    """
+    return Literal.__getitem__(tuple(values))
 
 
 @dataclass(frozen=True)
@@ -143,9 +153,10 @@ class Rule:
         The field the message names (its value is shown).
     broken : callable
         ``broken(values) -> bool``: whether the values read so far (a mapping by field name) break it.
-    allowed : str
+    allowed : str or callable
         What is allowed, the end of the message ``FILE: TABLE.FIELD = VALUE: ALLOWED``; ``{name}`` parts
-        are filled from the values (``"must be >= dt = {dt:g}"``).
+        are filled from the values (``"must be >= dt = {dt:g}"``). A callable ``allowed(values) -> str``
+        writes a message the values alone do not hold (a package to install); ``doc`` then says the rule.
     uses : tuple of str
         The fields it reads (besides ``field``): a parameter dataclass checks it only when it has them all.
     doc : str
@@ -155,12 +166,14 @@ class Rule:
     name: str
     field: str
     broken: Callable[[Mapping[str, Any]], bool]
-    allowed: str
+    allowed: str | Callable[[Mapping[str, Any]], str]
     uses: tuple[str, ...] = ()
     doc: str = ""
 
     def message(self, values: Mapping[str, Any]) -> str:
         """``allowed`` with the values filled in."""
+        if callable(self.allowed):
+            return self.allowed(values)
         return self.allowed.format(**values)
 
     def check(self, values: Mapping[str, Any]) -> None:

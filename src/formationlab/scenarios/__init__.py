@@ -19,7 +19,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import hashlib
-import itertools
 import math
 import re
 import tomllib
@@ -36,8 +35,6 @@ from formationlab.control.safety import methods as _safety_methods
 from formationlab.control.safety.freeze import SafetyParams
 from formationlab.control.safety.guard import start_conflicts
 from formationlab.control.swarm.controller import (
-    PATTERNS,
-    SPEED_PROFILES,
     MovingFormation,
     SwarmParams,
     pattern_slots,
@@ -48,22 +45,19 @@ from formationlab.control.tuning import TuningSpec
 from formationlab.core.budget import check_run_size
 from formationlab.core.formations import SCHEMES, SIDED_SCHEMES, Formation, build_scheme
 from formationlab.core.models import Bounds
-from formationlab.core.paths import BUILTIN_PATHS, Path, builtin_path
-from formationlab.core.settings import MAX_COORDINATE, MAX_SPACING, MAX_SPEED, MAX_TURN_RATE
+from formationlab.core.paths import Path, builtin_path
+from formationlab.core.settings import MAX_SPACING
 from formationlab.core.shapes import Obstacle
 from formationlab.optim.pso import PSOOptions
 from formationlab.results.claims import ClaimSpec, kinds_for
 from formationlab.scenarios import schema as _schema
 from formationlab.scenarios._reader import (
-    MAX_NUMBER,
     ScenarioError,
     TableReader,
     did_you_mean,
-    finite_number,
     read_text_file,
 )
-from formationlab.scenarios._reader import MISSING as _Missing
-from formationlab.scenarios._world import check_start, coincident, read_obstacles, read_sizes
+from formationlab.scenarios._world import check_start, coincident, read_obstacles, read_points
 from formationlab.scenarios.schema import InitialMode
 
 __all__ = [
@@ -400,46 +394,21 @@ def _robot_sizes(top: TableReader, n: int) -> FloatArray | None:
     if not top.has("vehicles"):
         return None
     veh = top.table("vehicles")
-    lengths = read_sizes(veh, "length", n, 0.3, ge=0.0, what="robot length [m], leader first")
-    widths = read_sizes(veh, "width", n, 0.2, ge=0.0, what="robot width [m], leader first")
+    v = _schema.read_table(veh, _schema.VEHICLES, {"count": n})
     veh.finish()
-    return np.column_stack([lengths, widths])
-
-
-def _baseline_options(tab: TableReader, method: str) -> dict[str, float]:
-    """The optional fields of the method's table entry (control/safety/methods.py); others name theirs."""
-    out: dict[str, float] = {}
-    for key, (spec, methods) in _safety_methods.method_fields().items():
-        if not tab.has(key):
-            continue
-        if method not in methods:
-            tab.fail(key, tab.raw(key), f"applies only to method = {' or '.join(map(repr, methods))}")
-        if spec.inclusive:
-            out[key] = tab.number(key, ge=spec.low, what=spec.what)
-        else:
-            out[key] = tab.number(key, gt=spec.low, what=spec.what)
-    entry = _safety_methods.safety_method(method)
-    if not entry.available():
-        need = " and ".join(entry.packages)
-        tab.fail("method", method, f"needs {need}: pip install 'formationlab[{entry.extra}]'")
-    return out
+    return np.column_stack([v["length"], v["width"]])
 
 
 def _safety(tab: TableReader, default: str, *, leader_follower: bool) -> SafetySpec:
-    method = tab.string("method", default, choices=SAFETY_METHODS)
-    options = _baseline_options(tab, method)
-    if not leader_follower:
-        tab.finish()
-        return SafetySpec(method, options=options)
-    length = tab.number("vehicle_length", 0.3, gt=0.0, what="vehicle length L_v [m] of the freeze radius")
-    s_safe = tab.number("s_safe", 2.5, ge=0.0, what="blocking radius in vehicle lengths (4.14)")
-    cone = tab.number(
-        "cone", math.pi / 3, gt=0.0, le=math.pi, what="half-angle of the blocking cone [rad] (4.14)"
-    )
-    v_rev = tab.number("v_rev", 0.2, ge=0.0, le=MAX_SPEED, what="reverse speed of a release [m/s]")
+    """``[safety]``: its declaration is made from the methods' table as it is now (:data:`SAFETY_METHODS`)."""
+    table = _schema.safety_table(SAFETY_METHODS, default, leader_follower=leader_follower)
+    v = _schema.read_table(tab, table)
     tab.finish()
-    params = SafetyParams(vehicle_length=length, s_safe=s_safe, k_f=0.0, cone=cone)
-    return SafetySpec(method, params, v_rev, options)
+    options = {k: v[k] for k in _safety_methods.method_fields() if v[k] is not None}
+    if not leader_follower:
+        return SafetySpec(v["method"], options=options)
+    params = SafetyParams(vehicle_length=v["vehicle_length"], s_safe=v["s_safe"], k_f=0.0, cone=v["cone"])
+    return SafetySpec(v["method"], params, v["v_rev"], options)
 
 
 def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[str, Any]) -> SwarmScenario:
@@ -528,30 +497,13 @@ def _swarm_vehicles(
 
 def _moving_formation(form: TableReader, m: int) -> MovingFormation:
     """The swarm's ``[formation]``: a pattern (or custom points), the slots' speeds and pattern changes."""
-    pattern = form.string("pattern", "line", choices=(*PATTERNS, "custom"))
-    spacing = form.number("spacing", 10.0, gt=0.0, le=MAX_SPACING, what="slot spacing [m]")
-    points = form.raw("points", None)
-    if pattern == "custom":
-        slots0 = _points(form, "points", points, m)
-        pair = coincident(slots0)
-        if pair is not None:
-            form.fail(
-                "points", points, f"slots {pair[0]} and {pair[1]} are the same point; every slot must differ"
-            )
-    else:
-        if points is not None:
-            form.fail("points", points, 'only with pattern = "custom"')
-        slots0 = pattern_slots(pattern, m, spacing)
-    v_first = form.number("speed_first", 0.40, ge=0.0, le=MAX_SPEED, what="speed of slot 1 along +x [m/s]")
-    v_last = form.number(
-        "speed_last", 0.55, ge=0.0, le=MAX_SPEED, what="speed of the last slot along +x [m/s]"
-    )
-    profile = form.string("speed_profile", "lateral", choices=SPEED_PROFILES)
-    times, patterns = _changes(form)
+    v = _schema.read_table(form, _schema.SWARM_FORMATION, {"count": m})
     form.finish()
+    spacing, times, patterns = v["spacing"], v["change_time"], v["change_to"]
+    slots0 = v["points"] if v["pattern"] == "custom" else pattern_slots(v["pattern"], m, spacing)
     return MovingFormation(
         slots=slots0,
-        speeds=slot_speeds(slots0, v_first, v_last, profile),
+        speeds=slot_speeds(slots0, v["speed_first"], v["speed_last"], v["speed_profile"]),
         change_time=times[0] if times else math.inf,
         new_slots=pattern_slots(patterns[0], m, spacing) if patterns else None,
         later=tuple(
@@ -596,7 +548,7 @@ def _swarm_start(init: TableReader, m: int, k: float, overrides: Mapping[str, An
     raw = init.raw("poses", None)
     poses = None
     if mode == "poses":
-        poses = _points(init, "poses", raw, m, width=3)
+        poses = read_points(init, "poses", raw, m, width=3)
     elif raw is not None:
         init.fail("poses", raw, 'only with mode = "poses"')
     init.finish()
@@ -714,44 +666,6 @@ def _size_scale(top: TableReader, m: int, slots: FloatArray) -> float:
     return top.number("scale", gt=0.0, what='"auto" or a factor > 0 for the region, site and t_final')
 
 
-def _changes(form: TableReader) -> tuple[list[float], list[str]]:
-    """``change_time`` and ``change_to``: one change, or lists of increasing times and their patterns."""
-    raw_t, raw_p = form.raw("change_time", None), form.raw("change_to", None)
-    if raw_t is None and raw_p is None:
-        return [], []
-    if isinstance(raw_t, list) or isinstance(raw_p, list):
-        if not (isinstance(raw_t, list) and isinstance(raw_p, list) and len(raw_t) == len(raw_p) > 0):
-            form.fail("change_to", raw_p, "give change_time and change_to as lists of the same length")
-        times = form.numbers("change_time", len(raw_t), what="pattern change times [s]")
-        patterns = list(raw_p)
-    else:
-        if raw_t is None or raw_p in (None, ""):
-            form.fail("change_to", raw_p, "give change_time and change_to together")
-        t = form.number("change_time", gt=0.0, allow_inf=True, what="pattern change time [s]")
-        if not math.isfinite(t):
-            return [], []
-        times, patterns = [t], [raw_p]
-    if any(not (t > 0 and math.isfinite(t)) for t in times) or any(
-        b <= a for a, b in itertools.pairwise(times)
-    ):
-        form.fail("change_time", raw_t, "times must be finite, > 0 and increasing")
-    for p in patterns:
-        if p not in PATTERNS:
-            form.fail("change_to", raw_p, "allowed: " + ", ".join(f'"{c}"' for c in PATTERNS))
-    return times, [str(p) for p in patterns]
-
-
-def _points(tab: TableReader, key: str, raw: Any, m: int, width: int = 2) -> FloatArray:
-    ok = isinstance(raw, list) and len(raw) == m
-    ok = ok and all(isinstance(p, list) and len(p) == width and all(finite_number(x) for x in p) for p in raw)
-    if not ok:
-        tab.fail(key, _Missing if raw is None else raw, f"expected {m} rows of {width} finite numbers")
-    arr = np.asarray(raw, dtype=float)
-    if np.abs(arr).max() > MAX_COORDINATE:
-        tab.fail(key, raw, f"values must be within +-{MAX_COORDINATE:g}")
-    return arr
-
-
 def _set_dotted(data: dict[str, Any], dotted: str, value: Any, source: str) -> None:
     """Set ``a.b.c = value`` in parsed TOML, creating tables on the way."""
     keys = dotted.split(".")
@@ -829,39 +743,10 @@ def _formation(tab: TableReader) -> Formation:
 
 
 def _leader(tab: TableReader) -> tuple[Path, tuple[float, float, float]]:
-    pose = tab.numbers("pose", 3, [0.0, 0.0, 0.0], what="x [m], y [m], theta [rad]")
-    if max(abs(x) for x in pose) > MAX_COORDINATE:
-        tab.fail("pose", pose, f"coordinates and heading must be within +-{MAX_COORDINATE:g}")
-    has_path, has_seg = tab.has("path"), tab.has("segments")
-    segs = tab.raw("segments", None)
-    if has_path == has_seg:
-        tab.used.add("path")
-        tab.fail(
-            "path", tab.data.get("path", _Missing), "give exactly one of path (a built-in name) or segments"
-        )
-    if has_path:
-        path = builtin_path(tab.string("path", choices=tuple(BUILTIN_PATHS)))
-    else:
-        if not isinstance(segs, list) or not segs:
-            tab.fail("segments", segs, "expected a list of [duration, v, omega] rows")
-        rows = []
-        for i, s in enumerate(segs):
-            ok = isinstance(s, list) and len(s) == 3
-            ok = ok and all(finite_number(x) for x in s)
-            if not ok:
-                tab.fail_at(f"{tab.field('segments')}[{i}]", s, "expected [duration s, v m/s, omega rad/s]")
-            if s[0] <= 0:
-                tab.fail_at(f"{tab.field('segments')}[{i}]", s, "duration must be > 0")
-            if abs(s[1]) > MAX_SPEED or abs(s[2]) > MAX_TURN_RATE or s[0] > MAX_NUMBER:
-                tab.fail_at(
-                    f"{tab.field('segments')}[{i}]",
-                    s,
-                    f"need |v| <= {MAX_SPEED:g} m/s, |omega| <= {MAX_TURN_RATE:g} rad/s and "
-                    f"duration <= {MAX_NUMBER:g} s",
-                )
-            rows.append([float(x) for x in s])
-        path = Path(segments=np.asarray(rows), name="custom")
+    v = _schema.read_table(tab, _schema.LEADER)
     tab.finish()
+    path = builtin_path(v["path"]) if v["path"] is not None else Path(segments=v["segments"], name="custom")
+    pose = v["pose"]
     return path, (pose[0], pose[1], pose[2])
 
 

@@ -9,9 +9,9 @@ import numpy as np
 
 from formationlab._typing import FloatArray
 from formationlab.core.shapes import Circle, Obstacle, Polygon, polygon_distance, rectangle
-from formationlab.scenarios._reader import ScenarioError, TableReader
+from formationlab.scenarios._reader import MISSING, ScenarioError, TableReader, finite_number
 
-__all__ = ["OBSTACLE_SHAPES", "coincident", "read_obstacles", "read_sizes"]
+__all__ = ["OBSTACLE_SHAPES", "coincident", "read_obstacles", "read_points", "read_sizes"]
 
 #: Shapes an ``[[obstacles]]`` table may have.
 OBSTACLE_SHAPES: tuple[str, ...] = ("rectangle", "circle", "polygon")
@@ -50,6 +50,18 @@ def tab_number(tab: TableReader, key: str, shown: Any, x: Any, ge: float, what: 
     if not (math.isfinite(v) and ge < v <= _MAX):
         tab.fail(key, shown, f"each must be > {ge:g} and <= {_MAX:g} ({what})")
     return v
+
+
+def read_points(tab: TableReader, key: str, raw: Any, m: int, width: int = 2) -> FloatArray:
+    """``m`` rows of ``width`` finite numbers (slots, start poses), each within +-1e6, from ``raw``."""
+    ok = isinstance(raw, list) and len(raw) == m
+    ok = ok and all(isinstance(p, list) and len(p) == width and all(finite_number(x) for x in p) for p in raw)
+    if not ok:
+        tab.fail(key, MISSING if raw is None else raw, f"expected {m} rows of {width} finite numbers")
+    arr = np.asarray(raw, dtype=float)
+    if np.abs(arr).max() > _MAX:
+        tab.fail(key, raw, f"values must be within +-{_MAX:g}")
+    return arr
 
 
 def _point(tab: TableReader, key: str) -> tuple[float, float]:

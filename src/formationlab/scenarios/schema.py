@@ -14,6 +14,7 @@ has: ``python -c "from formationlab.scenarios.schema import write_docs; write_do
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 from collections.abc import Mapping
@@ -23,30 +24,39 @@ from typing import Any, Literal
 import numpy as np
 
 from formationlab._typing import FloatArray
+from formationlab.control.safety.methods import METHODS, SafetyField, method_fields, safety_method
+from formationlab.control.swarm.controller import PATTERNS, SpeedProfile
 from formationlab.control.swarm.settings import SWARM
 from formationlab.control.tuning import TuningMode
+from formationlab.core.paths import BUILTIN_PATHS
 from formationlab.core.settings import (
     MAX_COORDINATE,
+    MAX_SPACING,
     MAX_SPEED,
     MAX_TURN_RATE,
     REQUIRED,
     Rule,
     Setting,
     Table,
+    one_of,
 )
 from formationlab.optim.pso import CLERC_KENNEDY
-from formationlab.scenarios._reader import MISSING, TableReader, finite_number
-from formationlab.scenarios._world import coincident, read_sizes
+from formationlab.scenarios._reader import MAX_NUMBER, MISSING, TableReader, finite_number
+from formationlab.scenarios._world import coincident, read_points, read_sizes
 
 __all__ = [
     "BOUNDS",
     "GAINS",
+    "LEADER",
     "ROBOT",
+    "SWARM_FORMATION",
     "TABLES",
     "TUNING",
+    "VEHICLES",
     "markdown_table",
     "read_table",
     "render_docs",
+    "safety_table",
     "write_docs",
 ]
 
@@ -300,8 +310,312 @@ TUNING = Table(
     ),
 )
 
+#: ``[vehicles]`` of a leader-follower scenario: each robot's footprint, leader first (``count``: N robots).
+#: Without the table the robots are points; its defaults apply when it is there.
+VEHICLES = Table(
+    "vehicles",
+    (
+        Setting(
+            "length",
+            float,
+            0.3,
+            "robot length [m], leader first",
+            ge=0.0,
+            read=_sizes,
+            shape="number or list",
+            note=f"{_SIZES.replace('`count`', 'N')}; see {_VEHICLES}",
+        ),
+        Setting(
+            "width",
+            float,
+            0.2,
+            "robot width [m], leader first",
+            ge=0.0,
+            read=_sizes,
+            shape="number or list",
+            note=f"{_SIZES.replace('`count`', 'N')}",
+        ),
+    ),
+)
+
+
+def _path_name(tab: TableReader, _: Setting, values: Mapping[str, Any]) -> str | None:
+    """``[leader] path``: a built-in path's name, or ``None`` when ``segments`` are given (exactly one)."""
+    tab.raw("segments", None)
+    has_path, has_seg = tab.has("path"), tab.has("segments")
+    if has_path == has_seg:
+        tab.used.add("path")
+        tab.fail(
+            "path", tab.data.get("path", MISSING), "give exactly one of path (a built-in name) or segments"
+        )
+    return tab.string("path", choices=tuple(BUILTIN_PATHS)) if has_path else None
+
+
+def _segments(tab: TableReader, _: Setting, values: Mapping[str, Any]) -> FloatArray | None:
+    """``[leader] segments``: rows ``[duration, v, omega]`` of a custom path (``None`` with ``path``)."""
+    if values["path"] is not None:
+        return None
+    segs = tab.raw("segments", None)
+    if not isinstance(segs, list) or not segs:
+        tab.fail("segments", segs, "expected a list of [duration, v, omega] rows")
+    rows = []
+    for i, s in enumerate(segs):
+        ok = isinstance(s, list) and len(s) == 3
+        ok = ok and all(finite_number(x) for x in s)
+        if not ok:
+            tab.fail_at(f"{tab.field('segments')}[{i}]", s, "expected [duration s, v m/s, omega rad/s]")
+        if s[0] <= 0:
+            tab.fail_at(f"{tab.field('segments')}[{i}]", s, "duration must be > 0")
+        if abs(s[1]) > MAX_SPEED or abs(s[2]) > MAX_TURN_RATE or s[0] > MAX_NUMBER:
+            tab.fail_at(
+                f"{tab.field('segments')}[{i}]",
+                s,
+                f"need |v| <= {MAX_SPEED:g} m/s, |omega| <= {MAX_TURN_RATE:g} rad/s and "
+                f"duration <= {MAX_NUMBER:g} s",
+            )
+        rows.append([float(x) for x in s])
+    return np.asarray(rows)
+
+
+_ONE_PATH = "give exactly one of `path` and `segments`"
+#: ``[leader]`` of a leader-follower scenario: the leader's start pose and its path.
+LEADER = Table(
+    "leader",
+    (
+        Setting("pose", list, [0.0, 0.0, 0.0], "x [m], y [m], theta [rad]", length=3, note="the start pose"),
+        Rule(
+            "pose-bounded",
+            "pose",
+            lambda v: max(abs(x) for x in v["pose"]) > MAX_COORDINATE,
+            f"coordinates and heading must be within +-{MAX_COORDINATE:g}",
+        ),
+        Setting(
+            "path",
+            str,
+            None,
+            "a built-in leader path",
+            read=_path_name,
+            shape="string",
+            shown="none",
+            note="a name of `BUILTIN_PATHS`: "
+            + ", ".join(f'`"{p}"`' for p in BUILTIN_PATHS)
+            + f"; {_ONE_PATH}",
+        ),
+        Setting(
+            "segments",
+            list,
+            None,
+            "the leader's own path",
+            read=_segments,
+            shape="list of `[duration, v, omega]`",
+            shown="none",
+            note=f"durations $> 0$ [s], $\\le 10^9$; $|v| \\le {MAX_SPEED:g}$ [m/s], $|\\omega| \\le "
+            f"{MAX_TURN_RATE:g}$ [rad/s]; {_ONE_PATH}",
+        ),
+    ),
+)
+
+
+def _custom_points(tab: TableReader, _: Setting, values: Mapping[str, Any]) -> FloatArray | None:
+    """``[formation] points``: ``count`` distinct slots with ``pattern = "custom"``, else none."""
+    points = tab.raw("points", None)
+    if values["pattern"] != "custom":
+        if points is not None:
+            tab.fail("points", points, 'only with pattern = "custom"')
+        return None
+    slots = read_points(tab, "points", points, values["count"])
+    pair = coincident(slots)
+    if pair is not None:
+        tab.fail(
+            "points", points, f"slots {pair[0]} and {pair[1]} are the same point; every slot must differ"
+        )
+    return slots
+
+
+def _change_times(tab: TableReader, _: Setting, values: Mapping[str, Any]) -> list[float]:
+    """``change_time``: one time or a list of increasing ones, given with ``change_to`` (none: ``[]``)."""
+    raw_t, raw_p = tab.raw("change_time", None), tab.raw("change_to", None)
+    if raw_t is None and raw_p is None:
+        return []
+    if isinstance(raw_t, list) or isinstance(raw_p, list):
+        if not (isinstance(raw_t, list) and isinstance(raw_p, list) and len(raw_t) == len(raw_p) > 0):
+            tab.fail("change_to", raw_p, "give change_time and change_to as lists of the same length")
+        times = tab.numbers("change_time", len(raw_t), what="pattern change times [s]")
+    else:
+        if raw_t is None or raw_p in (None, ""):
+            tab.fail("change_to", raw_p, "give change_time and change_to together")
+        t = tab.number("change_time", gt=0.0, allow_inf=True, what="pattern change time [s]")
+        if not math.isfinite(t):
+            return []
+        times = [t]
+    if any(not (t > 0 and math.isfinite(t)) for t in times) or any(
+        b <= a for a, b in itertools.pairwise(times)
+    ):
+        tab.fail("change_time", raw_t, "times must be finite, > 0 and increasing")
+    return times
+
+
+def _change_patterns(tab: TableReader, _: Setting, values: Mapping[str, Any]) -> list[str]:
+    """``change_to``: the pattern of each ``change_time`` (read with it)."""
+    raw_p = tab.raw("change_to", None)
+    if not values["change_time"]:
+        return []
+    patterns = list(raw_p) if isinstance(raw_p, list) else [raw_p]
+    for p in patterns:
+        if p not in PATTERNS:
+            tab.fail("change_to", raw_p, "allowed: " + ", ".join(f'"{c}"' for c in PATTERNS))
+    return [str(p) for p in patterns]
+
+
+_SPEED = f"$\\ge 0$, $\\le {MAX_SPEED:g}$"
+#: ``[formation]`` of a swarm scenario: the moving slots (``count`` of them) and their pattern changes.
+SWARM_FORMATION = Table(
+    "swarm.formation",
+    (
+        Setting("pattern", one_of((*PATTERNS, "custom")), "line", "the slots' pattern at t = 0"),
+        Setting("spacing", float, 10.0, "slot spacing [m]", gt=0.0, le=MAX_SPACING),
+        Setting(
+            "points",
+            list,
+            None,
+            "custom slots",
+            read=_custom_points,
+            shape="list of `[x, y]`",
+            shown="none",
+            note='only with `"custom"`, and then required: `count` distinct rows `[x, y]` [m], each within '
+            "$\\pm 10^6$",
+        ),
+        Setting("speed_first", float, 0.40, "speed of slot 1 along +x [m/s]", ge=0.0, le=MAX_SPEED),
+        Setting("speed_last", float, 0.55, "speed of the last slot along +x [m/s]", ge=0.0, le=MAX_SPEED),
+        Setting(
+            "speed_profile",
+            SpeedProfile,
+            "lateral",
+            "how the slots' speeds go from first to last",
+            note='`"index"` is the chapter\'s; see [swarm-control.md §9]'
+            "(swarm-control.md#9-patterns-beyond-the-line-and-the-wedge-and-larger-groups)",
+        ),
+        Setting(
+            "change_time",
+            float,
+            math.inf,
+            "pattern change time(s) [s]",
+            read=_change_times,
+            shape="number or list",
+            note="$> 0$ (`inf`: none), or a list of finite, increasing times; give it together with "
+            "`change_to`",
+        ),
+        Setting(
+            "change_to",
+            str,
+            "",
+            "the pattern(s) after each change",
+            read=_change_patterns,
+            shape="string or list",
+            note='a pattern name (not `"custom"`), or a list of them as long as `change_time`',
+        ),
+    ),
+)
+
+
+def _method_field(spec: SafetyField, names: tuple[str, ...]) -> Setting:
+    """The ``[safety]`` field of a method's table entry: absent (``None``) or a number, with that method."""
+
+    def read(tab: TableReader, s: Setting, values: Mapping[str, Any]) -> float | None:
+        if not tab.has(s.name):
+            return None  # absent: the filter module's default (not listed among the allowed fields)
+        if values["method"] not in names:
+            tab.fail(s.name, tab.raw(s.name), f"applies only to method = {' or '.join(map(repr, names))}")
+        if spec.inclusive:
+            return tab.number(s.name, ge=spec.low, what=spec.what)
+        return tab.number(s.name, gt=spec.low, what=spec.what)
+
+    bound = f"$\\ge {spec.low:g}$" if spec.inclusive else f"$> {spec.low:g}$"
+    only = " or ".join(f'`"{m}"`' for m in names)
+    note = f"{bound}; only with `method` = {only}" + (f"; default {spec.default}" if spec.default else "")
+    return Setting(
+        spec.name, float, None, spec.what, read=read, shape="number", shown="the filter's", note=note
+    )
+
+
+def _needs(values: Mapping[str, Any]) -> str:
+    entry = safety_method(values["method"])
+    return f"needs {' and '.join(entry.packages)}: pip install 'formationlab[{entry.extra}]'"
+
+
+#: The leader-follower ``[safety]`` fields of ``method = "freeze"`` (a swarm takes them from ``[swarm]``).
+_FREEZE_FIELDS = (
+    Setting("vehicle_length", float, 0.3, "vehicle length L_v [m] of the freeze radius", gt=0.0),
+    Setting("s_safe", float, 2.5, "blocking radius in vehicle lengths (4.14)", ge=0.0),
+    Setting(
+        "cone",
+        float,
+        math.pi / 3,
+        "half-angle of the blocking cone [rad] (4.14)",
+        gt=0.0,
+        le=math.pi,
+        shown=r"$\pi/3$",
+        note="values above $\\pi$ act as $\\pi$",
+    ),
+    Setting("v_rev", float, 0.2, "reverse speed of a release [m/s]", ge=0.0, le=MAX_SPEED),
+)
+
+
+_SWARM_METHOD = (
+    '`"freeze"`: the collision check, freeze and dead-lock release of [swarm-control.md §2]'
+    "(swarm-control.md#2-assignment-collision-check-dead-locks), with the `[swarm]` fields `bearing`, "
+    "`s_safe`, `k_f`, `cone`, `v_rev`, `cycles`, `starvation_steps`, `min_release_steps`, "
+    '`rotate_when_frozen`; `"none"`: no safety filter, every robot applies its PSO answer (no `freeze`, '
+    '`deadlock` or `release` events); `"orca"`, `"cbf"`: the baselines of [`[safety]`](#safety) above '
+    "(`[safety]` extra; reverse speed `v_rev`), compared by `benchmarks/compare_safety.py`"
+)
+
+
+def safety_table(choices: tuple[str, ...], default: str, *, leader_follower: bool) -> Table:
+    """The ``[safety]`` declaration for the methods ``choices`` (control/safety/methods.py's table).
+
+    Its ``method`` and the methods' own fields come from the table as it is when the file is read, so a
+    method added there is read like the others; a leader-follower table adds the freeze parameters.
+    """
+    note = "see the text below" if leader_follower else _SWARM_METHOD
+    own = tuple(_method_field(spec, names) for spec, names in method_fields().values())
+    available = Rule(
+        "method-available",
+        "method",
+        lambda v: not safety_method(v["method"]).available(),
+        _needs,
+        doc="`method`: a method of an extra needs it installed (`pip install 'formationlab[safety]'`)",
+    )
+    freeze = _FREEZE_FIELDS if leader_follower else ()
+    return Table(
+        "safety" if leader_follower else "swarm.safety",
+        (
+            Setting("method", one_of(choices), default, "the safety filter", note=note),
+            *own,
+            available,
+            *freeze,
+        ),
+    )
+
+
 #: Every declared table by the name its docs block carries.
-TABLES: dict[str, Table] = {t.name: t for t in (SWARM, SWARM_VEHICLES, ROBOT, GAINS, BOUNDS, INITIAL, TUNING)}
+TABLES: dict[str, Table] = {
+    t.name: t
+    for t in (
+        SWARM,
+        SWARM_VEHICLES,
+        SWARM_FORMATION,
+        safety_table(tuple(m.name for m in METHODS), "freeze", leader_follower=False),
+        ROBOT,
+        LEADER,
+        GAINS,
+        BOUNDS,
+        INITIAL,
+        TUNING,
+        safety_table(tuple(m.name for m in METHODS), "none", leader_follower=True),
+        VEHICLES,
+    )
+}
 
 
 def read_setting(tab: TableReader, s: Setting, values: Mapping[str, Any] | None = None) -> Any:
@@ -424,7 +738,8 @@ def markdown_table(name: str) -> str:
     if table.rules:
         lines += ["", "Rules, each checked once the fields before it are read:", ""]
         for r in table.rules:
-            doc = r.doc or f"`{r.field}`: " + re.sub(r"\{(\w+)(:[^}]*)?\}", r"`\1`", r.allowed)
+            written = r.allowed if isinstance(r.allowed, str) else ""  # a callable one has its ``doc``
+            doc = r.doc or f"`{r.field}`: " + re.sub(r"\{(\w+)(:[^}]*)?\}", r"`\1`", written)
             lines.append(f"* `{r.name}`: {doc}")
     return "\n".join(lines)
 
