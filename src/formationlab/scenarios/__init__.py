@@ -57,7 +57,7 @@ from formationlab.scenarios._reader import (
     did_you_mean,
     read_text_file,
 )
-from formationlab.scenarios._world import check_start, coincident, read_obstacles, read_points
+from formationlab.scenarios._world import check_start, coincident, read_points
 from formationlab.scenarios.schema import InitialMode
 
 __all__ = [
@@ -339,7 +339,7 @@ def _leader_follower_scenario(
     _check_sampling(top, dt, integrator, lam, tuning)
     safety = _safety(top.table("safety"), "none", leader_follower=True)
     footprints = _robot_sizes(top, formation.n_robots)
-    obstacles = read_obstacles(top.tables("obstacles"))
+    obstacles = _schema.read_obstacles(top.tables("obstacles"))
     top.finish()
     return Scenario(
         name=name,
@@ -427,7 +427,7 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
     k = _size_scale(top, m, slots)
     t_final = t_file if k == 1.0 or _given(overrides, "t_final") else _scaled_t_final(top, t_file, k, m, dt)
     start = _swarm_start(top.table("initial"), m, k, overrides)
-    obstacles = read_obstacles(top.tables("obstacles"))
+    obstacles = _schema.read_obstacles(top.tables("obstacles"))
     sw = top.table("swarm")
     values = _schema.read_table(sw, SWARM, {"vehicles.length": veh.data.get("length"), "lengths": lengths})
     params = _swarm_params(sw, values, dt, lengths)
@@ -786,12 +786,8 @@ def _claim(
 ) -> ClaimSpec:
     """A ``[[claims]]`` table, checked against the scenario's controller and ``n`` followers (vehicles)."""
     kinds = kinds_for("leader-follower") if kinds is None else kinds
-    cid = tab.string("id")
-    text = tab.string("text", "")
-    kind_name = tab.string("kind", choices=tuple(kinds))
-    threshold = tab.number("threshold", what="threshold of the check")
-    kind = kinds[kind_name]
-    compare = tab.string("compare", kind.compare, choices=("<", ">"))
+    v = _schema.read_table(tab, _schema.claim_table(kinds))
+    kind = kinds[v["kind"]]
     params: dict[str, Any] = {}
     for key, default in kind.params.items():
         if isinstance(default, str):
@@ -805,4 +801,11 @@ def _claim(
             value = tab.number(key, default, ge=0.0)
         params[key] = value
     tab.finish()
-    return ClaimSpec(id=cid, text=text, kind=kind_name, threshold=threshold, params=params, compare=compare)
+    return ClaimSpec(
+        id=v["id"],
+        text=v["text"],
+        kind=v["kind"],
+        threshold=v["threshold"],
+        params=params,
+        compare=v["compare"],
+    )

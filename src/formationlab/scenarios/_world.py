@@ -1,4 +1,7 @@
-"""Readers of the physical world of a scenario: ``[vehicles]`` sizes and ``[[obstacles]]``."""
+"""Readers of the physical world of a scenario: sizes, rows of points, polygons, the start check.
+
+The ``[vehicles]`` and ``[[obstacles]]`` tables that use them are declared in ``schema.py``.
+"""
 
 from __future__ import annotations
 
@@ -8,13 +11,11 @@ from typing import Any
 import numpy as np
 
 from formationlab._typing import FloatArray
-from formationlab.core.shapes import Circle, Obstacle, Polygon, polygon_distance, rectangle
+from formationlab.core.shapes import polygon_distance
 from formationlab.scenarios._reader import MISSING, ScenarioError, TableReader, finite_number
 
-__all__ = ["OBSTACLE_SHAPES", "coincident", "read_obstacles", "read_points", "read_sizes"]
+__all__ = ["check_start", "coincident", "read_points", "read_sizes", "simple_polygon", "tab_number"]
 
-#: Shapes an ``[[obstacles]]`` table may have.
-OBSTACLE_SHAPES: tuple[str, ...] = ("rectangle", "circle", "polygon")
 _MAX = 1e6
 
 
@@ -64,14 +65,7 @@ def read_points(tab: TableReader, key: str, raw: Any, m: int, width: int = 2) ->
     return arr
 
 
-def _point(tab: TableReader, key: str) -> tuple[float, float]:
-    xy = tab.numbers(key, 2, what="[x, y] [m]")
-    if max(abs(xy[0]), abs(xy[1])) > _MAX:
-        tab.fail(key, xy, f"coordinates must be within +-{_MAX:g} m")
-    return xy[0], xy[1]
-
-
-def _simple(vertices: FloatArray) -> bool:
+def simple_polygon(vertices: FloatArray) -> bool:
     """Whether a polygon's edges meet only where neighbours share a vertex, and it has an area."""
     k = vertices.shape[0]
     x, y = vertices[:, 0], vertices[:, 1]
@@ -87,49 +81,6 @@ def _simple(vertices: FloatArray) -> bool:
             if float(polygon_distance(ea, eb)) <= 0.0:
                 return False
     return True
-
-
-def read_obstacles(tables: list[TableReader]) -> tuple[Obstacle, ...]:
-    """The ``[[obstacles]]`` tables: rectangles, circles and simple polygons.
-
-    ``shape = "rectangle"`` (``center``, ``length``, ``width``, ``heading``), ``"circle"`` (``center``,
-    ``radius``) or ``"polygon"`` (``vertices``, at least 3, edges not crossing).
-    """
-    out: list[Obstacle] = []
-    for tab in tables:
-        shape = tab.string("shape", choices=OBSTACLE_SHAPES)
-        if shape == "circle":
-            x, y = _point(tab, "center")
-            r = tab_number(tab, "radius", tab.raw("radius"), tab.raw("radius"), 0.0, "radius [m]")
-            out.append(Circle(x, y, r))
-        elif shape == "rectangle":
-            x, y = _point(tab, "center")
-            length = tab_number(tab, "length", tab.raw("length"), tab.raw("length"), 0.0, "length [m]")
-            width = tab_number(tab, "width", tab.raw("width"), tab.raw("width"), 0.0, "width [m]")
-            heading = tab.number("heading", 0.0, what="heading of the length [rad]")
-            out.append(rectangle(x, y, length, width, heading))
-        else:
-            raw = tab.raw("vertices")
-            ok = isinstance(raw, list) and len(raw) >= 3
-            ok = ok and all(
-                isinstance(p, list)
-                and len(p) == 2
-                and all(isinstance(c, int | float) and not isinstance(c, bool) for c in p)
-                for p in raw
-            )
-            if not ok:
-                tab.fail("vertices", raw, "expected a list of at least 3 [x, y] points")
-            try:
-                verts = np.asarray(raw, dtype=float)
-            except OverflowError:
-                verts = np.full((1, 2), np.inf)
-            if not (np.isfinite(verts).all() and np.abs(verts).max() <= _MAX):
-                tab.fail("vertices", raw, f"coordinates must be finite and within +-{_MAX:g} m")
-            if not _simple(verts):
-                tab.fail("vertices", raw, "the polygon must have an area and edges that do not cross")
-            out.append(Polygon(verts))
-        tab.finish()
-    return tuple(out)
 
 
 def check_start(source: str, conflicts: list[str]) -> None:

@@ -40,20 +40,26 @@ from formationlab.core.settings import (
     Table,
     one_of,
 )
+from formationlab.core.shapes import Circle, Obstacle, Polygon, rectangle
 from formationlab.optim.pso import CLERC_KENNEDY
+from formationlab.results.claims import ClaimKind, kinds_for
 from formationlab.scenarios._reader import MAX_NUMBER, MISSING, TableReader, finite_number
-from formationlab.scenarios._world import coincident, read_points, read_sizes
+from formationlab.scenarios._world import coincident, read_points, read_sizes, simple_polygon, tab_number
 
 __all__ = [
     "BOUNDS",
     "GAINS",
     "LEADER",
+    "OBSTACLES",
+    "OBSTACLE_SHAPES",
     "ROBOT",
     "SWARM_FORMATION",
     "TABLES",
     "TUNING",
     "VEHICLES",
+    "claim_table",
     "markdown_table",
+    "read_obstacles",
     "read_table",
     "render_docs",
     "safety_table",
@@ -598,6 +604,137 @@ def safety_table(choices: tuple[str, ...], default: str, *, leader_follower: boo
     )
 
 
+def claim_table(kinds: Mapping[str, ClaimKind]) -> Table:
+    """A ``[[claims]]`` table's declaration for the claim kinds ``kinds`` (those of the controller).
+
+    Made when a file is read, from :data:`~formationlab.results.claims.CLAIM_KINDS` as it is then, so a
+    kind added there is a choice at once. The kind's own parameters (:attr:`ClaimKind.params`) follow
+    these fields; the scenario reader reads them after the table (``_claim``).
+    """
+
+    def kind(tab: TableReader, s: Setting, values: Mapping[str, Any]) -> str:
+        return tab.string(s.name, choices=tuple(kinds))
+
+    return Table(
+        "claims",
+        (
+            Setting("id", str, REQUIRED, "the claim's name", note="shown in reports"),
+            Setting("text", str, "", "the claim in words"),
+            Setting(
+                "kind",
+                str,
+                REQUIRED,
+                "what is checked",
+                read=kind,
+                shape="string",
+                note="a key of `CLAIM_KINDS` (below)",
+            ),
+            Setting("threshold", float, REQUIRED, "threshold of the check"),
+            Setting(
+                "compare",
+                Literal["<", ">"],
+                lambda v: kinds[v["kind"]].compare,
+                "the direction of the check",
+                shown="the kind's",
+                note="overrides the kind's",
+            ),
+        ),
+    )
+
+
+def _size(tab: TableReader, s: Setting, _: Mapping[str, Any]) -> float:
+    """A required size of an obstacle, ``> 0`` and ``<= 1e6``."""
+    raw = tab.raw(s.name)
+    return tab_number(tab, s.name, raw, raw, s.ge or 0.0, s.doc)
+
+
+def _vertices(tab: TableReader, _: Setting, values: Mapping[str, Any]) -> FloatArray:
+    """A polygon's corners: at least 3 ``[x, y]``, finite, within +-1e6, edges not crossing."""
+    raw = tab.raw("vertices")
+    ok = isinstance(raw, list) and len(raw) >= 3
+    ok = ok and all(
+        isinstance(p, list)
+        and len(p) == 2
+        and all(isinstance(c, int | float) and not isinstance(c, bool) for c in p)
+        for p in raw
+    )
+    if not ok:
+        tab.fail("vertices", raw, "expected a list of at least 3 [x, y] points")
+    try:
+        verts = np.asarray(raw, dtype=float)
+    except OverflowError:
+        verts = np.full((1, 2), np.inf)
+    if not (np.isfinite(verts).all() and np.abs(verts).max() <= MAX_COORDINATE):
+        tab.fail("vertices", raw, f"coordinates must be finite and within +-{MAX_COORDINATE:g} m")
+    if not simple_polygon(verts):
+        tab.fail("vertices", raw, "the polygon must have an area and edges that do not cross")
+    return verts
+
+
+_CENTER = (
+    Setting("center", list, REQUIRED, "[x, y] [m]", length=2, note="the centre"),
+    Rule(
+        "center-bounded",
+        "center",
+        lambda v: max(abs(v["center"][0]), abs(v["center"][1])) > MAX_COORDINATE,
+        f"coordinates must be within +-{MAX_COORDINATE:g} m",
+    ),
+)
+_OBSTACLE_SIZE = r"$> 0$, $\le 10^6$"
+#: ``[[obstacles]]``: after its ``shape`` (a key here), each obstacle's fields, by shape.
+OBSTACLES: dict[str, Table] = {
+    "rectangle": Table(
+        "obstacles.rectangle",
+        (
+            *_CENTER,
+            Setting("length", float, REQUIRED, "length [m]", read=_size, shape="number", note=_OBSTACLE_SIZE),
+            Setting("width", float, REQUIRED, "width [m]", read=_size, shape="number", note=_OBSTACLE_SIZE),
+            Setting("heading", float, 0.0, "heading of the length [rad]"),
+        ),
+    ),
+    "circle": Table(
+        "obstacles.circle",
+        (
+            *_CENTER,
+            Setting("radius", float, REQUIRED, "radius [m]", read=_size, shape="number", note=_OBSTACLE_SIZE),
+        ),
+    ),
+    "polygon": Table(
+        "obstacles.polygon",
+        (
+            Setting(
+                "vertices",
+                list,
+                REQUIRED,
+                "the corners, in order (either sense)",
+                read=_vertices,
+                shape="list of `[x, y]`",
+                note="at least 3 points, finite and within $\\pm 10^6$ [m], with an area and no "
+                "crossing edges; convex or not",
+            ),
+        ),
+    ),
+}
+#: Shapes an ``[[obstacles]]`` table may have.
+OBSTACLE_SHAPES: tuple[str, ...] = tuple(OBSTACLES)
+
+
+def read_obstacles(tables: list[TableReader]) -> tuple[Obstacle, ...]:
+    """The ``[[obstacles]]`` tables: ``shape``, then that shape's declared fields (:data:`OBSTACLES`)."""
+    out: list[Obstacle] = []
+    for tab in tables:
+        shape = tab.string("shape", choices=OBSTACLE_SHAPES)
+        v = read_table(tab, OBSTACLES[shape])
+        if shape == "circle":
+            out.append(Circle(v["center"][0], v["center"][1], v["radius"]))
+        elif shape == "rectangle":
+            out.append(rectangle(v["center"][0], v["center"][1], v["length"], v["width"], v["heading"]))
+        else:
+            out.append(Polygon(v["vertices"]))
+        tab.finish()
+    return tuple(out)
+
+
 #: Every declared table by the name its docs block carries.
 TABLES: dict[str, Table] = {
     t.name: t
@@ -614,6 +751,8 @@ TABLES: dict[str, Table] = {
         TUNING,
         safety_table(tuple(m.name for m in METHODS), "none", leader_follower=True),
         VEHICLES,
+        claim_table(kinds_for("leader-follower")),
+        *OBSTACLES.values(),
     )
 }
 
@@ -707,6 +846,8 @@ def _allowed(s: Setting) -> str:
         return ", ".join(f'`"{c}"`' for c in s.allowed)
     if s.kind is bool:
         return "`true`, `false`"
+    if s.kind is str:
+        return "any"
     bounds = ((">", s.gt), (r"\ge", s.ge), (r"\le", s.le))
     parts = [f"${op} {_number(x)}$" for op, x in bounds if x is not None]
     if s.kind is list:
