@@ -19,6 +19,7 @@ from formationlab.control.swarm.settings import SWARM
 from formationlab.core.assignment import ASSIGNMENTS
 from formationlab.core.settings import Rule, Setting, Table, choices_of, literal_values
 from formationlab.scenarios import ScenarioError, SwarmScenario, builtin_text, parse_scenario
+from formationlab.scenarios import schema as _schema
 from formationlab.scenarios._reader import TableReader
 from formationlab.scenarios.schema import TABLES, markdown_table, read_table, render_docs
 
@@ -283,3 +284,80 @@ def test_a_field_with_its_own_reader() -> None:
     with pytest.raises(ScenarioError, match=r"initial.poses = \(missing\): expected 4 follower poses"):
         scenarios.load_scenario("fig5.1a", overrides={"initial.mode": "poses"})
     assert "| `poses` | list of N-1 `[x, y, theta]` | none |" in markdown_table("initial")
+
+
+# --- the tables declared besides [swarm]: a field added to one is read, checked and documented ----------
+
+#: (the declaration's name in schema.py, a scenario that has the table, the table's dotted path)
+DECLARED = [
+    ("LEADER", "fig5.1a", "leader"),
+    ("VEHICLES", "fig5.1a", "vehicles"),
+    ("SWARM_FORMATION", "fig5.8a", "formation"),
+]
+
+
+@pytest.mark.parametrize(("attr", "scenario", "path"), DECLARED, ids=[d[0] for d in DECLARED])
+def test_a_field_added_to_a_declared_table_is_read(
+    attr: str, scenario: str, path: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    table = getattr(_schema, attr)
+    extra = Setting("comfort", float, 1.5, "distance kept [m]", ge=0.0)
+    with pytest.raises(ScenarioError, match=rf"{path}.comfort = 2: unknown field"):
+        scenarios.load_scenario(scenario, overrides={f"{path}.comfort": 2})  # not declared yet
+    monkeypatch.setattr(_schema, attr, dataclasses.replace(table, entries=(*table.entries, extra)))
+    scenarios.load_scenario(scenario, overrides={f"{path}.comfort": 2})
+    with pytest.raises(
+        ScenarioError, match=re.escape(f"{path}.comfort = -1: must be >= 0 (distance kept [m])")
+    ):
+        scenarios.load_scenario(scenario, overrides={f"{path}.comfort": -1})
+    monkeypatch.setitem(TABLES, table.name, getattr(_schema, attr))
+    assert "| `comfort` | number | `1.5` |" in markdown_table(table.name)
+
+
+def test_an_obstacle_shape_is_its_declared_table(monkeypatch: pytest.MonkeyPatch) -> None:
+    circle = {"shape": "circle", "center": [0.0, 40.0], "radius": 2.0}
+    (obstacle,) = scenarios.load_scenario("fig5.8a", overrides={"obstacles": [circle]}).obstacles
+    assert (obstacle.x, obstacle.y, obstacle.radius) == (0.0, 40.0, 2.0)
+    with pytest.raises(
+        ScenarioError, match=re.escape("obstacles[0].radius = 0: each must be > 0 and <= 1e+06")
+    ):
+        scenarios.load_scenario("fig5.8a", overrides={"obstacles": [{**circle, "radius": 0}]})
+    with pytest.raises(
+        ScenarioError, match=r"obstacles\[0\].center = \[2000000.0, 0.0\]: coordinates must be within"
+    ):
+        scenarios.load_scenario("fig5.8a", overrides={"obstacles": [{**circle, "center": [2e6, 0]}]})
+    with pytest.raises(
+        ScenarioError, match=r"obstacles\[0\].length = 2: unknown field; allowed here: center"
+    ):
+        scenarios.load_scenario(
+            "fig5.8a", overrides={"obstacles": [{**circle, "length": 2}]}
+        )  # a rectangle's
+    assert _schema.OBSTACLE_SHAPES == ("rectangle", "circle", "polygon")
+    assert "| `radius` | number | required |" in markdown_table("obstacles.circle")
+
+
+def test_safety_and_claims_are_declared_from_their_tables_as_they_are_now() -> None:
+    """[safety]'s fields come from the methods' table, a claim's kinds from CLAIM_KINDS, as a file is read."""
+    lf = _schema.safety_table(scenarios.SAFETY_METHODS, "none", leader_follower=True)
+    swarm = _schema.safety_table(scenarios.SAFETY_METHODS, "freeze", leader_follower=False)
+    own = set(scenarios.BASELINE_FIELDS)
+    assert {s.name for s in swarm.settings} == {"method", *own}
+    assert {s.name for s in lf.settings} == {"method", *own, "vehicle_length", "s_safe", "cone", "v_rev"}
+    assert literal_values(lf["method"].kind) == scenarios.SAFETY_METHODS
+    assert lf["method"].default == "none"
+    assert swarm["method"].default == "freeze"
+    with pytest.raises(ScenarioError, match=re.escape("safety.gamma = 2: applies only to method = 'cbf'")):
+        scenarios.load_scenario("fig5.1a", overrides={"safety.gamma": 2})
+    with pytest.raises(ScenarioError, match=r"safety.vehicle_length = 0.3: unknown field"):
+        scenarios.load_scenario(
+            "fig5.8a", overrides={"safety.vehicle_length": 0.3}
+        )  # a swarm's is [vehicles]'
+    claim = {"id": "c", "kind": "reach_error", "threshold": 1.0}
+    assert scenarios.load_scenario("fig5.8a", overrides={"claims": [claim]}).claims[0].params == {
+        "window": 30.0
+    }
+    with pytest.raises(
+        ScenarioError, match=r'claims\[0\].kind = "reach_error": allowed: "straight_slot_error"'
+    ):
+        scenarios.load_scenario("fig5.1a", overrides={"claims": [claim]})  # a swarm kind
+    assert "| `compare` | string | the kind's |" in markdown_table("claims")

@@ -4,14 +4,15 @@ A scenario is a TOML file; the built-in ones ship in ``builtin/`` and are loaded
 (``load_scenario("fig5.1a")``). Here: ``parse_scenario``, the two schemas
 (``_leader_follower_scenario``, ``_swarm_scenario``) as calls of one short function per table;
 ``_reader.py`` (``TableReader``: typed fields, one-line messages naming file, field and value);
-``_world.py`` (sizes, ``[[obstacles]]``); ``schema.py`` (the tables declared as data, their reader
-``read_table`` and docs tables). ``docs/scenarios.md`` documents every field.
+``_world.py`` (sizes, rows of points, polygons, the start check); ``schema.py`` (the tables declared as
+data, their reader ``read_table`` and docs tables). ``docs/scenarios.md`` documents every field.
 
 To add a field to a declared table (``[swarm]``: ``control/swarm/settings.py``; the others in
 ``schema.TABLES``: ``schema.py``), add a ``Setting`` (name, type, default, range, doc), and a named
 ``Rule`` when it depends on another field; use the value, write the docs table with
 ``schema.write_docs()``, test it in ``tests/scenarios/test_schema.py``. A field of a table not declared
-is read in its section function here; ``tests/test_docs.py`` checks that docs/scenarios.md lists it.
+(the leader-follower ``[formation]``, the swarm's ``[initial]``, the top levels) is read in its section
+function here; ``tests/test_docs.py`` checks that docs/scenarios.md lists it.
 """
 
 from __future__ import annotations

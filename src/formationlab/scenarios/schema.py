@@ -2,8 +2,12 @@
 
 Each declared table is a :class:`~formationlab.core.settings.Table` in :data:`TABLES`: ``[swarm]``
 lives beside the controller it configures (:data:`formationlab.control.swarm.settings.SWARM`, the
-source of ``SwarmParams``'s defaults); the leader-follower ``[[formation.robots]]``, ``[gains]``,
-``[bounds]``, ``[initial]`` and ``[tuning]`` live here.
+source of ``SwarmParams``'s defaults); the others live here: the leader-follower
+``[[formation.robots]]``, ``[leader]``, ``[gains]``, ``[bounds]``, ``[initial]``, ``[tuning]`` and
+``[vehicles]``, the swarm's ``[vehicles]`` and ``[formation]``, ``[[obstacles]]`` (one table per shape,
+:data:`OBSTACLES`), and two made when a file is read from the tables they depend on: ``[safety]``
+(:func:`safety_table`, from control/safety/methods.py's methods and their fields) and ``[[claims]]``
+(:func:`claim_table`, from the controller's claim kinds).
 :func:`read_table` reads a file's table from its declaration through
 :class:`~formationlab.scenarios._reader.TableReader`, so every message keeps the form
 ``FILE: TABLE.FIELD = VALUE: ALLOWED``. :func:`markdown_table` renders the field table of
@@ -552,7 +556,15 @@ def _needs(values: Mapping[str, Any]) -> str:
 #: The leader-follower ``[safety]`` fields of ``method = "freeze"`` (a swarm takes them from ``[swarm]``).
 _FREEZE_FIELDS = (
     Setting("vehicle_length", float, 0.3, "vehicle length L_v [m] of the freeze radius", gt=0.0),
-    Setting("s_safe", float, 2.5, "blocking radius in vehicle lengths (4.14)", ge=0.0),
+    Setting(
+        "s_safe",
+        float,
+        2.5,
+        "blocking radius in vehicle lengths (4.14)",
+        ge=0.0,
+        note="robot $i$ is blocked by $j$ when $\\lvert p_j - p_i\\rvert < s_{safe} L_v$ (0.75 m by default; "
+        "there is no slot term, $k_f = 0$) and $j$ is within the cone",
+    ),
     Setting(
         "cone",
         float,
@@ -561,7 +573,7 @@ _FREEZE_FIELDS = (
         gt=0.0,
         le=math.pi,
         shown=r"$\pi/3$",
-        note="values above $\\pi$ act as $\\pi$",
+        note="around the robot's heading; values above $\\pi$ act as $\\pi$",
     ),
     Setting("v_rev", float, 0.2, "reverse speed of a release [m/s]", ge=0.0, le=MAX_SPEED),
 )
