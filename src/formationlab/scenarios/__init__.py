@@ -44,10 +44,9 @@ from formationlab.control.swarm.controller import (
 from formationlab.control.swarm.settings import SWARM
 from formationlab.control.tuning import TuningSpec
 from formationlab.core.budget import check_run_size
-from formationlab.core.formations import SCHEMES, SIDED_SCHEMES, Formation, build_scheme
+from formationlab.core.formations import Formation, build_scheme
 from formationlab.core.models import Bounds
 from formationlab.core.paths import Path, builtin_path
-from formationlab.core.settings import MAX_SPACING
 from formationlab.core.shapes import Obstacle
 from formationlab.optim.pso import PSOOptions
 from formationlab.results.claims import ClaimSpec, kinds_for
@@ -59,7 +58,7 @@ from formationlab.scenarios._reader import (
     read_text_file,
 )
 from formationlab.scenarios._world import check_start, coincident, read_points
-from formationlab.scenarios.schema import InitialMode
+from formationlab.scenarios.schema import MAX_FOLLOWERS, InitialMode
 
 __all__ = [
     "BASELINE_FIELDS",
@@ -208,8 +207,6 @@ AnyScenario = Scenario | SwarmScenario
 
 _BUILTIN = "builtin"
 _NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,63}")
-#: Largest number of followers a scenario may have.
-MAX_FOLLOWERS = 100_000
 #: Real stability limit of classical RK4 on e' = -lambda e: |1 - z + z^2/2 - z^3/6 + z^4/24| <= 1 up to it.
 RK4_LIMIT = 2.785
 
@@ -694,29 +691,16 @@ def _tuning(tab: TableReader) -> TuningSpec:
 
 
 def _formation(tab: TableReader) -> Formation:
-    scheme = tab.string("scheme")
-    custom = 'any other tree: scheme = "custom" with [[formation.robots]] tables (docs/schemes.md)'
-    if scheme not in (*SCHEMES, "custom"):
-        allowed = ", ".join(f'"{c}"' for c in (*SCHEMES, "custom"))
-        tab.fail("scheme", scheme, f"{did_you_mean(scheme, list(SCHEMES))}allowed: {allowed}; {custom}")
-    side = tab.string("side", "left", choices=("left", "right"))
-    if tab.has("side") and scheme not in SIDED_SCHEMES:
-        tab.fail("side", side, f"only line schemes have a side: {', '.join(SIDED_SCHEMES)}; {custom}")
-    spacing = tab.number("spacing", 1.0, gt=0.0, le=MAX_SPACING, what="spacing d [m]")
-    robots = tab.tables("robots")
+    """``[formation]``: a named scheme, or a custom tree (its robots tables, each a declared one)."""
+    v = _schema.read_table(tab, _schema.FORMATION)
+    scheme, spacing, robots, n_given = v["scheme"], v["spacing"], v["robots"], v["n_followers"]
     if scheme != "custom":
-        n = tab.integer("n_followers", 4, ge=1, le=MAX_FOLLOWERS, what="number of followers")
-        if robots:
-            tab.fail("robots", tab.data["robots"], 'only with scheme = "custom"')
         try:
-            form = build_scheme(scheme, n, spacing, side)
+            form = build_scheme(scheme, n_given, spacing, v["side"])
         except ValueError as exc:
-            tab.fail("n_followers", n, str(exc))
+            tab.fail("n_followers", n_given, str(exc))
         tab.finish()
         return form
-    n_given = tab.integer("n_followers", len(robots) or 1, ge=1, what="number of followers")
-    if not robots:
-        tab.fail("robots", tab.data.get("robots", []), 'scheme = "custom" needs [[formation.robots]] tables')
     parent = [-1]
     offsets = [[math.nan] * 4]
     for j, r in enumerate(robots, start=1):

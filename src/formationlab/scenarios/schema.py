@@ -32,6 +32,7 @@ from formationlab.control.safety.methods import METHODS, SafetyField, method_fie
 from formationlab.control.swarm.controller import PATTERNS, SpeedProfile
 from formationlab.control.swarm.settings import SWARM
 from formationlab.control.tuning import TuningMode
+from formationlab.core.formations import SCHEMES, SIDED_SCHEMES
 from formationlab.core.paths import BUILTIN_PATHS
 from formationlab.core.settings import (
     MAX_COORDINATE,
@@ -47,13 +48,15 @@ from formationlab.core.settings import (
 from formationlab.core.shapes import Circle, Obstacle, Polygon, rectangle
 from formationlab.optim.pso import CLERC_KENNEDY
 from formationlab.results.claims import ClaimKind, kinds_for
-from formationlab.scenarios._reader import MAX_NUMBER, MISSING, TableReader, finite_number
+from formationlab.scenarios._reader import MAX_NUMBER, MISSING, TableReader, did_you_mean, finite_number
 from formationlab.scenarios._world import coincident, read_points, read_sizes, simple_polygon, tab_number
 
 __all__ = [
     "BOUNDS",
+    "FORMATION",
     "GAINS",
     "LEADER",
+    "MAX_FOLLOWERS",
     "OBSTACLES",
     "OBSTACLE_SHAPES",
     "ROBOT",
@@ -120,6 +123,103 @@ BOUNDS = Table(
             lambda v: not v["v_min"] < v["v_max"],
             "must be < v_max = {v_max:g}",
             doc="`v_min` $<$ `v_max`",
+        ),
+    ),
+)
+
+#: Largest number of followers a scenario may have.
+MAX_FOLLOWERS = 100_000
+_CUSTOM = 'any other tree: scheme = "custom" with [[formation.robots]] tables (docs/schemes.md)'
+
+
+def _scheme(tab: TableReader, _: Setting, values: Mapping[str, Any]) -> str:
+    """``[formation] scheme``: a named scheme or ``"custom"``; a near miss is named, with the custom way."""
+    scheme = tab.string("scheme")
+    if scheme not in (*SCHEMES, "custom"):
+        allowed = ", ".join(f'"{c}"' for c in (*SCHEMES, "custom"))
+        tab.fail("scheme", scheme, f"{did_you_mean(scheme, list(SCHEMES))}allowed: {allowed}; {_CUSTOM}")
+    return scheme
+
+
+def _side(tab: TableReader, s: Setting, values: Mapping[str, Any]) -> str:
+    """``[formation] side``: only a line scheme has one."""
+    side = tab.string("side", s.default, choices=s.allowed)
+    if tab.has("side") and values["scheme"] not in SIDED_SCHEMES:
+        tab.fail("side", side, f"only line schemes have a side: {', '.join(SIDED_SCHEMES)}; {_CUSTOM}")
+    return side
+
+
+def _robot_tables(tab: TableReader, _: Setting, values: Mapping[str, Any]) -> list[TableReader]:
+    """``[[formation.robots]]``: the tables, read one by one with :data:`ROBOT` by the caller."""
+    return tab.tables("robots")
+
+
+def _n_followers(tab: TableReader, _: Setting, values: Mapping[str, Any]) -> int:
+    """``n_followers``: a named scheme's size (4 by default); with ``"custom"`` the robots tables'."""
+    robots = values["robots"]
+    if values["scheme"] != "custom":
+        n = tab.integer("n_followers", 4, ge=1, le=MAX_FOLLOWERS, what="number of followers")
+        if robots:
+            tab.fail("robots", tab.data["robots"], 'only with scheme = "custom"')
+        return n
+    n = tab.integer("n_followers", len(robots) or 1, ge=1, what="number of followers")
+    if not robots:
+        tab.fail("robots", tab.data.get("robots", []), 'scheme = "custom" needs [[formation.robots]] tables')
+    return n
+
+
+#: ``[formation]`` of a leader-follower scenario: a named scheme, or a custom tree of robots tables.
+FORMATION = Table(
+    "formation",
+    (
+        Setting(
+            "scheme",
+            str,
+            REQUIRED,
+            "the formation tree",
+            read=_scheme,
+            shape="string",
+            note='a name of `SCHEMES` (see [schemes.md](schemes.md)) or `"custom"`',
+        ),
+        Setting(
+            "side",
+            Literal["left", "right"],
+            "left",
+            "which side a line grows to",
+            read=_side,
+            shape="string",
+            note='`"left"` or `"right"`; only for the line schemes (`SIDED_SCHEMES`), rejected for the '
+            "others",
+        ),
+        Setting(
+            "spacing",
+            float,
+            1.0,
+            "spacing d [m]",
+            gt=0.0,
+            le=MAX_SPACING,
+            note="multiplies H, K, L, R (custom rows too)",
+        ),
+        Setting(
+            "robots",
+            list,
+            [],
+            "the robots of a custom tree",
+            read=_robot_tables,
+            shape="array of tables",
+            shown="none",
+            note='`[[formation.robots]]`, only with `scheme = "custom"`, and then at least one; table $k$ '
+            "(from 1) is robot $k$, with the fields below",
+        ),
+        Setting(
+            "n_followers",
+            int,
+            4,
+            "number of followers",
+            read=_n_followers,
+            shape="integer",
+            note=f"$1 \\dots {MAX_FOLLOWERS}$; `wedge`, `wedge-tree`, `diamond` and `diamond-tree` need "
+            'exactly 4; with `"custom"` it is optional and must equal the number of `robots` tables',
         ),
     ),
 )
@@ -755,6 +855,7 @@ TABLES: dict[str, Table] = {
         SWARM_VEHICLES,
         SWARM_FORMATION,
         safety_table(tuple(m.name for m in METHODS), "freeze", leader_follower=False),
+        FORMATION,
         ROBOT,
         LEADER,
         GAINS,
