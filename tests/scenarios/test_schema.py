@@ -361,3 +361,18 @@ def test_safety_and_claims_are_declared_from_their_tables_as_they_are_now() -> N
     ):
         scenarios.load_scenario("fig5.1a", overrides={"claims": [claim]})  # a swarm kind
     assert "| `compare` | string | the kind's |" in markdown_table("claims")
+
+
+def test_the_swarm_start_region_is_checked_as_scaled() -> None:
+    """``[initial] x`` is declared as in the file; its rule reads it as run (times ``scale``) and shows it."""
+    text = 'controller = "swarm"\nscale = 2\n[formation]\npattern = "line"\n[initial]\nx = [-45, -68]\n'
+    with pytest.raises(ScenarioError, match=re.escape("initial.x = [-90.0, -136.0]: need x_min <= x_max")):
+        parse_scenario(text)
+    with pytest.raises(ScenarioError, match=re.escape("initial.x = [-45.0, -68.0]: need x_min <= x_max")):
+        parse_scenario(text, overrides={"initial.x": [-45, -68]})  # given by an override: never scaled
+    sc = parse_scenario(text.replace("[-45, -68]", "[-68, -45]"))
+    assert isinstance(sc, SwarmScenario)
+    assert sc.region[:2] == (-136.0, -90.0)
+    rule = _schema.SWARM_INITIAL.rules[0]
+    assert rule.value({"x": [1.0, 2.0], "x_given": False, "scale": 3.0}) == [3.0, 6.0]
+    assert "* `x-ordered`: `x`: need x_min <= x_max, as scaled" in markdown_table("swarm.initial")

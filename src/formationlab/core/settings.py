@@ -161,6 +161,9 @@ class Rule:
         The fields it reads (besides ``field``): a parameter dataclass checks it only when it has them all.
     doc : str
         The rule in one line for the docs (default: ``allowed``).
+    shown : callable, optional
+        ``shown(values)``: the value the message shows, where the rule is on a value derived from the
+        field's (the swarm's start region as scaled); default: the field's value.
     """
 
     name: str
@@ -169,6 +172,11 @@ class Rule:
     allowed: str | Callable[[Mapping[str, Any]], str]
     uses: tuple[str, ...] = ()
     doc: str = ""
+    shown: Callable[[Mapping[str, Any]], Any] | None = None
+
+    def value(self, values: Mapping[str, Any]) -> Any:
+        """The value the message shows: the field's, or :attr:`shown`'s."""
+        return values[self.field] if self.shown is None else self.shown(values)
 
     def message(self, values: Mapping[str, Any]) -> str:
         """``allowed`` with the values filled in."""
@@ -179,7 +187,7 @@ class Rule:
     def check(self, values: Mapping[str, Any]) -> None:
         """Raise ``ValueError("field = value: allowed")`` when the values break the rule (for dataclasses)."""
         if self.broken(values):
-            raise ValueError(f"{self.field} = {values[self.field]!r}: {self.message(values)}")
+            raise ValueError(f"{self.field} = {self.value(values)!r}: {self.message(values)}")
 
 
 @dataclass(frozen=True)

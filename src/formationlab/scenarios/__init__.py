@@ -10,9 +10,9 @@ data, their reader ``read_table`` and docs tables). ``docs/scenarios.md`` docume
 To add a field to a declared table (``[swarm]``: ``control/swarm/settings.py``; the others in
 ``schema.TABLES``: ``schema.py``), add a ``Setting`` (name, type, default, range, doc), and a named
 ``Rule`` when it depends on another field; use the value, write the docs table with
-``schema.write_docs()``, test it in ``tests/scenarios/test_schema.py``. A field of a table not declared
-(the leader-follower ``[formation]``, the swarm's ``[initial]``, the top levels) is read in its section
-function here; ``tests/test_docs.py`` checks that docs/scenarios.md lists it.
+``schema.write_docs()``, test it in ``tests/scenarios/test_schema.py``. A top-level field (not declared:
+read between the tables, ``t_final``'s default is the leader path's) is read in its section function
+here; ``tests/test_docs.py`` checks that docs/scenarios.md lists it.
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ from formationlab.scenarios._reader import (
     did_you_mean,
     read_text_file,
 )
-from formationlab.scenarios._world import check_start, coincident, read_points
+from formationlab.scenarios._world import check_start, coincident
 from formationlab.scenarios.schema import MAX_FOLLOWERS, InitialMode
 
 __all__ = [
@@ -532,25 +532,11 @@ class _Start:
 
 def _swarm_start(init: TableReader, m: int, k: float, overrides: Mapping[str, Any]) -> _Start:
     """The swarm's ``[initial]``: a random region (scaled by ``k`` unless overridden) or given poses."""
-    mode = init.string("mode", "region", choices=("region", "poses"))
-    x_file = init.numbers("x", 2, [-68.0, -45.0], what="[x_min, x_max] [m]")
-    y_file = init.numbers("y", 2, [-30.0, 30.0], what="[y_min, y_max] [m]")
-    xr = x_file if _given(overrides, "initial.x") else [k * v for v in x_file]
-    yr = y_file if _given(overrides, "initial.y") else [k * v for v in y_file]
-    if not xr[0] <= xr[1]:
-        init.fail("x", xr, "need x_min <= x_max")
-    if not yr[0] <= yr[1]:
-        init.fail("y", yr, "need y_min <= y_max")
-    sep = init.number("min_separation", 8.0, ge=0.0, what="smallest distance between start positions [m]")
-    clear = init.number("slot_clearance", 0.0, ge=0.0, what="smallest distance from any slot [m]")
-    raw = init.raw("poses", None)
-    poses = None
-    if mode == "poses":
-        poses = read_points(init, "poses", raw, m, width=3)
-    elif raw is not None:
-        init.fail("poses", raw, 'only with mode = "poses"')
+    given = {f"{c}_given": _given(overrides, f"initial.{c}") for c in ("x", "y")}
+    v = _schema.read_table(init, _schema.SWARM_INITIAL, {"count": m, "scale": k, **given})
     init.finish()
-    return _Start(init, x_file, y_file, xr, yr, sep, clear, poses)
+    xr, yr = _schema.scaled_region(v, "x"), _schema.scaled_region(v, "y")
+    return _Start(init, v["x"], v["y"], xr, yr, v["min_separation"], v["slot_clearance"], v["poses"])
 
 
 #: The ``[swarm]`` fields that are :class:`SwarmParams`'s and :class:`SafetyParams`'s (the rest, the

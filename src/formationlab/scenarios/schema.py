@@ -2,9 +2,9 @@
 
 Each declared table is a :class:`~formationlab.core.settings.Table` in :data:`TABLES`: ``[swarm]``
 lives beside the controller it configures (:data:`formationlab.control.swarm.settings.SWARM`, the
-source of ``SwarmParams``'s defaults); the others live here: the leader-follower
+source of ``SwarmParams``'s defaults); the others live here: the leader-follower ``[formation]``,
 ``[[formation.robots]]``, ``[leader]``, ``[gains]``, ``[bounds]``, ``[initial]``, ``[tuning]`` and
-``[vehicles]``, the swarm's ``[vehicles]`` and ``[formation]``, ``[[obstacles]]`` (one table per shape,
+``[vehicles]``, the swarm's ``[vehicles]``, ``[formation]`` and ``[initial]``, ``[[obstacles]]`` (one table per shape,
 :data:`OBSTACLES`), and two made when a file is read from the tables they depend on: ``[safety]``
 (:func:`safety_table`, from control/safety/methods.py's methods and their fields) and ``[[claims]]``
 (:func:`claim_table`, from the controller's claim kinds).
@@ -61,6 +61,7 @@ __all__ = [
     "OBSTACLE_SHAPES",
     "ROBOT",
     "SWARM_FORMATION",
+    "SWARM_INITIAL",
     "TABLES",
     "TUNING",
     "VEHICLES",
@@ -70,6 +71,7 @@ __all__ = [
     "read_table",
     "render_docs",
     "safety_table",
+    "scaled_region",
     "write_docs",
 ]
 
@@ -354,6 +356,77 @@ INITIAL = Table(
             shown="none",
             note='N-1 rows of finite numbers, required with `mode = "poses"` and rejected otherwise; no two '
             "followers at one position",
+        ),
+    ),
+)
+
+
+def scaled_region(values: Mapping[str, Any], key: str) -> list[float]:
+    """The swarm's start region along ``key`` (``"x"``, ``"y"``) as run: the file's times ``scale``.
+
+    ``values`` holds the read ``[initial]`` and the reader's context: ``scale`` (the factor) and
+    ``KEY_given`` (an override gave it: never scaled).
+    """
+    if values[f"{key}_given"]:
+        return list(values[key])
+    return [values["scale"] * v for v in values[key]]
+
+
+def _start_poses(tab: TableReader, _: Setting, values: Mapping[str, Any]) -> FloatArray | None:
+    """``[initial] poses``: ``count`` rows ``[x, y, theta]`` with ``mode = "poses"``, else none."""
+    raw = tab.raw("poses", None)
+    if values["mode"] == "poses":
+        return read_points(tab, "poses", raw, values["count"], width=3)
+    if raw is not None:
+        tab.fail("poses", raw, 'only with mode = "poses"')
+    return None
+
+
+_REGION = "the start region, scaled by `scale` unless given by an override (then as given)"
+#: ``[initial]`` of a swarm scenario: a random start region or given poses (``count`` vehicles). The
+#: reader passes ``count``, ``scale`` and ``x_given``, ``y_given``: the region's order is checked as run.
+SWARM_INITIAL = Table(
+    "swarm.initial",
+    (
+        Setting(
+            "mode",
+            Literal["region", "poses"],
+            "region",
+            "how the vehicles start",
+            note='`"region"`: at random',
+        ),
+        Setting("x", list, [-68.0, -45.0], "[x_min, x_max] [m]", length=2, note=_REGION),
+        Setting("y", list, [-30.0, 30.0], "[y_min, y_max] [m]", length=2, note=_REGION),
+        Rule(
+            "x-ordered",
+            "x",
+            lambda v: not scaled_region(v, "x")[0] <= scaled_region(v, "x")[1],
+            "need x_min <= x_max",
+            uses=("scale", "x_given"),
+            shown=lambda v: scaled_region(v, "x"),
+            doc="`x`: need x_min <= x_max, as scaled",
+        ),
+        Rule(
+            "y-ordered",
+            "y",
+            lambda v: not scaled_region(v, "y")[0] <= scaled_region(v, "y")[1],
+            "need y_min <= y_max",
+            uses=("scale", "y_given"),
+            shown=lambda v: scaled_region(v, "y"),
+            doc="`y`: need y_min <= y_max, as scaled",
+        ),
+        Setting("min_separation", float, 8.0, "smallest distance between start positions [m]", ge=0.0),
+        Setting("slot_clearance", float, 0.0, "smallest distance from any slot [m]", ge=0.0, note="at t = 0"),
+        Setting(
+            "poses",
+            list,
+            None,
+            "the start poses",
+            read=_start_poses,
+            shape="list of `[x, y, theta]`",
+            shown="none",
+            note='only with `"poses"`, and then required: `count` rows `[x, y, theta]`, each within '
+            "$\\pm 10^6$; headings wrapped",
         ),
     ),
 )
@@ -854,6 +927,7 @@ TABLES: dict[str, Table] = {
         SWARM,
         SWARM_VEHICLES,
         SWARM_FORMATION,
+        SWARM_INITIAL,
         safety_table(tuple(m.name for m in METHODS), "freeze", leader_follower=False),
         FORMATION,
         ROBOT,
@@ -911,7 +985,7 @@ def read_table(tab: TableReader, table: Table, context: Mapping[str, Any] | None
         if isinstance(entry, Rule):
             if entry.broken(values):
                 fail = tab.fail_at if "." in entry.field else tab.fail  # a field of another table
-                fail(entry.field, values[entry.field], entry.message(values))
+                fail(entry.field, entry.value(values), entry.message(values))
         else:
             values[entry.name] = read_setting(tab, entry, values)
     return values
