@@ -690,10 +690,10 @@ def _formation(tab: TableReader) -> Formation:
     parent = [-1]
     offsets = [[math.nan] * 4]
     for j, r in enumerate(robots, start=1):
-        v = _schema.read_table(r, _schema.ROBOT, {"robot": j, "earlier": j - 1})
+        row = _schema.read_table(r, _schema.ROBOT, {"robot": j, "earlier": j - 1})
         r.finish()
-        parent.append(v["parent"])
-        offsets.append([x * spacing for x in (v["H"], v["K"], v["L"], v["R"])])
+        parent.append(row["parent"])
+        offsets.append([x * spacing for x in (row["H"], row["K"], row["L"], row["R"])])
     if n_given != len(robots):
         tab.fail("n_followers", n_given, f"must equal the number of robots tables ({len(robots)})")
     tab.finish()

@@ -4,10 +4,10 @@ Each declared table is a :class:`~formationlab.core.settings.Table` in :data:`TA
 lives beside the controller it configures (:data:`formationlab.control.swarm.settings.SWARM`, the
 source of ``SwarmParams``'s defaults); the others live here: the leader-follower ``[formation]``,
 ``[[formation.robots]]``, ``[leader]``, ``[gains]``, ``[bounds]``, ``[initial]``, ``[tuning]`` and
-``[vehicles]``, the swarm's ``[vehicles]``, ``[formation]`` and ``[initial]``, ``[[obstacles]]`` (one table per shape,
-:data:`OBSTACLES`), and two made when a file is read from the tables they depend on: ``[safety]``
-(:func:`safety_table`, from control/safety/methods.py's methods and their fields) and ``[[claims]]``
-(:func:`claim_table`, from the controller's claim kinds).
+``[vehicles]``, the swarm's ``[vehicles]``, ``[formation]`` and ``[initial]``, ``[[obstacles]]`` (one
+table per shape, :data:`OBSTACLES`), and two made when a file is read from the tables they depend on:
+``[safety]`` (:func:`safety_table`, from control/safety/methods.py's methods and their fields) and
+``[[claims]]`` (:func:`claim_table`, from the controller's claim kinds).
 :func:`read_table` reads a file's table from its declaration through
 :class:`~formationlab.scenarios._reader.TableReader`, so every message keeps the form
 ``FILE: TABLE.FIELD = VALUE: ALLOWED``. :func:`markdown_table` renders the field table of
