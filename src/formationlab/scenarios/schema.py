@@ -506,7 +506,7 @@ VEHICLES = Table(
             ge=0.0,
             read=_sizes,
             shape="number or list",
-            note=f"{_SIZES.replace('`count`', 'N')}; see {_VEHICLES}",
+            note=_SIZES.replace("`count`", "N"),
         ),
         Setting(
             "width",
@@ -516,7 +516,7 @@ VEHICLES = Table(
             ge=0.0,
             read=_sizes,
             shape="number or list",
-            note=f"{_SIZES.replace('`count`', 'N')}",
+            note=_SIZES.replace("`count`", "N"),
         ),
     ),
 )
