@@ -4,14 +4,15 @@ A scenario is a TOML file; the built-in ones ship in ``builtin/`` and are loaded
 (``load_scenario("fig5.1a")``). Here: ``parse_scenario``, the two schemas
 (``_leader_follower_scenario``, ``_swarm_scenario``) as calls of one short function per table;
 ``_reader.py`` (``TableReader``: typed fields, one-line messages naming file, field and value);
-``_world.py`` (sizes, ``[[obstacles]]``); ``schema.py`` (the tables declared as data, their reader
-``read_table`` and docs tables). ``docs/scenarios.md`` documents every field.
+``_world.py`` (sizes, rows of points, polygons, the start check); ``schema.py`` (the tables declared as
+data, their reader ``read_table`` and docs tables). ``docs/scenarios.md`` documents every field.
 
 To add a field to a declared table (``[swarm]``: ``control/swarm/settings.py``; the others in
 ``schema.TABLES``: ``schema.py``), add a ``Setting`` (name, type, default, range, doc), and a named
 ``Rule`` when it depends on another field; use the value, write the docs table with
-``schema.write_docs()``, test it in ``tests/scenarios/test_schema.py``. A field of a table not declared
-is read in its section function here; ``tests/test_docs.py`` checks that docs/scenarios.md lists it.
+``schema.write_docs()``, test it in ``tests/scenarios/test_schema.py``. A top-level field (not declared:
+read between the tables, ``t_final``'s default is the leader path's) is read in its section function
+here; ``tests/test_docs.py`` checks that docs/scenarios.md lists it.
 """
 
 from __future__ import annotations
@@ -19,7 +20,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import hashlib
-import itertools
 import math
 import re
 import tomllib
@@ -36,8 +36,6 @@ from formationlab.control.safety import methods as _safety_methods
 from formationlab.control.safety.freeze import SafetyParams
 from formationlab.control.safety.guard import start_conflicts
 from formationlab.control.swarm.controller import (
-    PATTERNS,
-    SPEED_PROFILES,
     MovingFormation,
     SwarmParams,
     pattern_slots,
@@ -46,25 +44,21 @@ from formationlab.control.swarm.controller import (
 from formationlab.control.swarm.settings import SWARM
 from formationlab.control.tuning import TuningSpec
 from formationlab.core.budget import check_run_size
-from formationlab.core.formations import SCHEMES, SIDED_SCHEMES, Formation, build_scheme
+from formationlab.core.formations import Formation, build_scheme
 from formationlab.core.models import Bounds
-from formationlab.core.paths import BUILTIN_PATHS, Path, builtin_path
-from formationlab.core.settings import MAX_COORDINATE, MAX_SPACING, MAX_SPEED, MAX_TURN_RATE
+from formationlab.core.paths import Path, builtin_path
 from formationlab.core.shapes import Obstacle
 from formationlab.optim.pso import PSOOptions
 from formationlab.results.claims import ClaimSpec, kinds_for
 from formationlab.scenarios import schema as _schema
 from formationlab.scenarios._reader import (
-    MAX_NUMBER,
     ScenarioError,
     TableReader,
     did_you_mean,
-    finite_number,
     read_text_file,
 )
-from formationlab.scenarios._reader import MISSING as _Missing
-from formationlab.scenarios._world import check_start, coincident, read_obstacles, read_sizes
-from formationlab.scenarios.schema import InitialMode
+from formationlab.scenarios._world import check_start, coincident
+from formationlab.scenarios.schema import MAX_FOLLOWERS, InitialMode
 
 __all__ = [
     "BASELINE_FIELDS",
@@ -213,8 +207,6 @@ AnyScenario = Scenario | SwarmScenario
 
 _BUILTIN = "builtin"
 _NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,63}")
-#: Largest number of followers a scenario may have.
-MAX_FOLLOWERS = 100_000
 #: Real stability limit of classical RK4 on e' = -lambda e: |1 - z + z^2/2 - z^3/6 + z^4/24| <= 1 up to it.
 RK4_LIMIT = 2.785
 
@@ -345,7 +337,7 @@ def _leader_follower_scenario(
     _check_sampling(top, dt, integrator, lam, tuning)
     safety = _safety(top.table("safety"), "none", leader_follower=True)
     footprints = _robot_sizes(top, formation.n_robots)
-    obstacles = read_obstacles(top.tables("obstacles"))
+    obstacles = _schema.read_obstacles(top.tables("obstacles"))
     top.finish()
     return Scenario(
         name=name,
@@ -400,46 +392,21 @@ def _robot_sizes(top: TableReader, n: int) -> FloatArray | None:
     if not top.has("vehicles"):
         return None
     veh = top.table("vehicles")
-    lengths = read_sizes(veh, "length", n, 0.3, ge=0.0, what="robot length [m], leader first")
-    widths = read_sizes(veh, "width", n, 0.2, ge=0.0, what="robot width [m], leader first")
+    v = _schema.read_table(veh, _schema.VEHICLES, {"count": n})
     veh.finish()
-    return np.column_stack([lengths, widths])
-
-
-def _baseline_options(tab: TableReader, method: str) -> dict[str, float]:
-    """The optional fields of the method's table entry (control/safety/methods.py); others name theirs."""
-    out: dict[str, float] = {}
-    for key, (spec, methods) in _safety_methods.method_fields().items():
-        if not tab.has(key):
-            continue
-        if method not in methods:
-            tab.fail(key, tab.raw(key), f"applies only to method = {' or '.join(map(repr, methods))}")
-        if spec.inclusive:
-            out[key] = tab.number(key, ge=spec.low, what=spec.what)
-        else:
-            out[key] = tab.number(key, gt=spec.low, what=spec.what)
-    entry = _safety_methods.safety_method(method)
-    if not entry.available():
-        need = " and ".join(entry.packages)
-        tab.fail("method", method, f"needs {need}: pip install 'formationlab[{entry.extra}]'")
-    return out
+    return np.column_stack([v["length"], v["width"]])
 
 
 def _safety(tab: TableReader, default: str, *, leader_follower: bool) -> SafetySpec:
-    method = tab.string("method", default, choices=SAFETY_METHODS)
-    options = _baseline_options(tab, method)
-    if not leader_follower:
-        tab.finish()
-        return SafetySpec(method, options=options)
-    length = tab.number("vehicle_length", 0.3, gt=0.0, what="vehicle length L_v [m] of the freeze radius")
-    s_safe = tab.number("s_safe", 2.5, ge=0.0, what="blocking radius in vehicle lengths (4.14)")
-    cone = tab.number(
-        "cone", math.pi / 3, gt=0.0, le=math.pi, what="half-angle of the blocking cone [rad] (4.14)"
-    )
-    v_rev = tab.number("v_rev", 0.2, ge=0.0, le=MAX_SPEED, what="reverse speed of a release [m/s]")
+    """``[safety]``: its declaration is made from the methods' table as it is now (:data:`SAFETY_METHODS`)."""
+    table = _schema.safety_table(SAFETY_METHODS, default, leader_follower=leader_follower)
+    v = _schema.read_table(tab, table)
     tab.finish()
-    params = SafetyParams(vehicle_length=length, s_safe=s_safe, k_f=0.0, cone=cone)
-    return SafetySpec(method, params, v_rev, options)
+    options = {k: v[k] for k in _safety_methods.method_fields() if v[k] is not None}
+    if not leader_follower:
+        return SafetySpec(v["method"], options=options)
+    params = SafetyParams(vehicle_length=v["vehicle_length"], s_safe=v["s_safe"], k_f=0.0, cone=v["cone"])
+    return SafetySpec(v["method"], params, v["v_rev"], options)
 
 
 def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[str, Any]) -> SwarmScenario:
@@ -458,7 +425,7 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
     k = _size_scale(top, m, slots)
     t_final = t_file if k == 1.0 or _given(overrides, "t_final") else _scaled_t_final(top, t_file, k, m, dt)
     start = _swarm_start(top.table("initial"), m, k, overrides)
-    obstacles = read_obstacles(top.tables("obstacles"))
+    obstacles = _schema.read_obstacles(top.tables("obstacles"))
     sw = top.table("swarm")
     values = _schema.read_table(sw, SWARM, {"vehicles.length": veh.data.get("length"), "lengths": lengths})
     params = _swarm_params(sw, values, dt, lengths)
@@ -528,30 +495,13 @@ def _swarm_vehicles(
 
 def _moving_formation(form: TableReader, m: int) -> MovingFormation:
     """The swarm's ``[formation]``: a pattern (or custom points), the slots' speeds and pattern changes."""
-    pattern = form.string("pattern", "line", choices=(*PATTERNS, "custom"))
-    spacing = form.number("spacing", 10.0, gt=0.0, le=MAX_SPACING, what="slot spacing [m]")
-    points = form.raw("points", None)
-    if pattern == "custom":
-        slots0 = _points(form, "points", points, m)
-        pair = coincident(slots0)
-        if pair is not None:
-            form.fail(
-                "points", points, f"slots {pair[0]} and {pair[1]} are the same point; every slot must differ"
-            )
-    else:
-        if points is not None:
-            form.fail("points", points, 'only with pattern = "custom"')
-        slots0 = pattern_slots(pattern, m, spacing)
-    v_first = form.number("speed_first", 0.40, ge=0.0, le=MAX_SPEED, what="speed of slot 1 along +x [m/s]")
-    v_last = form.number(
-        "speed_last", 0.55, ge=0.0, le=MAX_SPEED, what="speed of the last slot along +x [m/s]"
-    )
-    profile = form.string("speed_profile", "lateral", choices=SPEED_PROFILES)
-    times, patterns = _changes(form)
+    v = _schema.read_table(form, _schema.SWARM_FORMATION, {"count": m})
     form.finish()
+    spacing, times, patterns = v["spacing"], v["change_time"], v["change_to"]
+    slots0 = v["points"] if v["pattern"] == "custom" else pattern_slots(v["pattern"], m, spacing)
     return MovingFormation(
         slots=slots0,
-        speeds=slot_speeds(slots0, v_first, v_last, profile),
+        speeds=slot_speeds(slots0, v["speed_first"], v["speed_last"], v["speed_profile"]),
         change_time=times[0] if times else math.inf,
         new_slots=pattern_slots(patterns[0], m, spacing) if patterns else None,
         later=tuple(
@@ -582,25 +532,11 @@ class _Start:
 
 def _swarm_start(init: TableReader, m: int, k: float, overrides: Mapping[str, Any]) -> _Start:
     """The swarm's ``[initial]``: a random region (scaled by ``k`` unless overridden) or given poses."""
-    mode = init.string("mode", "region", choices=("region", "poses"))
-    x_file = init.numbers("x", 2, [-68.0, -45.0], what="[x_min, x_max] [m]")
-    y_file = init.numbers("y", 2, [-30.0, 30.0], what="[y_min, y_max] [m]")
-    xr = x_file if _given(overrides, "initial.x") else [k * v for v in x_file]
-    yr = y_file if _given(overrides, "initial.y") else [k * v for v in y_file]
-    if not xr[0] <= xr[1]:
-        init.fail("x", xr, "need x_min <= x_max")
-    if not yr[0] <= yr[1]:
-        init.fail("y", yr, "need y_min <= y_max")
-    sep = init.number("min_separation", 8.0, ge=0.0, what="smallest distance between start positions [m]")
-    clear = init.number("slot_clearance", 0.0, ge=0.0, what="smallest distance from any slot [m]")
-    raw = init.raw("poses", None)
-    poses = None
-    if mode == "poses":
-        poses = _points(init, "poses", raw, m, width=3)
-    elif raw is not None:
-        init.fail("poses", raw, 'only with mode = "poses"')
+    given = {f"{c}_given": _given(overrides, f"initial.{c}") for c in ("x", "y")}
+    v = _schema.read_table(init, _schema.SWARM_INITIAL, {"count": m, "scale": k, **given})
     init.finish()
-    return _Start(init, x_file, y_file, xr, yr, sep, clear, poses)
+    xr, yr = _schema.scaled_region(v, "x"), _schema.scaled_region(v, "y")
+    return _Start(init, v["x"], v["y"], xr, yr, v["min_separation"], v["slot_clearance"], v["poses"])
 
 
 #: The ``[swarm]`` fields that are :class:`SwarmParams`'s and :class:`SafetyParams`'s (the rest, the
@@ -714,44 +650,6 @@ def _size_scale(top: TableReader, m: int, slots: FloatArray) -> float:
     return top.number("scale", gt=0.0, what='"auto" or a factor > 0 for the region, site and t_final')
 
 
-def _changes(form: TableReader) -> tuple[list[float], list[str]]:
-    """``change_time`` and ``change_to``: one change, or lists of increasing times and their patterns."""
-    raw_t, raw_p = form.raw("change_time", None), form.raw("change_to", None)
-    if raw_t is None and raw_p is None:
-        return [], []
-    if isinstance(raw_t, list) or isinstance(raw_p, list):
-        if not (isinstance(raw_t, list) and isinstance(raw_p, list) and len(raw_t) == len(raw_p) > 0):
-            form.fail("change_to", raw_p, "give change_time and change_to as lists of the same length")
-        times = form.numbers("change_time", len(raw_t), what="pattern change times [s]")
-        patterns = list(raw_p)
-    else:
-        if raw_t is None or raw_p in (None, ""):
-            form.fail("change_to", raw_p, "give change_time and change_to together")
-        t = form.number("change_time", gt=0.0, allow_inf=True, what="pattern change time [s]")
-        if not math.isfinite(t):
-            return [], []
-        times, patterns = [t], [raw_p]
-    if any(not (t > 0 and math.isfinite(t)) for t in times) or any(
-        b <= a for a, b in itertools.pairwise(times)
-    ):
-        form.fail("change_time", raw_t, "times must be finite, > 0 and increasing")
-    for p in patterns:
-        if p not in PATTERNS:
-            form.fail("change_to", raw_p, "allowed: " + ", ".join(f'"{c}"' for c in PATTERNS))
-    return times, [str(p) for p in patterns]
-
-
-def _points(tab: TableReader, key: str, raw: Any, m: int, width: int = 2) -> FloatArray:
-    ok = isinstance(raw, list) and len(raw) == m
-    ok = ok and all(isinstance(p, list) and len(p) == width and all(finite_number(x) for x in p) for p in raw)
-    if not ok:
-        tab.fail(key, _Missing if raw is None else raw, f"expected {m} rows of {width} finite numbers")
-    arr = np.asarray(raw, dtype=float)
-    if np.abs(arr).max() > MAX_COORDINATE:
-        tab.fail(key, raw, f"values must be within +-{MAX_COORDINATE:g}")
-    return arr
-
-
 def _set_dotted(data: dict[str, Any], dotted: str, value: Any, source: str) -> None:
     """Set ``a.b.c = value`` in parsed TOML, creating tables on the way."""
     keys = dotted.split(".")
@@ -779,36 +677,23 @@ def _tuning(tab: TableReader) -> TuningSpec:
 
 
 def _formation(tab: TableReader) -> Formation:
-    scheme = tab.string("scheme")
-    custom = 'any other tree: scheme = "custom" with [[formation.robots]] tables (docs/schemes.md)'
-    if scheme not in (*SCHEMES, "custom"):
-        allowed = ", ".join(f'"{c}"' for c in (*SCHEMES, "custom"))
-        tab.fail("scheme", scheme, f"{did_you_mean(scheme, list(SCHEMES))}allowed: {allowed}; {custom}")
-    side = tab.string("side", "left", choices=("left", "right"))
-    if tab.has("side") and scheme not in SIDED_SCHEMES:
-        tab.fail("side", side, f"only line schemes have a side: {', '.join(SIDED_SCHEMES)}; {custom}")
-    spacing = tab.number("spacing", 1.0, gt=0.0, le=MAX_SPACING, what="spacing d [m]")
-    robots = tab.tables("robots")
+    """``[formation]``: a named scheme, or a custom tree (its robots tables, each a declared one)."""
+    v = _schema.read_table(tab, _schema.FORMATION)
+    scheme, spacing, robots, n_given = v["scheme"], v["spacing"], v["robots"], v["n_followers"]
     if scheme != "custom":
-        n = tab.integer("n_followers", 4, ge=1, le=MAX_FOLLOWERS, what="number of followers")
-        if robots:
-            tab.fail("robots", tab.data["robots"], 'only with scheme = "custom"')
         try:
-            form = build_scheme(scheme, n, spacing, side)
+            form = build_scheme(scheme, n_given, spacing, v["side"])
         except ValueError as exc:
-            tab.fail("n_followers", n, str(exc))
+            tab.fail("n_followers", n_given, str(exc))
         tab.finish()
         return form
-    n_given = tab.integer("n_followers", len(robots) or 1, ge=1, what="number of followers")
-    if not robots:
-        tab.fail("robots", tab.data.get("robots", []), 'scheme = "custom" needs [[formation.robots]] tables')
     parent = [-1]
     offsets = [[math.nan] * 4]
     for j, r in enumerate(robots, start=1):
-        v = _schema.read_table(r, _schema.ROBOT, {"robot": j, "earlier": j - 1})
+        row = _schema.read_table(r, _schema.ROBOT, {"robot": j, "earlier": j - 1})
         r.finish()
-        parent.append(v["parent"])
-        offsets.append([x * spacing for x in (v["H"], v["K"], v["L"], v["R"])])
+        parent.append(row["parent"])
+        offsets.append([x * spacing for x in (row["H"], row["K"], row["L"], row["R"])])
     if n_given != len(robots):
         tab.fail("n_followers", n_given, f"must equal the number of robots tables ({len(robots)})")
     tab.finish()
@@ -829,39 +714,10 @@ def _formation(tab: TableReader) -> Formation:
 
 
 def _leader(tab: TableReader) -> tuple[Path, tuple[float, float, float]]:
-    pose = tab.numbers("pose", 3, [0.0, 0.0, 0.0], what="x [m], y [m], theta [rad]")
-    if max(abs(x) for x in pose) > MAX_COORDINATE:
-        tab.fail("pose", pose, f"coordinates and heading must be within +-{MAX_COORDINATE:g}")
-    has_path, has_seg = tab.has("path"), tab.has("segments")
-    segs = tab.raw("segments", None)
-    if has_path == has_seg:
-        tab.used.add("path")
-        tab.fail(
-            "path", tab.data.get("path", _Missing), "give exactly one of path (a built-in name) or segments"
-        )
-    if has_path:
-        path = builtin_path(tab.string("path", choices=tuple(BUILTIN_PATHS)))
-    else:
-        if not isinstance(segs, list) or not segs:
-            tab.fail("segments", segs, "expected a list of [duration, v, omega] rows")
-        rows = []
-        for i, s in enumerate(segs):
-            ok = isinstance(s, list) and len(s) == 3
-            ok = ok and all(finite_number(x) for x in s)
-            if not ok:
-                tab.fail_at(f"{tab.field('segments')}[{i}]", s, "expected [duration s, v m/s, omega rad/s]")
-            if s[0] <= 0:
-                tab.fail_at(f"{tab.field('segments')}[{i}]", s, "duration must be > 0")
-            if abs(s[1]) > MAX_SPEED or abs(s[2]) > MAX_TURN_RATE or s[0] > MAX_NUMBER:
-                tab.fail_at(
-                    f"{tab.field('segments')}[{i}]",
-                    s,
-                    f"need |v| <= {MAX_SPEED:g} m/s, |omega| <= {MAX_TURN_RATE:g} rad/s and "
-                    f"duration <= {MAX_NUMBER:g} s",
-                )
-            rows.append([float(x) for x in s])
-        path = Path(segments=np.asarray(rows), name="custom")
+    v = _schema.read_table(tab, _schema.LEADER)
     tab.finish()
+    path = builtin_path(v["path"]) if v["path"] is not None else Path(segments=v["segments"], name="custom")
+    pose = v["pose"]
     return path, (pose[0], pose[1], pose[2])
 
 
@@ -901,12 +757,8 @@ def _claim(
 ) -> ClaimSpec:
     """A ``[[claims]]`` table, checked against the scenario's controller and ``n`` followers (vehicles)."""
     kinds = kinds_for("leader-follower") if kinds is None else kinds
-    cid = tab.string("id")
-    text = tab.string("text", "")
-    kind_name = tab.string("kind", choices=tuple(kinds))
-    threshold = tab.number("threshold", what="threshold of the check")
-    kind = kinds[kind_name]
-    compare = tab.string("compare", kind.compare, choices=("<", ">"))
+    v = _schema.read_table(tab, _schema.claim_table(kinds))
+    kind = kinds[v["kind"]]
     params: dict[str, Any] = {}
     for key, default in kind.params.items():
         if isinstance(default, str):
@@ -920,4 +772,11 @@ def _claim(
             value = tab.number(key, default, ge=0.0)
         params[key] = value
     tab.finish()
-    return ClaimSpec(id=cid, text=text, kind=kind_name, threshold=threshold, params=params, compare=compare)
+    return ClaimSpec(
+        id=v["id"],
+        text=v["text"],
+        kind=v["kind"],
+        threshold=v["threshold"],
+        params=params,
+        compare=v["compare"],
+    )

@@ -2,8 +2,12 @@
 
 Each declared table is a :class:`~formationlab.core.settings.Table` in :data:`TABLES`: ``[swarm]``
 lives beside the controller it configures (:data:`formationlab.control.swarm.settings.SWARM`, the
-source of ``SwarmParams``'s defaults); the leader-follower ``[[formation.robots]]``, ``[gains]``,
-``[bounds]``, ``[initial]`` and ``[tuning]`` live here.
+source of ``SwarmParams``'s defaults); the others live here: the leader-follower ``[formation]``,
+``[[formation.robots]]``, ``[leader]``, ``[gains]``, ``[bounds]``, ``[initial]``, ``[tuning]`` and
+``[vehicles]``, the swarm's ``[vehicles]``, ``[formation]`` and ``[initial]``, ``[[obstacles]]`` (one
+table per shape, :data:`OBSTACLES`), and two made when a file is read from the tables they depend on:
+``[safety]`` (:func:`safety_table`, from control/safety/methods.py's methods and their fields) and
+``[[claims]]`` (:func:`claim_table`, from the controller's claim kinds).
 :func:`read_table` reads a file's table from its declaration through
 :class:`~formationlab.scenarios._reader.TableReader`, so every message keeps the form
 ``FILE: TABLE.FIELD = VALUE: ALLOWED``. :func:`markdown_table` renders the field table of
@@ -14,6 +18,7 @@ has: ``python -c "from formationlab.scenarios.schema import write_docs; write_do
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 from collections.abc import Mapping
@@ -23,30 +28,50 @@ from typing import Any, Literal
 import numpy as np
 
 from formationlab._typing import FloatArray
+from formationlab.control.safety.methods import METHODS, SafetyField, method_fields, safety_method
+from formationlab.control.swarm.controller import PATTERNS, SpeedProfile
 from formationlab.control.swarm.settings import SWARM
 from formationlab.control.tuning import TuningMode
+from formationlab.core.formations import SCHEMES, SIDED_SCHEMES
+from formationlab.core.paths import BUILTIN_PATHS
 from formationlab.core.settings import (
     MAX_COORDINATE,
+    MAX_SPACING,
     MAX_SPEED,
     MAX_TURN_RATE,
     REQUIRED,
     Rule,
     Setting,
     Table,
+    one_of,
 )
+from formationlab.core.shapes import Circle, Obstacle, Polygon, rectangle
 from formationlab.optim.pso import CLERC_KENNEDY
-from formationlab.scenarios._reader import MISSING, TableReader, finite_number
-from formationlab.scenarios._world import coincident, read_sizes
+from formationlab.results.claims import ClaimKind, kinds_for
+from formationlab.scenarios._reader import MAX_NUMBER, MISSING, TableReader, did_you_mean, finite_number
+from formationlab.scenarios._world import coincident, read_points, read_sizes, simple_polygon, tab_number
 
 __all__ = [
     "BOUNDS",
+    "FORMATION",
     "GAINS",
+    "LEADER",
+    "MAX_FOLLOWERS",
+    "OBSTACLES",
+    "OBSTACLE_SHAPES",
     "ROBOT",
+    "SWARM_FORMATION",
+    "SWARM_INITIAL",
     "TABLES",
     "TUNING",
+    "VEHICLES",
+    "claim_table",
     "markdown_table",
+    "read_obstacles",
     "read_table",
     "render_docs",
+    "safety_table",
+    "scaled_region",
     "write_docs",
 ]
 
@@ -100,6 +125,103 @@ BOUNDS = Table(
             lambda v: not v["v_min"] < v["v_max"],
             "must be < v_max = {v_max:g}",
             doc="`v_min` $<$ `v_max`",
+        ),
+    ),
+)
+
+#: Largest number of followers a scenario may have.
+MAX_FOLLOWERS = 100_000
+_CUSTOM = 'any other tree: scheme = "custom" with [[formation.robots]] tables (docs/schemes.md)'
+
+
+def _scheme(tab: TableReader, _: Setting, values: Mapping[str, Any]) -> str:
+    """``[formation] scheme``: a named scheme or ``"custom"``; a near miss is named, with the custom way."""
+    scheme = tab.string("scheme")
+    if scheme not in (*SCHEMES, "custom"):
+        allowed = ", ".join(f'"{c}"' for c in (*SCHEMES, "custom"))
+        tab.fail("scheme", scheme, f"{did_you_mean(scheme, list(SCHEMES))}allowed: {allowed}; {_CUSTOM}")
+    return scheme
+
+
+def _side(tab: TableReader, s: Setting, values: Mapping[str, Any]) -> str:
+    """``[formation] side``: only a line scheme has one."""
+    side = tab.string("side", s.default, choices=s.allowed)
+    if tab.has("side") and values["scheme"] not in SIDED_SCHEMES:
+        tab.fail("side", side, f"only line schemes have a side: {', '.join(SIDED_SCHEMES)}; {_CUSTOM}")
+    return side
+
+
+def _robot_tables(tab: TableReader, _: Setting, values: Mapping[str, Any]) -> list[TableReader]:
+    """``[[formation.robots]]``: the tables, read one by one with :data:`ROBOT` by the caller."""
+    return tab.tables("robots")
+
+
+def _n_followers(tab: TableReader, _: Setting, values: Mapping[str, Any]) -> int:
+    """``n_followers``: a named scheme's size (4 by default); with ``"custom"`` the robots tables'."""
+    robots = values["robots"]
+    if values["scheme"] != "custom":
+        n = tab.integer("n_followers", 4, ge=1, le=MAX_FOLLOWERS, what="number of followers")
+        if robots:
+            tab.fail("robots", tab.data["robots"], 'only with scheme = "custom"')
+        return n
+    n = tab.integer("n_followers", len(robots) or 1, ge=1, what="number of followers")
+    if not robots:
+        tab.fail("robots", tab.data.get("robots", []), 'scheme = "custom" needs [[formation.robots]] tables')
+    return n
+
+
+#: ``[formation]`` of a leader-follower scenario: a named scheme, or a custom tree of robots tables.
+FORMATION = Table(
+    "formation",
+    (
+        Setting(
+            "scheme",
+            str,
+            REQUIRED,
+            "the formation tree",
+            read=_scheme,
+            shape="string",
+            note='a name of `SCHEMES` (see [schemes.md](schemes.md)) or `"custom"`',
+        ),
+        Setting(
+            "side",
+            Literal["left", "right"],
+            "left",
+            "which side a line grows to",
+            read=_side,
+            shape="string",
+            note='`"left"` or `"right"`; only for the line schemes (`SIDED_SCHEMES`), rejected for the '
+            "others",
+        ),
+        Setting(
+            "spacing",
+            float,
+            1.0,
+            "spacing d [m]",
+            gt=0.0,
+            le=MAX_SPACING,
+            note="multiplies H, K, L, R (custom rows too)",
+        ),
+        Setting(
+            "robots",
+            list,
+            [],
+            "the robots of a custom tree",
+            read=_robot_tables,
+            shape="array of tables",
+            shown="none",
+            note='`[[formation.robots]]`, only with `scheme = "custom"`, and then at least one; table $k$ '
+            "(from 1) is robot $k$, with the fields below",
+        ),
+        Setting(
+            "n_followers",
+            int,
+            4,
+            "number of followers",
+            read=_n_followers,
+            shape="integer",
+            note=f"$1 \\dots {MAX_FOLLOWERS}$; `wedge`, `wedge-tree`, `diamond` and `diamond-tree` need "
+            'exactly 4; with `"custom"` it is optional and must equal the number of `robots` tables',
         ),
     ),
 )
@@ -238,6 +360,77 @@ INITIAL = Table(
     ),
 )
 
+
+def scaled_region(values: Mapping[str, Any], key: str) -> list[float]:
+    """The swarm's start region along ``key`` (``"x"``, ``"y"``) as run: the file's times ``scale``.
+
+    ``values`` holds the read ``[initial]`` and the reader's context: ``scale`` (the factor) and
+    ``KEY_given`` (an override gave it: never scaled).
+    """
+    if values[f"{key}_given"]:
+        return list(values[key])
+    return [values["scale"] * v for v in values[key]]
+
+
+def _start_poses(tab: TableReader, _: Setting, values: Mapping[str, Any]) -> FloatArray | None:
+    """``[initial] poses``: ``count`` rows ``[x, y, theta]`` with ``mode = "poses"``, else none."""
+    raw = tab.raw("poses", None)
+    if values["mode"] == "poses":
+        return read_points(tab, "poses", raw, values["count"], width=3)
+    if raw is not None:
+        tab.fail("poses", raw, 'only with mode = "poses"')
+    return None
+
+
+_REGION = "the start region, scaled by `scale` unless given by an override (then as given)"
+#: ``[initial]`` of a swarm scenario: a random start region or given poses (``count`` vehicles). The
+#: reader passes ``count``, ``scale`` and ``x_given``, ``y_given``: the region's order is checked as run.
+SWARM_INITIAL = Table(
+    "swarm.initial",
+    (
+        Setting(
+            "mode",
+            Literal["region", "poses"],
+            "region",
+            "how the vehicles start",
+            note='`"region"`: at random',
+        ),
+        Setting("x", list, [-68.0, -45.0], "[x_min, x_max] [m]", length=2, note=_REGION),
+        Setting("y", list, [-30.0, 30.0], "[y_min, y_max] [m]", length=2, note=_REGION),
+        Rule(
+            "x-ordered",
+            "x",
+            lambda v: not scaled_region(v, "x")[0] <= scaled_region(v, "x")[1],
+            "need x_min <= x_max",
+            uses=("scale", "x_given"),
+            shown=lambda v: scaled_region(v, "x"),
+            doc="`x`: need x_min <= x_max, as scaled",
+        ),
+        Rule(
+            "y-ordered",
+            "y",
+            lambda v: not scaled_region(v, "y")[0] <= scaled_region(v, "y")[1],
+            "need y_min <= y_max",
+            uses=("scale", "y_given"),
+            shown=lambda v: scaled_region(v, "y"),
+            doc="`y`: need y_min <= y_max, as scaled",
+        ),
+        Setting("min_separation", float, 8.0, "smallest distance between start positions [m]", ge=0.0),
+        Setting("slot_clearance", float, 0.0, "smallest distance from any slot [m]", ge=0.0, note="at t = 0"),
+        Setting(
+            "poses",
+            list,
+            None,
+            "the start poses",
+            read=_start_poses,
+            shape="list of `[x, y, theta]`",
+            shown="none",
+            note='only with `"poses"`, and then required: `count` rows `[x, y, theta]`, each within '
+            "$\\pm 10^6$; headings wrapped",
+        ),
+    ),
+)
+
 _STABLE = "stable PSO needs {}, docs/theory.md §6.3"
 #: ``[tuning]`` of a leader-follower scenario: how the rates are chosen (docs/pso-and-tuning.md).
 TUNING = Table(
@@ -300,8 +493,455 @@ TUNING = Table(
     ),
 )
 
+#: ``[vehicles]`` of a leader-follower scenario: each robot's footprint, leader first (``count``: N robots).
+#: Without the table the robots are points; its defaults apply when it is there.
+VEHICLES = Table(
+    "vehicles",
+    (
+        Setting(
+            "length",
+            float,
+            0.3,
+            "robot length [m], leader first",
+            ge=0.0,
+            read=_sizes,
+            shape="number or list",
+            note=_SIZES.replace("`count`", "N"),
+        ),
+        Setting(
+            "width",
+            float,
+            0.2,
+            "robot width [m], leader first",
+            ge=0.0,
+            read=_sizes,
+            shape="number or list",
+            note=_SIZES.replace("`count`", "N"),
+        ),
+    ),
+)
+
+
+def _path_name(tab: TableReader, _: Setting, values: Mapping[str, Any]) -> str | None:
+    """``[leader] path``: a built-in path's name, or ``None`` when ``segments`` are given (exactly one)."""
+    tab.raw("segments", None)
+    has_path, has_seg = tab.has("path"), tab.has("segments")
+    if has_path == has_seg:
+        tab.used.add("path")
+        tab.fail(
+            "path", tab.data.get("path", MISSING), "give exactly one of path (a built-in name) or segments"
+        )
+    return tab.string("path", choices=tuple(BUILTIN_PATHS)) if has_path else None
+
+
+def _segments(tab: TableReader, _: Setting, values: Mapping[str, Any]) -> FloatArray | None:
+    """``[leader] segments``: rows ``[duration, v, omega]`` of a custom path (``None`` with ``path``)."""
+    if values["path"] is not None:
+        return None
+    segs = tab.raw("segments", None)
+    if not isinstance(segs, list) or not segs:
+        tab.fail("segments", segs, "expected a list of [duration, v, omega] rows")
+    rows = []
+    for i, s in enumerate(segs):
+        ok = isinstance(s, list) and len(s) == 3
+        ok = ok and all(finite_number(x) for x in s)
+        if not ok:
+            tab.fail_at(f"{tab.field('segments')}[{i}]", s, "expected [duration s, v m/s, omega rad/s]")
+        if s[0] <= 0:
+            tab.fail_at(f"{tab.field('segments')}[{i}]", s, "duration must be > 0")
+        if abs(s[1]) > MAX_SPEED or abs(s[2]) > MAX_TURN_RATE or s[0] > MAX_NUMBER:
+            tab.fail_at(
+                f"{tab.field('segments')}[{i}]",
+                s,
+                f"need |v| <= {MAX_SPEED:g} m/s, |omega| <= {MAX_TURN_RATE:g} rad/s and "
+                f"duration <= {MAX_NUMBER:g} s",
+            )
+        rows.append([float(x) for x in s])
+    return np.asarray(rows)
+
+
+_ONE_PATH = "give exactly one of `path` and `segments`"
+#: ``[leader]`` of a leader-follower scenario: the leader's start pose and its path.
+LEADER = Table(
+    "leader",
+    (
+        Setting("pose", list, [0.0, 0.0, 0.0], "x [m], y [m], theta [rad]", length=3, note="the start pose"),
+        Rule(
+            "pose-bounded",
+            "pose",
+            lambda v: max(abs(x) for x in v["pose"]) > MAX_COORDINATE,
+            f"coordinates and heading must be within +-{MAX_COORDINATE:g}",
+        ),
+        Setting(
+            "path",
+            str,
+            None,
+            "a built-in leader path",
+            read=_path_name,
+            shape="string",
+            shown="none",
+            note="a name of `BUILTIN_PATHS`: "
+            + ", ".join(f'`"{p}"`' for p in BUILTIN_PATHS)
+            + f"; {_ONE_PATH}",
+        ),
+        Setting(
+            "segments",
+            list,
+            None,
+            "the leader's own path",
+            read=_segments,
+            shape="list of `[duration, v, omega]`",
+            shown="none",
+            note=f"durations $> 0$ [s], $\\le 10^9$; $|v| \\le {MAX_SPEED:g}$ [m/s], $|\\omega| \\le "
+            f"{MAX_TURN_RATE:g}$ [rad/s]; {_ONE_PATH}",
+        ),
+    ),
+)
+
+
+def _custom_points(tab: TableReader, _: Setting, values: Mapping[str, Any]) -> FloatArray | None:
+    """``[formation] points``: ``count`` distinct slots with ``pattern = "custom"``, else none."""
+    points = tab.raw("points", None)
+    if values["pattern"] != "custom":
+        if points is not None:
+            tab.fail("points", points, 'only with pattern = "custom"')
+        return None
+    slots = read_points(tab, "points", points, values["count"])
+    pair = coincident(slots)
+    if pair is not None:
+        tab.fail(
+            "points", points, f"slots {pair[0]} and {pair[1]} are the same point; every slot must differ"
+        )
+    return slots
+
+
+def _change_times(tab: TableReader, _: Setting, values: Mapping[str, Any]) -> list[float]:
+    """``change_time``: one time or a list of increasing ones, given with ``change_to`` (none: ``[]``)."""
+    raw_t, raw_p = tab.raw("change_time", None), tab.raw("change_to", None)
+    if raw_t is None and raw_p is None:
+        return []
+    if isinstance(raw_t, list) or isinstance(raw_p, list):
+        if not (isinstance(raw_t, list) and isinstance(raw_p, list) and len(raw_t) == len(raw_p) > 0):
+            tab.fail("change_to", raw_p, "give change_time and change_to as lists of the same length")
+        times = tab.numbers("change_time", len(raw_t), what="pattern change times [s]")
+    else:
+        if raw_t is None or raw_p in (None, ""):
+            tab.fail("change_to", raw_p, "give change_time and change_to together")
+        t = tab.number("change_time", gt=0.0, allow_inf=True, what="pattern change time [s]")
+        if not math.isfinite(t):
+            return []
+        times = [t]
+    if any(not (t > 0 and math.isfinite(t)) for t in times) or any(
+        b <= a for a, b in itertools.pairwise(times)
+    ):
+        tab.fail("change_time", raw_t, "times must be finite, > 0 and increasing")
+    return times
+
+
+def _change_patterns(tab: TableReader, _: Setting, values: Mapping[str, Any]) -> list[str]:
+    """``change_to``: the pattern of each ``change_time`` (read with it)."""
+    raw_p = tab.raw("change_to", None)
+    if not values["change_time"]:
+        return []
+    patterns = list(raw_p) if isinstance(raw_p, list) else [raw_p]
+    for p in patterns:
+        if p not in PATTERNS:
+            tab.fail("change_to", raw_p, "allowed: " + ", ".join(f'"{c}"' for c in PATTERNS))
+    return [str(p) for p in patterns]
+
+
+_SPEED = f"$\\ge 0$, $\\le {MAX_SPEED:g}$"
+#: ``[formation]`` of a swarm scenario: the moving slots (``count`` of them) and their pattern changes.
+SWARM_FORMATION = Table(
+    "swarm.formation",
+    (
+        Setting("pattern", one_of((*PATTERNS, "custom")), "line", "the slots' pattern at t = 0"),
+        Setting("spacing", float, 10.0, "slot spacing [m]", gt=0.0, le=MAX_SPACING),
+        Setting(
+            "points",
+            list,
+            None,
+            "custom slots",
+            read=_custom_points,
+            shape="list of `[x, y]`",
+            shown="none",
+            note='only with `"custom"`, and then required: `count` distinct rows `[x, y]` [m], each within '
+            "$\\pm 10^6$",
+        ),
+        Setting("speed_first", float, 0.40, "speed of slot 1 along +x [m/s]", ge=0.0, le=MAX_SPEED),
+        Setting("speed_last", float, 0.55, "speed of the last slot along +x [m/s]", ge=0.0, le=MAX_SPEED),
+        Setting(
+            "speed_profile",
+            SpeedProfile,
+            "lateral",
+            "how the slots' speeds go from first to last",
+            note='`"index"` is the chapter\'s; see [swarm-control.md §9]'
+            "(swarm-control.md#9-patterns-beyond-the-line-and-the-wedge-and-larger-groups)",
+        ),
+        Setting(
+            "change_time",
+            float,
+            math.inf,
+            "pattern change time(s) [s]",
+            read=_change_times,
+            shape="number or list",
+            note="$> 0$ (`inf`: none), or a list of finite, increasing times; give it together with "
+            "`change_to`",
+        ),
+        Setting(
+            "change_to",
+            str,
+            "",
+            "the pattern(s) after each change",
+            read=_change_patterns,
+            shape="string or list",
+            note='a pattern name (not `"custom"`), or a list of them as long as `change_time`',
+        ),
+    ),
+)
+
+
+def _method_field(spec: SafetyField, names: tuple[str, ...]) -> Setting:
+    """The ``[safety]`` field of a method's table entry: absent (``None``) or a number, with that method."""
+
+    def read(tab: TableReader, s: Setting, values: Mapping[str, Any]) -> float | None:
+        if not tab.has(s.name):
+            return None  # absent: the filter module's default (not listed among the allowed fields)
+        if values["method"] not in names:
+            tab.fail(s.name, tab.raw(s.name), f"applies only to method = {' or '.join(map(repr, names))}")
+        if spec.inclusive:
+            return tab.number(s.name, ge=spec.low, what=spec.what)
+        return tab.number(s.name, gt=spec.low, what=spec.what)
+
+    bound = f"$\\ge {spec.low:g}$" if spec.inclusive else f"$> {spec.low:g}$"
+    only = " or ".join(f'`"{m}"`' for m in names)
+    note = f"{bound}; only with `method` = {only}" + (f"; default {spec.default}" if spec.default else "")
+    return Setting(
+        spec.name, float, None, spec.what, read=read, shape="number", shown="the filter's", note=note
+    )
+
+
+def _needs(values: Mapping[str, Any]) -> str:
+    entry = safety_method(values["method"])
+    return f"needs {' and '.join(entry.packages)}: pip install 'formationlab[{entry.extra}]'"
+
+
+#: The leader-follower ``[safety]`` fields of ``method = "freeze"`` (a swarm takes them from ``[swarm]``).
+_FREEZE_FIELDS = (
+    Setting("vehicle_length", float, 0.3, "vehicle length L_v [m] of the freeze radius", gt=0.0),
+    Setting(
+        "s_safe",
+        float,
+        2.5,
+        "blocking radius in vehicle lengths (4.14)",
+        ge=0.0,
+        note="robot $i$ is blocked by $j$ when $\\lvert p_j - p_i\\rvert < s_{safe} L_v$ (0.75 m by default; "
+        "there is no slot term, $k_f = 0$) and $j$ is within the cone",
+    ),
+    Setting(
+        "cone",
+        float,
+        math.pi / 3,
+        "half-angle of the blocking cone [rad] (4.14)",
+        gt=0.0,
+        le=math.pi,
+        shown=r"$\pi/3$",
+        note="around the robot's heading; values above $\\pi$ act as $\\pi$",
+    ),
+    Setting("v_rev", float, 0.2, "reverse speed of a release [m/s]", ge=0.0, le=MAX_SPEED),
+)
+
+
+_SWARM_METHOD = (
+    '`"freeze"`: the collision check, freeze and dead-lock release of [swarm-control.md §2]'
+    "(swarm-control.md#2-assignment-collision-check-dead-locks), with the `[swarm]` fields `bearing`, "
+    "`s_safe`, `k_f`, `cone`, `v_rev`, `cycles`, `starvation_steps`, `min_release_steps`, "
+    '`rotate_when_frozen`; `"none"`: no safety filter, every robot applies its PSO answer (no `freeze`, '
+    '`deadlock` or `release` events); `"orca"`, `"cbf"`: the baselines of [`[safety]`](#safety) above '
+    "(`[safety]` extra; reverse speed `v_rev`), compared by `benchmarks/compare_safety.py`"
+)
+
+
+def safety_table(choices: tuple[str, ...], default: str, *, leader_follower: bool) -> Table:
+    """The ``[safety]`` declaration for the methods ``choices`` (control/safety/methods.py's table).
+
+    Its ``method`` and the methods' own fields come from the table as it is when the file is read, so a
+    method added there is read like the others; a leader-follower table adds the freeze parameters.
+    """
+    note = "see the text below" if leader_follower else _SWARM_METHOD
+    own = tuple(_method_field(spec, names) for spec, names in method_fields().values())
+    available = Rule(
+        "method-available",
+        "method",
+        lambda v: not safety_method(v["method"]).available(),
+        _needs,
+        doc="`method`: a method of an extra needs it installed (`pip install 'formationlab[safety]'`)",
+    )
+    freeze = _FREEZE_FIELDS if leader_follower else ()
+    return Table(
+        "safety" if leader_follower else "swarm.safety",
+        (
+            Setting("method", one_of(choices), default, "the safety filter", note=note),
+            *own,
+            available,
+            *freeze,
+        ),
+    )
+
+
+def claim_table(kinds: Mapping[str, ClaimKind]) -> Table:
+    """A ``[[claims]]`` table's declaration for the claim kinds ``kinds`` (those of the controller).
+
+    Made when a file is read, from :data:`~formationlab.results.claims.CLAIM_KINDS` as it is then, so a
+    kind added there is a choice at once. The kind's own parameters (:attr:`ClaimKind.params`) follow
+    these fields; the scenario reader reads them after the table (``_claim``).
+    """
+
+    def kind(tab: TableReader, s: Setting, values: Mapping[str, Any]) -> str:
+        return tab.string(s.name, choices=tuple(kinds))
+
+    return Table(
+        "claims",
+        (
+            Setting("id", str, REQUIRED, "the claim's name", note="shown in reports"),
+            Setting("text", str, "", "the claim in words"),
+            Setting(
+                "kind",
+                str,
+                REQUIRED,
+                "what is checked",
+                read=kind,
+                shape="string",
+                note="a key of `CLAIM_KINDS` (below)",
+            ),
+            Setting("threshold", float, REQUIRED, "threshold of the check"),
+            Setting(
+                "compare",
+                Literal["<", ">"],
+                lambda v: kinds[v["kind"]].compare,
+                "the direction of the check",
+                shown="the kind's",
+                note="overrides the kind's",
+            ),
+        ),
+    )
+
+
+def _size(tab: TableReader, s: Setting, _: Mapping[str, Any]) -> float:
+    """A required size of an obstacle, ``> 0`` and ``<= 1e6``."""
+    raw = tab.raw(s.name)
+    return tab_number(tab, s.name, raw, raw, s.ge or 0.0, s.doc)
+
+
+def _vertices(tab: TableReader, _: Setting, values: Mapping[str, Any]) -> FloatArray:
+    """A polygon's corners: at least 3 ``[x, y]``, finite, within +-1e6, edges not crossing."""
+    raw = tab.raw("vertices")
+    ok = isinstance(raw, list) and len(raw) >= 3
+    ok = ok and all(
+        isinstance(p, list)
+        and len(p) == 2
+        and all(isinstance(c, int | float) and not isinstance(c, bool) for c in p)
+        for p in raw
+    )
+    if not ok:
+        tab.fail("vertices", raw, "expected a list of at least 3 [x, y] points")
+    try:
+        verts = np.asarray(raw, dtype=float)
+    except OverflowError:
+        verts = np.full((1, 2), np.inf)
+    if not (np.isfinite(verts).all() and np.abs(verts).max() <= MAX_COORDINATE):
+        tab.fail("vertices", raw, f"coordinates must be finite and within +-{MAX_COORDINATE:g} m")
+    if not simple_polygon(verts):
+        tab.fail("vertices", raw, "the polygon must have an area and edges that do not cross")
+    return verts
+
+
+_CENTER = (
+    Setting("center", list, REQUIRED, "[x, y] [m]", length=2, note="the centre"),
+    Rule(
+        "center-bounded",
+        "center",
+        lambda v: max(abs(v["center"][0]), abs(v["center"][1])) > MAX_COORDINATE,
+        f"coordinates must be within +-{MAX_COORDINATE:g} m",
+    ),
+)
+_OBSTACLE_SIZE = r"$> 0$, $\le 10^6$"
+#: ``[[obstacles]]``: after its ``shape`` (a key here), each obstacle's fields, by shape.
+OBSTACLES: dict[str, Table] = {
+    "rectangle": Table(
+        "obstacles.rectangle",
+        (
+            *_CENTER,
+            Setting("length", float, REQUIRED, "length [m]", read=_size, shape="number", note=_OBSTACLE_SIZE),
+            Setting("width", float, REQUIRED, "width [m]", read=_size, shape="number", note=_OBSTACLE_SIZE),
+            Setting("heading", float, 0.0, "heading of the length [rad]"),
+        ),
+    ),
+    "circle": Table(
+        "obstacles.circle",
+        (
+            *_CENTER,
+            Setting("radius", float, REQUIRED, "radius [m]", read=_size, shape="number", note=_OBSTACLE_SIZE),
+        ),
+    ),
+    "polygon": Table(
+        "obstacles.polygon",
+        (
+            Setting(
+                "vertices",
+                list,
+                REQUIRED,
+                "the corners, in order (either sense)",
+                read=_vertices,
+                shape="list of `[x, y]`",
+                note="at least 3 points, finite and within $\\pm 10^6$ [m], with an area and no "
+                "crossing edges; convex or not",
+            ),
+        ),
+    ),
+}
+#: Shapes an ``[[obstacles]]`` table may have.
+OBSTACLE_SHAPES: tuple[str, ...] = tuple(OBSTACLES)
+
+
+def read_obstacles(tables: list[TableReader]) -> tuple[Obstacle, ...]:
+    """The ``[[obstacles]]`` tables: ``shape``, then that shape's declared fields (:data:`OBSTACLES`)."""
+    out: list[Obstacle] = []
+    for tab in tables:
+        shape = tab.string("shape", choices=OBSTACLE_SHAPES)
+        v = read_table(tab, OBSTACLES[shape])
+        if shape == "circle":
+            out.append(Circle(v["center"][0], v["center"][1], v["radius"]))
+        elif shape == "rectangle":
+            out.append(rectangle(v["center"][0], v["center"][1], v["length"], v["width"], v["heading"]))
+        else:
+            out.append(Polygon(v["vertices"]))
+        tab.finish()
+    return tuple(out)
+
+
 #: Every declared table by the name its docs block carries.
-TABLES: dict[str, Table] = {t.name: t for t in (SWARM, SWARM_VEHICLES, ROBOT, GAINS, BOUNDS, INITIAL, TUNING)}
+TABLES: dict[str, Table] = {
+    t.name: t
+    for t in (
+        SWARM,
+        SWARM_VEHICLES,
+        SWARM_FORMATION,
+        SWARM_INITIAL,
+        safety_table(tuple(m.name for m in METHODS), "freeze", leader_follower=False),
+        FORMATION,
+        ROBOT,
+        LEADER,
+        GAINS,
+        BOUNDS,
+        INITIAL,
+        TUNING,
+        safety_table(tuple(m.name for m in METHODS), "none", leader_follower=True),
+        VEHICLES,
+        claim_table(kinds_for("leader-follower")),
+        *OBSTACLES.values(),
+    )
+}
 
 
 def read_setting(tab: TableReader, s: Setting, values: Mapping[str, Any] | None = None) -> Any:
@@ -345,7 +985,7 @@ def read_table(tab: TableReader, table: Table, context: Mapping[str, Any] | None
         if isinstance(entry, Rule):
             if entry.broken(values):
                 fail = tab.fail_at if "." in entry.field else tab.fail  # a field of another table
-                fail(entry.field, values[entry.field], entry.message(values))
+                fail(entry.field, entry.value(values), entry.message(values))
         else:
             values[entry.name] = read_setting(tab, entry, values)
     return values
@@ -393,6 +1033,8 @@ def _allowed(s: Setting) -> str:
         return ", ".join(f'`"{c}"`' for c in s.allowed)
     if s.kind is bool:
         return "`true`, `false`"
+    if s.kind is str:
+        return "any"
     bounds = ((">", s.gt), (r"\ge", s.ge), (r"\le", s.le))
     parts = [f"${op} {_number(x)}$" for op, x in bounds if x is not None]
     if s.kind is list:
@@ -424,7 +1066,8 @@ def markdown_table(name: str) -> str:
     if table.rules:
         lines += ["", "Rules, each checked once the fields before it are read:", ""]
         for r in table.rules:
-            doc = r.doc or f"`{r.field}`: " + re.sub(r"\{(\w+)(:[^}]*)?\}", r"`\1`", r.allowed)
+            written = r.allowed if isinstance(r.allowed, str) else ""  # a callable one has its ``doc``
+            doc = r.doc or f"`{r.field}`: " + re.sub(r"\{(\w+)(:[^}]*)?\}", r"`\1`", written)
             lines.append(f"* `{r.name}`: {doc}")
     return "\n".join(lines)
 
