@@ -359,7 +359,11 @@ def turn_rate_variation(result: Trajectory, params: Mapping[str, Any], ref: Any)
 
 
 def overlaps(result: Trajectory, params: Mapping[str, Any], ref: Any) -> float:
-    """Samples with overlapping vehicle rectangles (C5.3-3: no collisions)."""
+    """Samples with overlapping vehicle rectangles, plus steps that touch only between two clear samples.
+
+    C5.3-3: no collisions, at any time (the swept motion of each step,
+    :func:`~formationlab.results.summary.inside_steps`).
+    """
     return float(pair_metrics(result)[0])
 
 
@@ -525,7 +529,13 @@ _SWARM_KINDS: dict[str, ClaimKind] = {
         "roughest vehicle's mean |change of omega| per step / omega_max, no releases or freeze switches",
         "swarm",
     ),
-    "overlaps": ClaimKind(overlaps, "<", {}, "samples with overlapping vehicle rectangles", "any"),
+    "overlaps": ClaimKind(
+        overlaps,
+        "<",
+        {},
+        "samples with overlapping vehicle rectangles, and steps touching between clear samples",
+        "any",
+    ),
     "unreleased_deadlocks": ClaimKind(
         unreleased_deadlocks,
         "<",

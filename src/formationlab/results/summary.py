@@ -15,9 +15,15 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
 from formationlab._typing import FloatArray
-from formationlab.core.geometry import min_separation, rectangles_overlap
+from formationlab.core.geometry import min_separation, rectangles_overlap, wrap_angle
+from formationlab.core.models import unicycle_step
 from formationlab.core.neighbours import SMALL, candidate_pairs
-from formationlab.core.shapes import footprint_corners, obstacle_distance, obstacle_from_dict
+from formationlab.core.shapes import (
+    footprint_corners,
+    obstacle_distance,
+    obstacle_from_dict,
+    polygon_distance,
+)
 from formationlab.results.bounds import swarm_lower_bound
 from formationlab.results.trajectory import Trajectory
 
@@ -28,6 +34,7 @@ __all__ = [
     "SWARM_KEYS",
     "claim_rows",
     "formation_rows",
+    "inside_steps",
     "lower_bound_time",
     "overlap_steps",
     "pair_metrics",
@@ -201,12 +208,103 @@ def pair_pass(poses: FloatArray, footprints: ArrayLike) -> tuple[int, float]:
 
 
 def pair_metrics(result: Trajectory) -> tuple[int, float]:
-    """:func:`pair_pass` of a run, computed once per run and shared by the summary and the claims."""
+    """``(overlaps, minimum separation)`` of a run, computed once and shared by the summary and the claims.
+
+    ``overlaps`` counts the samples with contact (:func:`pair_pass`) plus the steps that make contact only
+    between two clear samples (:func:`inside_steps`).
+    """
     got = result.memo.get("pairs")
     if got is None:
-        got = result.memo["pairs"] = pair_pass(result.poses, result.footprints)
+        count, best = pair_pass(result.poses, result.footprints)
+        inside = inside_steps(result.t, result.poses, result.commands, result.footprints)
+        got = result.memo["pairs"] = (count + inside, best)
     count, best = got
     return int(count), float(best)
+
+
+#: Largest error [m, rad] of the zero-order hold's end pose against the recorded next sample for a step
+#: to count as that motion (a simulated step reproduces it to rounding; a live one does not).
+HOLD_TOLERANCE = 1e-6
+
+#: Bisections of a step before two footprints closer than the motion over the rest are taken as touching.
+_DEPTH = 40
+
+
+def inside_steps(t: ArrayLike, poses: ArrayLike, commands: ArrayLike, footprints: ArrayLike) -> int:
+    """Steps with contact between two samples at which no footprints meet (the swept motion).
+
+    Over step ``k`` the recorded command is held and the robot moves along the plant's arc
+    (:func:`~formationlab.core.models.unicycle_step`), when that arc ends at the next sample within
+    :data:`HOLD_TOLERANCE` (every simulated step does); a robot whose step does not (a live drive, whose
+    poses are measured) is checked at the samples only. Every point of
+    a footprint moves at most at ``S = |v| + |omega| rho``, so two footprints ``d_0`` and ``d_1`` apart at
+    the ends of an interval of length ``h`` stay apart when ``d_0 + d_1 > (S_i + S_j) h``
+    (docs/theory.md §12.2); an interval where that fails is halved until it passes everywhere or a
+    midpoint shows contact (exact polygon distance), and after :data:`_DEPTH` halvings the pair is taken as
+    touching. Only pairs whose swept discs ``rho + |v| h`` meet are examined.
+    """
+    p = np.asarray(poses, dtype=float)
+    u = np.asarray(commands, dtype=float)
+    tt = np.asarray(t, dtype=float)
+    foot = np.asarray(footprints, dtype=float)
+    n = p.shape[1] if p.ndim == 3 else 0
+    solid: NDArray[np.bool_] = np.asarray((foot > 0).all(axis=1)) if n else np.zeros(0, dtype=bool)
+    if n < 2 or solid.sum() < 2 or u.shape[0] == 0:
+        return 0
+    rho = 0.5 * np.hypot(foot[:, 0], foot[:, 1])
+    count = 0
+    for k in range(u.shape[0]):
+        h = float(tt[k + 1] - tt[k])
+        count += _step_touches(p[k], p[k + 1], u[k], h, foot, rho, solid)
+    return count
+
+
+def _step_touches(
+    start: FloatArray,
+    end: FloatArray,
+    cmd: FloatArray,
+    h: float,
+    foot: FloatArray,
+    rho: FloatArray,
+    solid: NDArray[np.bool_],
+) -> bool:
+    """Whether two footprints touch inside one step whose two samples are clear (see :func:`inside_steps`)."""
+    held = unicycle_step(start, cmd, h)
+    err = np.maximum(np.hypot(*(held[:, :2] - end[:, :2]).T), np.abs(wrap_angle(held[:, 2] - end[:, 2])))
+    known = solid & (err <= HOLD_TOLERANCE)  # the others: only their samples are known
+    u = cmd
+    speed = np.abs(u[:, 0]) + np.abs(u[:, 1]) * rho
+    moving = speed > 0
+    if not (moving & known).any():
+        return False
+    reach = rho + np.abs(u[:, 0]) * h
+    i, j = candidate_pairs(start[:, :2], 2.0 * float(reach[known].max()))
+    near = known[i] & known[j] & (moving[i] | moving[j])
+    near &= np.hypot(*(start[i, :2] - start[j, :2]).T) <= reach[i] + reach[j]
+    i, j = i[near], j[near]
+    if i.size == 0:
+        return False
+    c0, c1 = footprint_corners(start, foot), footprint_corners(end, foot)
+    d0 = polygon_distance(c0[i], c0[j])
+    d1 = polygon_distance(c1[i], c1[j])
+    clear = (d0 > 0) & (d1 > 0)  # contact at a sample is counted with the samples
+    i, j, d0, d1 = i[clear], j[clear], d0[clear], d1[clear]
+    a, b = np.zeros(i.size), np.full(i.size, h)  # pending intervals [a, b] of pairs (i, j)
+    for _ in range(_DEPTH):
+        bad = d0 + d1 <= (speed[i] + speed[j]) * (b - a)
+        if not bad.any():
+            return False
+        i, j, a, b, d0, d1 = i[bad], j[bad], a[bad], b[bad], d0[bad], d1[bad]
+        m = 0.5 * (a + b)
+        pi = unicycle_step(start[i], u[i] * m[:, None], 1.0)  # the arc at time m of the step
+        pj = unicycle_step(start[j], u[j] * m[:, None], 1.0)
+        dm = polygon_distance(footprint_corners(pi, foot[i]), footprint_corners(pj, foot[j]))
+        if (dm <= 0).any():
+            return True
+        i, j = np.concatenate([i, i]), np.concatenate([j, j])
+        a, b = np.concatenate([a, m]), np.concatenate([m, b])
+        d0, d1 = np.concatenate([d0, dm]), np.concatenate([dm, d1])
+    return True
 
 
 def overlap_steps(poses: FloatArray, footprints: ArrayLike) -> int:
