@@ -109,6 +109,24 @@ def test_a_numba_run_equals_the_numpy_run(scenario_run, name):
 
 
 @needs_numba
+@pytest.mark.parametrize("dt", [1, 2])
+def test_the_backends_agree_bit_for_bit_where_the_guard_backs_off(dt):
+    # the compiled step's first test of the guard, then the guard's candidates with their own reach
+    from formationlab.scenarios import load_scenario
+    from formationlab.sim.simulation import Simulation
+
+    path = Path(__file__).parents[1] / "safety" / "data" / f"guard-hole-dt{dt}.toml"
+    slow = Simulation(load_scenario(path)).run()
+    fast = Simulation(load_scenario(path, overrides={"swarm.backend": "numba"})).run()
+    np.testing.assert_array_equal(fast.poses, slow.poses)
+    np.testing.assert_array_equal(fast.commands, slow.commands)
+    assert fast.events == slow.events
+    actions = [a for e in slow.events if e["type"] == "guard" for a in e["action"]]
+    assert "stop" in actions  # the guard refused the back-off toward the vehicle behind
+    assert ("back" in actions) == (dt == 2)  # and took it where that vehicle had turned away
+
+
+@needs_numba
 def test_cli_runs_the_numba_backend(tmp_path: Path):
     out = tmp_path / "fast"
     argv = ["run", "deadlock-headon", "--set", "swarm.backend=numba", "--no-plots", "--out", str(out)]

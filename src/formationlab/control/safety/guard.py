@@ -20,11 +20,15 @@ turning in place, backing off, stopping) whose motion passes against every robot
 (with its decided motion) and every robot not yet decided (standing still), and against the obstacles
 and the site.
 Stopping needs no check: a robot decided before ``i`` passed against ``i`` standing still, and one
-decided after passes against ``i``'s decided motion. Robots whose swept discs may meet form groups; a
-group is decided this way as soon as one of its robots fails under the commands as given, and the other
-groups keep their commands (they passed against each other as given, and no robot outside a group can
-meet it). So every pair ends up checked with the motions that are carried out, and two robots cannot both
-take the same gap.
+decided after passes against ``i``'s decided motion. Robots whose commands' swept discs may meet form
+groups; a group is decided this way as soon as one of its robots fails under the commands as given, and
+the other groups keep their commands (they passed against each other as given) and count as decided.
+A candidate is checked against every robot its swept motion can reach, not only the command's
+neighbours: backing off at ``reverse`` may reach farther than the command (``rho + reverse dt`` against
+``rho + |v| dt``), so the pairs within ``rho + max(|v|, reverse) dt`` of each other are searched once,
+and each candidate is checked against those whose disc, as they now move, may meet its own. So every
+pair ends up checked with the motions that are carried out, and two robots cannot both take the same gap
+(docs/theory.md §12.3 gives the reach of each candidate).
 """
 
 from __future__ import annotations
@@ -289,6 +293,10 @@ class Guard:
         decided = ~involved
         final = cmd.copy()
         action: dict[int, str] = {}
+        # A candidate may reach farther than the command (backing off at v_rev > |v|), and a robot decided
+        # earlier may have taken such a candidate: robots within the widest reach of any candidate are
+        # checked too when their discs, with the motions as they stand, may meet (docs/theory.md §12.3).
+        wide = self._wide_neighbours(p, cmd, rho, solid, neighbours)
         for i in np.flatnonzero(involved).tolist():
             v, w = cmd[i]
             options = [("", v, w), ("slow", 0.5 * v, 0.5 * w), ("slower", 0.25 * v, 0.25 * w)]
@@ -302,7 +310,11 @@ class Guard:
                 if (cv, cw) == (0.0, 0.0):
                     chosen = (name, cv, cw)
                     break
-                if self._one_ok(i, p, np.array([cv, cw]), final, decided, dims, rho, neighbours[i]):
+                c = np.array([cv, cw])
+                if not self._one_ok(i, p, c, final, decided, dims, rho, neighbours[i]):
+                    continue
+                extra = self._beyond(i, p, abs(cv), final, decided, rho, wide[i])
+                if not extra or self._one_ok(i, p, c, final, decided, dims, rho, extra):
                     chosen = (name, cv, cw)
                     break
             name, cv, cw = chosen
@@ -322,6 +334,59 @@ class Guard:
         return SafetyOutcome(
             commands=final, frozen=stopped, released=np.zeros(n, dtype=bool), events=events, changed=changed
         )
+
+    def _wide_neighbours(
+        self,
+        p: FloatArray,
+        cmd: FloatArray,
+        rho: FloatArray,
+        solid: BoolArray,
+        neighbours: list[list[int]],
+    ) -> list[list[int]]:
+        """Per robot, the solid robots whose discs may meet its own under some candidate of the two.
+
+        Only the pairs missing from ``neighbours`` (the pairs of the commands' discs) are listed.
+
+        The reach of robot ``i`` over any of its candidates is ``rho_i + max(|v_i|, v_rev) dt``: the
+        slowed commands and turning in place reach less than the command, stopping nothing, backing off
+        ``v_rev dt`` along an arc (whose chord is no longer than its length).
+        """
+        n = p.shape[0]
+        out: list[list[int]] = [[] for _ in range(n)]
+        if n < 2:
+            return out
+        far = rho + np.maximum(np.abs(cmd[:, 0]), self.settings.reverse) * self.dt + self.settings.margin
+        i, j = candidate_pairs(p[:, :2], 2.0 * float(far.max()))
+        keep = solid[i] & solid[j] & (np.hypot(*(p[i, :2] - p[j, :2]).T) <= far[i] + far[j])
+        for a, b in zip(i[keep].tolist(), j[keep].tolist(), strict=True):
+            if b not in neighbours[a]:
+                out[a].append(b)
+                out[b].append(a)
+        return out
+
+    def _beyond(
+        self,
+        i: int,
+        p: FloatArray,
+        speed: float,
+        final: FloatArray,
+        decided: BoolArray,
+        rho: FloatArray,
+        wide: list[int],
+    ) -> list[int]:
+        """Robots of ``wide`` whose disc may meet robot ``i``'s moving at ``speed``, as the others now move.
+
+        A robot decided before ``i`` moves as decided (its disc ``rho_j + |v_j| dt``), one not yet decided
+        stands still (``rho_j``); robot ``i``'s disc is ``rho_i + speed dt``.
+        """
+        if not wide:
+            return []
+        j = np.array(wide, dtype=np.int64)
+        gap = self.settings.margin
+        theirs = rho[j] + np.where(decided[j], np.abs(final[j, 0]), 0.0) * self.dt + gap
+        mine = rho[i] + speed * self.dt + gap
+        near = np.hypot(*(p[j, :2] - p[i, :2]).T) <= mine + theirs
+        return [int(k) for k in j[near]]
 
     def _one_ok(
         self,
