@@ -11,8 +11,16 @@ is counted as late; when the loop has fallen more than a whole period behind, th
 skipped (counted, recorded as repeats of the previous sample and flagged in ``cycle_skipped``), never
 queued up.
 
-Safety: when a robot's newest pose is older than ``stale`` seconds (or it never reported), every robot is
-commanded to stop and the run ends with :attr:`DriveResult.reason` set (exit 3 on the command line).
+Safety: every cycle, before the controller runs, the loop checks what it is about to act on. Any of these
+faults commands every robot to stop and ends the run with :attr:`DriveResult.status` and a one-line
+:attr:`DriveResult.reason` naming the robot (exit 3 on the command line):
+
+* ``stale``: a robot's newest pose is older than ``stale`` seconds (or it never reported);
+* ``link lost``: the link saw a robot's connection close (or its reader fail);
+* ``implausible``: a pose that is not finite, that is stamped earlier than the one before it, or that moved
+  or turned farther than the robot can between two reports (:class:`_Plausibility`);
+* ``contact``: two vehicles' footprints (the scenario's, at the measured poses) touch.
+
 However the loop ends (the duration is over, a stale pose, Ctrl-C or SIGTERM, an error), every robot is
 sent a stop and the links are closed.
 """
@@ -36,12 +44,20 @@ from formationlab._errors import Param, naming
 from formationlab._typing import FloatArray
 from formationlab.control.protocol import STATE_CHANNELS
 from formationlab.control.safety.guard import start_conflicts
+from formationlab.core.neighbours import candidate_pairs
+from formationlab.core.shapes import footprint_corners, polygon_distance
 from formationlab.results.trajectory import Trajectory
 from formationlab.robots.link import Link, LinkError, PoseSample, PoseSource, RobotLimits, compose, relative
 from formationlab.scenarios import AnyScenario, SwarmScenario
 from formationlab.sim.simulation import Simulation
 
-__all__ = ["DriveResult", "Interrupted", "command_bounds", "drive"]
+__all__ = ["DELIVERY_SLACK", "FAULTS", "DriveResult", "Interrupted", "command_bounds", "drive"]
+
+#: What ends a run with exit 3: the :attr:`DriveResult.status` of each fault the loop checks.
+FAULTS = ("stale", "link lost", "implausible", "contact")
+#: Seconds added to the time between two reports when bounding how far a robot can have moved: a report
+#: may be delivered late by up to this much (a status packet held back by the network or a busy computer).
+DELIVERY_SLACK = 0.2
 
 #: Channels of a live run besides the controller's: per cycle, shape (T - 1,) or (T - 1, N).
 TIMING_CHANNELS = ("cycle_lateness", "cycle_period", "cycle_compute", "cycle_skipped", "pose_age")
@@ -64,7 +80,8 @@ class DriveResult:
     result : Trajectory
         The recorded run, up to where it ended; its ``meta["live"]`` holds the timing summary.
     status : str
-        ``"done"`` (the duration is over), ``"stale"`` (a pose was too old: exit 3) or ``"interrupted"``.
+        ``"done"`` (the duration is over), ``"interrupted"``, or one of :data:`FAULTS` (exit 3): ``"stale"``,
+        ``"link lost"``, ``"implausible"``, ``"contact"``.
     reason : str
         One line on why the run ended.
     live : dict
@@ -168,6 +185,7 @@ def drive(
     stop: threading.Event | None = None,
     on_cycle: Callable[[int, int], None] | None = None,
     clock: Callable[[], float] = time.monotonic,
+    pose_noise: float = 0.1,
 ) -> DriveResult:
     """Drive the robots of ``link`` with the scenario's controller in real time.
 
@@ -196,9 +214,19 @@ def drive(
         Set it (from another thread) to end the run early, like Ctrl-C.
     on_cycle : callable, optional
         Called with ``(k, n_steps)`` after each cycle (progress).
+    clock : callable
+        The monotonic clock the loop keeps its deadlines by.
+    pose_noise : float
+        A bound on how far a reported pose may lie from the truth [m on x, y; rad on heading]. Two reports
+        may differ by twice this more than the robot can move between them before the run stops as
+        ``implausible``.
     """
     if stale <= 0 or not math.isfinite(stale):
         raise naming(ValueError, Param("stale"), f" = {stale}: must be a positive number of seconds")
+    if not (math.isfinite(pose_noise) and pose_noise >= 0):
+        raise naming(
+            ValueError, Param("pose_noise"), f" = {pose_noise}: must be a finite bound >= 0 [m, rad]"
+        )
     horizon = scenario.t_final if duration is None else float(duration)
     sim = Simulation(scenario, seed, t_final=horizon)
     placement = _placement(sim, scenario, link, poses, initial)
@@ -211,8 +239,10 @@ def drive(
                     if src is not None:
                         src.open(connect_timeout)
                         opened.append(src)
-                bounds = command_bounds(scenario, link.limits())
+                limits = link.limits()
+                bounds = command_bounds(scenario, limits)
                 first = _wait_first(run.source, connect_timeout, clock)
+                run.checks = _Plausibility(first, limits, pose_noise)
                 frames = run.place(first, None if poses is not None else placement, scenario)
                 run.loop(frames, bounds, stop, on_cycle)
             except Interrupted as exc:
@@ -282,6 +312,8 @@ class _LiveRun:
         }
         self.status, self.reason = "done", reason
         self.stale_age: float | None = None  # how old the stale pose was when the loop stopped the robots
+        self.checks: _Plausibility | None = None  # set once the first reports are in
+        self.footprints = np.asarray(sim.scenario.vehicle_footprints, dtype=float)
         self.k_done = 0  # rows of poses recorded
         self.clipped = self.late = self.skipped = 0
         self.wall0 = time.time()
@@ -326,9 +358,11 @@ class _LiveRun:
                 raise Interrupted(signal.SIGINT)
             samples = self.source.latest()
             ages = np.array([math.inf if s is None else max(0.0, begin - s.received) for s in samples])
-            if self._went_stale(ages, k * dt):
+            if self._lost(k * dt) or self._went_stale(ages, k * dt) or self._implausible(samples, k * dt):
                 break
             now_poses = frames([s for s in samples if s is not None])
+            if self._touching(now_poses, k * dt):
+                break
             cmd, record = sim.controller.step(k * dt, now_poses)
             if k == n_steps:  # the last sample: its state only
                 sim.recorder.poses[k] = now_poses
@@ -356,6 +390,59 @@ class _LiveRun:
         self.status = "stale"
         self.reason = (
             f"pose of robot {i} ({self.source.names[i]}) {what} at t = {t:.2f} s (--stale {self.stale:g} s)"
+        )
+        return True
+
+    def _lost(self, t: float) -> bool:
+        """Whether the link (or the pose source) saw a robot's connection close: status ``link lost``.
+
+        Checked before the pose age, so that a closed connection is reported as what it is, not as the
+        stale pose it leads to.
+        """
+        for src in dict.fromkeys((self.link, self.source)):
+            lost = getattr(src, "lost", None)
+            why = list(lost()) if callable(lost) else []
+            i = next((i for i, w in enumerate(why) if w), None)
+            if i is not None:
+                self.status, self.reason = (
+                    "link lost",
+                    f"robot {i} ({src.names[i]}): {why[i]} at t = {t:.2f} s",
+                )
+                return True
+        return False
+
+    def _implausible(self, samples: Sequence[PoseSample | None], t: float) -> bool:
+        """Whether a report is one the robot cannot have made: status ``implausible``, naming it.
+
+        The source's own ``faults()`` (a report it could not use, such as a non-finite ROS 2 pose) and
+        :class:`_Plausibility` on the reports in hand.
+        """
+        faults = getattr(self.source, "faults", None)
+        why = list(faults()) if callable(faults) else []
+        found = next(((i, w) for i, w in enumerate(why) if w), None)
+        if found is None and self.checks is not None:
+            found = self.checks.check([s for s in samples if s is not None])
+        if found is None:
+            return False
+        i, what = found
+        self.status, self.reason = (
+            "implausible",
+            f"robot {i} ({self.source.names[i]}) {what} at t = {t:.2f} s",
+        )
+        return True
+
+    def _touching(self, poses: FloatArray, t: float) -> bool:
+        """Whether two vehicles' footprints touch at the measured poses (the run then ends naming them)."""
+        pairs = touching_pairs(poses, self.footprints)
+        if not pairs:
+            return False
+        i, j = pairs[0]
+        names = self.source.names
+        more = f" (and {len(pairs) - 1} more pair(s))" if len(pairs) > 1 else ""
+        self.status = "contact"
+        self.reason = (
+            f"robots {i} ({names[i]}) and {j} ({names[j]}) touch at t = {t:.2f} s{more}: their footprints"
+            " at the measured poses overlap"
         )
         return True
 
@@ -418,6 +505,82 @@ class _LiveRun:
             "link": self.link.stats(),
             "wall_start": self.wall0,
         }
+
+
+def touching_pairs(poses: ArrayLike, footprints: ArrayLike) -> list[tuple[int, int]]:
+    """The pairs ``(i, j)``, ``i < j``, whose footprint rectangles touch or overlap at ``poses``.
+
+    The same geometry as the guard's start check (:func:`~formationlab.control.safety.guard.start_conflicts`):
+    a neighbour list, then the exact distance of the rectangles; a vehicle without area touches nothing.
+    """
+    p = np.asarray(poses, dtype=float)
+    foot = np.asarray(footprints, dtype=float)
+    solid = (foot > 0).all(axis=1)
+    if p.shape[0] < 2 or solid.sum() < 2:
+        return []
+    rho = 0.5 * np.hypot(foot[:, 0], foot[:, 1])
+    i, j = candidate_pairs(p[:, :2], 2.0 * float(rho.max()))
+    near = solid[i] & solid[j] & (np.hypot(*(p[i, :2] - p[j, :2]).T) <= rho[i] + rho[j])
+    i, j = i[near], j[near]
+    if not i.size:
+        return []
+    corners = footprint_corners(p, foot)
+    hit = polygon_distance(corners[i], corners[j]) <= 0.0
+    return sorted((int(a), int(b)) for a, b in zip(i[hit], j[hit], strict=True))
+
+
+class _Plausibility:
+    """Whether each new report is one the robot can have made: finite, not earlier, within its reach.
+
+    Between two reports ``dt`` apart (their stamps when the source sends them, else their arrival) a robot
+    moves at most ``v_max (dt + DELIVERY_SLACK)`` and turns at most ``omega_max (dt + DELIVERY_SLACK)``;
+    each report may be off by ``pose_noise``, so two may differ by ``2 pose_noise`` more.
+    """
+
+    def __init__(self, first: Sequence[PoseSample], limits: Sequence[RobotLimits], pose_noise: float) -> None:
+        self.limits = list(limits)
+        self.noise = float(pose_noise)
+        self.prev: list[PoseSample | None] = list(first)  # the first cycle checks these too (finite)
+
+    def check(self, samples: Sequence[PoseSample]) -> tuple[int, str] | None:
+        """``(robot, what)`` for the first implausible report of ``samples`` (one per robot), else None."""
+        for i, s in enumerate(samples):
+            values = (s.x, s.y, s.theta, s.v, s.omega)
+            if not all(math.isfinite(v) for v in values[:3]) or any(math.isinf(v) for v in values[3:]):
+                shown = ", ".join(
+                    f"{n} = {v:g}" for n, v in zip(("x", "y", "theta", "v", "omega"), values, strict=True)
+                )
+                return i, f"reported a non-finite pose ({shown})"
+            prev, self.prev[i] = self.prev[i], s
+            if prev is None or (s.received == prev.received and s.stamp == prev.stamp):
+                continue
+            if s.stamp is not None and prev.stamp is not None:
+                if s.stamp < prev.stamp:
+                    return i, (
+                        f"reported a pose stamped {prev.stamp - s.stamp:.3f} s before its previous one"
+                        " (time went backwards)"
+                    )
+                gap = s.stamp - prev.stamp
+            else:
+                gap = s.received - prev.received
+            lim, span = self.limits[i], max(0.0, gap) + DELIVERY_SLACK
+            moved = math.hypot(s.x - prev.x, s.y - prev.y)
+            reach = lim.v_max * span + 2.0 * self.noise
+            if moved > reach:
+                return i, (
+                    f"moved {moved:.2f} m in {gap:.2f} s between two reports; it can move at most"
+                    f" {reach:.2f} m"
+                    f" ({lim.v_max:g} m/s for {span:.2f} s + 2 x {self.noise:g} m pose noise)"
+                )
+            turned = abs(math.remainder(s.theta - prev.theta, math.tau))
+            turn = lim.omega_max * span + 2.0 * self.noise
+            if turned > turn:
+                return i, (
+                    f"turned {turned:.2f} rad in {gap:.2f} s between two reports; it can turn at most"
+                    f" {turn:.2f} rad ({lim.omega_max:g} rad/s for {span:.2f} s + 2 x {self.noise:g} rad pose"
+                    " noise)"
+                )
+        return None
 
 
 def _stop_all(link: Link) -> None:

@@ -23,7 +23,7 @@ import numpy as np
 from formationlab._typing import FloatArray
 from formationlab.experiments.rundir import write_run
 from formationlab.experiments.runner import judge
-from formationlab.robots.drive import DriveResult, drive
+from formationlab.robots.drive import FAULTS, DriveResult, drive
 from formationlab.robots.link import Link, PoseSource, RobotLimits
 from formationlab.robots.links import (
     DEFAULT_ZENOH,
@@ -172,8 +172,10 @@ class DriveOutcome:
 
     @property
     def exit_code(self) -> int:
-        """3 when a stale pose ended the run, 130 when it was interrupted, else 0."""
-        return {"stale": 3, "interrupted": 130}.get(self.run.status, 0)
+        """3 when a fault ended the run (one of ``FAULTS``), 130 when it was interrupted, else 0."""
+        if self.run.status in FAULTS:
+            return 3
+        return 130 if self.run.status == "interrupted" else 0
 
 
 def live_folder(scenario: AnyScenario, seed: int, started: float | None = None) -> FsPath:
