@@ -62,10 +62,21 @@ def test_fig510c_over_arcos_forms_the_wedge_and_records_what_the_controller_comp
     assert load_result(tmp_path / "run")["pose_age"].shape == (200, 3)
 
 
-def test_killing_the_robots_mid_drive_stops_everything_and_exits_3(tmp_path):
+class _Muted(ArcosEmulator):
+    """Emulated robots that stop sending status packets when :attr:`mute` is set; their sockets stay open."""
+
+    mute = False
+
+    def _sip(self, r, now):
+        return b"" if self.mute else super()._sip(r, now)
+
+
+@pytest.mark.parametrize("how", ["vanish", "fall silent"])
+def test_robots_that_vanish_or_fall_silent_mid_drive_stop_everything_and_exit_3(tmp_path, how):
+    """Closed connections are ``link lost`` at the next cycle; open but silent ones go ``stale``."""
     start = python_start()
     late = Lateness().__enter__()
-    emu = ArcosEmulator(3, port=0, subtypes=SUBTYPES, starts=fig510c_start()).start()
+    emu = _Muted(3, port=0, subtypes=SUBTYPES, starts=fig510c_start()).start()
     cmd = cli("drive fig5.10c --link arcos --no-plots")
     cmd += ["--robots", ",".join(emu.addresses), "--out", str(tmp_path / "run"), "--stale", "0.4"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -74,18 +85,28 @@ def test_killing_the_robots_mid_drive_stops_everything_and_exits_3(tmp_path):
         while time.monotonic() < deadline and not any(r.v != 0 for r in emu.robots):
             time.sleep(0.05)
         time.sleep(2.0)
+        if how == "vanish":
+            emu.close()  # the robots vanish: their connections close
+        else:
+            emu.mute = True  # no more status packets, the connections stay open
+        gone = time.monotonic()
+        _, err = proc.communicate(timeout=20)
+        took = time.monotonic() - gone
     finally:
-        emu.close()  # the robots vanish: no more status packets
-    gone = time.monotonic()
-    _, err = proc.communicate(timeout=20)
-    took = time.monotonic() - gone
+        emu.close()
     assert proc.returncode == 3, err
-    assert "pose of robot" in err
-    assert "--stale 0.4" in err
     assert "Traceback" not in err
     late.__exit__()
     assert took < 10.0 + 3 * start  # the process exits (after writing its folder): no hang
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    if how == "vanish":
+        assert "formationlab: link lost: robot " in err
+        assert "connection closed by the robot" in err
+        assert summary["live"]["status"] == "link lost"
+        assert summary["live"]["stale_age_s"] is None  # it stopped the robots before any pose went stale
+        return
+    assert "pose of robot" in err
+    assert "--stale 0.4" in err
     assert summary["live"]["status"] == "stale"
     # the stop was sent when the newest pose was at most --stale plus a period old (the 100 ms SIP period
     # adds up to one more period of age before the check notices)
