@@ -6,6 +6,14 @@ sends a SIP every ``sip_period`` seconds after OPEN, answers CONFIG with a confi
 the motion commands. The robots move with :class:`~formationlab.robots.kinematics.EmulatedRobot` (exact
 arcs, acceleration limits, command watchdog).
 
+One client per robot: while a client drives a robot (it has opened it and sent a packet within the last
+:data:`HOLD` seconds), another connection to that robot's port is refused with one line of text and
+closed; the driving client sees nothing of it. A client that has not opened its robot, or has fallen
+silent for longer, is replaced by the next one, as a crashed client must not lock its robot. Refused
+connections are served by the same thread at a bounded cost (one accept, one short write, a bounded
+read), so a garbage flood, hundreds of idle connections or a second handshake on one port never hold
+back the status packets of the others.
+
 Faults can be injected: ``latency`` delays every outgoing packet and every incoming command, ``loss``
 drops packets in either direction, ``noise`` perturbs the reported poses. Each robot draws from its own
 generator (spawned from ``seed``); nothing touches global random state.
@@ -47,6 +55,16 @@ __all__ = ["ArcosEmulator", "free_port_range"]
 #: Outgoing bytes a connection may hold back before SIPs to it are skipped (the client does not read).
 _MAX_BACKLOG = 1 << 16
 _SELECT_MAX = 0.02
+#: Seconds a client that opened its robot holds it after its last packet (then another may replace it).
+HOLD = 2.0
+#: Seconds a refused connection is kept (write side shut, its input discarded) so that the client reads the
+#: refusal line before the connection closes; at most :data:`_MAX_REFUSED` at a time, the rest are closed.
+_REFUSED_LINGER = 1.0
+_MAX_REFUSED = 64
+#: Connections accepted per listener in one pass of the server loop (the rest wait for the next pass).
+_ACCEPTS_PER_STEP = 16
+#: Bytes read from one connection in one pass of the server loop.
+_READ_MAX = 65536
 
 
 @dataclass
@@ -60,6 +78,15 @@ class _Conn:
     next_sip: float = math.inf
     closed: bool = False
     writing: bool = False
+    last_packet: float = -math.inf
+
+
+@dataclass
+class _Refused:
+    """A refused connection: its input is read and dropped until it closes or ``until`` passes."""
+
+    sock: socket.socket
+    until: float
 
 
 @dataclass
@@ -252,6 +279,7 @@ class ArcosEmulator:
         self._seq = itertools.count()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self._refused: list[_Refused] = []
         #: ``(robot, time.monotonic())`` of every VEL command applied (after any injected latency).
         self.command_log: deque[tuple[int, float]] = deque(maxlen=100_000)
         self._stats = dict.fromkeys(
@@ -267,6 +295,7 @@ class ArcosEmulator:
                 "eof_stops",
                 "ignored",
                 "replaced",
+                "refused",
                 "skipped_sips",
             ),
             0,
@@ -373,7 +402,7 @@ class ArcosEmulator:
                 try:
                     s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
                     s.bind((self.host, port))
-                    s.listen(4)
+                    s.listen(64)
                 except OSError as e:
                     raise OSError(
                         e.errno,
@@ -400,6 +429,9 @@ class ArcosEmulator:
                 if r.listener is not None:
                     r.listener.close()
                     r.listener = None
+            for ref in self._refused:
+                ref.sock.close()
+            self._refused.clear()
             if self._sel is not None:
                 self._sel.close()
                 self._sel = None
@@ -428,12 +460,15 @@ class ArcosEmulator:
                 data = key.data
                 if isinstance(data, _Robot):
                     self._accept(data)
+                elif isinstance(data, _Refused):
+                    self._discard(data)
                 elif isinstance(data, _Conn):
                     if mask & selectors.EVENT_READ:
                         self._read(data)
                     if mask & selectors.EVENT_WRITE and not data.closed:
                         self._flush(data)
             now = time.monotonic()
+            self._expire_refused(now)
             while self._events and self._events[0][0] <= now:
                 _, _, kind, conn, payload = heapq.heappop(self._events)
                 if conn.closed:
@@ -453,27 +488,85 @@ class ArcosEmulator:
                         rc.next_sip = now + self.sip_period
 
     def _accept(self, r: _Robot) -> None:
+        """Accept the connections waiting on robot ``r``'s port (a bounded number per pass)."""
         if r.listener is None or self._sel is None:
             raise RuntimeError(f"emulated robot {r.index}: accept before its port was bound")
+        for _ in range(_ACCEPTS_PER_STEP):
+            try:
+                sock, addr = r.listener.accept()
+            except OSError:  # none left (BlockingIOError) or one that vanished before it was accepted
+                return
+            sock.setblocking(False)
+            now = time.monotonic()
+            held = r.conn
+            if held is not None and held.opened and now - held.last_packet <= HOLD:
+                self._refuse(sock, r, held, now)
+                continue
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            if held is not None:  # a new client replaces one that does not drive its robot
+                self._stats["replaced"] += 1
+                self._drop(held, now, eof=False)
+            conn = _Conn(sock, r, peer=str(addr), last_packet=now)
+            r.conn = conn
+            self._sel.register(sock, selectors.EVENT_READ, conn)
+            self._stats["connections"] += 1
+
+    def _refuse(self, sock: socket.socket, r: _Robot, held: _Conn, now: float) -> None:
+        """Tell a second client, in one line, that robot ``r`` is being driven, and close its connection.
+
+        The line goes out at once; the connection is kept for a moment with its write side shut, its
+        input read and dropped, so that the line arrives before the close (closing a socket with unread
+        input would reset the connection and could lose the line).
+        """
+        self._stats["refused"] += 1
+        line = (
+            f"formationlab robots: robot {r.index} on port {r.port} is being driven by another client"
+            f" ({held.peer}); one client per robot\n"
+        )
         try:
-            sock, addr = r.listener.accept()
+            sock.send(line.encode())
+            sock.shutdown(socket.SHUT_WR)
         except OSError:
+            sock.close()
             return
-        sock.setblocking(False)
-        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        now = time.monotonic()
-        if r.conn is not None:  # a new client replaces a stale one
-            self._stats["replaced"] += 1
-            self._drop(r.conn, now, eof=False)
-        conn = _Conn(sock, r, peer=str(addr))
-        r.conn = conn
-        self._sel.register(sock, selectors.EVENT_READ, conn)
-        self._stats["connections"] += 1
+        if len(self._refused) >= _MAX_REFUSED or self._sel is None:
+            sock.close()
+            return
+        ref = _Refused(sock, now + _REFUSED_LINGER)
+        self._refused.append(ref)
+        self._sel.register(sock, selectors.EVENT_READ, ref)
+
+    def _discard(self, ref: _Refused) -> None:
+        """Read and drop what a refused client sends (once per pass); close it when it closes."""
+        try:
+            data = ref.sock.recv(_READ_MAX)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            data = b""
+        if not data:
+            ref.until = -math.inf
+            self._expire_refused(time.monotonic())
+
+    def _expire_refused(self, now: float) -> None:
+        """Close the refused connections whose time is up."""
+        if not self._refused:
+            return
+        keep = []
+        for ref in self._refused:
+            if ref.until > now:
+                keep.append(ref)
+                continue
+            if self._sel is not None:
+                with contextlib.suppress(KeyError, ValueError):
+                    self._sel.unregister(ref.sock)
+            ref.sock.close()
+        self._refused = keep
 
     def _read(self, conn: _Conn) -> None:
         now = time.monotonic()
         try:
-            data = conn.sock.recv(65536)
+            data = conn.sock.recv(_READ_MAX)
         except (BlockingIOError, InterruptedError):
             return
         except OSError:
@@ -481,6 +574,7 @@ class ArcosEmulator:
         if not data:
             self._drop(conn, now, eof=True)
             return
+        conn.last_packet = now
         before = conn.reader.bad_packets, conn.reader.garbage_bytes
         packets = conn.reader.feed(data, now)
         self._stats["bad_packets"] += conn.reader.bad_packets - before[0]

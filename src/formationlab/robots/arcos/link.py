@@ -43,6 +43,8 @@ _FORMS = "HOST:PORT (IPv4, hostname or [IPv6]:PORT) for TCP, /dev/... or COMn fo
 SYNC_RETRY = 0.3
 #: Seconds after OPEN during which a configuration packet is waited for.
 CONFIG_WINDOW = 1.0
+#: How the line begins that ``formationlab robots`` sends to a second client of a robot being driven.
+REFUSAL = b"formationlab robots: "
 
 
 def parse_address(address: str) -> tuple[str, str, int]:
@@ -490,6 +492,7 @@ class _Handshake:
     def __init__(self, link: ArcosLink, r: _Robot, addr: str, tr: _Transport, deadline: float) -> None:
         self.link, self.r, self.addr, self.tr, self.deadline = link, r, addr, tr, deadline
         self.what = "connected but silent"
+        self.refusal = ""
         self.start = time.monotonic()
 
     def wait_packet(self, until: float) -> c.Packet | None:
@@ -503,7 +506,10 @@ class _Handshake:
             except (EOFError, OSError):
                 raise LinkError(
                     f"robot {self.addr}: closed the connection during the handshake ({self.what})"
+                    + (f": {self.refusal}" if self.refusal else "")
                 ) from None
+            if data.startswith(REFUSAL) and not self.r.sips:  # the emulator's one line to a second client
+                self.refusal = data.split(b"\n", 1)[0].decode("ascii", "replace")
             pkts = self.r.reader.feed(data, time.monotonic()) if data else []
             if pkts:
                 for extra in pkts[1:]:

@@ -29,6 +29,7 @@ from formationlab.robots.ros2.messages import (
     POSE_STAMPED,
     TWIST,
     Attachment,
+    NonFinite,
     check_name,
     decode_odometry,
     decode_pose_stamped,
@@ -105,10 +106,13 @@ def _declare_and_wait(
 class _Receiver:
     """The newest sample per robot on one topic each, decoded in Zenoh's callback threads."""
 
-    def __init__(self, n: int, decode: Callable[[bytes], PoseSample]) -> None:
+    def __init__(self, n: int, decode: Callable[[bytes], PoseSample], topics: Sequence[str]) -> None:
         self._decode = decode
         self._cond = threading.Condition()
         self.latest: list[PoseSample | None] = [None] * n
+        self.topics = tuple(topics)
+        #: per robot, the first well-formed report that cannot be true (a non-finite pose); "" while none
+        self.faults = [""] * n
         self.received = 0
         self.bad = 0
 
@@ -116,7 +120,12 @@ class _Receiver:
         def on_sample(sample: Any) -> None:
             try:
                 pose = self._decode(bytes(sample.payload.to_bytes()))
-            except Exception:  # bad CDR, wrong length, a non-finite pose: count it, keep the last good one
+            except NonFinite as exc:  # well formed but impossible: the robot's reports are not to be trusted
+                with self._cond:
+                    self.bad += 1
+                    self.faults[i] = self.faults[i] or f"reported a {exc} on {self.topics[i]}"
+                return
+            except Exception:  # bad CDR, wrong length, a zero quaternion: count it, keep the last good one
                 with self._cond:
                     self.bad += 1
                 return
@@ -144,6 +153,11 @@ class _Receiver:
     def reset(self) -> None:
         with self._cond:
             self.latest = [None] * len(self.latest)
+            self.faults = [""] * len(self.latest)
+
+    def fault_list(self) -> list[str]:
+        with self._cond:
+            return list(self.faults)
 
 
 def _odom_sample(raw: bytes) -> PoseSample:
@@ -220,7 +234,7 @@ class Ros2Link:
                 raise LinkError(f"{len(self._limits)} robot limits given for {n} robot namespaces")
         self.cmd_topics = tuple(topic_name(ns, "cmd_vel") for ns in self.names)
         self.odom_topics = tuple(topic_name(ns, "odom") for ns in self.names)
-        self._odom = _Receiver(n, _odom_sample)
+        self._odom = _Receiver(n, _odom_sample, self.odom_topics)
         self._pubs: list[Any] = []
         self._gids: list[bytes] = []
         self._seq = [0] * n
@@ -284,6 +298,13 @@ class Ros2Link:
     def latest(self) -> list[PoseSample | None]:
         """The newest odometry of every robot: pose in its ``odom`` frame, body-frame speeds, header stamp."""
         return self._odom.snapshot()
+
+    def faults(self) -> list[str]:
+        """Per robot, the first odometry that cannot be true (a non-finite pose), ``""`` while none came.
+
+        ``drive`` stops every robot on one (status ``implausible``); the link itself keeps the last good pose.
+        """
+        return self._odom.fault_list()
 
     def limits(self) -> list[RobotLimits]:
         """The limits given to the constructor (ROS 2 does not report them)."""
@@ -392,7 +413,7 @@ class PoseStampedSource:
         self.domain_id = int(domain_id)
         self.topics = tuple(pose_topic(ns, topic) for ns in self.names)
         self._node = _node if _node is not None else Node(endpoint, self.domain_id, "formationlab_poses")
-        self._poses = _Receiver(len(self.names), _pose_sample)
+        self._poses = _Receiver(len(self.names), _pose_sample, self.topics)
         self._entities: list[Any] = []
         self._open = False
 
@@ -434,6 +455,10 @@ class PoseStampedSource:
     def stats(self) -> dict[str, int]:
         """``received`` and ``bad_packets`` (malformed, ignored)."""
         return {"received": self._poses.received, "bad_packets": self._poses.bad}
+
+    def faults(self) -> list[str]:
+        """Per robot, the first pose that cannot be true (not finite), ``""`` while none came."""
+        return self._poses.fault_list()
 
     def close(self) -> None:
         """Undeclare the subscribers; the session closes with its last user. Idempotent; never raises."""

@@ -35,6 +35,7 @@ __all__ = [
     "POSE_STAMPED",
     "TWIST",
     "Attachment",
+    "NonFinite",
     "OdomReport",
     "PoseReport",
     "check_name",
@@ -310,11 +311,18 @@ def encode_odometry(
     return _HEADER + bytes(body)
 
 
+class NonFinite(ValueError):
+    """A well-formed message whose pose is not finite: not a bad packet but a robot that cannot be trusted."""
+
+
 def _planar(pose: Any, typename: str) -> tuple[float, float, float]:
     p, q = pose.position, pose.orientation
     vals = (float(p.x), float(p.y), float(q.x), float(q.y), float(q.z), float(q.w))
     if not all(math.isfinite(c) for c in vals):
-        raise ValueError(f"non-finite pose in {typename}")
+        shown = ", ".join(
+            f"{n} = {v:g}" for n, v in zip(("x", "y", "qx", "qy", "qz", "qw"), vals, strict=True)
+        )
+        raise NonFinite(f"non-finite pose in {typename} ({shown})")
     n2 = sum(c * c for c in vals[2:])
     if n2 < 1e-12:
         raise ValueError(f"zero quaternion in {typename}")
