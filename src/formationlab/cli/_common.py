@@ -43,6 +43,7 @@ FLAGS = {
     "fps": "--fps",
     "speed": "--speed",
     "stale": "--stale",
+    "pose_noise": "--pose-noise",
     "link.names": "--robots",
     "initial": "--initial",
     "link": "--link",

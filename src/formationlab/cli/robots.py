@@ -72,6 +72,13 @@ def _add_drive(sub: Any) -> None:
         default=1.0,
         help="max pose age [s] (default 1)",
     )
+    drv.add_argument(
+        "--pose-noise",
+        type=_arg(_overrides("number_value", "--pose-noise")),
+        default=0.1,
+        help="bound on a reported pose's error [m, rad] (default 0.1): a pose that moved farther than the"
+        " robot can, by more than twice this, stops every robot",
+    )
     drv.add_argument("--initial", help="FILE (.json/.toml poses) or SCENARIO: where each robot starts")
     drv.add_argument(
         "--connect-timeout",
@@ -212,6 +219,7 @@ def _cmd_drive(args: argparse.Namespace, out: Console, err: Console) -> int:
                 seed=seed,
                 duration=args.duration,
                 stale=args.stale,
+                pose_noise=args.pose_noise,
                 initial=initial,
                 poses=pose_source,
                 connect_timeout=args.connect_timeout,

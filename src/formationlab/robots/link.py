@@ -5,6 +5,11 @@ body-frame commands ``(v, omega)`` (``send``) and stops them (``stop``, ``close`
 (:mod:`formationlab.robots.drive`) sees only this interface, so ARCOS over TCP or serial, ROS 2 over Zenoh
 and any later link look the same to it.
 
+Two methods are optional, and the live loop uses them where a link or pose source has them: ``lost()``
+gives, per robot, why its connection is gone (``""`` while it is fine; ARCOS), ``faults()`` why its reports
+can no longer be trusted, such as a non-finite pose that the link could not report as a sample (ROS 2).
+On either the loop stops every robot (statuses ``link lost`` and ``implausible``).
+
 Units are SI throughout: metres, radians, seconds, m/s and rad/s. Times are ``time.monotonic()`` seconds.
 """
 
