@@ -41,7 +41,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from formationlab._errors import Param, naming
-from formationlab._typing import FloatArray
+from formationlab._typing import BoolArray, FloatArray
 from formationlab.control.protocol import STATE_CHANNELS
 from formationlab.control.safety.guard import start_conflicts
 from formationlab.core.neighbours import candidate_pairs
@@ -515,7 +515,7 @@ def touching_pairs(poses: ArrayLike, footprints: ArrayLike) -> list[tuple[int, i
     """
     p = np.asarray(poses, dtype=float)
     foot = np.asarray(footprints, dtype=float)
-    solid = (foot > 0).all(axis=1)
+    solid: BoolArray = np.asarray((foot > 0).all(axis=1))
     if p.shape[0] < 2 or solid.sum() < 2:
         return []
     rho = 0.5 * np.hypot(foot[:, 0], foot[:, 1])
