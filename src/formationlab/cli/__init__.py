@@ -9,11 +9,10 @@ progress bar). A command imports rich, numpy and the library when it runs, so th
 ``list`` start quickly (tests/test_startup.py).
 
 Exit codes: 0 success; 1 with ``run --check`` or ``drive --check`` when a claim fails; 2 bad input (one
-line, no traceback); 3 when ``drive`` stopped the robots on a fault (a stale pose, a lost link, an
-implausible pose, contact); 130 when interrupted (``drive`` still stops the robots and writes its run
-folder). A new command is an ``_add_NAME(sub)`` in
-its module, called from ``build_parser``; tests/test_architecture.py keeps each module under 350 lines,
-tests/test_doc_commands.py runs the commands the docs show.
+line, no traceback); 3 when ``drive`` stopped the robots on a fault (stale, link lost, implausible,
+contact); 130 when interrupted (``drive`` still stops the robots and writes its run folder). A new
+command is an ``_add_NAME(sub)`` in its module, called from ``build_parser``; tests/test_architecture.py
+keeps each module under 350 lines, tests/test_doc_commands.py runs the commands the docs show.
 """
 
 from __future__ import annotations

@@ -221,12 +221,7 @@ def drive(
         may differ by twice this more than the robot can move between them before the run stops as
         ``implausible``.
     """
-    if stale <= 0 or not math.isfinite(stale):
-        raise naming(ValueError, Param("stale"), f" = {stale}: must be a positive number of seconds")
-    if not (math.isfinite(pose_noise) and pose_noise >= 0):
-        raise naming(
-            ValueError, Param("pose_noise"), f" = {pose_noise}: must be a finite bound >= 0 [m, rad]"
-        )
+    _check_bounds(stale, pose_noise)
     horizon = scenario.t_final if duration is None else float(duration)
     sim = Simulation(scenario, seed, t_final=horizon)
     placement = _placement(sim, scenario, link, poses, initial)
@@ -256,6 +251,16 @@ def drive(
             link.close()
     live = run.summary()
     return DriveResult(_truncated(sim, run.k_done, run.timing, live), run.status, run.reason, live)
+
+
+def _check_bounds(stale: float, pose_noise: float) -> None:
+    """ValueError naming ``stale`` or ``pose_noise`` when it is not a bound drive can use."""
+    if stale <= 0 or not math.isfinite(stale):
+        raise naming(ValueError, Param("stale"), f" = {stale}: must be a positive number of seconds")
+    if not (math.isfinite(pose_noise) and pose_noise >= 0):
+        raise naming(
+            ValueError, Param("pose_noise"), f" = {pose_noise}: must be a finite bound >= 0 [m, rad]"
+        )
 
 
 def _placement(
