@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 import pytest
-from robot_helpers import Lateness, cli, fig510c_start, free_port
+from robot_helpers import Lateness, cli, fig510c_start, free_port, free_port_range
 
 import formationlab as fl
 from formationlab.robots.arcos import ArcosEmulator, ArcosLink
@@ -272,3 +272,32 @@ def test_300_idle_connections_to_a_driven_robot_do_not_disturb_the_drive(tmp_pat
     assert stats["refused"] == 300
     assert stats["replaced"] == 0
     _undisturbed(code, err, summary, late)
+
+
+def test_formationlab_robots_refuses_a_second_client_of_a_driven_robot():
+    """The command a user runs: `formationlab robots --link arcos`; the first client keeps its robot."""
+    base = free_port_range(2)
+    emu = subprocess.Popen(
+        cli("robots --link arcos --count 2 --port", str(base)),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    first = ArcosLink([f"127.0.0.1:{base}", f"127.0.0.1:{base + 1}"])
+    try:
+        assert "emulating 2 arcos robot(s)" in emu.stdout.readline()
+        first.open(5.0)
+        first.send(np.array([[0.1, 0.0], [0.1, 0.0]]))
+        second = ArcosLink([f"127.0.0.1:{base + 1}"])
+        with pytest.raises(LinkError, match="is being driven by another client") as caught:
+            second.open(2.0)
+        assert f"robot 127.0.0.1:{base + 1}: " in str(caught.value)
+        assert f"robot 1 on port {base + 1}" in str(caught.value)
+        before = first.latest()[1].received
+        assert _wait(lambda: first.latest()[1].received > before + 0.3, 3.0)  # its status packets go on
+        assert first.lost() == ["", ""]
+        assert first.stats()["garbage_bytes"] == 0
+    finally:
+        first.close()
+        emu.terminate()
+        emu.communicate(timeout=10)
