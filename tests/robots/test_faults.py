@@ -84,8 +84,13 @@ def test_measured_footprints_that_touch_stop_every_robot_naming_the_pair():
     assert run.reason.startswith("robots 0 (local0) and 2 (local2) touch at t = "), run.reason
     assert "footprints at the measured poses overlap" in run.reason
     assert _stopped(link)
-    # it stopped on the first cycle whose measured footprints touch: the record ends just before
-    assert touching_pairs(run.result.poses[-1], scenario.vehicle_footprints) == []
+    # it stopped on the first cycle whose measured footprints touch: the record ends with that sample, so
+    # that the run's own summary counts the contact, and no command was recorded (or sent) for it
+    poses = run.result.poses
+    assert touching_pairs(poses[-1], scenario.vehicle_footprints) == [(0, 2)]
+    assert touching_pairs(poses[-2], scenario.vehicle_footprints) == []
+    assert run.result.commands.shape[0] == poses.shape[0] - 1
+    assert run.live["cycles"] == poses.shape[0]
     assert run.live["cycles"] < 5 + np.linalg.norm(start[0, :2] - start[2, :2]) / 0.05 + 2
     assert DriveOutcome(run, {}, []).exit_code == 3
 

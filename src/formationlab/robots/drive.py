@@ -367,6 +367,7 @@ class _LiveRun:
                 break
             now_poses = frames([s for s in samples if s is not None])
             if self._touching(now_poses, k * dt):
+                self._record_last(k, now_poses)
                 break
             cmd, record = sim.controller.step(k * dt, now_poses)
             if k == n_steps:  # the last sample: its state only
@@ -450,6 +451,17 @@ class _LiveRun:
             " at the measured poses overlap"
         )
         return True
+
+    def _record_last(self, k: int, now_poses: FloatArray) -> None:
+        """Cycle ``k``'s measured poses as the record's last sample, without a command.
+
+        The controller's state channels for them are recorded too; the run's own summary then counts the
+        contact that ended it.
+        """
+        _, record = self.sim.controller.step(k * self.sim.dt, now_poses)
+        self.sim.recorder.poses[k] = now_poses
+        self.sim.recorder.step(k, np.zeros((now_poses.shape[0], 2)), record)  # step channels cut off
+        self.k_done = self.sim.k = k + 1
 
     def _record(
         self,
