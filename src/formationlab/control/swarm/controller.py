@@ -34,6 +34,7 @@ from formationlab.control.swarm.fitness import (
 from formationlab.control.swarm.fused import FusedStep
 from formationlab.control.swarm.settings import SWARM, Aim, Backend, Math, Objective, Steering
 from formationlab.core.assignment import Assignment, assign
+from formationlab.core.geometry import wrap_angle
 from formationlab.core.settings import literal_values
 from formationlab.optim.pso import CLERC_KENNEDY, PSOOptions, check_stability, minimize
 
@@ -51,6 +52,7 @@ __all__ = [
     "SwarmParams",
     "pattern_slots",
     "slot_speeds",
+    "terminal_commands",
 ]
 
 STEERING: tuple[str, ...] = literal_values(Steering)
@@ -184,6 +186,13 @@ class MovingFormation:
         return np.asarray(centre + offsets + [mean_speed * (t - t0), 0.0])
 
 
+def _slow_anywhere(formation: MovingFormation, speed: float) -> bool:
+    """Whether any slot of ``formation`` moves at most ``speed`` at some time (before or after a change)."""
+    if bool((np.asarray(formation.speeds, dtype=float) <= speed).any()):
+        return True
+    return bool(formation.change_times) and float(np.mean(formation.speeds)) <= speed
+
+
 @dataclass(frozen=True)
 class SwarmParams:
     """Settings of the section-4 controller (docs/theory.md §8.8); the chapter's constants are named fields.
@@ -236,11 +245,26 @@ class SwarmParams:
         How the PSO of a step is computed: batched numpy operations (default), or one compiled loop over
         robots and particles (needs the optional numba, ``pip install 'formationlab[fast]'``). Both draw
         the same random numbers and do the same arithmetic, so they give the same commands up to rare
-        last-bit differences of the math library.
+        last-bit differences of the math library. Where the terminal phase can act (slots at or below
+        ``terminal_speed``), the numba backend runs the step stage by stage, as the numpy backend does,
+        instead of in one compiled call, so that both apply the same terminal law.
     objective : {"min", "printed"}
         ``min`` (default): the PSO minimises the fitness (4.6), a cost (erratum E11). ``printed``: it
         maximises it, as (4.7)-(4.8) are printed; the robots then drive away from their slots. numpy
         backend only.
+    terminal_radius : float
+        Extension [m] (0: off): with turn-rate steering, a robot whose slot moves at most
+        ``terminal_speed`` and lies nearer than this takes its command from the terminal law
+        (:func:`terminal_commands`) instead of its swarm; it leaves that phase beyond twice the radius.
+        The freeze filter and the guard act on that command as on any other (docs/swarm-control.md §10).
+    terminal_speed : float
+        Slots at or below this speed [m/s] are static or slow, the only ones the terminal phase acts on.
+    arrive_tolerance : float
+        Distance to the slot [m] within which the terminal law stops driving and turns the robot in place
+        to the formation's heading.
+    arrive_heading : float
+        Heading error [deg] from the formation's heading (0: it moves along +x) that the terminal law
+        leaves at the slot; it turns to the heading exactly when a step allows it.
     math : {"exact", "fast"}
         ``exact`` (default): the fitness as written, with ``sin``, ``cos``, ``hypot`` and a wrapped angle
         difference. ``fast``: the same quantities with one ``sin``, two ``sqrt`` and one ``atan2`` per
@@ -273,6 +297,10 @@ class SwarmParams:
     backend: Backend = _DEFAULT["backend"]
     objective: Objective = _DEFAULT["objective"]
     math: Math = _DEFAULT["math"]
+    terminal_radius: float = _DEFAULT["terminal_radius"]
+    terminal_speed: float = _DEFAULT["terminal_speed"]
+    arrive_tolerance: float = _DEFAULT["arrive_tolerance"]
+    arrive_heading: float = _DEFAULT["arrive_heading"]
 
     def __post_init__(self) -> None:
         values = {s.name: getattr(self, s.name) for s in SWARM.settings if hasattr(self, s.name)}
@@ -284,6 +312,10 @@ class SwarmParams:
             raise ValueError("dt, v_max and gamma_max must be > 0 and v_rev >= 0")
         if not (self.swap_steps >= 0 and self.swap_tolerance >= 0):
             raise ValueError("swap_steps and swap_tolerance must be >= 0")
+        if not (self.terminal_radius >= 0 and self.terminal_speed >= 0):
+            raise ValueError("terminal_radius and terminal_speed must be >= 0")
+        if not (self.arrive_tolerance > 0 and self.arrive_heading > 0):
+            raise ValueError("arrive_tolerance and arrive_heading must be > 0")
         if self.steering == "bicycle":
             r_min = self.safety.vehicle_length / np.tan(self.gamma_max)
             if self.angle_weight < r_min:
@@ -306,6 +338,55 @@ class SwarmParams:
         if self.steering == "turn-rate":
             return np.asarray(gamma, dtype=float)
         return np.asarray(v * np.tan(gamma) / self.safety.vehicle_length, dtype=float)
+
+
+def terminal_commands(
+    poses: FloatArray,
+    slots: FloatArray,
+    params: SwarmParams,
+    heading: float = 0.0,
+) -> FloatArray:
+    """The terminal law: commands ``(v, omega)`` (m, 2) that bring turn-rate robots onto nearby slots.
+
+    In the robot's frame the slot lies ``e_x`` ahead and ``e_y`` to the left, at distance ``d``. A robot
+    drives forward when the slot is ahead (``e_x >= 0``) and backward when it is behind, with ``beta``
+    the bearing of the slot from the nose (from the tail when backing), ``|beta| <= pi/2``:
+
+    * ``d <= arrive_tolerance``: it stands (``v = 0``) and turns to ``heading`` at most ``gamma_max``,
+      the exact remaining angle when one step reaches it; nothing moves the position then.
+    * the line of the nose passes within ``arrive_tolerance / 2`` of the slot (``d |sin beta|``): it
+      drives ``e_x / dt`` (clipped to ``v_max`` either way), so that one step ends on the slot when it
+      can, and turns ``beta / dt`` (clipped), which keeps the line on the slot;
+    * ``|beta| < pi/4``: it drives and turns, at most ``gamma_max d / (2 |sin beta|)``, the speed at
+      which its turning circle still passes through the slot, so that it never circles the slot;
+    * otherwise it turns in place toward the slot.
+
+    Every speed it drives is that of a deadbeat step or less, so it does not overshoot and settles
+    without oscillating. Only turn-rate steering can stand and turn (docs/swarm-control.md §10).
+    """
+    prm = params
+    dt = prm.dt
+    ex_w = slots[:, 0] - poses[:, 0]
+    ey_w = slots[:, 1] - poses[:, 1]
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    ex = c * ex_w + s * ey_w
+    ey = c * ey_w - s * ex_w
+    d = np.hypot(ex, ey)
+    beta = np.arctan2(ey, ex)
+    back = ex < 0.0
+    beta = np.where(back, wrap_angle(beta - np.pi), beta)
+    turn = np.clip(beta / dt, -prm.gamma_max, prm.gamma_max)
+    lateral = d * np.abs(np.sin(beta))
+    along = np.clip(ex / dt, -prm.v_max, prm.v_max)
+    curve = prm.gamma_max * d / (2.0 * np.maximum(np.abs(np.sin(beta)), 1e-12))
+    v = np.where(
+        lateral <= 0.5 * prm.arrive_tolerance,
+        along,
+        np.where(np.abs(beta) < np.pi / 4, np.sign(ex) * np.minimum(np.abs(along), curve), 0.0),
+    )
+    there = d <= prm.arrive_tolerance
+    face = np.clip(wrap_angle(heading - poses[:, 2]) / dt, -prm.gamma_max, prm.gamma_max)
+    return np.column_stack([np.where(there, 0.0, v), np.where(there, face, turn)])
 
 
 def freeze_filter(params: SwarmParams) -> FreezeFilter:
@@ -383,6 +464,13 @@ class SwarmController:
         self.safety: SafetyFilter = freeze_filter(params) if safety is None else safety
         # the numba backend with the chapter's freeze runs the whole step in one compiled call
         self._fusable = compiled_step and safety is None and params.backend == "numba"
+        #: robots whose slots are static or slow may take the terminal law (docs/swarm-control.md §10);
+        #: the compiled step has no such law, so such runs go stage by stage on either backend
+        self._terminal_on = params.terminal_radius > 0 and params.steering == "turn-rate"
+        if self._terminal_on and not _slow_anywhere(formation, params.terminal_speed):
+            self._terminal_on = False
+        self._fusable = self._fusable and not self._terminal_on
+        self._terminal = np.zeros(0, dtype=bool)
         self._fused: FusedStep | None = None
         self._no_flags = (np.zeros(0, dtype=bool), np.zeros((0, 2), dtype=bool))
         self._speeds = np.zeros(0)
@@ -426,6 +514,7 @@ class SwarmController:
         self.first_assignment = self._assign(0.0, p)
         self.u_prev = np.zeros((m, 2))
         self._stuck = np.zeros(m, dtype=np.int64)
+        self._terminal = np.zeros(m, dtype=bool)
         self.safety.reset(m)
         self.guard.reset(m)
         given = self._given_footprints
@@ -559,6 +648,22 @@ class SwarmController:
         )
         return np.asarray(res.x, dtype=float)
 
+    def _terminal_phase(self, t: float, p: FloatArray, nxt: FloatArray, nominal: FloatArray) -> None:
+        """Replace the swarm's answer by the terminal law for the robots near static or slow slots.
+
+        A robot enters the phase nearer than ``terminal_radius`` to its slot at ``t + dt`` while that
+        slot moves at most ``terminal_speed``, and leaves it beyond twice the radius or when the slot
+        speeds up. ``nominal`` is changed in place.
+        """
+        prm = self.p
+        d = np.hypot(nxt[:, 0] - p[:, 0], nxt[:, 1] - p[:, 1])
+        slow = self.formation.speed_at(t + prm.dt)[self.slot_of] <= prm.terminal_speed
+        near = d < prm.terminal_radius
+        self._terminal = slow & (near | (self._terminal & (d <= 2.0 * prm.terminal_radius)))
+        idx = np.flatnonzero(self._terminal)
+        if idx.size:
+            nominal[idx] = terminal_commands(p[idx], nxt[idx], prm)
+
     def _swap_blocked(
         self, t: float, p: FloatArray, frozen: NDArray[np.bool_], block: Blocking | None
     ) -> list[Event]:
@@ -627,6 +732,8 @@ class SwarmController:
         nominal = u_star.copy()
         if prm.steering != "turn-rate":
             nominal[:, 1] = prm.turn_rate(u_star[:, 0], u_star[:, 1])
+        if self._terminal_on:
+            self._terminal_phase(t, p, nxt, nominal)
         context = SafetyContext(self.footprints, d_now)
         out = self.safety.filter(t, p, nominal, context)
         safe = self.guard.filter(t, p, out.commands, context)  # the last stage, always on

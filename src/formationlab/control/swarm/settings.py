@@ -27,6 +27,7 @@ Aim = Literal["behind", "intercept"]
 _SW = "swarm-control.md"
 _S9 = f"[swarm-control.md §9]({_SW}#9-patterns-beyond-the-line-and-the-wedge-and-larger-groups)"
 _S7 = f"[swarm-control.md §7]({_SW}#7-speed-and-the-numba-backend)"
+_ST = f"[swarm-control.md §10]({_SW}#10-static-and-slow-slots-the-terminal-phase)"
 
 #: The ``[swarm]`` table, in the order the reader reads and checks it. ``bicycle-one-length`` reads the
 #: ``[vehicles]`` table as the reader passes it: ``vehicles.length`` as written, ``lengths`` one per vehicle.
@@ -173,6 +174,42 @@ SWARM = Table(
             "guard keeps every footprint inside the square; `site_departures` counts centres outside it",
         ),
         Setting("rotate_when_frozen", bool, True, "turn-rate: a frozen robot turns in place"),
+        Setting(
+            "terminal_radius",
+            float,
+            5.0,
+            "slot distance at which the terminal phase takes over [m]",
+            ge=0.0,
+            le=MAX_SPACING,
+            note=f"extension (0: off): turn-rate steering, static or slow slots only; {_ST}",
+        ),
+        Setting(
+            "terminal_speed",
+            float,
+            0.1,
+            "slots at or below this speed are static or slow [m/s]",
+            ge=0.0,
+            le=MAX_SPEED,
+            note=f"extension: the terminal phase acts on these slots only; {_ST}",
+        ),
+        Setting(
+            "arrive_tolerance",
+            float,
+            0.05,
+            "distance to the slot at which the terminal phase stops driving [m]",
+            gt=0.0,
+            le=MAX_SPACING,
+            note=f"extension; {_ST}",
+        ),
+        Setting(
+            "arrive_heading",
+            float,
+            3.0,
+            "heading error the terminal phase leaves at the slot [deg]",
+            gt=0.0,
+            le=180.0,
+            note=f"extension: from the formation's heading, 0 (it moves along +x); {_ST}",
+        ),
         Setting("cycles", bool, False, "extension: release cycles of any length, not only pairs"),
     ),
 )
