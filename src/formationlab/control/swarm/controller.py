@@ -64,6 +64,9 @@ SPEED_PROFILES: tuple[str, ...] = literal_values(SpeedProfile)
 NUMBA_MISSING = _swarm_kernel.NUMBA_MISSING
 MATH: tuple[str, ...] = literal_values(Math)
 AIMS: tuple[str, ...] = literal_values(Aim)
+#: Steps a repeated dead-lock's release lasts longer per repeat on static or slow slots, and at most.
+ESCALATE = 4
+ESCALATE_MAX = 40
 #: The defaults of :class:`SwarmParams`: those of the ``[swarm]`` declaration (the chapter's where it keeps
 #: another value for code that builds the parameters directly, ``swap_steps`` and ``swap_tolerance``).
 _DEFAULT = SWARM.defaults(for_class=True)
@@ -471,6 +474,8 @@ class SwarmController:
             self._terminal_on = False
         self._fusable = self._fusable and not self._terminal_on
         self._terminal = np.zeros(0, dtype=bool)
+        self._settled = np.zeros(0, dtype=bool)
+        self._repeats = {}
         self._fused: FusedStep | None = None
         self._no_flags = (np.zeros(0, dtype=bool), np.zeros((0, 2), dtype=bool))
         self._speeds = np.zeros(0)
@@ -515,6 +520,8 @@ class SwarmController:
         self.u_prev = np.zeros((m, 2))
         self._stuck = np.zeros(m, dtype=np.int64)
         self._terminal = np.zeros(m, dtype=bool)
+        self._settled = np.zeros(m, dtype=bool)
+        self._repeats: dict[tuple[int, int], int] = {}
         self.safety.reset(m)
         self.guard.reset(m)
         given = self._given_footprints
@@ -600,15 +607,23 @@ class SwarmController:
         return self._box_cache
 
     def propose(
-        self, poses: FloatArray, target: FloatArray, d_now: FloatArray, ahead: FloatArray | None = None
+        self,
+        poses: FloatArray,
+        target: FloatArray,
+        d_now: FloatArray,
+        ahead: FloatArray | None = None,
+        on_slot: BoolArray | None = None,
     ) -> FloatArray:
         """Every robot's PSO (one batched call): the best ``(v, gamma)`` (m, 2) for the slots ``target``.
 
-        ``ahead``: the intercept offsets of ``aim = "intercept"`` (:func:`step_terms`).
+        ``ahead``: the intercept offsets of ``aim = "intercept"`` (:func:`step_terms`). ``on_slot``: the
+        robots whose angle term aims at the slot itself, with no offset (static or slow slots).
         """
         prm, opt = self.p, self.options
         lo, hi = self._box(poses.shape[0])
         terms = step_terms(poses, target, d_now, prm.k_back, prm.k_lat, ahead)
+        if on_slot is not None:
+            terms[5:7, on_slot] = 0.0
         world = self.world
         if world is not None and not world_near(world, poses, prm.v_max * prm.dt):
             world = None  # no candidate can feel it this step: the term would add exactly 0
@@ -660,9 +675,71 @@ class SwarmController:
         slow = self.formation.speed_at(t + prm.dt)[self.slot_of] <= prm.terminal_speed
         near = d < prm.terminal_radius
         self._terminal = slow & (near | (self._terminal & (d <= 2.0 * prm.terminal_radius)))
+        self._settled = self._terminal & (d <= prm.arrive_tolerance)
         idx = np.flatnonzero(self._terminal)
         if idx.size:
             nominal[idx] = terminal_commands(p[idx], nxt[idx], prm)
+
+    def _repeated_deadlocks(self, t: float, p: FloatArray, events: tuple[Event, ...]) -> list[Event]:
+        """Escalate a dead-lock of a pair on static or slow slots each time the same pair repeats it.
+
+        On its second and every later dead-lock the pair swaps slots when that makes both robots nearer
+        to the other's slot than the released robot is to its own, and lengthens the two distances by at
+        most ``swap_tolerance`` (the test of :meth:`_swap_blocked`, tried both ways). When it cannot swap,
+        the release runs ``ESCALATE`` steps longer per repeat (at most ``ESCALATE_MAX``) than the freeze
+        filter would run it, so that the released robot backs farther out of the other's way each time.
+        """
+        prm = self.p
+        slow = self.formation.speed_at(t + prm.dt)[self.slot_of] <= prm.terminal_speed
+        slots = self.formation.at(t)
+        out: list[Event] = []
+        for e in events:
+            if e.kind != "deadlock" or len(e.robots) != 2:
+                continue
+            r, j = int(e.robots[0]), int(e.robots[1])
+            if not (slow[r] and slow[j]):
+                continue
+            pair = (min(r, j), max(r, j))
+            repeat = self._repeats.get(pair, 0)
+            self._repeats[pair] = repeat + 1
+            if repeat == 0:
+                continue
+            if self._swap_pair(slots, p, r, j) or self._swap_pair(slots, p, j, r):
+                a, b = int(self.slot_of[r]), int(self.slot_of[j])
+                self._repeats[pair] = 0
+                out.append(Event(t, "swap", (r, j), {"slots": [a, b]}))
+            elif isinstance(self.safety, FreezeFilter) and r in self.safety.release_age:
+                self.safety.release_age[r] = -min(ESCALATE * repeat, ESCALATE_MAX)
+        return out
+
+    def _swap_pair(self, slots: FloatArray, p: FloatArray, i: int, j: int) -> bool:
+        """Swap the slots of ``i`` and ``j`` when the test of :meth:`_swap_blocked` allows it, seen from ``i``."""
+        si, sj = slots[self.slot_of[i]], slots[self.slot_of[j]]
+        d_ii = float(np.hypot(*(p[i, :2] - si)))
+        d_jj = float(np.hypot(*(p[j, :2] - sj)))
+        d_ij = float(np.hypot(*(p[i, :2] - sj)))
+        d_ji = float(np.hypot(*(p[j, :2] - si)))
+        if not (d_ji < d_ii and d_ij < d_ii and d_ij + d_ji <= d_ii + d_jj + self.p.swap_tolerance):
+            return False
+        self.slot_of = self.slot_of.copy()
+        self.slot_of[i], self.slot_of[j] = self.slot_of[j], self.slot_of[i]
+        self._stuck[i] = self._stuck[j] = 0
+        return True
+
+    def _freeze_context(self, context: SafetyContext) -> SafetyContext:
+        """The context of the chapter's freeze: a robot settled on a static slot counts with length 0.
+
+        The radius of a pair in (4.14) is then ``s_safe L_i / 2 + k_f f_i`` (3.75 m for 3 m vehicles
+        instead of 7.5 m): a robot that stands on its slot no longer closes the 10 m gaps between
+        slots to the others, and the guard still keeps every footprint apart. Other filters, and runs
+        where no robot is settled, get the context as it is.
+        """
+        settled = self._settled
+        if not (self._terminal_on and settled.any() and isinstance(self.safety, FreezeFilter)):
+            return context
+        feet = context.footprints.copy()
+        feet[settled, 0] = 0.0
+        return SafetyContext(feet, context.slot_distance)
 
     def _swap_blocked(
         self, t: float, p: FloatArray, frozen: NDArray[np.bool_], block: Blocking | None
@@ -727,7 +804,11 @@ class SwarmController:
         ahead = None
         if prm.aim == "intercept":
             ahead = intercept_ahead(p, nxt, self.formation.speed_at(t + prm.dt)[self.slot_of], prm.v_max)
-        u_star = self.propose(p, nxt, d_now, ahead)
+        on_slot = None
+        if self._terminal_on:  # static or slow slots: the angle term aims at the slot itself (§10)
+            slow = self.formation.speed_at(t + prm.dt)[self.slot_of] <= prm.terminal_speed
+            on_slot = slow if slow.any() else None
+        u_star = self.propose(p, nxt, d_now, ahead, on_slot)
         self.u_prev = u_star
         nominal = u_star.copy()
         if prm.steering != "turn-rate":
@@ -735,9 +816,11 @@ class SwarmController:
         if self._terminal_on:
             self._terminal_phase(t, p, nxt, nominal)
         context = SafetyContext(self.footprints, d_now)
-        out = self.safety.filter(t, p, nominal, context)
+        out = self.safety.filter(t, p, nominal, self._freeze_context(context))
         safe = self.guard.filter(t, p, out.commands, context)  # the last stage, always on
         swaps = self._swap_blocked(t, p, out.frozen, out.block) if prm.swap_steps > 0 else []
+        if self._terminal_on:
+            swaps += self._repeated_deadlocks(t, p, out.events)
         events = (*self._pending, *out.events, *safe.events, *swaps)
         self._pending = []
         m = p.shape[0]
