@@ -266,8 +266,9 @@ class SwarmParams:
         Distance to the slot [m] within which the terminal law stops driving and turns the robot in place
         to the formation's heading.
     arrive_heading : float
-        Heading error [deg] from the formation's heading (0: it moves along +x) that the terminal law
-        leaves at the slot; it turns to the heading exactly when a step allows it.
+        Heading error [deg] from the formation's heading (0: it moves along +x) within which a robot
+        on its slot counts as settled (the terminal law turns it to the heading exactly when a step
+        allows it). A settled robot counts with length 0 in the freeze radius (4.14) of its pairs.
     math : {"exact", "fast"}
         ``exact`` (default): the fitness as written, with ``sin``, ``cos``, ``hypot`` and a wrapped angle
         difference. ``fast``: the same quantities with one ``sin``, two ``sqrt`` and one ``atan2`` per
@@ -675,7 +676,8 @@ class SwarmController:
         slow = self.formation.speed_at(t + prm.dt)[self.slot_of] <= prm.terminal_speed
         near = d < prm.terminal_radius
         self._terminal = slow & (near | (self._terminal & (d <= 2.0 * prm.terminal_radius)))
-        self._settled = self._terminal & (d <= prm.arrive_tolerance)
+        facing = np.abs(wrap_angle(p[:, 2])) <= math.radians(prm.arrive_heading)
+        self._settled = self._terminal & (d <= prm.arrive_tolerance) & facing
         idx = np.flatnonzero(self._terminal)
         if idx.size:
             nominal[idx] = terminal_commands(p[idx], nxt[idx], prm)

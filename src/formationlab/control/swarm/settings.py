@@ -205,7 +205,7 @@ SWARM = Table(
             "arrive_heading",
             float,
             3.0,
-            "heading error the terminal phase leaves at the slot [deg]",
+            "heading error of a vehicle settled on its slot [deg]",
             gt=0.0,
             le=180.0,
             note=f"extension: from the formation's heading, 0 (it moves along +x); {_ST}",
