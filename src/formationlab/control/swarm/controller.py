@@ -476,6 +476,7 @@ class SwarmController:
         self._fusable = self._fusable and not self._terminal_on
         self._terminal = np.zeros(0, dtype=bool)
         self._settled = np.zeros(0, dtype=bool)
+        self._slow = np.zeros(0, dtype=bool)
         self._repeats = {}
         self._fused: FusedStep | None = None
         self._no_flags = (np.zeros(0, dtype=bool), np.zeros((0, 2), dtype=bool))
@@ -522,6 +523,7 @@ class SwarmController:
         self._stuck = np.zeros(m, dtype=np.int64)
         self._terminal = np.zeros(m, dtype=bool)
         self._settled = np.zeros(m, dtype=bool)
+        self._slow = np.zeros(m, dtype=bool)
         self._repeats: dict[tuple[int, int], int] = {}
         self.safety.reset(m)
         self.guard.reset(m)
@@ -675,6 +677,7 @@ class SwarmController:
         d = np.hypot(nxt[:, 0] - p[:, 0], nxt[:, 1] - p[:, 1])
         slow = self.formation.speed_at(t + prm.dt)[self.slot_of] <= prm.terminal_speed
         near = d < prm.terminal_radius
+        self._slow = slow
         self._terminal = slow & (near | (self._terminal & (d <= 2.0 * prm.terminal_radius)))
         facing = np.abs(wrap_angle(p[:, 2])) <= math.radians(prm.arrive_heading)
         self._settled = self._terminal & (d <= prm.arrive_tolerance) & facing
@@ -727,6 +730,35 @@ class SwarmController:
         self.slot_of[i], self.slot_of[j] = self.slot_of[j], self.slot_of[i]
         self._stuck[i] = self._stuck[j] = 0
         return True
+
+    def _back_out(
+        self, p: FloatArray, nominal: FloatArray, commands: FloatArray, frozen: BoolArray, block: Blocking | None
+    ) -> FloatArray:
+        """Give frozen robots on static or slow slots their own command back where the freeze only stalls.
+
+        * A robot of the terminal phase that backs away (``v < 0``): the freeze (4.15) stops a robot for
+          what lies in the cone ahead of it, and a robot whose slot lies behind it backs away from all of
+          that (a vehicle that overran its slot, another one settled in front of it).
+        * A robot blocked only by settled robots, each at least ``s_safe L_i / 2`` away (the radius of
+          :meth:`_freeze_context`): the close-range rule (``close_range``, any robot in the front
+          half-plane) would hold it for ever beside a robot that stands on its slot.
+
+        The guard checks these moves as any other.
+        """
+        back = frozen & self._terminal & (nominal[:, 0] < 0.0)
+        settled = self._settled
+        if block is not None and settled.any():
+            sp = self.p.safety
+            for i in np.flatnonzero(frozen & ~back & self._slow).tolist():
+                row = block.row(i)
+                if row.size and settled[row].all():
+                    gap = np.hypot(p[row, 0] - p[i, 0], p[row, 1] - p[i, 1])
+                    back[i] = bool((gap >= 0.5 * sp.s_safe * self.footprints[i, 0]).all())
+        if not back.any():
+            return commands
+        out = commands.copy()
+        out[back] = nominal[back]
+        return out
 
     def _freeze_context(self, context: SafetyContext) -> SafetyContext:
         """The context of the chapter's freeze: a robot settled on a static slot counts with length 0.
@@ -819,7 +851,10 @@ class SwarmController:
             self._terminal_phase(t, p, nxt, nominal)
         context = SafetyContext(self.footprints, d_now)
         out = self.safety.filter(t, p, nominal, self._freeze_context(context))
-        safe = self.guard.filter(t, p, out.commands, context)  # the last stage, always on
+        commands = out.commands
+        if self._terminal_on:
+            commands = self._back_out(p, nominal, out.commands, out.frozen, out.block)
+        safe = self.guard.filter(t, p, commands, context)  # the last stage, always on
         swaps = self._swap_blocked(t, p, out.frozen, out.block) if prm.swap_steps > 0 else []
         if self._terminal_on:
             swaps += self._repeated_deadlocks(t, p, out.events)
