@@ -97,10 +97,10 @@ def test_the_terminal_law_drives_backward_turns_in_place_and_faces_the_formation
         ]
     )
     cmd = terminal_commands(poses, slots, prm)
-    assert cmd[0, 0] == -prm.v_max and cmd[0, 1] == 0.0
+    np.testing.assert_array_equal(cmd[0], [-prm.v_max, 0.0])
     np.testing.assert_allclose(cmd[1], [-0.3 / prm.dt, 0.0])
-    assert cmd[2, 0] == 0.0 and cmd[2, 1] == prm.gamma_max
-    assert cmd[3, 0] == 0.0 and cmd[3, 1] == -prm.gamma_max
+    np.testing.assert_array_equal(cmd[2], [0.0, prm.gamma_max])
+    np.testing.assert_array_equal(cmd[3], [0.0, -prm.gamma_max])
     near = terminal_commands(np.array([[0.01, 0.0, 0.05]]), slots[:1], prm)
     np.testing.assert_allclose(near, [[0.0, -0.05 / prm.dt]])  # the last turn lands on the heading
 
@@ -109,7 +109,8 @@ def test_arrive_tolerance_is_read_and_checked(tmp_path: Path):
     path = tmp_path / "static-line.toml"
     path.write_text(STATIC_LINE)
     sc = fl.load_scenario(path, overrides={"swarm.arrive_tolerance": 0.2, "swarm.arrive_heading": 10.0})
-    assert sc.params.arrive_tolerance == 0.2 and sc.params.arrive_heading == 10.0
+    assert sc.params.arrive_tolerance == 0.2
+    assert sc.params.arrive_heading == 10.0
     with pytest.raises(ValueError, match="arrive_tolerance"):
         dataclasses.replace(sc.params, arrive_tolerance=0.0)
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
@@ -67,6 +67,9 @@ AIMS: tuple[str, ...] = literal_values(Aim)
 #: Steps a repeated dead-lock's release lasts longer per repeat on static or slow slots, and at most.
 ESCALATE = 4
 ESCALATE_MAX = 40
+#: ``starvation_steps`` of a run with static or slow slots where it is 0 (off): nothing else moves the
+#: blockers of a robot there (they stand on their slots, or the guard stops them short of them).
+STATIC_STARVATION = 20
 #: The defaults of :class:`SwarmParams`: those of the ``[swarm]`` declaration (the chapter's where it keeps
 #: another value for code that builds the parameters directly, ``swap_steps`` and ``swap_tolerance``).
 _DEFAULT = SWARM.defaults(for_class=True)
@@ -465,19 +468,22 @@ class SwarmController:
         self.formation = formation
         self.assignment_rule = assignment
         self.rng = rng
-        self.safety: SafetyFilter = freeze_filter(params) if safety is None else safety
-        # the numba backend with the chapter's freeze runs the whole step in one compiled call
-        self._fusable = compiled_step and safety is None and params.backend == "numba"
         #: robots whose slots are static or slow may take the terminal law (docs/swarm-control.md §10);
         #: the compiled step has no such law, so such runs go stage by stage on either backend
         self._terminal_on = params.terminal_radius > 0 and params.steering == "turn-rate"
         if self._terminal_on and not _slow_anywhere(formation, params.terminal_speed):
             self._terminal_on = False
+        rules = params
+        if self._terminal_on and params.starvation_steps == 0:
+            rules = replace(params, starvation_steps=STATIC_STARVATION)
+        self.safety: SafetyFilter = freeze_filter(rules) if safety is None else safety
+        # the numba backend with the chapter's freeze runs the whole step in one compiled call
+        self._fusable = compiled_step and safety is None and params.backend == "numba"
         self._fusable = self._fusable and not self._terminal_on
         self._terminal = np.zeros(0, dtype=bool)
         self._settled = np.zeros(0, dtype=bool)
         self._slow = np.zeros(0, dtype=bool)
-        self._repeats = {}
+        self._repeats: dict[tuple[int, int], int] = {}
         self._fused: FusedStep | None = None
         self._no_flags = (np.zeros(0, dtype=bool), np.zeros((0, 2), dtype=bool))
         self._speeds = np.zeros(0)
@@ -524,7 +530,7 @@ class SwarmController:
         self._terminal = np.zeros(m, dtype=bool)
         self._settled = np.zeros(m, dtype=bool)
         self._slow = np.zeros(m, dtype=bool)
-        self._repeats: dict[tuple[int, int], int] = {}
+        self._repeats = {}
         self.safety.reset(m)
         self.guard.reset(m)
         given = self._given_footprints
@@ -718,7 +724,7 @@ class SwarmController:
         return out
 
     def _swap_pair(self, slots: FloatArray, p: FloatArray, i: int, j: int) -> bool:
-        """Swap the slots of ``i`` and ``j`` when the test of :meth:`_swap_blocked` allows it, seen from ``i``."""
+        """Swap the slots of ``i`` and ``j`` if the test of :meth:`_swap_blocked` allows it, seen from ``i``."""
         si, sj = slots[self.slot_of[i]], slots[self.slot_of[j]]
         d_ii = float(np.hypot(*(p[i, :2] - si)))
         d_jj = float(np.hypot(*(p[j, :2] - sj)))
@@ -732,7 +738,12 @@ class SwarmController:
         return True
 
     def _back_out(
-        self, p: FloatArray, nominal: FloatArray, commands: FloatArray, frozen: BoolArray, block: Blocking | None
+        self,
+        p: FloatArray,
+        nominal: FloatArray,
+        commands: FloatArray,
+        frozen: BoolArray,
+        block: Blocking | None,
     ) -> FloatArray:
         """Give frozen robots on static or slow slots their own command back where the freeze only stalls.
 
@@ -742,6 +753,7 @@ class SwarmController:
         * A robot blocked only by settled robots, each at least ``s_safe L_i / 2`` away (the radius of
           :meth:`_freeze_context`): the close-range rule (``close_range``, any robot in the front
           half-plane) would hold it for ever beside a robot that stands on its slot.
+
 
         The guard checks these moves as any other.
         """
