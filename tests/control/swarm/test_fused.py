@@ -263,7 +263,8 @@ def test_a_one_thread_numba_pool_is_respected():
         "m = 2 * fused.PARALLEL_FROM\n"
         "g = np.stack(np.meshgrid(np.arange(16), np.arange(8)), -1).reshape(-1, 2)[:m] * 12.0\n"
         "poses = np.column_stack([g, np.zeros(m)])\n"
-        "prm = SwarmParams(particles=4, iterations=2, backend='numba')\n"
+        # static slots, with the terminal phase off: that phase runs stage by stage, not fused
+        "prm = SwarmParams(particles=4, iterations=2, backend='numba', terminal_radius=0.0)\n"
         "form = MovingFormation(slots=g[::-1] + 3.0, speeds=np.zeros(m))\n"
         "c = SwarmController(prm, form, 'hungarian', np.random.default_rng(0))\n"
         "c.reset(poses)\n"

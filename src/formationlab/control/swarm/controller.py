@@ -477,6 +477,9 @@ class SwarmController:
         if self._terminal_on and params.starvation_steps == 0:
             rules = replace(params, starvation_steps=STATIC_STARVATION)
         self.safety: SafetyFilter = freeze_filter(rules) if safety is None else safety
+        #: the static-slot changes to the freeze (§10) act on the controller's own freeze filter only; a
+        #: filter given by the caller (ORCA, CBF, a test's recorder) is used as it is
+        self._own_freeze = safety is None
         # the numba backend with the chapter's freeze runs the whole step in one compiled call
         self._fusable = compiled_step and safety is None and params.backend == "numba"
         self._fusable = self._fusable and not self._terminal_on
@@ -719,12 +722,12 @@ class SwarmController:
                 a, b = int(self.slot_of[r]), int(self.slot_of[j])
                 self._repeats[pair] = 0
                 out.append(Event(t, "swap", (r, j), {"slots": [a, b]}))
-            elif isinstance(self.safety, FreezeFilter) and r in self.safety.release_age:
+            elif isinstance(self.safety, FreezeFilter) and r in self.safety.release_age:  # _own_freeze
                 self.safety.release_age[r] = -min(ESCALATE * repeat, ESCALATE_MAX)
         return out
 
     def _swap_pair(self, slots: FloatArray, p: FloatArray, i: int, j: int) -> bool:
-        """Swap the slots of ``i`` and ``j`` if the test of :meth:`_swap_blocked` allows it, seen from ``i``."""
+        """Swap the slots of ``i`` and ``j`` if the test of :meth:`_swap_blocked` allows it (from ``i``)."""
         si, sj = slots[self.slot_of[i]], slots[self.slot_of[j]]
         d_ii = float(np.hypot(*(p[i, :2] - si)))
         d_jj = float(np.hypot(*(p[j, :2] - sj)))
@@ -781,7 +784,7 @@ class SwarmController:
         where no robot is settled, get the context as it is.
         """
         settled = self._settled
-        if not (self._terminal_on and settled.any() and isinstance(self.safety, FreezeFilter)):
+        if not (self._terminal_on and settled.any() and self._own_freeze):
             return context
         feet = context.footprints.copy()
         feet[settled, 0] = 0.0
@@ -864,11 +867,11 @@ class SwarmController:
         context = SafetyContext(self.footprints, d_now)
         out = self.safety.filter(t, p, nominal, self._freeze_context(context))
         commands = out.commands
-        if self._terminal_on:
+        if self._terminal_on and self._own_freeze:
             commands = self._back_out(p, nominal, out.commands, out.frozen, out.block)
         safe = self.guard.filter(t, p, commands, context)  # the last stage, always on
         swaps = self._swap_blocked(t, p, out.frozen, out.block) if prm.swap_steps > 0 else []
-        if self._terminal_on:
+        if self._terminal_on and self._own_freeze:
             swaps += self._repeated_deadlocks(t, p, out.events)
         events = (*self._pending, *out.events, *safe.events, *swaps)
         self._pending = []
