@@ -70,6 +70,9 @@ ESCALATE_MAX = 40
 #: ``starvation_steps`` of a run with static or slow slots where it is 0 (off): nothing else moves the
 #: blockers of a robot there (they stand on their slots, or the guard stops them short of them).
 STATIC_STARVATION = 20
+#: Steps in a row the guard stops a robot on a static or slow slot before it escapes, and the escape's length.
+GUARD_STALL = 8
+ESCAPE_STEPS = 8
 #: The defaults of :class:`SwarmParams`: those of the ``[swarm]`` declaration (the chapter's where it keeps
 #: another value for code that builds the parameters directly, ``swap_steps`` and ``swap_tolerance``).
 _DEFAULT = SWARM.defaults(for_class=True)
@@ -486,6 +489,9 @@ class SwarmController:
         self._terminal = np.zeros(0, dtype=bool)
         self._settled = np.zeros(0, dtype=bool)
         self._slow = np.zeros(0, dtype=bool)
+        self._guard_run = np.zeros(0, dtype=np.int64)
+        self._escape = np.zeros(0, dtype=np.int64)
+        self._escape_dir = np.zeros(0)
         self._repeats: dict[tuple[int, int], int] = {}
         self._fused: FusedStep | None = None
         self._no_flags = (np.zeros(0, dtype=bool), np.zeros((0, 2), dtype=bool))
@@ -533,6 +539,9 @@ class SwarmController:
         self._terminal = np.zeros(m, dtype=bool)
         self._settled = np.zeros(m, dtype=bool)
         self._slow = np.zeros(m, dtype=bool)
+        self._guard_run = np.zeros(m, dtype=np.int64)
+        self._escape = np.zeros(m, dtype=np.int64)
+        self._escape_dir = np.zeros(m)
         self._repeats = {}
         self.safety.reset(m)
         self.guard.reset(m)
@@ -775,6 +784,32 @@ class SwarmController:
         out[back] = nominal[back]
         return out
 
+    def _escape_guard(self, p: FloatArray, commands: FloatArray) -> FloatArray:
+        """Drive a robot the guard has stopped ``GUARD_STALL`` steps in a row away from its neighbour.
+
+        For robots on static or slow slots. Two robots side by side, each on the other's way (one on the other's slot), can hold each other
+        for good through the guard alone: neither is frozen, so no release starts. The robot then
+        drives ``ESCAPE_STEPS`` steps at ``max(v_rev, v_max / 2)`` without turning, forward when its
+        nearest neighbour lies behind it and backward otherwise; the guard checks that move too.
+        """
+        start = np.flatnonzero((self._guard_run >= GUARD_STALL) & (self._escape == 0))
+        for i in start.tolist():
+            gap = np.hypot(p[:, 0] - p[i, 0], p[:, 1] - p[i, 1])
+            gap[i] = np.inf
+            j = int(np.argmin(gap))
+            b = wrap_angle(math.atan2(p[j, 1] - p[i, 1], p[j, 0] - p[i, 0]) - p[i, 2])
+            self._escape_dir[i] = 1.0 if abs(b) > math.pi / 2 else -1.0
+            self._escape[i] = ESCAPE_STEPS
+            self._guard_run[i] = 0
+        active = self._escape > 0
+        if not active.any():
+            return commands
+        out = commands.copy()
+        out[active, 0] = self._escape_dir[active] * max(self.p.v_rev, 0.5 * self.p.v_max)
+        out[active, 1] = 0.0
+        self._escape[active] -= 1
+        return out
+
     def _freeze_context(self, context: SafetyContext) -> SafetyContext:
         """The context of the chapter's freeze: a robot settled on a static slot counts with length 0.
 
@@ -869,7 +904,11 @@ class SwarmController:
         commands = out.commands
         if self._terminal_on and self._own_freeze:
             commands = self._back_out(p, nominal, out.commands, out.frozen, out.block)
+        if self._terminal_on and self._own_freeze:
+            commands = self._escape_guard(p, commands)
         safe = self.guard.filter(t, p, commands, context)  # the last stage, always on
+        if self._terminal_on and safe.changed is not None:
+            self._guard_run = np.where(safe.changed & self._slow, self._guard_run + 1, 0)
         swaps = self._swap_blocked(t, p, out.frozen, out.block) if prm.swap_steps > 0 else []
         if self._terminal_on and self._own_freeze:
             swaps += self._repeated_deadlocks(t, p, out.events)
