@@ -787,8 +787,9 @@ class SwarmController:
     def _escape_guard(self, p: FloatArray, commands: FloatArray) -> FloatArray:
         """Drive a robot the guard has stopped ``GUARD_STALL`` steps in a row away from its neighbour.
 
-        For robots on static or slow slots. Two robots side by side, each on the other's way (one on the other's slot), can hold each other
-        for good through the guard alone: neither is frozen, so no release starts. The robot then
+        For robots on static or slow slots. Two robots side by side, each on the other's way (one on
+        the other's slot), can hold each other for good through the guard alone: neither is frozen, so
+        no release starts. The robot then
         drives ``ESCAPE_STEPS`` steps at ``max(v_rev, v_max / 2)`` without turning, forward when its
         nearest neighbour lies behind it and backward otherwise; the guard checks that move too.
         """
