@@ -122,3 +122,21 @@ def test_numba_runs_the_same_terminal_phase(tmp_path: Path):
     fast = _run(tmp_path, 2, t_final=40.0, **{"swarm.backend": "numba"})
     np.testing.assert_allclose(fast.poses, slow.poses, rtol=0, atol=1e-9)
     assert fast.slot_error()[-1].max() < 0.05
+
+
+def test_a_static_grid_of_50_ends_on_its_slots_without_contact(tmp_path: Path):
+    grid = (
+        STATIC_LINE.replace("count = 7", "count = 50")
+        .replace('pattern = "line"', 'pattern = "grid"')
+        .replace("x = [-50.0, 50.0]", "x = [-55.0, 55.0]")
+        .replace("y = [-50.0, 50.0]", "y = [-55.0, 55.0]")
+        .replace("t_final = 70.0", "t_final = 100.0")
+    )
+    path = tmp_path / "static-grid.toml"
+    path.write_text(grid)
+    on, _ = fl.run_scenario(fl.load_scenario(path), rng=4)
+    off, _ = fl.run_scenario(fl.load_scenario(path, overrides={"swarm.terminal_radius": 0.0}), rng=4)
+    assert on.slot_error()[-1].max() < 0.05
+    assert summarize(on)["overlaps"] == 0
+    # without the phase, vehicles freeze in front of the gaps between parked ones and stay far off
+    assert off.slot_error()[-1].max() > 3.0
