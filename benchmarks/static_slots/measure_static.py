@@ -1,4 +1,4 @@
-"""Static-slot measurements of docs/swarm-control.md section 10 (issue 23, item 1).
+"""Static-slot measurements of docs/swarm-control.md section 10.
 
 ``python benchmarks/static_slots/measure_static.py SCENARIO SEEDS [FIELD=VALUE ...]`` runs the scenario
 for each seed (comma-separated) with ``swarm.radius = 0.5`` and prints one JSON line per run, then a
