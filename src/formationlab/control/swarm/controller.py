@@ -12,7 +12,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
@@ -34,6 +34,7 @@ from formationlab.control.swarm.fitness import (
 from formationlab.control.swarm.fused import FusedStep
 from formationlab.control.swarm.settings import SWARM, Aim, Backend, Math, Objective, Steering
 from formationlab.core.assignment import Assignment, assign
+from formationlab.core.geometry import wrap_angle
 from formationlab.core.settings import literal_values
 from formationlab.optim.pso import CLERC_KENNEDY, PSOOptions, check_stability, minimize
 
@@ -51,6 +52,7 @@ __all__ = [
     "SwarmParams",
     "pattern_slots",
     "slot_speeds",
+    "terminal_commands",
 ]
 
 STEERING: tuple[str, ...] = literal_values(Steering)
@@ -62,6 +64,15 @@ SPEED_PROFILES: tuple[str, ...] = literal_values(SpeedProfile)
 NUMBA_MISSING = _swarm_kernel.NUMBA_MISSING
 MATH: tuple[str, ...] = literal_values(Math)
 AIMS: tuple[str, ...] = literal_values(Aim)
+#: Steps a repeated dead-lock's release lasts longer per repeat on static or slow slots, and at most.
+ESCALATE = 4
+ESCALATE_MAX = 40
+#: ``starvation_steps`` of a run with static or slow slots where it is 0 (off): nothing else moves the
+#: blockers of a robot there (they stand on their slots, or the guard stops them short of them).
+STATIC_STARVATION = 20
+#: Steps in a row the guard stops a robot on a static or slow slot before it escapes, and the escape's length.
+GUARD_STALL = 8
+ESCAPE_STEPS = 8
 #: The defaults of :class:`SwarmParams`: those of the ``[swarm]`` declaration (the chapter's where it keeps
 #: another value for code that builds the parameters directly, ``swap_steps`` and ``swap_tolerance``).
 _DEFAULT = SWARM.defaults(for_class=True)
@@ -184,6 +195,13 @@ class MovingFormation:
         return np.asarray(centre + offsets + [mean_speed * (t - t0), 0.0])
 
 
+def _slow_anywhere(formation: MovingFormation, speed: float) -> bool:
+    """Whether any slot of ``formation`` moves at most ``speed`` at some time (before or after a change)."""
+    if bool((np.asarray(formation.speeds, dtype=float) <= speed).any()):
+        return True
+    return bool(formation.change_times) and float(np.mean(formation.speeds)) <= speed
+
+
 @dataclass(frozen=True)
 class SwarmParams:
     """Settings of the section-4 controller (docs/theory.md §8.8); the chapter's constants are named fields.
@@ -236,11 +254,27 @@ class SwarmParams:
         How the PSO of a step is computed: batched numpy operations (default), or one compiled loop over
         robots and particles (needs the optional numba, ``pip install 'formationlab[fast]'``). Both draw
         the same random numbers and do the same arithmetic, so they give the same commands up to rare
-        last-bit differences of the math library.
+        last-bit differences of the math library. Where the terminal phase can act (slots at or below
+        ``terminal_speed``), the numba backend runs the step stage by stage, as the numpy backend does,
+        instead of in one compiled call, so that both apply the same terminal law.
     objective : {"min", "printed"}
         ``min`` (default): the PSO minimises the fitness (4.6), a cost (erratum E11). ``printed``: it
         maximises it, as (4.7)-(4.8) are printed; the robots then drive away from their slots. numpy
         backend only.
+    terminal_radius : float
+        Extension [m] (0: off): with turn-rate steering, a robot whose slot moves at most
+        ``terminal_speed`` and lies nearer than this takes its command from the terminal law
+        (:func:`terminal_commands`) instead of its swarm; it leaves that phase beyond twice the radius.
+        The freeze filter and the guard act on that command as on any other (docs/swarm-control.md §10).
+    terminal_speed : float
+        Slots at or below this speed [m/s] are static or slow, the only ones the terminal phase acts on.
+    arrive_tolerance : float
+        Distance to the slot [m] within which the terminal law stops driving and turns the robot in place
+        to the formation's heading.
+    arrive_heading : float
+        Heading error [deg] from the formation's heading (0: it moves along +x) within which a robot
+        on its slot counts as settled (the terminal law turns it to the heading exactly when a step
+        allows it). A settled robot counts with length 0 in the freeze radius (4.14) of its pairs.
     math : {"exact", "fast"}
         ``exact`` (default): the fitness as written, with ``sin``, ``cos``, ``hypot`` and a wrapped angle
         difference. ``fast``: the same quantities with one ``sin``, two ``sqrt`` and one ``atan2`` per
@@ -273,6 +307,10 @@ class SwarmParams:
     backend: Backend = _DEFAULT["backend"]
     objective: Objective = _DEFAULT["objective"]
     math: Math = _DEFAULT["math"]
+    terminal_radius: float = _DEFAULT["terminal_radius"]
+    terminal_speed: float = _DEFAULT["terminal_speed"]
+    arrive_tolerance: float = _DEFAULT["arrive_tolerance"]
+    arrive_heading: float = _DEFAULT["arrive_heading"]
 
     def __post_init__(self) -> None:
         values = {s.name: getattr(self, s.name) for s in SWARM.settings if hasattr(self, s.name)}
@@ -284,6 +322,10 @@ class SwarmParams:
             raise ValueError("dt, v_max and gamma_max must be > 0 and v_rev >= 0")
         if not (self.swap_steps >= 0 and self.swap_tolerance >= 0):
             raise ValueError("swap_steps and swap_tolerance must be >= 0")
+        if not (self.terminal_radius >= 0 and self.terminal_speed >= 0):
+            raise ValueError("terminal_radius and terminal_speed must be >= 0")
+        if not (self.arrive_tolerance > 0 and self.arrive_heading > 0):
+            raise ValueError("arrive_tolerance and arrive_heading must be > 0")
         if self.steering == "bicycle":
             r_min = self.safety.vehicle_length / np.tan(self.gamma_max)
             if self.angle_weight < r_min:
@@ -306,6 +348,55 @@ class SwarmParams:
         if self.steering == "turn-rate":
             return np.asarray(gamma, dtype=float)
         return np.asarray(v * np.tan(gamma) / self.safety.vehicle_length, dtype=float)
+
+
+def terminal_commands(
+    poses: FloatArray,
+    slots: FloatArray,
+    params: SwarmParams,
+    heading: float = 0.0,
+) -> FloatArray:
+    """The terminal law: commands ``(v, omega)`` (m, 2) that bring turn-rate robots onto nearby slots.
+
+    In the robot's frame the slot lies ``e_x`` ahead and ``e_y`` to the left, at distance ``d``. A robot
+    drives forward when the slot is ahead (``e_x >= 0``) and backward when it is behind, with ``beta``
+    the bearing of the slot from the nose (from the tail when backing), ``|beta| <= pi/2``:
+
+    * ``d <= arrive_tolerance``: it stands (``v = 0``) and turns to ``heading`` at most ``gamma_max``,
+      the exact remaining angle when one step reaches it; nothing moves the position then.
+    * the line of the nose passes within ``arrive_tolerance / 2`` of the slot (``d |sin beta|``): it
+      drives ``e_x / dt`` (clipped to ``v_max`` either way), so that one step ends on the slot when it
+      can, and turns ``beta / dt`` (clipped), which keeps the line on the slot;
+    * ``|beta| < pi/4``: it drives and turns, at most ``gamma_max d / (2 |sin beta|)``, the speed at
+      which its turning circle still passes through the slot, so that it never circles the slot;
+    * otherwise it turns in place toward the slot.
+
+    Every speed it drives is that of a deadbeat step or less, so it does not overshoot and settles
+    without oscillating. Only turn-rate steering can stand and turn (docs/swarm-control.md §10).
+    """
+    prm = params
+    dt = prm.dt
+    ex_w = slots[:, 0] - poses[:, 0]
+    ey_w = slots[:, 1] - poses[:, 1]
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    ex = c * ex_w + s * ey_w
+    ey = c * ey_w - s * ex_w
+    d = np.hypot(ex, ey)
+    beta = np.arctan2(ey, ex)
+    back = ex < 0.0
+    beta = np.where(back, wrap_angle(beta - np.pi), beta)
+    turn = np.clip(beta / dt, -prm.gamma_max, prm.gamma_max)
+    lateral = d * np.abs(np.sin(beta))
+    along = np.clip(ex / dt, -prm.v_max, prm.v_max)
+    curve = prm.gamma_max * d / (2.0 * np.maximum(np.abs(np.sin(beta)), 1e-12))
+    v = np.where(
+        lateral <= 0.5 * prm.arrive_tolerance,
+        along,
+        np.where(np.abs(beta) < np.pi / 4, np.sign(ex) * np.minimum(np.abs(along), curve), 0.0),
+    )
+    there = d <= prm.arrive_tolerance
+    face = np.clip(wrap_angle(heading - poses[:, 2]) / dt, -prm.gamma_max, prm.gamma_max)
+    return np.column_stack([np.where(there, 0.0, v), np.where(there, face, turn)])
 
 
 def freeze_filter(params: SwarmParams) -> FreezeFilter:
@@ -380,9 +471,28 @@ class SwarmController:
         self.formation = formation
         self.assignment_rule = assignment
         self.rng = rng
-        self.safety: SafetyFilter = freeze_filter(params) if safety is None else safety
+        #: robots whose slots are static or slow may take the terminal law (docs/swarm-control.md §10);
+        #: the compiled step has no such law, so such runs go stage by stage on either backend
+        self._terminal_on = params.terminal_radius > 0 and params.steering == "turn-rate"
+        if self._terminal_on and not _slow_anywhere(formation, params.terminal_speed):
+            self._terminal_on = False
+        rules = params
+        if self._terminal_on and params.starvation_steps == 0:
+            rules = replace(params, starvation_steps=STATIC_STARVATION)
+        self.safety: SafetyFilter = freeze_filter(rules) if safety is None else safety
+        #: the static-slot changes to the freeze (§10) act on the controller's own freeze filter only; a
+        #: filter given by the caller (ORCA, CBF, a test's recorder) is used as it is
+        self._own_freeze = safety is None
         # the numba backend with the chapter's freeze runs the whole step in one compiled call
         self._fusable = compiled_step and safety is None and params.backend == "numba"
+        self._fusable = self._fusable and not self._terminal_on
+        self._terminal = np.zeros(0, dtype=bool)
+        self._settled = np.zeros(0, dtype=bool)
+        self._slow = np.zeros(0, dtype=bool)
+        self._guard_run = np.zeros(0, dtype=np.int64)
+        self._escape = np.zeros(0, dtype=np.int64)
+        self._escape_dir = np.zeros(0)
+        self._repeats: dict[tuple[int, int], int] = {}
         self._fused: FusedStep | None = None
         self._no_flags = (np.zeros(0, dtype=bool), np.zeros((0, 2), dtype=bool))
         self._speeds = np.zeros(0)
@@ -426,6 +536,13 @@ class SwarmController:
         self.first_assignment = self._assign(0.0, p)
         self.u_prev = np.zeros((m, 2))
         self._stuck = np.zeros(m, dtype=np.int64)
+        self._terminal = np.zeros(m, dtype=bool)
+        self._settled = np.zeros(m, dtype=bool)
+        self._slow = np.zeros(m, dtype=bool)
+        self._guard_run = np.zeros(m, dtype=np.int64)
+        self._escape = np.zeros(m, dtype=np.int64)
+        self._escape_dir = np.zeros(m)
+        self._repeats = {}
         self.safety.reset(m)
         self.guard.reset(m)
         given = self._given_footprints
@@ -511,15 +628,23 @@ class SwarmController:
         return self._box_cache
 
     def propose(
-        self, poses: FloatArray, target: FloatArray, d_now: FloatArray, ahead: FloatArray | None = None
+        self,
+        poses: FloatArray,
+        target: FloatArray,
+        d_now: FloatArray,
+        ahead: FloatArray | None = None,
+        on_slot: BoolArray | None = None,
     ) -> FloatArray:
         """Every robot's PSO (one batched call): the best ``(v, gamma)`` (m, 2) for the slots ``target``.
 
-        ``ahead``: the intercept offsets of ``aim = "intercept"`` (:func:`step_terms`).
+        ``ahead``: the intercept offsets of ``aim = "intercept"`` (:func:`step_terms`). ``on_slot``: the
+        robots whose angle term aims at the slot itself, with no offset (static or slow slots).
         """
         prm, opt = self.p, self.options
         lo, hi = self._box(poses.shape[0])
         terms = step_terms(poses, target, d_now, prm.k_back, prm.k_lat, ahead)
+        if on_slot is not None:
+            terms[5:7, on_slot] = 0.0
         world = self.world
         if world is not None and not world_near(world, poses, prm.v_max * prm.dt):
             world = None  # no candidate can feel it this step: the term would add exactly 0
@@ -558,6 +683,148 @@ class SwarmController:
             init=self.u_prev[:, None, :],  # warm start from the previous command (clipped to the box)
         )
         return np.asarray(res.x, dtype=float)
+
+    def _terminal_phase(self, t: float, p: FloatArray, nxt: FloatArray, nominal: FloatArray) -> None:
+        """Replace the swarm's answer by the terminal law for the robots near static or slow slots.
+
+        A robot enters the phase nearer than ``terminal_radius`` to its slot at ``t + dt`` while that
+        slot moves at most ``terminal_speed``, and leaves it beyond twice the radius or when the slot
+        speeds up. ``nominal`` is changed in place.
+        """
+        prm = self.p
+        d = np.hypot(nxt[:, 0] - p[:, 0], nxt[:, 1] - p[:, 1])
+        slow = self.formation.speed_at(t + prm.dt)[self.slot_of] <= prm.terminal_speed
+        near = d < prm.terminal_radius
+        self._slow = slow
+        self._terminal = slow & (near | (self._terminal & (d <= 2.0 * prm.terminal_radius)))
+        facing = np.abs(wrap_angle(p[:, 2])) <= math.radians(prm.arrive_heading)
+        self._settled = self._terminal & (d <= prm.arrive_tolerance) & facing
+        idx = np.flatnonzero(self._terminal)
+        if idx.size:
+            nominal[idx] = terminal_commands(p[idx], nxt[idx], prm)
+
+    def _repeated_deadlocks(self, t: float, p: FloatArray, events: tuple[Event, ...]) -> list[Event]:
+        """Escalate a dead-lock of a pair on static or slow slots each time the same pair repeats it.
+
+        On its second and every later dead-lock the pair swaps slots when that makes both robots nearer
+        to the other's slot than the released robot is to its own, and lengthens the two distances by at
+        most ``swap_tolerance`` (the test of :meth:`_swap_blocked`, tried both ways). When it cannot swap,
+        the release runs ``ESCALATE`` steps longer per repeat (at most ``ESCALATE_MAX``) than the freeze
+        filter would run it, so that the released robot backs farther out of the other's way each time.
+        """
+        prm = self.p
+        slow = self.formation.speed_at(t + prm.dt)[self.slot_of] <= prm.terminal_speed
+        slots = self.formation.at(t)
+        out: list[Event] = []
+        for e in events:
+            if e.kind != "deadlock" or len(e.robots) != 2:
+                continue
+            r, j = int(e.robots[0]), int(e.robots[1])
+            if not (slow[r] and slow[j]):
+                continue
+            pair = (min(r, j), max(r, j))
+            repeat = self._repeats.get(pair, 0)
+            self._repeats[pair] = repeat + 1
+            if repeat == 0:
+                continue
+            if self._swap_pair(slots, p, r, j) or self._swap_pair(slots, p, j, r):
+                a, b = int(self.slot_of[r]), int(self.slot_of[j])
+                self._repeats[pair] = 0
+                out.append(Event(t, "swap", (r, j), {"slots": [a, b]}))
+            elif isinstance(self.safety, FreezeFilter) and r in self.safety.release_age:  # _own_freeze
+                self.safety.release_age[r] = -min(ESCALATE * repeat, ESCALATE_MAX)
+        return out
+
+    def _swap_pair(self, slots: FloatArray, p: FloatArray, i: int, j: int) -> bool:
+        """Swap the slots of ``i`` and ``j`` if the test of :meth:`_swap_blocked` allows it (from ``i``)."""
+        si, sj = slots[self.slot_of[i]], slots[self.slot_of[j]]
+        d_ii = float(np.hypot(*(p[i, :2] - si)))
+        d_jj = float(np.hypot(*(p[j, :2] - sj)))
+        d_ij = float(np.hypot(*(p[i, :2] - sj)))
+        d_ji = float(np.hypot(*(p[j, :2] - si)))
+        if not (d_ji < d_ii and d_ij < d_ii and d_ij + d_ji <= d_ii + d_jj + self.p.swap_tolerance):
+            return False
+        self.slot_of = self.slot_of.copy()
+        self.slot_of[i], self.slot_of[j] = self.slot_of[j], self.slot_of[i]
+        self._stuck[i] = self._stuck[j] = 0
+        return True
+
+    def _back_out(
+        self,
+        p: FloatArray,
+        nominal: FloatArray,
+        commands: FloatArray,
+        frozen: BoolArray,
+        block: Blocking | None,
+    ) -> FloatArray:
+        """Give frozen robots on static or slow slots their own command back where the freeze only stalls.
+
+        * A robot of the terminal phase that backs away (``v < 0``): the freeze (4.15) stops a robot for
+          what lies in the cone ahead of it, and a robot whose slot lies behind it backs away from all of
+          that (a vehicle that overran its slot, another one settled in front of it).
+        * A robot blocked only by settled robots, each at least ``s_safe L_i / 2`` away (the radius of
+          :meth:`_freeze_context`): the close-range rule (``close_range``, any robot in the front
+          half-plane) would hold it for ever beside a robot that stands on its slot.
+
+
+        The guard checks these moves as any other.
+        """
+        back = frozen & self._terminal & (nominal[:, 0] < 0.0)
+        settled = self._settled
+        if block is not None and settled.any():
+            sp = self.p.safety
+            for i in np.flatnonzero(frozen & ~back & self._slow).tolist():
+                row = block.row(i)
+                if row.size and settled[row].all():
+                    gap = np.hypot(p[row, 0] - p[i, 0], p[row, 1] - p[i, 1])
+                    back[i] = bool((gap >= 0.5 * sp.s_safe * self.footprints[i, 0]).all())
+        if not back.any():
+            return commands
+        out = commands.copy()
+        out[back] = nominal[back]
+        return out
+
+    def _escape_guard(self, p: FloatArray, commands: FloatArray) -> FloatArray:
+        """Drive a robot the guard has stopped ``GUARD_STALL`` steps in a row away from its neighbour.
+
+        For robots on static or slow slots. Two robots side by side, each on the other's way (one on
+        the other's slot), can hold each other for good through the guard alone: neither is frozen, so
+        no release starts. The robot then
+        drives ``ESCAPE_STEPS`` steps at ``max(v_rev, v_max / 2)`` without turning, forward when its
+        nearest neighbour lies behind it and backward otherwise; the guard checks that move too.
+        """
+        start = np.flatnonzero((self._guard_run >= GUARD_STALL) & (self._escape == 0))
+        for i in start.tolist():
+            gap = np.hypot(p[:, 0] - p[i, 0], p[:, 1] - p[i, 1])
+            gap[i] = np.inf
+            j = int(np.argmin(gap))
+            b = wrap_angle(math.atan2(p[j, 1] - p[i, 1], p[j, 0] - p[i, 0]) - p[i, 2])
+            self._escape_dir[i] = 1.0 if abs(b) > math.pi / 2 else -1.0
+            self._escape[i] = ESCAPE_STEPS
+            self._guard_run[i] = 0
+        active = self._escape > 0
+        if not active.any():
+            return commands
+        out = commands.copy()
+        out[active, 0] = self._escape_dir[active] * max(self.p.v_rev, 0.5 * self.p.v_max)
+        out[active, 1] = 0.0
+        self._escape[active] -= 1
+        return out
+
+    def _freeze_context(self, context: SafetyContext) -> SafetyContext:
+        """The context of the chapter's freeze: a robot settled on a static slot counts with length 0.
+
+        The radius of a pair in (4.14) is then ``s_safe L_i / 2 + k_f f_i`` (3.75 m for 3 m vehicles
+        instead of 7.5 m): a robot that stands on its slot no longer closes the 10 m gaps between
+        slots to the others, and the guard still keeps every footprint apart. Other filters, and runs
+        where no robot is settled, get the context as it is.
+        """
+        settled = self._settled
+        if not (self._terminal_on and settled.any() and self._own_freeze):
+            return context
+        feet = context.footprints.copy()
+        feet[settled, 0] = 0.0
+        return SafetyContext(feet, context.slot_distance)
 
     def _swap_blocked(
         self, t: float, p: FloatArray, frozen: NDArray[np.bool_], block: Blocking | None
@@ -622,15 +889,30 @@ class SwarmController:
         ahead = None
         if prm.aim == "intercept":
             ahead = intercept_ahead(p, nxt, self.formation.speed_at(t + prm.dt)[self.slot_of], prm.v_max)
-        u_star = self.propose(p, nxt, d_now, ahead)
+        on_slot = None
+        if self._terminal_on:  # static or slow slots: the angle term aims at the slot itself (§10)
+            slow = self.formation.speed_at(t + prm.dt)[self.slot_of] <= prm.terminal_speed
+            on_slot = slow if slow.any() else None
+        u_star = self.propose(p, nxt, d_now, ahead, on_slot)
         self.u_prev = u_star
         nominal = u_star.copy()
         if prm.steering != "turn-rate":
             nominal[:, 1] = prm.turn_rate(u_star[:, 0], u_star[:, 1])
+        if self._terminal_on:
+            self._terminal_phase(t, p, nxt, nominal)
         context = SafetyContext(self.footprints, d_now)
-        out = self.safety.filter(t, p, nominal, context)
-        safe = self.guard.filter(t, p, out.commands, context)  # the last stage, always on
+        out = self.safety.filter(t, p, nominal, self._freeze_context(context))
+        commands = out.commands
+        if self._terminal_on and self._own_freeze:
+            commands = self._back_out(p, nominal, out.commands, out.frozen, out.block)
+        if self._terminal_on and self._own_freeze:
+            commands = self._escape_guard(p, commands)
+        safe = self.guard.filter(t, p, commands, context)  # the last stage, always on
+        if self._terminal_on and safe.changed is not None:
+            self._guard_run = np.where(safe.changed & self._slow, self._guard_run + 1, 0)
         swaps = self._swap_blocked(t, p, out.frozen, out.block) if prm.swap_steps > 0 else []
+        if self._terminal_on and self._own_freeze:
+            swaps += self._repeated_deadlocks(t, p, out.events)
         events = (*self._pending, *out.events, *safe.events, *swaps)
         self._pending = []
         m = p.shape[0]
