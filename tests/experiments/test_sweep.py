@@ -233,7 +233,7 @@ def test_an_existing_dask_cluster_by_its_scheduler_address(tmp_path: Path) -> No
     _spec_file(tmp_path)
     assert _cli(tmp_path, "sweep", "s.toml", "--out", "j1", "--jobs", "1").returncode == 0
     with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None, processes=True
+        n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address="127.0.0.1:0", processes=True
     ) as cluster:
         address = cluster.scheduler_address
         assert address.startswith("tcp://127.0.0.1:")
@@ -306,7 +306,17 @@ def test_dask_starts_no_more_workers_than_runs(monkeypatch: pytest.MonkeyPatch) 
 
     monkeypatch.setattr(distributed, "LocalCluster", Counted)
     spec = sweep_spec("fig5.1a", [{}], [0, 1], base={"t_final": 1})
-    done = sorted(t.index for t, _ in execute(spec.tasks, jobs=8, executor="dask"))
+    # dask's default web port taken (as by another cluster on the machine): its warning would be an error
+    # here (filterwarnings = error), so the cluster's web server must not ask for it
+    import socket
+
+    with socket.socket() as taken:
+        try:
+            taken.bind(("127.0.0.1", 8787))
+            taken.listen()
+        except OSError:
+            pass  # already taken by someone else: the same situation
+        done = sorted(t.index for t, _ in execute(spec.tasks, jobs=8, executor="dask"))
     assert done == [0, 1]
     assert started == [2]  # --jobs 8, two runs: two workers
     assert list(execute([], jobs=8, executor="dask")) == []

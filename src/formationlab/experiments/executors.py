@@ -109,7 +109,9 @@ def _dask(
             threads_per_worker=1,
             processes=True,
             host="127.0.0.1",
-            dashboard_address=None,
+            # the scheduler's web server (dashboard, /health) on a free loopback port: None means the
+            # default 8787 on every interface, taken by another cluster on the same machine
+            dashboard_address="127.0.0.1:0",
             silence_logs=logging.ERROR,
         )
         client = dist.Client(cluster)
