@@ -538,12 +538,9 @@ class ArcosEmulator:
 
     def _discard(self, ref: _Refused) -> None:
         """Read and drop what a refused client sends (once per pass); close it when it closes."""
-        try:
-            data = ref.sock.recv(_READ_MAX)
-        except (BlockingIOError, InterruptedError):
+        data = _recv(ref.sock)
+        if data is None:
             return
-        except OSError:
-            data = b""
         if not data:
             ref.until = -math.inf
             self._expire_refused(time.monotonic())
@@ -565,12 +562,9 @@ class ArcosEmulator:
 
     def _read(self, conn: _Conn) -> None:
         now = time.monotonic()
-        try:
-            data = conn.sock.recv(_READ_MAX)
-        except (BlockingIOError, InterruptedError):
+        data = _recv(conn.sock)
+        if data is None:
             return
-        except OSError:
-            data = b""
         if not data:
             self._drop(conn, now, eof=True)
             return
@@ -757,3 +751,13 @@ class ArcosEmulator:
             fault_flags=0,
         )
         return c.encode_sip(sip)
+
+
+def _recv(sock: socket.socket) -> bytes | None:
+    """What a non-blocking socket holds: None when nothing is there yet, ``b""`` when it closed or failed."""
+    try:
+        return sock.recv(_READ_MAX)
+    except (BlockingIOError, InterruptedError):
+        return None
+    except OSError:
+        return b""
