@@ -108,7 +108,9 @@ def test_constant_command_gives_the_truth_and_the_exact_arc(emu_link: tuple[Ros2
         r = v / w
         assert (x, y) == pytest.approx((r * math.sin(th), r * (1 - math.cos(th))), abs=1e-9)
         assert th / w == pytest.approx(duration, abs=SUBSTEP)
-        assert tuple(odom[i]) == pytest.approx(arc(0.0, 0.0, 0.0, v, w, duration), abs=abs(v) * SUBSTEP)
+        ax, ay, ath = arc(0.0, 0.0, 0.0, v, w, duration)
+        assert (x, y) == pytest.approx((ax, ay), abs=abs(v) * SUBSTEP)  # one sub-step of travel
+        assert th == pytest.approx(ath, abs=abs(w) * SUBSTEP)  # one sub-step of turn
     # the world truth is the start pose composed with the odometry pose
     world = emu.truth()
     assert world[0, 2] == pytest.approx(STARTS[0][2] + odom[0, 2])
