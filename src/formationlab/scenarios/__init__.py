@@ -35,6 +35,7 @@ from formationlab._typing import FloatArray
 from formationlab.control.safety import methods as _safety_methods
 from formationlab.control.safety.freeze import SafetyParams
 from formationlab.control.safety.guard import start_conflicts
+from formationlab.control.safety.motion import MotionModel
 from formationlab.control.swarm.controller import (
     MovingFormation,
     SwarmParams,
@@ -189,6 +190,7 @@ class SwarmScenario:
     obstacles: tuple[Obstacle, ...] = ()
     scale: float = 1.0
     scaled: str = ""
+    motion: MotionModel | None = None
 
     @property
     def dt(self) -> float:

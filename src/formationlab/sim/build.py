@@ -16,6 +16,7 @@ from formationlab._typing import FloatArray
 from formationlab.control.leader_follower import LeaderFollowerController
 from formationlab.control.protocol import Controller
 from formationlab.control.safety.guard import Guard, GuardSettings, start_conflicts
+from formationlab.control.safety.motion import MotionModel
 from formationlab.control.safety.methods import SafetySettings, SafetySettingsError, safety_method
 from formationlab.control.safety.protocol import SafetyFilter
 from formationlab.control.swarm.controller import SwarmController
@@ -29,6 +30,7 @@ __all__ = [
     "controller_for",
     "guard_for",
     "initial_poses",
+    "motion_for",
     "safety_for",
     "streams",
     "swarm_initial_poses",
@@ -75,8 +77,17 @@ def start_poses(scenario: AnyScenario, rng: np.random.Generator) -> FloatArray:
     return out
 
 
+def motion_for(scenario: AnyScenario) -> MotionModel | None:
+    """How a scenario's robots carry out commands (``[vehicles] accel``, ``[plant]``, ``[safety] pose_margin``).
+
+    None: at once and exactly (the default, and every leader-follower scenario).
+    """
+    motion = getattr(scenario, "motion", None)
+    return None if motion is None or motion.ideal else motion
+
+
 def guard_for(scenario: AnyScenario) -> Guard:
-    """The hard guard of a scenario's runs: its obstacles, and for a swarm scenario its site border."""
+    """The hard guard of a scenario's runs: its obstacles, for a swarm its site border and motion model."""
     if isinstance(scenario, SwarmScenario):
         turn = scenario.params.steering == "turn-rate"
         settings = GuardSettings(
@@ -85,7 +96,7 @@ def guard_for(scenario: AnyScenario) -> Guard:
             turn_in_place=turn,
             reverse=scenario.params.v_rev,
         )
-        return Guard(scenario.dt, settings)
+        return Guard(scenario.dt, settings, motion_for(scenario))
     return Guard(scenario.dt, GuardSettings(obstacles=scenario.obstacles))
 
 

@@ -11,6 +11,7 @@ from numpy.typing import ArrayLike
 
 from formationlab._typing import FloatArray
 from formationlab.control.protocol import Controller
+from formationlab.control.safety.motion import Actuators, MotionModel
 from formationlab.results.trajectory import Trajectory
 from formationlab.sim.plant import INTEGRATORS, advance
 from formationlab.sim.recorder import Recorder
@@ -52,6 +53,9 @@ class Loop:
         Channels that do not change over the run (the formation's tree and offsets, the leader path).
     callback : callable, optional
         Called with a :class:`Progress` about 200 times over the run.
+    motion : MotionModel, optional
+        How the robots carry out their commands (latency, acceleration limits, quantisation;
+        docs/theory.md §12.4); None or ideal: at once and exactly, the plant of ``integrator``.
     """
 
     def __init__(
@@ -65,6 +69,7 @@ class Loop:
         meta: Mapping[str, Any] | None = None,
         static: Mapping[str, Any] | None = None,
         callback: ProgressCallback | None = None,
+        motion: MotionModel | None = None,
     ) -> None:
         if integrator not in INTEGRATORS:
             raise ValueError(f"integrator = {integrator!r}: allowed {', '.join(INTEGRATORS)}")
@@ -81,12 +86,16 @@ class Loop:
         self._every = max(1, self.n_steps // 200)
         self.k = -1
         self.recorder = Recorder(self.n_steps, n, self.dt)
+        self.motion = None if motion is None or motion.ideal else motion
+        self.actuators: Actuators | None = None
 
     def reset(self) -> FloatArray:
         """Put the robots at the start poses and reset the controller; returns the poses (N, 3)."""
         self.recorder = Recorder(self.n_steps, self.start.shape[0], self.dt)
         self.recorder.poses[0] = self.start
         self.controller.reset(self.start)
+        if self.motion is not None:
+            self.actuators = Actuators(self.motion, self.dt, self.start.shape[0])
         self.k = 0
         start: FloatArray = self.recorder.poses[0].copy()
         return start
@@ -122,6 +131,29 @@ class Loop:
             self.k += 1
             return
         rec.step(k, cmd, record)
+        if self.actuators is not None:
+            rec.poses[k + 1] = self._carry_out(rec.poses[k], cmd, t)
+        else:
+            rec.poses[k + 1] = self._plant(rec.poses[k], cmd, t, record)
+        self.k += 1
+        if self.callback is not None and (k % self._every == 0 or k == self.n_steps - 1):
+            self.callback(Progress(k + 1, self.n_steps, float(rec.t[k + 1])))
+        if self.k == self.n_steps:
+            self._advance()  # record the last sample's state
+
+    def _carry_out(self, poses: FloatArray, cmd: FloatArray, t: float) -> FloatArray:
+        """The poses after the step under the motion model: the commands delayed, ramped and rounded."""
+        act = self.actuators
+        assert act is not None
+        u = act.shape(cmd)
+        idx = np.arange(poses.shape[0])
+        out, _, _ = act.profile(idx, poses, u, t, until=t + self.dt)
+        act.commit(t, u)
+        end: FloatArray = out[-1]
+        return end
+
+    def _plant(self, poses: FloatArray, cmd: FloatArray, t: float, record: Any) -> FloatArray:
+        """The poses after the step, the commands held (``zoh``) or the closed loop (``rk4``)."""
         law = None
         integrator = self.integrator
         if record.guarded is not None and record.guarded.any():
@@ -132,12 +164,7 @@ class Loop:
             def law(tt: float, p: FloatArray) -> FloatArray:
                 return np.asarray(closed_loop(tt, p, record), dtype=float)
 
-        rec.poses[k + 1] = advance(rec.poses[k], cmd, self.dt, t, integrator, law)
-        self.k += 1
-        if self.callback is not None and (k % self._every == 0 or k == self.n_steps - 1):
-            self.callback(Progress(k + 1, self.n_steps, float(rec.t[k + 1])))
-        if self.k == self.n_steps:
-            self._advance()  # record the last sample's state
+        return advance(poses, cmd, self.dt, t, integrator, law)
 
     def run(self) -> Trajectory:
         """Reset, step until done, and return the result."""

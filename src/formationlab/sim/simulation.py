@@ -17,7 +17,7 @@ from formationlab.core.models import Bounds
 from formationlab.core.paths import Path
 from formationlab.results.trajectory import Trajectory
 from formationlab.scenarios import AnyScenario, SwarmScenario
-from formationlab.sim.build import build
+from formationlab.sim.build import build, motion_for
 from formationlab.sim.loop import Loop, ProgressCallback
 
 __all__ = ["Simulation", "simulate_formation"]
@@ -98,6 +98,7 @@ class Simulation(Loop):
             meta=meta,
             static=static,
             callback=callback,
+            motion=motion_for(scenario),
         )
 
     def result(self) -> Trajectory:

@@ -43,6 +43,7 @@ from scipy.sparse.csgraph import connected_components
 
 from formationlab._typing import BoolArray, FloatArray, IntArray
 from formationlab.control.protocol import Event
+from formationlab.control.safety.motion import Actuators, MotionModel
 from formationlab.control.safety.protocol import SafetyContext, SafetyOutcome
 from formationlab.core.models import unicycle_step
 from formationlab.core.neighbours import candidate_pairs
@@ -144,13 +145,27 @@ class Guard:
     counts changed commands since :meth:`reset`.
     """
 
-    def __init__(self, dt: float, settings: GuardSettings | None = None) -> None:
+    def __init__(
+        self, dt: float, settings: GuardSettings | None = None, motion: MotionModel | None = None
+    ) -> None:
         if not dt > 0:
             raise ValueError(f"dt = {dt} must be > 0")
         self.dt = float(dt)
         self.settings = GuardSettings() if settings is None else settings
         self._bounds = [_radius(ob) for ob in self.settings.obstacles]
         self.interventions = 0
+        #: commands the modelled guard clipped to the robots' limits before checking them
+        self.clipped = 0
+        #: how the robots carry out a command (None or ideal: at once, exactly, from exact poses)
+        self.motion = motion
+        self.actuators: Actuators | None = None
+        #: per robot, how old [s] the poses of the next :meth:`filter` are (drive sets it; None: current)
+        self.ages: FloatArray | None = None
+
+    @property
+    def modelled(self) -> bool:
+        """Whether the guard checks the delayed, ramped, quantised motion (docs/theory.md §12.4)."""
+        return self.motion is not None and not self.motion.ideal
 
     @property
     def obstacle_bounds(self) -> list[tuple[FloatArray, float]]:
@@ -158,8 +173,10 @@ class Guard:
         return list(self._bounds)
 
     def reset(self, n_robots: int) -> None:
-        """A new run: the count starts again."""
-        self.interventions = 0
+        """A new run: the count starts again (and the robots stand still)."""
+        self.interventions = self.clipped = 0
+        self.ages = None
+        self.actuators = Actuators(self.motion, self.dt, n_robots) if self.modelled else None  # type: ignore[arg-type]
 
     # -- checks ------------------------------------------------------------------------------------
 
@@ -182,23 +199,34 @@ class Guard:
         return out
 
     def _world_ok(
-        self, sweep: FloatArray, centre: FloatArray, reach: FloatArray, slack: FloatArray
+        self,
+        sweep: FloatArray,
+        centre: FloatArray,
+        reach: FloatArray,
+        slack: FloatArray,
+        pad: FloatArray | None = None,
     ) -> BoolArray:
-        """Robots (columns of ``sweep`` (k + 1, n, 4, 2)) clear of every obstacle and of the site border."""
+        """Robots (columns of ``sweep`` (k + 1, n, 4, 2)) clear of every obstacle and of the site border.
+
+        ``pad`` (n,): a distance each robot's footprint may lie beyond its sampled one (pose uncertainty).
+        """
         ok = np.ones(sweep.shape[1], dtype=bool)
         for ob, (c, r) in zip(self.settings.obstacles, self._bounds, strict=True):
             near = np.hypot(*(centre - c).T) <= reach + r + self.settings.margin
             if near.any():
                 d = obstacle_distance(sweep[:, near], ob)
-                ok[near] &= self._interval_ok(d, slack[near])
+                ok[near] &= self._interval_ok(d if pad is None else d - pad[near], slack[near])
         if self.settings.site is not None:
-            ok &= self._interval_ok(site_clearance(sweep, self.settings.site), slack)
+            d = site_clearance(sweep, self.settings.site)
+            ok &= self._interval_ok(d if pad is None else d - pad, slack)
         return ok
 
     # -- the filter --------------------------------------------------------------------------------
 
     def filter(self, t: float, poses: ArrayLike, nominal: ArrayLike, context: SafetyContext) -> SafetyOutcome:
         """Commands for ``[t, t + dt)`` that cannot lead to contact; see the class docstring."""
+        if self.actuators is not None:
+            return self._filter_modelled(t, np.asarray(poses, dtype=float), nominal, context)
         p = np.asarray(poses, dtype=float)
         cmd = np.array(nominal, dtype=float)
         n = p.shape[0]
@@ -322,18 +350,7 @@ class Guard:
             decided[i] = True
             if name:
                 action[i] = name
-        robots = tuple(sorted(action))
-        self.interventions += len(robots)
-        stopped = np.zeros(n, dtype=bool)
-        stopped[[r for r in robots if action[r] == "stop"]] = True
-        changed = np.zeros(n, dtype=bool)
-        changed[list(robots)] = True
-        events: tuple[Event, ...] = ()
-        if robots:
-            events = (Event(t, "guard", robots, {"action": [action[r] for r in robots]}),)
-        return SafetyOutcome(
-            commands=final, frozen=stopped, released=np.zeros(n, dtype=bool), events=events, changed=changed
-        )
+        return self._outcome(t, n, final, action)
 
     def _wide_neighbours(
         self,
@@ -416,3 +433,165 @@ class Guard:
             return True
         d = polygon_distance(np.repeat(sweep[:, :1], others.size, axis=1), sweep[:, 1:])
         return bool(self._interval_ok(d, (speed[0] + speed[1:]) * h).all())
+
+    # -- the motion the robots make (docs/theory.md §12.4) -----------------------------------------------
+
+    def _filter_modelled(
+        self, t: float, p: FloatArray, nominal: ArrayLike, context: SafetyContext
+    ) -> SafetyOutcome:
+        """:meth:`filter` under the guard's :class:`MotionModel`: each candidate's delayed, ramped motion.
+
+        The commands are clipped to the robots' limits and rounded to their steps first; each candidate's
+        motion is checked from now until the robot is at rest, with a stop one step later (the stop the
+        next step can always choose). The poses are first carried forward over their ages.
+        """
+        act = self.actuators
+        if act is None:
+            raise RuntimeError("reset() the guard first")
+        dims = np.asarray(context.footprints, dtype=float)
+        rho = 0.5 * np.hypot(dims[:, 0], dims[:, 1])
+        solid: BoolArray = np.asarray((dims > 0).all(axis=1))
+        if self.ages is not None:
+            p = act.catch_up(p, self.ages, t)
+        raw = np.array(nominal, dtype=float)
+        self.clipped += int((act.clip(raw) != raw).any(axis=1).sum())
+        given = act.shape(raw)
+        n = p.shape[0]
+        pi, pj = self._pairs(p, self._widest(given, rho) - self.settings.margin, solid)
+        everyone = np.arange(n)
+        ok = self._motion_ok(t, p, everyone, given, dims, rho, (pi, pj), everyone)
+        final, action = given, {}
+        if not ok.all():
+            final, action = self._decide_modelled(t, p, given, dims, rho, ok, (pi, pj))
+        act.commit(t, final)
+        return self._outcome(t, n, final, action)
+
+    def _widest(self, given: FloatArray, rho: FloatArray) -> FloatArray:
+        """Per robot, a disc around its centre [m] that holds its footprint under any candidate, margins in.
+
+        Its speed never exceeds ``V``: its speed now, its pending targets, the command, the back-off; it
+        moves at most for a step and the latency, and then brakes from at most ``V``.
+        """
+        act = self.actuators
+        assert act is not None
+        speeds = [np.abs(act.speeds[:, 0]), np.abs(act.active[:, 0]), np.abs(given[:, 0])]
+        speeds += [np.abs(u[:, 0]) for _, u in act.issued]
+        top = np.maximum(np.max(speeds, axis=0), self.settings.reverse)
+        brake = np.where(np.isfinite(act.accel), top / act.accel, 0.0)
+        path = top * (self.dt + act.model.latency + brake)
+        idx = np.arange(rho.size)
+        return rho + path + act.margin(idx, rho, path) + self.settings.margin
+
+    def _motion_ok(
+        self,
+        t: float,
+        p: FloatArray,
+        idx: IntArray,
+        motion: FloatArray,
+        dims: FloatArray,
+        rho: FloatArray,
+        pairs: tuple[IntArray, IntArray],
+        world: IntArray,
+    ) -> BoolArray:
+        """Which robots ``idx`` pass under the commands ``motion`` issued now.
+
+        Checked against the world (the rows ``world`` of ``idx``) and in the pairs (rows of ``idx``), with
+        every robot's pose margin added to the distances.
+        """
+        act = self.actuators
+        assert act is not None
+        poses, speeds, h = act.profile(idx, p[idx], motion, t)
+        top = np.abs(speeds).max(axis=0)
+        speed = top[:, 0] + top[:, 1] * rho[idx]
+        path = top[:, 0] * h * (poses.shape[0] - 1)
+        pad = act.margin(idx, rho[idx], path)
+        sweep = footprint_corners(poses, dims[idx])
+        ok = np.ones(idx.size, dtype=bool)
+        if world.size:
+            reach = rho[idx[world]] + path[world] + pad[world]
+            slack = speed[world] * h
+            ok[world] = self._world_ok(sweep[:, world], p[idx[world], :2], reach, slack, pad[world])
+        a, b = pairs
+        if a.size:
+            d = polygon_distance(sweep[:, a], sweep[:, b]) - (pad[a] + pad[b])
+            bad = ~self._interval_ok(d, (speed[a] + speed[b]) * h)
+            ok[a[bad]] = False
+            ok[b[bad]] = False
+        return ok
+
+    def _candidates(self, i: int, given: FloatArray) -> list[tuple[str, FloatArray]]:
+        """Robot ``i``'s candidates in order, each as the robot takes it (clipped and rounded)."""
+        act = self.actuators
+        assert act is not None
+        v, w = given[i]
+        raw = [("", v, w), ("slow", 0.5 * v, 0.5 * w), ("slower", 0.25 * v, 0.25 * w)]
+        if self.settings.turn_in_place and w != 0.0 and v != 0.0:
+            raw.append(("turn", 0.0, w))
+        rev = self.settings.reverse
+        if rev > 0 and (v > 0 or (v == 0 and self.settings.turn_in_place)):
+            raw.append(("back", -rev, w if self.settings.turn_in_place else -rev * w / v))
+        row = np.array([i])
+        return [(name, act.shape(np.array([[cv, cw]]), row)[0]) for name, cv, cw in raw]
+
+    def _decide_modelled(
+        self,
+        t: float,
+        p: FloatArray,
+        given: FloatArray,
+        dims: FloatArray,
+        rho: FloatArray,
+        ok: BoolArray,
+        pairs: tuple[IntArray, IntArray],
+    ) -> tuple[FloatArray, dict[int, str]]:
+        """Decide the robots of every group with a failing robot one at a time (index order), as in §12.4.
+
+        A robot not yet decided counts as stopping (its commands so far, then braking); stopping needs no
+        check, since every decision so far kept every robot's stop clear of the others'.
+        """
+        n = p.shape[0]
+        pi, pj = pairs
+        neighbours: list[list[int]] = [[] for _ in range(n)]
+        for a, b in zip(pi.tolist(), pj.tolist(), strict=True):
+            neighbours[a].append(b)
+            neighbours[b].append(a)
+        involved = ~ok
+        if pi.size:
+            graph = csr_matrix((np.ones(pi.size), (pi, pj)), shape=(n, n))
+            _, label = connected_components(graph, directed=False)
+            involved = np.isin(label, label[~ok])
+        decided = ~involved
+        final = given.copy()
+        action: dict[int, str] = {}
+        for i in np.flatnonzero(involved).tolist():
+            idx = np.array([i, *neighbours[i]], dtype=np.int64)
+            motion = np.where(decided[idx, None], final[idx], 0.0)
+            local = (np.zeros(idx.size - 1, dtype=np.int64), np.arange(1, idx.size, dtype=np.int64))
+            chosen = ("stop", np.zeros(2))
+            for name, c in self._candidates(i, given):
+                if not c.any():
+                    chosen = (name, c)
+                    break
+                motion[0] = c
+                if self._motion_ok(t, p, idx, motion, dims, rho, local, np.array([0]))[0]:
+                    chosen = (name, c)
+                    break
+            final[i] = chosen[1]
+            decided[i] = True
+            if chosen[0]:
+                action[i] = chosen[0]
+        return final, action
+
+    def _outcome(self, t: float, n: int, final: FloatArray, action: dict[int, str]) -> SafetyOutcome:
+        """The commands, who was stopped and changed, and the ``guard`` event of the step; counts them."""
+        robots = tuple(sorted(action))
+        self.interventions += len(robots)
+        stopped = np.zeros(n, dtype=bool)
+        stopped[[r for r in robots if action[r] == "stop"]] = True
+        changed = np.zeros(n, dtype=bool)
+        changed[list(robots)] = True
+        events: tuple[Event, ...] = ()
+        if robots:
+            events = (Event(t, "guard", robots, {"action": [action[r] for r in robots]}),)
+        return SafetyOutcome(
+            commands=final, frozen=stopped, released=np.zeros(n, dtype=bool), events=events, changed=changed
+        )

@@ -549,7 +549,8 @@ class SwarmController:
         self.footprints = np.tile([self.p.safety.vehicle_length, 2.0], (m, 1)) if given is None else given
         g = self.guard.settings
         self.world = World.build(g.obstacles, g.site, self.footprints)  # the fitness keeps away from them
-        self._fused = self._make_fused(m) if self._fusable else None
+        # the compiled step's guard checks the ideal motion only: a motion model goes stage by stage
+        self._fused = self._make_fused(m) if self._fusable and not self.guard.modelled else None
         #: the slot speeds the compiled step reads only when aiming at the intercept
         self._speeds = np.ascontiguousarray(self.formation.speeds, dtype=float)
         none_m, none_m2 = np.zeros(m, dtype=bool), np.zeros((m, 2), dtype=bool)
