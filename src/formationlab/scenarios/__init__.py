@@ -118,6 +118,7 @@ class SafetySpec:
     params: SafetyParams = field(default_factory=SafetyParams)
     v_rev: float = 0.2
     options: Mapping[str, float] = field(default_factory=dict)
+    pose_margin: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -406,7 +407,7 @@ def _safety(tab: TableReader, default: str, *, leader_follower: bool) -> SafetyS
     tab.finish()
     options = {k: v[k] for k in _safety_methods.method_fields() if v[k] is not None}
     if not leader_follower:
-        return SafetySpec(v["method"], options=options)
+        return SafetySpec(v["method"], options=options, pose_margin=v["pose_margin"])
     params = SafetyParams(vehicle_length=v["vehicle_length"], s_safe=v["s_safe"], k_f=0.0, cone=v["cone"])
     return SafetySpec(v["method"], params, v["v_rev"], options)
 
@@ -418,7 +419,7 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
     t_file = top.number("t_final", 120.0, gt=0.0, what="duration [s]")
     if t_file < dt:
         top.fail("t_final", t_file, f"must be >= dt = {dt:g}")
-    veh, lengths, widths = _swarm_vehicles(top, t_file, dt)
+    veh, lengths, widths, accel = _swarm_vehicles(top, t_file, dt)
     m = len(lengths)
     formation = _moving_formation(top.table("formation", required=True), m)
     slots = (
@@ -437,6 +438,7 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
     start.check_inside(site)
     claims = tuple(_claim(c, kinds_for("swarm"), "swarm", m) for c in top.tables("claims"))
     safety_spec = _safety(top.table("safety"), "freeze", leader_follower=False)
+    motion = _plant(top.table("plant"), accel, safety_spec.pose_margin)
     top.finish()
     footprints = np.column_stack([lengths, widths])
     if start.poses is not None:
@@ -467,7 +469,21 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
         obstacles=obstacles,
         scale=k,
         scaled=scaled,
+        motion=motion,
     )
+
+
+def _plant(tab: TableReader, accel: tuple[float, float], pose_margin: float) -> MotionModel | None:
+    """The motion model of ``[vehicles] accel, rot_accel``, ``[plant]`` and ``[safety] pose_margin``.
+
+    None when every one of them is off (the robots act at once and exactly, as in the chapter).
+    """
+    v = _schema.read_table(tab, _schema.PLANT)
+    tab.finish()
+    a, ra = (x if x > 0 else math.inf for x in accel)
+    q = (float(v["quantize"][0]), math.radians(v["quantize"][1]))
+    model = MotionModel(accel=a, rot_accel=ra, latency=v["latency"], quantize=q, pose_margin=pose_margin)
+    return None if model.ideal else model
 
 
 def _scaled_t_final(top: TableReader, t_final: float, k: float, m: int, dt: float) -> float:
@@ -482,8 +498,8 @@ def _scaled_t_final(top: TableReader, t_final: float, k: float, m: int, dt: floa
 
 def _swarm_vehicles(
     top: TableReader, t_final: float, dt: float
-) -> tuple[TableReader, FloatArray, FloatArray]:
-    """The swarm's ``[vehicles]``: the table, and every vehicle's length and width (count,)."""
+) -> tuple[TableReader, FloatArray, FloatArray, tuple[float, float]]:
+    """The swarm's ``[vehicles]``: the table, every vehicle's length and width (count,), the accelerations."""
     veh = top.table("vehicles")
     v = _schema.read_table(veh, _schema.SWARM_VEHICLES)
     veh.finish()
@@ -492,7 +508,7 @@ def _swarm_vehicles(
         check_run_size(m, t_final, dt)
     except ValueError as exc:
         top.fail("dt", dt, str(exc))
-    return veh, lengths, widths
+    return veh, lengths, widths, (v["accel"], v["rot_accel"])
 
 
 def _moving_formation(form: TableReader, m: int) -> MovingFormation:

@@ -266,6 +266,7 @@ def _sizes(tab: TableReader, s: Setting, values: Mapping[str, Any]) -> FloatArra
     return read_sizes(tab, s.name, values["count"], s.default, ge=s.ge or 0.0, what=s.doc)
 
 
+_MOTION = "[theory §12.4](theory.md#124-the-motion-the-robot-makes)"
 _SIZES = "one number or a list of `count` numbers, each $> 0$, $\\le 10^6$"
 _VEHICLES = "[`[vehicles]` and `[[obstacles]]`](#vehicles-and-obstacles-both-controllers)"
 #: ``[vehicles]`` of a swarm scenario: how many vehicles, and their footprints.
@@ -293,6 +294,57 @@ SWARM_VEHICLES = Table(
             read=_sizes,
             shape="number or list",
             note=f"{_SIZES}; used by the guard, the overlap test and the plots",
+        ),
+        Setting(
+            "accel",
+            float,
+            0.0,
+            "acceleration limit [m/s²]",
+            ge=0.0,
+            le=1e4,
+            note="braking too; the plant ramps the speed at it and the guard checks that motion "
+            f"({_MOTION}); 0: none, the command acts at once",
+        ),
+        Setting(
+            "rot_accel",
+            float,
+            0.0,
+            "turn-rate acceleration limit [rad/s²]",
+            ge=0.0,
+            le=1e4,
+            note=f"as `accel`, for the turn rate ({_MOTION}); 0: none",
+        ),
+    ),
+)
+
+#: ``[plant]`` of a swarm scenario: when a command takes effect and how it is rounded (docs/theory.md §12.4).
+PLANT = Table(
+    "swarm.plant",
+    (
+        Setting(
+            "latency",
+            float,
+            0.0,
+            "command latency [s]",
+            ge=0.0,
+            le=10.0,
+            note="a command becomes the robots' target this long after it is issued (the previous one "
+            f"acts until then); the guard checks that motion ({_MOTION}); 0: at once",
+        ),
+        Setting(
+            "quantize",
+            list,
+            [0.0, 0.0],
+            "command steps [m/s, deg/s]",
+            length=2,
+            note="each command is rounded to these steps (speed, turn rate) before it acts, as the guard "
+            "checks it; `[0.001, 1.0]` is ARCOS's `VEL` in mm/s and `RVEL` in whole deg/s; 0: none",
+        ),
+        Rule(
+            "quantize-steps",
+            "quantize",
+            lambda v: not (0 <= v["quantize"][0] <= 100 and 0 <= v["quantize"][1] <= 360),
+            "need a speed step in [0, 100] m/s and a turn-rate step in [0, 360] deg/s",
         ),
     ),
 )
@@ -777,7 +829,7 @@ def safety_table(choices: tuple[str, ...], default: str, *, leader_follower: boo
         _needs,
         doc="`method`: a method of an extra needs it installed (`pip install 'formationlab[safety]'`)",
     )
-    freeze = _FREEZE_FIELDS if leader_follower else ()
+    freeze = _FREEZE_FIELDS if leader_follower else (_POSE_MARGIN,)
     return Table(
         "safety" if leader_follower else "swarm.safety",
         (
@@ -787,6 +839,18 @@ def safety_table(choices: tuple[str, ...], default: str, *, leader_follower: boo
             *freeze,
         ),
     )
+
+
+_POSE_MARGIN = Setting(
+    "pose_margin",
+    float,
+    0.0,
+    "pose uncertainty [m]",
+    ge=0.0,
+    le=1e3,
+    note="the guard keeps every footprint this much farther from the others, the obstacles and the site "
+    "border, as a pose may be this far off ([theory §12.4](theory.md#124-the-motion-the-robot-makes))",
+)
 
 
 def claim_table(kinds: Mapping[str, ClaimKind]) -> Table:
@@ -926,6 +990,7 @@ TABLES: dict[str, Table] = {
     for t in (
         SWARM,
         SWARM_VEHICLES,
+        PLANT,
         SWARM_FORMATION,
         SWARM_INITIAL,
         safety_table(tuple(m.name for m in METHODS), "freeze", leader_follower=False),
