@@ -1,8 +1,11 @@
 """The live loop: a scenario's controller in real time against robots behind a :class:`Link`.
 
 Each control period (the scenario's ``dt``) the loop reads the newest pose of every robot, steps the
-controller (:func:`formationlab.controller_for`), clips the commands to the scenario's bounds and to each
-robot's own limits, and sends them. It records what really happened (measured poses, sent commands, the
+controller (:func:`formationlab.controller_for`) and sends its commands. The controller's guard clips them
+to the scenario's bounds and to each robot's own limits before it checks them, and checks the motion each
+robot will make: the link's latency, the robot's acceleration limits and the link's rounding, from poses
+as old as measured and as uncertain as ``pose_noise`` (docs/theory.md §12.4).
+It records what really happened (measured poses, sent commands, the
 controller's channels, per-cycle timing) in the same :class:`~formationlab.results.trajectory.Trajectory`
 a simulation returns, so the claims, ``show`` and ``plot`` work on it. docs/robots.md describes it.
 
@@ -43,7 +46,8 @@ from numpy.typing import ArrayLike
 from formationlab._errors import Param, naming
 from formationlab._typing import BoolArray, FloatArray
 from formationlab.control.protocol import STATE_CHANNELS
-from formationlab.control.safety.guard import start_conflicts
+from formationlab.control.safety.guard import Guard, start_conflicts
+from formationlab.control.safety.motion import MotionModel
 from formationlab.core.neighbours import candidate_pairs
 from formationlab.core.shapes import footprint_corners, polygon_distance
 from formationlab.results.trajectory import Trajectory
@@ -58,6 +62,12 @@ FAULTS = ("stale", "link lost", "implausible", "contact")
 #: Seconds added to the time between two reports when bounding how far a robot can have moved: a report
 #: may be delivered late by up to this much (a status packet held back by the network or a busy computer).
 DELIVERY_SLACK = 0.2
+
+#: When in its period a cycle sends, in periods after its deadline: the cycle's own time to read, compute
+#: and check. The guard checks each command acting from then (plus the link's latency) for one period.
+GUARD_SLACK = 0.8
+#: Seconds a send may come after that phase before the cycle counts as beyond what the guard assumed.
+SEND_TOLERANCE = 0.01
 
 #: Channels of a live run besides the controller's: per cycle, shape (T - 1,) or (T - 1, N).
 TIMING_CHANNELS = ("cycle_lateness", "cycle_period", "cycle_compute", "cycle_skipped", "pose_age")
@@ -186,6 +196,7 @@ def drive(
     on_cycle: Callable[[int, int], None] | None = None,
     clock: Callable[[], float] = time.monotonic,
     pose_noise: float = 0.1,
+    latency: float | None = None,
 ) -> DriveResult:
     """Drive the robots of ``link`` with the scenario's controller in real time.
 
@@ -219,7 +230,10 @@ def drive(
     pose_noise : float
         A bound on how far a reported pose may lie from the truth [m on x, y; rad on heading]. Two reports
         may differ by twice this more than the robot can move between them before the run stops as
-        ``implausible``.
+        ``implausible``; the guard keeps every footprint this much farther from the others.
+    latency : float, optional
+        A bound [s] on how long a command takes to reach a robot and act, and a pose to come back
+        (default: the link's ``latency``, 0 when it has none). The guard checks the motion under it.
     """
     _check_bounds(stale, pose_noise)
     horizon = scenario.t_final if duration is None else float(duration)
@@ -236,6 +250,7 @@ def drive(
                         opened.append(src)
                 limits = link.limits()
                 bounds = command_bounds(scenario, limits)
+                run.guard_sees(link, limits, bounds, pose_noise, latency)
                 first = _wait_first(run.source, connect_timeout, clock)
                 run.checks = _Plausibility(first, limits, pose_noise)
                 frames = run.place(first, None if poses is not None else placement, scenario)
@@ -320,7 +335,9 @@ class _LiveRun:
         self.checks: _Plausibility | None = None  # set once the first reports are in
         self.footprints = np.asarray(sim.scenario.vehicle_footprints, dtype=float)
         self.k_done = 0  # rows of poses recorded
-        self.clipped = self.late = self.skipped = 0
+        self.late = self.skipped = self.beyond_slack = 0
+        self.send_late = 0.0  # the latest send after its phase [s]
+        self.latency = 0.0  # the guard's latency bound [s], set with its motion model
         self.wall0 = time.time()
 
     def place(self, first: list[PoseSample], placement: FloatArray | None, scenario: AnyScenario) -> _Frames:
@@ -369,22 +386,63 @@ class _LiveRun:
             if self._touching(now_poses, k * dt):
                 self._record_last(k, now_poses)
                 break
+            guard = self._guard()  # its clock is the loop's; a pose is as old as measured, and was sent
+            guard.now, guard.pose_times = deadline - t0, begin - t0 - ages - self.latency
             cmd, record = sim.controller.step(k * dt, now_poses)
             if k == n_steps:  # the last sample: its state only
                 sim.recorder.poses[k] = now_poses
                 sim.recorder.final(record)
                 self.k_done = sim.k = k + 1
                 break
-            sent = np.empty_like(cmd)
-            sent[:, 0] = np.clip(cmd[:, 0], bounds[:, 0], bounds[:, 1])
-            sent[:, 1] = np.clip(cmd[:, 1], -bounds[:, 2], bounds[:, 2])
-            self.clipped += int((sent != cmd).any(axis=1).sum())
-            self.link.send(sent)
-            self._record(k, now_poses, sent, record, ages, (deadline, begin, prev_start, clock()))
+            sent = np.asarray(cmd, dtype=float)  # within the bounds: the guard clipped them before its check
+            computed = clock()
+            self._send_on_time(sent, deadline + GUARD_SLACK * dt)
+            self._record(k, now_poses, sent, record, ages, (deadline, begin, prev_start, computed))
             prev_start = begin
             if on_cycle is not None:
                 on_cycle(k, n_steps)
             k = self._skip_missed(k, t0, now_poses, sent, record, ages)
+
+    def _send_on_time(self, sent: FloatArray, at: float) -> None:
+        """Send the commands at ``at`` (the phase of the period the guard assumed), not before.
+
+        A send more than :data:`SEND_TOLERANCE` late counts in ``beyond_guard_slack``: the robots then
+        acted on a command later than the guard checked.
+        """
+        now = self.clock()
+        if at > now:
+            time.sleep(at - now)
+        self.link.send(sent)
+        late = self.clock() - at
+        self.beyond_slack += int(late > SEND_TOLERANCE)
+        self.send_late = max(self.send_late, late)
+
+    def _guard(self) -> Guard:
+        guard: Guard = getattr(self.sim.controller, "guard")  # noqa: B009
+        return guard
+
+    def guard_sees(
+        self,
+        link: Link,
+        limits: Sequence[RobotLimits],
+        bounds: FloatArray,
+        pose_noise: float,
+        latency: float | None,
+    ) -> None:
+        """Give the controller's guard the motion the robots make (before the controller's reset).
+
+        Their limits and accelerations, the link's latency and rounding, the pose noise.
+        """
+        self.latency = float(getattr(link, "latency", 0.0) if latency is None else latency)
+        self._guard().motion = MotionModel(
+            accel=[lim.accel or math.inf for lim in limits],
+            rot_accel=[lim.rot_accel or math.inf for lim in limits],
+            latency=self.latency + GUARD_SLACK * self.sim.dt,  # sent at that phase, then the link's
+            quantize=tuple(getattr(link, "quantum", (0.0, 0.0))),
+            limits=bounds,
+            pose_margin=pose_noise,
+            heading_margin=pose_noise,
+        )
 
     def _went_stale(self, ages: FloatArray, t: float) -> bool:
         """Whether a pose is older than ``stale`` (the run then ends, its reason says whose and when)."""
@@ -514,7 +572,10 @@ class _LiveRun:
             "cycles": int(k_done) - self.skipped,  # cycles that ran (the record has cycles + skipped samples)
             "late_cycles": self.late,
             "skipped_cycles": self.skipped,
-            "clipped_commands": self.clipped,
+            "clipped_commands": self._guard().clipped,
+            "guard_latency_s": self.latency,
+            "beyond_guard_slack": self.beyond_slack,  # commands sent later than the guard assumed
+            "send_late_max_ms": 1e3 * self.send_late,
             "period_ms": _percentiles(timing["cycle_period"][1 : max(1, k_done - 1)]),
             "lateness_ms": _percentiles(timing["cycle_lateness"][: max(0, k_done - 1)]),
             "compute_ms": _percentiles(timing["cycle_compute"][: max(0, k_done - 1)]),

@@ -16,8 +16,8 @@ from formationlab._typing import FloatArray
 from formationlab.control.leader_follower import LeaderFollowerController
 from formationlab.control.protocol import Controller
 from formationlab.control.safety.guard import Guard, GuardSettings, start_conflicts
-from formationlab.control.safety.motion import MotionModel
 from formationlab.control.safety.methods import SafetySettings, SafetySettingsError, safety_method
+from formationlab.control.safety.motion import MotionModel
 from formationlab.control.safety.protocol import SafetyFilter
 from formationlab.control.swarm.controller import SwarmController
 from formationlab.control.tuning import OnlineTuner
@@ -78,7 +78,7 @@ def start_poses(scenario: AnyScenario, rng: np.random.Generator) -> FloatArray:
 
 
 def motion_for(scenario: AnyScenario) -> MotionModel | None:
-    """How a scenario's robots carry out commands (``[vehicles] accel``, ``[plant]``, ``[safety] pose_margin``).
+    """How a scenario's robots carry out commands: ``[vehicles] accel``, ``[plant]``, ``pose_margin``.
 
     None: at once and exactly (the default, and every leader-follower scenario).
     """

@@ -105,6 +105,16 @@ def _radius(obstacle: Obstacle) -> tuple[FloatArray, float]:
     return c, float(np.hypot(*(v - c).T).max())
 
 
+def _padded(d: FloatArray, pad: FloatArray) -> FloatArray:
+    """Distances ``d`` (k + 1, P) less the pose margins ``pad`` (P,) (docs/theory.md §12.4).
+
+    A pair found closer than its margins (the motion was not as modelled: a cycle later than allowed)
+    keeps half its present gap as its margin, so that it may still move apart.
+    """
+    out: FloatArray = d - np.minimum(pad, 0.5 * np.maximum(d[0], 0.0))
+    return out
+
+
 def start_conflicts(
     poses: ArrayLike, footprints: ArrayLike, obstacles: Sequence[Obstacle] = (), site: float | None = None
 ) -> list[str]:
@@ -159,8 +169,13 @@ class Guard:
         #: how the robots carry out a command (None or ideal: at once, exactly, from exact poses)
         self.motion = motion
         self.actuators: Actuators | None = None
-        #: per robot, how old [s] the poses of the next :meth:`filter` are (drive sets it; None: current)
-        self.ages: FloatArray | None = None
+        #: the time [s] the commands of the next :meth:`filter` are issued on the motion model's clock
+        #: (drive: the cycle's deadline on the loop's clock; None: the step's ``t``)
+        self.now: float | None = None
+        #: per robot, when [s] on that clock the poses of the next :meth:`filter` were measured (drive
+        #: sets them; None: at ``now``)
+        self.pose_times: FloatArray | None = None
+        self._from: float | None = None  # where the checked motion starts (the newest pose)
 
     @property
     def modelled(self) -> bool:
@@ -175,7 +190,7 @@ class Guard:
     def reset(self, n_robots: int) -> None:
         """A new run: the count starts again (and the robots stand still)."""
         self.interventions = self.clipped = 0
-        self.ages = None
+        self.pose_times = self.now = None
         self.actuators = Actuators(self.motion, self.dt, n_robots) if self.modelled else None  # type: ignore[arg-type]
 
     # -- checks ------------------------------------------------------------------------------------
@@ -215,10 +230,12 @@ class Guard:
             near = np.hypot(*(centre - c).T) <= reach + r + self.settings.margin
             if near.any():
                 d = obstacle_distance(sweep[:, near], ob)
-                ok[near] &= self._interval_ok(d if pad is None else d - pad[near], slack[near])
+                ok[near] &= self._interval_ok(
+                    d if pad is None else d - pad[near], slack[near], pad is not None
+                )
         if self.settings.site is not None:
             d = site_clearance(sweep, self.settings.site)
-            ok &= self._interval_ok(d if pad is None else d - pad, slack)
+            ok &= self._interval_ok(d if pad is None else _padded(d, pad), slack)
         return ok
 
     # -- the filter --------------------------------------------------------------------------------
@@ -442,8 +459,8 @@ class Guard:
         """:meth:`filter` under the guard's :class:`MotionModel`: each candidate's delayed, ramped motion.
 
         The commands are clipped to the robots' limits and rounded to their steps first; each candidate's
-        motion is checked from now until the robot is at rest, with a stop one step later (the stop the
-        next step can always choose). The poses are first carried forward over their ages.
+        motion is checked from the newest pose until the robot is at rest, with a stop one step later (the
+        stop the next step can always choose). The poses are first carried to the newest one's time.
         """
         act = self.actuators
         if act is None:
@@ -451,73 +468,52 @@ class Guard:
         dims = np.asarray(context.footprints, dtype=float)
         rho = 0.5 * np.hypot(dims[:, 0], dims[:, 1])
         solid: BoolArray = np.asarray((dims > 0).all(axis=1))
-        if self.ages is not None:
-            p = act.catch_up(p, self.ages, t)
+        now = t if self.now is None else self.now
+        start = now
+        if self.pose_times is not None:  # all carried to the newest pose, before the command can act
+            start = min(max(float(np.max(self.pose_times)), act.origin), now + act.model.latency)
+            p = act.catch_up(p, self.pose_times, start, now)
         raw = np.array(nominal, dtype=float)
         self.clipped += int((act.clip(raw) != raw).any(axis=1).sum())
         given = act.shape(raw)
         n = p.shape[0]
-        pi, pj = self._pairs(p, self._widest(given, rho) - self.settings.margin, solid)
-        everyone = np.arange(n)
-        ok = self._motion_ok(t, p, everyone, given, dims, rho, (pi, pj), everyone)
+        widest, horizon = self._widest(given, rho)
+        pi, pj = self._pairs(p, widest - self.settings.margin, solid)
+        check = _Checks(self, act, p, dims, rho, (now, start, start + horizon))
+        motion = check.motion(np.arange(n), given)
+        ok = check.world(motion, np.arange(n))
+        apart = check.pairs(motion, motion, pi, pj)
+        ok[pi[~apart]] = False
+        ok[pj[~apart]] = False
         final, action = given, {}
         if not ok.all():
-            final, action = self._decide_modelled(t, p, given, dims, rho, ok, (pi, pj))
-        act.commit(t, final)
+            final, action = self._decide_modelled(check, motion, given, ok, (pi, pj))
+        act.commit(now, final)
         return self._outcome(t, n, final, action)
 
-    def _widest(self, given: FloatArray, rho: FloatArray) -> FloatArray:
-        """Per robot, a disc around its centre [m] that holds its footprint under any candidate, margins in.
+    def _widest(self, given: FloatArray, rho: FloatArray) -> tuple[FloatArray, float]:
+        """Per robot, a disc [m] holding its footprint under any candidate; when [s] all are at rest.
 
-        Its speed never exceeds ``V``: its speed now, its pending targets, the command, the back-off; it
-        moves at most for a step and the latency, and then brakes from at most ``V``.
+        The disc is around the robot's centre, margins in; the time counts from now. A robot's speed
+        never exceeds ``V``: its speed now, its pending targets, the command, the back-off; it moves at
+        most for a step (and the hold) and the latency, and then brakes from at most ``V``.
         """
         act = self.actuators
         assert act is not None
         speeds = [np.abs(act.speeds[:, 0]), np.abs(act.active[:, 0]), np.abs(given[:, 0])]
         speeds += [np.abs(u[:, 0]) for _, u in act.issued]
         top = np.maximum(np.max(speeds, axis=0), self.settings.reverse)
-        brake = np.where(np.isfinite(act.accel), top / act.accel, 0.0)
-        path = top * (self.dt + act.model.latency + brake)
+        turn = np.abs(np.concatenate([act.speeds[:, 1:], act.active[:, 1:], given[:, 1:]], axis=1)).max(
+            axis=1
+        )
+        turn = np.maximum(turn, np.max([np.abs(u[:, 1]) for _, u in act.issued], axis=0, initial=0.0))
+        brake = np.maximum(top / act.accel, turn / act.rot_accel)
+        brake = np.where(np.isfinite(brake), brake, 0.0)
+        time = self.dt + act.model.hold + act.model.latency + brake
+        path = top * time
         idx = np.arange(rho.size)
-        return rho + path + act.margin(idx, rho, path) + self.settings.margin
-
-    def _motion_ok(
-        self,
-        t: float,
-        p: FloatArray,
-        idx: IntArray,
-        motion: FloatArray,
-        dims: FloatArray,
-        rho: FloatArray,
-        pairs: tuple[IntArray, IntArray],
-        world: IntArray,
-    ) -> BoolArray:
-        """Which robots ``idx`` pass under the commands ``motion`` issued now.
-
-        Checked against the world (the rows ``world`` of ``idx``) and in the pairs (rows of ``idx``), with
-        every robot's pose margin added to the distances.
-        """
-        act = self.actuators
-        assert act is not None
-        poses, speeds, h = act.profile(idx, p[idx], motion, t)
-        top = np.abs(speeds).max(axis=0)
-        speed = top[:, 0] + top[:, 1] * rho[idx]
-        path = top[:, 0] * h * (poses.shape[0] - 1)
-        pad = act.margin(idx, rho[idx], path)
-        sweep = footprint_corners(poses, dims[idx])
-        ok = np.ones(idx.size, dtype=bool)
-        if world.size:
-            reach = rho[idx[world]] + path[world] + pad[world]
-            slack = speed[world] * h
-            ok[world] = self._world_ok(sweep[:, world], p[idx[world], :2], reach, slack, pad[world])
-        a, b = pairs
-        if a.size:
-            d = polygon_distance(sweep[:, a], sweep[:, b]) - (pad[a] + pad[b])
-            bad = ~self._interval_ok(d, (speed[a] + speed[b]) * h)
-            ok[a[bad]] = False
-            ok[b[bad]] = False
-        return ok
+        horizon = float(time.max(initial=self.dt)) + self.dt
+        return rho + path + act.margin(idx, rho, path) + self.settings.margin, horizon
 
     def _candidates(self, i: int, given: FloatArray) -> list[tuple[str, FloatArray]]:
         """Robot ``i``'s candidates in order, each as the robot takes it (clipped and rounded)."""
@@ -530,16 +526,16 @@ class Guard:
         rev = self.settings.reverse
         if rev > 0 and (v > 0 or (v == 0 and self.settings.turn_in_place)):
             raw.append(("back", -rev, w if self.settings.turn_in_place else -rev * w / v))
+            if w != 0.0:  # straight back: a robot stopped nose to nose cannot swing its nose away
+                raw.append(("back", -rev, 0.0))
         row = np.array([i])
         return [(name, act.shape(np.array([[cv, cw]]), row)[0]) for name, cv, cw in raw]
 
     def _decide_modelled(
         self,
-        t: float,
-        p: FloatArray,
+        check: _Checks,
+        motion: _Motion,
         given: FloatArray,
-        dims: FloatArray,
-        rho: FloatArray,
         ok: BoolArray,
         pairs: tuple[IntArray, IntArray],
     ) -> tuple[FloatArray, dict[int, str]]:
@@ -548,7 +544,7 @@ class Guard:
         A robot not yet decided counts as stopping (its commands so far, then braking); stopping needs no
         check, since every decision so far kept every robot's stop clear of the others'.
         """
-        n = p.shape[0]
+        n = given.shape[0]
         pi, pj = pairs
         neighbours: list[list[int]] = [[] for _ in range(n)]
         for a, b in zip(pi.tolist(), pj.tolist(), strict=True):
@@ -559,24 +555,28 @@ class Guard:
             graph = csr_matrix((np.ones(pi.size), (pi, pj)), shape=(n, n))
             _, label = connected_components(graph, directed=False)
             involved = np.isin(label, label[~ok])
-        decided = ~involved
+        todo = np.flatnonzero(involved)
+        current = motion.copy()  # the decided robots' motions, the others' stops
+        current.put(todo, check.motion(todo, np.zeros((todo.size, 2))))
         final = given.copy()
         action: dict[int, str] = {}
-        for i in np.flatnonzero(involved).tolist():
-            idx = np.array([i, *neighbours[i]], dtype=np.int64)
-            motion = np.where(decided[idx, None], final[idx], 0.0)
-            local = (np.zeros(idx.size - 1, dtype=np.int64), np.arange(1, idx.size, dtype=np.int64))
+        for i in todo.tolist():
+            nb = np.array(neighbours[i], dtype=np.int64)
             chosen = ("stop", np.zeros(2))
             for name, c in self._candidates(i, given):
                 if not c.any():
                     chosen = (name, c)
                     break
-                motion[0] = c
-                if self._motion_ok(t, p, idx, motion, dims, rho, local, np.array([0]))[0]:
+                mine = check.motion(np.array([i]), c[None, :])
+                here = np.zeros(nb.size, dtype=np.int64)
+                if (
+                    check.world(mine, np.zeros(1, dtype=np.int64))[0]
+                    and check.pairs(mine, current, here, nb).all()
+                ):
                     chosen = (name, c)
+                    current.put(np.array([i]), mine)
                     break
             final[i] = chosen[1]
-            decided[i] = True
             if chosen[0]:
                 action[i] = chosen[0]
         return final, action
@@ -595,3 +595,81 @@ class Guard:
         return SafetyOutcome(
             commands=final, frozen=stopped, released=np.zeros(n, dtype=bool), events=events, changed=changed
         )
+
+
+@dataclass
+class _Motion:
+    """Sampled motions of some robots on one grid.
+
+    Corners (K + 1, m, 4, 2), per-interval speed bounds of a footprint point (K, m), pose margins (m,).
+    """
+
+    corners: FloatArray
+    speed: FloatArray
+    pad: FloatArray
+    centres: FloatArray  # (K + 1, m, 2)
+    rho: FloatArray  # (m,)
+
+    def copy(self) -> _Motion:
+        """An independent copy."""
+        return _Motion(*(a.copy() for a in (self.corners, self.speed, self.pad, self.centres, self.rho)))
+
+    def put(self, rows: IntArray, other: _Motion) -> None:
+        """Replace the motions of ``rows`` by ``other``'s (in order)."""
+        self.corners[:, rows] = other.corners
+        self.speed[:, rows] = other.speed
+        self.pad[rows] = other.pad
+        self.centres[:, rows] = other.centres
+        self.rho[rows] = other.rho
+
+
+class _Checks:
+    """The checks of one modelled step: motions sampled on one grid from ``start`` to ``until``."""
+
+    def __init__(
+        self,
+        guard: Guard,
+        act: Actuators,
+        p: FloatArray,
+        dims: FloatArray,
+        rho: FloatArray,
+        times: tuple[float, float, float],
+    ) -> None:
+        self.guard, self.act, self.p, self.dims, self.rho = guard, act, p, dims, rho
+        self.now, self.start, self.until = times
+        self.h = 0.0
+
+    def motion(self, idx: IntArray, cmd: FloatArray) -> _Motion:
+        """Robots ``idx`` under commands ``cmd`` (m, 2) issued now."""
+        act, rho = self.act, self.rho[idx]
+        poses, speeds, h = act.profile(idx, self.p[idx], cmd, self.now, until=self.until, start=self.start)
+        self.h = h
+        top = np.abs(speeds).max(axis=0)
+        pad = act.margin(idx, rho, top[:, 0] * h * (poses.shape[0] - 1))
+        # each interval's speed bound: its ends' speeds, plus what a change of target inside it can add
+        ends = np.maximum(np.abs(speeds[1:]), np.abs(speeds[:-1]))
+        ends = np.minimum(ends + h * np.stack([act.accel[idx], act.rot_accel[idx]], axis=1), top)
+        corners = footprint_corners(poses, self.dims[idx])
+        return _Motion(corners, ends[..., 0] + ends[..., 1] * rho, pad, poses[..., :2].copy(), rho.copy())
+
+    def world(self, m: _Motion, rows: IntArray) -> BoolArray:
+        """Whether the motions ``rows`` of ``m`` keep clear of the obstacles and the site border."""
+        reach = np.full(rows.size, np.inf)  # no cheap disc here: every obstacle is checked
+        centre = m.corners[0, rows].mean(axis=1)
+        return self.guard._world_ok(m.corners[:, rows], centre, reach, m.speed[:, rows] * self.h, m.pad[rows])
+
+    def pairs(self, a: _Motion, b: _Motion, ra: IntArray, rb: IntArray) -> BoolArray:
+        """Whether each pair (row ``ra[k]`` of ``a``, row ``rb[k]`` of ``b``) keeps apart."""
+        if ra.size == 0:
+            return np.ones(0, dtype=bool)
+        slack = (a.speed[:, ra] + b.speed[:, rb]) * self.h
+        pad = a.pad[ra] + b.pad[rb]
+        # the discs around the footprints first (their distance is never more than the footprints'), with
+        # the whole margins: a pair they clear, the footprints clear
+        gap = np.hypot(*np.moveaxis(a.centres[:, ra] - b.centres[:, rb], -1, 0)) - (a.rho[ra] + b.rho[rb])
+        out = self.guard._interval_ok(gap - pad, slack)
+        near = np.flatnonzero(~out)
+        if near.size:
+            d = polygon_distance(a.corners[:, ra[near]], b.corners[:, rb[near]])
+            out[near] = self.guard._interval_ok(_padded(d, pad[near]), slack[:, near])
+        return out

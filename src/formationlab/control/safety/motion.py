@@ -42,6 +42,8 @@ class MotionModel:
         Seconds from a command's issue until it is the robot's target.
     quantize : tuple of float
         Steps ``(v, omega)`` [m/s, rad/s] the robot rounds its command to; 0: none.
+    hold : float
+        Seconds a command may stay the target beyond its step: how late the next command may be issued.
     limits : array_like, shape (N, 3), optional
         Per robot ``(v_lo, v_hi, omega_max)``: every command is clipped to them before it is checked.
     pose_margin : array_like
@@ -54,6 +56,7 @@ class MotionModel:
     rot_accel: ArrayLike = math.inf
     latency: float = 0.0
     quantize: tuple[float, float] = (0.0, 0.0)
+    hold: float = 0.0
     limits: ArrayLike | None = None
     pose_margin: ArrayLike = 0.0
     heading_margin: ArrayLike = 0.0
@@ -62,8 +65,10 @@ class MotionModel:
         a, ra = np.asarray(self.accel, dtype=float), np.asarray(self.rot_accel, dtype=float)
         if not ((a > 0).all() and (ra > 0).all()):
             raise ValueError(f"accel {self.accel} and rot_accel {self.rot_accel} must be > 0 (inf: none)")
-        if not (math.isfinite(self.latency) and self.latency >= 0):
-            raise ValueError(f"latency {self.latency} must be a finite number of seconds >= 0")
+        for name in ("latency", "hold"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} {value} must be a finite number of seconds >= 0")
         q = np.asarray(self.quantize, dtype=float)
         if q.shape != (2,) or not (np.isfinite(q).all() and (q >= 0).all()):
             raise ValueError(f"quantize {self.quantize} must be two finite steps >= 0")
@@ -78,7 +83,8 @@ class MotionModel:
         instant = bool(np.isinf(self.accel).all() and np.isinf(self.rot_accel).all())
         margins = np.concatenate([np.ravel(self.pose_margin), np.ravel(self.heading_margin)])
         exact = not (margins > 0).any()
-        return instant and exact and self.latency == 0 and self.quantize == (0.0, 0.0) and self.limits is None
+        at_once = self.latency == 0 and self.hold == 0
+        return instant and exact and at_once and self.quantize == (0.0, 0.0) and self.limits is None
 
 
 def _toward(value: FloatArray, target: FloatArray, rate: FloatArray, span: FloatArray) -> FloatArray:
@@ -141,12 +147,12 @@ class Actuators:
     def _segments(self, now: float, cmd: FloatArray, idx: IntArray) -> tuple[FloatArray, FloatArray]:
         """Start times (relative to the origin) and targets (m, S, 2) of the robots' targets from the origin.
 
-        The active target, the pending commands, ``cmd`` from ``now + latency``, and from one step later a
-        stop: the motion checked ends at rest.
+        The active target, the pending commands, ``cmd`` from ``now + latency``, and from one step (and the
+        hold) later a stop: the motion checked ends at rest.
         """
         lat = self.model.latency
         starts = [0.0] + [t - self.origin for t, _ in self.issued] + [now + lat - self.origin]
-        starts.append(now + self.dt + lat - self.origin)
+        starts.append(now + self.dt + self.model.hold + lat - self.origin)
         targets = [self.active[idx]] + [u[idx] for _, u in self.issued] + [cmd, np.zeros_like(cmd)]
         return np.array(starts), np.stack(targets, axis=1)
 
@@ -171,16 +177,22 @@ class Actuators:
         return stop + float(brake.max(initial=0.0))
 
     def profile(
-        self, idx: IntArray, poses: FloatArray, cmd: FloatArray, now: float, until: float | None = None
+        self,
+        idx: IntArray,
+        poses: FloatArray,
+        cmd: FloatArray,
+        now: float,
+        until: float | None = None,
+        start: float | None = None,
     ) -> tuple[FloatArray, FloatArray, float]:
-        """Poses (K + 1, m, 3) of robots ``idx`` from ``now``, their speeds (K + 1, m, 2), the spacing [s].
+        """Poses (K + 1, m, 3) of robots ``idx`` from ``start``, their speeds (K + 1, m, 2), the spacing [s].
 
-        ``poses`` are theirs at ``now``, ``cmd`` their commands issued at ``now``. The samples are
-        :data:`SUBSTEP` or closer apart, the step's end ``now + dt`` among them; without ``until`` they go
-        on until every robot is at rest.
+        ``cmd`` are their commands issued at ``now``, ``poses`` theirs at ``start`` (default ``now``). The
+        samples are :data:`SUBSTEP` or closer apart (from ``now``: the step's end ``now + dt`` among them);
+        without ``until`` they go on until every robot is at rest.
         """
         starts, targets = self._segments(now, cmd, idx)
-        begin = now - self.origin
+        begin = (now if start is None else start) - self.origin
         end = self.rest_time(idx, starts, targets) if until is None else until - self.origin
         n_step = max(1, math.ceil(self.dt / SUBSTEP - 1e-9))
         h = self.dt / n_step
@@ -198,20 +210,21 @@ class Actuators:
         out = np.stack([x, y, wrap_angle(heading)], axis=-1)
         return np.moveaxis(out, 1, 0), np.moveaxis(speeds, 1, 0), h
 
-    def catch_up(self, poses: FloatArray, ages: FloatArray, now: float) -> FloatArray:
-        """Poses measured ``ages`` (N,) seconds before ``now``, carried forward to ``now`` by the motion told.
+    def catch_up(self, poses: FloatArray, times: FloatArray, to: float, now: float) -> FloatArray:
+        """Poses (N, 3) measured at ``times`` (N,), carried to ``to`` by the commands issued before ``now``.
 
-        A pose older than the last step is carried from the origin (the speeds before it are not kept).
+        A pose measured before the origin is carried from the origin (the speeds before it are not kept);
+        one measured after ``to`` is taken as it is.
         """
         out = np.array(poses, dtype=float)
-        idx = np.flatnonzero(np.asarray(ages) > 0)
+        idx = np.flatnonzero(np.asarray(times) < to)
         if idx.size == 0:
             return out
         starts, targets = self._segments(now, self.active[idx], idx)
         for row, i in enumerate(idx.tolist()):
-            s = max(now - float(ages[i]), self.origin)
-            m = max(1, math.ceil((now - s) / SUBSTEP))
-            h = (now - s) / m
+            s = max(float(times[i]), self.origin)
+            m = max(1, math.ceil((to - s) / SUBSTEP))
+            h = (to - s) / m
             tau = s - self.origin + h * np.arange(m + 1)
             sp = self.speeds_at(np.array([i]), starts, targets[row : row + 1], tau)[0]
             for v, w in 0.5 * (sp[1:] + sp[:-1]):
