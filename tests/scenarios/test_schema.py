@@ -341,7 +341,7 @@ def test_safety_and_claims_are_declared_from_their_tables_as_they_are_now() -> N
     lf = _schema.safety_table(scenarios.SAFETY_METHODS, "none", leader_follower=True)
     swarm = _schema.safety_table(scenarios.SAFETY_METHODS, "freeze", leader_follower=False)
     own = set(scenarios.BASELINE_FIELDS)
-    assert {s.name for s in swarm.settings} == {"method", *own}
+    assert {s.name for s in swarm.settings} == {"method", *own, "pose_margin"}
     assert {s.name for s in lf.settings} == {"method", *own, "vehicle_length", "s_safe", "cone", "v_rev"}
     assert literal_values(lf["method"].kind) == scenarios.SAFETY_METHODS
     assert lf["method"].default == "none"

@@ -44,6 +44,7 @@ FLAGS = {
     "speed": "--speed",
     "stale": "--stale",
     "pose_noise": "--pose-noise",
+    "latency": "--latency",
     "link.names": "--robots",
     "initial": "--initial",
     "link": "--link",

@@ -79,6 +79,12 @@ def _add_drive(sub: Any) -> None:
         help="bound on a reported pose's error [m, rad] (default 0.1): a pose that moved farther than the"
         " robot can, by more than twice this, stops every robot",
     )
+    drv.add_argument(
+        "--latency",
+        type=_arg(_overrides("number_value", "--latency")),
+        help="bound on a command's and a pose's delay over the link [ms] (default: the link's; ARCOS 50,"
+        " local 0): the guard checks the motion under it",
+    )
     drv.add_argument("--initial", help="FILE (.json/.toml poses) or SCENARIO: where each robot starts")
     drv.add_argument(
         "--connect-timeout",
@@ -220,6 +226,7 @@ def _cmd_drive(args: argparse.Namespace, out: Console, err: Console) -> int:
                 duration=args.duration,
                 stale=args.stale,
                 pose_noise=args.pose_noise,
+                latency=None if args.latency is None else args.latency / 1e3,
                 initial=initial,
                 poses=pose_source,
                 connect_timeout=args.connect_timeout,

@@ -235,7 +235,7 @@ def drive(
         A bound [s] on how long a command takes to reach a robot and act, and a pose to come back
         (default: the link's ``latency``, 0 when it has none). The guard checks the motion under it.
     """
-    _check_bounds(stale, pose_noise)
+    _check_bounds(stale, pose_noise, latency)
     horizon = scenario.t_final if duration is None else float(duration)
     sim = Simulation(scenario, seed, t_final=horizon)
     placement = _placement(sim, scenario, link, poses, initial)
@@ -268,8 +268,10 @@ def drive(
     return DriveResult(_truncated(sim, run.k_done, run.timing, live), run.status, run.reason, live)
 
 
-def _check_bounds(stale: float, pose_noise: float) -> None:
-    """ValueError naming ``stale`` or ``pose_noise`` when it is not a bound drive can use."""
+def _check_bounds(stale: float, pose_noise: float, latency: float | None = None) -> None:
+    """ValueError naming ``stale``, ``pose_noise`` or ``latency`` when it is not a bound drive can use."""
+    if latency is not None and not (math.isfinite(latency) and 0 <= latency <= 10):
+        raise naming(ValueError, Param("latency"), f" = {latency * 1e3:g} ms: must be 0..10000 ms")
     if stale <= 0 or not math.isfinite(stale):
         raise naming(ValueError, Param("stale"), f" = {stale}: must be a positive number of seconds")
     if not (math.isfinite(pose_noise) and pose_noise >= 0):

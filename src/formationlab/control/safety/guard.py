@@ -230,9 +230,7 @@ class Guard:
             near = np.hypot(*(centre - c).T) <= reach + r + self.settings.margin
             if near.any():
                 d = obstacle_distance(sweep[:, near], ob)
-                ok[near] &= self._interval_ok(
-                    d if pad is None else d - pad[near], slack[near], pad is not None
-                )
+                ok[near] &= self._interval_ok(d if pad is None else _padded(d, pad[near]), slack[..., near])
         if self.settings.site is not None:
             d = site_clearance(sweep, self.settings.site)
             ok &= self._interval_ok(d if pad is None else _padded(d, pad), slack)
