@@ -339,6 +339,7 @@ class _LiveRun:
         self.k_done = 0  # rows of poses recorded
         self.late = self.skipped = self.beyond_slack = 0
         self.send_late = 0.0  # the latest send after its phase [s]
+        self.rechecked = 0  # cycles whose guard decided again for a later send
         self.latency = 0.0  # the guard's latency bound [s], set with its motion model
         self.wall0 = time.time()
 
@@ -396,9 +397,14 @@ class _LiveRun:
                 sim.recorder.final(record)
                 self.k_done = sim.k = k + 1
                 break
-            sent = np.asarray(cmd, dtype=float)  # within the bounds: the guard clipped them before its check
             computed = clock()
-            self._send_on_time(sent, deadline + GUARD_SLACK * dt)
+            at = deadline + GUARD_SLACK * dt
+            if computed - at > SEND_TOLERANCE and guard.modelled:  # too late for what it checked: anew
+                cmd = guard.refilter(computed - t0 - GUARD_SLACK * dt).commands
+                self.rechecked += 1
+                at = computed  # it acts as checked when the decision took no longer than the tolerance
+            sent = np.asarray(cmd, dtype=float)  # within the bounds: the guard clipped them before its check
+            self._send_on_time(sent, at)
             self._record(k, now_poses, sent, record, ages, (deadline, begin, prev_start, computed))
             prev_start = begin
             if on_cycle is not None:
@@ -578,6 +584,7 @@ class _LiveRun:
             "guard_latency_s": self.latency,
             "beyond_guard_slack": self.beyond_slack,  # commands sent later than the guard assumed
             "send_late_max_ms": 1e3 * self.send_late,
+            "guard_rechecked": self.rechecked,
             "period_ms": _percentiles(timing["cycle_period"][1 : max(1, k_done - 1)]),
             "lateness_ms": _percentiles(timing["cycle_lateness"][: max(0, k_done - 1)]),
             "compute_ms": _percentiles(timing["cycle_compute"][: max(0, k_done - 1)]),

@@ -98,8 +98,12 @@ def sat_gaps(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-def first_contact(paths: list[np.ndarray], speeds: list[np.ndarray], dims: np.ndarray) -> int | None:
+def first_contact(
+    paths: list[np.ndarray], speeds: list[np.ndarray], dims: np.ndarray, step: float | np.ndarray = STEP
+) -> int | None:
     """The first sample at which two robots' rectangles may touch, else None.
+
+    ``step``: the time between samples [s], one for all or one per interval.
 
     A sample touches when its gap is not positive; an interval between two samples touches when their gaps
     do not prove clearance by the speed bound (each point of a footprint moves at most at
@@ -111,7 +115,7 @@ def first_contact(paths: list[np.ndarray], speeds: list[np.ndarray], dims: np.nd
         for j in range(i + 1, len(paths)):
             gap = sat_gaps(boxes(paths[i], *dims[i]), boxes(paths[j], *dims[j]))
             s = np.abs(speeds[i]) @ np.array([1.0, rho[i]]) + np.abs(speeds[j]) @ np.array([1.0, rho[j]])
-            bound = np.maximum(s[1:], s[:-1]) * STEP
+            bound = np.maximum(s[1:], s[:-1]) * step
             bad = np.flatnonzero((gap[1:] <= 0) | (gap[:-1] + gap[1:] <= bound))
             if bad.size:
                 return int(bad[0])

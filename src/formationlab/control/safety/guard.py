@@ -33,6 +33,7 @@ pair ends up checked with the motions that are carried out, and two robots canno
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -175,7 +176,8 @@ class Guard:
         #: per robot, when [s] on that clock the poses of the next :meth:`filter` were measured (drive
         #: sets them; None: at ``now``)
         self.pose_times: FloatArray | None = None
-        self._from: float | None = None  # where the checked motion starts (the newest pose)
+        #: the last modelled :meth:`filter`'s inputs and state before it, for :meth:`refilter`
+        self._last: tuple[float, FloatArray, FloatArray, SafetyContext, Actuators, int] | None = None
 
     @property
     def modelled(self) -> bool:
@@ -463,6 +465,7 @@ class Guard:
         act = self.actuators
         if act is None:
             raise RuntimeError("reset() the guard first")
+        self._last = (t, p, np.array(nominal, dtype=float), context, copy.deepcopy(act), self.interventions)
         dims = np.asarray(context.footprints, dtype=float)
         rho = 0.5 * np.hypot(dims[:, 0], dims[:, 1])
         solid: BoolArray = np.asarray((dims > 0).all(axis=1))
@@ -488,6 +491,18 @@ class Guard:
             final, action = self._decide_modelled(check, motion, given, ok, (pi, pj))
         act.commit(now, final)
         return self._outcome(t, n, final, action)
+
+    def refilter(self, now: float) -> SafetyOutcome:
+        """The last :meth:`filter` again (modelled guard), its commands issued at ``now`` instead.
+
+        For a cycle that could not send when the guard assumed (drive): the decision is made anew for the
+        time the commands will really act, as if the last one had not been made.
+        """
+        if self._last is None:
+            raise RuntimeError("refilter() follows a filter() of a modelled guard")
+        t, p, nominal, context, act, count = self._last
+        self.actuators, self.interventions, self.now = act, count, now
+        return self._filter_modelled(t, p, nominal, context)
 
     def _widest(self, given: FloatArray, rho: FloatArray) -> tuple[FloatArray, float]:
         """Per robot, a disc [m] holding its footprint under any candidate; when [s] all are at rest.

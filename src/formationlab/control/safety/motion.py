@@ -28,6 +28,8 @@ __all__ = ["SUBSTEP", "Actuators", "MotionModel"]
 
 #: Longest sub-step [s] of the motion's integration, and the spacing of the guard's samples of it.
 SUBSTEP = 0.02
+#: Seconds of past states kept, so that a pose measured that long ago is carried forward exactly.
+KEPT = 2.0
 
 
 @dataclass(frozen=True)
@@ -112,8 +114,13 @@ class Actuators:
         self.limits = None if lim is None else np.broadcast_to(np.asarray(lim, dtype=float), (n, 3)).copy()
         self.origin = 0.0
         self.speeds = np.zeros((n, 2))  # actual (v, omega) at the origin
+        self.speeds_before = self.speeds  # at the origin before
         self.issued: list[tuple[float, FloatArray]] = []  # (time it becomes the target, command)
         self.active = np.zeros((n, 2))  # the target at the origin
+        #: the states after the last commits, ``(origin, speeds, active, pending)``, for poses measured
+        #: before the origin (:meth:`catch_up`); and every command since the oldest, ``(issued, acts, u)``
+        self.past: list[tuple[float, FloatArray, FloatArray, list[tuple[float, FloatArray]]]] = []
+        self.log: list[tuple[float, float, FloatArray]] = []
 
     # -- commands --------------------------------------------------------------------------------------
 
@@ -157,10 +164,19 @@ class Actuators:
         return np.array(starts), np.stack(targets, axis=1)
 
     def speeds_at(
-        self, idx: IntArray, starts: FloatArray, targets: FloatArray, tau: FloatArray
+        self,
+        idx: IntArray,
+        starts: FloatArray,
+        targets: FloatArray,
+        tau: FloatArray,
+        initial: FloatArray | None = None,
     ) -> FloatArray:
-        """Actual speeds (m, T, 2) of robots ``idx`` at times ``tau`` (T,) after the origin."""
-        v = np.repeat(self.speeds[idx][:, None, :], tau.size, axis=1)
+        """Actual speeds (m, T, 2) of robots ``idx`` at times ``tau`` (T,) after the origin.
+
+        ``initial`` (m, 2): their speeds at the origin (default: the present origin's).
+        """
+        v0 = self.speeds[idx] if initial is None else initial
+        v = np.repeat(v0[:, None, :], tau.size, axis=1)
         rate = np.stack([self.accel[idx], self.rot_accel[idx]], axis=1)[:, None, :]
         ends = np.append(starts[1:], np.inf)
         for s, e, g in zip(starts, ends, np.moveaxis(targets, 1, 0), strict=True):
@@ -213,20 +229,21 @@ class Actuators:
     def catch_up(self, poses: FloatArray, times: FloatArray, to: float, now: float) -> FloatArray:
         """Poses (N, 3) measured at ``times`` (N,), carried to ``to`` by the commands issued before ``now``.
 
-        A pose measured before the origin is carried from the origin (the speeds before it are not kept);
-        one measured after ``to`` is taken as it is.
+        A pose measured before the origin is carried from the last state kept before it (the last
+        :data:`KEPT` seconds are kept; an older pose is carried from the oldest); one measured after ``to``
+        is taken as it is.
         """
         out = np.array(poses, dtype=float)
-        idx = np.flatnonzero(np.asarray(times) < to)
-        if idx.size == 0:
-            return out
-        starts, targets = self._segments(now, self.active[idx], idx)
-        for row, i in enumerate(idx.tolist()):
-            s = max(float(times[i]), self.origin)
+        for i in np.flatnonzero(np.asarray(times) < to).tolist():
+            o, v0, active, pending = self._state_before(float(times[i]))
+            later = [(e, u) for t, e, u in self.log if t > o]
+            starts = np.array([0.0] + [e - o for e, _ in pending + later])
+            targets = np.stack([active[i]] + [u[i] for _, u in pending + later])[None]
+            s = max(float(times[i]), o)
             m = max(1, math.ceil((to - s) / SUBSTEP))
             h = (to - s) / m
-            tau = s - self.origin + h * np.arange(m + 1)
-            sp = self.speeds_at(np.array([i]), starts, targets[row : row + 1], tau)[0]
+            tau = s - o + h * np.arange(m + 1)
+            sp = self.speeds_at(np.array([i]), starts, targets, tau, v0[i : i + 1])[0]
             for v, w in 0.5 * (sp[1:] + sp[:-1]):
                 chord = float(arc_chord(v, w * h, h))
                 mid = out[i, 2] + 0.5 * w * h
@@ -235,17 +252,30 @@ class Actuators:
                 out[i, 2] = math.remainder(out[i, 2] + w * h, math.tau)
         return out
 
+    def _state_before(self, t: float) -> tuple[float, FloatArray, FloatArray, list[tuple[float, FloatArray]]]:
+        """The latest kept state whose origin is at or before ``t`` (the oldest kept when none is)."""
+        now = (self.origin, self.speeds, self.active, self.issued)
+        if t >= self.origin or not self.past:
+            return now
+        return next((st for st in reversed(self.past) if st[0] <= t), self.past[0])
+
     def commit(self, now: float, cmd: ArrayLike) -> None:
         """``cmd`` (N, 2) is issued at ``now``: the origin moves to ``now``, the command joins the queue."""
         u = np.array(cmd, dtype=float)
         idx = np.arange(self.n)
         starts, targets = self._segments(now, u, idx)
         tau = np.array([now - self.origin])
+        self.speeds_before = self.speeds
         self.speeds = self.speeds_at(idx, starts[:-1], targets[:, :-1], tau)[:, 0]
+        self.past.append((self.origin, self.speeds_before, self.active, list(self.issued)))
         self.issued.append((now + self.model.latency, u))
+        self.log.append((now, now + self.model.latency, u))
         self.origin = now
         while self.issued and self.issued[0][0] <= now:
             self.active = self.issued.pop(0)[1]
+        self.past = [st for st in self.past if st[0] >= now - KEPT]
+        oldest = self.past[0][0] if self.past else now
+        self.log = [e for e in self.log if e[0] > oldest - 1e-12]
 
     def margin(self, idx: IntArray, rho: FloatArray, path: FloatArray) -> FloatArray:
         """How far the true footprints may lie from the predicted ones: position, plus heading times reach."""

@@ -177,7 +177,7 @@ class ArcosLink:
     #: The steps a command is rounded to on the wire: ``VEL`` in whole mm/s, ``RVEL`` in whole deg/s.
     quantum = (0.001, math.radians(1.0))
     #: Seconds a command may take to reach a robot and act (the guard's latency bound; ``drive --latency``).
-    latency = 0.05
+    latency = 0.0
 
     @classmethod
     def from_options(cls, options: LinkOptions) -> ArcosLink:
