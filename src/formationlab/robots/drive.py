@@ -442,11 +442,12 @@ class _LiveRun:
         Their limits and accelerations, the link's latency and rounding, the pose noise.
         """
         self.latency = float(getattr(link, "latency", 0.0) if latency is None else latency)
+        qv, qw = getattr(link, "quantum", (0.0, 0.0))
         self._guard().motion = MotionModel(
             accel=[lim.accel or math.inf for lim in limits],
             rot_accel=[lim.rot_accel or math.inf for lim in limits],
             latency=self.latency + GUARD_SLACK * self.sim.dt,  # sent at that phase, then the link's
-            quantize=tuple(getattr(link, "quantum", (0.0, 0.0))),
+            quantize=(float(qv), float(qw)),
             limits=bounds,
             pose_margin=pose_noise,
             heading_margin=pose_noise,

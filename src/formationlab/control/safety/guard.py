@@ -486,7 +486,7 @@ class Guard:
         apart = check.pairs(motion, motion, pi, pj)
         ok[pi[~apart]] = False
         ok[pj[~apart]] = False
-        final, action = given, {}
+        final, action = given, dict[int, str]()
         if not ok.all():
             final, action = self._decide_modelled(check, motion, given, ok, (pi, pj))
         act.commit(now, final)

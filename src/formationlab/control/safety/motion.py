@@ -279,4 +279,5 @@ class Actuators:
 
     def margin(self, idx: IntArray, rho: FloatArray, path: FloatArray) -> FloatArray:
         """How far the true footprints may lie from the predicted ones: position, plus heading times reach."""
-        return self.pose_margin[idx] + self.heading_margin[idx] * (rho + path)
+        out: FloatArray = self.pose_margin[idx] + self.heading_margin[idx] * (rho + path)
+        return out
