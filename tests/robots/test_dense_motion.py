@@ -164,7 +164,11 @@ def _dense_drive(monkeypatch=None, ideal=False):
     if ideal:  # the guard as it was: told nothing of the robots' motion
         from formationlab.robots import drive as drive_module
 
-        monkeypatch.setattr(drive_module._LiveRun, "guard_sees", lambda self, *a: None)
+        def told_nothing(self, link, pose_noise, latency):
+            limits = link.limits()
+            return limits, drive_module.command_bounds(self.sim.scenario, limits)
+
+        monkeypatch.setattr(drive_module._LiveRun, "guard_sees", told_nothing)
     run = drive(scenario, link, duration=40.0, pose_noise=0.02)
     return scenario, link, run
 

@@ -223,17 +223,14 @@ def drive(
         Seconds each robot has to answer the handshake and send its first pose.
     stop : threading.Event, optional
         Set it (from another thread) to end the run early, like Ctrl-C.
-    on_cycle : callable, optional
-        Called with ``(k, n_steps)`` after each cycle (progress).
-    clock : callable
-        The monotonic clock the loop keeps its deadlines by.
+    on_cycle, clock : callable, optional
+        Called with ``(k, n_steps)`` after each cycle (progress); the monotonic clock of the deadlines.
     pose_noise : float
         A bound on how far a reported pose may lie from the truth [m on x, y; rad on heading]. Two reports
         may differ by twice this more than the robot can move between them before the run stops as
-        ``implausible``; the guard keeps every footprint this much farther from the others.
+        ``implausible``; the guard keeps each footprint this much farther from the others.
     latency : float, optional
-        A bound [s] on how long a command takes to reach a robot and act, and a pose to come back
-        (default: the link's ``latency``, 0 when it has none). The guard checks the motion under it.
+        Seconds a command takes to act, a pose to come back (default: the link's ``latency``, else 0).
     """
     _check_bounds(stale, pose_noise, latency)
     horizon = scenario.t_final if duration is None else float(duration)
@@ -248,9 +245,7 @@ def drive(
                     if src is not None:
                         src.open(connect_timeout)
                         opened.append(src)
-                limits = link.limits()
-                bounds = command_bounds(scenario, limits)
-                run.guard_sees(link, limits, bounds, pose_noise, latency)
+                limits, bounds = run.guard_sees(link, pose_noise, latency)
                 first = _wait_first(run.source, connect_timeout, clock)
                 run.checks = _Plausibility(first, limits, pose_noise)
                 frames = run.place(first, None if poses is not None else placement, scenario)
@@ -430,17 +425,15 @@ class _LiveRun:
         return guard
 
     def guard_sees(
-        self,
-        link: Link,
-        limits: Sequence[RobotLimits],
-        bounds: FloatArray,
-        pose_noise: float,
-        latency: float | None,
-    ) -> None:
+        self, link: Link, pose_noise: float, latency: float | None
+    ) -> tuple[list[RobotLimits], FloatArray]:
         """Give the controller's guard the motion the robots make (before the controller's reset).
 
-        Their limits and accelerations, the link's latency and rounding, the pose noise.
+        Their limits and accelerations, the link's latency and rounding, the pose noise. Returns the
+        robots' limits and the command bounds (:func:`command_bounds`).
         """
+        limits = link.limits()
+        bounds = command_bounds(self.sim.scenario, limits)
         self.latency = float(getattr(link, "latency", 0.0) if latency is None else latency)
         qv, qw = getattr(link, "quantum", (0.0, 0.0))
         self._guard().motion = MotionModel(
@@ -452,6 +445,7 @@ class _LiveRun:
             pose_margin=pose_noise,
             heading_margin=pose_noise,
         )
+        return limits, bounds
 
     def _went_stale(self, ages: FloatArray, t: float) -> bool:
         """Whether a pose is older than ``stale`` (the run then ends, its reason says whose and when)."""
