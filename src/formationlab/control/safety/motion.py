@@ -91,7 +91,7 @@ class MotionModel:
 
 def _toward(value: FloatArray, target: FloatArray, rate: FloatArray, span: FloatArray) -> FloatArray:
     """``value`` moved toward ``target`` by at most ``rate * span`` (no change over a span of 0)."""
-    step = np.where(span > 0, rate * np.maximum(span, 0.0), 0.0)
+    step = np.where(span > 0, rate, 0.0) * np.maximum(span, 0.0)  # an infinite rate over no time: 0
     up, down = np.minimum(target, value + step), np.maximum(target, value - step)
     out: FloatArray = np.where(target > value, up, down)
     return out
