@@ -82,8 +82,8 @@ def _add_drive(sub: Any) -> None:
     drv.add_argument(
         "--latency",
         type=_arg(_overrides("number_value", "--latency")),
-        help="bound on a command's and a pose's delay over the link [ms] (default: the link's; ARCOS 50,"
-        " local 0): the guard checks the motion under it",
+        help="a command's and a pose's delay over the link [ms] (default: the link's; ARCOS and local 0):"
+        " the guard checks the motion under it",
     )
     drv.add_argument("--initial", help="FILE (.json/.toml poses) or SCENARIO: where each robot starts")
     drv.add_argument(

@@ -176,7 +176,8 @@ class ArcosLink:
     kind = "arcos"
     #: The steps a command is rounded to on the wire: ``VEL`` in whole mm/s, ``RVEL`` in whole deg/s.
     quantum = (0.001, math.radians(1.0))
-    #: Seconds a command may take to reach a robot and act (the guard's latency bound; ``drive --latency``).
+    #: Seconds a command takes to reach a robot and act, and a status packet to come back (the guard's
+    #: latency; a serial line or loopback adds well under the 10 ms the loop allows; ``drive --latency``).
     latency = 0.0
 
     @classmethod
