@@ -393,32 +393,33 @@ class _LiveRun:
                 self.k_done = sim.k = k + 1
                 break
             computed = clock()
-            at = deadline + GUARD_SLACK * dt
-            if computed - at > SEND_TOLERANCE and guard.modelled:  # too late for what it checked: anew
-                cmd = guard.refilter(computed - t0 - GUARD_SLACK * dt).commands
-                self.rechecked += 1
-                at = computed  # it acts as checked when the decision took no longer than the tolerance
-            sent = np.asarray(cmd, dtype=float)  # within the bounds: the guard clipped them before its check
-            self._send_on_time(sent, at)
+            sent = self._send_on_time(guard, np.asarray(cmd, dtype=float), deadline + GUARD_SLACK * dt, t0)
             self._record(k, now_poses, sent, record, ages, (deadline, begin, prev_start, computed))
             prev_start = begin
             if on_cycle is not None:
                 on_cycle(k, n_steps)
             k = self._skip_missed(k, t0, now_poses, sent, record, ages)
 
-    def _send_on_time(self, sent: FloatArray, at: float) -> None:
-        """Send the commands at ``at`` (the phase of the period the guard assumed), not before.
+    def _send_on_time(self, guard: Guard, cmd: FloatArray, at: float, t0: float) -> FloatArray:
+        """Send the commands at ``at`` (the phase of the period the guard assumed), not before; the sent.
 
-        A send more than :data:`SEND_TOLERANCE` late counts in ``beyond_guard_slack``: the robots then
-        acted on a command later than the guard checked.
+        A cycle that gets there late (its computing, or a sleep that overslept) has its guard decide
+        again for now. A send more than :data:`SEND_TOLERANCE` after the time its guard assumed counts in
+        ``beyond_guard_slack``: the robots then acted on a command later than the guard checked.
         """
         now = self.clock()
         if at > now:
             time.sleep(at - now)
-        self.link.send(sent)
+        woke = self.clock()
+        if woke - at > SEND_TOLERANCE and guard.modelled:  # too late for what it checked: anew
+            cmd = guard.refilter(woke - t0 - GUARD_SLACK * self.sim.dt).commands
+            self.rechecked += 1
+            at = woke
+        self.link.send(cmd)  # within the bounds: the guard clipped them before its check
         late = self.clock() - at
         self.beyond_slack += int(late > SEND_TOLERANCE)
         self.send_late = max(self.send_late, late)
+        return cmd
 
     def _guard(self) -> Guard:
         guard: Guard = getattr(self.sim.controller, "guard")  # noqa: B009
