@@ -59,9 +59,9 @@ class LinkOptions:
 class EmulatorOptions:
     """What ``formationlab robots`` hands an emulator class (``from_options``), already range-checked.
 
-    ``port`` and ``subtypes`` (``--port``, ``--subtypes``) and ``zenoh`` are per protocol; the rest,
-    :attr:`common`, every emulator takes: ``starts``, ``latency`` [s], ``loss``, ``noise``, ``watchdog``
-    [s] and ``seed``.
+    ``port``, ``subtypes`` and ``mode`` (``--port``, ``--subtypes``, ``--mode``) and ``zenoh`` are per
+    protocol; the rest, :attr:`common`, every emulator takes: ``starts``, ``latency`` [s], ``loss``,
+    ``noise``, ``watchdog`` [s] and ``seed``.
     """
 
     port: int = 8101
@@ -73,6 +73,7 @@ class EmulatorOptions:
     noise: float = 0.0
     watchdog: float = 0.5
     seed: int | None = None
+    mode: str = "formationlab"
 
     @property
     def common(self) -> dict[str, Any]:
@@ -156,7 +157,7 @@ LINKS: tuple[LinkKind, ...] = (
         extra="robots",
         packages=("serial",),
         options=("--robots", "--baud"),
-        emulator_options=("--port", "--subtypes"),
+        emulator_options=("--port", "--subtypes", "--mode"),
     ),
     LinkKind(
         "ros2",

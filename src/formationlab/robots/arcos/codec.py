@@ -10,6 +10,11 @@ for negative ones) or a string (``0x2B``, length byte, bytes, NUL). The robot an
 information packets (SIP, id ``0x32`` stopped / ``0x33`` moving), a configuration packet (id ``0x20``) on
 request, and the three SYNC replies during the handshake (the third carries name, type and subtype).
 
+Two commands exist only in simulators (MobileSim, AMRISim, and ``formationlab robots``): ``SIM_SET_POSE``
+(224) puts a robot at a pose of the simulated world, given as three little-endian 4-byte integers (mm, mm,
+whole degrees) after an ignored argument-type byte, and ``SIM_STAT`` (237) asks for SIMSTAT packets (id
+``0x62``) that carry the robot's true pose in the same units.
+
 Nothing here raises on bytes from the wire: :class:`PacketReader` counts what it cannot use, and every
 body decoder returns ``None`` for short or garbled data.
 """
@@ -46,6 +51,9 @@ __all__ = [
     "SETRA",
     "SETRV",
     "SETV",
+    "SIMSTAT_PACKET",
+    "SIM_SET_POSE",
+    "SIM_STAT",
     "SIP_MOVING",
     "SIP_STOPPED",
     "SONAR",
@@ -59,16 +67,21 @@ __all__ = [
     "ConfigPacket",
     "Packet",
     "PacketReader",
+    "SimStat",
     "Sip",
     "checksum",
     "decode_config",
     "decode_int_arg",
+    "decode_set_pose",
+    "decode_simstat",
     "decode_sip",
     "decode_str_arg",
     "decode_sync2",
     "encode",
     "encode_2bytes",
     "encode_config",
+    "encode_set_pose",
+    "encode_simstat",
     "encode_sip",
     "encode_sync2",
     "frame",
@@ -107,6 +120,8 @@ VEL2: Final = 32
 IOREQUEST: Final = 40
 ESTOP: Final = 55
 BATTERYINFO: Final = 62
+SIM_SET_POSE: Final = 224
+SIM_STAT: Final = 237
 
 # --- argument type bytes ------------------------------------------------------------------------------
 INTARG: Final = 0x3B
@@ -117,6 +132,7 @@ STRARG: Final = 0x2B
 SIP_STOPPED: Final = 0x32
 SIP_MOVING: Final = 0x33
 CONFIG_PACKET: Final = 0x20
+SIMSTAT_PACKET: Final = 0x62
 
 
 def checksum(body: bytes) -> int:
@@ -307,7 +323,7 @@ class PacketReader:
 
 # --- little-endian field helpers ------------------------------------------------------------------------
 
-_FMT: Final = {"u8": "<B", "s8": "<b", "u16": "<H", "s16": "<h", "u32": "<I"}
+_FMT: Final = {"u8": "<B", "s8": "<b", "u16": "<H", "s16": "<h", "u32": "<I", "s32": "<i"}
 
 
 class _Cursor:
@@ -674,3 +690,100 @@ def decode_sync2(data: bytes) -> tuple[str, str, str]:
     cur = _Cursor(data)
     parts = [cur.text() or "" for _ in range(3)]
     return (parts[0], parts[1], parts[2].lower())
+
+
+# --- simulator commands: SIM_SET_POSE and SIMSTAT ------------------------------------------------------
+
+
+def encode_set_pose(x_mm: int, y_mm: int, th_deg: int) -> bytes:
+    """``SIM_SET_POSE``: move a simulated robot to ``(x, y)`` [mm] heading ``th`` [whole degrees].
+
+    The data is an argument-type byte the simulators ignore (0) and three little-endian signed 4-byte
+    integers. A simulator moves the robot's true pose and leaves its odometry as it was.
+    """
+    return frame(
+        SIM_SET_POSE, b"\x00" + _put("s32", x_mm, "x") + _put("s32", y_mm, "y") + _put("s32", th_deg, "th")
+    )
+
+
+def decode_set_pose(data: bytes) -> tuple[int, int, int] | None:
+    """``(x_mm, y_mm, th_deg)`` of a ``SIM_SET_POSE`` command's data (``None`` when it is short)."""
+    if len(data) < 13:
+        return None
+    x, y, th = struct.unpack_from("<iii", data, 1)
+    return (int(x), int(y), int(th))
+
+
+@dataclass(frozen=True)
+class SimStat:
+    """A SIMSTAT packet (id 0x62): the simulator's state and the robot's true pose.
+
+    ``x``, ``y``, ``z`` are in mm and ``th`` in whole degrees, as MobileSim and AMRISim send them (so a
+    true heading is known to about one degree). ``sim_interval`` and ``real_interval`` are the configured
+    simulated and real time of one simulation step, ``last_interval`` the real time the last one took [ms].
+    The geographic fields and the odometry error (mm and degrees times 10**6) are sent as documented; a
+    simulator without a georeferenced map sends ``gps = -1``.
+    """
+
+    flags: int = 0
+    sim_interval: int = 100
+    real_interval: int = 100
+    last_interval: int = 100
+    x: int = 0
+    y: int = 0
+    z: int = 0
+    th: int = 0
+    lat: int = 0
+    lon: int = 0
+    alt: int = 0
+    gps: int = -1
+    odo_error: tuple[int, int, int] = (0, 0, 0)
+
+
+_SIMSTAT_CORE: Final = (
+    ("flags", "u32"),
+    ("sim_interval", "u16"),
+    ("real_interval", "u16"),
+    ("last_interval", "u16"),
+    ("x", "s32"),
+    ("y", "s32"),
+    ("z", "s32"),
+    ("th", "s32"),
+    ("lat", "s32"),
+    ("lon", "s32"),
+    ("alt", "s32"),
+    ("gps", "s8"),
+)
+
+
+def encode_simstat(stat: SimStat) -> bytes:
+    """The SIMSTAT packet: two reserved zero bytes, then the fields of :class:`SimStat` in order."""
+    out = bytearray(b"\x00\x00")
+    for name, kind in _SIMSTAT_CORE:
+        out += _put(kind, getattr(stat, name), f"SIMSTAT {name}")
+    for v in stat.odo_error:
+        out += _put("s32", v, "SIMSTAT odometry error")
+    return frame(SIMSTAT_PACKET, bytes(out))
+
+
+def decode_simstat(packet_id: int, data: bytes) -> SimStat | None:
+    """The SIMSTAT in a 0x62 packet's data; ``None`` for another id or data that ends before the true pose.
+
+    The fields after the true heading (geographic position, odometry error) are read when present.
+    """
+    if packet_id != SIMSTAT_PACKET:
+        return None
+    cur = _Cursor(data)
+    cur.pos = 2  # the two reserved bytes
+    values: dict[str, int] = {}
+    for name, kind in _SIMSTAT_CORE:
+        v = cur.num(kind)
+        if v is None:
+            break
+        values[name] = v
+    if "th" not in values:
+        return None
+    errs = [cur.num("s32") for _ in range(3)]
+    if all(e is not None for e in errs):
+        values["odo_error"] = tuple(errs)  # type: ignore[assignment]
+    return SimStat(**values)  # type: ignore[arg-type]

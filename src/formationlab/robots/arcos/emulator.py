@@ -14,6 +14,16 @@ connections are served by the same thread at a bounded cost (one accept, one sho
 read), so a garbage flood, hundreds of idle connections or a second handshake on one port never hold
 back the status packets of the others.
 
+Both modes answer the two simulator commands as MobileSim and AMRISim do: ``SIM_SET_POSE`` (224) moves a
+robot's true pose and leaves its odometry alone, ``SIM_STAT`` (237) sends one SIMSTAT packet (argument 1 or
+none) or one just before every SIP (argument 2; 0 stops them), with the true pose in whole mm and whole
+degrees. ``mode="mobilesim"`` reproduces what was measured against AMRISim (docs/robots.md, "Rehearsing
+against AMRISim"): the robots start at ``(0, -k m)`` heading 0, ports go to the robots in the alphabetical
+order of their names, every robot says ``('AMRISim', 'Pioneer', 'p3dx')`` in its SYNC2 reply and sends the
+same configuration packet (3000 mm/s, 150 deg/s, 300 mm/s², watchdog 2000 ms, serial number ``SIM``), its
+odometry is reset to zero when a client connects or leaves, and its watchdog only warns: a robot whose
+client falls silent drives on (it stops when the connection closes).
+
 Faults can be injected: ``latency`` delays every outgoing packet and every incoming command, ``loss``
 drops packets in either direction, ``noise`` perturbs the reported poses. Each robot draws from its own
 generator (spawned from ``seed``); nothing touches global random state.
@@ -45,12 +55,17 @@ from formationlab._typing import FloatArray
 from formationlab.robots.arcos import codec as c
 from formationlab.robots.arcos.params import PARAMS, RobotParams
 from formationlab.robots.kinematics import EmulatedRobot
-from formationlab.robots.link import relative
+from formationlab.robots.link import RobotLimits, compose, relative
 
 if TYPE_CHECKING:
     from formationlab.robots.links import EmulatorOptions
 
-__all__ = ["ArcosEmulator", "free_port_range"]
+__all__ = ["MODES", "ArcosEmulator", "free_port_range"]
+
+#: The emulator's modes: its own robots, or robots as AMRISim/MobileSim presents them.
+MODES = ("formationlab", "mobilesim")
+#: What AMRISim's robots all report in their configuration packet, whatever their model.
+_MOBILESIM_CONFIG = {"trans_vel_max": 3000, "rot_vel_max": 150, "trans_accel": 300, "watchdog_ms": 2000}
 
 #: Outgoing bytes a connection may hold back before SIPs to it are skipped (the client does not read).
 _MAX_BACKLOG = 1 << 16
@@ -79,6 +94,8 @@ class _Conn:
     closed: bool = False
     writing: bool = False
     last_packet: float = -math.inf
+    simstat_each: bool = False  # SIM_STAT 2: a SIMSTAT before every SIP
+    last_sip: float = math.nan
 
 
 @dataclass
@@ -96,6 +113,7 @@ class _Robot:
     body: EmulatedRobot
     rng: np.random.Generator
     name: str
+    reported: str = ""  # the name its SYNC2 reply and configuration packet give (default: ``name``)
     listener: socket.socket | None = None
     port: int = 0
     conn: _Conn | None = None
@@ -173,8 +191,31 @@ def _settings_checked(
     return subtypes, poses
 
 
-def _robots(subtypes: Sequence[str], poses: FloatArray, seed: int | None, watchdog: float) -> list[_Robot]:
-    """The emulated robots at ``poses``, disabled until a client enables them, each with its own stream."""
+def _mobilesim_layout(
+    count: int, subtypes: Sequence[str], names: Sequence[str] | None, starts: FloatArray | None
+) -> tuple[list[str], list[str], FloatArray]:
+    """AMRISim's robots: names, subtypes and start poses in port order.
+
+    Ports go to the robots in the alphabetical order of their names (default ``robot0`` ...), and without
+    a map robot ``k`` (in that order) starts at ``(0, -k m)`` heading 0.
+    """
+    given = [f"robot{k}" for k in range(count)] if names is None else [str(n) for n in names]
+    if len(given) != count or len(set(given)) != count or not all(given):
+        raise ValueError(f"ArcosEmulator names {given!r}: give {count} different, non-empty names")
+    subs = list(subtypes) if len(subtypes) == count else [subtypes[0]] * count
+    order = sorted(range(count), key=lambda k: given[k])
+    poses = np.column_stack([np.zeros(count), -np.arange(count, dtype=float), np.zeros(count)])
+    return [given[k] for k in order], [subs[k] for k in order], poses if starts is None else starts
+
+
+def _robots(
+    subtypes: Sequence[str], poses: FloatArray, seed: int | None, watchdog: float, mobilesim: bool = False
+) -> list[_Robot]:
+    """The emulated robots at ``poses``, disabled until a client enables them, each with its own stream.
+
+    ``mobilesim``: every robot is a p3dx as AMRISim reports it (its limits from AMRISim's configuration
+    packet), and its watchdog never stops it.
+    """
     count = poses.shape[0]
     rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(count)]
     now = time.monotonic()
@@ -182,6 +223,15 @@ def _robots(subtypes: Sequence[str], poses: FloatArray, seed: int | None, watchd
     for k in range(count):
         p = PARAMS[(subtypes[k] if len(subtypes) == count else subtypes[0]).lower()]
         lim = p.limits()
+        if mobilesim:
+            p = PARAMS["p3dx"]
+            cfg = _MOBILESIM_CONFIG
+            lim = RobotLimits(
+                cfg["trans_vel_max"] / 1000.0,
+                math.radians(cfg["rot_vel_max"]),
+                cfg["trans_accel"] / 1000.0,
+                math.radians(p.rot_accel),
+            )
         body = EmulatedRobot(
             x=float(poses[k, 0]),
             y=float(poses[k, 1]),
@@ -190,11 +240,11 @@ def _robots(subtypes: Sequence[str], poses: FloatArray, seed: int | None, watchd
             omega_max=lim.omega_max,
             accel=float(lim.accel or 0.3),
             rot_accel=float(lim.rot_accel or 1.7),
-            watchdog=watchdog,
+            watchdog=0.0 if mobilesim else watchdog,
             now=now,
             enabled=False,
         )
-        robots.append(_Robot(k, p, body, rngs[k], name=f"emu{k}"))
+        robots.append(_Robot(k, p, body, rngs[k], name=f"emu{k}", reported="AMRISim" if mobilesim else ""))
     return robots
 
 
@@ -227,6 +277,12 @@ class ArcosEmulator:
         Seconds between SIPs.
     seed : int, optional
         Seed of the per-robot random generators (loss and noise).
+    mode : {"formationlab", "mobilesim"}
+        ``"mobilesim"``: the robots as AMRISim presents them (see the module's description); their
+        default start poses are ``(0, -k m, 0)`` and ``watchdog`` is only reported, never acted on.
+    names : sequence of str, optional
+        The robots' names (default ``emu0`` ..., in mobilesim mode ``robot0`` ...). In mobilesim mode the
+        ports go to them in alphabetical order, with ``subtypes`` given in the order of ``names``.
     """
 
     @classmethod
@@ -245,7 +301,7 @@ class ArcosEmulator:
         subs = subtypes if len(subtypes) == count else [subtypes[0]] * count if len(subtypes) == 1 else None
         if subs is None:
             raise naming(ValueError, Param("subtypes"), f": give one subtype or {count}, got {len(subtypes)}")
-        return cls(count, port=port, subtypes=tuple(subs), **options.common)
+        return cls(count, port=port, subtypes=tuple(subs), mode=options.mode, **options.common)
 
     def __init__(
         self,
@@ -261,10 +317,23 @@ class ArcosEmulator:
         watchdog: float = 0.5,
         sip_period: float = 0.1,
         seed: int | None = None,
+        mode: str = "formationlab",
+        names: Sequence[str] | None = None,
     ) -> None:
         subtypes, poses = _settings_checked(
             count, subtypes, port, starts, (latency, loss, noise, watchdog, sip_period)
         )
+        if mode not in MODES:
+            raise ValueError(f"ArcosEmulator mode = {mode!r}: allowed {', '.join(MODES)}")
+        self.mode = mode
+        #: The robots' names in port order (robot ``k`` on ``port + k``).
+        self.names = [f"emu{k}" for k in range(count)] if names is None else list(names)
+        if mode == "mobilesim":
+            self.names, subtypes, poses = _mobilesim_layout(
+                count, subtypes, names, None if starts is None else poses
+            )
+        elif len(self.names) != count:
+            raise ValueError(f"ArcosEmulator names: {len(self.names)} given for {count} robots")
         self.host = host
         self.base_port = port
         self.latency = float(latency)
@@ -272,7 +341,9 @@ class ArcosEmulator:
         self.noise = float(noise)
         self.watchdog = float(watchdog)
         self.sip_period = float(sip_period)
-        self._robots = _robots(subtypes, poses, seed, self.watchdog)
+        self._robots = _robots(subtypes, poses, seed, self.watchdog, mobilesim=mode == "mobilesim")
+        for r, name in zip(self._robots, self.names, strict=True):
+            r.name = name
         self._lock = threading.RLock()
         self._sel: selectors.DefaultSelector | None = None
         self._events: list[tuple[float, int, str, _Conn, bytes | c.Packet]] = []
@@ -480,6 +551,9 @@ class ArcosEmulator:
             for r in self._robots:
                 rc = r.conn
                 if rc is not None and rc.opened and rc.next_sip <= now:
+                    if rc.simstat_each:  # the SIMSTAT of a cycle comes just before its SIP
+                        self._send(rc, self._simstat(rc, now), now)
+                    rc.last_sip = now
                     if not self._send(rc, self._sip(r, now), now):
                         self._stats["dropped_sips"] += 1
                     self._stats["sips"] += 1
@@ -508,6 +582,8 @@ class ArcosEmulator:
                 self._drop(held, now, eof=False)
             conn = _Conn(sock, r, peer=str(addr), last_packet=now)
             r.conn = conn
+            if self.mode == "mobilesim":  # AMRISim resets odometry on every connect and disconnect
+                self._reset_odometry(r, now)
             self._sel.register(sock, selectors.EVENT_READ, conn)
             self._stats["connections"] += 1
 
@@ -626,6 +702,8 @@ class ArcosEmulator:
             r.conn = None
         r.body.stop(now)
         r.body.enabled = False
+        if self.mode == "mobilesim":
+            self._reset_odometry(r, now)
         if eof:
             self._stats["eof_stops"] += 1
         if self._sel is not None:
@@ -634,6 +712,52 @@ class ArcosEmulator:
         conn.sock.close()
 
     # --- the robot ---------------------------------------------------------------------------------------
+
+    def _reset_odometry(self, r: _Robot, now: float) -> None:
+        """Odometry starts again at (0, 0, 0) where the robot stands."""
+        r.body.advance(now)
+        r.origin = (r.body.x, r.body.y, r.body.theta)
+
+    def _simulator(self, conn: _Conn, pkt: c.Packet, now: float) -> None:
+        """``SIM_SET_POSE`` and ``SIM_STAT``, as MobileSim and AMRISim answer them.
+
+        ``SIM_SET_POSE`` puts the robot at the pose (whole mm, whole degrees) and keeps its odometry: the
+        odometry origin moves with the robot, so that the SIPs go on from where they were.
+        """
+        r, body = conn.robot, conn.robot.body
+        if pkt.id == c.SIM_SET_POSE:
+            pose = c.decode_set_pose(pkt.data)
+            if pose is None:
+                self._stats["ignored"] += 1
+                return
+            odometry = relative(r.origin, (body.x, body.y, body.theta))
+            body.x, body.y = pose[0] / 1000.0, pose[1] / 1000.0
+            body.theta = math.remainder(math.radians(pose[2]), math.tau)
+            r.origin = compose((body.x, body.y, body.theta), _inverse(odometry))
+            return
+        arg = c.decode_int_arg(pkt.data)
+        if arg is None or arg == 1:
+            self._send(conn, self._simstat(conn, now), now)
+        elif arg in (0, 2):
+            conn.simstat_each = arg == 2
+        else:
+            self._stats["ignored"] += 1
+
+    def _simstat(self, conn: _Conn, now: float) -> bytes:
+        """The SIMSTAT packet of ``conn``'s robot now: its true pose in whole mm and whole degrees."""
+        b = conn.robot.body
+        b.advance(now)
+        last = now - conn.last_sip if math.isfinite(conn.last_sip) else self.sip_period
+        step = round(self.sip_period * 1000)
+        stat = c.SimStat(
+            sim_interval=step,
+            real_interval=step,
+            last_interval=max(0, min(65535, round(last * 1000))),
+            x=round(b.x * 1000.0),
+            y=round(b.y * 1000.0),
+            th=round(math.degrees(math.remainder(b.theta, math.tau))),
+        )
+        return c.encode_simstat(stat)
 
     def _handle(self, conn: _Conn, pkt: c.Packet, now: float) -> None:
         r = conn.robot
@@ -644,6 +768,9 @@ class ArcosEmulator:
         if conn.opened:
             body.last_command = now  # every command feeds the watchdog (PULSE exists only for that)
         cid = pkt.id
+        if cid in (c.SIM_SET_POSE, c.SIM_STAT):
+            self._simulator(conn, pkt, now)
+            return
         if cid == c.SYNC0:
             if not conn.opened:
                 self._send(conn, c.frame(c.SYNC0), now)
@@ -655,7 +782,7 @@ class ArcosEmulator:
                 conn.next_sip = now
         elif cid == c.SYNC2 and arg is None:
             p = r.params
-            self._send(conn, c.encode_sync2(r.name, p.robot_type, p.subtype), now)
+            self._send(conn, c.encode_sync2(r.reported or r.name, p.robot_type, p.subtype), now)
         elif cid == c.CLOSE:
             conn.opened = False
             conn.next_sip = math.inf
@@ -699,6 +826,8 @@ class ArcosEmulator:
 
     def _config(self, r: _Robot) -> c.ConfigPacket:
         p, b = r.params, r.body
+        if self.mode == "mobilesim":
+            return _mobilesim_config(r.reported or r.name, round(self.sip_period * 1000))
         return c.ConfigPacket(
             robot_type=p.robot_type,
             subtype=p.subtype,
@@ -751,6 +880,37 @@ class ArcosEmulator:
             fault_flags=0,
         )
         return c.encode_sip(sip)
+
+
+def _inverse(p: tuple[float, float, float]) -> tuple[float, float, float]:
+    """The pose ``q`` with ``p ⊕ q = 0``."""
+    c_, s_ = math.cos(p[2]), math.sin(p[2])
+    return (-c_ * p[0] - s_ * p[1], s_ * p[0] - c_ * p[1], -p[2])
+
+
+def _mobilesim_config(name: str, sip_ms: int) -> c.ConfigPacket:
+    """The configuration packet every AMRISim robot sends, whatever its model (as measured)."""
+    cfg = _MOBILESIM_CONFIG
+    return c.ConfigPacket(
+        robot_type="Pioneer",
+        subtype="p3dx",
+        serial_number="SIM",
+        rot_vel_top=cfg["rot_vel_max"],
+        trans_vel_top=cfg["trans_vel_max"],
+        rot_accel_top=round(PARAMS["p3dx"].rot_accel),
+        trans_accel_top=cfg["trans_accel"],
+        pwm_max=1000,
+        name=name,
+        sip_cycle=max(1, min(255, sip_ms)),
+        watchdog=cfg["watchdog_ms"],
+        rot_vel_max=cfg["rot_vel_max"],
+        trans_vel_max=cfg["trans_vel_max"],
+        rot_accel=round(PARAMS["p3dx"].rot_accel),
+        rot_decel=round(PARAMS["p3dx"].rot_accel),
+        trans_accel=cfg["trans_accel"],
+        trans_decel=cfg["trans_accel"],
+        firmware_version="formationlab-emulator (mobilesim)",
+    )
 
 
 def _recv(sock: socket.socket) -> bytes | None:

@@ -2,7 +2,10 @@
 
 A robot names its subtype in its SYNC2 reply; the subtype fixes how its raw SIP units turn into mm, rad and
 mm/s. The factors are the ones ARIA/AriaCoda uses for each subtype (its built-in robot classes and
-``params/<subtype>.p`` files); the absolute speed maxima are ARIA's too. The accelerations are only
+``params/<subtype>.p`` files); the absolute speed maxima are ARIA's too. The one exception is the
+heading unit: the firmware (and AMRISim) counts 4096 units per turn, 2π/4096 = 0.0015340 rad; the ``.p``
+files' 0.00153 is that number rounded, and decoding with it makes every heading 0.26 % small (a quarter of
+a degree on a quarter turn). The accelerations are only
 "typical": ARIA takes the real ones from the robot's configuration packet, and our emulator starts with
 these.
 """
@@ -14,7 +17,10 @@ from dataclasses import dataclass
 
 from formationlab.robots.link import LinkError, RobotLimits
 
-__all__ = ["DEFAULT_SUBTYPE", "PARAMS", "RobotParams", "params_for"]
+__all__ = ["ANGLE_UNIT", "DEFAULT_SUBTYPE", "PARAMS", "RobotParams", "params_for"]
+
+#: Radians per raw heading unit of the ARCOS firmware: 4096 units per turn.
+ANGLE_UNIT = 2.0 * math.pi / 4096
 
 
 @dataclass(frozen=True)
@@ -26,7 +32,7 @@ class RobotParams:
     subtype, robot_type : str
         ``"p3dx"`` and ``"Pioneer"``, ``"amigo"`` and ``"AmigoBot"``, ...
     angle_conv : float
-        Radians per raw angle unit.
+        Radians per raw angle unit (:data:`ANGLE_UNIT` for every known subtype).
     dist_conv : float
         Millimetres per raw distance unit.
     vel_conv : float
@@ -67,11 +73,11 @@ class RobotParams:
 PARAMS: dict[str, RobotParams] = {
     p.subtype: p
     for p in (
-        RobotParams("p3dx", "Pioneer", 0.00153, 0.485, 1.0, 0.0056, 20, 2200, 500, 300, 100),
-        RobotParams("p3dx-sh", "Pioneer", 0.001534, 1.0, 1.0, 0.0056, 20, 2200, 500, 300, 100),
-        RobotParams("amigo", "AmigoBot", 0.00153, 0.5083, 0.6154, 0.011, 20, 1000, 300, 300, 100),
-        RobotParams("amigo-sh", "AmigoBot", 0.00153, 1.0, 1.0, 0.011, 20, 1000, 300, 300, 100),
-        RobotParams("default", "Pioneer", 0.001534, 1.0, 1.0, 0.0056, 20, 1000, 300, 300, 100),
+        RobotParams("p3dx", "Pioneer", ANGLE_UNIT, 0.485, 1.0, 0.0056, 20, 2200, 500, 300, 100),
+        RobotParams("p3dx-sh", "Pioneer", ANGLE_UNIT, 1.0, 1.0, 0.0056, 20, 2200, 500, 300, 100),
+        RobotParams("amigo", "AmigoBot", ANGLE_UNIT, 0.5083, 0.6154, 0.011, 20, 1000, 300, 300, 100),
+        RobotParams("amigo-sh", "AmigoBot", ANGLE_UNIT, 1.0, 1.0, 0.011, 20, 1000, 300, 300, 100),
+        RobotParams("default", "Pioneer", ANGLE_UNIT, 1.0, 1.0, 0.0056, 20, 1000, 300, 300, 100),
     )
 }
 
