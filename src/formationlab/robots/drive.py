@@ -23,6 +23,12 @@ faults commands every robot to stop and ends the run with :attr:`DriveResult.sta
 
 However the loop ends (the duration is over, a stale pose, Ctrl-C or SIGTERM, an error), every robot is
 sent a stop and the links are closed.
+
+Start: before the first command the loop makes sure of where the robots stand
+(:mod:`formationlab.robots.start`: ``--place``, a pose source's first reports or a simulator's SIMSTAT) and
+refuses a start that is off the scenario's (:class:`~formationlab.robots.start.StartRefused`, exit 2).
+Commands: what is recorded and sent is what the robot will drive, after the link's own rounding where it
+has one (``quantize``: ARCOS sends whole mm/s and whole deg/s).
 """
 
 from __future__ import annotations
@@ -48,6 +54,7 @@ from formationlab.core.neighbours import candidate_pairs
 from formationlab.core.shapes import footprint_corners, polygon_distance
 from formationlab.results.trajectory import Trajectory
 from formationlab.robots.link import Link, LinkError, PoseSample, PoseSource, RobotLimits, compose, relative
+from formationlab.robots.start import StartCheck, check_start, known_start
 from formationlab.scenarios import AnyScenario, SwarmScenario
 from formationlab.sim.simulation import Simulation
 
@@ -186,6 +193,7 @@ def drive(
     on_cycle: Callable[[int, int], None] | None = None,
     clock: Callable[[], float] = time.monotonic,
     pose_noise: float = 0.1,
+    start: StartCheck | None = None,
 ) -> DriveResult:
     """Drive the robots of ``link`` with the scenario's controller in real time.
 
@@ -218,13 +226,15 @@ def drive(
         The monotonic clock the loop keeps its deadlines by.
     pose_noise : float
         A bound on how far a reported pose may lie from the truth [m on x, y; rad on heading]. Two reports
-        may differ by twice this more than the robot can move between them before the run stops as
-        ``implausible``.
+        may differ by twice this more than the robot can move between them (else: ``implausible``).
+    start : StartCheck, optional
+        Whether to place simulated robots first, and the start's tolerance (default: 0.1 m and 5 degrees,
+        and no refusal when ``initial`` is given).
     """
     _check_bounds(stale, pose_noise)
     horizon = scenario.t_final if duration is None else float(duration)
     sim = Simulation(scenario, seed, t_final=horizon)
-    placement = _placement(sim, scenario, link, poses, initial)
+    placement = _placement(sim, scenario, link, poses, initial)  # None: the scenario's start
     run = _LiveRun(sim, link, link if poses is None else poses, stale, clock, reason=f"drove {horizon:g} s")
     opened: list[PoseSource] = []
     try:
@@ -236,9 +246,7 @@ def drive(
                         opened.append(src)
                 limits = link.limits()
                 bounds = command_bounds(scenario, limits)
-                first = _wait_first(run.source, connect_timeout, clock)
-                run.checks = _Plausibility(first, limits, pose_noise)
-                frames = run.place(first, None if poses is not None else placement, scenario)
+                frames = run.begin(poses, placement, start, (connect_timeout, pose_noise), limits)
                 run.loop(frames, bounds, stop, on_cycle)
             except Interrupted as exc:
                 run.status, run.reason = "interrupted", f"stopped by {exc}"
@@ -265,8 +273,8 @@ def _check_bounds(stale: float, pose_noise: float) -> None:
 
 def _placement(
     sim: Simulation, scenario: AnyScenario, link: Link, poses: PoseSource | None, initial: ArrayLike | None
-) -> FloatArray:
-    """Where the robots' odometry origins lie: ``initial``, or the run's start poses.
+) -> FloatArray | None:
+    """Where the robots' odometry origins lie: ``initial`` (None when not given: the run's start poses).
 
     Checked against the number of robots of the link, of the pose source and of the scenario.
     """
@@ -286,7 +294,7 @@ def _placement(
             Param("initial"),
             f": expected {n} finite poses (x, y, theta), got shape {placement.shape}",
         )
-    return placement
+    return None if initial is None else placement
 
 
 class _LiveRun:
@@ -321,7 +329,31 @@ class _LiveRun:
         self.footprints = np.asarray(sim.scenario.vehicle_footprints, dtype=float)
         self.k_done = 0  # rows of poses recorded
         self.clipped = self.late = self.skipped = 0
+        self.start_info: dict[str, Any] = {}  # where the start was known from (known_start)
         self.wall0 = time.time()
+
+    def begin(
+        self,
+        poses: PoseSource | None,
+        placement: FloatArray | None,
+        start: StartCheck | None,
+        timeouts: tuple[float, float],
+        limits: Sequence[RobotLimits],
+    ) -> _Frames:
+        """The run's start: the first reports, the true start checked (or refused), the frames.
+
+        ``placement`` is the user's ``initial`` (None: the scenario's start); ``timeouts`` is
+        ``(connect_timeout, pose_noise)``.
+        """
+        timeout, pose_noise = timeouts
+        check = StartCheck(measured=placement is not None) if start is None else start
+        placement = self.sim.start if placement is None else placement
+        first = _wait_first(self.source, timeout, self.clock)
+        known = known_start(self.link, poses, first, placement, check, timeout)
+        check_start(self.link.names, known, self.sim.start, check, self.sim.scenario.name)
+        self.start_info = {"source": known.source, "truth": _rows(known.truth), "placed": check.place}
+        self.checks = _Plausibility(first, limits, pose_noise)
+        return self.place(first, None if poses is not None else known.placement, self.sim.scenario)
 
     def place(self, first: list[PoseSample], placement: FloatArray | None, scenario: AnyScenario) -> _Frames:
         """The frames of the first reports: the measured start, checked for overlaps, starts the run."""
@@ -379,6 +411,7 @@ class _LiveRun:
             sent[:, 0] = np.clip(cmd[:, 0], bounds[:, 0], bounds[:, 1])
             sent[:, 1] = np.clip(cmd[:, 1], -bounds[:, 2], bounds[:, 2])
             self.clipped += int((sent != cmd).any(axis=1).sum())
+            sent = _as_driven(self.link, sent)
             self.link.send(sent)
             self._record(k, now_poses, sent, record, ages, (deadline, begin, prev_start, clock()))
             prev_start = begin
@@ -521,6 +554,7 @@ class _LiveRun:
             "pose_age_ms": _percentiles(timing["pose_age"][: max(0, k_done - 1)].ravel()),
             "link": self.link.stats(),
             "wall_start": self.wall0,
+            "start": self.start_info,
         }
 
 
@@ -598,6 +632,16 @@ class _Plausibility:
                     " noise)"
                 )
         return None
+
+
+def _as_driven(link: Link, commands: FloatArray) -> FloatArray:
+    """The commands as the robots will drive them: the link's ``quantize`` where it has one."""
+    quantize = getattr(link, "quantize", None)
+    return commands if not callable(quantize) else np.asarray(quantize(commands), dtype=float)
+
+
+def _rows(poses: FloatArray | None) -> list[list[float]] | None:
+    return None if poses is None else [[float(v) for v in p] for p in poses]
 
 
 def _stop_all(link: Link) -> None:

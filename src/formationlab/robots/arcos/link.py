@@ -9,8 +9,14 @@ within about a second), ENABLE 1 (until the SIP flags confirm it).
 One background thread reads every robot's packets. :meth:`ArcosLink.latest` reports each robot's newest
 SIP as a pose in its odometry frame with the first SIP as origin, as ARIA does: the differences between
 successive SIPs are integrated (x, y in 15-bit raw units with ARIA's wrap rule). :meth:`ArcosLink.send`
-writes VEL and RVEL for every robot; there is no keep-alive thread, so a client that hangs lets the
-robots' watchdogs stop them.
+writes VEL [whole mm/s] and RVEL [whole deg/s] for every robot (:meth:`ArcosLink.quantize` says what
+a command becomes); there is no keep-alive thread, so a client that hangs lets the robots' watchdogs stop
+them.
+
+Against a simulator (MobileSim, AMRISim, ``formationlab robots``) the link can also place the robots
+(:meth:`ArcosLink.place`, ``SIM_SET_POSE``), read their true pose once (:meth:`ArcosLink.truth`) or with
+every SIP (:meth:`ArcosLink.simstat_source`, SIMSTAT): a simulator sends the SIMSTAT of a cycle just
+before that cycle's SIP, so each SIMSTAT is paired with the SIP that follows it.
 """
 
 from __future__ import annotations
@@ -36,7 +42,7 @@ from formationlab.robots.link import LinkError, PoseSample, RobotLimits, require
 if TYPE_CHECKING:
     from formationlab.robots.links import LinkOptions
 
-__all__ = ["ArcosLink", "parse_address"]
+__all__ = ["ArcosLink", "SimstatPoses", "parse_address"]
 
 _FORMS = "HOST:PORT (IPv4, hostname or [IPv6]:PORT) for TCP, /dev/... or COMn for serial"
 #: Seconds to wait for one handshake reply before sending the request again.
@@ -45,6 +51,12 @@ SYNC_RETRY = 0.3
 CONFIG_WINDOW = 1.0
 #: How the line begins that ``formationlab robots`` sends to a second client of a robot being driven.
 REFUSAL = b"formationlab robots: "
+#: What a simulator calls itself in its SYNC2 reply, or its configuration packet's serial number (ARIA's
+#: test, and AMRISim's name).
+SIMULATOR_NAMES = ("MobileSim", "AMRISim")
+SIMULATOR_SERIAL = "SIM"
+#: Seconds to wait for a SIMSTAT before asking again.
+SIMSTAT_RETRY = 0.3
 
 
 def parse_address(address: str) -> tuple[str, str, int]:
@@ -158,6 +170,10 @@ class _Robot:
     lost: str = ""
     sips: int = 0
     send_lock: threading.Lock = field(default_factory=threading.Lock)
+    simstats: int = 0  # SIMSTAT packets received
+    simstat: c.SimStat | None = None  # the newest one
+    pending: c.SimStat | None = None  # the newest one not yet paired with the SIP that follows it
+    truth: PoseSample | None = None  # the true pose of the newest SIMSTAT-SIP pair
 
 
 class ArcosLink:
@@ -282,6 +298,15 @@ class ArcosLink:
                 self._counts["bad_sips"] += 1
                 return
             self._integrate(r, sip, now)
+            self._pair(r)
+        elif pkt.id == c.SIMSTAT_PACKET:
+            stat = c.decode_simstat(pkt.id, pkt.data)
+            if stat is None:
+                self._counts["bad_sips"] += 1
+                return
+            with self._lock:
+                r.simstat = r.pending = stat
+                r.simstats += 1
         elif pkt.id in (0xFF, 0xFE) and r.sips:
             self._lose(r, "the robot's microcontroller reset")
         elif pkt.id == c.CONFIG_PACKET and r.config is None:
@@ -328,6 +353,16 @@ class ArcosLink:
             r.sample = sample
             r.sips += 1
             r.enabled_seen = r.enabled_seen or sip.motors_enabled
+
+    def _pair(self, r: _Robot) -> None:
+        """The SIMSTAT that came before this SIP, as the robot's true pose at the SIP (its speeds too)."""
+        stat, sip = r.pending, r.sample
+        if stat is None or sip is None:
+            return
+        x, y, th = _simstat_pose(stat)
+        with self._lock:
+            r.truth = PoseSample(x, y, th, v=sip.v, omega=sip.omega, received=sip.received)
+            r.pending = None
 
     def _lose(self, r: _Robot, why: str) -> None:
         if not r.lost:
@@ -400,21 +435,117 @@ class ArcosLink:
             )
         return out
 
-    def send(self, commands: FloatArray) -> None:
-        """VEL [mm/s] and RVEL [deg/s] to every robot, rounded and clipped to its limits."""
+    def _units(self, commands: FloatArray) -> list[tuple[int, int]]:
+        """Every command as the robot gets it: VEL in whole mm/s, RVEL in whole deg/s, within its limits.
+
+        A non-finite command becomes a stop.
+        """
         cmd = np.asarray(commands, dtype=float)
         if cmd.shape != (len(self._robots), 2):
             raise ValueError(f"ARCOS link commands: shape {cmd.shape}, must be ({len(self._robots)}, 2)")
-        lims = self.limits()
-        for k, r in enumerate(self._robots):
+        out = []
+        for k, lim in enumerate(self.limits()):
             v, w = float(cmd[k, 0]), float(cmd[k, 1])
             if not (math.isfinite(v) and math.isfinite(w)):
                 v = w = 0.0
-            vm = lims[k].v_max * 1000.0
-            wm = math.degrees(lims[k].omega_max)
+            vm = math.floor(lim.v_max * 1000.0)
+            wm = math.floor(math.degrees(lim.omega_max))
             mm = int(max(-vm, min(vm, round(v * 1000.0))))
             deg = int(max(-wm, min(wm, round(math.degrees(w)))))
-            self._write(r, c.encode(c.VEL, max(-32768, min(32767, mm))) + c.encode(c.RVEL, deg), 2)
+            out.append((max(-32768, min(32767, mm)), deg))
+        return out
+
+    def quantize(self, commands: FloatArray) -> FloatArray:
+        """The commands ``(v, omega)`` [m/s, rad/s] the robots will really drive: what :meth:`send` sends.
+
+        ARCOS takes ``VEL`` in whole mm/s and ``RVEL`` in whole degrees per second: -0.1 rad/s (-5.73
+        deg/s) is driven as -6 deg/s (-0.1047 rad/s).
+        """
+        units = self._units(commands)
+        return np.array([[mm / 1000.0, math.radians(deg)] for mm, deg in units]).reshape(-1, 2)
+
+    def send(self, commands: FloatArray) -> None:
+        """VEL [mm/s] and RVEL [deg/s] to every robot, rounded and clipped to its limits."""
+        for r, (mm, deg) in zip(self._robots, self._units(commands), strict=True):
+            self._write(r, c.encode(c.VEL, mm) + c.encode(c.RVEL, deg), 2)
+
+    # --- simulators: placement and the true pose ------------------------------------------------------
+
+    def simulators(self) -> list[bool]:
+        """Whether each robot is a simulator: its SYNC2 name or its configuration's serial number says so."""
+        return [
+            r.name in SIMULATOR_NAMES or (r.config is not None and r.config.serial_number == SIMULATOR_SERIAL)
+            for r in self._robots
+        ]
+
+    def place(self, poses: FloatArray, timeout: float = 5.0) -> FloatArray:
+        """Move every simulated robot to ``poses`` (``SIM_SET_POSE``); the poses they really took, (N, 3).
+
+        A pose goes out in whole mm and whole degrees; each robot's true pose is then read back (SIMSTAT),
+        and asked again until it is the rounded pose or ``timeout`` s have passed (a lost command, a
+        simulator that ignores it). :class:`LinkError` names the robots that sent no SIMSTAT at all: they
+        are not simulators.
+        """
+        want = np.asarray(poses, dtype=float)
+        if want.shape != (len(self._robots), 3) or not np.isfinite(want).all():
+            raise ValueError(f"place: poses of shape {want.shape}, must be ({len(self._robots)}, 3) finite")
+        rounded = [(round(p[0] * 1000.0), round(p[1] * 1000.0), round(math.degrees(p[2]))) for p in want]
+        got: list[c.SimStat | None] = [None] * len(self._robots)
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            todo = [k for k, g in enumerate(got) if g is None or _simstat_key(g) != _wrapped(rounded[k])]
+            if not todo:
+                break
+            for k in todo:
+                self._write(self._robots[k], c.encode_set_pose(*rounded[k]), 1)
+            for k, stat in self._read_back(todo, min(SIMSTAT_RETRY, end - time.monotonic())).items():
+                got[k] = stat
+        return np.array([_simstat_pose(g) for g in self._answered(got, "--place")])
+
+    def truth(self, timeout: float = 1.0) -> list[tuple[float, float, float] | None]:
+        """Every simulated robot's true pose now (one SIMSTAT each), ``None`` for a robot that is not one.
+
+        A robot that says it is a simulator but sends no SIMSTAT within ``timeout`` s is ``None`` too.
+        """
+        sims = [k for k, is_sim in enumerate(self.simulators()) if is_sim]
+        got: dict[int, c.SimStat] = {}
+        end = time.monotonic() + timeout
+        while sims and len(got) < len(sims) and time.monotonic() < end:
+            ask = [k for k in sims if k not in got]
+            got.update(self._read_back(ask, min(SIMSTAT_RETRY, end - time.monotonic())))
+        return [_simstat_pose(got[k]) if k in got else None for k in range(len(self._robots))]
+
+    def _read_back(self, robots: Sequence[int], wait: float) -> dict[int, c.SimStat]:
+        """Ask ``robots`` for one SIMSTAT each; those that came within ``wait`` s."""
+        with self._lock:
+            before = {k: self._robots[k].simstats for k in robots}
+        for k in robots:
+            self._write(self._robots[k], c.encode(c.SIM_STAT, 1), 1)
+        end = time.monotonic() + max(0.0, wait)
+        out: dict[int, c.SimStat] = {}
+        while True:
+            with self._lock:
+                for k in robots:
+                    r = self._robots[k]
+                    if r.simstats > before[k] and r.simstat is not None:
+                        out[k] = r.simstat
+            if len(out) == len(robots) or time.monotonic() >= end:
+                return out
+            time.sleep(0.005)
+
+    def _answered(self, got: Sequence[c.SimStat | None], flag: str) -> list[c.SimStat]:
+        """``got`` when every robot answered; else :class:`LinkError` naming those that did not."""
+        silent = [self.names[k] for k, g in enumerate(got) if g is None]
+        if silent:
+            raise LinkError(
+                f"{flag}: robot(s) {', '.join(silent)} sent no SIMSTAT: {flag} needs a simulator"
+                " (MobileSim, AMRISim or formationlab robots)"
+            )
+        return [g for g in got if g is not None]
+
+    def simstat_source(self) -> SimstatPoses:
+        """The simulator's true poses as a pose source (``--pose-source simstat``), in its world frame."""
+        return SimstatPoses(self)
 
     def _write(self, r: _Robot, data: bytes, packets: int) -> bool:
         tr = r.transport
@@ -484,6 +615,70 @@ class ArcosLink:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _simstat_pose(stat: c.SimStat) -> tuple[float, float, float]:
+    """A SIMSTAT's true pose in SI units: mm to m, whole degrees to radians in (-π, π]."""
+    return (stat.x / 1000.0, stat.y / 1000.0, math.remainder(math.radians(stat.th), math.tau))
+
+
+def _wrapped(pose: tuple[int, int, int]) -> tuple[int, int, int]:
+    """A pose in whole mm and degrees with its heading in (-180, 180]."""
+    th = (pose[2] + 180) % 360 - 180
+    return (pose[0], pose[1], 180 if th == -180 else th)
+
+
+def _simstat_key(stat: c.SimStat) -> tuple[int, int, int]:
+    return _wrapped((stat.x, stat.y, stat.th))
+
+
+class SimstatPoses:
+    """The true poses a simulator reports (SIMSTAT before every SIP), as a pose source of the link's robots.
+
+    :meth:`open` asks every robot for a SIMSTAT before each SIP (``SIM_STAT 2``; the link must be open) and
+    waits for each robot's first one; :meth:`close` asks them to stop. Each report is the SIMSTAT paired
+    with the SIP that follows it: its pose is the SIMSTAT's (whole mm, whole degrees), its speeds and its
+    arrival time the SIP's.
+    """
+
+    def __init__(self, link: ArcosLink) -> None:
+        self.link = link
+        self.names = link.names
+
+    def open(self, timeout: float) -> None:
+        """``SIM_STAT 2`` to every robot, until each has sent a SIMSTAT and a SIP after it."""
+        link = self.link
+        end = time.monotonic() + timeout
+        while True:
+            latest = self.latest()
+            missing = [k for k, s in enumerate(latest) if s is None]
+            if not missing:
+                return
+            if time.monotonic() >= end:
+                link._answered(
+                    [None if k in missing else c.SimStat() for k in range(len(latest))],
+                    "--pose-source simstat",
+                )
+            for k in missing:
+                link._write(link._robots[k], c.encode(c.SIM_STAT, 2), 1)
+            stop = min(end, time.monotonic() + SIMSTAT_RETRY)
+            while time.monotonic() < stop and any(s is None for s in self.latest()):
+                time.sleep(0.005)
+
+    def latest(self) -> list[PoseSample | None]:
+        """The newest true pose of every robot (``None`` before its first SIMSTAT-SIP pair)."""
+        with self.link._lock:
+            return [r.truth for r in self.link._robots]
+
+    def lost(self) -> list[str]:
+        """The link's: why each robot's connection is gone."""
+        return self.link.lost()
+
+    def close(self) -> None:
+        """``SIM_STAT 0`` to every robot (best effort)."""
+        for r in self.link._robots:
+            with contextlib.suppress(Exception):
+                self.link._write(r, c.encode(c.SIM_STAT, 0), 1)
 
 
 class _Handshake:
