@@ -114,6 +114,12 @@ def build_parser() -> argparse.ArgumentParser:
     show = sub.add_parser("show", help="print a run's summary and claims")
     show.add_argument("run_dir", type=FsPath)
     show.add_argument("--json", action="store_true", help="print summary.json (or a sweep's rows) as JSON")
+    show.add_argument(
+        "--truth",
+        type=FsPath,
+        metavar="FILE.csv",
+        help="a live run only: judge its claims on the true poses that 'formationlab robots --truth' wrote",
+    )
 
     plot = sub.add_parser("plot", help="(re)draw a run's plots")
     plot.add_argument("run_dir", type=FsPath)
@@ -178,6 +184,10 @@ def _cmd_show(args: argparse.Namespace, out: Console) -> int:
     from formationlab.cli.sweep import _show_sweep
     from formationlab.results.io import SUMMARY_FILE, read_summary
 
+    if args.truth is not None:
+        from formationlab.cli.robots import _show_truth
+
+        return _show_truth(args, out)
     if _show_sweep(args.run_dir, out, as_json=args.json):
         return 0
     with _user_input():

@@ -79,7 +79,27 @@ def _add_drive(sub: Any) -> None:
         help="bound on a reported pose's error [m, rad] (default 0.1): a pose that moved farther than the"
         " robot can, by more than twice this, stops every robot",
     )
-    drv.add_argument("--initial", help="FILE (.json/.toml poses) or SCENARIO: where each robot starts")
+    drv.add_argument(
+        "--initial",
+        help="FILE (.json/.toml poses) or SCENARIO: where each robot starts, as measured (no start check)",
+    )
+    drv.add_argument(
+        "--place",
+        action="store_true",
+        help="arcos, simulators only: move each robot to its start (SIM_SET_POSE) and use the pose it took",
+    )
+    drv.add_argument(
+        "--pose-source",
+        choices=("odometry", "simstat"),
+        default="odometry",
+        help="where poses come from: the robots' odometry, or (arcos, simulators) their true pose (SIMSTAT)",
+    )
+    drv.add_argument(
+        "--start-tolerance",
+        metavar="M,DEG",
+        default="0.1,5",
+        help="refuse to drive robots farther than M metres or DEG degrees from their start (default 0.1,5)",
+    )
     drv.add_argument(
         "--connect-timeout",
         type=_arg(_overrides("number_value", "--connect-timeout")),
@@ -129,6 +149,18 @@ def _add_robots(sub: Any) -> None:
     )
     emu.add_argument(
         "--subtypes", default="p3dx", help=f"{_of('--subtypes', True)}: robot subtypes, e.g. p3dx,amigo,amigo"
+    )
+    emu.add_argument(
+        "--mode",
+        choices=("formationlab", "mobilesim"),
+        default="formationlab",
+        help=f"{_of('--mode', True)}: mobilesim: robots as AMRISim/MobileSim present them (docs/robots.md)",
+    )
+    emu.add_argument(
+        "--truth",
+        type=FsPath,
+        metavar="FILE.csv",
+        help="write every robot's true pose every 0.1 s to this CSV file (wall_time,robot,name,x,y,theta)",
     )
 
 
@@ -181,8 +213,28 @@ def _drive_setup(args: argparse.Namespace) -> tuple[Any, int, FsPath, Any, Any, 
             limits=limits,
             starts=initial if initial is not None else start,
         )
-        pose_source = make_pose_source(link, args.pose_topic)
+        pose_source = make_pose_source(link, args.pose_topic, simstat=args.pose_source == "simstat")
     return scenario, seed, out_dir, link, pose_source, initial
+
+
+def _start_check(args: argparse.Namespace) -> Any:
+    """The start check of ``--place``, ``--start-tolerance`` and ``--initial``."""
+    import math
+
+    from formationlab.robots.start import StartCheck
+
+    parts = args.start_tolerance.split(",")
+    try:
+        metres, degrees = (float(p) for p in parts)
+    except ValueError:
+        raise InputError(
+            f"--start-tolerance = {args.start_tolerance!r}: expected M,DEG (metres, degrees), e.g. 0.1,5"
+        ) from None
+    if not (0 < metres <= 1e6 and 0 < degrees <= 180):
+        raise InputError(
+            f"--start-tolerance = {args.start_tolerance!r}: allowed are 0 < M and 0 < DEG <= 180"
+        )
+    return StartCheck(args.place, metres, math.radians(degrees), measured=args.initial is not None)
 
 
 def _cmd_drive(args: argparse.Namespace, out: Console, err: Console) -> int:
@@ -190,6 +242,7 @@ def _cmd_drive(args: argparse.Namespace, out: Console, err: Console) -> int:
 
     from formationlab.robots.session import drive_to_folder
 
+    check = _start_check(args)
     scenario, seed, out_dir, link, pose_source, initial = _drive_setup(args)
     progress = Progress(
         TextColumn(f"drive {scenario.name}"),
@@ -226,6 +279,7 @@ def _cmd_drive(args: argparse.Namespace, out: Console, err: Console) -> int:
                 plots=not args.no_plots,
                 mcap=args.mcap,
                 on_cycle=on_cycle,
+                start=check,
             )
     for table in _tables(outcome.summary):
         out.print(table)
@@ -258,12 +312,53 @@ def _cmd_robots(args: argparse.Namespace, out: Console) -> int:
             watchdog=args.watchdog,
             seed=args.seed,
             subtypes=[s.strip() for s in args.subtypes.split(",")],
+            mode=args.mode,
         )
+        if args.truth is not None:
+            from formationlab.experiments.rundir import check_output_file
+
+            check_output_file(args.truth, "--truth", ".csv")
     last = args.port + args.count - 1
     where = link_kind(args.link).where.format(port=args.port, last=last, zenoh=args.zenoh)
 
     def ready() -> None:
         out.print(f"emulating {args.count} {args.link} robot(s) on {where}; Ctrl-C to stop")
 
-    serve(emulator, threading.Event(), ready)
+    serve(emulator, threading.Event(), ready, truth=args.truth)
+    return 0
+
+
+def _show_truth(args: argparse.Namespace, out: Console) -> int:
+    """``show RUN --truth FILE``: the run's tables, its claims judged on the truth, the true slot errors."""
+    import json
+
+    from formationlab.cli._common import _claim_rows, _table
+    from formationlab.results.io import read_summary
+    from formationlab.robots.truth import judge_on_truth
+
+    with _user_input():
+        recorded = read_summary(args.run_dir)
+        truth = judge_on_truth(args.run_dir, args.truth)
+    if args.json:
+        print(json.dumps({**recorded, "truth": truth}, indent=2, allow_nan=False))
+        return 0
+    for table in _tables(recorded):
+        out.print(table)
+    cols = ("id", "claim", "value", "check", "result")
+    out.print(_table(f"claims on the truth ({args.truth})", cols, _claim_rows(truth["summary"])))
+
+    def mm(v: float | None) -> str:
+        return "-" if v is None else f"{v * 1e3:.1f}"
+
+    rows = [
+        [
+            r["robot"],
+            mm(r["max_pose_error_m"]),
+            mm(r["final_slot_error_recorded_m"]),
+            mm(r["final_slot_error_true_m"]),
+        ]
+        for r in truth["robots"]
+    ]
+    head = ("robot", "recorded vs true, max [mm]", "slot error recorded [mm]", "slot error true [mm]")
+    out.print(_table("true poses (slot errors: the largest over the last 5 s)", head, rows, justify="right"))
     return 0

@@ -34,6 +34,8 @@ from formationlab.robots.links import (
     with_option,
 )
 from formationlab.robots.links import LINKS as LINK_KINDS
+from formationlab.robots.start import StartCheck
+from formationlab.robots.truth import TruthWriter
 from formationlab.scenarios import AnyScenario, load_scenario
 
 __all__ = [
@@ -102,8 +104,21 @@ def make_link(
     return link_kind(kind).make(options)
 
 
-def make_pose_source(link: Link, topic: str | None) -> PoseSource | None:
-    """The external pose source of ``--pose-topic`` (ROS 2 ``PoseStamped`` in the scenario frame)."""
+def make_pose_source(link: Link, topic: str | None, simstat: bool = False) -> PoseSource | None:
+    """The external pose source of ``--pose-topic`` or ``--pose-source simstat`` (None: odometry).
+
+    ``--pose-topic``: ROS 2 ``PoseStamped`` in the scenario frame; ``simstat``: the simulator's true pose
+    (ARCOS SIMSTAT, in the simulator's world frame).
+    """
+    if simstat:
+        if topic is not None:
+            raise ValueError(f"--pose-source simstat and --pose-topic = {topic!r}: give one pose source")
+        if not callable(getattr(link, "simstat_source", None)):
+            raise ValueError(
+                f"--pose-source simstat: only with --link arcos (to a simulator), not {link.kind}"
+            )
+        simstat_source: PoseSource = link.simstat_source()  # type: ignore[attr-defined]
+        return simstat_source
     if topic is None:
         return None
     kinds = with_option("--pose-topic")
@@ -203,6 +218,7 @@ def drive_to_folder(
     mcap: FsPath | None = None,
     stop: threading.Event | None = None,
     on_cycle: Callable[[int, int], None] | None = None,
+    start: StartCheck | None = None,
 ) -> DriveOutcome:
     """Drive (:func:`formationlab.robots.drive.drive`), judge the claims, write the run folder (and MCAP)."""
     run = drive(
@@ -217,6 +233,7 @@ def drive_to_folder(
         connect_timeout=connect_timeout,
         stop=stop,
         on_cycle=on_cycle,
+        start=start,
     )
     summary = judge(scenario, run.result, t_final=duration)
     summary["live"] = _json_safe(run.live)
@@ -254,18 +271,44 @@ class Emulator(Protocol):
         ...
 
 
-def serve(emulator: Emulator, stop: threading.Event, on_ready: Callable[[], None] | None = None) -> None:
-    """Start ``emulator``, call ``on_ready``, serve until ``stop`` is set or Ctrl-C, then close it."""
+def serve(
+    emulator: Emulator,
+    stop: threading.Event,
+    on_ready: Callable[[], None] | None = None,
+    truth: FsPath | None = None,
+) -> None:
+    """Start ``emulator``, call ``on_ready``, serve until ``stop`` is set or Ctrl-C, then close it.
+
+    ``truth``: write every robot's true pose there every 0.1 s
+    (:class:`~formationlab.robots.truth.TruthWriter`); an error writing it ends the serving (OSError).
+    """
     emulator.start()
+    writer = None
     try:
+        if truth is not None:
+            writer = TruthWriter(emulator, truth, _names(emulator)).start()  # type: ignore[arg-type]
         if on_ready is not None:
             on_ready()
         while not stop.wait(0.2):
-            pass
+            if writer is not None and writer.error is not None:
+                raise writer.error
     except KeyboardInterrupt:
         pass
     finally:
-        emulator.close()
+        try:
+            if writer is not None:
+                writer.close()
+        finally:
+            emulator.close()
+
+
+def _names(emulator: Emulator) -> list[str]:
+    """What a drive calls each emulated robot: its address (ARCOS) or its namespace (ROS 2)."""
+    for attr in ("addresses", "namespaces"):
+        names = getattr(emulator, attr, None)
+        if names:
+            return list(names)
+    raise ValueError("this emulator names no robots: it cannot write a truth file")
 
 
 def make_emulator(
@@ -281,6 +324,7 @@ def make_emulator(
     watchdog: float = 0.5,
     seed: int | None = None,
     subtypes: Sequence[str] = ("p3dx",),
+    mode: str = "formationlab",
 ) -> Emulator:
     """The emulator of ``formationlab robots --link KIND --count N ...`` (not started)."""
     if not 1 <= count <= MAX_ROBOTS:
@@ -298,6 +342,12 @@ def make_emulator(
     entry = next((k for k in LINK_KINDS if k.name == kind and k.emulator is not None), None)
     if entry is None:
         raise ValueError(f"--link = {kind!r}: the emulator speaks {' or '.join(emulated())}")
-    options = EmulatorOptions(port, zenoh, tuple(subtypes), starts, latency, loss, noise, watchdog, seed)
+    if mode != "formationlab" and "--mode" not in entry.emulator_options:
+        raise ValueError(
+            f"--mode = {mode}: only with --link {' or '.join(with_option('--mode', emulator=True))}"
+        )
+    options = EmulatorOptions(
+        port, zenoh, tuple(subtypes), starts, latency, loss, noise, watchdog, seed, mode
+    )
     emulator: Emulator = entry.emulate(count, options)
     return emulator

@@ -43,7 +43,7 @@ import socket
 import threading
 import time
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from types import TracebackType
 from typing import TYPE_CHECKING
@@ -353,6 +353,9 @@ class ArcosEmulator:
         self._refused: list[_Refused] = []
         #: ``(robot, time.monotonic())`` of every VEL command applied (after any injected latency).
         self.command_log: deque[tuple[int, float]] = deque(maxlen=100_000)
+        #: Called (in the server thread, holding :attr:`lock`) just before and just after ``SIM_SET_POSE``
+        #: moves a robot: a truth recorder writes the jump where it happens.
+        self.on_move: list[Callable[[], None]] = []
         self._stats = dict.fromkeys(
             (
                 "connections",
@@ -730,10 +733,14 @@ class ArcosEmulator:
             if pose is None:
                 self._stats["ignored"] += 1
                 return
+            for hook in self.on_move:
+                hook()
             odometry = relative(r.origin, (body.x, body.y, body.theta))
             body.x, body.y = pose[0] / 1000.0, pose[1] / 1000.0
             body.theta = math.remainder(math.radians(pose[2]), math.tau)
             r.origin = compose((body.x, body.y, body.theta), _inverse(odometry))
+            for hook in self.on_move:
+                hook()
             return
         arg = c.decode_int_arg(pkt.data)
         if arg is None or arg == 1:
