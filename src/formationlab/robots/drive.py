@@ -27,8 +27,6 @@ sent a stop and the links are closed.
 Start: before the first command the loop makes sure of where the robots stand
 (:mod:`formationlab.robots.start`: ``--place``, a pose source's first reports or a simulator's SIMSTAT) and
 refuses a start that is off the scenario's (:class:`~formationlab.robots.start.StartRefused`, exit 2).
-Commands: what is recorded and sent is what the robot will drive, after the link's own rounding where it
-has one (``quantize``: ARCOS sends whole mm/s and whole deg/s).
 """
 
 from __future__ import annotations
@@ -411,7 +409,6 @@ class _LiveRun:
             sent[:, 0] = np.clip(cmd[:, 0], bounds[:, 0], bounds[:, 1])
             sent[:, 1] = np.clip(cmd[:, 1], -bounds[:, 2], bounds[:, 2])
             self.clipped += int((sent != cmd).any(axis=1).sum())
-            sent = _as_driven(self.link, sent)
             self.link.send(sent)
             self._record(k, now_poses, sent, record, ages, (deadline, begin, prev_start, clock()))
             prev_start = begin
@@ -632,12 +629,6 @@ class _Plausibility:
                     " noise)"
                 )
         return None
-
-
-def _as_driven(link: Link, commands: FloatArray) -> FloatArray:
-    """The commands as the robots will drive them: the link's ``quantize`` where it has one."""
-    quantize = getattr(link, "quantize", None)
-    return commands if not callable(quantize) else np.asarray(quantize(commands), dtype=float)
 
 
 def _rows(poses: FloatArray | None) -> list[list[float]] | None:

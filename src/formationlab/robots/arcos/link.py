@@ -455,6 +455,10 @@ class ArcosLink:
             out.append((max(-32768, min(32767, mm)), deg))
         return out
 
+    def quanta(self) -> list[tuple[float, float]]:
+        """Per robot, the steps its commands come in: 1 mm/s of speed and 1 deg/s of turn rate [SI]."""
+        return [(0.001, math.radians(1.0))] * len(self._robots)
+
     def quantize(self, commands: FloatArray) -> FloatArray:
         """The commands ``(v, omega)`` [m/s, rad/s] the robots will really drive: what :meth:`send` sends.
 
