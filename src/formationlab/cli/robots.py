@@ -79,6 +79,22 @@ def _add_drive(sub: Any) -> None:
         help="bound on a reported pose's error [m, rad] (default 0.1): a pose that moved farther than the"
         " robot can, by more than twice this, stops every robot",
     )
+    _add_start(drv)
+    drv.add_argument(
+        "--connect-timeout",
+        type=_arg(_overrides("number_value", "--connect-timeout")),
+        default=5.0,
+        help="handshake [s]",
+    )
+    drv.add_argument("--out", type=FsPath, help="output folder (default: runs/NAME-live-sSEED-DATE-TIME)")
+    drv.add_argument("--mcap", type=FsPath, help="also write the run as an MCAP file (ROS 2 types)")
+    drv.add_argument("--no-plots", action="store_true", help="write result.npz and summary.json only")
+    drv.add_argument("--check", action="store_true", help="exit with code 1 if a claim fails")
+    drv.add_argument("--force", action="store_true", help="replace a folder that holds another run")
+
+
+def _add_start(drv: Any) -> None:
+    """The options of ``drive`` on where the robots start (docs/robots.md, section 3)."""
     drv.add_argument(
         "--initial",
         help="FILE (.json/.toml poses) or SCENARIO: where each robot starts, as measured (no start check)",
@@ -100,17 +116,6 @@ def _add_drive(sub: Any) -> None:
         default="0.1,5",
         help="refuse to drive robots farther than M metres or DEG degrees from their start (default 0.1,5)",
     )
-    drv.add_argument(
-        "--connect-timeout",
-        type=_arg(_overrides("number_value", "--connect-timeout")),
-        default=5.0,
-        help="handshake [s]",
-    )
-    drv.add_argument("--out", type=FsPath, help="output folder (default: runs/NAME-live-sSEED-DATE-TIME)")
-    drv.add_argument("--mcap", type=FsPath, help="also write the run as an MCAP file (ROS 2 types)")
-    drv.add_argument("--no-plots", action="store_true", help="write result.npz and summary.json only")
-    drv.add_argument("--check", action="store_true", help="exit with code 1 if a claim fails")
-    drv.add_argument("--force", action="store_true", help="replace a folder that holds another run")
 
 
 def _add_robots(sub: Any) -> None:

@@ -132,11 +132,16 @@ def _signals_raise() -> Iterator[None]:
             signal.signal(s, h)
 
 
-def _wait_first(source: PoseSource, timeout: float, clock: Callable[[], float]) -> list[PoseSample]:
-    """Every robot's first report, or LinkError naming the robots still silent after ``timeout`` s."""
+def _wait_first(
+    source: PoseSource, timeout: float, clock: Callable[[], float], after: float = -math.inf
+) -> list[PoseSample]:
+    """Every robot's first report, or LinkError naming the robots still silent after ``timeout`` s.
+
+    Only reports received at ``after`` or later (``time.monotonic()``) count.
+    """
     end = clock() + timeout
     while True:
-        got = source.latest()
+        got = [s if s is not None and s.received >= after else None for s in source.latest()]
         if all(s is not None for s in got):
             return [s for s in got if s is not None]
         if clock() >= end:
@@ -348,6 +353,8 @@ class _LiveRun:
         placement = self.sim.start if placement is None else placement
         first = _wait_first(self.source, timeout, self.clock)
         known = known_start(self.link, poses, first, placement, check, timeout)
+        if check.place:  # reports from before the robots were moved are not where they start
+            first = _wait_first(self.source, timeout, self.clock, after=time.monotonic())
         check_start(self.link.names, known, self.sim.start, check, self.sim.scenario.name)
         self.start_info = {"source": known.source, "truth": _rows(known.truth), "placed": check.place}
         self.checks = _Plausibility(first, limits, pose_noise)

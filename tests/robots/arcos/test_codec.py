@@ -1,13 +1,14 @@
 """The ARCOS codec: the byte examples ARIA produces, round trips, and a reader that never raises."""
 
 import dataclasses
+import math
 
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
 from formationlab.robots.arcos import codec as c
-from formationlab.robots.arcos.params import PARAMS, params_for
+from formationlab.robots.arcos.params import ANGLE_UNIT, PARAMS, params_for
 from formationlab.robots.link import LinkError
 
 # bytes ARIA's packet sender wrote for these commands (the ARCOS protocol as ARIA/AriaCoda speaks it)
@@ -251,3 +252,43 @@ def test_params_known_and_unknown():
     assert {"p3dx", "p3dx-sh", "amigo", "amigo-sh", "default"} <= set(PARAMS)
     with pytest.raises(LinkError, match=r"robot 10\.0\.0\.1:8101: unknown ARCOS subtype 'p9'.*p3dx-sh"):
         params_for("p9", "10.0.0.1:8101")
+
+
+@given(st.integers(-(2**31), 2**31 - 1), st.integers(-(2**31), 2**31 - 1), st.integers(-(2**31), 2**31 - 1))
+def test_set_pose_is_three_little_endian_ints_after_an_ignored_type_byte(x, y, th):
+    pkt = c.PacketReader().feed(c.encode_set_pose(x, y, th))[0]
+    assert pkt.id == c.SIM_SET_POSE == 224
+    assert pkt.data[0] == 0
+    assert len(pkt.data) == 13
+    assert pkt.data[1:5] == x.to_bytes(4, "little", signed=True)
+    assert c.decode_set_pose(pkt.data) == (x, y, th)
+    assert c.decode_set_pose(pkt.data[:12]) is None
+
+
+def test_simstat_layout_is_the_documented_one():
+    """Two reserved bytes, flags u32, three intervals u16, true x/y/z/th s32 (mm, deg), geo, gps, error."""
+    stat = c.SimStat(flags=4, last_interval=107, x=-12345, y=678, z=0, th=-179, gps=-1, odo_error=(1, -2, 3))
+    pkt = c.PacketReader().feed(c.encode_simstat(stat))[0]
+    assert pkt.id == c.SIMSTAT_PACKET == 0x62
+    d = pkt.data
+    assert d[:2] == b"\x00\x00"
+    assert int.from_bytes(d[2:6], "little") == 4
+    assert int.from_bytes(d[10:12], "little") == 107
+    assert int.from_bytes(d[12:16], "little", signed=True) == -12345
+    assert int.from_bytes(d[24:28], "little", signed=True) == -179
+    assert c.decode_simstat(pkt.id, d) == stat
+    # a simulator that stops after the true heading is still read; one that stops before is not
+    assert c.decode_simstat(pkt.id, d[:28]) == c.SimStat(flags=4, last_interval=107, x=-12345, y=678, th=-179)
+    assert c.decode_simstat(pkt.id, d[:27]) is None
+    assert c.decode_simstat(c.SIP_MOVING, d) is None
+
+
+@given(st.binary(max_size=80))
+def test_simulator_decoders_never_raise(data):
+    c.decode_set_pose(data)
+    c.decode_simstat(c.SIMSTAT_PACKET, data)
+
+
+def test_heading_unit_is_the_firmwares_4096_a_turn():
+    assert params_for("p3dx").angle_conv * 4096 == pytest.approx(2 * math.pi, abs=1e-12)
+    assert all(p.angle_conv == ANGLE_UNIT for p in PARAMS.values())
