@@ -1,4 +1,4 @@
-"""Where the robots start, and the emulator's truth beside the record (issue 22, item 3).
+"""Where the robots start, and the emulator's truth beside the record.
 
 Against the ARCOS emulator in its MobileSim mode, which places robots as AMRISim does (robot k at (0, -k m)):
 a drive that assumes the scenario's start is refused with exit 2 and a line per robot; ``--place`` puts
@@ -106,7 +106,7 @@ def test_place_needs_a_link_that_can_place(tmp_path):
     proc = _run(("drive fig5.10c --link local --place --out", tmp_path / "run"))
     assert proc.returncode == 2
     assert proc.stderr.strip() == (
-        "formationlab: error: --place: --link local cannot place robots (only ARCOS simulators can)"
+        "formationlab: error: --place: the local link cannot place robots (only ARCOS simulators can)"
     )
     proc = _run(("drive fig5.10c --link local --pose-source simstat --out", tmp_path / "run"))
     assert proc.returncode == 2
@@ -155,8 +155,8 @@ def _drive_placed(name, tmp_path, results):
 
 @pytest.mark.slow  # 55 s of driving in real time, the three figures at once
 def test_drive_place_forms_fig510abc_on_the_truth(tmp_path):
-    """Done when (issue 22): against the emulator in its MobileSim mode, ``drive --place`` forms
-    fig5.10a-c with true slot errors under 0.05 m, judged on the emulator's truth."""
+    """Against the emulator in its MobileSim mode, ``drive --place`` forms fig5.10a-c with true slot
+    errors under 0.05 m, judged on the emulator's truth."""
     results = {}
     threads = [
         threading.Thread(target=_drive_placed, args=(n, tmp_path, results))

@@ -185,7 +185,7 @@ def _cmd_show(args: argparse.Namespace, out: Console) -> int:
     from formationlab.results.io import SUMMARY_FILE, read_summary
 
     if args.truth is not None:
-        from formationlab.cli.robots import _show_truth
+        from formationlab.cli.seeing import _show_truth
 
         return _show_truth(args, out)
     if _show_sweep(args.run_dir, out, as_json=args.json):

@@ -49,6 +49,9 @@ FLAGS = {
     "link": "--link",
     "port": "--port",
     "subtypes": "--subtypes",
+    "place": "--place",
+    "start_tolerance": "--start-tolerance",
+    "truth": "--truth",
 }
 
 

@@ -222,32 +222,13 @@ def _drive_setup(args: argparse.Namespace) -> tuple[Any, int, FsPath, Any, Any, 
     return scenario, seed, out_dir, link, pose_source, initial
 
 
-def _start_check(args: argparse.Namespace) -> Any:
-    """The start check of ``--place``, ``--start-tolerance`` and ``--initial``."""
-    import math
-
-    from formationlab.robots.start import StartCheck
-
-    parts = args.start_tolerance.split(",")
-    try:
-        metres, degrees = (float(p) for p in parts)
-    except ValueError:
-        raise InputError(
-            f"--start-tolerance = {args.start_tolerance!r}: expected M,DEG (metres, degrees), e.g. 0.1,5"
-        ) from None
-    if not (0 < metres <= 1e6 and 0 < degrees <= 180):
-        raise InputError(
-            f"--start-tolerance = {args.start_tolerance!r}: allowed are 0 < M and 0 < DEG <= 180"
-        )
-    return StartCheck(args.place, metres, math.radians(degrees), measured=args.initial is not None)
-
-
 def _cmd_drive(args: argparse.Namespace, out: Console, err: Console) -> int:
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-    from formationlab.robots.session import drive_to_folder
+    from formationlab.robots.session import drive_to_folder, parse_start_check
 
-    check = _start_check(args)
+    with _user_input():
+        check = parse_start_check(args.start_tolerance, place=args.place, measured=args.initial is not None)
     scenario, seed, out_dir, link, pose_source, initial = _drive_setup(args)
     progress = Progress(
         TextColumn(f"drive {scenario.name}"),
@@ -330,40 +311,4 @@ def _cmd_robots(args: argparse.Namespace, out: Console) -> int:
         out.print(f"emulating {args.count} {args.link} robot(s) on {where}; Ctrl-C to stop")
 
     serve(emulator, threading.Event(), ready, truth=args.truth)
-    return 0
-
-
-def _show_truth(args: argparse.Namespace, out: Console) -> int:
-    """``show RUN --truth FILE``: the run's tables, its claims judged on the truth, the true slot errors."""
-    import json
-
-    from formationlab.cli._common import _claim_rows, _table
-    from formationlab.results.io import read_summary
-    from formationlab.robots.truth import judge_on_truth
-
-    with _user_input():
-        recorded = read_summary(args.run_dir)
-        truth = judge_on_truth(args.run_dir, args.truth)
-    if args.json:
-        print(json.dumps({**recorded, "truth": truth}, indent=2, allow_nan=False))
-        return 0
-    for table in _tables(recorded):
-        out.print(table)
-    cols = ("id", "claim", "value", "check", "result")
-    out.print(_table(f"claims on the truth ({args.truth})", cols, _claim_rows(truth["summary"])))
-
-    def mm(v: float | None) -> str:
-        return "-" if v is None else f"{v * 1e3:.1f}"
-
-    rows = [
-        [
-            r["robot"],
-            mm(r["max_pose_error_m"]),
-            mm(r["final_slot_error_recorded_m"]),
-            mm(r["final_slot_error_true_m"]),
-        ]
-        for r in truth["robots"]
-    ]
-    head = ("robot", "recorded vs true, max [mm]", "slot error recorded [mm]", "slot error true [mm]")
-    out.print(_table("true poses (slot errors: the largest over the last 5 s)", head, rows, justify="right"))
     return 0

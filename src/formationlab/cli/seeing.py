@@ -1,4 +1,4 @@
-"""``formationlab animate`` and ``formationlab export``: parse, call the library, print."""
+"""``formationlab animate``, ``formationlab export`` and ``show --truth``: parse, call the library, print."""
 
 from __future__ import annotations
 
@@ -75,4 +75,40 @@ def _cmd_export(args: argparse.Namespace, out: Console) -> int:
     with _user_input():
         path = export_run(args.name, args.format or "mcap", args.out)
     out.print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)")
+    return 0
+
+
+def _show_truth(args: argparse.Namespace, out: Console) -> int:
+    """``show RUN --truth FILE``: the run's tables, its claims judged on the truth, the true slot errors."""
+    import json
+
+    from formationlab.cli._common import _claim_rows, _table, _tables
+    from formationlab.results.io import read_summary
+    from formationlab.robots.truth import judge_on_truth
+
+    with _user_input():
+        recorded = read_summary(args.run_dir)
+        truth = judge_on_truth(args.run_dir, args.truth)
+    if args.json:
+        print(json.dumps({**recorded, "truth": truth}, indent=2, allow_nan=False))
+        return 0
+    for table in _tables(recorded):
+        out.print(table)
+    cols = ("id", "claim", "value", "check", "result")
+    out.print(_table(f"claims on the truth ({args.truth})", cols, _claim_rows(truth["summary"])))
+
+    def mm(v: float | None) -> str:
+        return "-" if v is None else f"{v * 1e3:.1f}"
+
+    rows = [
+        [
+            r["robot"],
+            mm(r["max_pose_error_m"]),
+            mm(r["final_slot_error_recorded_m"]),
+            mm(r["final_slot_error_true_m"]),
+        ]
+        for r in truth["robots"]
+    ]
+    head = ("robot", "recorded vs true, max [mm]", "slot error recorded [mm]", "slot error true [mm]")
+    out.print(_table("true poses (slot errors: the largest over the last 5 s)", head, rows, justify="right"))
     return 0

@@ -49,6 +49,7 @@ __all__ = [
     "make_pose_source",
     "parse_limits",
     "parse_robots",
+    "parse_start_check",
     "read_poses",
     "serve",
 ]
@@ -70,6 +71,20 @@ def parse_robots(text: str, flag: str = "--robots") -> list[str]:
     if len(items) > MAX_ROBOTS:
         raise ValueError(f"{flag}: {len(items)} robots given, at most {MAX_ROBOTS} allowed")
     return items
+
+
+def parse_start_check(text: str, *, place: bool = False, measured: bool = False) -> StartCheck:
+    """``--start-tolerance M,DEG`` (metres, degrees) with ``--place`` and ``--initial`` as a start check."""
+    parts = text.split(",")
+    try:
+        metres, degrees = (float(p) for p in parts)
+    except ValueError:
+        raise ValueError(
+            f"--start-tolerance = {text!r}: expected M,DEG (metres, degrees), e.g. 0.1,5"
+        ) from None
+    if not (0 < metres <= 1e6 and 0 < degrees <= 180):
+        raise ValueError(f"--start-tolerance = {text!r}: allowed are 0 < M <= 1e6 and 0 < DEG <= 180")
+    return StartCheck(place, metres, math.radians(degrees), measured=measured)
 
 
 def parse_limits(text: str, flag: str = "--robot-limits") -> RobotLimits:

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from formationlab._errors import Param, naming
 from formationlab._typing import FloatArray
 from formationlab.robots.link import Link, PoseSample, PoseSource
 
@@ -86,7 +87,11 @@ def known_start(
     if check.place:
         place = getattr(link, "place", None)
         if not callable(place):
-            raise ValueError(f"--place: --link {link.kind} cannot place robots (only ARCOS simulators can)")
+            raise naming(
+                ValueError,
+                Param("place", True),
+                f": the {link.kind} link cannot place robots (only ARCOS simulators can)",
+            )
         placed = np.asarray(place(placement, timeout), dtype=float)
         return KnownStart(placed, "read back after --place", placed)
     if poses is not None:
@@ -120,13 +125,21 @@ def check_start(
     if not off:
         return
     tol = f"{check.distance:g} m, {math.degrees(check.heading):g} deg"
-    lines = [
-        f"robot {i} ({names[i]}) stands at {_pose(known.truth[i])} ({known.source}), {scenario} starts it at"
-        f" {_pose(start[i])}: {dist[i]:.3f} m and {math.degrees(turn[i]):.1f} deg off, allowed {tol}"
-        " (--start-tolerance); --place moves simulated robots, --initial gives a measured start"
-        for i in off
-    ]
-    raise StartRefused("\n".join(lines))
+    parts: list[str | Param] = []
+    for i in off:
+        parts += [
+            "\n" if parts else "",
+            f"robot {i} ({names[i]}) stands at {_pose(known.truth[i])} ({known.source}), {scenario} starts it"
+            f" at {_pose(start[i])}: {dist[i]:.3f} m and {math.degrees(turn[i]):.1f} deg off,"
+            f" allowed {tol} (",
+            Param("start_tolerance"),
+            "); ",
+            Param("place", True),
+            " moves simulated robots, ",
+            Param("initial"),
+            " gives a measured start",
+        ]
+    raise naming(StartRefused, *parts)
 
 
 def _pose(p: FloatArray) -> str:

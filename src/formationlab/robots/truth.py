@@ -31,6 +31,7 @@ from typing import Any, Protocol, TextIO
 
 import numpy as np
 
+from formationlab._errors import Param, naming
 from formationlab._typing import FloatArray
 from formationlab.results.trajectory import Trajectory
 from formationlab.scenarios import AnyScenario, Scenario, load_scenario
@@ -150,10 +151,7 @@ class Truth:
         same = [n for n in self.times if port.isdigit() and n.rpartition(":")[2] == port]
         if len(same) == 1:
             return same[0]
-        raise ValueError(
-            f"--truth = {self.path}: robot {robot!r} of the run is not in it"
-            f" (it holds {', '.join(self.times)})"
-        )
+        raise _bad(self.path, f": robot {robot!r} of the run is not in it (it holds {', '.join(self.times)})")
 
     def at(self, robots: Sequence[str], wall: FloatArray) -> FloatArray:
         """The true poses of ``robots`` at wall times ``wall``, shape (T, N, 3), linearly interpolated.
@@ -167,10 +165,10 @@ class Truth:
             t, p = self.times[name], self.poses[name]
             w = times[:, i]
             if w.min() < t[0] - _SLACK or w.max() > t[-1] + _SLACK:
-                raise ValueError(
-                    f"--truth = {self.path}: robot {name} is known from wall time {t[0]:.3f} to"
-                    f" {t[-1]:.3f} s, the run lasts from {w.min():.3f} to {w.max():.3f} s"
-                    " (written by another session?)"
+                raise _bad(
+                    self.path,
+                    f": robot {name} is known from wall time {t[0]:.3f} to {t[-1]:.3f} s, the run lasts"
+                    f" from {w.min():.3f} to {w.max():.3f} s (written by another session?)",
                 )
             out[:, i, 0] = np.interp(w, t, p[:, 0])
             out[:, i, 1] = np.interp(w, t, p[:, 1])
@@ -181,9 +179,8 @@ class Truth:
 def read_truth(path: FsPath | str) -> Truth:
     """The truth file at ``path``; ValueError with one line naming the file, the line and the field."""
     path = FsPath(path)
-    where = f"--truth = {path}"
     if not path.is_file():
-        raise ValueError(f"{where}: no such file")
+        raise _bad(path, ": no such file")
     times: dict[str, list[float]] = {}
     poses: dict[str, list[tuple[float, float, float]]] = {}
     try:
@@ -191,23 +188,24 @@ def read_truth(path: FsPath | str) -> Truth:
             reader = csv.reader(f)
             header = next(reader, None)
             if header is None or tuple(h.strip() for h in header[: len(COLUMNS)]) != COLUMNS:
-                raise ValueError(f"{where}: line 1 must be the header {','.join(COLUMNS)}, got {header!r}")
+                raise _bad(path, f": line 1 must be the header {','.join(COLUMNS)}, got {header!r}")
             for row in reader:
-                t, name, pose = _row(row, f"{where}: line {reader.line_num}")
+                t, name, pose = _row(row, path, reader.line_num)
                 if times.get(name) and t < times[name][-1]:
-                    raise ValueError(
-                        f"{where}: line {reader.line_num}, wall_time = {t}: earlier than the row before"
-                        f" of robot {name} ({times[name][-1]}); allowed: increasing times"
+                    raise _bad(
+                        path,
+                        f": line {reader.line_num}, wall_time = {t}: earlier than the row before of robot"
+                        f" {name} ({times[name][-1]}); allowed: increasing times",
                     )
                 times.setdefault(name, []).append(t)
                 poses.setdefault(name, []).append(pose)
     except UnicodeDecodeError as exc:
-        raise ValueError(f"{where}: not a text (UTF-8) file ({exc.reason})") from None
+        raise _bad(path, f": not a text (UTF-8) file ({exc.reason})") from None
     except csv.Error as exc:
-        raise ValueError(f"{where}: not a CSV file ({exc})") from None
+        raise _bad(path, f": not a CSV file ({exc})") from None
     short = [n for n, t in times.items() if len(t) < 2]
     if not times or short:
-        raise ValueError(f"{where}: needs at least two rows per robot ({', '.join(short) or 'no rows'})")
+        raise _bad(path, f": needs at least two rows per robot ({', '.join(short) or 'no rows'})")
     return Truth(
         path,
         {n: np.asarray(t, dtype=float) for n, t in times.items()},
@@ -215,22 +213,27 @@ def read_truth(path: FsPath | str) -> Truth:
     )
 
 
-def _row(row: Sequence[str], where: str) -> tuple[float, str, tuple[float, float, float]]:
-    """``(wall_time, name, (x, y, theta))`` of one row; ValueError naming the field that is wrong."""
+def _bad(path: FsPath, text: str) -> ValueError:
+    """The error about the truth file at ``path``: ``truth = PATH`` (``--truth`` on the command line)."""
+    return naming(ValueError, Param("truth"), f" = {path}{text}")
+
+
+def _row(row: Sequence[str], path: FsPath, line: int) -> tuple[float, str, tuple[float, float, float]]:
+    """``(wall_time, name, (x, y, theta))`` of one row; ValueError naming the line and the wrong field."""
     if len(row) < len(COLUMNS):
-        raise ValueError(f"{where}: {len(row)} fields, expected {len(COLUMNS)} ({','.join(COLUMNS)})")
+        raise _bad(path, f": line {line}: {len(row)} fields, expected {len(COLUMNS)} ({','.join(COLUMNS)})")
     values: dict[str, float] = {}
     for col in ("wall_time", "x", "y", "theta"):
         text = row[COLUMNS.index(col)].strip()
         try:
             values[col] = float(text)
         except ValueError:
-            raise ValueError(f"{where}, {col} = {text!r}: not a number") from None
+            raise _bad(path, f": line {line}, {col} = {text!r}: not a number") from None
         if not math.isfinite(values[col]):
-            raise ValueError(f"{where}, {col} = {text!r}: allowed are finite numbers")
+            raise _bad(path, f": line {line}, {col} = {text!r}: allowed are finite numbers")
     name = row[COLUMNS.index("name")].strip()
     if not name:
-        raise ValueError(f"{where}, name = '': every row names its robot")
+        raise _bad(path, f": line {line}, name = '': every row names its robot")
     return values["wall_time"], name, (values["x"], values["y"], values["theta"])
 
 
@@ -281,7 +284,7 @@ def judge_on_truth(run_dir: FsPath, truth_path: FsPath) -> dict[str, Any]:
     summary = read_summary(run_dir)
     live, prov = summary.get("live"), summary.get("provenance") or {}
     if not isinstance(live, dict) or "wall_start" not in live or not prov.get("robots"):
-        raise ValueError(f"--truth: {run_dir} is not a live run (written by 'formationlab drive')")
+        raise ValueError(f"{run_dir} is not a live run (written by 'formationlab drive')")
     truth = read_truth(truth_path)
     result = load_result(run_dir)
     late = result.channels.get("cycle_lateness")
@@ -355,6 +358,6 @@ def _scenario_of(prov: dict[str, Any]) -> AnyScenario:
     source = str(prov.get("scenario_source") or "")
     name = source.removeprefix("builtin:")
     if not name:
-        raise ValueError("--truth: the run's summary does not name its scenario (provenance.scenario_source)")
+        raise ValueError("the run's summary does not name its scenario (provenance.scenario_source)")
     scenario: AnyScenario = load_scenario(name, overrides=dict(prov.get("overrides") or {}))
     return scenario

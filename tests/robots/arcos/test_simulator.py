@@ -129,7 +129,7 @@ def test_place_names_the_robots_that_are_no_simulators():
         assert link.truth() == [None, None]  # not asked: they do not say they are simulators
         t0 = time.monotonic()
         with pytest.raises(
-            LinkError, match=r"^--place: robot\(s\) 127\.0\.0\.1:\d+, 127\.0\.0\.1:\d+ sent no"
+            LinkError, match=r"^robot\(s\) 127\.0\.0\.1:\d+, 127\.0\.0\.1:\d+ sent no SIMSTAT: placing robots"
         ):
             link.place(np.zeros((2, 3)), timeout=0.5)
         assert time.monotonic() - t0 < 3.0

@@ -504,7 +504,7 @@ class ArcosLink:
                 self._write(self._robots[k], c.encode_set_pose(*rounded[k]), 1)
             for k, stat in self._read_back(todo, min(SIMSTAT_RETRY, end - time.monotonic())).items():
                 got[k] = stat
-        return np.array([_simstat_pose(g) for g in self._answered(got, "--place")])
+        return np.array([_simstat_pose(g) for g in self._answered(got, "placing robots (SIM_SET_POSE)")])
 
     def truth(self, timeout: float = 1.0) -> list[tuple[float, float, float] | None]:
         """Every simulated robot's true pose now (one SIMSTAT each), ``None`` for a robot that is not one.
@@ -537,12 +537,12 @@ class ArcosLink:
                 return out
             time.sleep(0.005)
 
-    def _answered(self, got: Sequence[c.SimStat | None], flag: str) -> list[c.SimStat]:
+    def _answered(self, got: Sequence[c.SimStat | None], what: str) -> list[c.SimStat]:
         """``got`` when every robot answered; else :class:`LinkError` naming those that did not."""
         silent = [self.names[k] for k, g in enumerate(got) if g is None]
         if silent:
             raise LinkError(
-                f"{flag}: robot(s) {', '.join(silent)} sent no SIMSTAT: {flag} needs a simulator"
+                f"robot(s) {', '.join(silent)} sent no SIMSTAT: {what} needs a simulator"
                 " (MobileSim, AMRISim or formationlab robots)"
             )
         return [g for g in got if g is not None]
@@ -661,7 +661,7 @@ class SimstatPoses:
             if time.monotonic() >= end:
                 link._answered(
                     [None if k in missing else c.SimStat() for k in range(len(latest))],
-                    "--pose-source simstat",
+                    "their true pose (SIMSTAT)",
                 )
             for k in missing:
                 link._write(link._robots[k], c.encode(c.SIM_STAT, 2), 1)
