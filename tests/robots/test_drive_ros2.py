@@ -189,3 +189,27 @@ def test_sigkill_of_drive_lets_the_ros2_robots_watchdogs_stop_them(tmp_path):
         emu.truth()  # brings every robot to now, under the emulator's lock
         assert max(abs(r.v) for r in emu.robots) == 0.0
         assert emu.stats["watchdog_stops"] >= 3
+
+
+def test_a_pose_source_start_off_the_scenario_is_refused_unless_measured():
+    """PoseStamped in the scenario frame says where the robots are: a start 5 m off is refused."""
+    from formationlab.robots.start import StartRefused
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    scenario = fl.load_scenario("fig5.10c")
+    off = fig510c_start() + np.array([5.0, 0.0, 0.0])
+    names = ["robot0", "robot1", "robot2"]
+    with Ros2Emulator(3, endpoint=endpoint, starts=off, pose_topic="/mocap/{ns}/pose") as emu:
+        link = Ros2Link(names, endpoint=endpoint)
+        with pytest.raises(StartRefused) as refused:
+            drive(scenario, link, seed=1, duration=0.5, poses=link.pose_source("/mocap/{ns}/pose"))
+        lines = str(refused.value).splitlines()
+        assert [line.split(" (")[0] for line in lines] == ["robot 0", "robot 1", "robot 2"]
+        assert all("(the pose source)" in line and ": 5.000 m and 0.0 deg off" in line for line in lines)
+        assert max(abs(r.v) for r in emu.robots) == 0.0  # refused before the first command
+        link = Ros2Link(names, endpoint=endpoint)
+        run = drive(
+            scenario, link, seed=1, duration=0.5, initial=off, poses=link.pose_source("/mocap/{ns}/pose")
+        )
+    assert run.status == "done", run.reason
+    assert np.abs(run.result.poses[0] - off).max() < 1e-6

@@ -2,7 +2,9 @@
 
 ``link.py`` is the one interface every link implements (``Link``: ``open``, ``latest``, ``send``, ``stop``,
 ``close``); ``arcos/``, ``ros2/`` and ``local.py`` are the links and emulators; ``drive.py`` the real-time
-loop; ``session.py`` what ``formationlab drive`` and ``formationlab robots`` call. ``links.py`` holds the
+loop; ``start.py`` how the loop makes sure of the robots' start (placing simulated robots, or refusing a
+start that is off); ``truth.py`` the emulators' truth file and a live run judged on it; ``session.py``
+what ``formationlab drive`` and ``formationlab robots`` call. ``links.py`` holds the
 table of ``--link`` choices (``LINKS``: name, link class, emulator, extra, options), from which the
 command line takes its choices.
 
