@@ -279,7 +279,8 @@ class ArcosEmulator:
         Seed of the per-robot random generators (loss and noise).
     mode : {"formationlab", "mobilesim"}
         ``"mobilesim"``: the robots as AMRISim presents them (see the module's description); their
-        default start poses are ``(0, -k m, 0)`` and ``watchdog`` is only reported, never acted on.
+        default start poses are ``(0, -k m, 0)``, and ``watchdog`` is not used: their configuration
+        packet says 2000 ms, as AMRISim's do, and, as AMRISim's, they never stop for it.
     names : sequence of str, optional
         The robots' names (default ``emu0`` ..., in mobilesim mode ``robot0`` ...). In mobilesim mode the
         ports go to them in alphabetical order, with ``subtypes`` given in the order of ``names``.
