@@ -31,6 +31,7 @@ refuses a start that is off the scenario's (:class:`~formationlab.robots.start.S
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import signal
 import threading
@@ -345,11 +346,13 @@ class _LiveRun:
     ) -> _Frames:
         """The run's start: the first reports, the true start checked (or refused), the frames.
 
-        ``placement`` is the user's ``initial`` (None: the scenario's start); ``timeouts`` is
-        ``(connect_timeout, pose_noise)``.
+        ``placement`` is the user's ``initial`` (None: the scenario's start), which is a measured start;
+        ``timeouts`` is ``(connect_timeout, pose_noise)``.
         """
         timeout, pose_noise = timeouts
-        check = StartCheck(measured=placement is not None) if start is None else start
+        check = start or StartCheck()
+        if placement is not None and not check.measured:
+            check = dataclasses.replace(check, measured=True)
         placement = self.sim.start if placement is None else placement
         first = _wait_first(self.source, timeout, self.clock)
         known = known_start(self.link, poses, first, placement, check, timeout)
