@@ -17,6 +17,7 @@ from formationlab._typing import BoolArray, FloatArray
 from formationlab.control.protocol import Event, StepRecord
 from formationlab.control.safety.guard import Guard
 from formationlab.control.safety.protocol import PassThrough, SafetyContext, SafetyFilter
+from formationlab.control.trigger import PathTrigger, TriggerSettings, lateral_span, path_ahead
 from formationlab.core.formations import Formation
 from formationlab.core.geometry import offset_point, wrap_angle
 from formationlab.core.models import Bounds, saturate
@@ -25,6 +26,7 @@ from formationlab.core.paths import Path
 __all__ = [
     "Law",
     "LeaderFollowerController",
+    "TreeTrigger",
     "drive_command",
     "error_matrices",
     "header_velocity",
@@ -318,6 +320,18 @@ class Tuner(Protocol):
         ...
 
 
+@dataclass(frozen=True)
+class TreeTrigger:
+    """A leader-follower formation's world-triggered change (docs/theory.md §13): when, and to which tree.
+
+    ``narrow`` has the same robots as the first formation; robot ``j`` keeps its number and gets the
+    narrow tree's parent and offsets.
+    """
+
+    settings: TriggerSettings
+    narrow: Formation
+
+
 class LeaderFollowerController:
     """One control step of a whole formation tree, level by level (docs/theory.md §4.3).
 
@@ -334,6 +348,9 @@ class LeaderFollowerController:
     tuner : object with ``choose(LevelState, rng) -> TuneChoice``, optional
         Chooses ``lambda`` per follower at every step (``formationlab.control.tuning.OnlineTuner``,
         section 3.5); without it the fixed ``lam`` is used.
+    trigger : TreeTrigger, optional
+        Change to its narrow tree while the leader's path ahead is narrower than the first formation, and
+        back after the passage (docs/theory.md §13); needs ``path``.
     """
 
     kind = "leader-follower"
@@ -352,6 +369,7 @@ class LeaderFollowerController:
         safety: SafetyFilter | None = None,
         footprints: ArrayLike | None = None,
         guard: Guard | None = None,
+        trigger: TreeTrigger | None = None,
     ) -> None:
         n = formation.n_robots
         lm = np.broadcast_to(np.asarray(lam, dtype=float), (n, 2)).copy()
@@ -376,7 +394,20 @@ class LeaderFollowerController:
         if self.footprints.shape != (n, 2):
             raise ValueError(f"footprints must have shape ({n}, 2), got {self.footprints.shape}")
         self.guard = Guard(self.dt) if guard is None else guard
-        off = formation.offsets
+        self.first = formation
+        self._set_formation(formation)
+        self.trigger = trigger
+        self._switch: PathTrigger | None = None
+        if trigger is not None:
+            if path is None or trigger.narrow.n_robots != n:
+                raise ValueError(f"a tree trigger needs the leader's path and a narrow tree of {n} robots")
+            span = lateral_span(formation.slots()[:, 1], self.footprints[:, 1])
+            self._switch = PathTrigger(trigger.settings, span)
+
+    def _set_formation(self, formation: Formation) -> None:
+        """Hold this tree from now on: its parents and offsets, level by level, with the robots' rates."""
+        self.formation = formation
+        off, lm = formation.offsets, self.lam
         self._levels = [
             (
                 idx,
@@ -388,6 +419,20 @@ class LeaderFollowerController:
             for idx in formation.levels
         ]
 
+    def _world_trigger(self, t: float, p: FloatArray) -> tuple[Event, ...]:
+        """Change the tree when the path ahead says so (docs/theory.md §13); the change's event, if any."""
+        if self._switch is None or self.trigger is None or self.path is None:
+            return ()
+        ahead = path_ahead(self.path, t, p[0], self._switch.settings.lookahead, 5.0 * self.dt)
+        c, s = np.cos(p[0, 2]), np.sin(p[0, 2])
+        behind = -((p[:, 0] - p[0, 0]) * c + (p[:, 1] - p[0, 1]) * s) + 0.5 * self.footprints[:, 0]
+        if not self._switch.update(ahead, float(behind.max())):
+            return ()
+        form = self.trigger.narrow if self._switch.narrow else self.first
+        self._set_formation(form)
+        why = "narrow" if self._switch.narrow else "clear"
+        return (Event(t, "formation_change", (), {"to": form.name, "path": why}),)
+
     def reset(self, poses: ArrayLike) -> None:
         """Start a run from poses ``(N, 3)`` (leader first); the safety filter forgets its state."""
         p = np.asarray(poses, dtype=float)
@@ -396,6 +441,9 @@ class LeaderFollowerController:
             raise ValueError(f"initial poses must have shape ({n}, 3), got {p.shape}")
         self.safety.reset(n)
         self.guard.reset(n)
+        if self._switch is not None:
+            self._switch.reset()
+            self._set_formation(self.first)
 
     def leader_command(self, t: float) -> FloatArray:
         """The path's command to the leader over ``[t, t + dt)``: its average over the step.
@@ -416,18 +464,18 @@ class LeaderFollowerController:
         default, as in the chapter) and the bounds.
         """
         p = np.asarray(poses, dtype=float)
+        events: tuple[Event, ...] = self._world_trigger(t, p) if self._switch is not None else ()
         u0 = self.leader_command(t)
         cmd, info = self.drive(t, p, u0, rng=self.rng)
         n = p.shape[0]
         saturated = np.asarray(info["saturated"], dtype=bool)
         safe, frozen, released = cmd, np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
-        events: tuple[Event, ...] = ()
         context = SafetyContext(self.footprints)
         if not isinstance(self.safety, PassThrough):
             out = self.safety.filter(t, p, cmd, context)
             safe, sat = saturate(out.commands, self.bounds)
             saturated = saturated | sat
-            frozen, released, events = out.frozen, out.released, out.events
+            frozen, released, events = out.frozen, out.released, (*events, *out.events)
         # the hard guard comes last, after the bounds: its stop may break a positive v_min, never safety
         guarded = self.guard.filter(t, p, safe, context)
         safe = guarded.commands
@@ -446,6 +494,7 @@ class LeaderFollowerController:
             tune_fitness=np.asarray(info["tune_fitness"], dtype=float),
             leader_command=u0,
             guarded=guarded.changed,
+            tree_slots=None if self._switch is None else self.formation.slots(),
         )
         return safe, record
 

@@ -30,7 +30,7 @@ __all__ = ["STATE_CHANNELS", "Controller", "Event", "StepRecord"]
 
 #: Channels of a :class:`StepRecord` that describe the state at ``t`` (recorded at every sample, the
 #: last one included); the others describe the step ``[t, t + dt)``.
-STATE_CHANNELS: tuple[str, ...] = ("errors", "margin", "slots")
+STATE_CHANNELS: tuple[str, ...] = ("errors", "margin", "slots", "tree_slots")
 
 
 @dataclass(frozen=True)
@@ -79,6 +79,9 @@ class StepRecord:
         Leader-follower: the path's command to the leader over the step (before the bounds).
     guarded : ndarray of bool, shape (N,), optional
         Robots whose command the hard guard changed (slowed, turned in place or stopped) over the step.
+    tree_slots : ndarray, shape (N, 2), optional
+        Leader-follower with a world-triggered change: the slots of the tree held at ``t``, in the
+        leader's frame (docs/theory.md §13).
     """
 
     t: float
@@ -95,6 +98,7 @@ class StepRecord:
     slots: FloatArray | None = None
     leader_command: FloatArray | None = None
     guarded: BoolArray | None = None
+    tree_slots: FloatArray | None = None
 
     def channels(self) -> dict[str, np.ndarray[Any, Any]]:
         """The recorded channels of this step by name (``None`` fields left out)."""
@@ -109,6 +113,7 @@ class StepRecord:
             "tune_fitness",
             "slots",
             "guarded",
+            "tree_slots",
         )
         return {n: v for n in names if (v := getattr(self, n)) is not None}
 

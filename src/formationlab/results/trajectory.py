@@ -42,6 +42,8 @@ CHANNELS: dict[str, dict[str, tuple[tuple[str | int, ...], str, bool]]] = {
         "parent": (("N",), "int", False),
         "offsets": (("N", 4), "float", True),
         "slots": (("N", 2), "float", False),
+        # the slots of the tree held at each sample, when the world triggers a tree change
+        "tree_slots": (("T", "N", 2), "float", False),
         "segments": (("*", 3), "float", False),
     },
     "swarm": {
@@ -212,15 +214,18 @@ class Trajectory:
         """Every robot's slot in the world frame, shape (T, N, 2).
 
         Swarm runs record them; for leader-follower runs they follow from the leader's actual pose and the
-        slots in its frame (docs/theory.md §4.1).
+        slots in its frame (docs/theory.md §4.1): those of the tree held at each sample when the world
+        changed the tree (``tree_slots``, docs/theory.md §13), else the formation's.
         """
         slots = self["slots"]
         if slots.ndim == 3:
             return np.asarray(slots, dtype=float)
+        if "tree_slots" in self:
+            slots = self["tree_slots"]
         lead = self.poses[:, 0]
         c, s = np.cos(lead[:, 2])[:, None], np.sin(lead[:, 2])[:, None]
-        x = lead[:, 0, None] + slots[:, 0] * c - slots[:, 1] * s
-        y = lead[:, 1, None] + slots[:, 0] * s + slots[:, 1] * c
+        x = lead[:, 0, None] + slots[..., 0] * c - slots[..., 1] * s
+        y = lead[:, 1, None] + slots[..., 0] * s + slots[..., 1] * c
         return np.stack([x, y], axis=-1)
 
     def slot_error(self) -> FloatArray:

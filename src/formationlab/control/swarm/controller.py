@@ -32,6 +32,7 @@ from formationlab.control.swarm.fitness import (
     world_near,
 )
 from formationlab.control.swarm.fused import FusedStep
+from formationlab.control.swarm.passage import Passage, PatternTrigger
 from formationlab.control.swarm.settings import SWARM, Aim, Backend, Math, Objective, Steering
 from formationlab.core.assignment import Assignment, assign
 from formationlab.core.geometry import wrap_angle
@@ -451,6 +452,9 @@ class SwarmController:
         With the numba backend and the chapter's freeze: run the whole step in one compiled call
         (default, :mod:`~formationlab.control.swarm.fused`), or stage by stage as the numpy backend does
         (the same results; for checks).
+    trigger : PatternTrigger, optional
+        Change to its narrow pattern while the path ahead is narrower than the formation, and back after
+        the passage (:mod:`~formationlab.control.swarm.passage`, docs/theory.md §13).
     """
 
     kind = "swarm"
@@ -465,6 +469,7 @@ class SwarmController:
         footprints: ArrayLike | None = None,
         guard: Guard | None = None,
         compiled_step: bool = True,
+        trigger: PatternTrigger | None = None,
     ) -> None:
         self.p = params
         self.dt = params.dt
@@ -516,6 +521,7 @@ class SwarmController:
         self._pending: list[Event] = []
         self.world: World | None = None
         self._stuck = np.zeros(0, dtype=np.int64)
+        self._passage = None if trigger is None else Passage(trigger, formation)
 
     def _assign(self, t: float, poses: FloatArray) -> Assignment:
         chosen = assign(poses, self.formation.at(t), self.assignment_rule)
@@ -529,6 +535,8 @@ class SwarmController:
         """Assign the slots for these start poses ``(m, 3)`` and clear the warm starts and the filter."""
         p = np.asarray(poses, dtype=float)
         m = p.shape[0]
+        if self._passage is not None:
+            self.formation = self._passage.reset()
         if self.formation.slots.shape != (m, 2):
             raise ValueError(f"{m} vehicles need {m} slots, got {self.formation.slots.shape[0]}")
         self._pending = []
@@ -874,6 +882,9 @@ class SwarmController:
             raise RuntimeError("reset() the controller with the start poses first")
         prm = self.p
         p = np.asarray(poses, dtype=float)
+        if self._passage is not None:  # the world may change the pattern now (docs/theory.md §13)
+            self.formation, change = self._passage.update(t, p, self.formation, self.footprints)
+            self._pending += [] if change is None else [change]
         changes = self.formation.change_times
         if self._n_changes < len(changes) and t >= changes[self._n_changes]:  # assign again (§8.2)
             self._n_changes += 1
