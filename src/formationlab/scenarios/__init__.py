@@ -32,6 +32,7 @@ from typing import Any, Literal
 import numpy as np
 
 from formationlab._typing import FloatArray
+from formationlab.control.leader_follower import TreeTrigger
 from formationlab.control.safety import methods as _safety_methods
 from formationlab.control.safety.freeze import SafetyParams
 from formationlab.control.safety.guard import start_conflicts
@@ -41,7 +42,9 @@ from formationlab.control.swarm.controller import (
     pattern_slots,
     slot_speeds,
 )
+from formationlab.control.swarm.passage import PatternTrigger
 from formationlab.control.swarm.settings import SWARM
+from formationlab.control.trigger import TriggerSettings, turn_margins
 from formationlab.control.tuning import TuningSpec
 from formationlab.core.budget import check_run_size
 from formationlab.core.formations import Formation, build_scheme
@@ -146,6 +149,7 @@ class Scenario:
     source_sha256: str = ""
     footprints: FloatArray | None = None
     obstacles: tuple[Obstacle, ...] = ()
+    trigger: TreeTrigger | None = None
 
     @property
     def vehicle_footprints(self) -> FloatArray:
@@ -189,6 +193,7 @@ class SwarmScenario:
     obstacles: tuple[Obstacle, ...] = ()
     scale: float = 1.0
     scaled: str = ""
+    trigger: PatternTrigger | None = None
 
     @property
     def dt(self) -> float:
@@ -338,6 +343,7 @@ def _leader_follower_scenario(
     safety = _safety(top.table("safety"), "none", leader_follower=True)
     footprints = _robot_sizes(top, formation.n_robots)
     obstacles = _schema.read_obstacles(top.tables("obstacles"))
+    trigger = _tree_trigger(top.table("formation"), formation, path, obstacles)
     top.finish()
     return Scenario(
         name=name,
@@ -362,7 +368,62 @@ def _leader_follower_scenario(
         safety=safety,
         footprints=footprints,
         obstacles=obstacles,
+        trigger=trigger,
     )
+
+
+def _tree_trigger(
+    form: TableReader, formation: Formation, path: Path, obstacles: tuple[Obstacle, ...]
+) -> TreeTrigger | None:
+    """``[formation.trigger]`` of a leader-follower scenario; None without it or with ``enabled = false``.
+
+    The narrow tree must keep the zero-dynamics condition (2.18) in every moving segment of the leader's
+    path (docs/theory.md §13): each follower, tracking its parent's steady turn, has ``J0 > |omega L|``.
+    """
+    if not form.has("trigger"):
+        return None
+    tab = form.table("trigger")
+    v = _schema.read_table(tab, _schema.TRIGGER)
+    tab.finish()
+    if not v["enabled"]:
+        return None
+    spacing, side = float(form.raw("spacing", 1.0)), str(form.raw("side", "left"))
+    try:
+        narrow = build_scheme(v["to"], formation.n_robots - 1, spacing, side)
+    except ValueError as exc:
+        tab.fail("to", v["to"], str(exc))
+    seg = path.segments
+    moving = (seg[:, 1] != 0) | (seg[:, 2] != 0)
+    bad = ~(turn_margins(narrow, seg)[:, 1:] > 0) & moving[:, None]
+    if bad.any():
+        k, j = (int(i) for i in np.argwhere(bad)[0])
+        tab.fail(
+            "to",
+            v["to"],
+            f"follower {j + 1} has no zero-dynamics equilibrium in the leader's segment {k + 1} "
+            f"(v = {seg[k, 1]:g} m/s, omega = {seg[k, 2]:g} rad/s): |omega L| >= J0 breaks (2.18); "
+            "choose a tree with a smaller L or H = L (docs/theory.md §13)",
+        )
+    return TreeTrigger(TriggerSettings(v["lookahead"], v["margin"], obstacles), narrow)
+
+
+def _pattern_trigger(
+    form: TableReader, formation: MovingFormation, obstacles: tuple[Obstacle, ...], site: float
+) -> PatternTrigger | None:
+    """``[formation.trigger]`` of a swarm scenario; None without it or with ``enabled = false``."""
+    if not form.has("trigger"):
+        return None
+    tab = form.table("trigger")
+    v = _schema.read_table(tab, _schema.SWARM_TRIGGER)
+    tab.finish()
+    if formation.change_times:
+        form.fail("trigger", form.raw("trigger"), "give change_time and change_to or a trigger, not both")
+    if not v["enabled"]:
+        return None
+    m = formation.slots.shape[0]
+    narrow = pattern_slots(v["to"], m, float(form.raw("spacing", 10.0)))
+    settings = TriggerSettings(v["lookahead"], v["margin"], obstacles, site)
+    return PatternTrigger(settings, narrow, v["to"], str(form.raw("pattern", "line")))
 
 
 def _check_sampling(
@@ -418,7 +479,8 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
         top.fail("t_final", t_file, f"must be >= dt = {dt:g}")
     veh, lengths, widths = _swarm_vehicles(top, t_file, dt)
     m = len(lengths)
-    formation = _moving_formation(top.table("formation", required=True), m)
+    form = top.table("formation", required=True)
+    formation = _moving_formation(form, m)
     slots = (
         formation.slots if formation.new_slots is None else np.vstack([formation.slots, formation.new_slots])
     )
@@ -435,6 +497,7 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
     start.check_inside(site)
     claims = tuple(_claim(c, kinds_for("swarm"), "swarm", m) for c in top.tables("claims"))
     safety_spec = _safety(top.table("safety"), "freeze", leader_follower=False)
+    trigger = _pattern_trigger(form, formation, obstacles, site)
     top.finish()
     footprints = np.column_stack([lengths, widths])
     if start.poses is not None:
@@ -465,6 +528,7 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
         obstacles=obstacles,
         scale=k,
         scaled=scaled,
+        trigger=trigger,
     )
 
 
@@ -496,6 +560,7 @@ def _swarm_vehicles(
 def _moving_formation(form: TableReader, m: int) -> MovingFormation:
     """The swarm's ``[formation]``: a pattern (or custom points), the slots' speeds and pattern changes."""
     v = _schema.read_table(form, _schema.SWARM_FORMATION, {"count": m})
+    form.used.add("trigger")  # read with the obstacles and the site: _pattern_trigger
     form.finish()
     spacing, times, patterns = v["spacing"], v["change_time"], v["change_to"]
     slots0 = v["points"] if v["pattern"] == "custom" else pattern_slots(v["pattern"], m, spacing)
@@ -679,6 +744,7 @@ def _tuning(tab: TableReader) -> TuningSpec:
 def _formation(tab: TableReader) -> Formation:
     """``[formation]``: a named scheme, or a custom tree (its robots tables, each a declared one)."""
     v = _schema.read_table(tab, _schema.FORMATION)
+    tab.used.add("trigger")  # read with the path and the obstacles: _tree_trigger
     scheme, spacing, robots, n_given = v["scheme"], v["spacing"], v["robots"], v["n_followers"]
     if scheme != "custom":
         try:

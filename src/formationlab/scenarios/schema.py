@@ -62,7 +62,9 @@ __all__ = [
     "ROBOT",
     "SWARM_FORMATION",
     "SWARM_INITIAL",
+    "SWARM_TRIGGER",
     "TABLES",
+    "TRIGGER",
     "TUNING",
     "VEHICLES",
     "claim_table",
@@ -701,6 +703,57 @@ SWARM_FORMATION = Table(
 )
 
 
+def _trigger_table(name: str, choices: tuple[str, ...], what: str, note: str) -> Table:
+    """``[formation.trigger]`` of one controller: the narrow formation, the look-ahead and the margin."""
+    return Table(
+        name,
+        (
+            Setting("to", one_of(choices), REQUIRED, what, note=note),
+            Setting(
+                "lookahead",
+                float,
+                REQUIRED,
+                "distance along the path ahead that is tested [m]",
+                gt=0.0,
+                le=MAX_SPACING,
+                note="from the front of the formation (docs/theory.md §13)",
+            ),
+            Setting(
+                "margin",
+                float,
+                0.0,
+                "clearance added on each side of the formation's lateral span [m]",
+                ge=0.0,
+                le=MAX_SPACING,
+            ),
+            Setting(
+                "enabled",
+                bool,
+                True,
+                "whether the world may change the formation",
+                note="`false` keeps the first formation throughout (the same scenario without the change)",
+            ),
+        ),
+    )
+
+
+#: ``[formation.trigger]`` of a leader-follower scenario: the tree held through a narrow passage.
+TRIGGER = _trigger_table(
+    "formation.trigger",
+    tuple(SCHEMES),
+    "the tree held through a narrow passage",
+    "a name of `SCHEMES`, built with the formation's `n_followers`, `spacing` and `side`; every follower "
+    "needs a zero-dynamics equilibrium in every turn of the leader's path (2.18)",
+)
+#: ``[formation.trigger]`` of a swarm scenario: the pattern held through a narrow passage.
+SWARM_TRIGGER = _trigger_table(
+    "swarm.formation.trigger",
+    PATTERNS,
+    "the pattern held through a narrow passage",
+    'a pattern name (not `"custom"`), with the formation\'s `spacing`; not with `change_time`',
+)
+
+
 def _method_field(spec: SafetyField, names: tuple[str, ...]) -> Setting:
     """The ``[safety]`` field of a method's table entry: absent (``None``) or a number, with that method."""
 
@@ -927,10 +980,12 @@ TABLES: dict[str, Table] = {
         SWARM,
         SWARM_VEHICLES,
         SWARM_FORMATION,
+        SWARM_TRIGGER,
         SWARM_INITIAL,
         safety_table(tuple(m.name for m in METHODS), "freeze", leader_follower=False),
         FORMATION,
         ROBOT,
+        TRIGGER,
         LEADER,
         GAINS,
         BOUNDS,

@@ -109,6 +109,7 @@ def build(
             safety=safety_for(scenario),  # None: the chapter's freeze
             footprints=scenario.vehicle_footprints,
             guard=guard_for(scenario),
+            trigger=scenario.trigger,
         )
         return seed, start, ctrl, info
     spec = scenario.tuning
@@ -144,6 +145,7 @@ def build(
         safety=safety_for(scenario),
         footprints=scenario.vehicle_footprints,
         guard=guard_for(scenario),
+        trigger=scenario.trigger,
     )
     return seed, start, ctrl, info
 
