@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from formationlab._typing import FloatArray
 from formationlab.core.geometry import min_separation as geometry_min_separation
-from formationlab.core.shapes import footprint_corners
+from formationlab.core.shapes import footprint_corners, obstacle_distance, obstacle_from_dict
 from formationlab.results.summary import obstacle_steps, pair_metrics
 from formationlab.results.trajectory import Trajectory
 
@@ -426,8 +426,82 @@ def passage(result: Trajectory, params: Mapping[str, Any], ref: Any) -> float:
     return float((corners[..., 0].min(axis=-1) <= float(params["x"])).sum())
 
 
+def _change_times(result: Trajectory, path: str) -> list[float]:
+    """Times of the world-triggered formation changes (docs/theory.md §13) to the narrow (or first) one."""
+    return [float(e["t"]) for e in result.events if e["type"] == "formation_change" and e.get("path") == path]
+
+
+def _entry_time(result: Trajectory, x: float) -> float:
+    """First sample at which some footprint reaches ``x`` (the near side of a passage); NaN if none does."""
+    corners = footprint_corners(result.poses, result.footprints)
+    reached = (corners[..., 0].max(axis=-1) >= x).any(axis=1)
+    return float(result.t[np.argmax(reached)]) if reached.any() else math.nan
+
+
+def _exit_time(result: Trajectory, x: float) -> float:
+    """First sample from which every footprint lies wholly beyond ``x`` to the end; NaN if never."""
+    corners = footprint_corners(result.poses, result.footprints)
+    beyond = (corners[..., 0].min(axis=-1) > x).all(axis=1)
+    if not beyond[-1]:
+        return math.nan
+    before = np.flatnonzero(~beyond)
+    return float(result.t[before[-1] + 1]) if before.size else float(result.t[0])
+
+
+def change_before_passage(result: Trajectory, params: Mapping[str, Any], ref: Any) -> float:
+    """Seconds from the first change to the narrow formation until a footprint first reaches ``x``.
+
+    NaN (the claim fails) when the formation never changed, or changed only after that.
+    """
+    changes = [tc for tc in _change_times(result, "narrow") if tc <= _entry_time(result, float(params["x"]))]
+    return _entry_time(result, float(params["x"])) - changes[0] if changes else math.nan
+
+
+def return_after_passage(result: Trajectory, params: Mapping[str, Any], ref: Any) -> float:
+    """Seconds from the passage's end (every footprint beyond ``x`` for good) to the first formation's return.
+
+    Negative when the first formation came back while a robot was still short of ``x``; NaN when it
+    never came back after the last change to the narrow one.
+    """
+    narrow, back = _change_times(result, "narrow"), _change_times(result, "clear")
+    if not narrow or not back or back[-1] < narrow[-1]:
+        return math.nan
+    return back[-1] - _exit_time(result, float(params["x"]))
+
+
+def obstacle_clearance(result: Trajectory, params: Mapping[str, Any], ref: Any) -> float:
+    """Smallest distance [m] between a footprint and an obstacle over the samples (0: contact)."""
+    obstacles = list(result.meta.get("obstacles") or [])
+    if not obstacles:
+        return math.inf
+    corners = footprint_corners(result.poses, result.footprints)
+    return min(float(obstacle_distance(corners, obstacle_from_dict(ob)).min()) for ob in obstacles)
+
+
+def zero_dynamics_violations(result: Trajectory, params: Mapping[str, Any], ref: Any) -> float:
+    """Follower-steps where the zero-dynamics margin ``J - |omega_i L|`` of (2.18) is not positive."""
+    return float(np.sum(~(result["margin"][:-1, 1:] > 0)))
+
+
 #: Kinds that apply to runs of either controller.
 _WORLD_KINDS: dict[str, ClaimKind] = {
+    "change_before_passage": ClaimKind(
+        change_before_passage,
+        ">",
+        {"x": 0.0},
+        "seconds from the first change to the narrow formation to the first footprint reaching x",
+        "any",
+    ),
+    "return_after_passage": ClaimKind(
+        return_after_passage,
+        ">",
+        {"x": 0.0},
+        "seconds from every footprint beyond x to the first formation's return",
+        "any",
+    ),
+    "obstacle_clearance": ClaimKind(
+        obstacle_clearance, ">", {}, "smallest footprint-obstacle distance over the samples [m]", "any"
+    ),
     "obstacle_overlaps": ClaimKind(
         obstacle_overlaps, "<", {}, "samples with a footprint meeting an obstacle", "any"
     ),
@@ -484,6 +558,9 @@ _LEADER_FOLLOWER_KINDS: dict[str, ClaimKind] = {
         {"t_start": 30.0, "floor": 0.01},
         "peak |e_theta| in the leader's turns / peak in the second halves of its straights, after t_start"
         " (0 if the turn peak is below floor [rad])",
+    ),
+    "zero_dynamics_violations": ClaimKind(
+        zero_dynamics_violations, "<", {}, "follower-steps with a zero-dynamics margin (2.18) <= 0"
     ),
     "violations_in_turns": ClaimKind(
         violations_in_turns, ">", {}, "fraction of the (2.18) violations that fall in the leader's turns"
