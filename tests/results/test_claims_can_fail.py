@@ -143,12 +143,36 @@ CASES = [
         "no safety radius, nobody blocks",
     ),
     ("unreleased_deadlocks", "deadlock-headon", "C5.3-4", {"swarm.v_rev": 0.0}, "erratum E15"),
+    # the doorway of passage-lf3 with the world-triggered change off (docs/theory.md §13)
+    (
+        "change_before_passage",
+        "passage-lf3",
+        "P-1",
+        {"formation.trigger.enabled": False},
+        "no trigger, no change",
+    ),
+    (
+        "return_after_passage",
+        "passage-lf3",
+        "P-5",
+        {"formation.trigger.enabled": False},
+        "no trigger, no return",
+    ),
+    (
+        "obstacle_clearance",
+        "passage-lf3",
+        "P-3",
+        {"formation.trigger.enabled": False},
+        "the guard holds the wedge 4 mm from the wall",
+    ),
 ]
 
 
 def test_every_claim_kind_has_a_failing_case():
-    # passage and obstacle_overlaps fail in tests/scenarios/test_world_runs.py (narrow-passage built-ins)
+    # passage and obstacle_overlaps fail in tests/scenarios/test_world_runs.py (narrow-passage built-ins),
+    # zero_dynamics_violations in tests/scenarios/test_passage_trigger.py (a leader turn beyond (2.18))
     covered = {c[0] for c in CASES} | {"turn_heading_peak_ratio", "iae_ratio", "passage", "obstacle_overlaps"}
+    covered |= {"zero_dynamics_violations"}
     assert covered == set(CLAIM_KINDS)
 
 

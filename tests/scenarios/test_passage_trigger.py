@@ -184,8 +184,18 @@ def test_a_tree_that_breaks_2_18_in_the_leaders_turn_is_refused() -> None:
         "equilibrium in the leader's segment 1 (v = 0.25 m/s, omega = 0.5 rad/s): |omega L| >= J0 breaks "
         "(2.18); choose a tree with a smaller L or H = L (docs/theory.md §13)"
     )
-    # the same turn without the trigger is read, and breaks (2.18) at every step
-    load_scenario("passage-lf3", overrides={**turn, "formation.trigger.enabled": False})
+
+
+def test_a_leader_turn_beyond_2_18_fails_the_zero_dynamics_claim() -> None:
+    """Without the trigger the same turn is read, and the wedge's followers break (2.18) at every step."""
+    turn = {"leader.segments": [[60.0, 0.25, 0.5]], "formation.trigger.enabled": False}
+    result, summary = run_scenario(load_scenario("passage-lf3", overrides=turn), rng=1)
+    claim = _claims(summary)["P-6"]
+    assert claim["kind"] == "zero_dynamics_violations"
+    assert not claim["passed"]
+    assert claim["value"] == summary["zero_dynamics_violations"] == 2 * (result.t.size - 1)
+    _, good = run_scenario(load_scenario("passage-lf3"), rng=1)
+    assert _claims(good)["P-6"]["passed"]
 
 
 @pytest.mark.parametrize(
