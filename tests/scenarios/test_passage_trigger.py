@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from formationlab.cli import main
-from formationlab.control.trigger import TriggerSettings, path_ahead, strip_blocked, turn_margins
+from formationlab.control.leader_follower import turn_margins
+from formationlab.control.trigger import TriggerSettings, path_ahead, strip_blocked
 from formationlab.core.formations import build_scheme
 from formationlab.core.paths import Path as LeaderPath
 from formationlab.core.shapes import Circle, rectangle

@@ -32,6 +32,7 @@ __all__ = [
     "header_velocity",
     "steady_turn",
     "tracking_error",
+    "turn_margins",
     "zero_dynamics",
     "zero_dynamics_printed",
 ]
@@ -279,6 +280,30 @@ def steady_turn(v_i: ArrayLike, omega_i: ArrayLike, offsets: ArrayLike) -> tuple
     e_star = wrap_angle(np.arctan2(-a, b) + np.arccos(ratio))
     v_star = R * w + a * np.cos(e_star) + b * np.sin(e_star)
     return e_star, v_star
+
+
+def turn_margins(formation: Formation, segments: ArrayLike) -> FloatArray:
+    """Zero-dynamics margins ``J0 - |omega_i L|`` of (2.18) per leader segment and follower, (S, N).
+
+    For each segment ``(duration, v, omega)`` of the leader's path, every follower tracks a parent in the
+    steady turn of that segment: the leader at ``(v, omega)``, a deeper parent at its own steady speed
+    (:func:`~formationlab.control.leader_follower.steady_turn`) and the same turn rate. ``J0`` is the
+    parent's header speed ``sqrt((v_i - K omega)^2 + (H omega)^2)`` (docs/theory.md §5.2). NaN where a
+    parent has no steady turn (its own condition fails); the leader's column is NaN.
+    """
+    seg = np.asarray(segments, dtype=float).reshape(-1, 3)
+    n = formation.n_robots
+    out = np.full((seg.shape[0], n), np.nan)
+    for k, (_, v, w) in enumerate(seg):
+        speed = np.full(n, np.nan)
+        speed[0] = v
+        for idx in formation.levels:
+            off = formation.offsets[idx]
+            vi = speed[formation.parent[idx]]
+            j0 = np.hypot(vi - off[:, 1] * w, off[:, 0] * w)
+            out[k, idx] = j0 - np.abs(w * off[:, 2])
+            speed[idx] = steady_turn(vi, np.full(idx.shape, w), off)[1]
+    return out
 
 
 @dataclass(frozen=True)

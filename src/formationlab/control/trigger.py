@@ -23,7 +23,6 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from formationlab._typing import FloatArray
-from formationlab.core.formations import Formation
 from formationlab.core.paths import Path
 from formationlab.core.shapes import Obstacle, footprint_corners, obstacle_distance, site_clearance
 
@@ -33,7 +32,6 @@ __all__ = [
     "lateral_span",
     "path_ahead",
     "strip_blocked",
-    "turn_margins",
 ]
 
 #: Most path samples the look-ahead of a leader-follower formation takes (a leader that stands still
@@ -160,29 +158,3 @@ class PathTrigger:
             return False
         self.narrow = blocked
         return True
-
-
-def turn_margins(formation: Formation, segments: ArrayLike) -> FloatArray:
-    """Zero-dynamics margins ``J0 - |omega_i L|`` of (2.18) per leader segment and follower, (S, N).
-
-    For each segment ``(duration, v, omega)`` of the leader's path, every follower tracks a parent in the
-    steady turn of that segment: the leader at ``(v, omega)``, a deeper parent at its own steady speed
-    (:func:`~formationlab.control.leader_follower.steady_turn`) and the same turn rate. ``J0`` is the
-    parent's header speed ``sqrt((v_i - K omega)^2 + (H omega)^2)`` (docs/theory.md §5.2). NaN where a
-    parent has no steady turn (its own condition fails); the leader's column is NaN.
-    """
-    from formationlab.control.leader_follower import steady_turn
-
-    seg = np.asarray(segments, dtype=float).reshape(-1, 3)
-    n = formation.n_robots
-    out = np.full((seg.shape[0], n), np.nan)
-    for k, (_, v, w) in enumerate(seg):
-        speed = np.full(n, np.nan)
-        speed[0] = v
-        for idx in formation.levels:
-            off = formation.offsets[idx]
-            vi = speed[formation.parent[idx]]
-            j0 = np.hypot(vi - off[:, 1] * w, off[:, 0] * w)
-            out[k, idx] = j0 - np.abs(w * off[:, 2])
-            speed[idx] = steady_turn(vi, np.full(idx.shape, w), off)[1]
-    return out

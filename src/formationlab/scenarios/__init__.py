@@ -32,7 +32,7 @@ from typing import Any, Literal
 import numpy as np
 
 from formationlab._typing import FloatArray
-from formationlab.control.leader_follower import TreeTrigger
+from formationlab.control.leader_follower import TreeTrigger, turn_margins
 from formationlab.control.safety import methods as _safety_methods
 from formationlab.control.safety.freeze import SafetyParams
 from formationlab.control.safety.guard import start_conflicts
@@ -44,7 +44,7 @@ from formationlab.control.swarm.controller import (
 )
 from formationlab.control.swarm.passage import PatternTrigger
 from formationlab.control.swarm.settings import SWARM
-from formationlab.control.trigger import TriggerSettings, turn_margins
+from formationlab.control.trigger import TriggerSettings
 from formationlab.control.tuning import TuningSpec
 from formationlab.core.budget import check_run_size
 from formationlab.core.formations import Formation, build_scheme

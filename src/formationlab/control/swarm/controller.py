@@ -195,6 +195,12 @@ class MovingFormation:
             t0, offsets = tk, np.asarray(sk, dtype=float)
         return np.asarray(centre + offsets + [mean_speed * (t - t0), 0.0])
 
+    def changed_at(self, t: float, offsets: FloatArray) -> MovingFormation:
+        """The formation with one more pattern change, at ``t`` to ``offsets`` (after every other one)."""
+        if self.new_slots is None or not np.isfinite(self.change_time):
+            return replace(self, change_time=t, new_slots=offsets)
+        return replace(self, later=(*self.later, (t, offsets)))
+
 
 def _slow_anywhere(formation: MovingFormation, speed: float) -> bool:
     """Whether any slot of ``formation`` moves at most ``speed`` at some time (before or after a change)."""
@@ -521,7 +527,8 @@ class SwarmController:
         self._pending: list[Event] = []
         self.world: World | None = None
         self._stuck = np.zeros(0, dtype=np.int64)
-        self._passage = None if trigger is None else Passage(trigger, formation)
+        self._passage = None if trigger is None else Passage(trigger)
+        self._first = formation
 
     def _assign(self, t: float, poses: FloatArray) -> Assignment:
         chosen = assign(poses, self.formation.at(t), self.assignment_rule)
@@ -536,7 +543,8 @@ class SwarmController:
         p = np.asarray(poses, dtype=float)
         m = p.shape[0]
         if self._passage is not None:
-            self.formation = self._passage.reset()
+            self._passage.reset()
+            self.formation = self._first
         if self.formation.slots.shape != (m, 2):
             raise ValueError(f"{m} vehicles need {m} slots, got {self.formation.slots.shape[0]}")
         self._pending = []
@@ -883,8 +891,10 @@ class SwarmController:
         prm = self.p
         p = np.asarray(poses, dtype=float)
         if self._passage is not None:  # the world may change the pattern now (docs/theory.md §13)
-            self.formation, change = self._passage.update(t, p, self.formation, self.footprints)
-            self._pending += [] if change is None else [change]
+            offsets, change = self._passage.update(t, self.formation.at(t), p, self.footprints)
+            if offsets is not None and change is not None:
+                self.formation = self.formation.changed_at(t, offsets)
+                self._pending.append(change)
         changes = self.formation.change_times
         if self._n_changes < len(changes) and t >= changes[self._n_changes]:  # assign again (§8.2)
             self._n_changes += 1

@@ -12,17 +12,13 @@ the slots ahead of the group never jump back. The controller assigns the slots a
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
 
 import numpy as np
 
 from formationlab._typing import FloatArray
 from formationlab.control.protocol import Event
 from formationlab.control.trigger import PathTrigger, TriggerSettings, lateral_span
-
-if TYPE_CHECKING:
-    from formationlab.control.swarm.controller import MovingFormation
 
 __all__ = ["Passage", "PatternTrigger"]
 
@@ -41,24 +37,24 @@ class PatternTrigger:
 
 
 class Passage:
-    """The trigger's state over one run: the formation as changed so far, and which pattern is held."""
+    """The trigger's state over one run: which pattern is held, and the first one's shape."""
 
-    def __init__(self, trigger: PatternTrigger, first: MovingFormation) -> None:
+    def __init__(self, trigger: PatternTrigger) -> None:
         self.trigger = trigger
-        self.first = first
         self.switch = PathTrigger(trigger.settings, (0.0, 0.0))
         self.shape = np.zeros((0, 2))
 
-    def reset(self) -> MovingFormation:
-        """The formation a run starts with (the first pattern, no change yet)."""
+    def reset(self) -> None:
+        """Start a run with the first pattern."""
         self.switch.reset()
-        return self.first
 
     def update(
-        self, t: float, poses: FloatArray, formation: MovingFormation, footprints: FloatArray
-    ) -> tuple[MovingFormation, Event | None]:
-        """The formation from ``t`` on, and the change's event (None: no change now)."""
-        slots = formation.at(t)
+        self, t: float, slots: FloatArray, poses: FloatArray, footprints: FloatArray
+    ) -> tuple[FloatArray | None, Event | None]:
+        """The new pattern's offsets from the old one's centre and the change's event (None: no change).
+
+        ``slots`` are the formation's slots at ``t`` (m, 2), ``poses`` the vehicles' (m, 3).
+        """
         centre = slots.mean(axis=0)
         if not self.switch.narrow:  # the first pattern's shape now, around its centre
             self.shape = slots - centre
@@ -70,14 +66,9 @@ class Passage:
         ahead = np.array([[x0, centre[1], 0.0], [x0 + self.trigger.settings.lookahead, centre[1], 0.0]])
         rear = x0 - float((poses[:, 0] - 0.5 * footprints[:, 0]).min())
         if not self.switch.update(ahead, rear):
-            return formation, None
+            return None, None
         new = narrow if self.switch.narrow else self.shape
         shift = np.array([float(held[:, 0].max() - new[:, 0].max()), 0.0])
-        offsets = new + shift  # the front stays where it is
-        if not formation.change_times:
-            changed = replace(formation, change_time=t, new_slots=offsets)
-        else:
-            changed = replace(formation, later=(*formation.later, (t, offsets)))
         name = self.trigger.name if self.switch.narrow else self.trigger.first_name
         why = "narrow" if self.switch.narrow else "clear"
-        return changed, Event(t, "formation_change", (), {"to": name, "path": why})
+        return new + shift, Event(t, "formation_change", (), {"to": name, "path": why})  # the front stays
