@@ -448,7 +448,10 @@ class LeaderFollowerController:
         """Change the tree when the path ahead says so (docs/theory.md §13); the change's event, if any."""
         if self._switch is None or self.trigger is None or self.path is None:
             return ()
-        ahead = path_ahead(self.path, t, p[0], self._switch.settings.lookahead, 5.0 * self.dt)
+        reach = self._switch.settings.lookahead
+        fastest = float(np.abs(self.path.segments[:, 1]).max()) or 1.0
+        # samples 5 steps apart, or farther: then about 100 of them cover the look-ahead at top speed
+        ahead = path_ahead(self.path, t, p[0], reach, max(5.0 * self.dt, reach / (100.0 * fastest)))
         c, s = np.cos(p[0, 2]), np.sin(p[0, 2])
         behind = -((p[:, 0] - p[0, 0]) * c + (p[:, 1] - p[0, 1]) * s) + 0.5 * self.footprints[:, 0]
         if not self._switch.update(ahead, float(behind.max())):
