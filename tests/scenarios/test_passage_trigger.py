@@ -230,3 +230,15 @@ def test_a_trigger_with_a_scheduled_change_is_refused() -> None:
     both = {"formation.change_time": 50.0, "formation.change_to": "column"}
     with pytest.raises(ScenarioError, match=r"formation.trigger = .*not both"):
         load_scenario("passage-swarm7", overrides=both)
+
+
+def test_each_new_swarm_pattern_starts_where_the_old_front_was(scenario_run: Run) -> None:
+    """The column's head takes the line's front, and the line comes back at the column's head."""
+    result, _ = scenario_run("passage-swarm7", 1)
+    slots = result["slots"]
+    step = 0.8 * result.dt  # every slot moves 0.8 m/s along +x
+    for t, why in _changes(result):
+        k = round(t / result.dt)
+        assert slots[k, :, 0].max() == pytest.approx(slots[k - 1, :, 0].max() + step, abs=1e-9)
+        spread = np.ptp(slots[k, :, 1])
+        assert spread == pytest.approx(0.0 if why == "narrow" else 48.0, abs=1e-9)
