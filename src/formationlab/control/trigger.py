@@ -8,8 +8,9 @@ strip as wide as its lateral span (every slot's lateral offset, plus half that r
 
 * while the first formation is held, a strip that meets an obstacle or leaves the site switches to the
   narrow one;
-* while the narrow one is held, the strip is tested from the rearmost robot's back to the look-ahead:
-  the first formation comes back once no robot is still inside the narrow part and none lies ahead.
+* while the narrow one is held, the strip is tested from ``margin`` behind the rearmost robot's back to
+  the look-ahead: the first formation comes back once no robot is still inside the narrow part and none
+  lies ahead.
 
 The two tests differ only by where the strip begins, so the formation does not switch back and forth at
 the entrance (the rear of the group lies behind its front).
