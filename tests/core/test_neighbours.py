@@ -19,8 +19,9 @@ from formationlab.control.safety.freeze import SafetyParams, blocking_graph, blo
 from formationlab.control.safety.guard import Guard, GuardSettings, start_conflicts
 from formationlab.control.safety.protocol import Blocking
 from formationlab.core.geometry import min_separation, rectangles_overlap, wrap_angle
-from formationlab.core.neighbours import SMALL, candidate_pairs, nearest_distance
-from formationlab.results.summary import overlap_steps, pair_pass
+from formationlab.core.neighbours import SMALL, VerletPairs, candidate_pairs, nearest_distance
+from formationlab.results import summary
+from formationlab.results.summary import inside_steps, overlap_steps, pair_pass
 
 # -- dense references ------------------------------------------------------------------------------
 
@@ -276,3 +277,78 @@ def test_start_placement_on_cells_matches_all_pairs(name: str, count: int) -> No
     for seed in (0, 1):
         got = swarm_initial_poses(scenario, np.random.default_rng(seed))
         np.testing.assert_array_equal(got, _placed_by_all_pairs(scenario, np.random.default_rng(seed)))
+
+
+# -- Verlet lists over the samples of a run (the judging passes) -----------------------------------
+
+
+def drifting_crowd(rng: np.random.Generator, m: int, frames: int, step: float) -> np.ndarray:
+    """A crowd whose robots each move up to ``step`` a frame in their own direction (and turn a little)."""
+    start = random_crowd(rng, m, spread=2.5)
+    heading = rng.uniform(-math.pi, math.pi, m)
+    speed = rng.uniform(0.0, step, m)
+    k = np.arange(frames)[:, None]
+    out = np.repeat(start[None], frames, axis=0)
+    out[..., 0] += k * speed * np.cos(heading)
+    out[..., 1] += k * speed * np.sin(heading)
+    out[..., 2] += 0.05 * k * rng.uniform(-1, 1, m)
+    return out
+
+
+def test_a_verlet_list_holds_every_pair_within_its_radius_while_points_move() -> None:
+    rng = np.random.default_rng(21)
+    for m, step in ((SMALL, 0.1), (150, 0.05), (150, 2.0)):
+        frames = drifting_crowd(rng, m, 40, step)
+        lists = VerletPairs(3.0, 1.0)
+        for frame in frames:
+            i, j = lists.pairs(frame)
+            assert (i < j).all()
+            assert np.all(np.diff(i * m + j) > 0)  # sorted, as candidate_pairs gives them
+            a, b = np.triu_indices(m, k=1)
+            close = np.hypot(*(frame[a, :2] - frame[b, :2]).T) <= 3.0
+            listed = set(zip(i.tolist(), j.tolist(), strict=True))
+            assert set(zip(a[close].tolist(), b[close].tolist(), strict=True)) <= listed
+        if step < 1.0:
+            assert lists.rebuilds <= 10  # the list served several frames
+        else:
+            assert lists.rebuilds == 40  # each frame moves some robot more than half the skin
+    with pytest.raises(ValueError, match=r"skin = 0\.0"):
+        VerletPairs(1.0, 0.0)
+
+
+def test_a_list_kept_beyond_half_its_skin_misses_pairs() -> None:
+    """Why the list is rebuilt: two robots that each moved over half the skin towards each other meet."""
+    a = np.array([[0.0, 0.0, 0.0], [5.5, 0.0, 0.0]] + [[100.0 + 10 * k, 0.0, 0.0] for k in range(SMALL)])
+    b = a.copy()
+    b[0, 0], b[1, 0] = 1.25, 4.25  # 3 m apart now, 5.5 m at the build (beyond radius + skin)
+    lists = VerletPairs(3.0, 2.0)
+    lists.pairs(a)
+    assert (0, 1) not in set(zip(*map(np.ndarray.tolist, lists._pairs), strict=True))
+    assert (0, 1) in set(zip(*map(np.ndarray.tolist, lists.pairs(b)), strict=True))  # rebuilt: found
+    assert lists.rebuilds == 2
+
+
+@pytest.mark.parametrize("m", [SMALL, 150])
+def test_judging_on_verlet_lists_matches_the_dense_reference_on_a_moving_crowd(m: int) -> None:
+    rng = np.random.default_rng(m + 1)
+    frames = drifting_crowd(rng, m, 30, 0.4)
+    foot = np.column_stack([rng.choice([0.6, 1.5, 3.0], m), rng.choice([0.4, 1.0], m)])
+    want = dense_overlaps(frames, foot)
+    assert want > 0  # the crowd is dense enough to overlap
+    assert pair_pass(frames, foot) == (want, dense_min_separation(frames))
+    # the steps between the samples: the same count as a neighbour list of each step alone
+    frames = drifting_crowd(rng, m, 30, 1.5)  # fast: robots pass through each other between samples
+    t = np.arange(frames.shape[0]) * 0.5
+    cmds = np.zeros((frames.shape[0] - 1, m, 2))
+    cmds[..., 0] = np.hypot(*np.diff(frames[..., :2], axis=0).transpose(2, 0, 1)) / 0.5
+    held = frames.copy()  # poses that follow the commands exactly (straight lines, headings held)
+    for k in range(cmds.shape[0]):
+        held[k + 1] = summary.unicycle_step(held[k], cmds[k], 0.5)
+    rho = 0.5 * np.hypot(foot[:, 0], foot[:, 1])
+    solid = (foot > 0).all(axis=1)
+    alone = sum(
+        summary._step_touches(held[k], held[k + 1], cmds[k], 0.5, foot, rho, solid, None)
+        for k in range(cmds.shape[0])
+    )
+    assert inside_steps(t, held, cmds, foot) == alone
+    assert alone >= 3

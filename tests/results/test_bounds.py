@@ -393,3 +393,75 @@ def test_the_sparse_bound_rules_samples_out_by_hall_sets_and_gives_the_dense_ans
         full = sum(c == n for c in calls)
         assert sum(c < n for c in calls) >= 1  # a Hall set was tested
         assert full < stalled + 1  # and it ruled out samples that would otherwise need every pair
+
+
+def _dense_answer(start, t, slots) -> float:
+    from formationlab.results.bounds import _perfect_matching
+
+    for k in range(t.size):
+        if _perfect_matching(reachable(start, t[k : k + 1], slots[k : k + 1], 3.0, 2.0, 0.5, 0.4)[0]):
+            return float(t[k])
+    return math.inf
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_the_sparse_bound_skips_samples_by_the_slots_drift_as_a_set_and_gives_the_dense_answer(
+    seed, monkeypatch
+):
+    """The recorded slots are each vehicle's: swapping vehicles make them jump, the set moves smoothly."""
+    from formationlab.results import bounds
+
+    start, t, slots = _cornered(seed)
+    draw = np.random.default_rng(seed)
+    swapped = slots.copy()
+    for k in range(0, t.size, 7):  # two vehicles trade slots every few samples, for the rest of the run
+        a, b = draw.choice(slots.shape[1], 2, replace=False)
+        swapped[k:, [a, b]] = swapped[k:, [b, a]]
+    want = _dense_answer(start, t, slots)
+    assert 0.0 < want < math.inf
+    jumps: list[int] = []
+    real = bounds._skip_to
+
+    def counted(k, *args):
+        out = real(k, *args)
+        jumps.append(out - k)
+        return out
+
+    monkeypatch.setattr(bounds, "_skip_to", counted)
+    for compiled in (True, False):
+        assert bounds._sparse_lower_bound(start, t, swapped, 3.0, 2.0, 0.5, 0.4, compiled=compiled) == want
+    assert max(jumps) >= 10  # far vehicles: many samples skipped unseen
+    drift = bounds._slot_drift(swapped)
+    assert drift[-1] < 1.5 * 0.4 * t[-1]  # the set's drift (0.4 m/s), not the jumps of swapped slots
+    # a skip that ignores how the slots move overshoots: a later sample, a wrong bound
+    monkeypatch.setattr(bounds, "_slot_drift", lambda s: np.zeros(s.shape[0]))
+    towards = slots[::-1].copy()  # the grid moves towards the far cluster
+    honest = _dense_answer(start, t, towards)
+    monkeypatch.setattr(bounds, "_skip_to", real)
+    assert bounds._sparse_lower_bound(start, t, towards, 3.0, 2.0, 0.5, 0.4) > honest
+
+
+def test_the_sparse_bound_grows_the_nearest_slots_until_the_matching_is_perfect(monkeypatch):
+    """A sample that qualifies only with slots beyond each vehicle's nearest few: the lists grow."""
+    from formationlab.results import bounds
+
+    draw = np.random.default_rng(4)
+    t = np.arange(0.0, 80.0, 0.5)
+    grid = 10.0 * np.column_stack([np.arange(60) % 10, np.arange(60) // 10]).astype(float)
+    slots = np.repeat(grid[None], t.size, axis=0)
+    # most vehicles crowd one corner of the grid: their nearest slots are the same few
+    crowd = draw.uniform(0, 25, (60, 2))
+    start = np.column_stack([crowd, draw.uniform(-np.pi, np.pi, 60)])
+    want = _dense_answer(start, t, slots)
+    assert 0.0 < want < math.inf
+    asked: list[int] = []
+    real = bounds._nearest_pairs
+
+    def counted(*args):
+        asked.append(int(args[-1].max()))
+        return real(*args)
+
+    monkeypatch.setattr(bounds, "_nearest_pairs", counted)
+    monkeypatch.setattr(bounds, "_NEAREST", 4)
+    assert bounds._sparse_lower_bound(start, t, slots, 3.0, 2.0, 0.5, 0.4) == want
+    assert max(asked) > 4

@@ -16,7 +16,7 @@ from scipy.spatial import cKDTree
 
 from formationlab._typing import IntArray
 
-__all__ = ["candidate_pairs", "nearest_distance", "widen"]
+__all__ = ["VerletPairs", "candidate_pairs", "nearest_distance", "widen"]
 
 #: Below this many points, all ``n (n - 1) / 2`` pairs are listed directly (faster than a tree).
 SMALL = 48
@@ -81,3 +81,45 @@ def nearest_distance(points: ArrayLike) -> float:
         i, j = candidate_pairs(p, near, tree)
     d = p[i] - p[j]
     return float(np.hypot(d[:, 0], d[:, 1]).min())
+
+
+class VerletPairs:
+    """Candidate pairs for a sequence of frames, from one list that is rebuilt only when points moved far.
+
+    The list holds the pairs within ``radius + skin`` of the frame it was built on
+    (:func:`candidate_pairs`). While no point has moved ``skin / 2`` from where it was then, no two points
+    have come closer by ``skin``, so every pair within ``radius`` of the current frame is in the list: a
+    superset of what :func:`candidate_pairs` gives at ``radius``, in the same order, for one tree every few
+    frames instead of one a frame (the Verlet list of molecular dynamics).
+
+    Parameters
+    ----------
+    radius : float
+        The largest interaction distance [m] of the caller's exact test, ``>= 0``.
+    skin : float
+        Extra distance [m] listed, ``> 0``: larger lists, fewer rebuilds.
+    """
+
+    def __init__(self, radius: float, skin: float) -> None:
+        if not (radius >= 0 and skin > 0):
+            raise ValueError(f"radius = {radius}, skin = {skin}: radius >= 0 and skin > 0 are required")
+        self.radius = float(radius)
+        self.skin = float(skin)
+        self._ref: np.ndarray | None = None
+        empty = np.zeros(0, dtype=np.int64)
+        self._pairs: tuple[IntArray, IntArray] = (empty, empty.copy())
+        self.rebuilds = 0
+
+    def pairs(self, points: ArrayLike) -> tuple[IntArray, IntArray]:
+        """Pairs ``i < j``, sorted by ``i`` then ``j``, among which is every pair within ``radius`` now."""
+        p = np.asarray(points, dtype=float)[:, :2]
+        ref = self._ref
+        if ref is not None and ref.shape == p.shape:
+            moved = np.hypot(p[:, 0] - ref[:, 0], p[:, 1] - ref[:, 1])
+            # a hair under half the skin, far above the rounding of the distances compared later
+            if moved.size == 0 or float(moved.max()) < 0.5 * self.skin * (1.0 - 1e-9):
+                return self._pairs
+        self._ref = p.copy()
+        self._pairs = candidate_pairs(p, self.radius + self.skin)
+        self.rebuilds += 1
+        return self._pairs

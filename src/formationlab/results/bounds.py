@@ -31,6 +31,8 @@ __all__ = ["establishment_lower_bound", "reach_distance", "reachable", "swarm_lo
 
 #: Pairs ``(vehicle, slot)`` times samples evaluated at once.
 _CHUNK = 200_000
+#: Slots per vehicle in the first, small graph of a sample (:func:`_nearest_pairs`).
+_NEAREST = 12
 
 
 def _clip(x: FloatArray, lo: FloatArray | float, hi: FloatArray | float) -> FloatArray:
@@ -256,17 +258,54 @@ def _reachable_pairs(
 ) -> tuple[IntArray, IntArray]:
     """The pairs (vehicle in ``which``, slot) of :func:`reachable` at time ``tk``, decided value for value.
 
-    Only pairs within ``r_max`` are listed (a k-d tree). Every vehicle can turn to any direction within
-    ``pi / omega_max`` and then drive at ``max(v_max, v_rev)``, so :func:`reach_distance` is at least that
-    speed times ``t - pi / omega_max``; pairs closer than that plus ``radius`` are reachable, and only the
-    ring beyond it takes the test.
+    Only pairs within ``r_max`` are listed (a k-d tree); :func:`_keep_reachable` decides each.
     """
-    radius, v_max, v_rev, omega_max = limits
-    p0 = start[which, :2]
-    pairs = cKDTree(p0).sparse_distance_matrix(slot_tree, r_max, output_type="ndarray")
+    pairs = cKDTree(start[which, :2]).sparse_distance_matrix(slot_tree, r_max, output_type="ndarray")
     i = which[pairs["i"]]
     j = pairs["j"].astype(np.int64)
     del pairs
+    return _keep_reachable(i, j, start, here, tk, limits)
+
+
+def _nearest_pairs(
+    start: FloatArray,
+    slot_tree: cKDTree,
+    here: FloatArray,
+    tk: float,
+    r_max: float,
+    limits: tuple[float, float, float, float],
+    many: IntArray,
+) -> tuple[IntArray, IntArray, BoolArray]:
+    """The reachable pairs among each vehicle's ``many[i]`` nearest slots within ``r_max``.
+
+    A subgraph of :func:`_reachable_pairs`'s, and ``complete``: the vehicles whose nearest slots within
+    ``r_max`` were all listed (fewer than asked for), whose pairs are therefore all their reachable ones.
+    """
+    m = here.shape[0]
+    parts_i, parts_j = [], []
+    complete = np.zeros(start.shape[0], dtype=bool)
+    for k in np.unique(many):
+        which = np.flatnonzero(many == k)
+        _, jj = slot_tree.query(start[which, :2], k=int(k), distance_upper_bound=r_max)
+        jj = np.asarray(jj, dtype=np.int64).reshape(which.size, int(k))
+        found = jj < m  # a missing neighbour comes as index M
+        complete[which] = ~found[:, -1] | (k >= m)
+        parts_i.append(np.broadcast_to(which[:, None], jj.shape)[found])
+        parts_j.append(jj[found])
+    i, j = _keep_reachable(np.concatenate(parts_i), np.concatenate(parts_j), start, here, tk, limits)
+    return i, j, complete
+
+
+def _keep_reachable(
+    i: IntArray, j: IntArray, start: FloatArray, here: FloatArray, tk: float, limits: tuple[float, ...]
+) -> tuple[IntArray, IntArray]:
+    """The candidate pairs (vehicle ``i``, slot ``j``) that pass :func:`reachable`'s test at ``tk``.
+
+    Every vehicle can turn to any direction within ``pi / omega_max`` and then drive at
+    ``max(v_max, v_rev)``, so :func:`reach_distance` is at least that speed times ``t - pi / omega_max``;
+    pairs closer than that plus ``radius`` are reachable, and only the ring beyond it takes the test.
+    """
+    radius, v_max, v_rev, omega_max = limits
     d = here[j] - start[i, :2]
     dist = np.hypot(d[:, 0], d[:, 1])
     turn = math.pi / omega_max if math.isfinite(omega_max) else 0.0
@@ -277,6 +316,124 @@ def _reachable_pairs(
     ok = np.ones(i.size, dtype=bool)
     ok[ring] = reach + 1e-9 * (1.0 + dist[ring]) >= dist[ring] - radius
     return i[ok], j[ok]
+
+
+def _slot_drift(slots: FloatArray) -> FloatArray:
+    """``D[k]``: every slot of sample ``k`` lies within ``D[k]`` of one of sample 0 and the other way round.
+
+    The slots are a set: a recorded slot that jumps because two vehicles swapped their slots is measured
+    by its distance to the nearest slot of the other sample (:func:`_step_drift`). Each step's bound is
+    summed and widened far above the rounding of the sum; NaN where a slot is not finite.
+    """
+    steps = np.zeros(slots.shape[0])
+    for k in range(1, slots.shape[0]):
+        steps[k] = _step_drift(np.asarray(slots[k - 1], dtype=float), np.asarray(slots[k], dtype=float))
+    out: FloatArray = np.cumsum(steps) * (1.0 + 1e-9)
+    return out
+
+
+def _step_drift(before: FloatArray, after: FloatArray) -> float:
+    """A bound on the Hausdorff distance between two samples' slot sets.
+
+    Each slot's own move bounds its distance to the other set; the slots that moved far more than most
+    (vehicles that swapped slots: each takes a place another left) are measured to the nearest of those
+    slots in the other sample instead, also a bound, as the nearest of all can only be nearer.
+    """
+    d = after - before
+    moved = np.hypot(d[:, 0], d[:, 1])
+    if moved.size == 0 or not np.isfinite(moved).all():
+        return math.nan if moved.size else 0.0
+    far = np.flatnonzero(moved > 4.0 * float(np.median(moved)) + 1e-9)
+    if far.size == 0:
+        return float(moved.max())
+    rest = float(np.delete(moved, far).max()) if far.size < moved.size else 0.0
+    return max(rest, _set_distance(after[far], before[far]), _set_distance(before[far], after[far]))
+
+
+def _set_distance(points: FloatArray, others: FloatArray) -> float:
+    """The largest distance from one of ``points`` to the nearest of ``others``."""
+    if points.shape[0] > 64:
+        return float(cKDTree(others).query(points)[0].max()) * (1.0 + 1e-12)
+    d = points[:, None, :] - others[None, :, :]
+    return float(np.hypot(d[..., 0], d[..., 1]).min(axis=1).max())
+
+
+class _Gap:
+    """How far beyond ``r_max`` the farthest vehicle's nearest slot, or slot's nearest vehicle, lies.
+
+    The vehicles and slots that were farthest at the last full look are tried first (a gap of any one of
+    them lets :func:`_skip_to` skip); only when none of them is beyond are all looked at.
+    """
+
+    #: Vehicles and slots tried first.
+    FEW = 32
+
+    def __init__(self, p0: FloatArray, vehicles: cKDTree) -> None:
+        self.p0 = p0
+        self.vehicles = vehicles
+        few = np.arange(min(self.FEW, p0.shape[0]))
+        self.few_vehicles, self.few_slots = few, few.copy()
+
+    def beyond(self, here: FloatArray, r_max: float) -> tuple[float, cKDTree | None]:
+        """``(gap, tree of the slots)``; the tree only when every vehicle and slot was looked at."""
+        p = self.p0[self.few_vehicles]
+        d = here[None, :, :] - p[:, None, :]
+        near_slot = np.hypot(d[..., 0], d[..., 1]).min(axis=1)
+        near_vehicle = self.vehicles.query(here[self.few_slots])[0]
+        gap = max(float(near_slot.max()), float(near_vehicle.max())) - r_max
+        if gap > 0:
+            return gap, None
+        slot_tree = cKDTree(here)
+        near_slot = slot_tree.query(self.p0)[0]
+        near_vehicle = self.vehicles.query(here)[0]
+        few = min(self.FEW, near_slot.size)
+        self.few_vehicles = np.argpartition(near_slot, -few)[-few:]
+        self.few_slots = np.argpartition(near_vehicle, -few)[-few:]
+        return max(float(near_slot.max()), float(near_vehicle.max())) - r_max, slot_tree
+
+
+def _skip_to(k: int, gap: float, t: FloatArray, reach: FloatArray) -> int:
+    """The first sample after ``k`` at which the ``gap`` of sample ``k`` may have closed.
+
+    ``gap`` is how far beyond ``r_max`` of sample ``k`` the farthest vehicle's nearest slot (or slot's
+    nearest vehicle) lies; ``reach[k]`` bounds how much nearer it can get by sample ``k`` (the slots'
+    drift plus the growth of ``r_max``), nondecreasing. Until ``reach`` has grown by ``gap`` (less a
+    margin far above rounding) the sample's cheap test still fails, so those samples are skipped.
+    """
+    margin = 1e-6 * (1.0 + abs(float(reach[-1])) + abs(float(t[-1])))
+    if not (math.isfinite(gap) and math.isfinite(float(reach[-1]))) or gap <= margin:
+        return k + 1
+    return max(k + 1, int(np.searchsorted(reach, reach[k] + gap - margin, side="left")))
+
+
+def _match(
+    i: IntArray,
+    j: IntArray,
+    n: int,
+    warm: IntArray,
+    queue: IntArray,
+    grow: Callable[..., tuple[int, int]] | None,
+) -> tuple[bool, IntArray, int]:
+    """A maximum matching of the pairs ``(i, j)``: ``(perfect, slot of each vehicle, size)``.
+
+    It grows from the pairs of ``warm`` (vehicle -> slot) that are among ``(i, j)``; when it is not
+    perfect, ``queue[:size]`` are the vehicles reached by alternating paths from the unmatched ones (more
+    than the slots they may take: Hall's condition fails on this graph).
+    """
+    graph = csr_matrix((np.ones(i.size, dtype=np.int8), (i, j)), shape=(n, n))
+    if grow is None:  # without numba: scipy's Hopcroft-Karp, then one round as written for the set
+        slot = maximum_bipartite_matching(graph, perm_type="column").astype(np.int64)
+        if bool((slot >= 0).all()):
+            return True, slot, 0
+    else:
+        kept = j == warm[i]  # the last matching's pairs that are still reachable
+        slot = np.full(n, -1, dtype=np.int64)
+        slot[i[kept]] = j[kept]
+    robot = np.full(n, -1, dtype=np.int64)
+    robot[slot[slot >= 0]] = np.flatnonzero(slot >= 0)
+    indptr, indices = graph.indptr.astype(np.int64), graph.indices.astype(np.int64)
+    matched, size = (grow or _grow_matching)(indptr, indices, slot, robot, queue)
+    return matched == n, slot, size
 
 
 def _sparse_lower_bound(
@@ -296,18 +453,18 @@ def _sparse_lower_bound(
     within ``radius`` plus that distance (and a margin far above rounding) can be reachable
     (:func:`_reachable_pairs`). A sample is ruled out, in order of cost, when
 
-    - some vehicle or some slot has no such pair;
+    - some vehicle or some slot has no such pair; the samples until that gap can have closed (the slots'
+      drift and the growth of the distance, :func:`_skip_to`) are skipped unseen;
     - the vehicles that ruled out an earlier sample by Hall's condition (more vehicles than slots they
-      may take, found by :func:`_grow_matching`) still may take fewer slots than they are;
-    - the matching of all reachable pairs, grown from the last sample's (the first from vehicle ``i`` on
-      slot ``i``, the run's own assignment) where its pairs are still reachable, is not perfect; its
-      vehicles reached by alternating paths are the next samples' first test.
+      may take, found by :func:`_grow_matching`) still may take fewer slots than they are.
 
-    Each rule is exact, so the first sample that none rules out is the answer of the dense reference.
+    Otherwise a matching decides (:func:`_decide`), grown from the last sample's (the first from vehicle
+    ``i`` on slot ``i``, the run's own assignment) on each vehicle's nearest reachable slots, more of them
+    only for the vehicles that Hall's condition is tested on. Each rule is exact, so the first sample that
+    none rules out is the answer of the dense reference.
     """
     n = start.shape[0]
     p0 = start[:, :2]
-    everyone = np.arange(n, dtype=np.int64)
     vehicles = cKDTree(p0)
     fastest = max(float(v_max), float(v_rev))
     limits = (float(radius), float(v_max), float(v_rev), float(omega_max))
@@ -315,40 +472,94 @@ def _sparse_lower_bound(
     warm = np.arange(n, dtype=np.int64)  # vehicle -> slot of the last maximum matching (-1: none)
     queue = np.empty(n, dtype=np.int64)
     hall = np.empty(0, dtype=np.int64)  # the vehicles of the last sample ruled out by a matching
-    for k in range(t.shape[0]):
+    reach = _slot_drift(slots) + fastest * (1.0 + 1e-6) * np.asarray(t, dtype=float)
+    gaps = _Gap(p0, vehicles)
+    k = 0
+    while k < t.shape[0]:
         tk = float(t[k])
         r_max = (fastest * tk + radius) * (1.0 + 1e-6) + 1e-6
         here = np.asarray(slots[k], dtype=float)
-        slot_tree = cKDTree(here)
-        if np.isinf(slot_tree.query(p0, distance_upper_bound=r_max)[0]).any():
+        far, slot_tree = gaps.beyond(here, r_max)
+        if far > 0:
+            k = _skip_to(k, far, t, reach)
             continue
-        if np.isinf(vehicles.query(here, distance_upper_bound=r_max)[0]).any():
-            continue
+        assert slot_tree is not None
         if hall.size:
             _, j = _reachable_pairs(hall, start, here, slot_tree, tk, r_max, limits)
             if np.unique(j).size < hall.size:
+                k += 1
                 continue
-        i, j = _reachable_pairs(everyone, start, here, slot_tree, tk, r_max, limits)
-        if np.bincount(i, minlength=n).min() == 0 or np.bincount(j, minlength=n).min() == 0:
-            continue
-        graph = csr_matrix((np.ones(i.size, dtype=np.int8), (i, j)), shape=(n, n))
-        if grow is None:  # without numba: scipy's Hopcroft-Karp, then one round as written for the set
-            slot = maximum_bipartite_matching(graph, perm_type="column").astype(np.int64)
-            if bool((slot >= 0).all()):
-                return tk
-        else:
-            kept = j == warm[i]  # the last matching's pairs that are still reachable
-            slot = np.full(n, -1, dtype=np.int64)
-            slot[i[kept]] = j[kept]
-        del i, j
-        robot = np.full(n, -1, dtype=np.int64)
-        robot[slot[slot >= 0]] = np.flatnonzero(slot >= 0)
-        indptr, indices = graph.indptr.astype(np.int64), graph.indices.astype(np.int64)
-        matched, size = (grow or _grow_matching)(indptr, indices, slot, robot, queue)
-        if matched == n:
+        done, slot, size = _decide(start, here, slot_tree, tk, r_max, limits, warm, queue, grow)
+        if done:
             return tk
         warm, hall = slot, np.sort(queue[:size])
+        k += 1
     return math.inf
+
+
+def _decide(
+    start: FloatArray,
+    here: FloatArray,
+    slot_tree: cKDTree,
+    tk: float,
+    r_max: float,
+    limits: tuple[float, float, float, float],
+    warm: IntArray,
+    queue: IntArray,
+    grow: Callable[..., tuple[int, int]] | None,
+) -> tuple[bool, IntArray, int]:
+    """Whether every vehicle can be matched to a reachable slot at ``tk``; see :func:`_sparse_lower_bound`.
+
+    The graph starts with each vehicle's :data:`_NEAREST` nearest reachable slots; while its maximum
+    matching is not perfect, the vehicles reached by alternating paths from the unmatched ones get four
+    times as many, until it is perfect (the sample qualifies: the graph is part of the whole one) or those
+    vehicles have all their reachable slots listed and are still more than them (Hall's condition fails
+    on the whole graph: it does not). Returns ``(qualifies, matching, size)``; when it does not qualify,
+    ``queue[:size]`` are those vehicles.
+    """
+    n, m = start.shape[0], here.shape[0]
+    many = np.full(n, min(_NEAREST, m), dtype=np.int64)
+    i, j, complete = _nearest_pairs(start, slot_tree, here, tk, r_max, limits, many)
+    few = _few_slots(i, j, complete, n, warm, queue, grow)
+    if few:
+        return False, warm, few
+    while True:
+        done, slot, size = _match(i, j, n, warm, queue, grow)
+        if done:
+            return True, slot, 0
+        hall = queue[:size]
+        grow_these = hall[~complete[hall]]
+        if grow_these.size == 0:
+            return False, slot, size
+        many[grow_these] = np.minimum(4 * many[grow_these], m)
+        warm = slot
+        i, j, complete = _nearest_pairs(start, slot_tree, here, tk, r_max, limits, many)
+
+
+def _few_slots(
+    i: IntArray,
+    j: IntArray,
+    complete: BoolArray,
+    n: int,
+    warm: IntArray,
+    queue: IntArray,
+    grow: Callable[..., tuple[int, int]] | None,
+) -> int:
+    """Hall's condition on the vehicles with all their reachable slots listed (few slots, far away).
+
+    Their pairs are their whole neighbourhoods, so a set of them with fewer slots than vehicles rules the
+    sample out. Returns the size of such a set, left in ``queue[:size]`` (0: none among them).
+    """
+    keep = complete[i]
+    if not keep.any():
+        return 0
+    _, slot, size = _match(i[keep], j[keep], n, warm, queue, grow)
+    if not (complete & (slot < 0)).any():
+        return 0
+    # the trees of the unmatched vehicles among them (the others have no pairs here: trees of one)
+    hall = queue[:size][complete[queue[:size]]]
+    queue[: hall.size] = hall
+    return int(hall.size)
 
 
 def swarm_lower_bound(result: Trajectory) -> float:

@@ -12,12 +12,11 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial import cKDTree
 
-from formationlab._typing import FloatArray
+from formationlab._typing import FloatArray, IntArray
 from formationlab.core.geometry import min_separation, rectangles_overlap, wrap_angle
 from formationlab.core.models import unicycle_step
-from formationlab.core.neighbours import SMALL, candidate_pairs
+from formationlab.core.neighbours import SMALL, VerletPairs, candidate_pairs, nearest_distance
 from formationlab.core.shapes import (
     footprint_corners,
     obstacle_distance,
@@ -166,11 +165,14 @@ def _leader_follower_metrics(result: Trajectory) -> dict[str, Any]:
 
 
 def _frame_overlaps(
-    frame: FloatArray, foot: FloatArray, rho: FloatArray, solid: NDArray[np.bool_], tree: cKDTree | None
+    frame: FloatArray,
+    foot: FloatArray,
+    rho: FloatArray,
+    solid: NDArray[np.bool_],
+    pairs: tuple[IntArray, IntArray],
 ) -> bool:
-    """Whether two solid footprints of one sample overlap (exact test on the neighbour list)."""
-    reach = 2.0 * float(rho[solid].max())
-    i, j = candidate_pairs(frame[:, :2], reach, tree)
+    """Whether two solid footprints of one sample overlap (exact test on ``pairs``, a neighbour list)."""
+    i, j = pairs
     keep = solid[i] & solid[j]
     i, j = i[keep], j[keep]
     d = frame[j, :2] - frame[i, :2]
@@ -184,26 +186,33 @@ def _frame_overlaps(
 def pair_pass(poses: FloatArray, footprints: ArrayLike) -> tuple[int, float]:
     """One pass over the samples for the pair metrics: ``(overlap steps, minimum separation)``.
 
-    Each sample's pairs come from one k-d tree (from :data:`~formationlab.core.neighbours.SMALL` robots
-    on): memory O(N) per sample. The overlap count is :func:`overlap_steps`; the separation is
-    :func:`~formationlab.core.geometry.min_separation`, the same values bit for bit.
+    From :data:`~formationlab.core.neighbours.SMALL` robots on, the pairs come from one Verlet list
+    (:class:`~formationlab.core.neighbours.VerletPairs`) over the samples, memory O(N + pairs): it lists
+    every pair within the contact distance ``2 max(rho)`` and within the first sample's nearest distance,
+    the most any later nearest pair can be apart to lower the minimum. The overlap count is
+    :func:`overlap_steps`; the separation is :func:`~formationlab.core.geometry.min_separation`, the same
+    values bit for bit.
     """
     p = np.asarray(poses, dtype=float)
     n = p.shape[1]
     foot = np.asarray(footprints, dtype=float)
-    if n < SMALL:
+    if n < SMALL or p.shape[0] == 0:
         return overlap_steps(p, foot), min_separation(p)
     rho = 0.5 * np.hypot(foot[:, 0], foot[:, 1])
     solid: NDArray[np.bool_] = np.asarray((foot > 0).all(axis=1))
-    count, best = 0, math.inf
+    first = nearest_distance(p[0])
+    radius = max(2.0 * float(rho[solid].max()) if solid.any() else 0.0, first)
+    if not math.isfinite(radius):  # a sample without a finite pose: the exact passes, sample by sample
+        return overlap_steps(p, foot), min_separation(p)
+    lists = VerletPairs(radius, 0.5 * radius + 1e-6)
+    count, best = 0, first
     for frame in p:
-        tree = cKDTree(frame[:, :2])
+        i, j = pairs = lists.pairs(frame)
+        if i.size:
+            d = frame[i, :2] - frame[j, :2]
+            best = min(best, float(np.hypot(d[:, 0], d[:, 1]).min()))
         if solid.sum() > 1:
-            count += _frame_overlaps(frame, foot, rho, solid, tree)
-        near = float(tree.query(frame[:, :2], k=2)[0][:, 1].min())
-        i, j = candidate_pairs(frame[:, :2], near, tree)
-        d = frame[i, :2] - frame[j, :2]
-        best = min(best, float(np.hypot(d[:, 0], d[:, 1]).min()))
+            count += _frame_overlaps(frame, foot, rho, solid, pairs)
     return count, best
 
 
@@ -252,10 +261,13 @@ def inside_steps(t: ArrayLike, poses: ArrayLike, commands: ArrayLike, footprints
     if n < 2 or solid.sum() < 2 or u.shape[0] == 0:
         return 0
     rho = 0.5 * np.hypot(foot[:, 0], foot[:, 1])
+    # every pair the step's test examines is within twice the largest swept disc, rho + |v| h
+    widest = float(rho[solid].max()) + float(np.abs(u[..., 0]).max()) * float(np.diff(tt).max())
+    lists = VerletPairs(2.0 * widest, widest + 1e-6) if math.isfinite(widest) else None
     count = 0
     for k in range(u.shape[0]):
         h = float(tt[k + 1] - tt[k])
-        count += _step_touches(p[k], p[k + 1], u[k], h, foot, rho, solid)
+        count += _step_touches(p[k], p[k + 1], u[k], h, foot, rho, solid, lists)
     return count
 
 
@@ -267,18 +279,45 @@ def _step_touches(
     foot: FloatArray,
     rho: FloatArray,
     solid: NDArray[np.bool_],
+    lists: VerletPairs | None,
 ) -> bool:
-    """Whether two footprints touch inside one step whose two samples are clear (see :func:`inside_steps`)."""
-    held = unicycle_step(start, cmd, h)
+    """Whether two footprints touch inside one step whose two samples are clear (see :func:`inside_steps`).
+
+    ``lists`` gives the step's candidate pairs: every pair within twice the largest swept disc; only their
+    vehicles are looked at (None: every vehicle, and a neighbour list of this step alone).
+    """
+    if lists is None:
+        used = np.arange(start.shape[0])
+        pairs = None
+    else:
+        i, j = lists.pairs(start)
+        if i.size == 0:
+            return False
+        used = np.unique(np.concatenate([i, j]))
+        pairs = np.searchsorted(used, i), np.searchsorted(used, j)
+    return _touch(start[used], end[used], cmd[used], h, foot[used], rho[used], solid[used], pairs)
+
+
+def _touch(
+    start: FloatArray,
+    end: FloatArray,
+    u: FloatArray,
+    h: float,
+    foot: FloatArray,
+    rho: FloatArray,
+    solid: NDArray[np.bool_],
+    pairs: tuple[IntArray, IntArray] | None,
+) -> bool:
+    """:func:`_step_touches` on the vehicles given, with their candidate pairs (None: a neighbour list)."""
+    held = unicycle_step(start, u, h)
     err = np.maximum(np.hypot(*(held[:, :2] - end[:, :2]).T), np.abs(wrap_angle(held[:, 2] - end[:, 2])))
     known = solid & (err <= HOLD_TOLERANCE)  # the others: only their samples are known
-    u = cmd
     speed = np.abs(u[:, 0]) + np.abs(u[:, 1]) * rho
     moving = speed > 0
     if not (moving & known).any():
         return False
     reach = rho + np.abs(u[:, 0]) * h
-    i, j = candidate_pairs(start[:, :2], 2.0 * float(reach[known].max()))
+    i, j = pairs if pairs is not None else candidate_pairs(start[:, :2], 2.0 * float(reach[known].max()))
     near = known[i] & known[j] & (moving[i] | moving[j])
     near &= np.hypot(*(start[i, :2] - start[j, :2]).T) <= reach[i] + reach[j]
     i, j = i[near], j[near]
@@ -319,7 +358,8 @@ def overlap_steps(poses: FloatArray, footprints: ArrayLike) -> int:
     if p.shape[1] < 2 or solid.sum() < 2:
         return 0
     rho = 0.5 * np.hypot(foot[:, 0], foot[:, 1])
-    return sum(_frame_overlaps(frame, foot, rho, solid, None) for frame in p)
+    reach = 2.0 * float(rho[solid].max())
+    return sum(_frame_overlaps(frame, foot, rho, solid, candidate_pairs(frame[:, :2], reach)) for frame in p)
 
 
 def obstacle_steps(poses: FloatArray, footprints: ArrayLike, obstacles: list[dict[str, Any]]) -> int:

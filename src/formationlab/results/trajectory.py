@@ -224,9 +224,14 @@ class Trajectory:
         return np.stack([x, y], axis=-1)
 
     def slot_error(self) -> FloatArray:
-        """Distance of each robot from its slot, shape (T, N)."""
-        d = self.poses[..., :2] - self.world_slots()
-        return np.hypot(d[..., 0], d[..., 1])
+        """Distance of each robot from its slot, shape (T, N); computed once, read-only."""
+        got = self.memo.get("slot_error")
+        if got is None:
+            d = self.poses[..., :2] - self.world_slots()
+            got = self.memo["slot_error"] = np.hypot(d[..., 0], d[..., 1])
+            got.flags.writeable = False
+        out: FloatArray = got
+        return out
 
     @property
     def slot_distance(self) -> FloatArray:
