@@ -242,3 +242,26 @@ def test_is_cached_reads_numbas_own_cache(tmp_path: Path, monkeypatch: pytest.Mo
     assert kernel.is_cached(tiny_kernel.twice) is False
     assert tiny_kernel.twice(1.5) == 3.0
     assert kernel.is_cached(tiny_kernel.twice) is True
+
+
+def test_list_long_shows_every_description_whole_within_the_width(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("COLUMNS", "80")
+    assert main(["list"]) == 0
+    short = capsys.readouterr().out
+    assert "\u2026" in short  # the table cuts long descriptions ...
+    assert "formationlab list --long" in short.splitlines()[-1]  # ... and says where they are whole
+    assert main(["list", "--long"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert max(len(line) for line in lines) <= 80
+    for name, figure, description, needs in builtin_rows():
+        head = lines.index(next(line for line in lines if line.startswith(f"{name}: ")))
+        assert lines[head].startswith(f"{name}: {figure}")
+        assert ("needs fast" in lines[head]) == ("fast" in needs)
+        body = []
+        for line in lines[head + 1 :]:
+            if not line:
+                break
+            body.append(line.strip())
+        assert " ".join(body) == " ".join(description.split())  # every word, in order

@@ -63,7 +63,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"formationlab {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
-    sub.add_parser("list", help="list the built-in scenarios")
+    listing = sub.add_parser("list", help="list the built-in scenarios")
+    listing.add_argument(
+        "--long", "-l", action="store_true", help="every built-in's figure and whole description, wrapped"
+    )
 
     run = sub.add_parser("run", help="run a scenario, write results and plots, check its claims")
     run.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help="built-in name or FILE.toml")
@@ -262,7 +265,7 @@ def _dispatch(args: argparse.Namespace) -> int:
     if args.command == "list":  # plain text: no rich, no numpy, nothing but the built-ins' text
         from formationlab.cli.listing import _cmd_list
 
-        return _cmd_list()
+        return _cmd_list(args.long)
     from rich.console import Console
 
     # soft_wrap: a long line (a path, a one-line error) is never broken into several lines; on a pipe rich

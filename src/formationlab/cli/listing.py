@@ -15,7 +15,7 @@ from pathlib import Path as FsPath
 
 from formationlab.control.safety.methods import METHODS
 
-__all__ = ["EXTRA_FIELDS", "builtin_rows", "list_lines", "needs_of"]
+__all__ = ["EXTRA_FIELDS", "builtin_rows", "list_lines", "long_lines", "needs_of"]
 
 #: What a built-in may ask for that the base install lacks: (table, field, value) -> (extra, modules).
 #: The same conditions that make loading the scenario refuse it without the extra (scenarios' reader);
@@ -119,12 +119,51 @@ def list_lines(width: int) -> list[str]:
             present = all(find_spec(m) is not None for m in modules)
             installed[extra] = installed.get(extra, True) and present
         lines.append(line((name, figure, ",".join(needs), description)))
-    for extra, present in installed.items():  # what the extra column means, and whether it is here
-        where = "installed" if present else f"not installed: pip install 'formationlab[{extra}]'"
-        lines.append(_cut(f"extra {extra}: {where}", width))
+    lines.extend(_extra_lines(installed, width))
+    if any(len(r[2]) > widths[3] or len(r[1]) > widths[1] for r in rows):
+        lines.append(_cut("formationlab list --long: every figure and description in full", width))
     return lines
 
 
-def _cmd_list() -> int:
-    print("\n".join(list_lines(_columns())))
+def _extra_lines(installed: dict[str, bool], width: int) -> list[str]:
+    """One line for each extra that some built-in needs: what the extra column means, whether it is here."""
+    out = []
+    for extra, present in installed.items():
+        where = "installed" if present else f"not installed: pip install 'formationlab[{extra}]'"
+        out.append(_cut(f"extra {extra}: {where}", width))
+    return out
+
+
+def long_lines(width: int) -> list[str]:
+    """The lines of ``formationlab list --long``: every built-in with its whole description.
+
+    Each built-in's name, figure and extras, then its description wrapped to ``width`` (a word longer than
+    that stays whole), a blank line between them; the extras' lines last, as in :func:`list_lines`.
+    """
+    import textwrap
+    from importlib.util import find_spec
+
+    lines: list[str] = []
+    installed: dict[str, bool] = {}
+    for name, figure, description, needs in builtin_rows():
+        for extra, modules in needs.items():
+            installed[extra] = installed.get(extra, True) and all(find_spec(m) is not None for m in modules)
+        extras = f"  (needs {', '.join(needs)})" if needs else ""
+        lines.append(f"{name}: {figure}{extras}")
+        lines.extend(
+            textwrap.wrap(
+                description,
+                width,
+                initial_indent="  ",
+                subsequent_indent="  ",
+                break_long_words=False,
+                break_on_hyphens=False,
+            )
+        )
+        lines.append("")
+    return lines + _extra_lines(installed, width)
+
+
+def _cmd_list(long: bool = False) -> int:
+    print("\n".join((long_lines if long else list_lines)(_columns())))
     return 0
