@@ -63,7 +63,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"formationlab {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
-    sub.add_parser("list", help="list the built-in scenarios")
+    listing = sub.add_parser("list", help="list the built-in scenarios")
+    listing.add_argument(
+        "--long", "-l", action="store_true", help="every built-in's figure and whole description, wrapped"
+    )
 
     run = sub.add_parser("run", help="run a scenario, write results and plots, check its claims")
     run.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help="built-in name or FILE.toml")
@@ -114,6 +117,12 @@ def build_parser() -> argparse.ArgumentParser:
     show = sub.add_parser("show", help="print a run's summary and claims")
     show.add_argument("run_dir", type=FsPath)
     show.add_argument("--json", action="store_true", help="print summary.json (or a sweep's rows) as JSON")
+    show.add_argument(
+        "--truth",
+        type=FsPath,
+        metavar="FILE.csv",
+        help="a live run only: judge its claims on the true poses that 'formationlab robots --truth' wrote",
+    )
 
     plot = sub.add_parser("plot", help="(re)draw a run's plots")
     plot.add_argument("run_dir", type=FsPath)
@@ -178,6 +187,10 @@ def _cmd_show(args: argparse.Namespace, out: Console) -> int:
     from formationlab.cli.sweep import _show_sweep
     from formationlab.results.io import SUMMARY_FILE, read_summary
 
+    if args.truth is not None:
+        from formationlab.cli.seeing import _show_truth
+
+        return _show_truth(args, out)
     if _show_sweep(args.run_dir, out, as_json=args.json):
         return 0
     with _user_input():
@@ -252,7 +265,7 @@ def _dispatch(args: argparse.Namespace) -> int:
     if args.command == "list":  # plain text: no rich, no numpy, nothing but the built-ins' text
         from formationlab.cli.listing import _cmd_list
 
-        return _cmd_list()
+        return _cmd_list(args.long)
     from rich.console import Console
 
     # soft_wrap: a long line (a path, a one-line error) is never broken into several lines; on a pipe rich

@@ -85,7 +85,7 @@ def _add_drive(sub: Any) -> None:
         help="a command's and a pose's delay over the link [ms] (default: the link's; ARCOS and local 0):"
         " the guard checks the motion under it",
     )
-    drv.add_argument("--initial", help="FILE (.json/.toml poses) or SCENARIO: where each robot starts")
+    _add_start(drv)
     drv.add_argument(
         "--connect-timeout",
         type=_arg(_overrides("number_value", "--connect-timeout")),
@@ -97,6 +97,31 @@ def _add_drive(sub: Any) -> None:
     drv.add_argument("--no-plots", action="store_true", help="write result.npz and summary.json only")
     drv.add_argument("--check", action="store_true", help="exit with code 1 if a claim fails")
     drv.add_argument("--force", action="store_true", help="replace a folder that holds another run")
+
+
+def _add_start(drv: Any) -> None:
+    """The options of ``drive`` on where the robots start (docs/robots.md, section 3)."""
+    drv.add_argument(
+        "--initial",
+        help="FILE (.json/.toml poses) or SCENARIO: where each robot starts, as measured (no start check)",
+    )
+    drv.add_argument(
+        "--place",
+        action="store_true",
+        help="arcos, simulators only: move each robot to its start (SIM_SET_POSE) and use the pose it took",
+    )
+    drv.add_argument(
+        "--pose-source",
+        choices=("odometry", "simstat"),
+        default="odometry",
+        help="where poses come from: the robots' odometry, or (arcos, simulators) their true pose (SIMSTAT)",
+    )
+    drv.add_argument(
+        "--start-tolerance",
+        metavar="M,DEG",
+        default="0.1,5",
+        help="refuse to drive robots farther than M metres or DEG degrees from their start (default 0.1,5)",
+    )
 
 
 def _add_robots(sub: Any) -> None:
@@ -135,6 +160,18 @@ def _add_robots(sub: Any) -> None:
     )
     emu.add_argument(
         "--subtypes", default="p3dx", help=f"{_of('--subtypes', True)}: robot subtypes, e.g. p3dx,amigo,amigo"
+    )
+    emu.add_argument(
+        "--mode",
+        choices=("formationlab", "mobilesim"),
+        default="formationlab",
+        help=f"{_of('--mode', True)}: mobilesim: robots as AMRISim/MobileSim present them (docs/robots.md)",
+    )
+    emu.add_argument(
+        "--truth",
+        type=FsPath,
+        metavar="FILE.csv",
+        help="write every robot's true pose every 0.1 s to this CSV file (wall_time,robot,name,x,y,theta)",
     )
 
 
@@ -187,15 +224,17 @@ def _drive_setup(args: argparse.Namespace) -> tuple[Any, int, FsPath, Any, Any, 
             limits=limits,
             starts=initial if initial is not None else start,
         )
-        pose_source = make_pose_source(link, args.pose_topic)
+        pose_source = make_pose_source(link, args.pose_topic, simstat=args.pose_source == "simstat")
     return scenario, seed, out_dir, link, pose_source, initial
 
 
 def _cmd_drive(args: argparse.Namespace, out: Console, err: Console) -> int:
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-    from formationlab.robots.session import drive_to_folder
+    from formationlab.robots.session import drive_to_folder, parse_start_check
 
+    with _user_input():
+        check = parse_start_check(args.start_tolerance, place=args.place, measured=args.initial is not None)
     scenario, seed, out_dir, link, pose_source, initial = _drive_setup(args)
     progress = Progress(
         TextColumn(f"drive {scenario.name}"),
@@ -233,6 +272,7 @@ def _cmd_drive(args: argparse.Namespace, out: Console, err: Console) -> int:
                 plots=not args.no_plots,
                 mcap=args.mcap,
                 on_cycle=on_cycle,
+                start=check,
             )
     for table in _tables(outcome.summary):
         out.print(table)
@@ -265,12 +305,17 @@ def _cmd_robots(args: argparse.Namespace, out: Console) -> int:
             watchdog=args.watchdog,
             seed=args.seed,
             subtypes=[s.strip() for s in args.subtypes.split(",")],
+            mode=args.mode,
         )
+        if args.truth is not None:
+            from formationlab.experiments.rundir import check_output_file
+
+            check_output_file(args.truth, "--truth", ".csv")
     last = args.port + args.count - 1
     where = link_kind(args.link).where.format(port=args.port, last=last, zenoh=args.zenoh)
 
     def ready() -> None:
         out.print(f"emulating {args.count} {args.link} robot(s) on {where}; Ctrl-C to stop")
 
-    serve(emulator, threading.Event(), ready)
+    serve(emulator, threading.Event(), ready, truth=args.truth)
     return 0

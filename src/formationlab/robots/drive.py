@@ -26,10 +26,15 @@ faults commands every robot to stop and ends the run with :attr:`DriveResult.sta
 
 However the loop ends (the duration is over, a stale pose, Ctrl-C or SIGTERM, an error), every robot is
 sent a stop and the links are closed.
+
+Start: before the first command the loop makes sure of where the robots stand
+(:mod:`formationlab.robots.start`: ``--place``, a pose source's first reports or a simulator's SIMSTAT) and
+refuses a start that is off the scenario's (:class:`~formationlab.robots.start.StartRefused`, exit 2).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import signal
 import threading
@@ -52,6 +57,7 @@ from formationlab.core.neighbours import candidate_pairs
 from formationlab.core.shapes import footprint_corners, polygon_distance
 from formationlab.results.trajectory import Trajectory
 from formationlab.robots.link import Link, LinkError, PoseSample, PoseSource, RobotLimits, compose, relative
+from formationlab.robots.start import StartCheck, check_start, known_start
 from formationlab.scenarios import AnyScenario, SwarmScenario
 from formationlab.sim.simulation import Simulation
 
@@ -137,11 +143,16 @@ def _signals_raise() -> Iterator[None]:
             signal.signal(s, h)
 
 
-def _wait_first(source: PoseSource, timeout: float, clock: Callable[[], float]) -> list[PoseSample]:
-    """Every robot's first report, or LinkError naming the robots still silent after ``timeout`` s."""
+def _wait_first(
+    source: PoseSource, timeout: float, clock: Callable[[], float], after: float = -math.inf
+) -> list[PoseSample]:
+    """Every robot's first report, or LinkError naming the robots still silent after ``timeout`` s.
+
+    Only reports received at ``after`` or later (``time.monotonic()``) count.
+    """
     end = clock() + timeout
     while True:
-        got = source.latest()
+        got = [s if s is not None and s.received >= after else None for s in source.latest()]
         if all(s is not None for s in got):
             return [s for s in got if s is not None]
         if clock() >= end:
@@ -197,6 +208,7 @@ def drive(
     clock: Callable[[], float] = time.monotonic,
     pose_noise: float = 0.1,
     latency: float | None = None,
+    start: StartCheck | None = None,
 ) -> DriveResult:
     """Drive the robots of ``link`` with the scenario's controller in real time.
 
@@ -226,16 +238,18 @@ def drive(
     on_cycle, clock : callable, optional
         Called with ``(k, n_steps)`` after each cycle (progress); the monotonic clock of the deadlines.
     pose_noise : float
-        A bound on how far a reported pose may lie from the truth [m on x, y; rad on heading]. Two reports
-        may differ by twice this more than the robot can move between them before the run stops as
-        ``implausible``; the guard keeps each footprint this much farther from the others.
+        A bound on a reported pose's error [m on x, y; rad on heading]: two reports may differ by twice
+        this more than the robot can move (else ``implausible``); the guard keeps footprints this apart.
+    start : StartCheck, optional
+        Whether to place simulated robots first, and the start's tolerance (default: 0.1 m and 5 degrees,
+        and no refusal when ``initial`` is given).
     latency : float, optional
         Seconds a command takes to act, a pose to come back (default: the link's ``latency``, else 0).
     """
     _check_bounds(stale, pose_noise, latency)
     horizon = scenario.t_final if duration is None else float(duration)
     sim = Simulation(scenario, seed, t_final=horizon)
-    placement = _placement(sim, scenario, link, poses, initial)
+    placement = _placement(sim, scenario, link, poses, initial)  # None: the scenario's start
     run = _LiveRun(sim, link, link if poses is None else poses, stale, clock, reason=f"drove {horizon:g} s")
     opened: list[PoseSource] = []
     try:
@@ -246,9 +260,7 @@ def drive(
                         src.open(connect_timeout)
                         opened.append(src)
                 limits, bounds = run.guard_sees(link, pose_noise, latency)
-                first = _wait_first(run.source, connect_timeout, clock)
-                run.checks = _Plausibility(first, limits, pose_noise)
-                frames = run.place(first, None if poses is not None else placement, scenario)
+                frames = run.begin(poses, placement, start, (connect_timeout, pose_noise), limits)
                 run.loop(frames, bounds, stop, on_cycle)
             except Interrupted as exc:
                 run.status, run.reason = "interrupted", f"stopped by {exc}"
@@ -277,8 +289,8 @@ def _check_bounds(stale: float, pose_noise: float, latency: float | None = None)
 
 def _placement(
     sim: Simulation, scenario: AnyScenario, link: Link, poses: PoseSource | None, initial: ArrayLike | None
-) -> FloatArray:
-    """Where the robots' odometry origins lie: ``initial``, or the run's start poses.
+) -> FloatArray | None:
+    """Where the robots' odometry origins lie: ``initial`` (None when not given: the run's start poses).
 
     Checked against the number of robots of the link, of the pose source and of the scenario.
     """
@@ -298,7 +310,7 @@ def _placement(
             Param("initial"),
             f": expected {n} finite poses (x, y, theta), got shape {placement.shape}",
         )
-    return placement
+    return None if initial is None else placement
 
 
 class _LiveRun:
@@ -336,7 +348,35 @@ class _LiveRun:
         self.send_late = 0.0  # the latest send after its phase [s]
         self.rechecked = 0  # cycles whose guard decided again for a later send
         self.latency = 0.0  # the guard's latency bound [s], set with its motion model
+        self.start_info: dict[str, Any] = {}  # where the start was known from (known_start)
         self.wall0 = time.time()
+
+    def begin(
+        self,
+        poses: PoseSource | None,
+        placement: FloatArray | None,
+        start: StartCheck | None,
+        timeouts: tuple[float, float],
+        limits: Sequence[RobotLimits],
+    ) -> _Frames:
+        """The run's start: the first reports, the true start checked (or refused), the frames.
+
+        ``placement`` is the user's ``initial`` (None: the scenario's start), which is a measured start;
+        ``timeouts`` is ``(connect_timeout, pose_noise)``.
+        """
+        timeout, pose_noise = timeouts
+        check = start or StartCheck()
+        if placement is not None and not check.measured:
+            check = dataclasses.replace(check, measured=True)
+        placement = self.sim.start if placement is None else placement
+        first = _wait_first(self.source, timeout, self.clock)
+        known = known_start(self.link, poses, first, placement, check, timeout)
+        if check.place:  # reports from before the robots were moved are not where they start
+            first = _wait_first(self.source, timeout, self.clock, after=time.monotonic())
+        check_start(self.link.names, known, self.sim.start, check, self.sim.scenario.name)
+        self.start_info = {"source": known.source, "truth": _rows(known.truth), "placed": check.place}
+        self.checks = _Plausibility(first, limits, pose_noise)
+        return self.place(first, None if poses is not None else known.placement, self.sim.scenario)
 
     def place(self, first: list[PoseSample], placement: FloatArray | None, scenario: AnyScenario) -> _Frames:
         """The frames of the first reports: the measured start, checked for overlaps, starts the run."""
@@ -436,7 +476,8 @@ class _LiveRun:
         limits = link.limits()
         bounds = command_bounds(self.sim.scenario, limits)
         self.latency = float(getattr(link, "latency", 0.0) if latency is None else latency)
-        qv, qw = getattr(link, "quantum", (0.0, 0.0))
+        quanta = getattr(link, "quanta", None)  # the steps the link rounds to (ARCOS: 1 mm/s, 1 deg/s)
+        qv, qw = quanta()[0] if callable(quanta) else (0.0, 0.0)
         self._guard().motion = MotionModel(
             accel=[lim.accel or math.inf for lim in limits],
             rot_accel=[lim.rot_accel or math.inf for lim in limits],
@@ -587,6 +628,7 @@ class _LiveRun:
             "pose_age_ms": _percentiles(timing["pose_age"][: max(0, k_done - 1)].ravel()),
             "link": self.link.stats(),
             "wall_start": self.wall0,
+            "start": self.start_info,
         }
 
 
@@ -664,6 +706,10 @@ class _Plausibility:
                     " noise)"
                 )
         return None
+
+
+def _rows(poses: FloatArray | None) -> list[list[float]] | None:
+    return None if poses is None else [[float(v) for v in p] for p in poses]
 
 
 def _stop_all(link: Link) -> None:

@@ -120,6 +120,7 @@ def build(
             safety=safety_for(scenario),  # None: the chapter's freeze
             footprints=scenario.vehicle_footprints,
             guard=guard_for(scenario),
+            trigger=scenario.trigger,
         )
         return seed, start, ctrl, info
     spec = scenario.tuning
@@ -155,6 +156,7 @@ def build(
         safety=safety_for(scenario),
         footprints=scenario.vehicle_footprints,
         guard=guard_for(scenario),
+        trigger=scenario.trigger,
     )
     return seed, start, ctrl, info
 
