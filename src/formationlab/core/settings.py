@@ -9,6 +9,7 @@ a message always names the first problem in the table's order.
 
 from __future__ import annotations
 
+import dataclasses
 import typing
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -19,7 +20,9 @@ __all__ = [
     "MAX_SPACING",
     "MAX_SPEED",
     "MAX_TURN_RATE",
+    "PRESETS",
     "REQUIRED",
+    "Preset",
     "Rule",
     "Setting",
     "Table",
@@ -35,6 +38,12 @@ MAX_TURN_RATE = 100.0
 MAX_SPACING = 1e4
 #: Largest coordinate [m] (and heading [rad]) accepted in a scenario file.
 MAX_COORDINATE = 1e6
+
+#: A scenario's top-level ``preset``: which defaults its declared tables get. ``"extended"`` (the default):
+#: every field's :attr:`Setting.default`, the best measured settings; ``"chapter"``: the chapter's value
+#: where a field has one (:attr:`Setting.chapter`), which the figure built-ins keep.
+Preset = Literal["extended", "chapter"]
+PRESETS: tuple[str, ...] = ("extended", "chapter")
 
 
 class _Required:
@@ -102,6 +111,9 @@ class Setting:
         Markdown for the docs table only (links, where it applies).
     shown : str
         The default as the docs table shows it (``pi/3`` as a formula), when not its plain value.
+    chapter : object
+        The default under ``preset = "chapter"`` where it differs from ``default`` (the chapter's value);
+        ``REQUIRED`` (not given): the same as ``default``.
     class_default : object
         The default of the parameter dataclass where it keeps another (the chapter's) value; the file's
         default is ``default``. ``REQUIRED`` (not given): the same as ``default``.
@@ -124,6 +136,7 @@ class Setting:
     length: int = 0
     note: str = ""
     shown: str = ""
+    chapter: Any = REQUIRED
     class_default: Any = REQUIRED
     read: Callable[..., Any] | None = None
     shape: str = ""
@@ -132,6 +145,10 @@ class Setting:
     def allowed(self) -> tuple[str, ...] | None:
         """The allowed strings (the values of the ``Literal`` type), ``None`` for other kinds."""
         return choices_of(self.kind)
+
+    def default_for(self, preset: str) -> Any:
+        """The file's default under ``preset`` (:data:`PRESETS`)."""
+        return self.chapter if preset == "chapter" and self.chapter is not REQUIRED else self.default
 
     @property
     def default_for_class(self) -> Any:
@@ -216,6 +233,14 @@ class Table:
     def defaults(self, *, for_class: bool = False) -> dict[str, Any]:
         """Each field's default by name; ``for_class``: the dataclass's (:attr:`Setting.class_default`)."""
         return {s.name: s.default_for_class if for_class else s.default for s in self.settings}
+
+    def for_preset(self, preset: str) -> Table:
+        """The table with each field's default under ``preset`` (:meth:`Setting.default_for`)."""
+        entries = tuple(
+            dataclasses.replace(e, default=e.default_for(preset)) if isinstance(e, Setting) else e
+            for e in self.entries
+        )
+        return Table(self.name, entries)
 
     def check(self, values: Mapping[str, Any]) -> None:
         """Check every rule whose fields ``values`` holds, raising ``ValueError`` for the first broken one."""

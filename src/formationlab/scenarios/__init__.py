@@ -47,6 +47,7 @@ from formationlab.core.budget import check_run_size
 from formationlab.core.formations import Formation, build_scheme
 from formationlab.core.models import Bounds
 from formationlab.core.paths import Path, builtin_path
+from formationlab.core.settings import PRESETS
 from formationlab.core.shapes import Obstacle
 from formationlab.optim.pso import PSOOptions
 from formationlab.results.claims import ClaimSpec, kinds_for
@@ -303,18 +304,24 @@ def _parse(text: str, source: str, default_name: str, overrides: Mapping[str, An
     return _leader_follower_scenario(top, name, source, dict(overrides or {}))
 
 
-def _about(top: TableReader) -> tuple[str, str, int]:
-    """``figure``, ``description`` and ``seed``: the top-level fields both schemas share."""
+def _about(top: TableReader) -> tuple[str, str, int, str]:
+    """``figure``, ``description``, ``seed`` and ``preset``: the top-level fields both schemas share.
+
+    ``preset`` (:data:`~formationlab.core.settings.PRESETS`) says which defaults the declared tables get:
+    ``"extended"``, the best measured settings, or ``"chapter"``, the chapter's (the figure built-ins).
+    A field the file gives always wins over its preset's default.
+    """
     figure = top.string("figure", "")
     description = top.string("description", "")
-    return figure, description, top.integer("seed", 0, ge=0, what="a seed, integer >= 0")
+    seed = top.integer("seed", 0, ge=0, what="a seed, integer >= 0")
+    return figure, description, seed, top.string("preset", "extended", choices=PRESETS)
 
 
 def _leader_follower_scenario(
     top: TableReader, name: str, source: str, overrides: dict[str, Any]
 ) -> Scenario:
     """The section 2-3 schema: [formation] tree, [leader] path, [gains], [bounds], [initial], [tuning]."""
-    figure, description, seed = _about(top)
+    figure, description, seed, _ = _about(top)  # the leader-follower law is the chapter's in both presets
     dt = top.number("dt", 0.02, gt=0.0, what="time step [s]")
     integrator = top.string("integrator", "zoh", choices=("zoh", "rk4"))
     law = top.string("law", "corrected", choices=("corrected", "printed"))
@@ -411,7 +418,7 @@ def _safety(tab: TableReader, default: str, *, leader_follower: bool) -> SafetyS
 
 def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[str, Any]) -> SwarmScenario:
     """The section-4 schema: [vehicles], [formation] (moving slots), [initial] region, [swarm], [[claims]]."""
-    figure, description, seed = _about(top)
+    figure, description, seed, preset = _about(top)
     dt = top.number("dt", SwarmParams.dt, gt=0.0, what="control step [s]")
     t_file = top.number("t_final", 120.0, gt=0.0, what="duration [s]")
     if t_file < dt:
@@ -427,7 +434,9 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
     start = _swarm_start(top.table("initial"), m, k, overrides)
     obstacles = _schema.read_obstacles(top.tables("obstacles"))
     sw = top.table("swarm")
-    values = _schema.read_table(sw, SWARM, {"vehicles.length": veh.data.get("length"), "lengths": lengths})
+    values = _schema.read_table(
+        sw, SWARM.for_preset(preset), {"vehicles.length": veh.data.get("length"), "lengths": lengths}
+    )
     params = _swarm_params(sw, values, dt, lengths)
     auto = top.raw("scale", "auto") == "auto"
     site = _site(sw, values["site"], formation, t_final, np.hypot(lengths, widths), (k, auto), overrides)

@@ -1013,17 +1013,24 @@ def _kind(s: Setting) -> str:
 
 
 def _default(s: Setting) -> str:
+    """The docs' default: the value, and the chapter's where ``preset = "chapter"`` gives another."""
     if s.shown:
         return s.shown
     if s.default is REQUIRED:
         return "required"
-    if isinstance(s.default, bool):
-        return f"`{str(s.default).lower()}`"
-    if isinstance(s.default, str):
-        return f'`"{s.default}"`'
-    if isinstance(s.default, list):
-        return "`[" + ", ".join(map(repr, s.default)) + "]`"
-    return f"`{s.default!r}`"
+    if s.chapter is not REQUIRED:
+        return f'{_value(s.default)} (`preset = "chapter"`: {_value(s.chapter)})'
+    return _value(s.default)
+
+
+def _value(x: Any) -> str:
+    if isinstance(x, bool):
+        return f"`{str(x).lower()}`"
+    if isinstance(x, str):
+        return f'`"{x}"`'
+    if isinstance(x, list):
+        return "`[" + ", ".join(map(repr, x)) + "]`"
+    return f"`{x!r}`"
 
 
 def _allowed(s: Setting) -> str:

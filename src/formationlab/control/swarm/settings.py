@@ -27,6 +27,7 @@ Aim = Literal["behind", "intercept"]
 _SW = "swarm-control.md"
 _S9 = f"[swarm-control.md §9]({_SW}#9-patterns-beyond-the-line-and-the-wedge-and-larger-groups)"
 _S7 = f"[swarm-control.md §7]({_SW}#7-speed-and-the-numba-backend)"
+_S4 = f"[swarm-control.md §4]({_SW}#aiming-at-the-intercept-within-8--of-the-bound)"
 _ST = f"[swarm-control.md §10]({_SW}#10-static-and-slow-slots-the-terminal-phase)"
 
 #: The ``[swarm]`` table, in the order the reader reads and checks it. ``bicycle-one-length`` reads the
@@ -88,11 +89,12 @@ SWARM = Table(
         Setting(
             "aim",
             Aim,
-            "behind",
+            "intercept",
             "where the angle term points",
+            chapter="behind",
+            class_default="behind",
             note="the chapter's pseudo target behind the slot (4.4), or (extension) where a straight drive "
-            rf"at $v_{{max}}$ meets the moving slot; [{_SW} §4]({_SW}#4-outputs), "
-            '"The lower bound and the ratio"',
+            rf"at $v_{{max}}$ meets the moving slot (`SwarmParams` keeps the chapter's); {_S4}",
         ),
         Rule(
             "printed-on-numpy",
@@ -120,7 +122,18 @@ SWARM = Table(
         Setting(
             "starvation_steps", int, 0, "frozen steps before a release", ge=0, le=10_000_000, note="0: off"
         ),
-        Setting("min_release_steps", int, 0, "shortest release [steps]", ge=0, le=10_000_000),
+        Setting(
+            "min_release_steps",
+            int,
+            4,
+            "shortest release [steps]",
+            ge=0,
+            le=10_000_000,
+            note="extension: two vehicles do not hand one blocked place back and forth (`SwarmParams` keeps "
+            f"the chapter's); {_S4}",
+            chapter=0,
+            class_default=0,
+        ),
         Setting(
             "swap_steps",
             int,
@@ -159,9 +172,10 @@ SWARM = Table(
         Setting(
             "assignment",
             AssignmentRule,
-            "hungarian",
+            "bottleneck",
             "slot assignment rule",
-            note=f"[{_SW} §2]({_SW}#2-assignment-collision-check-dead-locks)",
+            note=f"[{_SW} §2]({_SW}#2-assignment-collision-check-dead-locks); `bottleneck`: {_S4}",
+            chapter="hungarian",
         ),
         Setting("radius", float, 3.0, "reach radius for the establishment time [m]", gt=0.0),
         Setting(
