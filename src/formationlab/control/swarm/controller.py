@@ -275,6 +275,11 @@ class SwarmParams:
         Heading error [deg] from the formation's heading (0: it moves along +x) within which a robot
         on its slot counts as settled (the terminal law turns it to the heading exactly when a step
         allows it). A settled robot counts with length 0 in the freeze radius (4.14) of its pairs.
+    static_s_safe : float
+        Extension: the safety radius in vehicle lengths (4.14) of a robot whose slot moves at most
+        ``terminal_speed``, in place of ``s_safe`` (the freeze filter of the controller only); 2.0
+        (6 m for 3 m vehicles instead of 7.5 m) lets the robots still driving pass between those that
+        already stand on slots 10 m apart (docs/swarm-control.md §10).
     math : {"exact", "fast"}
         ``exact`` (default): the fitness as written, with ``sin``, ``cos``, ``hypot`` and a wrapped angle
         difference. ``fast``: the same quantities with one ``sin``, two ``sqrt`` and one ``atan2`` per
@@ -311,6 +316,7 @@ class SwarmParams:
     terminal_speed: float = _DEFAULT["terminal_speed"]
     arrive_tolerance: float = _DEFAULT["arrive_tolerance"]
     arrive_heading: float = _DEFAULT["arrive_heading"]
+    static_s_safe: float = _DEFAULT["static_s_safe"]
 
     def __post_init__(self) -> None:
         values = {s.name: getattr(self, s.name) for s in SWARM.settings if hasattr(self, s.name)}
@@ -762,7 +768,7 @@ class SwarmController:
         * A robot of the terminal phase that backs away (``v < 0``): the freeze (4.15) stops a robot for
           what lies in the cone ahead of it, and a robot whose slot lies behind it backs away from all of
           that (a vehicle that overran its slot, another one settled in front of it).
-        * A robot blocked only by settled robots, each at least ``s_safe L_i / 2`` away (the radius of
+        * A robot blocked only by settled robots, each at least ``static_s_safe L_i / 2`` away (the radius of
           :meth:`_freeze_context`): the close-range rule (``close_range``, any robot in the front
           half-plane) would hold it for ever beside a robot that stands on its slot.
 
@@ -777,7 +783,8 @@ class SwarmController:
                 row = block.row(i)
                 if row.size and settled[row].all():
                     gap = np.hypot(p[row, 0] - p[i, 0], p[row, 1] - p[i, 1])
-                    back[i] = bool((gap >= 0.5 * sp.s_safe * self.footprints[i, 0]).all())
+                    share = 0.5 * sp.s_safe * self._static_scale() * self.footprints[i, 0]
+                    back[i] = bool((gap >= share).all())
         if not back.any():
             return commands
         out = commands.copy()
@@ -812,19 +819,29 @@ class SwarmController:
         return out
 
     def _freeze_context(self, context: SafetyContext) -> SafetyContext:
-        """The context of the chapter's freeze: a robot settled on a static slot counts with length 0.
+        """The context of the chapter's freeze on static or slow slots: shorter lengths in (4.14).
 
-        The radius of a pair in (4.14) is then ``s_safe L_i / 2 + k_f f_i`` (3.75 m for 3 m vehicles
-        instead of 7.5 m): a robot that stands on its slot no longer closes the 10 m gaps between
-        slots to the others, and the guard still keeps every footprint apart. Other filters, and runs
-        where no robot is settled, get the context as it is.
+        A robot whose slot is static or slow counts with ``static_s_safe / s_safe`` of its length, so
+        its share of a pair's radius is ``static_s_safe L_i / 2``; a robot settled on its slot counts
+        with length 0. The radius of a pair of two such robots is then ``static_s_safe L + k_f f_i``
+        (6 m for 3 m vehicles with 2.0 instead of 7.5 m), of a pair with a settled one half of that: the
+        robots that stand on their slots no longer close the 10 m gaps between slots to the others,
+        and the guard still keeps every footprint apart. Other filters get the context as it is.
         """
-        settled = self._settled
-        if not (self._terminal_on and settled.any() and self._own_freeze):
+        settled, scale = self._settled, self._static_scale()
+        if not (self._terminal_on and self._own_freeze):
+            return context
+        if not (settled.any() or (scale != 1.0 and self._slow.any())):
             return context
         feet = context.footprints.copy()
+        feet[self._slow, 0] *= scale
         feet[settled, 0] = 0.0
         return SafetyContext(feet, context.slot_distance)
+
+    def _static_scale(self) -> float:
+        """``static_s_safe / s_safe``: the factor of a static or slow slot's robot's length in (4.14)."""
+        s_safe = self.p.safety.s_safe
+        return self.p.static_s_safe / s_safe if s_safe > 0 else 1.0
 
     def _swap_blocked(
         self, t: float, p: FloatArray, frozen: NDArray[np.bool_], block: Blocking | None

@@ -224,6 +224,15 @@ SWARM = Table(
             le=180.0,
             note=f"extension: from the formation's heading, 0 (it moves along +x); {_ST}",
         ),
+        Setting(
+            "static_s_safe",
+            float,
+            2.0,
+            "safety radius in vehicle lengths (4.14) of a robot whose slot is static or slow",
+            ge=0.0,
+            le=1e3,
+            note=f"extension: in place of `s_safe` there (the chapter's freeze filter only); {_ST}",
+        ),
         Setting("cycles", bool, False, "extension: release cycles of any length, not only pairs"),
     ),
 )
