@@ -143,6 +143,10 @@ CASES = [
         "no safety radius, nobody blocks",
     ),
     ("unreleased_deadlocks", "deadlock-headon", "C5.3-4", {"swarm.v_rev": 0.0}, "erratum E15"),
+    # the navigation built-ins: a freeze radius of 15 m (twice the chapter's) makes the vehicles wait for
+    # each other; a terminal phase that stops 0.3 m short leaves vehicles off their slots
+    ("establishment_ratio", "static-7", "N7-1", {"swarm.static_s_safe": 5.0}, "vehicles wait"),
+    ("unsettled", "static-7", "N7-2", {"swarm.arrive_tolerance": 0.3}, "the terminal phase stops short"),
 ]
 
 
@@ -174,6 +178,7 @@ def test_claim_fails_under_a_bad_setting(kind, name, claim_id, bad, why, unguard
         ("sl-column-1", {}, {"slots", "apart"}),
         ("deadlock-headon", {}, {"dead-lock", "C5.3-1", "C5.3-3", "C5.3-4"}),
         ("fig5.8a", {"t_final": 40.0}, {"C5.3-2", "C5.3-3", "C5.3-4"}),
+        ("static-7", {}, {"N7-1", "N7-2", "N7-3", "N7-4"}),
     ],
 )
 def test_the_same_claims_pass_with_the_built_in_settings(name, overrides, ids):

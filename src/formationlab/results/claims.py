@@ -17,7 +17,9 @@ from numpy.typing import NDArray
 
 from formationlab._typing import FloatArray
 from formationlab.core.geometry import min_separation as geometry_min_separation
+from formationlab.core.geometry import wrap_angle
 from formationlab.core.shapes import footprint_corners
+from formationlab.results.bounds import swarm_lower_bound
 from formationlab.results.summary import obstacle_steps, pair_metrics
 from formationlab.results.trajectory import Trajectory
 
@@ -332,6 +334,33 @@ def reach_error(result: Trajectory, params: Mapping[str, Any], ref: Any) -> floa
     return float(result.slot_distance[last].mean())
 
 
+def establishment_ratio(result: Trajectory, params: Mapping[str, Any], ref: Any) -> float:
+    """Time until every vehicle is within ``radius`` of its slot, over the run's lower bound.
+
+    The bound is :func:`~formationlab.results.bounds.swarm_lower_bound` (docs/theory.md §8.10): no
+    admissible control brings every vehicle within ``radius`` of a distinct slot sooner, so the value is
+    at least 1 (up to a sample). Infinite (the claim fails) when they never are all within it.
+    """
+    inside = np.all(result.slot_distance < float(result.meta["radius"]), axis=1)
+    bound = swarm_lower_bound(result)
+    if not inside.any() or not 0 < bound < math.inf:
+        return math.inf
+    return float(result.t[int(np.argmax(inside))]) / bound
+
+
+def unsettled(result: Trajectory, params: Mapping[str, Any], ref: Any) -> float:
+    """Vehicles not on their slots at the end.
+
+    A vehicle is not on its slot when it is farther than ``tolerance`` [m] from it, or turned more than
+    ``heading`` [deg] from the formation's heading (0: it moves along +x). Give the file's
+    ``[swarm] arrive_tolerance`` and ``arrive_heading``, where the terminal phase stops
+    (docs/swarm-control.md §10).
+    """
+    far = result.slot_distance[-1] > float(params["tolerance"])
+    turned = np.abs(np.degrees(wrap_angle(result.poses[-1, :, 2]))) > float(params["heading"])
+    return float((far | turned).sum())
+
+
 def _steady_steps(result: Trajectory) -> NDArray[np.bool_]:
     """(T - 2, N): the command changes from step k to k + 1 that no release, freeze or unfreeze explains."""
     rel, fr = result["released"], result["frozen"]
@@ -544,6 +573,20 @@ _SWARM_KINDS: dict[str, ClaimKind] = {
         "swarm",
     ),
     "deadlocks": ClaimKind(deadlocks, ">", {}, "number of dead-locks detected", "swarm"),
+    "establishment_ratio": ClaimKind(
+        establishment_ratio,
+        "<",
+        {},
+        "time until all vehicles are within radius of their slots / the lower bound",
+        "swarm",
+    ),
+    "unsettled": ClaimKind(
+        unsettled,
+        "<",
+        {"tolerance": 0.05, "heading": 3.0},
+        "vehicles farther than tolerance [m] from their slot or turned more than heading [deg] at the end",
+        "swarm",
+    ),
     "reference_reaches": ClaimKind(
         reference_reaches, ">", {"reference": ""}, "1 if this and the reference reach", "swarm"
     ),
