@@ -88,7 +88,8 @@ def test_list_rows_match_the_loaded_scenarios() -> None:
             continue
         scenario = load_scenario(name)
         assert (scenario.name, scenario.figure, scenario.description) == (name, figure, description)
-        assert needs == {}
+        compiled = getattr(getattr(scenario, "params", None), "backend", "numpy") == "numba"
+        assert needs == ({"fast": ("numba",)} if compiled else {}), name  # static-1k runs compiled
 
 
 def test_list_marks_exactly_the_builtins_that_need_a_missing_extra(
