@@ -1,9 +1,12 @@
-"""Static-slot measurements of docs/swarm-control.md section 10.
+"""Static-slot measurements of docs/swarm-control.md section 10 and benchmarks/README.md.
 
 ``python benchmarks/static_slots/measure_static.py SCENARIO SEEDS [FIELD=VALUE ...]`` runs the scenario
-for each seed (comma-separated) with ``swarm.radius = 0.5`` and prints one JSON line per run, then a
-summary line: the time until all vehicles are within 0.5 m over the lower bound (``establishment_ratio``),
-the fraction within 0.05 m (and 3 deg of heading 0) at the end, contacts and dead-locks.
+(a built-in such as ``static-50``, or a file) for each seed (comma-separated) with ``swarm.radius = 0.5``
+and prints one JSON line per run, then one row of the docs' table: the runs in which every vehicle ends
+within 0.05 m and 3 deg of heading 0, the share of vehicles within 0.05 m, the time until all vehicles
+are within 0.5 m over the lower bound (``establishment_ratio``: median and worst), the largest final
+distance, contacts and dead-locks per run. The seeds of the docs' tables (101-120, 201-220, 301-320,
+401-402) are used in no test.
 """
 
 from __future__ import annotations
@@ -54,12 +57,27 @@ def main(argv: list[str]) -> None:
         }
         rows.append(row)
         print(json.dumps(row), flush=True)
+    print(_row(rows))
+
+
+def _row(rows: list[dict[str, Any]]) -> str:
+    """The docs' table row of these runs (from the starts column on)."""
     ratios = [np.inf if r["ratio"] is None else r["ratio"] for r in rows]
-    print(
-        f"n {len(rows)} median ratio {np.median(ratios)} worst {max(ratios)} "
-        f"all within 0.05 (runs) {sum(r['within005'] == 1 for r in rows)} "
-        f"overlaps {sum(r['overlaps'] for r in rows)} deadlocks {sum(r['deadlocks'] for r in rows)}"
-    )
+
+    def shown(x: float) -> str:
+        return "never" if x == np.inf else f"{x:.2f}"
+
+    cells = [
+        len(rows),
+        sum(r["within005h"] == 1 for r in rows),
+        f"{100 * np.mean([r['within005'] for r in rows]):.1f} %",
+        shown(float(np.median(ratios))),
+        shown(max(ratios)),
+        f"{max(r['maxerr'] for r in rows):.4f}",
+        sum(r["overlaps"] for r in rows),
+        f"{np.mean([r['deadlocks'] for r in rows]):.1f}",
+    ]
+    return "| " + " | ".join(str(c) for c in cells) + " |"
 
 
 if __name__ == "__main__":
