@@ -61,6 +61,7 @@ RUNS: dict[str, tuple[str, list[str], tuple[str, ...]]] = {
     "narrow-passage": ("narrow-passage", [], ("trajectories", "distance")),
     "mixed-sizes": ("mixed-sizes", [], ("trajectories", "distance")),
     "deadlock-headon": ("deadlock-headon", [], ("trajectories", "distance")),
+    "static-50": ("static-50", [], ("trajectories", "distance")),
 }
 EXTRA = ("pso-stability", "deadlock-headon-zoom", "fig5.8c-animation", "viewer")
 

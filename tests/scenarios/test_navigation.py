@@ -39,8 +39,10 @@ def test_the_claims_pass_at_the_file_seed(name: str) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [0, 2, 3, 4])
-@pytest.mark.parametrize("name", ["static-7", "static-50", "static-200"])
+@pytest.mark.parametrize(
+    ("name", "seed"),
+    [(n, s) for n in ("static-7", "static-50") for s in (0, 2, 3, 4)] + [("static-200", s) for s in range(5)],
+)
 def test_the_claims_pass_over_seeds(name: str, seed: int) -> None:
     _check(name, seed)
 
