@@ -51,6 +51,7 @@ from formationlab.core.budget import check_run_size
 from formationlab.core.formations import Formation, build_scheme
 from formationlab.core.models import Bounds
 from formationlab.core.paths import Path, builtin_path
+from formationlab.core.settings import PRESETS
 from formationlab.core.shapes import Obstacle
 from formationlab.optim.pso import PSOOptions
 from formationlab.results.claims import ClaimSpec, kinds_for
@@ -311,18 +312,24 @@ def _parse(text: str, source: str, default_name: str, overrides: Mapping[str, An
     return _leader_follower_scenario(top, name, source, dict(overrides or {}))
 
 
-def _about(top: TableReader) -> tuple[str, str, int]:
-    """``figure``, ``description`` and ``seed``: the top-level fields both schemas share."""
+def _about(top: TableReader) -> tuple[str, str, int, str]:
+    """``figure``, ``description``, ``seed`` and ``preset``: the top-level fields both schemas share.
+
+    ``preset`` (:data:`~formationlab.core.settings.PRESETS`) says which defaults the declared tables get:
+    ``"extended"``, the best measured settings, or ``"chapter"``, the chapter's (the figure built-ins).
+    A field the file gives always wins over its preset's default.
+    """
     figure = top.string("figure", "")
     description = top.string("description", "")
-    return figure, description, top.integer("seed", 0, ge=0, what="a seed, integer >= 0")
+    seed = top.integer("seed", 0, ge=0, what="a seed, integer >= 0")
+    return figure, description, seed, top.string("preset", "extended", choices=PRESETS)
 
 
 def _leader_follower_scenario(
     top: TableReader, name: str, source: str, overrides: dict[str, Any]
 ) -> Scenario:
     """The section 2-3 schema: [formation] tree, [leader] path, [gains], [bounds], [initial], [tuning]."""
-    figure, description, seed = _about(top)
+    figure, description, seed, _ = _about(top)  # the leader-follower law is the chapter's in both presets
     dt = top.number("dt", 0.02, gt=0.0, what="time step [s]")
     integrator = top.string("integrator", "zoh", choices=("zoh", "rk4"))
     law = top.string("law", "corrected", choices=("corrected", "printed"))
@@ -473,13 +480,19 @@ def _safety(tab: TableReader, default: str, *, leader_follower: bool) -> SafetyS
     return SafetySpec(v["method"], params, v["v_rev"], options)
 
 
-def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[str, Any]) -> SwarmScenario:
-    """The section-4 schema: [vehicles], [formation] (moving slots), [initial] region, [swarm], [[claims]]."""
-    figure, description, seed = _about(top)
+def _swarm_times(top: TableReader) -> tuple[float, float]:
+    """A swarm file's ``dt`` and ``t_final`` [s] (at least one step)."""
     dt = top.number("dt", SwarmParams.dt, gt=0.0, what="control step [s]")
     t_file = top.number("t_final", 120.0, gt=0.0, what="duration [s]")
     if t_file < dt:
         top.fail("t_final", t_file, f"must be >= dt = {dt:g}")
+    return dt, t_file
+
+
+def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[str, Any]) -> SwarmScenario:
+    """The section-4 schema: [vehicles], [formation] (moving slots), [initial] region, [swarm], [[claims]]."""
+    figure, description, seed, preset = _about(top)
+    dt, t_file = _swarm_times(top)
     veh, lengths, widths, accel = _swarm_vehicles(top, t_file, dt)
     m = len(lengths)
     form = top.table("formation", required=True)
@@ -492,7 +505,9 @@ def _swarm_scenario(top: TableReader, name: str, source: str, overrides: dict[st
     start = _swarm_start(top.table("initial"), m, k, overrides)
     obstacles = _schema.read_obstacles(top.tables("obstacles"))
     sw = top.table("swarm")
-    values = _schema.read_table(sw, SWARM, {"vehicles.length": veh.data.get("length"), "lengths": lengths})
+    values = _schema.read_table(
+        sw, SWARM.for_preset(preset), {"vehicles.length": veh.data.get("length"), "lengths": lengths}
+    )
     params = _swarm_params(sw, values, dt, lengths)
     auto = top.raw("scale", "auto") == "auto"
     site = _site(sw, values["site"], formation, t_final, np.hypot(lengths, widths), (k, auto), overrides)
