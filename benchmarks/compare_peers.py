@@ -66,6 +66,10 @@ RADII = (0.5, 3.0)
 #: The disc each peer plans with: half the diagonal of the 3 m x 2 m rectangle.
 DISC = 0.5 * math.hypot(3.0, 2.0)
 TOLERANCE = 0.1
+#: IR-SIM's ORCA group drives at full speed (0.5 m a step) until its goal and never stops there by itself:
+#: the loop clears the goal of a robot within this distance (ORCA then holds it, and only moves it to let
+#: others pass) and gives it back once the robot is farther (pushed off, or its slot moved on).
+IRSIM_TOLERANCE = 0.3
 SEED0 = 401
 
 
@@ -194,7 +198,7 @@ def _irsim_world(task: Task, folder: str) -> Any:
         "goal": [[float(x), float(y), 0.0] for x, y in task.targets[0]],
         "vel_max": [task.v_max, task.omega_max],
         "vel_min": [-task.v_rev, -task.omega_max],
-        "goal_threshold": TOLERANCE,
+        "goal_threshold": IRSIM_TOLERANCE,
         "group_behavior": {"name": "orca"},
     }
     dt = float(task.t[1] - task.t[0])
@@ -212,15 +216,14 @@ def run_irsim(task: Task) -> Run:
         env = _irsim_world(task, folder)
     robots = env.robot_list
     poses = np.empty((task.t.size, task.size, 3))
-    moving = task.name == "moving"
     seconds = 0.0
     for k in range(task.t.size):
         poses[k] = [r.state[:3, 0] for r in robots]
         if k + 1 == task.t.size:
             break
-        if moving:
-            for r, goal in zip(robots, task.targets[k], strict=True):
-                r.set_goal([float(goal[0]), float(goal[1]), 0.0])
+        near = np.hypot(*(poses[k, :, :2] - task.targets[k]).T) < IRSIM_TOLERANCE
+        for r, goal, held in zip(robots, task.targets[k], near, strict=True):
+            r.set_goal(None if held else [float(goal[0]), float(goal[1]), 0.0])
         t0 = time.perf_counter()
         env.step()
         seconds += time.perf_counter() - t0
