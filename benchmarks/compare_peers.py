@@ -334,7 +334,10 @@ def judge(t: np.ndarray, run: Run, footprints: np.ndarray) -> dict[str, Any]:
 def _peers() -> dict[str, Callable[[Task], Run] | str]:
     """Each peer's runner, or the reason it cannot run here."""
     out: dict[str, Callable[[Task], Run] | str] = {}
-    for name, module, runner in (("navground", "navground.sim", run_navground), ("IR-SIM", "irsim", run_irsim)):
+    for name, module, runner in (
+        ("navground", "navground.sim", run_navground),
+        ("IR-SIM", "irsim", run_irsim),
+    ):
         try:
             __import__(module)
             out[name] = runner
@@ -384,13 +387,13 @@ def table(rows: list[dict[str, Any]]) -> str:
         if "skipped" in group[0]:
             lines.append(f"| {task} | {size} | {tool} | skipped: {group[0]['skipped']} |" + " |" * 8)
             continue
-        col = lambda key: [r[key] for r in group]  # noqa: E731
+        col = {key: [r[key] for r in group] for key in group[0]}
         lines.append(
-            f"| {task} | {size} | {tool} | {len(group)} | {_cell(col('bound'), '.2f')} "
-            f"| {_cell(col('time_0.5'), '.2f')} | {_cell(col('time_3.0'), '.2f')} "
-            f"| {_cell(col('final_mean'), '.3f')} | {_cell(col('final_max'), '.3f')} "
-            f"| {sum(col('overlap_samples'))} | {sum(col('inside_steps'))} "
-            f"| {_cell(col('us_per_robot_step'), '.0f')} |"
+            f"| {task} | {size} | {tool} | {len(group)} | {_cell(col['bound'], '.2f')} "
+            f"| {_cell(col['time_0.5'], '.2f')} | {_cell(col['time_3.0'], '.2f')} "
+            f"| {_cell(col['final_mean'], '.3f')} | {_cell(col['final_max'], '.3f')} "
+            f"| {sum(col['overlap_samples'])} | {sum(col['inside_steps'])} "
+            f"| {_cell(col['us_per_robot_step'], '.1f')} |"
         )
     return "\n".join(lines)
 
