@@ -37,7 +37,6 @@ import contextlib
 import io
 import json
 import math
-import os
 import tempfile
 import time
 from collections.abc import Callable
@@ -184,9 +183,10 @@ def run_navground(task: Task) -> Run:
 
 def _irsim_world(task: Task, folder: str) -> Any:
     """An IR-SIM environment (headless) with one ``diff`` robot group under its ``orca`` behaviour."""
-    os.environ.setdefault("MPLBACKEND", "Agg")  # headless: no window toolkit is tried
-    import irsim
     import yaml
+
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        import irsim  # it tries (and reports) window toolkits for its plots; none is needed headless
 
     half = float(np.abs(task.targets[..., :2]).max() + np.abs(task.start[:, :2]).max()) + 50.0
     robot = {
