@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib
 import io
 import json
 import math
@@ -339,7 +340,7 @@ def _peers() -> dict[str, Callable[[Task], Run] | str]:
         ("IR-SIM", "irsim", run_irsim),
     ):
         try:
-            __import__(module)
+            importlib.import_module(module)
             out[name] = runner
         except ImportError as exc:
             out[name] = f"not installed ({exc}); pip install -e '.[peers]'"
@@ -381,7 +382,8 @@ def table(rows: list[dict[str, Any]]) -> str:
         "| final mean [m] | final max [m] | overlap samples | contact inside steps | µs per robot-step |"
     )
     lines = [head, "|" + "---|" * 12]
-    keys = sorted({(r["task"], r["size"], r["tool"]) for r in rows}, key=lambda k: (k[0], k[1]))
+    order = {"formationlab": 0, "navground": 1, "IR-SIM": 2}
+    keys = sorted({(r["task"], r["size"], r["tool"]) for r in rows}, key=lambda k: (k[0], k[1], order[k[2]]))
     for task, size, tool in keys:
         group = [r for r in rows if (r["task"], r["size"], r["tool"]) == (task, size, tool)]
         if "skipped" in group[0]:

@@ -9,6 +9,7 @@ Euler step); they need the ``peers`` extra and are skipped without it.
 
 from __future__ import annotations
 
+import importlib
 import importlib.util
 import sys
 from pathlib import Path
@@ -176,3 +177,25 @@ def test_peer_runs_and_its_motion_is_the_judged_one(tool, module):
     raw = cp.motion_track(task.t, run.poses, run.model)[1]
     assert np.abs(raw[1::2][..., :2] - run.poses[1:, :, :2]).max() < (1e-4 if run.model == "arc" else 1e-12)
     assert _step_residual(task, run) < 1e-9
+
+
+def test_quick_run_gives_a_row_per_tool_and_a_skip_reason_for_a_missing_peer(monkeypatch, capsys):
+    real = importlib.import_module
+
+    def no_irsim(name, *args):
+        if name == "irsim":
+            raise ImportError("No module named 'irsim'")
+        return real(name, *args)
+
+    monkeypatch.setattr(cp.importlib, "import_module", no_irsim)
+    rows = cp.main(["--sizes", "7", "--tasks", "static", "--seeds", "1", "--quick"])
+    tools = {r["tool"]: r for r in rows}
+    assert set(tools) == {"formationlab", "navground", "IR-SIM"}
+    assert "peers" in tools["IR-SIM"]["skipped"]
+    assert tools["formationlab"]["overlap_samples"] == 0
+    assert tools["formationlab"]["us_per_robot_step"] > 0
+    if importlib.util.find_spec("navground") is None:
+        assert "skipped" in tools["navground"]
+    else:
+        assert tools["navground"]["final_max"] > 0
+    assert "| static | 7 | IR-SIM | skipped: not installed" in capsys.readouterr().out
