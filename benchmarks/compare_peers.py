@@ -17,8 +17,9 @@ target is moved to the slot's place at every step). Seeds 401 on (used by no tes
 speed up to 2 m/s, turn rate up to 0.4 rad/s) and IR-SIM 2.12 (a ``diff`` robot group under its ``orca``
 group behaviour, headless, ``collision_mode = "unobstructed"`` so that its simulator does not stop a
 robot that touches another and the judge sees what the planner did; reverse speed down to -0.5 m/s as
-formationlab's ``v_rev``). Both see each vehicle as a disc of the rectangle's half diagonal (1.80 m) and
-stop within 0.1 m of a target (navground's target tolerance, IR-SIM's default ``goal_threshold``).
+formationlab's ``v_rev``). Both see each vehicle as a disc of the rectangle's half diagonal (1.80 m).
+navground stops within 0.1 m of its target (its tolerance). IR-SIM's ORCA group never stops at a goal by
+itself, so the loop holds a robot within 0.3 m of its slot (:data:`IRSIM_TOLERANCE`).
 
 **One judge** (:func:`judge`) for every tool, from the recorded samples only: each step is rebuilt as the
 motion the tool's own integrator applies (:func:`motion_track`: an arc of constant speed and turn rate for
