@@ -6,12 +6,13 @@ formationlab runs and each peer is reported as skipped, with the reason)::
     python benchmarks/compare_peers.py [--sizes 7 50 200] [--tasks static moving] [--seeds 3] [--quick]
         [--json runs/peers.json]
 
-**The tasks.** The scenarios of ``benchmarks/static_slots/`` (7 vehicles on a line, 50 and 200 on a grid,
-slots 10 m apart, random starts at least 8 m apart, 3 m x 2 m unicycles at 2 m/s and 0.4 rad/s, dt 0.25 s):
-``static`` as they are, ``moving`` with the chapter's slot speeds 0.40-0.55 m/s along +x (and a site and
-duration that fit the drift). formationlab runs the scenario; its start poses and its slot assignment at
-t = 0 are handed to each peer, which drives every vehicle to that slot (static) or chases it (moving: the
-target is moved to the slot's place at every step). Seeds 401 on (used by no test and no other table).
+**The tasks.** The navigation built-ins ``static-7``, ``static-50``, ``static-200`` (7 vehicles on a line,
+50 and 200 on a grid, slots 10 m apart, random starts at least 8 m apart, 3 m x 2 m unicycles at 2 m/s and
+0.4 rad/s, dt 0.25 s): ``static`` as they are, ``moving`` with the chapter's slot speeds 0.40-0.55 m/s
+along +x (and a site and duration that fit the drift). formationlab runs the scenario; its start poses and
+its slot assignment at t = 0 are handed to each peer, which drives every vehicle to that slot (static) or
+chases it (moving: the target is moved to the slot's place at every step). Seeds 401 on (used by no test
+and no other table).
 
 **The peers.** navground 0.7 (its ORCA behaviour in its own ``World``, ``Ahead`` kinematics: forward
 speed up to 2 m/s, turn rate up to 0.4 rad/s) and IR-SIM 2.12 (a ``diff`` robot group under its ``orca``
@@ -56,8 +57,8 @@ from formationlab.results.summary import inside_steps, pair_pass
 from formationlab.sim.simulation import Simulation
 
 HERE = Path(__file__).resolve().parent
-FILES = {7: HERE / "static_slots" / "static7.toml", 50: HERE / "static_slots" / "static50.toml"}
-FILES[200] = HERE / "static_slots" / "static200.toml"
+#: The navigation built-ins (docs/scenarios.md, "Navigation: static slots from random starts").
+FILES = {7: "static-7", 50: "static-50", 200: "static-200"}
 #: The moving task: the chapter's slot speeds; the site leaves room for the slots' drift over t_final.
 MOVING = {"formation.speed_first": 0.40, "formation.speed_last": 0.55}
 MOVING_SITE = {7: 160.0, 50: 160.0, 200: 210.0}
