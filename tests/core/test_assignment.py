@@ -59,14 +59,55 @@ def test_the_gap_bound_rejects_a_coarse_auction(kind):
     assert _total(robots, slots, slot) > _exact_total(robots, slots) * (1 + A.REL_EPS)
 
 
-def test_the_smaller_problem_start_keeps_the_bound(monkeypatch):
-    """From COARSE_FROM robots on the auction starts from a smaller problem's prices (here from 100)."""
+def test_the_candidate_graph_stays_within_rel_eps(monkeypatch):
+    """From COARSE_FROM robots on (here 100) the auction runs on the candidate graph: within 1 % measured."""
     monkeypatch.setattr(A, "COARSE_FROM", 100)
     for kind in A.LAYOUTS:
         robots, slots = layout(240, kind, 2)
-        slot = A._sparse_least_total(robots, slots)
+        slot, _, graph = A._least_total(robots, slots, True)
+        assert graph is not None
         assert _is_bijection(slot, 240)
         assert _total(robots, slots, slot) <= _exact_total(robots, slots) * (1 + A.REL_EPS)
+
+
+def test_candidate_graph_holds_a_bijection_and_its_pairs_lengths():
+    robots, slots = layout(150, "ring", 3)
+    ahead = slots[::-1].copy()
+    g = A._candidates(robots, slots, ahead)
+    rows = np.repeat(np.arange(150), np.diff(g.indptr))
+    keys = rows * 150 + g.cols
+    assert (np.diff(keys) > 0).all()  # rows in order, each row's slots ascending and distinct
+    assert set((np.arange(150) * 151).tolist()) <= set(keys.tolist())  # robot r, slot r
+    np.testing.assert_array_equal(g.cost, np.hypot(*(robots[rows] - slots[g.cols]).T))
+    short = g.within(float(np.median(g.cost)))
+    assert (short.cost <= np.median(g.cost)).all()
+    assert len(short.cols) == int((g.cost <= np.median(g.cost)).sum())
+
+
+def test_when_the_graph_auction_gives_up_the_tree_auction_answers(monkeypatch):
+    """No bid allowed on the graph: the answer is the tree auction's, from its own smaller problem."""
+    monkeypatch.setattr(A, "COARSE_FROM", 100)
+    robots, slots = layout(240, "uniform", 4)
+    on_graph = A._sparse_least_total(robots, slots)
+    monkeypatch.setattr(A, "GRAPH_MAX_BIDS", 0)
+    slot, _, graph = A._least_total(robots, slots, True)
+    assert graph is None
+    tree, _ = A._auction_solve(robots, slots, math.inf, True)
+    assert tree is not None
+    np.testing.assert_array_equal(slot, tree)
+    assert (slot != on_graph).any()
+    assert _total(robots, slots, slot) <= _exact_total(robots, slots) * (1 + A.REL_EPS)
+
+
+def test_python_and_compiled_graph_kernels_agree(monkeypatch):
+    monkeypatch.setattr(A, "COARSE_FROM", 100)
+    robots, slots = layout(230, "ring", 5)
+    np.testing.assert_array_equal(
+        A._sparse_least_total(robots, slots, compiled=False), A._sparse_least_total(robots, slots)
+    )
+    np.testing.assert_array_equal(
+        A._sparse_bottleneck(robots, slots, compiled=False), A._sparse_bottleneck(robots, slots)
+    )
 
 
 def test_python_and_compiled_kernels_agree():
@@ -86,13 +127,25 @@ def test_python_and_compiled_kernels_agree():
 
 
 @pytest.mark.parametrize(("kind", "seed"), CASES)
-def test_bottleneck_equals_the_dense_bottleneck(kind, seed):
+def test_bottleneck_within_its_tolerance_of_the_dense_bottleneck(kind, seed):
     m = 50 + 60 * seed
     robots, slots = layout(m, kind, seed)
     b = assign(robots, slots, "bottleneck", exact_max=0)
     assert _is_bijection(b.slot, m)
     assert not b.exact
-    assert b.bottleneck == assign(robots, slots, "bottleneck").bottleneck  # float for float
+    exact = assign(robots, slots, "bottleneck").bottleneck
+    assert exact <= b.bottleneck <= exact * (1 + A.BOTTLENECK_REL)
+
+
+@pytest.mark.parametrize("kind", A.LAYOUTS)
+def test_bottleneck_without_tolerance_is_the_dense_one_float_for_float(kind, monkeypatch):
+    """With BOTTLENECK_REL = 0 the bisection runs down to adjacent floats: the dense rule's value."""
+    monkeypatch.setattr(A, "BOTTLENECK_REL", 0.0)
+    robots, slots = layout(170, kind, 3)
+    assert (
+        assign(robots, slots, "bottleneck", exact_max=0).bottleneck
+        == assign(robots, slots, "bottleneck").bottleneck
+    )
 
 
 def test_bottleneck_without_matching_stays_at_the_least_total_one(monkeypatch):
@@ -124,14 +177,17 @@ def test_matching_is_perfect_exactly_from_the_bottleneck_on(kind):
         assert (robot[slot[held]] == np.flatnonzero(held)).all()
 
 
-def test_bottleneck_total_is_lowered_under_its_length(monkeypatch):
-    """The auction under the bottleneck length lowers the total; with no bids allowed it is skipped."""
+@pytest.mark.parametrize("coarse_from", [A.COARSE_FROM, 100])
+def test_bottleneck_total_is_lowered_under_its_length(monkeypatch, coarse_from):
+    """The auction under the bottleneck length (on the tree, or from 100 robots on the candidate graph)
+    lowers the total; with no bids allowed it is skipped."""
+    monkeypatch.setattr(A, "COARSE_FROM", coarse_from)
     robots, slots = layout(150, "ring", 7)
     b = A._sparse_bottleneck(robots, slots)
     monkeypatch.setattr(A, "MAX_BIDS", 0)
     plain = A._sparse_bottleneck(robots, slots)
     lengths, plain_lengths = np.hypot(*(robots - slots[b]).T), np.hypot(*(robots - slots[plain]).T)
-    assert lengths.max() == plain_lengths.max()
+    assert lengths.max() <= plain_lengths.max()  # never above the bisection's length
     assert lengths.sum() < plain_lengths.sum()
 
 

@@ -11,20 +11,29 @@ Up to :data:`EXACT_MAX` robots every rule works on the dense ``m x m`` distance 
 it no dense matrix is formed (10,000 robots would need 800 MB and the exact least-total assignment many
 minutes); both rules search a k-d tree over the slots instead:
 
-* ``hungarian`` is a forward auction with eps-scaling (:func:`_auction`): a robot bids for the slot of
-  least distance + price, found exactly over all slots on the tree, and raises its price by its margin
-  over the second best plus eps. The answer is a bijection whose total exceeds the optimum by at most
-  ``m`` times the last eps, which is :data:`REL_EPS` (1 %) times the mean distance from a robot to its
-  nearest slot: ``m`` times that mean is at most the optimum, so the excess is at most 1 %; measured, it
-  is within 0.05 % (benchmarks/README.md). ``Assignment.exact`` is False.
-* ``bottleneck`` finds the least largest distance exactly (the same value as the dense rule, compared
-  float for float) by bisecting a threshold and growing a maximum matching on the pairs under it
-  (:func:`_match_within`, augmenting paths found breadth-first on the tree), then lowers the total under
-  that length with the auction if it ends soon; ``exact`` is False, since the total is not the least.
+* ``hungarian`` is a forward auction with eps-scaling: a robot bids for the slot of least distance +
+  price and raises its price by its margin over the second best plus eps. The last eps is
+  :data:`REL_EPS` (1 %) times the mean distance from a robot to its nearest slot; ``m`` times that mean
+  is at most the optimum. Below :data:`COARSE_FROM` robots the bids search all slots on the tree
+  (:func:`_auction`), so the total exceeds the optimum by at most ``m`` times the last eps, 1 %. From
+  :data:`COARSE_FROM` on, a problem of every fourth robot and slot is solved first (the same way, down
+  to below :data:`COARSE_FROM`); its prices start the auction, and its answer says where each robot is
+  likely to go, so the bids run on a fixed candidate graph (:func:`_graph_auction`): each robot's
+  nearest slots, the slots nearest to that point, and one bijection, so that the graph holds a perfect
+  matching. A bid then costs a few dozen additions instead of a search of the tree. The bound holds
+  on the graph only: a pair that is not in it is never taken. Measured, the total is within 0.2 % of
+  the optimum at 3000 and 10,000 robots (benchmarks/README.md); if the graph auction gives up, the tree
+  auction runs. ``Assignment.exact`` is False.
+* ``bottleneck`` bisects a threshold, growing a maximum matching on the pairs under it at each probe
+  (:func:`_match_within`, augmenting paths found breadth-first on the tree), until the least length with
+  a perfect matching is known within a relative :data:`BOTTLENECK_REL` (0.1 %); then it lowers the
+  total under that length with the auction (on the candidate graph when there is one) if that ends
+  soon. ``exact`` is False. With ``BOTTLENECK_REL = 0`` the bisection runs down to adjacent floats and
+  gives the dense rule's value, float for float.
 * ``nearest`` uses a k-d tree; among slots at exactly the same distance it may pick another one than the
   dense rule.
 
-The two kernels are compiled by numba when it is installed (the ``fast`` extra); without it they run as
+The three kernels are compiled by numba when it is installed (the ``fast`` extra); without it they run as
 plain Python, with the same answer, 100 to 200 times slower (about 10 minutes at 10,000 robots). The
 first compiled call takes some seconds (cached on disk after). Everything is deterministic: no random
 numbers, ties go to the first found in a fixed order.
@@ -57,6 +66,10 @@ EXACT_MAX = 1000
 REL_EPS = 1e-2
 #: Ratio of successive eps in the auction's eps-scaling.
 EPS_FACTOR = 5.0
+#: The bisection for the least largest distance above EXACT_MAX stops once its upper end (a length with a
+#: perfect matching) is within this fraction of its lower end (one without): the largest distance is then
+#: within it of the least one.
+BOTTLENECK_REL = 1e-3
 #: Bids per robot and per eps after which the auction under a length limit gives up (bottleneck only).
 MAX_BIDS = 20
 #: Best slots each robot keeps between its searches in the auction.
@@ -72,8 +85,17 @@ COARSE_STEP = 4
 COARSE_EPS = 1.0
 #: Points per leaf of the slot tree.
 LEAF_SIZE = 32
+#: From COARSE_FROM robots on the least-total auction runs on a fixed candidate graph instead of the tree:
+#: each robot's NEAR_CANDIDATES nearest slots and the AHEAD_CANDIDATES slots nearest to where the smaller
+#: problem's answer sends it (its nearest robot there, moved as that robot is).
+NEAR_CANDIDATES = 16
+AHEAD_CANDIDATES = 40
+#: Bids per robot and per eps after which the auction on the candidate graph gives up (then the tree
+#: auction, on all slots, runs instead).
+GRAPH_MAX_BIDS = 100
 
 _compiled: list[Callable[..., int]] = []
+_compiled_graph: list[Callable[..., int]] = []
 
 
 @dataclass(frozen=True)
@@ -91,8 +113,9 @@ class Assignment:
     rule : str
     exact : bool
         The assignment is optimal for its rule. False above :data:`EXACT_MAX` robots for ``hungarian``
-        (the auction, within ``REL_EPS`` of the optimal total) and ``bottleneck`` (its largest distance is
-        the optimal one, its total is only improved, not minimised); see the module notes.
+        (the auction, within ``REL_EPS`` of the optimal total on the pairs it considers) and ``bottleneck``
+        (its largest distance within ``BOTTLENECK_REL`` of the optimal one, its total only improved, not
+        minimised); see the module notes.
     """
 
     slot: NDArray[np.int64]
@@ -659,6 +682,159 @@ def _kernels(compiled: bool) -> tuple[Callable[..., int], Callable[..., int]]:
     return _compiled[0], _compiled[1]
 
 
+def _graph_auction(
+    indptr: IntArray,
+    cols: IntArray,
+    cost: FloatArray,
+    eps: FloatArray,
+    max_bids: int,
+    price: FloatArray,
+    slot: IntArray,
+) -> int:
+    """Forward auction with eps-scaling on a fixed graph: robot ``i``'s slots ``cols[indptr[i]:indptr[i+1]]``.
+
+    The same bidding as :func:`_auction` (first-in first-out, each robot raises the price of its slot of
+    least ``cost + price`` by the margin to its second best plus ``eps``), but over the robot's edges only,
+    so that a bid costs a few dozen additions instead of a search of the tree. At the end every pair is
+    within ``eps[-1]`` of the best edge of its robot. Writes ``slot`` and ``price``; returns the number of
+    bids, or -1 when ``max_bids`` was reached (the graph may hold no perfect matching) or a robot has no
+    edge.
+    """
+    m = len(indptr) - 1
+    owner = np.empty(m, dtype=np.int64)
+    queue = np.empty(m, dtype=np.int64)
+    bids = 0
+    for e in eps:
+        owner[:] = -1
+        slot[:] = -1
+        for i in range(m):
+            queue[i] = i
+        head, size = 0, m
+        while size > 0:
+            i = queue[head]
+            head = (head + 1) % m
+            size -= 1
+            j1, w1, w2 = -1, np.inf, np.inf
+            for q in range(indptr[i], indptr[i + 1]):
+                w = cost[q] + price[cols[q]]
+                if w < w1:
+                    j1, w1, w2 = cols[q], w, w1
+                elif w < w2:
+                    w2 = w
+            if j1 < 0:
+                return -1
+            price[j1] += (w2 - w1) + e if w2 < np.inf else e
+            prev = owner[j1]
+            owner[j1] = i
+            slot[i] = j1
+            if prev >= 0:
+                slot[prev] = -1
+                queue[(head + size) % m] = prev
+                size += 1
+            bids += 1
+            if bids >= max_bids:
+                return -1
+    return bids
+
+
+def _graph_kernel(compiled: bool) -> Callable[..., int]:
+    """:func:`_graph_auction`, compiled by numba when asked for and available."""
+    if not compiled:
+        return _graph_auction
+    if not _compiled_graph:
+        try:
+            import numba
+        except ImportError:
+            _compiled_graph.append(_graph_auction)
+        else:
+            _compiled_graph.append(numba.njit(cache=True, nogil=True)(_graph_auction))
+    return _compiled_graph[0]
+
+
+@dataclass(frozen=True)
+class _Graph:
+    """Candidate pairs in compressed rows: robot ``i``'s slots ``cols[indptr[i]:indptr[i + 1]]``, ascending.
+
+    ``cost`` holds the pairs' lengths.
+    """
+
+    indptr: IntArray
+    cols: IntArray
+    cost: FloatArray
+
+    def within(self, limit: float) -> _Graph:
+        """The pairs no longer than ``limit``."""
+        keep = self.cost <= limit
+        rows = np.repeat(np.arange(len(self.indptr) - 1), np.diff(self.indptr))[keep]
+        counts = np.bincount(rows, minlength=len(self.indptr) - 1)
+        return _Graph(np.r_[0, np.cumsum(counts)], self.cols[keep], self.cost[keep])
+
+
+def _pairs(p: FloatArray, s: FloatArray, keys: IntArray) -> _Graph:
+    """The graph of the pairs ``robot * m + slot`` in ``keys`` (any order, repeats allowed)."""
+    m = len(p)
+    keys = np.sort(keys)  # np.unique would hash: several times slower here
+    keys = keys[np.r_[True, keys[1:] != keys[:-1]]]
+    rows, cols = keys // m, keys % m
+    cost = np.hypot(*(p[rows] - s[cols]).T)
+    indptr = np.r_[0, np.cumsum(np.bincount(rows, minlength=m))].astype(np.int64)
+    return _Graph(indptr, cols, np.asarray(cost, dtype=float))
+
+
+def _candidates(p: FloatArray, s: FloatArray, ahead: FloatArray) -> _Graph:
+    """Each robot's nearest slots, the slots nearest to its point ``ahead`` (m, 2), and slot r for robot r.
+
+    The last pairs form a bijection, so the graph holds a perfect matching and the auction on it ends.
+    """
+    m = len(p)
+    tree = cKDTree(s)
+    k_near, k_ahead = min(NEAR_CANDIDATES, m), min(AHEAD_CANDIDATES, m)
+    near = np.asarray(tree.query(p, k=k_near)[1], dtype=np.int64).reshape(m, k_near)
+    far = np.asarray(tree.query(ahead, k=k_ahead)[1], dtype=np.int64).reshape(m, k_ahead)
+    own = np.arange(m, dtype=np.int64)
+    return _pairs(p, s, (own[:, None] * m + np.c_[near, far, own]).ravel())
+
+
+def _graph_solve(p: FloatArray, s: FloatArray, compiled: bool) -> tuple[IntArray, FloatArray, _Graph] | None:
+    """Least total on a candidate graph (:func:`_candidates`) from a smaller problem's answer.
+
+    The smaller problem (every :data:`COARSE_STEP`-th robot and slot in the order of their k-d trees) gives
+    the start prices, as in :func:`_auction_solve`, and where each robot is likely to go: as far and in the
+    same direction as its nearest robot there. Returns slots, prices and the graph, or None when the
+    auction on the graph gave up.
+    """
+    m = len(p)
+    sub_p, sub_s = _build_tree(p).perm[::COARSE_STEP], _build_tree(s).perm[::COARSE_STEP]
+    sub_slot, sub_price, _ = _least_total(p[sub_p], s[sub_s], compiled)
+    gap, near = cKDTree(s[sub_s]).query(s, k=1)
+    price = np.asarray(sub_price[near], dtype=float)
+    top = COARSE_EPS * float(gap.mean())
+    steps = _eps_steps(p, s)
+    steps = steps[steps <= top] if steps[-1] <= top else steps[-1:]
+    lead = cKDTree(p[sub_p]).query(p, k=1)[1]
+    graph = _candidates(p, s, p + (s[sub_s][sub_slot] - p[sub_p])[lead])
+    slot = np.full(m, -1, dtype=np.int64)
+    max_bids = int(GRAPH_MAX_BIDS * m * len(steps))
+    bids = _graph_kernel(compiled)(graph.indptr, graph.cols, graph.cost, steps, max_bids, price, slot)
+    return (slot, price, graph) if bids >= 0 else None
+
+
+def _least_total(p: FloatArray, s: FloatArray, compiled: bool) -> tuple[IntArray, FloatArray, _Graph | None]:
+    """Slots and prices of the least-total auction, and its candidate graph (None: it ran on the tree).
+
+    From :data:`COARSE_FROM` robots on on the candidate graph (:func:`_graph_solve`), below it or when that
+    gives up on the tree over all slots (:func:`_auction_solve`).
+    """
+    if len(p) >= COARSE_FROM:
+        found = _graph_solve(p, s, compiled)
+        if found is not None:
+            return found
+    slot, price = _auction_solve(p, s, math.inf, compiled)
+    if slot is None:  # pragma: no cover - without a limit the auction always ends
+        raise RuntimeError("the auction did not end")
+    return slot, price, None
+
+
 def _directions(s: FloatArray) -> tuple[FloatArray, FloatArray]:
     """``u_a . slot`` (m, D) and the :data:`DIRECTIONS` unit vectors u_a at angles 2 pi a / D (D, 2)."""
     ang = 2.0 * np.pi * np.arange(DIRECTIONS) / DIRECTIONS
@@ -724,14 +900,39 @@ def _sparse_least_total(p: FloatArray, s: FloatArray, *, compiled: bool = True) 
     """Least total distance within a relative :data:`REL_EPS` by the auction (module notes)."""
     if _degenerate(p, s):
         return np.arange(len(p), dtype=np.int64)
-    slot, _ = _auction_solve(p, s, math.inf, compiled)
-    if slot is None:  # pragma: no cover - without a limit the auction always ends
-        raise RuntimeError("the auction did not end")
-    return slot
+    return _least_total(p, s, compiled)[0]
 
 
 def _bits(x: float) -> int:
     return int(np.float64(x).view(np.int64))
+
+
+def _lower_total(
+    p: FloatArray,
+    s: FloatArray,
+    best: IntArray,
+    hi: float,
+    price: FloatArray,
+    graph: _Graph | None,
+    compiled: bool,
+) -> IntArray | None:
+    """An assignment with no pair longer than ``hi`` and a lower total than ``best``'s, or None.
+
+    The auction from the least-total ``price``, with the last eps only and at most :data:`MAX_BIDS` bids
+    per robot: on the least-total candidate graph with ``best``'s pairs added (so that it holds a perfect
+    matching within ``hi``) when there is one, else on the tree.
+    """
+    m = len(p)
+    last = _eps_steps(p, s)[-1:]
+    if graph is None:
+        return _auction_solve(p, s, hi, compiled, price=price, eps=last)[0]
+    rows = np.repeat(np.arange(m, dtype=np.int64), np.diff(graph.indptr))
+    within = _pairs(p, s, np.r_[rows * m + graph.cols, np.arange(m) * m + best]).within(hi)
+    slot = np.full(m, -1, dtype=np.int64)
+    bids = _graph_kernel(compiled)(
+        within.indptr, within.cols, within.cost, last, int(MAX_BIDS * m), price.copy(), slot
+    )
+    return slot if bids >= 0 else None
 
 
 def _sparse_bottleneck(p: FloatArray, s: FloatArray, *, compiled: bool = True) -> IntArray:
@@ -747,9 +948,7 @@ def _sparse_bottleneck(p: FloatArray, s: FloatArray, *, compiled: bool = True) -
     m = len(p)
     if _degenerate(p, s):
         return np.arange(m, dtype=np.int64)
-    start, price = _auction_solve(p, s, math.inf, compiled)
-    if start is None:  # pragma: no cover - without a limit the auction always ends
-        raise RuntimeError("the auction did not end")
+    start, price, graph = _least_total(p, s, compiled)
     _, match = _kernels(compiled)
     tree = _build_tree(s)
     best, lengths = start, np.hypot(*(p - s[start]).T)
@@ -757,7 +956,7 @@ def _sparse_bottleneck(p: FloatArray, s: FloatArray, *, compiled: bool = True) -
     bound = max(float(cKDTree(s).query(p, k=1)[0].max()), float(cKDTree(p).query(s, k=1)[0].max()))
     lo = min(bound * (1.0 - 1e-9), float(np.nextafter(hi, -np.inf)))
     short = np.full(m, -1, dtype=np.int64)  # the last maximum matching under lo (valid above it)
-    while _bits(hi) - _bits(lo) > 1 and hi > 0.0:
+    while _bits(hi) - _bits(lo) > 1 and hi > 0.0 and hi > lo * (1.0 + BOTTLENECK_REL):
         t = float(np.int64((_bits(lo) + _bits(hi)) // 2).view(np.float64))
         keep = lengths <= t
         slot = np.where(keep, best, -1) if keep.sum() >= (short >= 0).sum() else short.copy()
@@ -768,7 +967,7 @@ def _sparse_bottleneck(p: FloatArray, s: FloatArray, *, compiled: bool = True) -
             hi = float(lengths.max())
         else:
             lo, short = t, slot
-    under, _ = _auction_solve(p, s, hi, compiled, price=price, eps=_eps_steps(p, s)[-1:])
+    under = _lower_total(p, s, best, hi, price, graph, compiled)
     if under is not None:
         d = np.hypot(*(p - s[under]).T)
         if float(d.max()) <= hi and float(d.sum()) < float(lengths.sum()):
