@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 from scipy.optimize import linear_sum_assignment
+from scipy.spatial import cKDTree
 
 from formationlab.core import assignment as A
 from formationlab.core.assignment import EXACT_MAX, assign, layout
@@ -72,7 +73,7 @@ def test_the_candidate_graph_stays_within_rel_eps(monkeypatch):
 
 def test_candidate_graph_holds_a_bijection_and_its_pairs_lengths():
     robots, slots = layout(150, "ring", 3)
-    ahead = slots[::-1].copy()
+    ahead = slots[::-1, None, :].copy()
     g = A._candidates(robots, slots, ahead)
     rows = np.repeat(np.arange(150), np.diff(g.indptr))
     keys = rows * 150 + g.cols
@@ -253,5 +254,11 @@ def test_layouts():
     assert robots.shape == slots.shape == (50, 2)
     assert np.hypot(*(robots - slots.mean(axis=0)).T).min() > np.hypot(*(slots - slots.mean(axis=0)).T).max()
     np.testing.assert_array_equal(layout(50, "uniform", 2)[0], layout(50, "uniform", 2)[0])
-    with pytest.raises(ValueError, match="layout 'grid': allowed uniform, ring"):
+    robots, slots = layout(400, "clustered", 1)
+    assert robots.shape == slots.shape == (400, 2)
+    # robots and slots in different groups: a robot's nearest slot is farther than its nearest robot
+    assert np.median(cKDTree(slots).query(robots)[0]) > 2 * np.median(
+        cKDTree(robots).query(robots, k=2)[0][:, 1]
+    )
+    with pytest.raises(ValueError, match="layout 'grid': allowed uniform, ring, clustered"):
         layout(50, "grid")

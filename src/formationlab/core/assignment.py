@@ -87,9 +87,10 @@ COARSE_EPS = 1.0
 LEAF_SIZE = 32
 #: From COARSE_FROM robots on the least-total auction runs on a fixed candidate graph instead of the tree:
 #: each robot's NEAR_CANDIDATES nearest slots and the AHEAD_CANDIDATES slots nearest to where the smaller
-#: problem's answer sends it (its nearest robot there, moved as that robot is).
+#: problem's answer sends it (each of its LEADS nearest robots there, moved as that robot is).
 NEAR_CANDIDATES = 16
-AHEAD_CANDIDATES = 40
+AHEAD_CANDIDATES = 24
+LEADS = 3
 #: Bids per robot and per eps after which the auction on the candidate graph gives up (then the tree
 #: auction, on all slots, runs instead).
 GRAPH_MAX_BIDS = 100
@@ -136,7 +137,7 @@ class Assignment:
 
 
 #: Test and benchmark problems of :func:`layout`.
-LAYOUTS: tuple[str, ...] = ("uniform", "ring")
+LAYOUTS: tuple[str, ...] = ("uniform", "ring", "clustered")
 
 
 def layout(m: int, kind: str, seed: int = 0) -> tuple[FloatArray, FloatArray]:
@@ -144,7 +145,9 @@ def layout(m: int, kind: str, seed: int = 0) -> tuple[FloatArray, FloatArray]:
 
     ``uniform``: both uniform in one 100 m square. ``ring``: a square grid of slots 3 m apart, with the
     robots on a ring around it, 1.2 to 2 grid widths from its centre (robots far from their slots, as when
-    a swarm gathers from around a site).
+    a swarm gathers from around a site). ``clustered``: robots in 8 groups and slots in 8 other groups
+    (normal, 5 m standard deviation, centres uniform in the middle 80 m of a 100 m square), so that whole
+    groups move between groups.
 
     Raises
     ------
@@ -156,6 +159,11 @@ def layout(m: int, kind: str, seed: int = 0) -> tuple[FloatArray, FloatArray]:
     rng = np.random.default_rng(seed)
     if kind == "uniform":
         return rng.uniform(0, 100, (m, 2)), rng.uniform(0, 100, (m, 2))
+    if kind == "clustered":
+        centres = rng.uniform(10, 90, (16, 2))
+        group = rng.integers(0, 8, (2, m)) + np.array([[0], [8]])
+        pts = centres[group] + rng.normal(0.0, 5.0, (2, m, 2))
+        return pts[0], pts[1]
     n = math.ceil(math.sqrt(m))
     grid = np.stack(np.meshgrid(np.arange(n), np.arange(n)), -1).reshape(-1, 2)[:m] * 3.0
     a, rad = rng.uniform(0, 2 * np.pi, m), rng.uniform(1.2, 2.0, m) * n * 3
@@ -782,15 +790,15 @@ def _pairs(p: FloatArray, s: FloatArray, keys: IntArray) -> _Graph:
 
 
 def _candidates(p: FloatArray, s: FloatArray, ahead: FloatArray) -> _Graph:
-    """Each robot's nearest slots, the slots nearest to its point ``ahead`` (m, 2), and slot r for robot r.
+    """Each robot's nearest slots, the slots nearest to its points ``ahead`` (m, L, 2), slot r for robot r.
 
     The last pairs form a bijection, so the graph holds a perfect matching and the auction on it ends.
     """
-    m = len(p)
+    m, n_ahead = len(p), ahead.shape[1]
     tree = cKDTree(s)
     k_near, k_ahead = min(NEAR_CANDIDATES, m), min(AHEAD_CANDIDATES, m)
     near = np.asarray(tree.query(p, k=k_near)[1], dtype=np.int64).reshape(m, k_near)
-    far = np.asarray(tree.query(ahead, k=k_ahead)[1], dtype=np.int64).reshape(m, k_ahead)
+    far = np.asarray(tree.query(ahead, k=k_ahead)[1], dtype=np.int64).reshape(m, n_ahead * k_ahead)
     own = np.arange(m, dtype=np.int64)
     return _pairs(p, s, (own[:, None] * m + np.c_[near, far, own]).ravel())
 
@@ -811,8 +819,9 @@ def _graph_solve(p: FloatArray, s: FloatArray, compiled: bool) -> tuple[IntArray
     top = COARSE_EPS * float(gap.mean())
     steps = _eps_steps(p, s)
     steps = steps[steps <= top] if steps[-1] <= top else steps[-1:]
-    lead = cKDTree(p[sub_p]).query(p, k=1)[1]
-    graph = _candidates(p, s, p + (s[sub_s][sub_slot] - p[sub_p])[lead])
+    k_lead = min(LEADS, len(sub_p))
+    lead = np.asarray(cKDTree(p[sub_p]).query(p, k=k_lead)[1]).reshape(m, k_lead)
+    graph = _candidates(p, s, p[:, None, :] + (s[sub_s][sub_slot] - p[sub_p])[lead])
     slot = np.full(m, -1, dtype=np.int64)
     max_bids = int(GRAPH_MAX_BIDS * m * len(steps))
     bids = _graph_kernel(compiled)(graph.indptr, graph.cols, graph.cost, steps, max_bids, price, slot)
