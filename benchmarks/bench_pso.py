@@ -10,7 +10,8 @@ median (the anchor), for both engines (``numpy``, ``numba``; their results are t
 The runs of one seed are timed one after the other, seed by seed, so that a change in the machine's load
 hits all of them alike. Then ``--batch`` swarms on Rastrigin in one batched ``minimize`` call against as
 many pyswarms runs, with the time the cost function alone takes for that batch (no engine can beat the
-ratio it leaves). pyswarms (``pip install -e '.[bench]'``) draws from numpy's global random state, which
+ratio it leaves), once with the numpy Rastrigin and once with a numba-compiled one
+(``compiled_rastrigin``, within 1e-15 of it) on both sides. pyswarms (``pip install -e '.[bench]'``) draws from numpy's global random state, which
 is seeded per run here; ``minimize`` uses its own generators.
 
     python benchmarks/bench_pso.py [--seeds 10] [--iters 1000] [--batch 100] [--functions rastrigin ...]
@@ -47,6 +48,45 @@ def sphere(x: np.ndarray) -> np.ndarray:
 def griewank(x: np.ndarray) -> np.ndarray:
     i = np.sqrt(np.arange(1, x.shape[-1] + 1))
     return 1.0 + (x**2).sum(axis=-1) / 4000.0 - np.cos(x / i).prod(axis=-1)
+
+
+#: Taylor coefficients of sin on [-pi/2, pi/2] (the last term is below 3e-16 there).
+SIN_TAYLOR = np.array([(-1.0) ** k / math.factorial(2 * k + 1) for k in range(12)])
+
+
+def _rastrigin_rows(x: np.ndarray) -> np.ndarray:
+    """Rastrigin of each row of ``x`` (n, D), cos(2 pi v) as 1 - 2 sin(pi t)^2 with t = v - round(v).
+
+    Within 1e-15 of :func:`rastrigin` relative to the value; compiled by numba (:func:`compiled_rastrigin`).
+    """
+    n, d = x.shape
+    out = np.empty(n)
+    for i in range(n):
+        acc = 10.0 * d
+        for k in range(d):
+            v = x[i, k]
+            y = np.pi * (v - np.floor(v + 0.5))
+            y2 = y * y
+            s = SIN_TAYLOR[11]
+            for q in range(10, -1, -1):
+                s = s * y2 + SIN_TAYLOR[q]
+            s *= y
+            acc += v * v - 10.0 * (1.0 - 2.0 * s * s)
+        out[i] = acc
+    return out
+
+
+_COMPILED: list[Callable[[np.ndarray], np.ndarray]] = []
+
+
+def compiled_rastrigin(x: np.ndarray) -> np.ndarray:
+    """Rastrigin over the last axis of ``x`` (any leading shape) with the numba-compiled row loop."""
+    if not _COMPILED:
+        import numba
+
+        _COMPILED.append(numba.njit(cache=True)(_rastrigin_rows))
+    flat = np.ascontiguousarray(x).reshape(-1, x.shape[-1])
+    return _COMPILED[0](flat).reshape(x.shape[:-1])
 
 
 FUNCTIONS: dict[str, tuple[Callable[[np.ndarray], np.ndarray], float]] = {
@@ -168,50 +208,78 @@ BATCH_CONFIGS: list[Config] = [(r, 0.5, 0.0) for r in BOUNDARIES] + [("periodic"
 
 
 def batched(b: int, iters: int, engines: tuple[str, ...]) -> None:
-    """``b`` swarms on Rastrigin in one call against ``b`` pyswarms runs.
+    """``b`` swarms on Rastrigin in one call against ``b`` pyswarms runs, with each of the two costs.
 
-    The machine's load drifts, so every batched call gets its own anchor: 10 pyswarms runs timed just before
-    it, scaled to ``b``. The cost function's time is measured inside the call.
+    The machine's load drifts, so every batched call gets its own anchor: 10 pyswarms runs with the same
+    cost function timed just before it, scaled to ``b``. The cost function's time is measured inside the
+    call. With the numpy cost both sides evaluate :func:`rastrigin`; with the compiled one both
+    :func:`compiled_rastrigin`. After each setting and cost a line says whether every engine gave the same
+    bests.
     """
     half = 5.12
     lo, hi = -half * np.ones((b, DIM)), half * np.ones((b, DIM))
     n_anchor = min(b, 10)
+    costs = {"numpy": rastrigin}
+    if numba_available():
+        compiled_rastrigin(lo[:1, None])  # compile (or load from the cache) outside the timings
+        costs["compiled"] = compiled_rastrigin
     print(f"\n{b} swarms on Rastrigin-30: one batched call against {b} pyswarms runs (periodic, the best)")
     print(f"  (the pyswarms time is {n_anchor} runs timed just before each call, times {b / n_anchor:g})")
-    print(f"  {'setting':<39}{'pyswarms':>9}{'ours':>8}{'ratio':>8}{'in cost':>9}{'ceiling':>9}{'median':>8}")
+    print(f"  {'setting':<30}{'cost':>9}{'pyswarms':>9}{'ours':>8}{'ratio':>8}{'in cost':>9}{'median':>8}")
     for cfg in BATCH_CONFIGS:
-        for engine in engines:
-            t0 = time.perf_counter()
-            for s in range(n_anchor):
-                theirs(rastrigin, half, "periodic", 1000 + s, iters)
-            t_theirs = (time.perf_counter() - t0) * b / n_anchor
-            in_cost = [0.0]
+        for cost_name, fn in costs.items():
+            found: list[np.ndarray] = []
+            for engine in engines:
+                found.append(_batch_row(fn, cost_name, cfg, engine, lo, hi, iters, n_anchor))
+            same = all(np.array_equal(found[0], f) for f in found)
+            print(f"  {'':<30}{'engines give the same bests' if same else 'ENGINES DIFFER'}")
 
-            def timed_cost(x: np.ndarray, acc: list[float] = in_cost) -> np.ndarray:
-                t = time.perf_counter()
-                out = rastrigin(x)
-                acc[0] += time.perf_counter() - t
-                return out
 
-            rule, clamp, v_init = cfg
-            opt = PSOOptions(
-                n_particles=PARTICLES,
-                max_iter=iters,
-                max_reinit=0,
-                boundary=rule,
-                v_clamp=clamp,
-                v_init=v_init,
-                engine=engine,
-            )
-            t0 = time.perf_counter()
-            res = minimize(timed_cost, lo, hi, options=opt, rng=0)
-            t_ours = time.perf_counter() - t0
-            med = float(np.median(np.asarray(res.fun)))
-            what = f"{rule} {clamp:g} {v_init:g} {engine}"
-            print(
-                f"  {what:<39}{t_theirs:>8.1f}s{t_ours:>7.2f}s{t_theirs / t_ours:>7.1f}x"
-                f"{in_cost[0] / t_ours:>9.0%}{t_theirs / in_cost[0]:>8.1f}x{med:>8.4g}"
-            )
+def _batch_row(
+    fn: Callable[[np.ndarray], np.ndarray],
+    cost_name: str,
+    cfg: Config,
+    engine: str,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    iters: int,
+    n_anchor: int,
+) -> np.ndarray:
+    """One batched call and its anchor; prints the row and returns the swarms' best values."""
+    b = lo.shape[0]
+    t0 = time.perf_counter()
+    for s in range(n_anchor):
+        theirs(fn, 5.12, "periodic", 1000 + s, iters)
+    t_theirs = (time.perf_counter() - t0) * b / n_anchor
+    in_cost = [0.0]
+
+    def timed_cost(x: np.ndarray, acc: list[float] = in_cost) -> np.ndarray:
+        t = time.perf_counter()
+        out = fn(x)
+        acc[0] += time.perf_counter() - t
+        return out
+
+    rule, clamp, v_init = cfg
+    opt = PSOOptions(
+        n_particles=PARTICLES,
+        max_iter=iters,
+        max_reinit=0,
+        boundary=rule,
+        v_clamp=clamp,
+        v_init=v_init,
+        engine=engine,
+    )
+    t0 = time.perf_counter()
+    res = minimize(timed_cost, lo, hi, options=opt, rng=0)
+    t_ours = time.perf_counter() - t0
+    fun = np.asarray(res.fun)
+    what = f"{rule} {clamp:g} {v_init:g} {engine}"
+    print(
+        f"  {what:<30}{cost_name:>9}{t_theirs:>8.1f}s{t_ours:>7.2f}s{t_theirs / t_ours:>7.1f}x"
+        f"{in_cost[0] / t_ours:>9.0%}{float(np.median(fun)):>8.4g}",
+        flush=True,
+    )
+    return fun
 
 
 if __name__ == "__main__":
