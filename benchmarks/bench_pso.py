@@ -11,8 +11,9 @@ The runs of one seed are timed one after the other, seed by seed, so that a chan
 hits all of them alike. Then ``--batch`` swarms on Rastrigin in one batched ``minimize`` call against as
 many pyswarms runs, with the time the cost function alone takes for that batch (no engine can beat the
 ratio it leaves), once with the numpy Rastrigin and once with a numba-compiled one
-(``compiled_rastrigin``, within 1e-15 of it) on both sides. pyswarms (``pip install -e '.[bench]'``) draws from numpy's global random state, which
-is seeded per run here; ``minimize`` uses its own generators.
+(``compiled_rastrigin``, within 1e-15 of it) on both sides. pyswarms (``pip install -e '.[bench]'``)
+draws from numpy's global random state, which is seeded per run here; ``minimize`` uses its own
+generators.
 
     python benchmarks/bench_pso.py [--seeds 10] [--iters 1000] [--batch 100] [--functions rastrigin ...]
 """
