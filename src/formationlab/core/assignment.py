@@ -14,10 +14,10 @@ minutes); both rules search a k-d tree over the slots instead:
 * ``hungarian`` is a forward auction with eps-scaling: a robot bids for the slot of least distance +
   price and raises its price by its margin over the second best plus eps. The last eps is
   :data:`REL_EPS` (1 %) times the mean distance from a robot to its nearest slot; ``m`` times that mean
-  is at most the optimum. Below :data:`COARSE_FROM` robots the bids search all slots on the tree
+  is at most the optimum. Below :data:`GRAPH_FROM` robots the bids search all slots on the tree
   (:func:`_auction`), so the total exceeds the optimum by at most ``m`` times the last eps, 1 %. From
-  :data:`COARSE_FROM` on, a problem of every fourth robot and slot is solved first (the same way, down
-  to below :data:`COARSE_FROM`); its prices start the auction, and its answer says where each robot is
+  :data:`GRAPH_FROM` on, a problem of every fourth robot and slot is solved first (the same way, down
+  to below :data:`GRAPH_FROM`); its prices start the auction, and its answer says where each robot is
   likely to go, so the bids run on a fixed candidate graph (:func:`_graph_auction`): each robot's
   nearest slots, the slots nearest to that point, and one bijection, so that the graph holds a perfect
   matching. A bid then costs a few dozen additions instead of a search of the tree. The bound holds
@@ -85,12 +85,17 @@ COARSE_STEP = 4
 COARSE_EPS = 1.0
 #: Points per leaf of the slot tree.
 LEAF_SIZE = 32
-#: From COARSE_FROM robots on the least-total auction runs on a fixed candidate graph instead of the tree:
+#: From GRAPH_FROM robots on the least-total auction runs on a fixed candidate graph instead of the tree:
 #: each robot's NEAR_CANDIDATES nearest slots and the AHEAD_CANDIDATES slots nearest to where the smaller
 #: problem's answer sends it (each of its LEADS nearest robots there, moved as that robot is).
 NEAR_CANDIDATES = 16
 AHEAD_CANDIDATES = 24
 LEADS = 3
+GRAPH_FROM = COARSE_FROM
+#: ... and its eps-scaling starts at this many times the mean distance from a slot to its nearest slot in
+#: the smaller problem: the interpolated prices are further off than the tree auction's start assumes
+#: (COARSE_EPS); with 1 the clustered layout took 128 bids per robot at 10,000, with 5 it takes 24.
+GRAPH_EPS = 5.0
 #: Bids per robot and per eps after which the auction on the candidate graph gives up (then the tree
 #: auction, on all slots, runs instead).
 GRAPH_MAX_BIDS = 100
@@ -807,16 +812,16 @@ def _graph_solve(p: FloatArray, s: FloatArray, compiled: bool) -> tuple[IntArray
     """Least total on a candidate graph (:func:`_candidates`) from a smaller problem's answer.
 
     The smaller problem (every :data:`COARSE_STEP`-th robot and slot in the order of their k-d trees) gives
-    the start prices, as in :func:`_auction_solve`, and where each robot is likely to go: as far and in the
-    same direction as its nearest robot there. Returns slots, prices and the graph, or None when the
-    auction on the graph gave up.
+    the start prices, as in :func:`_auction_solve` (the eps-scaling from :data:`GRAPH_EPS`), and where
+    each robot is likely to go: as far and in the same direction as each of its :data:`LEADS` nearest
+    robots there. Returns slots, prices and the graph, or None when the auction on the graph gave up.
     """
     m = len(p)
     sub_p, sub_s = _build_tree(p).perm[::COARSE_STEP], _build_tree(s).perm[::COARSE_STEP]
     sub_slot, sub_price, _ = _least_total(p[sub_p], s[sub_s], compiled)
     gap, near = cKDTree(s[sub_s]).query(s, k=1)
     price = np.asarray(sub_price[near], dtype=float)
-    top = COARSE_EPS * float(gap.mean())
+    top = GRAPH_EPS * float(gap.mean())
     steps = _eps_steps(p, s)
     steps = steps[steps <= top] if steps[-1] <= top else steps[-1:]
     k_lead = min(LEADS, len(sub_p))
@@ -831,10 +836,10 @@ def _graph_solve(p: FloatArray, s: FloatArray, compiled: bool) -> tuple[IntArray
 def _least_total(p: FloatArray, s: FloatArray, compiled: bool) -> tuple[IntArray, FloatArray, _Graph | None]:
     """Slots and prices of the least-total auction, and its candidate graph (None: it ran on the tree).
 
-    From :data:`COARSE_FROM` robots on on the candidate graph (:func:`_graph_solve`), below it or when that
+    From :data:`GRAPH_FROM` robots on on the candidate graph (:func:`_graph_solve`), below it or when that
     gives up on the tree over all slots (:func:`_auction_solve`).
     """
-    if len(p) >= COARSE_FROM:
+    if len(p) >= GRAPH_FROM:
         found = _graph_solve(p, s, compiled)
         if found is not None:
             return found
