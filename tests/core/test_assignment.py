@@ -61,8 +61,8 @@ def test_the_gap_bound_rejects_a_coarse_auction(kind):
 
 
 def test_the_candidate_graph_stays_within_rel_eps(monkeypatch):
-    """From COARSE_FROM robots on (here 100) the auction runs on the candidate graph: within 1 % measured."""
-    monkeypatch.setattr(A, "COARSE_FROM", 100)
+    """From GRAPH_FROM robots on (here 100) the auction runs on the candidate graph: within 1 % measured."""
+    monkeypatch.setattr(A, "GRAPH_FROM", 100)
     for kind in A.LAYOUTS:
         robots, slots = layout(240, kind, 2)
         slot, _, graph = A._least_total(robots, slots, True)
@@ -88,6 +88,7 @@ def test_candidate_graph_holds_a_bijection_and_its_pairs_lengths():
 def test_when_the_graph_auction_gives_up_the_tree_auction_answers(monkeypatch):
     """No bid allowed on the graph: the answer is the tree auction's, from its own smaller problem."""
     monkeypatch.setattr(A, "COARSE_FROM", 100)
+    monkeypatch.setattr(A, "GRAPH_FROM", 100)
     robots, slots = layout(240, "uniform", 4)
     on_graph = A._sparse_least_total(robots, slots)
     monkeypatch.setattr(A, "GRAPH_MAX_BIDS", 0)
@@ -101,7 +102,7 @@ def test_when_the_graph_auction_gives_up_the_tree_auction_answers(monkeypatch):
 
 
 def test_python_and_compiled_graph_kernels_agree(monkeypatch):
-    monkeypatch.setattr(A, "COARSE_FROM", 100)
+    monkeypatch.setattr(A, "GRAPH_FROM", 100)
     robots, slots = layout(230, "ring", 5)
     np.testing.assert_array_equal(
         A._sparse_least_total(robots, slots, compiled=False), A._sparse_least_total(robots, slots)
@@ -178,11 +179,11 @@ def test_matching_is_perfect_exactly_from_the_bottleneck_on(kind):
         assert (robot[slot[held]] == np.flatnonzero(held)).all()
 
 
-@pytest.mark.parametrize("coarse_from", [A.COARSE_FROM, 100])
-def test_bottleneck_total_is_lowered_under_its_length(monkeypatch, coarse_from):
+@pytest.mark.parametrize("graph_from", [A.GRAPH_FROM, 100])
+def test_bottleneck_total_is_lowered_under_its_length(monkeypatch, graph_from):
     """The auction under the bottleneck length (on the tree, or from 100 robots on the candidate graph)
     lowers the total; with no bids allowed it is skipped."""
-    monkeypatch.setattr(A, "COARSE_FROM", coarse_from)
+    monkeypatch.setattr(A, "GRAPH_FROM", graph_from)
     robots, slots = layout(150, "ring", 7)
     b = A._sparse_bottleneck(robots, slots)
     monkeypatch.setattr(A, "MAX_BIDS", 0)
