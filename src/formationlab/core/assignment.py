@@ -955,9 +955,12 @@ def _sparse_bottleneck(p: FloatArray, s: FloatArray, *, compiled: bool = True) -
     The threshold is bisected over the floats (as 64-bit integers) between a lower bound (the farthest
     nearest slot or robot) and the largest pair of the least-total assignment; each probe grows the best
     matching at hand (the last feasible one without its pairs above the threshold, or the last maximum
-    one below) to a maximum matching under the threshold (:func:`_match_within`). The least largest
-    distance is exact. The total under it is improved by an auction from the least-total prices, with
-    the last eps only, if that ends within :data:`MAX_BIDS` bids per robot.
+    one below) to a maximum matching under the threshold (:func:`_match_within`). Each probe is the
+    midpoint or, if lower, ``lo (1 + BOTTLENECK_REL 2^k)`` after ``k`` probes below the bottleneck (the
+    lower bound is often within a few tenths of a percent). The search stops when the two ends are within
+    :data:`BOTTLENECK_REL`; with 0 it runs to adjacent floats and the least largest distance is exact. The
+    total under it is improved by an auction from the least-total prices, with the last eps only, if that
+    ends within :data:`MAX_BIDS` bids per robot.
     """
     m = len(p)
     if _degenerate(p, s):
@@ -970,8 +973,11 @@ def _sparse_bottleneck(p: FloatArray, s: FloatArray, *, compiled: bool = True) -
     bound = max(float(cKDTree(s).query(p, k=1)[0].max()), float(cKDTree(p).query(s, k=1)[0].max()))
     lo = min(bound * (1.0 - 1e-9), float(np.nextafter(hi, -np.inf)))
     short = np.full(m, -1, dtype=np.int64)  # the last maximum matching under lo (valid above it)
+    k = 0  # probes below the bottleneck so far
     while _bits(hi) - _bits(lo) > 1 and hi > 0.0 and hi > lo * (1.0 + BOTTLENECK_REL):
         t = float(np.int64((_bits(lo) + _bits(hi)) // 2).view(np.float64))
+        if BOTTLENECK_REL > 0.0:  # the lower bound is often close: search up from it first
+            t = min(t, lo * (1.0 + BOTTLENECK_REL * 2.0**k))
         keep = lengths <= t
         slot = np.where(keep, best, -1) if keep.sum() >= (short >= 0).sum() else short.copy()
         robot = np.full(m, -1, dtype=np.int64)
@@ -980,7 +986,7 @@ def _sparse_bottleneck(p: FloatArray, s: FloatArray, *, compiled: bool = True) -
             best, lengths = slot, np.hypot(*(p - s[slot]).T)
             hi = float(lengths.max())
         else:
-            lo, short = t, slot
+            lo, short, k = t, slot, k + 1
     under = _lower_total(p, s, best, hi, price, graph, compiled)
     if under is not None:
         d = np.hypot(*(p - s[under]).T)
