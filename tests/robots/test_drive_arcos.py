@@ -51,7 +51,11 @@ def test_fig510c_over_arcos_forms_the_wedge_and_records_what_the_controller_comp
     assert claims["established"]["passed"], claims["established"]  # within 0.1 m from 10 s to 20 s
     assert claims["apart"]["passed"]
     want, ok = _replay(scenario, res, 1)
-    assert np.array_equal(res.commands[ok], want[ok])
+    # the drive's guard rounds each command as ARCOS will (whole mm/s, whole deg/s); nothing else changed
+    err = np.abs(res.commands[ok] - want[ok])
+    assert (err[..., 0] <= 0.0005 + 1e-12).all(), err[..., 0].max()
+    assert (err[..., 1] <= np.radians(0.5) + 1e-12).all(), err[..., 1].max()
+    assert summary["guard_interventions"] == 0
     # the odometry, placed by the start poses, agrees with the emulator's truth (within the encoding)
     assert np.abs(res.poses[-1, :, :2] - truth[:, :2]).max() < 0.05
     live = summary["live"]

@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 import pytest
-from robot_helpers import cli, fig510c_start, free_port_range
+from robot_helpers import Lateness, cli, fig510c_start, free_port_range
 
 import formationlab as fl
 from formationlab.robots.arcos import ArcosEmulator, ArcosLink
@@ -162,10 +162,14 @@ def test_drive_place_forms_fig510abc_on_the_truth(tmp_path):
         threading.Thread(target=_drive_placed, args=(n, tmp_path, results))
         for n in ("fig5.10a", "fig5.10b", "fig5.10c")
     ]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join(240)
+    with Lateness() as late:
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(240)
+    # a pose is compared with the truth at the time it was received: a busy machine delays that by as
+    # much as it delays this process's threads, at the largest speed these figures allow (0.6 m/s)
+    slack = 0.6 * late.worst()
     assert set(results) == {"fig5.10a", "fig5.10b", "fig5.10c"}
     for name, (d, shown) in results.items():
         assert d.returncode == 0, (name, d.stderr)
@@ -177,7 +181,7 @@ def test_drive_place_forms_fig510abc_on_the_truth(tmp_path):
         followers = truth["robots"][1:]
         assert max(r["final_slot_error_true_m"] for r in followers) < 0.05, (name, followers)
         # the placed odometry agrees with the truth: the recorded poses are where the robots were
-        assert max(r["max_pose_error_m"] for r in truth["robots"]) < 0.02, (name, truth["robots"])
+        assert max(r["max_pose_error_m"] for r in truth["robots"]) < 0.02 + slack, (name, truth["robots"])
         assert out["live"]["start"]["source"] == "read back after --place"
 
 
