@@ -32,7 +32,7 @@ from formationlab.robots.drive import drive
 from formationlab.robots.truth import read_truth
 
 #: What the drive says of its own timing (the guard assumes each send within its slack of its phase).
-LIVE = ("late_cycles", "skipped_cycles", "beyond_guard_slack", "send_late_max_ms", "guard_rechecked")
+LIVE = ("skipped_cycles", "beyond_guard_slack", "send_late_max_ms", "guard_rechecked", "dead_man_stops")
 SCENARIO = Path(__file__).with_name("data") / "dense-20.toml"
 #: What the emulated robots do (the ARCOS emulator's p3dx: 0.3 m/s², 100 deg/s²), for the simulated run.
 ROBOTS = {"vehicles.accel": 0.3, "vehicles.rot_accel": math.radians(100.0), "plant.quantize": [0.001, 1.0]}
@@ -89,7 +89,14 @@ def one_drive(seed: int, args: argparse.Namespace) -> dict[str, Any]:
 
         link = ArcosLink([f"127.0.0.1:{port + i}" for i in range(n)])
         try:
-            out = drive(scenario, link, seed=seed, pose_noise=args.pose_noise, connect_timeout=30.0)
+            out = drive(
+                scenario,
+                link,
+                seed=seed,
+                pose_noise=args.pose_noise,
+                latency=args.latency / 1e3,
+                connect_timeout=30.0,
+            )
         finally:
             done.set()
             proc.join(30)

@@ -350,6 +350,7 @@ class _LiveRun:
         self.latency = 0.0  # the guard's latency bound [s], set with its motion model
         self.start_info: dict[str, Any] = {}  # where the start was known from (known_start)
         self.wall0 = time.time()
+        self.dead_man: _DeadMan | None = None  # started with the loop
 
     def begin(
         self,
@@ -403,6 +404,16 @@ class _LiveRun:
         on_cycle: Callable[[int, int], None] | None,
     ) -> None:
         """The cycles, each at its deadline, until the last sample, a stale pose or ``stop``."""
+        self.dead_man = _DeadMan(self.link, self.clock)
+        try:
+            self._cycles(frames, stop, on_cycle)
+        finally:
+            self.dead_man.close()
+
+    def _cycles(
+        self, frames: _Frames, stop: threading.Event | None, on_cycle: Callable[[int, int], None] | None
+    ) -> None:
+        """The loop's cycles (see :meth:`loop`), the dead-man's stop armed after each send."""
         sim, clock, dt, n_steps = self.sim, self.clock, self.sim.dt, self.sim.n_steps
         t0 = clock()
         self.wall0 = time.time()
@@ -450,15 +461,21 @@ class _LiveRun:
         now = self.clock()
         if at > now:
             time.sleep(at - now)
+        dead_man = self.dead_man
+        stopped = None if dead_man is None else dead_man.claim()
         woke = self.clock()
-        if woke - at > SEND_TOLERANCE and guard.modelled:  # too late for what it checked: anew
-            cmd = guard.refilter(woke - t0 - GUARD_SLACK * self.sim.dt).commands
+        if (woke - at > SEND_TOLERANCE or stopped is not None) and guard.modelled:  # too late: anew
+            slack = GUARD_SLACK * self.sim.dt
+            since = None if stopped is None else stopped - t0 - slack  # the stop, as the guard times it
+            cmd = guard.refilter(woke - t0 - slack, stopped=since).commands
             self.rechecked += 1
             at = woke
         self.link.send(cmd)  # within the bounds: the guard clipped them before its check
         late = self.clock() - at
         self.beyond_slack += int(late > SEND_TOLERANCE)
         self.send_late = max(self.send_late, late)
+        if dead_man is not None:
+            dead_man.arm(at + self.sim.dt)
         return cmd
 
     def _guard(self) -> Guard:
@@ -622,6 +639,8 @@ class _LiveRun:
             "beyond_guard_slack": self.beyond_slack,  # commands sent later than the guard assumed
             "send_late_max_ms": 1e3 * self.send_late,
             "guard_rechecked": self.rechecked,
+            # stops sent because a checked window ended before the next command (the loop was late)
+            "dead_man_stops": 0 if self.dead_man is None else self.dead_man.stops,
             "period_ms": _percentiles(timing["cycle_period"][1 : max(1, k_done - 1)]),
             "lateness_ms": _percentiles(timing["cycle_lateness"][: max(0, k_done - 1)]),
             "compute_ms": _percentiles(timing["cycle_compute"][: max(0, k_done - 1)]),
@@ -710,6 +729,62 @@ class _Plausibility:
 
 def _rows(poses: FloatArray | None) -> list[list[float]] | None:
     return None if poses is None else [[float(v) for v in p] for p in poses]
+
+
+class _DeadMan:
+    """Stops every robot when a checked window ends and no new command has been sent.
+
+    The guard checks each command for one period from when it acts, and then a stop
+    (docs/theory.md §12.4). A cycle that computes for longer than its period cannot send that stop; this
+    thread does: :meth:`arm` after each send with the window's end, :meth:`claim` before the next send.
+    When the end passes unclaimed (by :data:`SEND_TOLERANCE`, the slack the guard allows any send), every
+    robot is sent a stop, and :meth:`claim` says when, so that the cycle's guard decides anew from robots
+    that are braking. The lock is held while the stop goes out, so a command is never sent beside it.
+    """
+
+    def __init__(self, link: Link, clock: Callable[[], float]) -> None:
+        self.link, self.clock = link, clock
+        self._cond = threading.Condition()
+        self._due: float | None = None
+        self._fired: float | None = None
+        self._closed = False
+        self.stops = 0
+        self._thread = threading.Thread(target=self._run, name="formationlab-dead-man", daemon=True)
+        self._thread.start()
+
+    def arm(self, until: float) -> None:
+        """The command just sent was checked until ``until`` (the loop's clock): stop the robots then."""
+        with self._cond:
+            self._due, self._fired = until + SEND_TOLERANCE, None
+            self._cond.notify()
+
+    def claim(self) -> float | None:
+        """Before a send: no stop from here on; the time a stop went out since :meth:`arm`, if one did."""
+        with self._cond:
+            fired, self._due, self._fired = self._fired, None, None
+            return fired
+
+    def close(self) -> None:
+        """End the thread (the run's own stop follows)."""
+        with self._cond:
+            self._closed = True
+            self._cond.notify()
+        self._thread.join(5.0)
+
+    def _run(self) -> None:
+        with self._cond:
+            while not self._closed:
+                if self._due is None:
+                    self._cond.wait()
+                    continue
+                wait = self._due - self.clock()
+                if wait > 0:
+                    self._cond.wait(wait)
+                    continue
+                for _ in range(2):  # twice: one lost packet does not keep a robot moving
+                    self.link.stop()
+                self._fired, self._due = self.clock(), None
+                self.stops += 1
 
 
 def _stop_all(link: Link) -> None:

@@ -492,16 +492,21 @@ class Guard:
         act.commit(now, final)
         return self._outcome(t, n, final, action)
 
-    def refilter(self, now: float) -> SafetyOutcome:
+    def refilter(self, now: float, stopped: float | None = None) -> SafetyOutcome:
         """The last :meth:`filter` again (modelled guard), its commands issued at ``now`` instead.
 
         For a cycle that could not send when the guard assumed (drive): the decision is made anew for the
-        time the commands will really act, as if the last one had not been made.
+        time the commands will really act, as if the last one had not been made. ``stopped``: every robot
+        was sent a stop at that time (issued as this guard times its commands, between the last
+        commit and ``now``), so the robots brake from then on.
         """
         if self._last is None:
             raise RuntimeError("refilter() follows a filter() of a modelled guard")
         t, p, nominal, context, act, count = self._last
-        self.actuators, self.interventions, self.now = act, count, now
+        if stopped is not None:
+            act = copy.deepcopy(act)
+            act.commit(max(float(stopped), act.origin), np.zeros((act.n, 2)))
+        self.actuators, self.interventions, self.now = act, count, max(now, act.origin)
         return self._filter_modelled(t, p, nominal, context)
 
     def _widest(self, given: FloatArray, rho: FloatArray) -> tuple[FloatArray, float]:
