@@ -152,6 +152,19 @@ def test_a_namespace_with_no_robot_is_exit_2_naming_it(tmp_path):
     assert not (tmp_path / "run").exists()
 
 
+def _at_rest(emu, timeout=10.0):
+    """Wait until the emulator's robots stand still: two true poses 0.1 s apart are the same."""
+    end = time.monotonic() + timeout
+    before = emu.truth()
+    while time.monotonic() < end:
+        time.sleep(0.1)
+        now = emu.truth()
+        if np.array_equal(now, before):
+            return
+        before = now
+    raise AssertionError(f"the robots still move after {timeout} s")
+
+
 def test_an_external_pose_source_replaces_odometry():
     """Motion capture (PoseStamped in the scenario frame) is used as is: a wrong --initial does not matter."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
@@ -165,6 +178,7 @@ def test_an_external_pose_source_replaces_odometry():
             scenario, link, seed=1, duration=3.0, initial=wrong, poses=link.pose_source("/mocap/{ns}/pose")
         )
         truth = emu.truth()
+        _at_rest(emu)  # the stop at the end of a drive brakes: the next drive starts from robots at rest
         # the same with odometry: the wrong placement is taken at its word
         odo = drive(scenario, Ros2Link(names, endpoint=endpoint), seed=1, duration=0.5, initial=wrong)
     assert mocap.status == "done", mocap.reason
