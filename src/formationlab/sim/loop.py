@@ -144,7 +144,8 @@ class Loop:
     def _carry_out(self, poses: FloatArray, cmd: FloatArray, t: float) -> FloatArray:
         """The poses after the step under the motion model: the commands delayed, ramped and rounded."""
         act = self.actuators
-        assert act is not None
+        if act is None:
+            raise RuntimeError("the plant has no motion model: reset() the loop first")
         u = act.shape(cmd)
         idx = np.arange(poses.shape[0])
         out, _, _ = act.profile(idx, poses, u, t, until=t + self.dt)

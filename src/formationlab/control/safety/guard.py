@@ -517,7 +517,8 @@ class Guard:
         most for a step (and the hold) and the latency, and then brakes from at most ``V``.
         """
         act = self.actuators
-        assert act is not None
+        if act is None:
+            raise RuntimeError("the guard has no motion model: reset() it first")
         speeds = [np.abs(act.speeds[:, 0]), np.abs(act.active[:, 0]), np.abs(given[:, 0])]
         speeds += [np.abs(u[:, 0]) for _, u in act.issued]
         top = np.maximum(np.max(speeds, axis=0), self.settings.reverse)
@@ -536,7 +537,8 @@ class Guard:
     def _candidates(self, i: int, given: FloatArray) -> list[tuple[str, FloatArray]]:
         """Robot ``i``'s candidates in order, each as the robot takes it (clipped and rounded)."""
         act = self.actuators
-        assert act is not None
+        if act is None:
+            raise RuntimeError("the guard has no motion model: reset() it first")
         v, w = given[i]
         raw = [("", v, w), ("slow", 0.5 * v, 0.5 * w), ("slower", 0.25 * v, 0.25 * w)]
         if self.settings.turn_in_place and w != 0.0 and v != 0.0:
